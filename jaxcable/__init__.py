@@ -1,0 +1,92 @@
+"""jaxcable: a differentiable lumped-segment model of vibrating cables in JAX (float64 throughout).
+
+Importing jaxcable enables ``jax_enable_x64``: omega^2 spans 1e2 to 1e10 rad^2/s^2 and float32 would
+destroy the low modes.
+"""
+
+import jax as _jax
+
+_jax.config.update("jax_enable_x64", True)
+
+from .blocks import block_tridiagonal, solve_block_tridiagonal  # noqa: E402
+from .cable import (  # noqa: E402
+    DEFAULT_POISSON_RATIO,
+    DEFAULT_SHEAR_COEFFICIENT,
+    TABLE1,
+    TABLE2_EI_N_M2,
+    Cable,
+    SegmentConstants,
+    segment_constants,
+)
+from .modal import (  # noqa: E402
+    KIND_NAMES,
+    Linearisation,
+    Modes,
+    linearise,
+    modes,
+    state_space_eigenvalues,
+    transverse_shapes,
+    undamped_modes,
+)
+from .model import (  # noqa: E402
+    INERT_EIGENVALUE,
+    Discretisation,
+    JointDeflections,
+    discretise,
+    dissipation,
+    joint_deflections,
+    load_cell_force,
+    mass_diagonal,
+    potential_energy,
+    support_reaction,
+)
+from .solve import ModalResult, solve_equilibrium, solve_modes  # noqa: E402
+from .statics import (  # noqa: E402
+    TENSION_RTOL,
+    Equilibrium,
+    catenary_guess,
+    equilibrium,
+    equilibrium_at_stretch,
+    midspan_sag,
+    minimum_tension_n,
+)
+
+__all__ = [
+    "Cable",
+    "SegmentConstants",
+    "segment_constants",
+    "TABLE1",
+    "TABLE2_EI_N_M2",
+    "DEFAULT_POISSON_RATIO",
+    "DEFAULT_SHEAR_COEFFICIENT",
+    "Discretisation",
+    "discretise",
+    "JointDeflections",
+    "joint_deflections",
+    "potential_energy",
+    "dissipation",
+    "mass_diagonal",
+    "load_cell_force",
+    "support_reaction",
+    "INERT_EIGENVALUE",
+    "Equilibrium",
+    "equilibrium",
+    "equilibrium_at_stretch",
+    "catenary_guess",
+    "midspan_sag",
+    "minimum_tension_n",
+    "TENSION_RTOL",
+    "Linearisation",
+    "Modes",
+    "linearise",
+    "undamped_modes",
+    "modes",
+    "state_space_eigenvalues",
+    "transverse_shapes",
+    "KIND_NAMES",
+    "ModalResult",
+    "solve_equilibrium",
+    "solve_modes",
+    "block_tridiagonal",
+    "solve_block_tridiagonal",
+]

@@ -1,0 +1,167 @@
+"""Physical parameters of a cable: one PyTree of traced float64 arrays, SI units.
+
+Defaults are the paper's Table 1 (stainless steel 7x7 wire rope, 3.6 m span) and Table 2 (measured EI,
+mean of the three lengths).  Per-segment quantities (length, mass, rotational inertia, spring and damper
+constants) are *derived* from a `Cable` and a segment count, never stored.
+"""
+
+from __future__ import annotations
+
+import math
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+__all__ = [
+    "Cable",
+    "SegmentConstants",
+    "segment_constants",
+    "TABLE1",
+    "TABLE2_EI_N_M2",
+    "DEFAULT_POISSON_RATIO",
+    "DEFAULT_SHEAR_COEFFICIENT",
+]
+
+#: Table 1 of the paper: span [m], density [kg/m^3], Young's modulus [Pa], area [m^2].
+TABLE1 = {"span_m": 3.6, "density_kg_m3": 9537.0, "youngs_modulus_pa": 195e9, "area_m2": 2.78e-5}
+#: Table 2 of the paper: measured EI [N m^2] for specimen lengths 205, 364 and 400 mm.
+TABLE2_EI_N_M2 = (0.555, 0.444, 0.547)
+#: Default shear stiffness is kappa * G * A with G = E / (2 (1 + nu)); the paper gives none.
+DEFAULT_POISSON_RATIO = 0.3
+DEFAULT_SHEAR_COEFFICIENT = 0.9
+
+_EI_DEFAULT = float(np.mean(TABLE2_EI_N_M2))
+
+
+def _f64(x) -> jax.Array:
+    return jnp.asarray(x, dtype=jnp.float64)
+
+
+def _f64_or_none(x):
+    return None if x is None else _f64(x)
+
+
+class Cable(eqx.Module):
+    """A planar cable between two pinned supports at equal height.
+
+    Every field is a float64 array (scalar for one cable, or with leading batch axes inside `vmap`), so
+    changing a value never retraces a jitted function and `grad` sees every parameter.
+
+    Attributes (SI units):
+        span_m: distance between the supports before pre-tensioning, and the unstretched length [m].
+        density_kg_m3: material density [kg/m^3]; mass per length is density * area.
+        youngs_modulus_pa: Young's modulus E [Pa].
+        area_m2: metallic cross-section A [m^2].
+        diameter_m: outer diameter d used in J_G of Eq. 3 [m]; default sqrt(4 A / pi).
+        bending_stiffness_n_m2: EI [N m^2]; default the mean of Table 2 (0.5153).
+        axial_stiffness_n: effective EA [N]; default E * A.  Override for stranded cables / fittings.
+        shear_stiffness_n: kappa G A [N]; default 0.9 * E / (2 * 1.3) * A (nu = 0.3, kappa = 0.9),
+            computed from E and A of this cable.
+        gravity_m_s2: gravitational acceleration acting in -y, in the plane of motion [m/s^2]; may be 0.
+        axial_damping_n_s: damping per unit length of the axial dampers, c_axial = value / l [N s].
+        shear_damping_n_s: likewise for the shear dampers [N s].
+        bending_damping_n_m2_s: likewise for the bending dampers, c_bend = value / l [N m^2 s].
+
+    Damper constants scale like the springs they sit beside (a damper of "modulus" eta gives eta / l),
+    so that the damping of the continuum limit does not depend on the segment count.
+    """
+
+    span_m: jax.Array = eqx.field(converter=_f64, default=TABLE1["span_m"])
+    density_kg_m3: jax.Array = eqx.field(converter=_f64, default=TABLE1["density_kg_m3"])
+    youngs_modulus_pa: jax.Array = eqx.field(converter=_f64, default=TABLE1["youngs_modulus_pa"])
+    area_m2: jax.Array = eqx.field(converter=_f64, default=TABLE1["area_m2"])
+    diameter_m: jax.Array = eqx.field(converter=_f64_or_none, default=None)
+    bending_stiffness_n_m2: jax.Array = eqx.field(converter=_f64, default=_EI_DEFAULT)
+    axial_stiffness_n: jax.Array = eqx.field(converter=_f64_or_none, default=None)
+    shear_stiffness_n: jax.Array = eqx.field(converter=_f64_or_none, default=None)
+    gravity_m_s2: jax.Array = eqx.field(converter=_f64, default=9.81)
+    axial_damping_n_s: jax.Array = eqx.field(converter=_f64, default=0.0)
+    shear_damping_n_s: jax.Array = eqx.field(converter=_f64, default=0.0)
+    bending_damping_n_m2_s: jax.Array = eqx.field(converter=_f64, default=0.0)
+
+    def __post_init__(self):
+        # Defaults that depend on other fields are filled in here, so the PyTree always holds arrays.
+        if self.diameter_m is None:
+            object.__setattr__(self, "diameter_m", jnp.sqrt(4.0 * self.area_m2 / math.pi))
+        if self.axial_stiffness_n is None:
+            object.__setattr__(self, "axial_stiffness_n", self.youngs_modulus_pa * self.area_m2)
+        if self.shear_stiffness_n is None:
+            shear_modulus = self.youngs_modulus_pa / (2.0 * (1.0 + DEFAULT_POISSON_RATIO))
+            object.__setattr__(
+                self, "shear_stiffness_n", DEFAULT_SHEAR_COEFFICIENT * shear_modulus * self.area_m2
+            )
+
+    @property
+    def mass_per_length_kg_m(self) -> jax.Array:
+        """mu = density * area [kg/m]."""
+        return self.density_kg_m3 * self.area_m2
+
+    @property
+    def weight_per_length_n_m(self) -> jax.Array:
+        """w = mu * g [N/m]."""
+        return self.mass_per_length_kg_m * self.gravity_m_s2
+
+    def validate(self) -> Cable:
+        """Raise ValueError naming the first bad field (NaN, infinite, negative, or zero where a zero is
+        meaningless).  Skips fields that are tracers.  Returns self so calls can be chained."""
+        positive = (
+            "span_m",
+            "density_kg_m3",
+            "youngs_modulus_pa",
+            "area_m2",
+            "diameter_m",
+            "axial_stiffness_n",
+            "shear_stiffness_n",
+        )
+        non_negative = (
+            "bending_stiffness_n_m2",
+            "gravity_m_s2",
+            "axial_damping_n_s",
+            "shear_damping_n_s",
+            "bending_damping_n_m2_s",
+        )
+        for name in positive + non_negative:
+            value = getattr(self, name)
+            if isinstance(value, jax.core.Tracer):
+                continue
+            arr = np.asarray(value)
+            bad = ~np.isfinite(arr) | ((arr <= 0) if name in positive else (arr < 0))
+            if np.any(bad):
+                shown = float(arr[bad].flat[0])
+                need = "a positive finite number" if name in positive else "a finite number >= 0"
+                raise ValueError(f"{name}={shown!r} is invalid: it must be {need}")
+        return self
+
+
+class SegmentConstants(eqx.Module):
+    """Per-segment constants of the lumped model (all scalars, SI units) for a given segment count."""
+
+    length_m: jax.Array  # l = L / n
+    mass_kg: jax.Array  # m = mu l
+    inertia_kg_m2: jax.Array  # J_G = m (3 d^2 / 4 + l^2) / 12   (Eq. 3)
+    axial_n_m: jax.Array  # EA / l   (Eq. 1)
+    shear_n_m: jax.Array  # kappa G A / l
+    bending_n_m: jax.Array  # EI / l   (Eq. 2), per radian
+    axial_damping_n_s_m: jax.Array
+    shear_damping_n_s_m: jax.Array
+    bending_damping_n_m_s: jax.Array
+
+
+def segment_constants(cable: Cable, segment_count) -> SegmentConstants:
+    """Derive the per-segment constants of Eqs. 1-3 for `segment_count` segments (int or int array)."""
+    length = cable.span_m / jnp.asarray(segment_count, dtype=jnp.float64)
+    mass = cable.mass_per_length_kg_m * length
+    inertia = mass * (0.75 * cable.diameter_m**2 + length**2) / 12.0
+    return SegmentConstants(
+        length_m=length,
+        mass_kg=mass,
+        inertia_kg_m2=inertia,
+        axial_n_m=cable.axial_stiffness_n / length,
+        shear_n_m=cable.shear_stiffness_n / length,
+        bending_n_m=cable.bending_stiffness_n_m2 / length,
+        axial_damping_n_s_m=cable.axial_damping_n_s / length,
+        shear_damping_n_s_m=cable.shear_damping_n_s / length,
+        bending_damping_n_m_s=cable.bending_damping_n_m2_s / length,
+    )

@@ -1,0 +1,173 @@
+"""The ``jaxcable`` command: argument parsing, tables, JSON output; errors become one line and exit 2.
+
+JSON schema of ``jaxcable modes --json`` (one object on stdout)::
+
+    {"segments": int, "gravity": bool, "end_condition": "pinned" | "clamped",
+     "results": [{"tension_n": float, "stretch_m": float, "sag_m": float,
+                  "horizontal_tension_n": float, "converged": bool,
+                  "modes": [{"frequency_hz": float, "damped_frequency_hz": float,
+                             "undamped_frequency_hz": float, "damping_ratio": float,
+                             "kind": "symmetric" | "antisymmetric"}, ...]}, ...]}
+
+``modes`` holds the ``--count`` lowest transverse cable modes in ascending frequency.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+
+__all__ = ["main"]
+
+
+class CliError(Exception):
+    """A user error: printed as one line, exit code 2."""
+
+
+def _cable_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--segments", type=int, default=30, help="segment count n (default 30)")
+    parser.add_argument("--no-gravity", action="store_true", help="switch gravity off")
+    parser.add_argument("--ea", type=float, default=None, help="effective axial stiffness EA [N]")
+    parser.add_argument("--ei", type=float, default=None, help="bending stiffness EI [N m^2]")
+    parser.add_argument("--span", type=float, default=None, help="span [m] (default 3.6)")
+    parser.add_argument("--axial-damping", type=float, default=0.0, help="axial damper modulus [N s]")
+    parser.add_argument("--shear-damping", type=float, default=0.0, help="shear damper modulus [N s]")
+    parser.add_argument(
+        "--bending-damping", type=float, default=0.0, help="bending damper modulus [N m^2 s]"
+    )
+    parser.add_argument("--clamped", action="store_true", help="clamped instead of pinned ends")
+
+
+def _cable_from(args):
+    from .cable import Cable
+
+    fields = {
+        "gravity_m_s2": 0.0 if args.no_gravity else 9.81,
+        "axial_damping_n_s": args.axial_damping,
+        "shear_damping_n_s": args.shear_damping,
+        "bending_damping_n_m2_s": args.bending_damping,
+    }
+    for name, value in (("axial_stiffness_n", args.ea), ("bending_stiffness_n_m2", args.ei),
+                        ("span_m", args.span)):
+        if value is not None:
+            fields[name] = value
+    for flag, value in (("--ea", args.ea), ("--ei", args.ei), ("--span", args.span)):
+        if value is not None and not (math.isfinite(value) and value > 0):
+            raise CliError(f"{flag}={value!r} is invalid: it must be a positive finite number")
+    return Cable(**fields).validate()
+
+
+def _float(value: float) -> float | None:
+    value = float(value)
+    return value if math.isfinite(value) else None
+
+
+def _modes_command(args) -> dict:
+    import numpy as np
+
+    from .modal import KIND_NAMES, transverse_shapes
+    from .model import discretise
+    from .solve import solve_modes
+
+    tensions = args.tension or [350.0]
+    cable = _cable_from(args)
+    end = "clamped" if args.clamped else "pinned"
+    disc = discretise(args.segments, end_condition=end)
+    out = {"segments": args.segments, "gravity": not args.no_gravity, "end_condition": end, "results": []}
+    figures = []
+    for tension in tensions:
+        res = solve_modes(cable, tension, args.segments, args.count, end)
+        eq, md = res.equilibrium, res.modes
+        if not bool(eq.converged):
+            raise CliError(f"tension={tension!r}: the equilibrium solver did not converge")
+        kinds = [KIND_NAMES[int(k)] for k in np.asarray(md.kind)]
+        out["results"].append(
+            {
+                "tension_n": float(tension),
+                "stretch_m": float(eq.stretch_m),
+                "sag_m": float(eq.sag_m),
+                "horizontal_tension_n": float(eq.horizontal_tension_n),
+                "converged": bool(eq.converged),
+                "modes": [
+                    {
+                        "frequency_hz": _float(md.frequency_hz[i]),
+                        "damped_frequency_hz": _float(md.damped_frequency_hz[i]),
+                        "undamped_frequency_hz": _float(md.undamped_frequency_hz[i]),
+                        "damping_ratio": _float(md.damping_ratio[i]),
+                        "kind": kinds[i],
+                    }
+                    for i in range(args.count)
+                    if bool(md.valid[i])
+                ],
+            }
+        )
+        if args.plot:
+            x, shapes = transverse_shapes(md, eq, cable, disc)
+            figures.append({"tension_n": float(tension), "x_m": np.asarray(x), "shapes": np.asarray(shapes),
+                            "frequency_hz": np.asarray(md.frequency_hz), "kind": kinds})
+    if args.plot:
+        from .plot import plot_mode_shapes
+
+        plot_mode_shapes(figures, args.plot)
+        out["plot"] = args.plot
+    return out
+
+
+def _print_modes(out: dict) -> None:
+    for res in out["results"]:
+        print(
+            f"T = {res['tension_n']:g} N   stretch = {res['stretch_m'] * 1e3:.4f} mm   "
+            f"sag = {res['sag_m'] * 1e3:.3f} mm   H = {res['horizontal_tension_n']:.3f} N"
+        )
+        print(f"  {'mode':>4}  {'freq [Hz]':>10}  {'damping':>9}  kind")
+        for i, mode in enumerate(res["modes"], 1):
+            print(f"  {i:>4}  {mode['frequency_hz']:>10.4f}  {mode['damping_ratio']:>9.3e}  {mode['kind']}")
+    if "plot" in out:
+        print(f"figure written to {out['plot']}")
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="jaxcable", description="Lumped-segment cable dynamics in JAX.")
+    sub = parser.add_subparsers(dest="command", required=True)
+    p = sub.add_parser("modes", help="equilibrium and lowest transverse modes at given tensions")
+    p.add_argument("--tension", type=float, action="append", help="load-cell tension [N]; repeatable")
+    p.add_argument("--count", type=int, default=6, help="number of transverse modes (default 6)")
+    _cable_arguments(p)
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--plot", metavar="FILE.png", help="write a mode-shape figure")
+    p.set_defaults(run=_modes_command, show=_print_modes)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = _parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # argparse already printed a one-line usage error
+        return 0 if exc.code == 0 else 2
+    if getattr(args, "plot", None):
+        folder = os.path.dirname(os.path.abspath(args.plot))
+        if not os.path.isdir(folder):
+            print(f"jaxcable: error: --plot={args.plot!r}: folder {folder!r} does not exist", file=sys.stderr)
+            return 2
+    import jax
+
+    jax.config.update("jax_enable_x64", True)
+    try:
+        out = args.run(args)
+    except (ValueError, CliError, TypeError) as exc:
+        print(f"jaxcable: error: {exc}", file=sys.stderr)
+        return 2
+    if args.json:
+        json.dump(out, sys.stdout)
+        sys.stdout.write("\n")
+    else:
+        args.show(out)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,212 @@
+"""The lumped-segment model: kinematics, potential energy, dissipation, mass — the physics, written once.
+
+State layout.  Generalised coordinates are the centre of mass G and the angle of each rigid segment,
+``q`` of shape ``(size, 3)`` = ``(x_G [m], y_G [m], theta [rad])`` in the inertial frame (x along the span,
+y up).  In these coordinates the kinetic energy of a rigid planar body is exactly
+``m (xdot^2 + ydot^2) / 2 + J_G thetadot^2 / 2``, so the mass matrix is constant and diagonal (the paper's
+body-frame gyrator terms of Eq. 8 vanish in inertial coordinates).
+
+Joints.  Joint ``j`` (``0 <= j <= n``) links a left point to a right point: joint 0 links the left anchor to
+B of segment 0, joint ``j`` links A of segment ``j-1`` to B of segment ``j`` (Eqs. 4-5), joint ``n`` links A of
+the last segment to the right anchor.  The relative displacement right - left is expressed in the frame
+of the segment to the right (Eq. 7); the wall joints use the frame of the segment they hold.  Each joint
+carries an axial spring (local x), a shear spring (local y) and a torsional spring, each with a parallel
+damper.  The wall joints stand for the half segment between the anchor and the first joint, so their
+springs are twice as stiff (2 EA / l, ...): the axial compliance of the chain is then exactly L / EA for
+every n.  A pinned end has no torsional spring at the wall; a clamped end has one of 2 EI / l.
+
+Padding.  Arrays have a static length ``size``; only the first ``segment_count`` segments are real.  The
+others are inert: decoupled from the chain, unit mass, stiffness -1, so their eigenvalues are exactly
+-1 rad^2/s^2, below every real mode, and their equilibrium is q = 0.  One compiled program then serves
+every segment count up to ``size``.
+
+Supports.  The left anchor is at (0, 0), the right one at (span + stretch, 0).  An elastic support adds
+energy terms and makes the anchor a function of extra coordinates; nothing here needs rewriting.
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+
+from .cable import Cable, SegmentConstants, segment_constants
+
+__all__ = [
+    "Discretisation",
+    "discretise",
+    "JointDeflections",
+    "end_points",
+    "anchors",
+    "joint_deflections",
+    "potential_energy",
+    "dissipation",
+    "mass_diagonal",
+    "load_cell_force",
+    "support_reaction",
+    "segment_mask",
+    "INERT_EIGENVALUE",
+]
+
+EndCondition = Literal["pinned", "clamped"]
+#: Eigenvalue (rad^2/s^2) of every coordinate of an inert padding segment.
+INERT_EIGENVALUE = -1.0
+
+
+class Discretisation(eqx.Module):
+    """How the cable is cut: ``segment_count`` real segments in arrays of static length ``size``.
+
+    ``segment_count`` is a traced integer (so padded batches mix counts in one program); ``size`` and
+    ``end_condition`` set shapes and code paths and are static.
+    """
+
+    segment_count: jax.Array
+    size: int = eqx.field(static=True)
+    end_condition: EndCondition = eqx.field(static=True, default="pinned")
+
+
+def discretise(
+    segment_count: int, size: int | None = None, end_condition: EndCondition = "pinned"
+) -> Discretisation:
+    """Build a `Discretisation`, checking the configuration before anything is traced."""
+    if isinstance(segment_count, jax.core.Tracer):
+        if size is None:
+            raise ValueError("size must be given when segment_count is traced")
+    else:
+        if int(segment_count) != segment_count or int(segment_count) < 2:
+            raise ValueError(f"segment_count={segment_count!r} is invalid: it must be an integer >= 2")
+        segment_count = int(segment_count)
+    size = segment_count if size is None else size
+    if int(size) != size or (not isinstance(segment_count, jax.core.Tracer) and size < segment_count):
+        raise ValueError(f"size={size!r} is invalid: it must be an integer >= segment_count")
+    if end_condition not in ("pinned", "clamped"):
+        raise ValueError(f"end_condition={end_condition!r} is invalid: use 'pinned' or 'clamped'")
+    return Discretisation(jnp.asarray(segment_count, dtype=jnp.int32), int(size), end_condition)
+
+
+class JointDeflections(eqx.Module):
+    """Spring deflections of the ``size + 1`` joints, shape ``(size + 1,)`` each.
+
+    axial_m, shear_m: relative displacement of the right point from the left point in the joint frame
+    [m] (axial > 0 is extension); bend_rad: relative rotation right minus left [rad].
+    """
+
+    axial_m: jax.Array
+    shear_m: jax.Array
+    bend_rad: jax.Array
+
+
+def segment_mask(disc: Discretisation) -> jax.Array:
+    """Bool ``(size,)``: True for real segments."""
+    return jnp.arange(disc.size) < disc.segment_count
+
+
+def _joint_weights(disc: Discretisation):
+    """Per-joint multipliers ``(size + 1,)`` of the segment spring constants: (translational, torsional)."""
+    j = jnp.arange(disc.size + 1)
+    active = j <= disc.segment_count
+    end = (j == 0) | (j == disc.segment_count)
+    translational = jnp.where(end, 2.0, 1.0) * active
+    wall_torsion = 2.0 if disc.end_condition == "clamped" else 0.0
+    torsional = jnp.where(end, wall_torsion, 1.0) * active
+    return translational, torsional
+
+
+def end_points(q: jax.Array, length_m) -> tuple[jax.Array, jax.Array]:
+    """Points A (right end) and B (left end) of each segment, each ``(size, 2)`` [m] (Eqs. 4-5)."""
+    half = 0.5 * length_m * jnp.stack([jnp.cos(q[:, 2]), jnp.sin(q[:, 2])], axis=-1)
+    return q[:, :2] + half, q[:, :2] - half
+
+
+def anchors(cable: Cable, stretch_m) -> tuple[jax.Array, jax.Array]:
+    """Left and right anchor positions ``(2,)`` [m]."""
+    zero = jnp.zeros_like(stretch_m)
+    return jnp.stack([zero, zero]), jnp.stack([cable.span_m + stretch_m, zero])
+
+
+def joint_deflections(q, stretch_m, cable: Cable, disc: Discretisation) -> JointDeflections:
+    """Deflections of all joints for coordinates ``q (size, 3)`` and end stretch ``stretch_m`` [m]."""
+    n = disc.segment_count
+    seg = segment_constants(cable, n)
+    a, b = end_points(q, seg.length_m)
+    left_anchor, right_anchor = anchors(cable, stretch_m)
+    j = jnp.arange(disc.size + 1)
+    left = jnp.concatenate([left_anchor[None], a], axis=0)  # joint j: wall, A_0, ..., A_{size-1}
+    right = jnp.concatenate([b, right_anchor[None]], axis=0)  # joint j: B_0, ..., B_{size-1}, wall
+    right = jnp.where((j == n)[:, None], right_anchor, right)
+    theta = q[:, 2]
+    theta_right = jnp.concatenate([theta, jnp.zeros(1)])  # segment to the right of joint j (0 at a wall)
+    theta_left = jnp.concatenate([jnp.zeros(1), theta])  # segment to the left of joint j
+    theta_right = jnp.where(j == n, 0.0, theta_right)
+    frame = jnp.where(j == n, theta_left, theta_right)
+    delta = right - left
+    c, s = jnp.cos(frame), jnp.sin(frame)
+    axial = c * delta[:, 0] + s * delta[:, 1]
+    shear = -s * delta[:, 0] + c * delta[:, 1]
+    return JointDeflections(axial, shear, theta_right - theta_left)
+
+
+def _joint_energy(defl: JointDeflections, k_axial, k_shear, k_bend, disc: Discretisation):
+    translational, torsional = _joint_weights(disc)
+    return 0.5 * jnp.sum(
+        translational * (k_axial * defl.axial_m**2 + k_shear * defl.shear_m**2)
+        + torsional * k_bend * defl.bend_rad**2
+    )
+
+
+def potential_energy(q, stretch_m, cable: Cable, disc: Discretisation) -> jax.Array:
+    """Total potential energy [J]: axial, shear and bending springs, gravity, and the inert padding."""
+    seg: SegmentConstants = segment_constants(cable, disc.segment_count)
+    defl = joint_deflections(q, stretch_m, cable, disc)
+    springs = _joint_energy(defl, seg.axial_n_m, seg.shear_n_m, seg.bending_n_m, disc)
+    real = segment_mask(disc)
+    gravity = seg.mass_kg * cable.gravity_m_s2 * jnp.sum(jnp.where(real, q[:, 1], 0.0))
+    inert = 0.5 * INERT_EIGENVALUE * jnp.sum(jnp.where(real[:, None], 0.0, q**2))
+    return springs + gravity + inert
+
+
+def dissipation(q, q_dot, stretch_m, cable: Cable, disc: Discretisation, stretch_rate_m_s=0.0):
+    """Rayleigh dissipation function [W / 2 ... i.e. J/s]: half the power lost in the parallel dampers.
+
+    Each damper sees the rate of change of its spring's deflection, obtained by forward-mode autodiff of
+    `joint_deflections`; generalised damping forces are ``-d dissipation / d q_dot``.
+    """
+    seg = segment_constants(cable, disc.segment_count)
+    _, rates = jax.jvp(
+        lambda qq, ss: joint_deflections(qq, ss, cable, disc),
+        (q, jnp.asarray(stretch_m, dtype=q.dtype)),
+        (q_dot, jnp.asarray(stretch_rate_m_s, dtype=q.dtype)),
+    )
+    return _joint_energy(
+        rates, seg.axial_damping_n_s_m, seg.shear_damping_n_s_m, seg.bending_damping_n_m_s, disc
+    )
+
+
+def mass_diagonal(cable: Cable, disc: Discretisation) -> jax.Array:
+    """Diagonal of the constant mass matrix, ``(size, 3)``: (m, m, J_G) [kg, kg, kg m^2]; 1 when inert."""
+    seg = segment_constants(cable, disc.segment_count)
+    real = segment_mask(disc)[:, None]
+    per_segment = jnp.stack([seg.mass_kg, seg.mass_kg, seg.inertia_kg_m2])
+    return jnp.where(real, per_segment[None, :], 1.0)
+
+
+def load_cell_force(q, stretch_m, cable: Cable, disc: Discretisation) -> jax.Array:
+    """Axial spring force [N] of the left wall joint: what the in-line load cell reads at rest."""
+    seg = segment_constants(cable, disc.segment_count)
+    return 2.0 * seg.axial_n_m * joint_deflections(q, stretch_m, cable, disc).axial_m[0]
+
+
+def support_reaction(q, stretch_m, cable: Cable, disc: Discretisation) -> jax.Array:
+    """Force ``(2,)`` [N] that the cable pulls on the left anchor with, in the inertial frame.
+
+    Its x component is the horizontal tension H of suspended-cable theory; its y component is (minus) the
+    vertical support reaction.
+    """
+    seg = segment_constants(cable, disc.segment_count)
+    defl = joint_deflections(q, stretch_m, cable, disc)
+    theta0 = q[0, 2]
+    local = 2.0 * jnp.stack([seg.axial_n_m * defl.axial_m[0], seg.shear_n_m * defl.shear_m[0]])
+    c, s = jnp.cos(theta0), jnp.sin(theta0)
+    return jnp.stack([c * local[0] - s * local[1], s * local[0] + c * local[1]])

@@ -1,0 +1,72 @@
+"""Public, jitted entry points for one configuration: equilibrium at a target tension plus its modes.
+
+Configuration errors (segment count, mode count, tension, material values) raise ValueError before
+anything is traced.  Each entry point compiles once per (size, end condition, count): changing the
+tension or any material value reuses the compiled program.
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax.numpy as jnp
+
+from .cable import Cable
+from .modal import Modes, modes
+from .model import EndCondition, discretise
+from .statics import Equilibrium, check_tension, equilibrium
+
+__all__ = ["ModalResult", "solve_equilibrium", "solve_modes"]
+
+
+class ModalResult(eqx.Module):
+    """Equilibrium and modes of one configuration."""
+
+    equilibrium: Equilibrium
+    modes: Modes
+
+
+@eqx.filter_jit
+def _equilibrium(cable, tension_n, disc):
+    return equilibrium(cable, tension_n, disc)
+
+
+@eqx.filter_jit
+def _modes(cable, tension_n, disc, count):
+    eq = equilibrium(cable, tension_n, disc)
+    return ModalResult(eq, modes(cable, eq, disc, count))
+
+
+def _prepare(cable: Cable, tension_n, segment_count, end_condition):
+    if not isinstance(cable, Cable):
+        raise TypeError(f"cable must be a jaxcable.Cable, not {type(cable).__name__}")
+    disc = discretise(segment_count, end_condition=end_condition)
+    cable.validate()
+    check_tension(cable, tension_n)
+    return disc, jnp.asarray(tension_n, dtype=jnp.float64)
+
+
+def solve_equilibrium(
+    cable: Cable, tension_n: float, segment_count: int = 30, end_condition: EndCondition = "pinned"
+) -> Equilibrium:
+    """Sagged equilibrium at which the left load cell reads ``tension_n`` [N] (jitted)."""
+    disc, tension = _prepare(cable, tension_n, segment_count, end_condition)
+    return _equilibrium(cable, tension, disc)
+
+
+def solve_modes(
+    cable: Cable,
+    tension_n: float,
+    segment_count: int = 30,
+    count: int = 6,
+    end_condition: EndCondition = "pinned",
+) -> ModalResult:
+    """Equilibrium at ``tension_n`` [N] and its ``count`` lowest transverse cable modes (jitted)."""
+    disc, tension = _prepare(cable, tension_n, segment_count, end_condition)
+    if int(count) != count or count < 1:
+        raise ValueError(f"count={count!r} is invalid: it must be an integer >= 1")
+    if count > segment_count - 1:
+        raise ValueError(
+            f"count={count!r} is invalid: a {segment_count}-segment chain resolves at most "
+            f"{segment_count - 1} transverse modes"
+        )
+    return _modes(cable, tension, disc, int(count))

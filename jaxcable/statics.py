@@ -1,0 +1,252 @@
+"""Static equilibrium: the sagged shape at a given end stretch, and the stretch that gives a target
+load-cell tension.
+
+Both are root finds of the energy gradient with optimistix Newton; its implicit adjoint makes gradients
+of the equilibrium (and everything computed from it) exact with respect to every cable parameter and the
+target tension.  The solver starts from an analytic catenary, so no start on the singular straight,
+untensioned, gravity-loaded configuration is ever needed.
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax
+import jax.flatten_util
+import jax.numpy as jnp
+import numpy as np
+import optimistix as optx
+
+from .cable import Cable, segment_constants
+from .model import (
+    Discretisation,
+    anchors,
+    end_points,
+    load_cell_force,
+    potential_energy,
+    segment_mask,
+    support_reaction,
+)
+
+__all__ = [
+    "Equilibrium",
+    "equilibrium",
+    "equilibrium_at_stretch",
+    "catenary_guess",
+    "minimum_tension_n",
+    "check_tension",
+    "joint_positions",
+    "midspan_sag",
+    "TENSION_RTOL",
+]
+
+#: Relative accuracy to which the load cell must read the target tension.
+TENSION_RTOL = 1e-9
+# Residuals are made dimensionless (forces / EA, tension error / T) so that one `atol` means "tension to
+# 1e-10 relative, forces to 1e-10 EA"; Newton itself is invariant to this scaling of the equations.
+_NEWTON = optx.Newton(rtol=1e-10, atol=1e-10)
+_MAX_STEPS = 64
+
+
+class Equilibrium(eqx.Module):
+    """A static equilibrium.
+
+    Attributes:
+        coordinates: ``(size, 3)`` generalised coordinates (x_G [m], y_G [m], theta [rad]).
+        stretch_m: displacement of the right support from the unstretched length [m] (negative when a
+            sagged cable needs its ends closer than its length).
+        tension_n: load-cell reading at the left end [N].
+        horizontal_tension_n: horizontal component of the support force H [N].
+        sag_m: depth of the centreline below the chord at midspan [m].
+        converged: bool; False when Newton failed, or when the load cell misses the target by more than
+            `TENSION_RTOL` (for `equilibrium`).
+        steps: Newton iterations taken.
+    """
+
+    coordinates: jax.Array
+    stretch_m: jax.Array
+    tension_n: jax.Array
+    horizontal_tension_n: jax.Array
+    sag_m: jax.Array
+    converged: jax.Array
+    steps: jax.Array
+
+
+def minimum_tension_n(cable: Cable) -> jax.Array:
+    """Lowest reachable load-cell tension [N]: a suspended cable's end carries at least half its weight."""
+    return 0.5 * cable.weight_per_length_n_m * cable.span_m
+
+
+def check_tension(cable: Cable, tension_n) -> None:
+    """Raise ValueError (before tracing) for a non-positive, non-finite or unreachable tension."""
+    if isinstance(tension_n, jax.core.Tracer):
+        return
+    t = np.asarray(tension_n, dtype=float)
+    bad = ~np.isfinite(t) | (t <= 0)
+    if np.any(bad):
+        raise ValueError(f"tension_n={float(t[bad].flat[0])!r} is invalid: it must be a positive finite number")
+    if isinstance(cable.gravity_m_s2, jax.core.Tracer) or isinstance(cable.span_m, jax.core.Tracer):
+        return
+    t_min = np.asarray(minimum_tension_n(cable))
+    low = t <= t_min
+    if np.any(low):
+        raise ValueError(
+            f"tension_n={float(np.broadcast_to(t, low.shape)[low].flat[0])!r} cannot be reached: the load cell "
+            f"reads at least half the cable weight, {float(np.max(t_min)):.4g} N"
+        )
+
+
+def catenary_guess(cable: Cable, horizontal_tension_n, disc: Discretisation):
+    """Coordinates ``(size, 3)`` and chord [m] of an inextensible catenary of length L (1 + H / EA).
+
+    Segment end points are placed at equal arclength on the catenary (closed form); with no gravity the
+    cable is straight.  Inert segments are at 0.
+    """
+    n = disc.segment_count
+    h = horizontal_tension_n
+    w = cable.weight_per_length_n_m
+    length = cable.span_m * (1.0 + h / cable.axial_stiffness_n)
+    sagged = w * length / h > 1e-9
+    w_safe = jnp.where(sagged, w, 1.0)
+    a = h / w_safe  # catenary parameter [m]
+    half = 0.5 * length / a
+    chord = jnp.where(sagged, 2.0 * a * jnp.arcsinh(half), length)
+    s = length * jnp.arange(disc.size + 1) / n  # arclength of joint j
+    # Arclength from the left end is a (sinh((x - c/2)/a) + sinh(c/(2a))), and sinh(c/(2a)) = half.
+    x_sag = 0.5 * chord + a * jnp.arcsinh(s / a - half)
+    y_sag = a * (jnp.cosh((x_sag - 0.5 * chord) / a) - jnp.sqrt(1.0 + half**2))
+    x = jnp.where(sagged, x_sag, s)
+    y = jnp.where(sagged, y_sag, 0.0)
+    mid = 0.5 * jnp.stack([x[1:] + x[:-1], y[1:] + y[:-1]], axis=-1)
+    theta = jnp.arctan2(y[1:] - y[:-1], x[1:] - x[:-1])
+    q = jnp.concatenate([mid, theta[:, None]], axis=-1)
+    q = jnp.where(segment_mask(disc)[:, None], q, 0.0)
+    return jax.lax.stop_gradient(q), jax.lax.stop_gradient(chord)
+
+
+def joint_positions(q, stretch_m, cable: Cable, disc: Discretisation) -> jax.Array:
+    """Centreline points ``(size + 1, 2)`` [m]: midpoints of the two points each joint links."""
+    seg = segment_constants(cable, disc.segment_count)
+    a, b = end_points(q, seg.length_m)
+    left_anchor, right_anchor = anchors(cable, stretch_m)
+    j = jnp.arange(disc.size + 1)
+    left = jnp.concatenate([left_anchor[None], a], axis=0)
+    right = jnp.concatenate([b, right_anchor[None]], axis=0)
+    right = jnp.where((j == disc.segment_count)[:, None], right_anchor, right)
+    return 0.5 * (left + right)
+
+
+def midspan_sag(q, stretch_m, cable: Cable, disc: Discretisation) -> jax.Array:
+    """Depth [m] of the centreline below the chord at x = chord / 2 (linear interpolation)."""
+    p = joint_positions(q, stretch_m, cable, disc)
+    j = jnp.arange(disc.size + 1)
+    # Inert joints go beyond the right support, keeping x increasing for interp.
+    x = jnp.where(j <= disc.segment_count, p[:, 0], cable.span_m * (2.0 + j))
+    return -jnp.interp(0.5 * (cable.span_m + stretch_m), x, p[:, 1])
+
+
+def _gradient(q, stretch_m, cable, disc):
+    return jax.grad(potential_energy)(q, stretch_m, cable, disc)
+
+
+def _stretch_residual(q, args):
+    cable, disc, stretch_m = args
+    return _gradient(q, stretch_m, cable, disc) / cable.axial_stiffness_n
+
+
+def _tension_residual(y, args):
+    cable, disc, tension_n = args
+    q, stretch_m = y
+    force = _gradient(q, stretch_m, cable, disc) / cable.axial_stiffness_n
+    return force, load_cell_force(q, stretch_m, cable, disc) / tension_n - 1.0
+
+
+def _polish(residual, y, args):
+    """One more Newton step on the value only.  Newton stops once the step is below its tolerance, so this
+    step takes the solution to round-off (quadratic convergence); gradients still come from the implicit
+    adjoint of the root find, which this step does not touch."""
+    y_fixed = jax.lax.stop_gradient(y)
+    flat, unravel = jax.flatten_util.ravel_pytree(y_fixed)
+
+    def flat_residual(z):
+        return jax.flatten_util.ravel_pytree(residual(unravel(z), jax.lax.stop_gradient(args)))[0]
+
+    step = jnp.linalg.solve(jax.jacfwd(flat_residual)(flat), flat_residual(flat))
+    step = jnp.where(jnp.all(jnp.isfinite(step)), step, 0.0)
+    return jax.tree_util.tree_map(lambda a, b: a - jax.lax.stop_gradient(b), y, unravel(step))
+
+
+def _finish(q, stretch_m, cable, disc, ok, steps) -> Equilibrium:
+    return Equilibrium(
+        coordinates=q,
+        stretch_m=stretch_m,
+        tension_n=load_cell_force(q, stretch_m, cable, disc),
+        horizontal_tension_n=support_reaction(q, stretch_m, cable, disc)[0],
+        sag_m=midspan_sag(q, stretch_m, cable, disc),
+        converged=ok,
+        steps=steps,
+    )
+
+
+def _horizontal_from_tension(cable: Cable, tension_n):
+    vertical = 0.5 * cable.weight_per_length_n_m * cable.span_m * (1.0 + tension_n / cable.axial_stiffness_n)
+    return jnp.sqrt(jnp.maximum(tension_n**2 - vertical**2, (1e-3 * tension_n) ** 2))
+
+
+def equilibrium(cable: Cable, tension_n, disc: Discretisation) -> Equilibrium:
+    """Equilibrium at which the load cell reads ``tension_n`` [N]; the stretch is solved for.
+
+    Unbatched and un-jitted: call it inside your own jit / vmap, or use `jaxcable.solve` / `sweep`.
+    """
+    tension_n = jnp.asarray(tension_n, dtype=jnp.float64)
+    q0, chord = catenary_guess(cable, _horizontal_from_tension(cable, tension_n), disc)
+    y0 = (q0, chord - cable.span_m)
+    sol = optx.root_find(
+        _tension_residual,
+        _NEWTON,
+        y0,
+        args=(cable, disc, tension_n),
+        max_steps=_MAX_STEPS,
+        throw=False,
+        adjoint=optx.ImplicitAdjoint(),
+    )
+    q, stretch = _polish(_tension_residual, sol.value, (cable, disc, tension_n))
+    reading = load_cell_force(q, stretch, cable, disc)
+    ok = (sol.result == optx.RESULTS.successful) & (
+        jnp.abs(reading - tension_n) <= TENSION_RTOL * jnp.abs(tension_n)
+    )
+    ok = ok & jnp.all(jnp.isfinite(q))
+    return _finish(q, stretch, cable, disc, ok, sol.stats["num_steps"])
+
+
+def _chord_of(cable: Cable, h, disc):
+    return catenary_guess(cable, h, disc)[1]
+
+
+def equilibrium_at_stretch(cable: Cable, stretch_m, disc: Discretisation) -> Equilibrium:
+    """Equilibrium with the right support displaced by ``stretch_m`` [m] from the unstretched length.
+
+    The starting catenary's horizontal tension is found by bisection (in log H) on its chord.
+    """
+    stretch_m = jnp.asarray(stretch_m, dtype=jnp.float64)
+    target = cable.span_m + stretch_m
+
+    def bisect(_, bounds):
+        lo, hi = bounds
+        mid = jnp.sqrt(lo * hi)
+        short = _chord_of(cable, mid, disc) < target
+        return jnp.where(short, mid, lo), jnp.where(short, hi, mid)
+
+    lo, hi = jax.lax.fori_loop(0, 200, bisect, (jnp.asarray(1e-6), 10.0 * cable.axial_stiffness_n))
+    q0, _ = catenary_guess(cable, jnp.sqrt(lo * hi), disc)
+    sol = optx.root_find(
+        _stretch_residual,
+        _NEWTON,
+        q0,
+        args=(cable, disc, stretch_m),
+        max_steps=_MAX_STEPS,
+        throw=False,
+        adjoint=optx.ImplicitAdjoint(),
+    )
+    q = _polish(_stretch_residual, sol.value, (cable, disc, stretch_m))
+    ok = (sol.result == optx.RESULTS.successful) & jnp.all(jnp.isfinite(q))
+    return _finish(q, stretch_m, cable, disc, ok, sol.stats["num_steps"])

@@ -1,0 +1,81 @@
+"""Continuum theory for validation and plots (numpy, float64): the pinned beam-string, the linear theory
+of a suspended elastic cable (Irvine & Caughey), and the catenary / parabola sag.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = [
+    "beam_string_frequencies_hz",
+    "beam_string_frequency_derivatives",
+    "irvine_lambda2",
+    "irvine_symmetric_frequencies_hz",
+    "taut_string_antisymmetric_frequencies_hz",
+    "parabolic_sag_m",
+    "catenary_sag_m",
+]
+
+
+def beam_string_frequencies_hz(tension_n, span_m, mass_per_length_kg_m, bending_stiffness_n_m2, count):
+    """f_k = (k / 2L) sqrt(T / mu) sqrt(1 + (k pi)^2 EI / (T L^2)), k = 1..count, pinned-pinned [Hz]."""
+    k = np.arange(1, count + 1)
+    t = np.asarray(tension_n, dtype=float)[..., None]
+    return (
+        k / (2.0 * span_m) * np.sqrt(t / mass_per_length_kg_m)
+        * np.sqrt(1.0 + (k * np.pi) ** 2 * bending_stiffness_n_m2 / (t * span_m**2))
+    )
+
+
+def beam_string_frequency_derivatives(tension_n, span_m, mass_per_length_kg_m, bending_stiffness_n_m2, count):
+    """Analytic d f_k / d T [Hz/N] and d f_k / d EI [Hz/(N m^2)] of `beam_string_frequencies_hz`."""
+    k = np.arange(1, count + 1)
+    t = float(tension_n)
+    f = beam_string_frequencies_hz(t, span_m, mass_per_length_kg_m, bending_stiffness_n_m2, count)
+    # f^2 = (k / 2L)^2 (T + (k pi / L)^2 EI) / mu
+    c = (k / (2.0 * span_m)) ** 2 / mass_per_length_kg_m
+    return c / (2.0 * f), c * (k * np.pi / span_m) ** 2 / (2.0 * f)
+
+
+def parabolic_sag_m(horizontal_tension_n, span_m, weight_per_length_n_m):
+    """d = w L^2 / (8 H) [m]."""
+    return weight_per_length_n_m * span_m**2 / (8.0 * np.asarray(horizontal_tension_n, dtype=float))
+
+
+def catenary_sag_m(horizontal_tension_n, span_m, weight_per_length_n_m):
+    """Midspan sag of a catenary of parameter a = H / w over chord L: a (cosh(L / 2a) - 1) [m]."""
+    a = np.asarray(horizontal_tension_n, dtype=float) / weight_per_length_n_m
+    return a * (np.cosh(span_m / (2.0 * a)) - 1.0)
+
+
+def irvine_lambda2(horizontal_tension_n, span_m, weight_per_length_n_m, axial_stiffness_n):
+    """Irvine's parameter lambda^2 = (w L / H)^2 L / (H L_e / EA), L_e = L (1 + 8 (d / L)^2)."""
+    h = np.asarray(horizontal_tension_n, dtype=float)
+    sag = parabolic_sag_m(h, span_m, weight_per_length_n_m)
+    effective_length = span_m * (1.0 + 8.0 * (sag / span_m) ** 2)
+    return (weight_per_length_n_m * span_m / h) ** 2 * span_m / (h * effective_length / axial_stiffness_n)
+
+
+def irvine_symmetric_frequencies_hz(
+    horizontal_tension_n, span_m, mass_per_length_kg_m, lambda2, count
+) -> np.ndarray:
+    """Symmetric in-plane modes of a suspended cable: roots of tan(b/2) = b/2 - (4 / lambda^2) (b/2)^3,
+    omega = (b / L) sqrt(H / mu).  The k-th root has b/2 in ((k - 1/2) pi, (k + 1/2) pi) (the left side
+    minus the right is increasing there), found by bisection."""
+    h = float(horizontal_tension_n)
+    roots = []
+    for k in range(1, count + 1):
+        lo, hi = (k - 0.5) * np.pi + 1e-12, (k + 0.5) * np.pi - 1e-12
+        for _ in range(200):
+            x = 0.5 * (lo + hi)
+            g = np.tan(x) - x + 4.0 * x**3 / lambda2
+            lo, hi = (lo, x) if g > 0 else (x, hi)
+        roots.append(lo + hi)  # b = 2 x
+    beta = np.asarray(roots)
+    return beta / span_m * np.sqrt(h / mass_per_length_kg_m) / (2.0 * np.pi)
+
+
+def taut_string_antisymmetric_frequencies_hz(horizontal_tension_n, span_m, mass_per_length_kg_m, count):
+    """Antisymmetric in-plane modes, unaffected by sag: f_k = (k / L) sqrt(H / mu) [Hz]."""
+    k = np.arange(1, count + 1)
+    return k / span_m * np.sqrt(float(horizontal_tension_n) / mass_per_length_kg_m)

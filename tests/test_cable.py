@@ -1,0 +1,48 @@
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxcable import Cable, segment_constants
+
+
+def test_defaults_are_table1_and_derived_quantities():
+    c = Cable()
+    assert float(c.span_m) == 3.6 and float(c.density_kg_m3) == 9537.0
+    assert float(c.axial_stiffness_n) == pytest.approx(195e9 * 2.78e-5, rel=1e-15)
+    assert float(c.diameter_m) == pytest.approx(math.sqrt(4 * 2.78e-5 / math.pi), rel=1e-15)
+    assert float(c.bending_stiffness_n_m2) == pytest.approx((0.555 + 0.444 + 0.547) / 3, rel=1e-15)
+    # kappa G A with nu = 0.3, kappa = 0.9, following E and A of this cable
+    assert float(Cable(youngs_modulus_pa=100e9).shear_stiffness_n) == pytest.approx(
+        0.9 * 100e9 / 2.6 * 2.78e-5, rel=1e-14
+    )
+    seg = segment_constants(c, 30)
+    m = 9537 * 2.78e-5 * 0.12
+    assert float(seg.mass_kg) == pytest.approx(m, rel=1e-14)
+    d = math.sqrt(4 * 2.78e-5 / math.pi)
+    assert float(seg.inertia_kg_m2) == pytest.approx(m * (0.75 * d**2 + 0.12**2) / 12, rel=1e-14)  # Eq. 3
+    assert float(seg.axial_n_m) == pytest.approx(195e9 * 2.78e-5 / 0.12, rel=1e-14)  # Eq. 1
+
+
+def test_all_fields_are_float64_arrays_and_differentiable():
+    c = Cable(span_m=3, gravity_m_s2=0)
+    leaves = jax.tree_util.tree_leaves(c)
+    assert len(leaves) == 12 and all(leaf.dtype == jnp.float64 for leaf in leaves)
+    g = jax.grad(lambda e: segment_constants(Cable(youngs_modulus_pa=e), 10).axial_n_m)(195e9)
+    assert float(g) == pytest.approx(2.78e-5 / 0.36, rel=1e-12)
+
+
+@pytest.mark.parametrize(
+    "field, value", [("density_kg_m3", -1.0), ("area_m2", 0.0), ("bending_stiffness_n_m2", float("nan")),
+                     ("axial_damping_n_s", -0.1), ("axial_stiffness_n", float("inf"))]
+)
+def test_validate_names_the_field_and_value(field, value):
+    with pytest.raises(ValueError, match=f"^{field}={value!r} is invalid"):
+        Cable(**{field: value}).validate()
+
+
+def test_zero_gravity_and_zero_ei_are_allowed():
+    Cable(gravity_m_s2=0.0, bending_stiffness_n_m2=0.0).validate()
+    assert np.isfinite(float(Cable().mass_per_length_kg_m))

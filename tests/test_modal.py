@@ -1,0 +1,156 @@
+"""Modes against the beam-string formula, Irvine's suspended-cable theory, and the dense state-space
+eigenproblem; damping against the first-order estimate; no retracing."""
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxcable import (
+    Cable,
+    discretise,
+    equilibrium,
+    linearise,
+    modes,
+    solve_modes,
+    state_space_eigenvalues,
+    undamped_modes,
+)
+from jaxcable.modal import ANTISYMMETRIC, SYMMETRIC
+from jaxcable.solve import _modes
+from jaxcable.theory import (
+    beam_string_frequencies_hz,
+    irvine_lambda2,
+    irvine_symmetric_frequencies_hz,
+    taut_string_antisymmetric_frequencies_hz,
+)
+
+TABLE3_TENSIONS = (91.4, 140.6, 230.8, 300.7, 350.0, 400.0)
+
+
+def test_beam_string_without_gravity():
+    cable = Cable(gravity_m_s2=0.0)
+    res = solve_modes(cable, 350.0, 80, count=3)
+    theory = beam_string_frequencies_hz(
+        350.0, 3.6, float(cable.mass_per_length_kg_m), float(cable.bending_stiffness_n_m2), 3
+    )
+    np.testing.assert_allclose(res.modes.frequency_hz, theory, rtol=1e-3)
+    assert list(np.asarray(res.modes.kind)) == [SYMMETRIC, ANTISYMMETRIC, SYMMETRIC]
+
+
+@pytest.mark.parametrize("segments, tol", [(60, 0.015), (120, 0.01)])
+def test_sagged_cable_against_irvine(segments, tol):
+    cable = Cable(bending_stiffness_n_m2=1e-6)
+    mu, w, ea = float(cable.mass_per_length_kg_m), float(cable.weight_per_length_n_m), float(cable.axial_stiffness_n)
+    for tension in TABLE3_TENSIONS:
+        res = solve_modes(cable, tension, segments, count=8)
+        h = float(res.equilibrium.horizontal_tension_n)
+        f = np.asarray(res.modes.frequency_hz)
+        kind = np.asarray(res.modes.kind)
+        lam2 = irvine_lambda2(h, 3.6, w, ea)
+        sym = irvine_symmetric_frequencies_hz(h, 3.6, mu, lam2, 2)
+        anti = taut_string_antisymmetric_frequencies_hz(h, 3.6, mu, 2)
+        np.testing.assert_allclose(f[kind == SYMMETRIC][:2], sym, rtol=tol, err_msg=f"T={tension}")
+        np.testing.assert_allclose(f[kind == ANTISYMMETRIC][:2], anti, rtol=0.01, err_msg=f"T={tension}")
+
+
+def test_symmetric_and_antisymmetric_cross_inside_table3_range():
+    cable = Cable()
+    low = solve_modes(cable, 91.4, 30, count=2).modes.kind
+    high = solve_modes(cable, 400.0, 30, count=2).modes.kind
+    assert list(np.asarray(low)) == [ANTISYMMETRIC, SYMMETRIC]  # lambda^2 >> 4 pi^2
+    assert list(np.asarray(high)) == [SYMMETRIC, ANTISYMMETRIC]  # lambda^2 < 4 pi^2
+
+
+def _damped_cable(scale):
+    return Cable(axial_damping_n_s=5.0 * scale, shear_damping_n_s=1.0 * scale, bending_damping_n_m2_s=2e-3 * scale)
+
+
+def test_refined_poles_equal_dense_state_space_eigenvalues():
+    cable, disc = _damped_cable(10.0), discretise(20)
+    res = solve_modes(cable, 230.8, 20, count=8)
+    dense = np.asarray(state_space_eigenvalues(linearise(cable, res.equilibrium, disc)))
+    for lam in np.asarray(res.modes.eigenvalue):
+        nearest = dense[np.argmin(np.abs(dense - lam))]
+        assert abs(nearest - lam) <= 1e-9 * abs(lam)
+    assert np.all(np.asarray(res.modes.valid))
+
+
+def test_damped_tends_to_undamped_and_light_damping_matches_first_order():
+    disc = discretise(20)
+    errors = []
+    for scale in (1e-1, 1e-2, 1e-3):
+        cable = _damped_cable(scale)
+        res = solve_modes(cable, 300.7, 20, count=6)
+        md = res.modes
+        omega_n = 2 * np.pi * np.asarray(md.undamped_frequency_hz)
+        errors.append(np.max(np.abs(np.asarray(md.eigenvalue) / (1j * omega_n) - 1)))
+        lin = linearise(cable, res.equilibrium, disc)
+        omega2, shapes = undamped_modes(lin)
+        phi = shapes[:, md.index]
+        omega = jnp.sqrt(omega2[md.index])
+        first_order = jnp.einsum("ik,ij,jk->k", phi, lin.damping, phi) / (2 * omega)
+        np.testing.assert_allclose(md.damping_ratio, first_order, rtol=5 * scale)
+    # the poles approach +-i omega linearly in the damping
+    assert 0.8e-2 < errors[2] / errors[0] < 1.2e-2 and 0.08 < errors[1] / errors[0] < 0.12
+
+
+def test_damping_ratio_gradient_matches_finite_differences():
+    disc = discretise(16)
+
+    @jax.jit
+    def zeta(c_bend):
+        cable = Cable(axial_damping_n_s=50.0, bending_damping_n_m2_s=c_bend)
+        eq = equilibrium(cable, 200.0, disc)
+        md = modes(cable, eq, disc, 3)
+        return jnp.concatenate([md.damping_ratio, md.damped_frequency_hz])
+
+    # Eigenvalues carry up to ~eps ||K|| / omega^2 relative noise (omega^2 spans 1e2..1e10), so the
+    # central-difference step is 3e-3 of the value rather than sqrt(eps) (measured: FD converges to the
+    # autodiff value as h shrinks to 3e-3 x, then noise takes over).
+    x0 = 0.02
+    h = 3e-3 * x0
+    fd = (zeta(x0 + h) - zeta(x0 - h)) / (2 * h)
+    np.testing.assert_allclose(jax.jacfwd(zeta)(x0), fd, rtol=2e-5)
+
+
+def test_frequency_gradients_match_beam_string_derivatives():
+    disc = discretise(80)
+    cable0 = Cable(gravity_m_s2=0.0)
+
+    def f(tension, ei):
+        cable = Cable(gravity_m_s2=0.0, bending_stiffness_n_m2=ei)
+        return modes(cable, equilibrium(cable, tension, disc), disc, 3).frequency_hz
+
+    d_t, d_ei = jax.jit(jax.jacfwd(f, argnums=(0, 1)))(350.0, cable0.bending_stiffness_n_m2)
+    from jaxcable.theory import beam_string_frequency_derivatives
+
+    th_t, th_ei = beam_string_frequency_derivatives(
+        350.0, 3.6, float(cable0.mass_per_length_kg_m), float(cable0.bending_stiffness_n_m2), 3
+    )
+    np.testing.assert_allclose(d_t, th_t, rtol=2e-3)
+    np.testing.assert_allclose(d_ei, th_ei, rtol=2e-2)
+
+
+def test_changing_values_does_not_retrace():
+    disc = discretise(10)
+    counted = eqx.debug.assert_max_traces(_modes.__wrapped__ if hasattr(_modes, "__wrapped__") else _modes,
+                                          max_traces=1)
+    jitted = eqx.filter_jit(counted)
+    for tension, ea, ei in ((100.0, 5e6, 0.5), (200.0, 4e6, 0.3), (350.0, 1e6, 0.9)):
+        out = jitted(Cable(axial_stiffness_n=ea, bending_stiffness_n_m2=ei), jnp.asarray(tension), disc, 4)
+        assert bool(out.equilibrium.converged)
+
+
+def test_public_entry_point_compiles_once_per_segment_count():
+    before = _modes._cached._cache_size() if hasattr(_modes, "_cached") else None
+    for tension, ei in ((120.0, 0.4), (220.0, 0.6), (320.0, 0.2)):
+        solve_modes(Cable(bending_stiffness_n_m2=ei, gravity_m_s2=9.0), tension, 11, count=3)
+    if before is not None:
+        assert _modes._cached._cache_size() - before == 1
+
+
+def test_count_larger_than_resolvable_is_rejected():
+    with pytest.raises(ValueError, match=r"^count=12 is invalid"):
+        solve_modes(Cable(), 200.0, 10, count=12)
