@@ -129,9 +129,17 @@ def _print_modes(out: dict) -> None:
         print(f"figure written to {out['plot']}")
 
 
+class _OneLineParser(argparse.ArgumentParser):
+    """argparse, but a usage error is one line on stderr and exit code 2."""
+
+    def error(self, message):
+        print(f"jaxcable: error: {message} (see '{self.prog} --help')", file=sys.stderr)
+        raise SystemExit(2)
+
+
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="jaxcable", description="Lumped-segment cable dynamics in JAX.")
-    sub = parser.add_subparsers(dest="command", required=True)
+    parser = _OneLineParser(prog="jaxcable", description="Lumped-segment cable dynamics in JAX.")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_OneLineParser)
     p = sub.add_parser("modes", help="equilibrium and lowest transverse modes at given tensions")
     p.add_argument("--tension", type=float, action="append", help="load-cell tension [N]; repeatable")
     p.add_argument("--count", type=int, default=6, help="number of transverse modes (default 6)")

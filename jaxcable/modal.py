@@ -52,6 +52,11 @@ __all__ = [
 SYMMETRIC, ANTISYMMETRIC, AXIAL, SHEAR, INERT = 0, 1, 2, 3, 4
 KIND_NAMES = ("symmetric", "antisymmetric", "axial", "shear", "inert")
 _DAMPED_ITERATIONS = 30
+# Stop the (v, lambda) Newton iteration at this relative step.  lambda itself carries ~1e-12 relative
+# round-off, so a tighter stop would never be met; the closing Rayleigh-quotient correction squares the
+# remaining eigenvector error, so the value still ends at round-off.
+_DAMPED_STEP_RTOL = 1e-10
+_DAMPED_STALL_RTOL = 1e-7  # a refinement stalled above this is reported as not converged
 
 
 class Linearisation(eqx.Module):
@@ -145,25 +150,27 @@ def _refine_damped(lin: Linearisation, omega2, shape):
     normal = (m * shape).astype(jnp.complex128)
 
     def body(carry):
-        lam, v, _, it = carry
+        lam, v, rel, _, it = carry
         dq_v = 2.0 * lam * (m * v) + lin.damping @ v
         a = solve_block_tridiagonal(q_blocks(lam), dq_v)
-        ca = normal @ a
-        step = 1.0 / ca
-        return lam - step, a * step, jnp.abs(step) / jnp.abs(lam), it + 1
+        step = 1.0 / (normal @ a)
+        return lam - step, a * step, jnp.abs(step) / jnp.abs(lam), rel, it + 1
 
     def cond(carry):
-        _, _, rel, it = carry
-        return (rel > 1e-13) & (it < _DAMPED_ITERATIONS)
+        _, _, rel, rel_prev, it = carry
+        # stop when converged, or when round-off stalls the quadratic convergence
+        stalled = (it >= 3) & (rel > 0.5 * rel_prev)
+        return (rel > _DAMPED_STEP_RTOL) & (it < _DAMPED_ITERATIONS) & ~stalled
 
-    init = (lam0.astype(jnp.complex128), shape.astype(jnp.complex128), jnp.asarray(jnp.inf), 0)
-    lam, v, rel, _ = jax.lax.while_loop(cond, body, jax.lax.stop_gradient(init))
+    inf = jnp.asarray(jnp.inf)
+    init = (lam0.astype(jnp.complex128), shape.astype(jnp.complex128), inf, inf, 0)
+    lam, v, rel, _, _ = jax.lax.while_loop(cond, body, jax.lax.stop_gradient(init))
     lam, v = jax.lax.stop_gradient((lam, v))
     # One differentiable Newton correction in lambda: value unchanged at convergence, derivative equal
     # to -(v^T dQ v) / (v^T Q'(lambda) v), the implicit-function formula for complex-symmetric Q.
     quad = lam**2 * (v @ (m * v)) + lam * (v @ (lin.damping @ v)) + v @ (lin.stiffness @ v)
     slope = 2.0 * lam * (v @ (m * v)) + v @ (lin.damping @ v)
-    return lam - quad / slope, rel <= 1e-10
+    return lam - quad / slope, rel <= _DAMPED_STALL_RTOL
 
 
 class Modes(eqx.Module):
@@ -204,7 +211,14 @@ def modes(cable: Cable, eq: Equilibrium, disc: Discretisation, count: int = 6) -
     found = jnp.arange(count) < jnp.sum(is_cable)
     sel_omega2 = omega2[index]
     sel_shapes = shapes[:, index]
-    lam, ok = jax.vmap(lambda w2, s: _refine_damped(lin, w2, s), in_axes=(0, 1))(sel_omega2, sel_shapes)
+    def damped(_):
+        return jax.vmap(lambda w2, s: _refine_damped(lin, w2, s), in_axes=(0, 1))(sel_omega2, sel_shapes)
+
+    def undamped(_):  # C == 0 exactly: the poles are +-i omega, no refinement needed
+        omega = jnp.sqrt(jnp.abs(sel_omega2))
+        return (1j * omega).astype(jnp.complex128), jnp.ones(count, dtype=bool)
+
+    lam, ok = jax.lax.cond(jnp.any(lin.damping != 0.0), damped, undamped, None)
     magnitude = jnp.abs(lam)
     two_pi = 2.0 * jnp.pi
     return Modes(

@@ -31,6 +31,7 @@ from typing import Literal
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from .cable import Cable, SegmentConstants, segment_constants
 
@@ -83,7 +84,9 @@ def discretise(
         raise ValueError(f"size={size!r} is invalid: it must be an integer >= segment_count")
     if end_condition not in ("pinned", "clamped"):
         raise ValueError(f"end_condition={end_condition!r} is invalid: use 'pinned' or 'clamped'")
-    return Discretisation(jnp.asarray(segment_count, dtype=jnp.int32), int(size), end_condition)
+    # a numpy scalar is still a dynamic (traced) leaf for filter_jit, without a device transfer per call
+    count = segment_count if isinstance(segment_count, jax.core.Tracer) else np.int32(segment_count)
+    return Discretisation(count, int(size), end_condition)
 
 
 class JointDeflections(eqx.Module):

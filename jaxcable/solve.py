@@ -8,7 +8,7 @@ tension or any material value reuses the compiled program.
 from __future__ import annotations
 
 import equinox as eqx
-import jax.numpy as jnp
+import numpy as np
 
 from .cable import Cable
 from .modal import Modes, modes
@@ -42,7 +42,7 @@ def _prepare(cable: Cable, tension_n, segment_count, end_condition):
     disc = discretise(segment_count, end_condition=end_condition)
     cable.validate()
     check_tension(cable, tension_n)
-    return disc, jnp.asarray(tension_n, dtype=jnp.float64)
+    return disc, np.float64(tension_n)
 
 
 def solve_equilibrium(
