@@ -41,6 +41,7 @@ __all__ = [
     "JointDeflections",
     "end_points",
     "anchors",
+    "joint_points",
     "joint_deflections",
     "potential_energy",
     "dissipation",
@@ -129,16 +130,23 @@ def anchors(cable: Cable, stretch_m) -> tuple[jax.Array, jax.Array]:
     return jnp.stack([zero, zero]), jnp.stack([cable.span_m + stretch_m, zero])
 
 
-def joint_deflections(q, stretch_m, cable: Cable, disc: Discretisation) -> JointDeflections:
-    """Deflections of all joints for coordinates ``q (size, 3)`` and end stretch ``stretch_m`` [m]."""
+def joint_points(q, stretch_m, cable: Cable, disc: Discretisation) -> tuple[jax.Array, jax.Array]:
+    """The two points ``(size + 1, 2)`` [m] each joint links: left (anchor, A_0, ...) and right (B_0, ...,
+    anchor at joint n)."""
     n = disc.segment_count
-    seg = segment_constants(cable, n)
-    a, b = end_points(q, seg.length_m)
+    a, b = end_points(q, segment_constants(cable, n).length_m)
     left_anchor, right_anchor = anchors(cable, stretch_m)
     j = jnp.arange(disc.size + 1)
     left = jnp.concatenate([left_anchor[None], a], axis=0)  # joint j: wall, A_0, ..., A_{size-1}
     right = jnp.concatenate([b, right_anchor[None]], axis=0)  # joint j: B_0, ..., B_{size-1}, wall
-    right = jnp.where((j == n)[:, None], right_anchor, right)
+    return left, jnp.where((j == n)[:, None], right_anchor, right)
+
+
+def joint_deflections(q, stretch_m, cable: Cable, disc: Discretisation) -> JointDeflections:
+    """Deflections of all joints for coordinates ``q (size, 3)`` and end stretch ``stretch_m`` [m]."""
+    n = disc.segment_count
+    left, right = joint_points(q, stretch_m, cable, disc)
+    j = jnp.arange(disc.size + 1)
     theta = q[:, 2]
     theta_right = jnp.concatenate([theta, jnp.zeros(1)])  # segment to the right of joint j (0 at a wall)
     theta_left = jnp.concatenate([jnp.zeros(1), theta])  # segment to the left of joint j

@@ -16,11 +16,10 @@ import jax.numpy as jnp
 import numpy as np
 import optimistix as optx
 
-from .cable import Cable, segment_constants
+from .cable import Cable
 from .model import (
     Discretisation,
-    anchors,
-    end_points,
+    joint_points,
     load_cell_force,
     potential_energy,
     segment_mask,
@@ -125,13 +124,7 @@ def catenary_guess(cable: Cable, horizontal_tension_n, disc: Discretisation):
 
 def joint_positions(q, stretch_m, cable: Cable, disc: Discretisation) -> jax.Array:
     """Centreline points ``(size + 1, 2)`` [m]: midpoints of the two points each joint links."""
-    seg = segment_constants(cable, disc.segment_count)
-    a, b = end_points(q, seg.length_m)
-    left_anchor, right_anchor = anchors(cable, stretch_m)
-    j = jnp.arange(disc.size + 1)
-    left = jnp.concatenate([left_anchor[None], a], axis=0)
-    right = jnp.concatenate([b, right_anchor[None]], axis=0)
-    right = jnp.where((j == disc.segment_count)[:, None], right_anchor, right)
+    left, right = joint_points(q, stretch_m, cable, disc)
     return 0.5 * (left + right)
 
 
@@ -175,6 +168,16 @@ def _polish(residual, y, args):
     return jax.tree_util.tree_map(lambda a, b: a - jax.lax.stop_gradient(b), y, unravel(step))
 
 
+def _root_find(residual, y0, args):
+    """Newton root find with the implicit adjoint, then a value-only polish; returns (value, ok, steps)."""
+    sol = optx.root_find(
+        residual, _NEWTON, y0, args=args, max_steps=_MAX_STEPS, throw=False, adjoint=optx.ImplicitAdjoint()
+    )
+    value = _polish(residual, sol.value, args)
+    finite = jnp.all(jnp.stack([jnp.all(jnp.isfinite(x)) for x in jax.tree_util.tree_leaves(value)]))
+    return value, (sol.result == optx.RESULTS.successful) & finite, sol.stats["num_steps"]
+
+
 def _finish(q, stretch_m, cable, disc, ok, steps) -> Equilibrium:
     return Equilibrium(
         coordinates=q,
@@ -200,22 +203,10 @@ def equilibrium(cable: Cable, tension_n, disc: Discretisation) -> Equilibrium:
     tension_n = jnp.asarray(tension_n, dtype=jnp.float64)
     q0, chord = catenary_guess(cable, _horizontal_from_tension(cable, tension_n), disc)
     y0 = (q0, chord - cable.span_m)
-    sol = optx.root_find(
-        _tension_residual,
-        _NEWTON,
-        y0,
-        args=(cable, disc, tension_n),
-        max_steps=_MAX_STEPS,
-        throw=False,
-        adjoint=optx.ImplicitAdjoint(),
-    )
-    q, stretch = _polish(_tension_residual, sol.value, (cable, disc, tension_n))
+    (q, stretch), ok, steps = _root_find(_tension_residual, y0, (cable, disc, tension_n))
     reading = load_cell_force(q, stretch, cable, disc)
-    ok = (sol.result == optx.RESULTS.successful) & (
-        jnp.abs(reading - tension_n) <= TENSION_RTOL * jnp.abs(tension_n)
-    )
-    ok = ok & jnp.all(jnp.isfinite(q))
-    return _finish(q, stretch, cable, disc, ok, sol.stats["num_steps"])
+    ok = ok & (jnp.abs(reading - tension_n) <= TENSION_RTOL * jnp.abs(tension_n))
+    return _finish(q, stretch, cable, disc, ok, steps)
 
 
 def _chord_of(cable: Cable, h, disc):
@@ -238,15 +229,5 @@ def equilibrium_at_stretch(cable: Cable, stretch_m, disc: Discretisation) -> Equ
 
     lo, hi = jax.lax.fori_loop(0, 200, bisect, (jnp.asarray(1e-6), 10.0 * cable.axial_stiffness_n))
     q0, _ = catenary_guess(cable, jnp.sqrt(lo * hi), disc)
-    sol = optx.root_find(
-        _stretch_residual,
-        _NEWTON,
-        q0,
-        args=(cable, disc, stretch_m),
-        max_steps=_MAX_STEPS,
-        throw=False,
-        adjoint=optx.ImplicitAdjoint(),
-    )
-    q = _polish(_stretch_residual, sol.value, (cable, disc, stretch_m))
-    ok = (sol.result == optx.RESULTS.successful) & jnp.all(jnp.isfinite(q))
-    return _finish(q, stretch_m, cable, disc, ok, sol.stats["num_steps"])
+    q, ok, steps = _root_find(_stretch_residual, q0, (cable, disc, stretch_m))
+    return _finish(q, stretch_m, cable, disc, ok, steps)
