@@ -144,11 +144,20 @@ def test_changing_values_does_not_retrace():
 
 
 def test_public_entry_point_compiles_once_per_segment_count():
-    before = _modes._cached._cache_size() if hasattr(_modes, "_cached") else None
+    before = _modes._cached._cache_size()
     for tension, ei in ((120.0, 0.4), (220.0, 0.6), (320.0, 0.2)):
         solve_modes(Cable(bending_stiffness_n_m2=ei, gravity_m_s2=9.0), tension, 11, count=3)
-    if before is not None:
-        assert _modes._cached._cache_size() - before == 1
+    assert _modes._cached._cache_size() - before == 1
+
+
+def test_clamped_ends_raise_frequencies_as_tensioned_beam_asymptotics():
+    # Tensioned beam, eps = sqrt(EI / (T L^2)) small: clamped / pinned - 1 = 2 eps + 4 eps^2 + O(eps^3)
+    cable = Cable(gravity_m_s2=0.0)
+    tension = 20.0
+    eps = np.sqrt(float(cable.bending_stiffness_n_m2) / (tension * 3.6**2))
+    pinned = solve_modes(cable, tension, 120, count=2).modes.frequency_hz
+    clamped = solve_modes(cable, tension, 120, count=2, end_condition="clamped").modes.frequency_hz
+    np.testing.assert_allclose(clamped / pinned - 1, 2 * eps + 4 * eps**2, rtol=0.05)
 
 
 def test_count_larger_than_resolvable_is_rejected():

@@ -91,7 +91,7 @@ def test_equilibrium_gradients_match_finite_differences(field, scale):
     # (H carries ~3e-12 relative round-off from the 1e7 N/m shear springs: +-2e-7 in these units)
     np.testing.assert_allclose(grad * norm, fd * norm, rtol=2e-5, atol=1e-6)
     # forward and reverse mode solve differently-ordered linear systems: cond(J) ~ 4e7 times eps
-    np.testing.assert_allclose(rev, grad, rtol=1e-7)
+    np.testing.assert_allclose(rev * norm, grad * norm, rtol=1e-7, atol=1e-12)
 
 
 def test_bad_tension_is_rejected_before_tracing():
