@@ -122,7 +122,6 @@ def _classify(shapes, omega2, eq: Equilibrium, cable: Cable, disc: Discretisatio
     mirror = jnp.clip(disc.segment_count - 1 - jnp.arange(size), 0, size - 1)
     w = jnp.where(real, normal, 0.0)
     symmetry = jnp.sum(w * w[:, mirror], axis=-1) / jnp.maximum(jnp.sum(w**2, axis=-1), 1e-300)
-    inert = kinetic_total < 0.5 * jnp.sum(u**2, axis=(-1, -2)) * jnp.min(m)  # energy in padding
     inert = jnp.sum(jnp.where(real[:, None], 0.0, u**2), axis=(-1, -2)) > 0.5 * jnp.sum(u**2, axis=(-1, -2))
     kind = jnp.where(symmetry >= 0, SYMMETRIC, ANTISYMMETRIC)
     kind = jnp.where(shear_fraction > 0.5, SHEAR, kind)
