@@ -1,20 +1,40 @@
 """Block-tridiagonal linear algebra for the segment chain (blocks of 3 coordinates per segment).
 
 Joint j couples only segments j-1 and j, so M, C, K and every Q(lambda) = lambda^2 M + lambda C + K are
-block tridiagonal.  Solving with the block Thomas algorithm costs O(n) instead of the O(n^3) of a dense LU.
+block tridiagonal.  This module exploits that once, for everything:
+
+* `probe_block_tridiagonal` recovers all blocks of such a linear map from 9 products (3 colours x 3
+  coordinates) instead of the 3 size products a dense Jacobian or Hessian needs;
+* `factor_block_tridiagonal` / `solve_factored` are the block Thomas algorithm, O(n) instead of O(n^3);
+* `ChainSolver` is a lineax solver built from both, for the Newton steps of the equilibrium (optionally
+  bordered by one extra unknown, the end stretch, and one extra equation, the load-cell reading).
 """
 
 from __future__ import annotations
 
+from typing import Any
+
 import jax
 import jax.numpy as jnp
+import lineax as lx
 
-__all__ = ["BlockTridiagonal", "block_tridiagonal", "solve_block_tridiagonal"]
+__all__ = [
+    "BlockTridiagonal",
+    "block_tridiagonal",
+    "assemble_block_tridiagonal",
+    "probe_block_tridiagonal",
+    "block_matvec",
+    "factor_block_tridiagonal",
+    "solve_factored",
+    "solve_block_tridiagonal",
+    "ChainSolver",
+]
 
 BlockTridiagonal = tuple[jax.Array, jax.Array, jax.Array]  # lower (n-1,b,b), diag (n,b,b), upper (n-1,b,b)
+_B = 3  # coordinates per segment
 
 
-def block_tridiagonal(matrix: jax.Array, block: int = 3) -> BlockTridiagonal:
+def block_tridiagonal(matrix: jax.Array, block: int = _B) -> BlockTridiagonal:
     """Blocks (lower, diagonal, upper) of a ``(n b, n b)`` matrix; entries outside the band are dropped."""
     n = matrix.shape[0] // block
     m4 = matrix.reshape(n, block, n, block)
@@ -25,31 +45,178 @@ def block_tridiagonal(matrix: jax.Array, block: int = 3) -> BlockTridiagonal:
     return lower, diag, upper
 
 
-def solve_block_tridiagonal(blocks: BlockTridiagonal, rhs: jax.Array) -> jax.Array:
-    """Solve ``A x = rhs`` for block-tridiagonal ``A`` (no pivoting between blocks); ``rhs (n b,)``."""
+def assemble_block_tridiagonal(blocks: BlockTridiagonal) -> jax.Array:
+    """The dense ``(n b, n b)`` matrix of ``blocks`` (the inverse of `block_tridiagonal`)."""
     lower, diag, upper = blocks
     n, b, _ = diag.shape
-    r = rhs.reshape(n, b)
+    m4 = jnp.zeros((n, b, n, b), dtype=diag.dtype)
+    i = jnp.arange(n)
+    m4 = m4.at[i, :, i, :].set(diag)
+    m4 = m4.at[i[:-1], :, i[:-1] + 1, :].set(upper)
+    m4 = m4.at[i[:-1] + 1, :, i[:-1], :].set(lower)
+    return m4.reshape(n * b, n * b)
 
-    def forward(carry, inputs):
-        prev_inv_upper, prev_y = carry  # D'_{i-1}^{-1} U_{i-1}, D'_{i-1}^{-1} y_{i-1}
-        low, d, up, ri = inputs
-        pivot = d - low @ prev_inv_upper
-        y = ri - low @ prev_y
-        inv_upper = jnp.linalg.solve(pivot, up)
-        inv_y = jnp.linalg.solve(pivot, y[:, None])[:, 0]
-        return (inv_upper, inv_y), (inv_upper, inv_y)
 
-    zeros_bb = jnp.zeros((b, b), dtype=diag.dtype)
-    low_pad = jnp.concatenate([zeros_bb[None], lower], axis=0)
-    up_pad = jnp.concatenate([upper, zeros_bb[None]], axis=0)
-    init = (zeros_bb, jnp.zeros(b, dtype=diag.dtype))
-    _, (inv_upper, inv_y) = jax.lax.scan(forward, init, (low_pad, diag, up_pad, r.astype(diag.dtype)))
+def probe_block_tridiagonal(matvec, size: int, dtype=jnp.float64) -> BlockTridiagonal:
+    """Blocks of a linear map ``matvec: (size, 3) -> (size, 3)`` that is block tridiagonal.
+
+    Seed c*3 + d is 1 at coordinate d of every segment i with i mod 3 == c: the columns of one colour are
+    three blocks apart, so no row block sees two of them and 9 products give every block exactly.
+    """
+    i = jnp.arange(size)
+    colour = (i[None, :] % 3 == jnp.arange(3)[:, None]).astype(dtype)  # (3, size)
+    seeds = colour[:, None, :, None] * jnp.eye(_B, dtype=dtype)[None, :, None, :]  # (3, 3, size, 3)
+    products = jax.vmap(matvec)(seeds.reshape(3 * _B, size, _B)).reshape(3, _B, size, _B)
+
+    def blocks(row, col):  # entry [r, c] of block (row, col) is products[col % 3, c, row, r]
+        return jnp.swapaxes(products[col % 3, :, row, :], -1, -2)
+
+    return blocks(i[1:], i[:-1]), blocks(i, i), blocks(i[:-1], i[1:])
+
+
+def block_matvec(blocks: BlockTridiagonal, x: jax.Array) -> jax.Array:
+    """``A x`` for ``x`` of shape ``(n, b)`` or ``(n, b, k)``."""
+    lower, diag, upper = blocks
+    y = jnp.einsum("nij,nj...->ni...", diag, x)
+    y = y.at[1:].add(jnp.einsum("nij,nj...->ni...", lower, x[:-1]))
+    return y.at[:-1].add(jnp.einsum("nij,nj...->ni...", upper, x[1:]))
+
+
+def _ldl3(matrix: jax.Array):
+    """LDL^T of symmetric (or complex-symmetric) ``(..., 3, 3)`` matrices, without pivoting, in closed
+    form: elementwise arithmetic that vectorises over a batch far better than batched LAPACK calls on
+    3 x 3 matrices, and backward stable for the positive definite pivots of a tensioned chain (whose
+    condition numbers reach ~1e7: axial EA/l against transverse T/l).  Returns (l10, l20, l21, d)."""
+    a = matrix
+    d0 = a[..., 0, 0]
+    l10 = a[..., 1, 0] / d0
+    l20 = a[..., 2, 0] / d0
+    d1 = a[..., 1, 1] - l10 * l10 * d0
+    l21 = (a[..., 2, 1] - l20 * l10 * d0) / d1
+    d2 = a[..., 2, 2] - l20 * l20 * d0 - l21 * l21 * d1
+    return l10, l20, l21, jnp.stack([d0, d1, d2], axis=-1)
+
+
+def _ldl3_solve(factor, rhs: jax.Array) -> jax.Array:
+    """Solve with the `_ldl3` factors for ``rhs (..., 3, k)``."""
+    l10, l20, l21, d = (f[..., None] for f in factor)
+    y0 = rhs[..., 0, :]
+    y1 = rhs[..., 1, :] - l10 * y0
+    y2 = rhs[..., 2, :] - l20 * y0 - l21 * y1
+    z = jnp.stack([y0, y1, y2], axis=-2) / d
+    x2 = z[..., 2, :]
+    x1 = z[..., 1, :] - l21 * x2
+    x0 = z[..., 0, :] - l10 * x1 - l20 * x2
+    return jnp.stack([x0, x1, x2], axis=-2)
+
+
+def factor_block_tridiagonal(blocks: BlockTridiagonal):
+    """Block LDL^T-based LU without pivoting between blocks, for blocks of 3: returns (lower padded,
+    pivot factors, pivot^-1 upper).  Exact for any block-tridiagonal matrix whose pivots are symmetric
+    (K, and Q(lambda) = lambda^2 M + lambda C + K with symmetric M, C, K); stable for the positive
+    definite K of a tensioned chain and for Q(lambda) near its low poles, which K dominates.
+    """
+    lower, diag, upper = blocks
+    n, b, _ = diag.shape
+    if b != 3:
+        raise ValueError(f"block={b} is invalid: the chain has 3 coordinates per segment")
+    zeros = jnp.zeros((1, b, b), dtype=diag.dtype)
+    low_pad = jnp.concatenate([zeros, lower], axis=0)
+    up_pad = jnp.concatenate([upper, zeros], axis=0)
+
+    def forward(prev_gain, inputs):
+        low, d, up = inputs
+        pivot = _ldl3(d - low @ prev_gain)
+        gain = _ldl3_solve(pivot, up)
+        return gain, (pivot, gain)
+
+    _, (pivots, gains) = jax.lax.scan(forward, zeros[0], (low_pad, diag, up_pad))
+    return low_pad, pivots, gains
+
+
+def solve_factored(factors, rhs: jax.Array) -> jax.Array:
+    """Solve ``A x = rhs`` with the factors of `factor_block_tridiagonal`; ``rhs (n, b)`` or ``(n, b, k)``."""
+    low_pad, pivots, gains = factors
+    vector = rhs.ndim == 2
+    r = (rhs[..., None] if vector else rhs).astype(gains.dtype)
+
+    def forward(prev_y, inputs):
+        low, pivot, ri = inputs
+        y = _ldl3_solve(pivot, ri - low @ prev_y)
+        return y, y
+
+    _, y = jax.lax.scan(forward, jnp.zeros_like(r[0]), (low_pad, pivots, r))
 
     def backward(x_next, inputs):
-        g, z = inputs
-        x = z - g @ x_next
+        gain, yi = inputs
+        x = yi - gain @ x_next
         return x, x
 
-    _, x = jax.lax.scan(backward, jnp.zeros(b, dtype=diag.dtype), (inv_upper, inv_y), reverse=True)
-    return x.reshape(n * b)
+    _, x = jax.lax.scan(backward, jnp.zeros_like(r[0]), (gains, y), reverse=True)
+    return x[..., 0] if vector else x
+
+
+def solve_block_tridiagonal(blocks: BlockTridiagonal, rhs: jax.Array) -> jax.Array:
+    """Solve ``A x = rhs`` for block-tridiagonal ``A``; ``rhs (n b,)`` flat."""
+    n, b, _ = blocks[1].shape
+    return solve_factored(factor_block_tridiagonal(blocks), rhs.reshape(n, b)).reshape(n * b)
+
+
+def _transpose_blocks(blocks: BlockTridiagonal) -> BlockTridiagonal:
+    lower, diag, upper = blocks
+    t = lambda a: jnp.swapaxes(a, -1, -2)  # noqa: E731
+    return t(upper), t(diag), t(lower)
+
+
+class ChainSolver(lx.AbstractLinearSolver):
+    """lineax solver for the Jacobian of the chain's equilibrium equations, in O(n).
+
+    The operator acts either on ``q (size, 3)`` (block tridiagonal) or on ``(q, s)`` with one extra scalar
+    unknown s: ``[[K, col], [row^T, corner]]`` with K block tridiagonal and full border vectors.  `init`
+    probes K with 9 operator products, takes ``col`` and ``corner`` from one more and ``row`` from one
+    transposed product, and factors K; `compute` solves by the Schur complement of the border.
+    """
+
+    def init(self, operator, options: dict[str, Any]):
+        del options
+        structure = operator.in_structure()
+        bordered = isinstance(structure, tuple)
+        q_struct = structure[0] if bordered else structure
+        size, dtype = q_struct.shape[0], q_struct.dtype
+        if bordered:
+            zero_q, zero_s = jnp.zeros(q_struct.shape, dtype), jnp.zeros((), dtype)
+            blocks = probe_block_tridiagonal(lambda v: operator.mv((v, zero_s))[0], size, dtype)
+            col, corner = operator.mv((zero_q, jnp.ones((), dtype)))
+            row = operator.transpose().mv((zero_q, jnp.ones((), dtype)))[0]
+            border = (col, row, corner)
+        else:
+            blocks = probe_block_tridiagonal(operator.mv, size, dtype)
+            border = None
+        return blocks, factor_block_tridiagonal(blocks), border
+
+    def compute(self, state, vector, options: dict[str, Any]):
+        del options
+        _, factors, border = state
+        if border is None:
+            return solve_factored(factors, vector), lx.RESULTS.successful, {}
+        col, row, corner = border
+        r_q, r_s = vector
+        both = solve_factored(factors, jnp.stack([r_q, col], axis=-1))
+        x_r, x_col = both[..., 0], both[..., 1]
+        s = (r_s - jnp.sum(row * x_r)) / (corner - jnp.sum(row * x_col))
+        return (x_r - x_col * s, s), lx.RESULTS.successful, {}
+
+    def transpose(self, state, options: dict[str, Any]):
+        blocks, _, border = state
+        blocks_t = _transpose_blocks(blocks)
+        border_t = None if border is None else (border[1], border[0], border[2])
+        return (blocks_t, factor_block_tridiagonal(blocks_t), border_t), options
+
+    def conj(self, state, options: dict[str, Any]):
+        blocks, _, border = state
+        blocks_c = tuple(jnp.conj(b) for b in blocks)
+        border_c = None if border is None else tuple(jnp.conj(b) for b in border)
+        return (blocks_c, factor_block_tridiagonal(blocks_c), border_c), options
+
+    def assume_full_rank(self):
+        return True

@@ -20,7 +20,15 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
-from .blocks import block_tridiagonal, solve_block_tridiagonal
+from .blocks import (
+    BlockTridiagonal,
+    assemble_block_tridiagonal,
+    block_matvec,
+    factor_block_tridiagonal,
+    probe_block_tridiagonal,
+    solve_block_tridiagonal,
+    solve_factored,
+)
 from .cable import Cable, segment_constants
 from .model import (
     Discretisation,
@@ -38,6 +46,8 @@ __all__ = [
     "Modes",
     "linearise",
     "undamped_modes",
+    "lowest_modes",
+    "subspace_width",
     "modes",
     "state_space_eigenvalues",
     "transverse_shapes",
@@ -57,44 +67,141 @@ _DAMPED_ITERATIONS = 30
 # remaining eigenvector error, so the value still ends at round-off.
 _DAMPED_STEP_RTOL = 1e-10
 _DAMPED_STALL_RTOL = 1e-7  # a refinement stalled above this is reported as not converged
+_SUBSPACE_ITERATIONS = 200
+_SUBSPACE_STOP_RTOL = 1e-8
+_SUBSPACE_VALID_RTOL = 1e-6
 
 
 class Linearisation(eqx.Module):
-    """M, C, K at an equilibrium, in flattened coordinates of length ``3 size``.
+    """M, C, K at an equilibrium, for coordinates flattened to length ``3 size``.
 
-    mass: ``(3 size,)`` diagonal of M [kg, kg, kg m^2 per segment]; stiffness, damping: ``(3 size, 3 size)``
-    [N/m, N, N m ...] and [N s/m, ...].
+    mass: ``(3 size,)`` diagonal of M [kg, kg, kg m^2 per segment]; stiffness_blocks, damping_blocks: the
+    block-tridiagonal K [N/m, N, N m ...] and C [N s/m, ...] as (lower, diagonal, upper) 3 x 3 blocks.
+    ``stiffness`` and ``damping`` assemble the dense ``(3 size, 3 size)`` matrices.
     """
 
     mass: jax.Array
-    stiffness: jax.Array
-    damping: jax.Array
+    stiffness_blocks: BlockTridiagonal
+    damping_blocks: BlockTridiagonal
+
+    @property
+    def stiffness(self) -> jax.Array:
+        return assemble_block_tridiagonal(self.stiffness_blocks)
+
+    @property
+    def damping(self) -> jax.Array:
+        return assemble_block_tridiagonal(self.damping_blocks)
 
 
 def linearise(cable: Cable, eq: Equilibrium, disc: Discretisation) -> Linearisation:
-    """M, C, K about ``eq`` with both supports held (the stretch is fixed after pre-tensioning)."""
+    """M, C, K about ``eq`` with both supports held (the stretch is fixed after pre-tensioning).
+
+    K is the Hessian of `potential_energy` and C the Hessian of `dissipation` in the velocities, each
+    recovered from 9 Hessian-vector products (`probe_block_tridiagonal`) since the chain makes them block
+    tridiagonal.
+    """
     q = eq.coordinates
-    shape = q.shape
 
-    def energy(flat):
-        return potential_energy(flat.reshape(shape), eq.stretch_m, cable, disc)
+    def stiffness_product(v):
+        force = lambda qq: jax.grad(potential_energy)(qq, eq.stretch_m, cable, disc)  # noqa: E731
+        return jax.jvp(force, (q,), (v,))[1]
 
-    def power(flat_dot):
-        return dissipation(q, flat_dot.reshape(shape), eq.stretch_m, cable, disc)
+    def damping_product(v):  # the dissipation function is quadratic in the velocities
+        return jax.grad(dissipation, argnums=1)(q, v, eq.stretch_m, cable, disc)
 
-    flat = q.reshape(-1)
-    stiffness = jax.hessian(energy)(flat)
-    damping = jax.hessian(power)(jnp.zeros_like(flat))
-    return Linearisation(mass_diagonal(cable, disc).reshape(-1), stiffness, damping)
+    return Linearisation(
+        mass_diagonal(cable, disc).reshape(-1),
+        probe_block_tridiagonal(stiffness_product, disc.size),
+        probe_block_tridiagonal(damping_product, disc.size),
+    )
 
 
 def undamped_modes(lin: Linearisation) -> tuple[jax.Array, jax.Array]:
-    """All eigenpairs of K phi = omega^2 M phi: ``omega^2 (3 size,)`` ascending [rad^2/s^2] and mass-
-    normalised shapes ``(3 size, 3 size)`` (columns; phi^T M phi = 1)."""
+    """All eigenpairs of K phi = omega^2 M phi (dense ``eigh``, the reference): ``omega^2 (3 size,)``
+    ascending [rad^2/s^2] and mass-normalised shapes ``(3 size, 3 size)`` (columns; phi^T M phi = 1)."""
     scale = 1.0 / jnp.sqrt(lin.mass)
-    reduced = scale[:, None] * lin.stiffness * scale[None, :]
+    stiffness = lin.stiffness
+    reduced = scale[:, None] * stiffness * scale[None, :]
     omega2, vectors = jnp.linalg.eigh(0.5 * (reduced + reduced.T))
     return omega2, scale[:, None] * vectors
+
+
+def subspace_width(count: int, size: int) -> int:
+    """Static number of Ritz vectors `lowest_modes` iterates to return ``count`` cable modes."""
+    return min(2 * count + 2, 3 * size)
+
+
+def _start_block(size: int, width: int, real_dofs) -> jax.Array:
+    """Deterministic start vectors ``(size, 3, width)``: a hash of (segment, coordinate, column) on the real
+    coordinates (the same for every padding size), and unit vectors on inert coordinates for the columns
+    beyond the real dimension, so the block always has full rank."""
+    i, d, k = jnp.meshgrid(jnp.arange(size), jnp.arange(3), jnp.arange(width), indexing="ij")
+    noise = jnp.sin(12.9898 * i + 78.233 * d + 37.719 * k) * 43758.5453
+    noise = noise - jnp.floor(noise) - 0.5
+    flat = (3 * i + d).astype(jnp.float64)
+    real = flat < real_dofs
+    unit = flat == k  # column k >= real_dofs: the inert coordinate k
+    return jnp.where(k < real_dofs, jnp.where(real, noise, 0.0), unit.astype(jnp.float64))
+
+
+def lowest_modes(lin: Linearisation, disc: Discretisation, count: int):
+    """The lowest eigenpairs by shift-invert subspace iteration with block-tridiagonal solves, O(n).
+
+    Returns ``omega^2 (width,)`` ascending, mass-normalised shapes ``(3 size, width)`` and a bool mask of
+    converged pairs, where ``width = subspace_width(count, size)``.  The lowest ``count + 2`` real pairs
+    are iterated until their relative residual ||K phi - omega^2 M phi||_{M^-1} / omega^2 is below
+    1e-8 or 100 times its round-off floor eps ||M^-1 K|| / omega^2 (K spans ~1e10 times the lowest
+    omega^2), at most 200 iterations; a pair counts as converged below 1e-6 (or 1e4 times the floor),
+    where omega^2 is already exact to round-off (its error is quadratic in the residual).  Values carry
+    exact first derivatives through the Rayleigh quotient of the converged (gradient-stopped) vectors;
+    the shapes carry none.
+    the converged (gradient-stopped) vectors; the shapes carry none.
+    """
+    size = disc.size
+    width = subspace_width(count, size)
+    mass = jax.lax.stop_gradient(lin.mass).reshape(size, 3)
+    k_blocks = jax.lax.stop_gradient(lin.stiffness_blocks)
+    factors = factor_block_tridiagonal(k_blocks)
+    real_dofs = 3 * disc.segment_count
+    inert_columns = jnp.maximum(width - real_dofs, 0)
+    tracked = jnp.arange(width) < jnp.minimum(count + 2 + inert_columns, width)
+    root_m = jnp.sqrt(mass)[..., None]
+
+    def rayleigh_ritz(x):
+        basis, _ = jnp.linalg.qr((root_m * x).reshape(3 * size, width))  # M-orthonormal columns
+        x = basis.reshape(size, 3, width) / root_m
+        kx = block_matvec(k_blocks, x)
+        omega2, coeffs = jnp.linalg.eigh(jnp.einsum("ndk,ndl->kl", x, kx))
+        x, kx = x @ coeffs, kx @ coeffs
+        residual = jnp.sqrt(jnp.sum((kx - omega2 * mass[..., None] * x) ** 2 / mass[..., None], axis=(0, 1)))
+        return omega2, x, residual / jnp.maximum(jnp.abs(omega2), 1e-300)
+
+    def body(carry):
+        _, x, rel, _, it = carry
+        # two shift-invert products per Rayleigh-Ritz step: the block stays well conditioned (the lowest
+        # and highest Ritz values differ by < ~1e3) and each step costs one QR and one small eigh
+        x = solve_factored(factors, mass[..., None] * solve_factored(factors, mass[..., None] * x))
+        omega2, x, rel_new = rayleigh_ritz(x)
+        return omega2, x, rel_new, rel, it + 1
+
+    # round-off floor of the relative residual: eps ||M^-1 K|| / omega^2, ||M^-1 K|| ~ max_i K_ii / M_ii
+    spread = jnp.finfo(jnp.float64).eps * jnp.max(jnp.diagonal(k_blocks[1], axis1=-2, axis2=-1) / mass)
+
+    def cond(carry):
+        omega2, _, rel, _, it = carry
+        floor = spread / jnp.maximum(jnp.abs(omega2), 1e-300)
+        unconverged = rel > jnp.maximum(_SUBSPACE_STOP_RTOL, 100.0 * floor)
+        return jnp.any(tracked & unconverged) & (it < _SUBSPACE_ITERATIONS)
+
+    omega2, x, rel = rayleigh_ritz(_start_block(size, width, real_dofs))
+    omega2, x, rel, _, _ = jax.lax.while_loop(cond, body, (omega2, x, rel, jnp.full_like(rel, jnp.inf), 0))
+    converged = rel <= jnp.maximum(_SUBSPACE_VALID_RTOL, 1e4 * spread / jnp.maximum(jnp.abs(omega2), 1e-300))
+    # fix each sign so that sum_i (i + 1) y_i > 0: independent of padding, so padded runs match unpadded
+    sign = jnp.sign(jnp.sum((jnp.arange(size) + 1.0)[:, None] * x[:, 1, :], axis=0))
+    shapes = jax.lax.stop_gradient((x * jnp.where(sign == 0, 1.0, sign)).reshape(3 * size, width))
+    stiffness_shapes = block_matvec(lin.stiffness_blocks, shapes.reshape(size, 3, width)).reshape(3 * size, -1)
+    rayleigh = jnp.sum(shapes * stiffness_shapes, axis=0) / jnp.sum(lin.mass[:, None] * shapes**2, axis=0)
+    return rayleigh, shapes, converged
 
 
 def _classify(shapes, omega2, eq: Equilibrium, cable: Cable, disc: Discretisation):
@@ -133,8 +240,15 @@ def _classify(shapes, omega2, eq: Equilibrium, cable: Cable, disc: Discretisatio
 def _refine_damped(lin: Linearisation, omega2, shape):
     """Root lambda (complex) of Q(lambda) v = 0 near the undamped pair (omega^2, shape)."""
     m = lin.mass
-    k_blocks = block_tridiagonal(lin.stiffness)
-    c_blocks = block_tridiagonal(lin.damping)
+    k_blocks, c_blocks = lin.stiffness_blocks, lin.damping_blocks
+    size = m.shape[0] // 3
+
+    def damping_times(v):
+        return block_matvec(c_blocks, v.reshape(size, 3)).reshape(-1)
+
+    def stiffness_times(v):
+        return block_matvec(k_blocks, v.reshape(size, 3)).reshape(-1)
+
     mass_blocks = jax.vmap(jnp.diag)(m.reshape(-1, 3))
 
     def q_blocks(lam):
@@ -144,13 +258,13 @@ def _refine_damped(lin: Linearisation, omega2, shape):
         return lower, diag, upper
 
     omega = jnp.sqrt(jnp.abs(omega2))
-    zeta1 = shape @ (lin.damping @ shape) / (2.0 * jnp.maximum(omega, 1e-300))
+    zeta1 = shape @ damping_times(shape) / (2.0 * jnp.maximum(omega, 1e-300))
     lam0 = omega * (-zeta1 + 1j * jnp.sqrt(jnp.clip(1.0 - zeta1**2, 0.0, None)))
     normal = (m * shape).astype(jnp.complex128)
 
     def body(carry):
         lam, v, rel, _, it = carry
-        dq_v = 2.0 * lam * (m * v) + lin.damping @ v
+        dq_v = 2.0 * lam * (m * v) + damping_times(v)
         a = solve_block_tridiagonal(q_blocks(lam), dq_v)
         step = 1.0 / (normal @ a)
         return lam - step, a * step, jnp.abs(step) / jnp.abs(lam), rel, it + 1
@@ -167,8 +281,8 @@ def _refine_damped(lin: Linearisation, omega2, shape):
     lam, v = jax.lax.stop_gradient((lam, v))
     # One differentiable Newton correction in lambda: value unchanged at convergence, derivative equal
     # to -(v^T dQ v) / (v^T Q'(lambda) v), the implicit-function formula for complex-symmetric Q.
-    quad = lam**2 * (v @ (m * v)) + lam * (v @ (lin.damping @ v)) + v @ (lin.stiffness @ v)
-    slope = 2.0 * lam * (v @ (m * v)) + v @ (lin.damping @ v)
+    quad = lam**2 * (v @ (m * v)) + lam * (v @ damping_times(v)) + v @ stiffness_times(v)
+    slope = 2.0 * lam * (v @ (m * v)) + v @ damping_times(v)
     return lam - quad / slope, rel <= _DAMPED_STALL_RTOL
 
 
@@ -184,7 +298,8 @@ class Modes(eqx.Module):
         kind: int code, see `KIND_NAMES`.
         symmetry: mirror correlation of the normal displacement in [-1, 1].
         shapes: ``(count, size, 3)`` mass-normalised undamped shapes in (x, y, theta) coordinates.
-        index: position of each mode in the full ascending undamped spectrum.
+        index: position of each mode among the computed undamped pairs, ascending (the full spectrum for
+            ``method="dense"``, the Ritz pairs of `lowest_modes` otherwise; inert pairs come first).
         valid: False where fewer than ``count`` cable modes exist or the damped refinement failed.
     """
 
@@ -200,16 +315,29 @@ class Modes(eqx.Module):
     valid: jax.Array
 
 
-def modes(cable: Cable, eq: Equilibrium, disc: Discretisation, count: int = 6) -> Modes:
-    """Undamped and damped modal data of the ``count`` lowest transverse cable modes at ``eq``."""
+def modes(
+    cable: Cable, eq: Equilibrium, disc: Discretisation, count: int = 6, method: str = "subspace"
+) -> Modes:
+    """Undamped and damped modal data of the ``count`` lowest transverse cable modes at ``eq``.
+
+    ``method="subspace"`` (default) finds the lowest pairs by `lowest_modes`, O(n) per iteration;
+    ``"dense"`` diagonalises the whole ``(3 size)^2`` problem with ``eigh`` (the reference).
+    """
     lin = linearise(cable, eq, disc)
-    omega2, shapes = undamped_modes(lin)
+    if method == "subspace":
+        omega2, shapes, converged = lowest_modes(lin, disc, count)
+    elif method == "dense":
+        omega2, shapes = undamped_modes(lin)
+        converged = jnp.ones(omega2.shape, dtype=bool)
+    else:
+        raise ValueError(f"method={method!r} is invalid: use 'subspace' or 'dense'")
     kind, symmetry = _classify(shapes, omega2, eq, cable, disc)
-    is_cable = kind <= ANTISYMMETRIC
+    is_cable = (kind <= ANTISYMMETRIC) & converged
     (index,) = jnp.nonzero(is_cable, size=count, fill_value=0)
     found = jnp.arange(count) < jnp.sum(is_cable)
     sel_omega2 = omega2[index]
     sel_shapes = shapes[:, index]
+
     def damped(_):
         return jax.vmap(lambda w2, s: _refine_damped(lin, w2, s), in_axes=(0, 1))(sel_omega2, sel_shapes)
 
@@ -217,7 +345,11 @@ def modes(cable: Cable, eq: Equilibrium, disc: Discretisation, count: int = 6) -
         omega = jnp.sqrt(jnp.abs(sel_omega2))
         return (1j * omega).astype(jnp.complex128), jnp.ones(count, dtype=bool)
 
-    lam, ok = jax.lax.cond(jnp.any(lin.damping != 0.0), damped, undamped, None)
+    # decided from the cable alone, so that under vmap over tensions the predicate stays unbatched and
+    # an undamped sweep skips the refinement instead of computing both branches
+    dampers = jnp.stack([cable.axial_damping_n_s, cable.shear_damping_n_s, cable.bending_damping_n_m2_s])
+    has_damping = jnp.any(dampers != 0.0)
+    lam, ok = jax.lax.cond(has_damping, damped, undamped, None)
     magnitude = jnp.abs(lam)
     two_pi = 2.0 * jnp.pi
     return Modes(

@@ -11,11 +11,12 @@ from __future__ import annotations
 
 import equinox as eqx
 import jax
-import jax.flatten_util
 import jax.numpy as jnp
+import lineax as lx
 import numpy as np
 import optimistix as optx
 
+from .blocks import ChainSolver
 from .cable import Cable
 from .model import (
     Discretisation,
@@ -42,7 +43,10 @@ __all__ = [
 TENSION_RTOL = 1e-9
 # Residuals are made dimensionless (forces / EA, tension error / T) so that one `atol` means "tension to
 # 1e-10 relative, forces to 1e-10 EA"; Newton itself is invariant to this scaling of the equations.
-_NEWTON = optx.Newton(rtol=1e-10, atol=1e-10)
+# Every Newton step probes the block-tridiagonal Jacobian with ~11 products and solves it in O(n)
+# (`ChainSolver`), instead of materialising a dense (3n+1)^2 Jacobian; the implicit adjoint uses it too.
+_NEWTON = optx.Newton(rtol=1e-10, atol=1e-10, linear_solver=ChainSolver())
+_ADJOINT = optx.ImplicitAdjoint(linear_solver=ChainSolver())
 _MAX_STEPS = 64
 
 
@@ -157,21 +161,18 @@ def _polish(residual, y, args):
     """One more Newton step on the value only.  Newton stops once the step is below its tolerance, so this
     step takes the solution to round-off (quadratic convergence); gradients still come from the implicit
     adjoint of the root find, which this step does not touch."""
-    y_fixed = jax.lax.stop_gradient(y)
-    flat, unravel = jax.flatten_util.ravel_pytree(y_fixed)
-
-    def flat_residual(z):
-        return jax.flatten_util.ravel_pytree(residual(unravel(z), jax.lax.stop_gradient(args)))[0]
-
-    step = jnp.linalg.solve(jax.jacfwd(flat_residual)(flat), flat_residual(flat))
-    step = jnp.where(jnp.all(jnp.isfinite(step)), step, 0.0)
-    return jax.tree_util.tree_map(lambda a, b: a - jax.lax.stop_gradient(b), y, unravel(step))
+    y_fixed, args_fixed = jax.lax.stop_gradient((y, args))
+    value, linear = jax.linearize(lambda z: residual(z, args_fixed), y_fixed)
+    operator = lx.FunctionLinearOperator(linear, jax.eval_shape(lambda: y_fixed))
+    step = lx.linear_solve(operator, value, ChainSolver(), throw=False).value
+    finite = jnp.all(jnp.stack([jnp.all(jnp.isfinite(x)) for x in jax.tree_util.tree_leaves(step)]))
+    return jax.tree_util.tree_map(lambda a, b: a - jnp.where(finite, b, 0.0), y, step)
 
 
 def _root_find(residual, y0, args):
     """Newton root find with the implicit adjoint, then a value-only polish; returns (value, ok, steps)."""
     sol = optx.root_find(
-        residual, _NEWTON, y0, args=args, max_steps=_MAX_STEPS, throw=False, adjoint=optx.ImplicitAdjoint()
+        residual, _NEWTON, y0, args=args, max_steps=_MAX_STEPS, throw=False, adjoint=_ADJOINT
     )
     value = _polish(residual, sol.value, args)
     finite = jnp.all(jnp.stack([jnp.all(jnp.isfinite(x)) for x in jax.tree_util.tree_leaves(value)]))
