@@ -155,7 +155,6 @@ def lowest_modes(lin: Linearisation, disc: Discretisation, count: int):
     where omega^2 is already exact to round-off (its error is quadratic in the residual).  Values carry
     exact first derivatives through the Rayleigh quotient of the converged (gradient-stopped) vectors;
     the shapes carry none.
-    the converged (gradient-stopped) vectors; the shapes carry none.
     """
     size = disc.size
     width = subspace_width(count, size)
