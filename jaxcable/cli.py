@@ -10,6 +10,12 @@ JSON schema of ``jaxcable modes --json`` (one object on stdout)::
                              "kind": "symmetric" | "antisymmetric"}, ...]}, ...]}
 
 ``modes`` holds the ``--count`` lowest transverse cable modes in ascending frequency.
+
+JSON of ``jaxcable sweep FILE --json``: ``{"study", "name", "files": {"csv", "json", "png"},
+"wall_time_s", ...}`` plus the study's key numbers — tension sweep: ``configurations``, ``failed``,
+``segment_count``, ``modes`` (tracked mode names), ``min_mac``, ``crossover_tension_n``,
+``frequency_range_hz``; convergence: ``segment_counts``, ``extrapolated_hz``, ``observed_order``,
+``accuracy``, ``required_segments``, ``failed``.
 """
 
 from __future__ import annotations
@@ -116,6 +122,28 @@ def _modes_command(args) -> dict:
     return out
 
 
+def _sweep_command(args) -> dict:
+    from .study import load_study, run_study
+    from .sweep import progress_bar
+
+    study = load_study(args.study)
+    quiet = args.json or args.quiet
+    out_dir = args.out or "."
+    if not os.path.isdir(out_dir):
+        raise CliError(f"--out={out_dir!r} is invalid: the folder does not exist")
+    progress = None if quiet else progress_bar(f"{study['study']} {study['name']}")
+    return run_study(study, out_dir, progress=progress)
+
+
+def _print_sweep(out: dict) -> None:
+    print(f"{out['study']} '{out['name']}' done in {out['wall_time_s']:.1f} s")
+    for key, value in out.items():
+        if key not in ("study", "name", "wall_time_s", "files"):
+            print(f"  {key}: {value}")
+    for kind, path in out["files"].items():
+        print(f"  wrote {kind}: {path}")
+
+
 def _print_modes(out: dict) -> None:
     for res in out["results"]:
         print(
@@ -147,6 +175,12 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--plot", metavar="FILE.png", help="write a mode-shape figure")
     p.set_defaults(run=_modes_command, show=_print_modes)
+    p = sub.add_parser("sweep", help="run a study file (tension sweep or convergence study)")
+    p.add_argument("study", metavar="FILE.toml", help="study file, e.g. sweeps/tension_sweep.toml")
+    p.add_argument("--out", metavar="DIR", help="folder for the CSV, JSON and PNG outputs (default .)")
+    p.add_argument("--json", action="store_true", help="print one JSON object (files and key numbers)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(run=_sweep_command, show=_print_sweep)
     return parser
 
 

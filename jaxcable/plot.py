@@ -2,8 +2,7 @@
 
 from __future__ import annotations
 
-import os
-import tempfile
+import io
 
 import matplotlib
 
@@ -11,23 +10,26 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-__all__ = ["save_figure", "plot_mode_shapes"]
+from .files import write_atomically  # noqa: E402
+
+__all__ = ["figure_bytes", "save_figure", "plot_mode_shapes", "tension_sweep_png", "convergence_png"]
+
+_KIND_COLOURS = {0: "tab:blue", 1: "tab:red"}  # symmetric, antisymmetric
+
+
+def figure_bytes(fig) -> bytes:
+    """PNG bytes of ``fig`` (then closed)."""
+    buffer = io.BytesIO()
+    try:
+        fig.savefig(buffer, format="png", dpi=120)
+    finally:
+        plt.close(fig)
+    return buffer.getvalue()
 
 
 def save_figure(fig, path: str) -> None:
-    """Write ``fig`` to ``path`` atomically (a temporary file in the same folder, then rename)."""
-    folder = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(dir=folder, suffix=".png.part")
-    os.close(fd)
-    try:
-        fig.savefig(tmp, format="png", dpi=120)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.remove(tmp)
-        raise
-    finally:
-        plt.close(fig)
+    """Write ``fig`` to ``path`` atomically."""
+    write_atomically({path: figure_bytes(fig)})
 
 
 def plot_mode_shapes(results: list[dict], path: str) -> None:
@@ -48,3 +50,58 @@ def plot_mode_shapes(results: list[dict], path: str) -> None:
     axes[-1, 0].set_xlabel("x along span [m]")
     fig.tight_layout()
     save_figure(fig, path)
+
+
+def tension_sweep_png(figure: dict) -> bytes:
+    """Tracked frequencies against tension, coloured by symmetry, with the continuum theory (Irvine for
+    symmetric, taut string for antisymmetric modes, at the model's H) and measured points."""
+    fig, ax = plt.subplots(figsize=(7.5, 5))
+    t = figure["tension_n"]
+    for j, name in enumerate(figure["names"]):
+        ax.plot(t, figure["frequency_hz"][:, j], color=_KIND_COLOURS.get(int(figure["kind"][j]), "k"),
+                lw=1.6, label=name.replace("_", " "))
+    theory = figure["continuum"]
+    if theory is not None:
+        for key, colour, label in (("symmetric_hz", "tab:blue", "Irvine (symmetric)"),
+                                   ("antisymmetric_hz", "tab:red", "taut string (antisymmetric)")):
+            curves = theory[key]
+            for j in range(curves.shape[1]):
+                ax.plot(t, curves[:, j], color=colour, ls=":", lw=1.0, label=label if j == 0 else None)
+    measured = figure["measured"]
+    if measured is not None:
+        ax.plot(measured.tension_n, measured.measured_hz, "ko", ms=5, mfc="none", label="measured")
+    ax.set_xlabel("load-cell tension [N]")
+    ax.set_ylabel("frequency [Hz]")
+    ax.set_ylim(0, np.nanmax(figure["frequency_hz"]) * 1.05)
+    ax.legend(fontsize=7, ncol=2)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    return figure_bytes(fig)
+
+
+def convergence_png(study) -> bytes:
+    """Relative frequency error and sensitivity error against the segment count (log-log)."""
+    panels = 2 if np.any(np.isfinite(study.sensitivity)) else 1
+    fig, axes = plt.subplots(1, panels, figsize=(5.5 * panels, 4.2), squeeze=False)
+    n = study.segment_count
+    ax = axes[0, 0]
+    for j in range(study.frequency_hz.shape[1]):
+        ax.loglog(n, study.relative_error[:, j], "o-", ms=4,
+                  label=f"mode {j + 1} ({study.extrapolated_hz[j]:.4g} Hz, p = {study.order[j]:.2f})")
+    ax.axhline(study.accuracy, color="0.5", ls="--", lw=0.8, label=f"accuracy {study.accuracy:g}")
+    ax.set_xlabel("segments n")
+    ax.set_ylabel("|f_n - f_inf| / f_inf")
+    ax.legend(fontsize=7)
+    ax.grid(alpha=0.3, which="both")
+    if panels == 2:
+        ax = axes[0, 1]
+        limit = study.extrapolated_sensitivity
+        for p, name in enumerate(("dT", "dEI", "dEA")):
+            err = np.abs(study.sensitivity[p] - limit[p]) / np.abs(limit[p])
+            ax.loglog(n, err[:, 0], "o-", ms=4, label=f"mode 1 d f / {name[1:]}")
+        ax.set_xlabel("segments n")
+        ax.set_ylabel("relative sensitivity error")
+        ax.legend(fontsize=7)
+        ax.grid(alpha=0.3, which="both")
+    fig.tight_layout()
+    return figure_bytes(fig)

@@ -1,0 +1,155 @@
+"""Segment-count convergence: frequencies and their sensitivities against n, Richardson extrapolation,
+observed order of convergence, and the n needed for a requested accuracy.
+
+All segment counts run in one padded, compiled program (`sweep`).  Sensitivities are forward-mode
+autodiff derivatives of each frequency with respect to the tension, EI and EA, through the equilibrium
+(implicit adjoint) and the eigen-analysis — the derivatives a gradient-based calibration relies on.
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .cable import Cable
+from .modal import modes
+from .model import EndCondition, discretise
+from .statics import equilibrium
+from .sweep import broadcast_cable, sweep
+
+__all__ = ["ConvergenceStudy", "convergence_study", "richardson", "SENSITIVITY_PARAMETERS"]
+
+#: Parameters whose frequency sensitivities the study reports: (name, Cable field or None for tension, unit).
+SENSITIVITY_PARAMETERS = (
+    ("tension_n", None, "Hz/N"),
+    ("bending_stiffness_n_m2", "bending_stiffness_n_m2", "Hz/(N m^2)"),
+    ("axial_stiffness_n", "axial_stiffness_n", "Hz/N"),
+)
+
+
+class ConvergenceStudy(eqx.Module):
+    """Convergence of the ``k`` lowest modes over ``N`` segment counts (numpy arrays).
+
+    Attributes:
+        segment_count: ``(N,)`` ascending.
+        frequency_hz: ``(N, k)``.
+        extrapolated_hz: ``(k,)`` Richardson limit from the three finest counts.
+        relative_error: ``(N, k)`` |f_n - f_inf| / f_inf.
+        order: ``(k,)`` observed order of convergence p (error ~ n^-p).
+        required_segments: ``(k,)`` smallest n with relative error below ``accuracy`` (by the fitted law).
+        accuracy: the requested relative accuracy.
+        sensitivity: ``(P, N, k)`` d f / d parameter for `SENSITIVITY_PARAMETERS` (NaN when not computed).
+        extrapolated_sensitivity: ``(P, k)`` Richardson limits of the sensitivities (same order p).
+        kind: ``(N, k)`` mode kinds; ok: ``(N,)`` per-count convergence flags.
+    """
+
+    segment_count: np.ndarray
+    frequency_hz: np.ndarray
+    extrapolated_hz: np.ndarray
+    relative_error: np.ndarray
+    order: np.ndarray
+    required_segments: np.ndarray
+    accuracy: float
+    sensitivity: np.ndarray
+    extrapolated_sensitivity: np.ndarray
+    kind: np.ndarray
+    ok: np.ndarray
+
+
+def richardson(n: np.ndarray, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Limit and observed order from the three finest ``n`` (any spacing) of ``values (N, k)``.
+
+    Solves f_i = f_inf + C n_i^-p through three points: p by bisection on the ratio of differences,
+    then f_inf in closed form.  Returns (f_inf (k,), p (k,)); p is NaN where the differences do not
+    shrink monotonically (already converged to round-off, or not yet asymptotic).
+    """
+    n1, n2, n3 = (float(x) for x in n[-3:])
+    f1, f2, f3 = values[-3], values[-2], values[-1]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = (f1 - f2) / (f2 - f3)
+
+    def model_ratio(p):
+        return (n1**-p - n2**-p) / (n2**-p - n3**-p)
+
+    lo, hi = np.full_like(ratio, 0.05), np.full_like(ratio, 12.0)
+    for _ in range(200):  # model_ratio increases with p
+        mid = 0.5 * (lo + hi)
+        up = model_ratio(mid) < ratio
+        lo, hi = np.where(up, mid, lo), np.where(up, hi, mid)
+    p = 0.5 * (lo + hi)
+    valid = np.isfinite(ratio) & (ratio > model_ratio(0.05)) & (ratio < model_ratio(12.0))
+    p = np.where(valid, p, np.nan)
+    limit = f3 - (f2 - f3) * n3**-p / (n2**-p - n3**-p)
+    return np.where(valid, limit, f3), p
+
+
+@eqx.filter_jit
+def _sensitivities(cable, tension_n, segment_count, size, end_condition, count):
+    fields = [field for _, field, _ in SENSITIVITY_PARAMETERS if field is not None]
+
+    def frequencies(params, cable_i, n_i):
+        cable_p = eqx.tree_at(lambda c: [getattr(c, f) for f in fields], cable_i, list(params[1:]))
+        disc = discretise(n_i, size=size, end_condition=end_condition)
+        eq = equilibrium(cable_p, params[0], disc)
+        return modes(cable_p, eq, disc, count).frequency_hz
+
+    def one(cable_i, tension_i, n_i):
+        params = jnp.stack([tension_i] + [getattr(cable_i, f) for f in fields])
+        return jax.jacfwd(frequencies)(params, cable_i, n_i).T  # (P, count)
+
+    return jax.vmap(one)(cable, tension_n, segment_count)
+
+
+def convergence_study(
+    cable: Cable,
+    tension_n: float,
+    segment_counts,
+    count: int = 4,
+    *,
+    accuracy: float = 1e-3,
+    end_condition: EndCondition = "pinned",
+    sensitivities: bool = True,
+    progress=None,
+) -> ConvergenceStudy:
+    """Frequencies of the ``count`` lowest modes for each of ``segment_counts`` (>= 3 counts, ascending),
+    with the Richardson limit, the observed order, the counts needed for ``accuracy`` and, optionally,
+    the frequency sensitivities to tension, EI and EA against n.  Config errors raise ValueError."""
+    n = np.asarray(segment_counts)
+    if n.ndim != 1 or n.size < 3 or np.any(np.diff(n) <= 0):
+        raise ValueError(f"segment_counts={list(n)!r} is invalid: give at least three ascending counts")
+    if not (0 < accuracy < 1):
+        raise ValueError(f"accuracy={accuracy!r} is invalid: a relative accuracy in (0, 1)")
+    result = sweep(cable, tension_n, n, count, end_condition=end_condition, progress=progress)
+    f = np.asarray(result.modes.frequency_hz)
+    limit, order = richardson(n, f)
+    error = np.abs(f - limit) / np.abs(limit)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        needed = n[-1] * (error[-1] / accuracy) ** (1.0 / order)
+    needed = np.where(np.isfinite(needed), np.ceil(np.maximum(needed, 2)), np.nan)
+    sens = np.full((len(SENSITIVITY_PARAMETERS), n.size, count), np.nan)
+    sens_limit = np.full((len(SENSITIVITY_PARAMETERS), count), np.nan)
+    if sensitivities:
+        wide = broadcast_cable(cable, n.size)
+        tension = jnp.full(n.size, float(tension_n))
+        s = _sensitivities(wide, tension, jnp.asarray(n, jnp.int32), int(n.max()), end_condition, int(count))
+        sens = np.moveaxis(np.asarray(s), 1, 0)  # (P, N, k)
+        for i in range(sens.shape[0]):
+            values = sens[i]
+            p = np.where(np.isfinite(order), order, 2.0)
+            n2, n3 = float(n[-2]), float(n[-1])
+            sens_limit[i] = values[-1] - (values[-2] - values[-1]) * n3**-p / (n2**-p - n3**-p)
+    return ConvergenceStudy(
+        segment_count=n,
+        frequency_hz=f,
+        extrapolated_hz=limit,
+        relative_error=error,
+        order=order,
+        required_segments=needed,
+        accuracy=float(accuracy),
+        sensitivity=sens,
+        extrapolated_sensitivity=sens_limit,
+        kind=np.asarray(result.modes.kind),
+        ok=np.asarray(result.ok),
+    )

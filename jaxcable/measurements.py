@@ -1,0 +1,129 @@
+"""Measured modal data: the paper's Table 3 (shipped) and users' own modal tests in the same format.
+
+Format (CSV with ``#`` comment lines, or JSON): one record per identified mode with the keys
+
+    tension_n               load-cell tension of the test [N]                  required
+    measured_hz             identified natural frequency [Hz]                  required
+    measured_damping_ratio  identified damping ratio, a fraction (not %)       optional (empty = unknown)
+    mode                    the mode's rank at that tension, 1, 2, ...         optional
+    paper_hz, paper_damping_ratio   a reference simulation to compare with     optional
+
+JSON is either a list of such records or ``{"modes": [records]}``.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["ModalData", "load_modal_data", "table3"]
+
+_REQUIRED = ("tension_n", "measured_hz")
+_OPTIONAL = ("measured_damping_ratio", "mode", "paper_hz", "paper_damping_ratio")
+
+
+class ModalData:
+    """Measured modes, one entry per mode, as float64 numpy arrays of shape ``(modes,)`` (NaN = unknown).
+
+    Attributes: tension_n [N], measured_hz [Hz], measured_damping_ratio [-], mode (rank at its tension),
+    paper_hz [Hz], paper_damping_ratio [-], source (a description).
+    """
+
+    def __init__(self, records: list[dict], source: str):
+        if not records:
+            raise ValueError(f"data={source!r} is invalid: it holds no modes")
+        for number, record in enumerate(records, start=1):
+            unknown = set(record) - set(_REQUIRED) - set(_OPTIONAL)
+            if unknown:
+                raise ValueError(f"{sorted(unknown)[0]}={record[sorted(unknown)[0]]!r} is invalid: unknown key "
+                                 f"in record {number} of {source} (known: {', '.join(_REQUIRED + _OPTIONAL)})")
+            for key in _REQUIRED:
+                if record.get(key) in (None, ""):
+                    raise ValueError(f"{key}=None is invalid: missing in record {number} of {source}")
+        self.source = source
+
+        def column(key):
+            values = []
+            for number, record in enumerate(records, start=1):
+                raw = record.get(key, "")
+                try:
+                    values.append(np.nan if raw in (None, "") else float(raw))
+                except (TypeError, ValueError):
+                    raise ValueError(f"{key}={raw!r} is invalid: not a number (record {number} of {source})") from None
+            return np.asarray(values, dtype=np.float64)
+
+        self.tension_n = column("tension_n")
+        self.measured_hz = column("measured_hz")
+        self.measured_damping_ratio = column("measured_damping_ratio")
+        self.paper_hz = column("paper_hz")
+        self.paper_damping_ratio = column("paper_damping_ratio")
+        mode = column("mode")
+        if np.any(np.isnan(mode)):  # rank by frequency within each tension
+            mode = np.empty_like(self.tension_n)
+            for t in np.unique(self.tension_n):
+                at = np.flatnonzero(self.tension_n == t)
+                mode[at[np.argsort(self.measured_hz[at])]] = np.arange(1, at.size + 1)
+        self.mode = mode.astype(int)
+        for key, values, low in (("tension_n", self.tension_n, 0.0), ("measured_hz", self.measured_hz, 0.0)):
+            bad = ~(values > low) | ~np.isfinite(values)
+            if np.any(bad):
+                raise ValueError(f"{key}={values[bad][0]!r} is invalid: it must be a positive number ({source})")
+        zeta = self.measured_damping_ratio
+        bad = ~np.isnan(zeta) & ~((zeta > 0) & (zeta < 1))
+        if np.any(bad):
+            raise ValueError(f"measured_damping_ratio={zeta[bad][0]!r} is invalid: a fraction in (0, 1) ({source})")
+
+    @property
+    def tensions_n(self) -> np.ndarray:
+        """The distinct test tensions, ascending [N]."""
+        return np.unique(self.tension_n)
+
+    def __len__(self) -> int:
+        return int(self.tension_n.size)
+
+    def records(self) -> list[dict]:
+        keys = ("tension_n", "mode", "measured_hz", "measured_damping_ratio", "paper_hz", "paper_damping_ratio")
+        out = []
+        for i in range(len(self)):
+            row = {k: getattr(self, k)[i].item() for k in keys}
+            out.append({k: (None if isinstance(v, float) and np.isnan(v) else v) for k, v in row.items()})
+        return out
+
+
+def _parse(text: str, source: str) -> list[dict]:
+    stripped = text.lstrip()
+    if stripped.startswith("[") or stripped.startswith("{"):
+        try:
+            data = json.loads(text)
+        except json.JSONDecodeError as err:
+            raise ValueError(f"data={source!r} is invalid: not valid JSON ({err.msg}, line {err.lineno})") from None
+        if isinstance(data, dict):
+            if set(data) != {"modes"}:
+                raise ValueError(f"data={source!r} is invalid: a JSON object must have exactly the key 'modes'")
+            data = data["modes"]
+        if not isinstance(data, list) or not all(isinstance(r, dict) for r in data):
+            raise ValueError(f"data={source!r} is invalid: JSON must be a list of mode records")
+        return data
+    lines = [line for line in text.splitlines() if line.strip() and not line.lstrip().startswith("#")]
+    return [dict(row) for row in csv.DictReader(io.StringIO("\n".join(lines)))]
+
+
+def load_modal_data(path: str | Path) -> ModalData:
+    """Read measured modes from a CSV or JSON file (format in the module docstring)."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as err:
+        raise ValueError(f"data={str(path)!r} is invalid: {err.strerror}") from None
+    return ModalData(_parse(text, str(path)), str(path))
+
+
+def table3() -> ModalData:
+    """The paper's Table 3: 18 measured modes at six tensions, with the paper's simulated values."""
+    text = resources.files("jaxcable").joinpath("data/table3.csv").read_text()
+    return ModalData(_parse(text, "table3"), "table3 (paper, Table 3)")
