@@ -8,7 +8,7 @@ import jax as _jax
 
 _jax.config.update("jax_enable_x64", True)
 
-from .blocks import block_tridiagonal, solve_block_tridiagonal  # noqa: E402
+from .blocks import ChainSolver, block_tridiagonal, probe_block_tridiagonal, solve_block_tridiagonal  # noqa: E402
 from .cable import (  # noqa: E402
     DEFAULT_POISSON_RATIO,
     DEFAULT_SHEAR_COEFFICIENT,
@@ -18,11 +18,14 @@ from .cable import (  # noqa: E402
     SegmentConstants,
     segment_constants,
 )
+from .convergence import ConvergenceStudy, convergence_study, richardson  # noqa: E402
+from .measurements import ModalData, load_modal_data, table3  # noqa: E402
 from .modal import (  # noqa: E402
     KIND_NAMES,
     Linearisation,
     Modes,
     linearise,
+    lowest_modes,
     modes,
     state_space_eigenvalues,
     transverse_shapes,
@@ -51,6 +54,7 @@ from .statics import (  # noqa: E402
     midspan_sag,
     minimum_tension_n,
 )
+from .sweep import Sweep, TrackedModes, broadcast_cable, progress_bar, sweep, track_modes  # noqa: E402
 
 __all__ = [
     "Cable",
@@ -82,6 +86,7 @@ __all__ = [
     "Modes",
     "linearise",
     "undamped_modes",
+    "lowest_modes",
     "modes",
     "state_space_eigenvalues",
     "transverse_shapes",
@@ -91,4 +96,18 @@ __all__ = [
     "solve_modes",
     "block_tridiagonal",
     "solve_block_tridiagonal",
+    "probe_block_tridiagonal",
+    "ChainSolver",
+    "Sweep",
+    "sweep",
+    "broadcast_cable",
+    "progress_bar",
+    "TrackedModes",
+    "track_modes",
+    "ConvergenceStudy",
+    "convergence_study",
+    "richardson",
+    "ModalData",
+    "load_modal_data",
+    "table3",
 ]

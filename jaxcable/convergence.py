@@ -17,7 +17,7 @@ from .cable import Cable
 from .modal import modes
 from .model import EndCondition, discretise
 from .statics import equilibrium
-from .sweep import broadcast_cable, sweep
+from .sweep import sweep
 
 __all__ = ["ConvergenceStudy", "convergence_study", "richardson", "SENSITIVITY_PARAMETERS"]
 
@@ -99,7 +99,7 @@ def _sensitivities(cable, tension_n, segment_count, size, end_condition, count):
         params = jnp.stack([tension_i] + [getattr(cable_i, f) for f in fields])
         return jax.jacfwd(frequencies)(params, cable_i, n_i).T  # (P, count)
 
-    return jax.vmap(one)(cable, tension_n, segment_count)
+    return jax.vmap(one, in_axes=(None, 0, 0))(cable, tension_n, segment_count)
 
 
 def convergence_study(
@@ -131,9 +131,8 @@ def convergence_study(
     sens = np.full((len(SENSITIVITY_PARAMETERS), n.size, count), np.nan)
     sens_limit = np.full((len(SENSITIVITY_PARAMETERS), count), np.nan)
     if sensitivities:
-        wide = broadcast_cable(cable, n.size)
         tension = jnp.full(n.size, float(tension_n))
-        s = _sensitivities(wide, tension, jnp.asarray(n, jnp.int32), int(n.max()), end_condition, int(count))
+        s = _sensitivities(cable, tension, jnp.asarray(n, jnp.int32), int(n.max()), end_condition, int(count))
         sens = np.moveaxis(np.asarray(s), 1, 0)  # (P, N, k)
         for i in range(sens.shape[0]):
             values = sens[i]

@@ -65,14 +65,23 @@ def broadcast_cable(cable: Cable, batch: int) -> Cable:
     return eqx.tree_at(lambda c: [getattr(c, n) for n in names], cable, [widen(n, getattr(cable, n)) for n in names])
 
 
-@eqx.filter_jit
-def _batched(cable, tension_n, segment_count, size, end_condition, count):
+@eqx.debug.assert_max_traces(max_traces=None)  # counts traces: tests check one per (size, count)
+def _batched_traced(cable, tension_n, segment_count, size, end_condition, count, cable_axes=None):
+    """vmap of equilibrium + modes; ``cable_axes`` (static): per Cable leaf 0 if swept, None if shared
+    (default: all swept).  Shared leaves stay unbatched, so e.g. an undamped cable keeps the damped
+    refinement switched off for the whole batch instead of computing both branches."""
+    treedef = jax.tree_util.tree_structure(cable)
+    axes = 0 if cable_axes is None else jax.tree_util.tree_unflatten(treedef, list(cable_axes))
+
     def one(cable_i, tension_i, n_i):
         disc = discretise(n_i, size=size, end_condition=end_condition)
         eq = equilibrium(cable_i, tension_i, disc)
         return eq, modes(cable_i, eq, disc, count)
 
-    return jax.vmap(one)(cable, tension_n, segment_count)
+    return jax.vmap(one, in_axes=(axes, 0, 0))(cable, tension_n, segment_count)
+
+
+_batched = eqx.filter_jit(_batched_traced)
 
 
 def progress_bar(label: str, stream=None) -> Callable[[int, int], None]:
@@ -92,9 +101,11 @@ def progress_bar(label: str, stream=None) -> Callable[[int, int], None]:
 def _validate(cable: Cable, tension_n: np.ndarray, counts: np.ndarray, count: int, size: int):
     if not isinstance(cable, Cable):
         raise TypeError(f"cable must be a jaxcable.Cable, not {type(cable).__name__}")
-    if np.any(counts != np.round(counts)) or np.any(counts < 2):
-        raise ValueError(f"segment_count={counts[(counts < 2) | (counts != np.round(counts))][0]!r} is invalid: "
-                         "it must be an integer >= 2")
+    bad = (counts < 2) | (counts != np.round(counts))
+    if np.any(bad):
+        value = counts[bad][0].item()
+        value = int(value) if value == int(value) else value
+        raise ValueError(f"segment_count={value!r} is invalid: it must be an integer >= 2")
     if size < counts.max():
         raise ValueError(f"size={size!r} is invalid: it must be >= the largest segment count {int(counts.max())}")
     if int(count) != count or count < 1 or count > counts.min() - 1:
@@ -135,11 +146,12 @@ def sweep(
     tension = np.atleast_1d(np.asarray(tension_n, dtype=np.float64))
     leaves = [np.asarray(leaf) for leaf in jax.tree_util.tree_leaves(cable)] if isinstance(cable, Cable) else []
     batch = max([tension.size, np.size(segment_count)] + [leaf.size for leaf in leaves])
-    tension = np.broadcast_to(tension, (batch,)) if tension.size == 1 else tension
-    counts = np.broadcast_to(np.asarray(segment_count), (batch,)).astype(np.float64)
-    if tension.shape != (batch,) or counts.shape != (batch,):
-        raise ValueError(f"tension_n={tension.shape} is invalid: tensions, segment counts and swept cable fields "
-                         f"must share one batch length ({batch})")
+    counts = np.atleast_1d(np.asarray(segment_count, dtype=np.float64))
+    for name, values in (("tension_n", tension), ("segment_count", counts)):
+        if values.shape not in ((1,), (batch,)):
+            raise ValueError(f"{name} of shape {values.shape} is invalid: tensions, segment counts and swept "
+                             f"cable fields must share one batch length ({batch}) or be scalars")
+    tension, counts = np.broadcast_to(tension, (batch,)), np.broadcast_to(counts, (batch,))
     size = int(counts.max()) if size is None else int(size)
     _validate(cable, tension, counts, count, size)
     wide = broadcast_cable(cable, batch)
@@ -148,13 +160,18 @@ def sweep(
     chunk = min(int(chunk_size), batch)
     chunk = -(-chunk // len(devices)) * len(devices)  # a multiple of the device count
     sharding = NamedSharding(Mesh(np.asarray(devices), ("batch",)), PartitionSpec("batch"))
-    host_cable = jax.tree_util.tree_map(np.asarray, wide)
+    leaves, treedef = jax.tree_util.tree_flatten(cable)
+    cable_axes = tuple(0 if np.ndim(leaf) == 1 else None for leaf in leaves)
+    host_leaves = [np.asarray(leaf) for leaf in leaves]
     pieces = []
     for start in range(0, batch, chunk):
         take = np.minimum(np.arange(start, start + chunk), batch - 1)  # pad the tail with its last element
-        args = (jax.tree_util.tree_map(lambda a, t=take: a[t], host_cable), tension[take], counts[take])
-        args = jax.device_put(args, sharding)
-        eq, md = _batched(*args, size, end_condition, int(count))
+        swept = [leaf[take] if axis == 0 else None for leaf, axis in zip(host_leaves, cable_axes, strict=True)]
+        swept, tension_c, counts_c = jax.device_put((swept, tension[take], counts[take]), sharding)
+        chunk_cable = jax.tree_util.tree_unflatten(
+            treedef, [s if axis == 0 else leaf for s, leaf, axis in zip(swept, leaves, cable_axes, strict=True)]
+        )
+        eq, md = _batched(chunk_cable, tension_c, counts_c, size, end_condition, int(count), cable_axes)
         keep = min(chunk, batch - start)
         pieces.append(jax.tree_util.tree_map(lambda a, k=keep: np.asarray(a)[:k], (eq, md)))
         if progress is not None:
