@@ -18,6 +18,8 @@ from .cable import (  # noqa: E402
     SegmentConstants,
     segment_constants,
 )
+from .calibrate import PARAMETERS as CALIBRATION_PARAMETERS  # noqa: E402
+from .calibrate import Calibration, calibrate, match_modes, predict  # noqa: E402
 from .convergence import ConvergenceStudy, convergence_study, richardson  # noqa: E402
 from .measurements import ModalData, load_modal_data, table3  # noqa: E402
 from .modal import (  # noqa: E402
@@ -110,4 +112,9 @@ __all__ = [
     "ModalData",
     "load_modal_data",
     "table3",
+    "CALIBRATION_PARAMETERS",
+    "Calibration",
+    "calibrate",
+    "match_modes",
+    "predict",
 ]

@@ -63,6 +63,8 @@ class Cable(eqx.Module):
         axial_damping_n_s: damping per unit length of the axial dampers, c_axial = value / l [N s].
         shear_damping_n_s: likewise for the shear dampers [N s].
         bending_damping_n_m2_s: likewise for the bending dampers, c_bend = value / l [N m^2 s].
+        mass_damping_1_s: mass-proportional (aerodynamic / external) damping alpha: a force -alpha m v on
+            each segment's centre of mass [1/s]; it gives a damping ratio alpha / (2 omega).
 
     Damper constants scale like the springs they sit beside (a damper of "modulus" eta gives eta / l),
     so that the damping of the continuum limit does not depend on the segment count.
@@ -80,6 +82,7 @@ class Cable(eqx.Module):
     axial_damping_n_s: jax.Array = eqx.field(converter=_f64, default=0.0)
     shear_damping_n_s: jax.Array = eqx.field(converter=_f64, default=0.0)
     bending_damping_n_m2_s: jax.Array = eqx.field(converter=_f64, default=0.0)
+    mass_damping_1_s: jax.Array = eqx.field(converter=_f64, default=0.0)
 
     def __post_init__(self):
         # Defaults that depend on other fields are filled in here, so the PyTree always holds arrays.
@@ -121,6 +124,7 @@ class Cable(eqx.Module):
             "axial_damping_n_s",
             "shear_damping_n_s",
             "bending_damping_n_m2_s",
+            "mass_damping_1_s",
         )
         for name in positive + non_negative:
             value = getattr(self, name)

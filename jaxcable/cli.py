@@ -44,6 +44,9 @@ def _cable_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--bending-damping", type=float, default=0.0, help="bending damper modulus [N m^2 s]"
     )
+    parser.add_argument(
+        "--mass-damping", type=float, default=0.0, help="mass-proportional damping alpha [1/s]"
+    )
     parser.add_argument("--clamped", action="store_true", help="clamped instead of pinned ends")
 
 
@@ -55,6 +58,7 @@ def _cable_from(args):
         "axial_damping_n_s": args.axial_damping,
         "shear_damping_n_s": args.shear_damping,
         "bending_damping_n_m2_s": args.bending_damping,
+        "mass_damping_1_s": args.mass_damping,
     }
     for name, value in (("axial_stiffness_n", args.ea), ("bending_stiffness_n_m2", args.ei),
                         ("span_m", args.span)):
@@ -135,6 +139,50 @@ def _sweep_command(args) -> dict:
     return run_study(study, out_dir, progress=progress)
 
 
+def _calibrate_command(args) -> dict:
+    from .calibration_report import load_calibration_study, run_calibration
+
+    study = load_calibration_study(args.study)
+    if args.data:
+        study["data"] = args.data
+    if args.free:
+        from .calibrate import PARAMETERS
+
+        for name in args.free:
+            if name not in PARAMETERS:
+                raise CliError(f"--free={name!r} is invalid: choose from {', '.join(PARAMETERS)}")
+        study["free"] = list(args.free)
+        study["start"] = {k: v for k, v in study["start"].items() if k in study["free"]}
+    if args.holdout:
+        study["holdout_n"] = list(args.holdout)
+    if args.out and not os.path.isdir(args.out):
+        raise CliError(f"--out={args.out!r} is invalid: the folder does not exist")
+    quiet = args.json or args.quiet
+    progress = None if quiet else (lambda line: print(line, file=sys.stderr, flush=True))
+    return run_calibration(study, args.out, progress=progress)
+
+
+def _print_calibration(out: dict) -> None:
+    print(f"calibration '{out['name']}' to {out['data']}: loss {out['loss']:.4e} after {out['iterations']} "
+          f"iterations, {out['wall_time_s']:.1f} s")
+    for name, p in out["parameters"].items():
+        print(f"  {name:<24} {p['value']:>12.5g} +- {p['standard_error']:<10.3g} {p['unit']}")
+    for line in out["warnings"]:
+        print(f"  warning: {line}")
+    print(f"  {'T [N]':>6} {'meas Hz':>8} {'model Hz':>8} {'err %':>6} {'meas zeta':>9} {'model zeta':>10}")
+    for m in out["modes"]:
+        model = m["model_hz"] if m["model_hz"] is not None else float("nan")
+        zeta = m["model_damping_ratio"] if m["model_damping_ratio"] is not None else float("nan")
+        measured_zeta = m["measured_damping_ratio"] if m["measured_damping_ratio"] is not None else float("nan")
+        print(f"  {m['tension_n']:>6g} {m['measured_hz']:>8.3f} {model:>8.3f} "
+              f"{100 * (model / m['measured_hz'] - 1):>6.2f} {measured_zeta:>9.4f} {zeta:>10.4f}"
+              f"{'  hold-out' if m['holdout'] else ''}")
+    for part, counts in out["agreement"].items():
+        print(f"  {part}: {counts}")
+    for kind, path in out.get("files", {}).items():
+        print(f"  wrote {kind}: {path}")
+
+
 def _print_sweep(out: dict) -> None:
     print(f"{out['study']} '{out['name']}' done in {out['wall_time_s']:.1f} s")
     for key, value in out.items():
@@ -181,6 +229,15 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print one JSON object (files and key numbers)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(run=_sweep_command, show=_print_sweep)
+    p = sub.add_parser("calibrate", help="fit model parameters to measured modal data (default: Table 3)")
+    p.add_argument("study", metavar="STUDY.toml", nargs="?", help="calibration study file (optional)")
+    p.add_argument("--data", metavar="FILE", help="measured modes, CSV or JSON (default: the paper's Table 3)")
+    p.add_argument("--free", metavar="NAME", nargs="+", help="free parameters (see jaxcable.calibrate)")
+    p.add_argument("--holdout", metavar="TENSION", type=float, nargs="+", help="tensions to predict, not fit")
+    p.add_argument("--out", metavar="DIR", help="write NAME.json, NAME.csv, NAME.png into DIR")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--quiet", action="store_true", help="no per-iteration progress")
+    p.set_defaults(run=_calibrate_command, show=_print_calibration)
     return parser
 
 

@@ -72,11 +72,12 @@ class ModalData:
         for key, values, low in (("tension_n", self.tension_n, 0.0), ("measured_hz", self.measured_hz, 0.0)):
             bad = ~(values > low) | ~np.isfinite(values)
             if np.any(bad):
-                raise ValueError(f"{key}={values[bad][0]!r} is invalid: it must be a positive number ({source})")
+                raise ValueError(f"{key}={values[bad][0].item()!r} is invalid: it must be a positive number ({source})")
         zeta = self.measured_damping_ratio
         bad = ~np.isnan(zeta) & ~((zeta > 0) & (zeta < 1))
         if np.any(bad):
-            raise ValueError(f"measured_damping_ratio={zeta[bad][0]!r} is invalid: a fraction in (0, 1) ({source})")
+            value = zeta[bad][0].item()
+            raise ValueError(f"measured_damping_ratio={value!r} is invalid: a fraction in (0, 1) ({source})")
 
     @property
     def tensions_n(self) -> np.ndarray:

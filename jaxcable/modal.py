@@ -346,7 +346,9 @@ def modes(
 
     # decided from the cable alone, so that under vmap over tensions the predicate stays unbatched and
     # an undamped sweep skips the refinement instead of computing both branches
-    dampers = jnp.stack([cable.axial_damping_n_s, cable.shear_damping_n_s, cable.bending_damping_n_m2_s])
+    dampers = jnp.stack(
+        [cable.axial_damping_n_s, cable.shear_damping_n_s, cable.bending_damping_n_m2_s, cable.mass_damping_1_s]
+    )
     has_damping = jnp.any(dampers != 0.0)
     lam, ok = jax.lax.cond(has_damping, damped, undamped, None)
     magnitude = jnp.abs(lam)

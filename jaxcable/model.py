@@ -179,7 +179,8 @@ def potential_energy(q, stretch_m, cable: Cable, disc: Discretisation) -> jax.Ar
 
 
 def dissipation(q, q_dot, stretch_m, cable: Cable, disc: Discretisation, stretch_rate_m_s=0.0):
-    """Rayleigh dissipation function [W / 2 ... i.e. J/s]: half the power lost in the parallel dampers.
+    """Rayleigh dissipation function [W]: half the power lost in the parallel dampers and in the
+    mass-proportional damping (a force -alpha m v on each centre of mass).
 
     Each damper sees the rate of change of its spring's deflection, obtained by forward-mode autodiff of
     `joint_deflections`; generalised damping forces are ``-d dissipation / d q_dot``.
@@ -190,9 +191,9 @@ def dissipation(q, q_dot, stretch_m, cable: Cable, disc: Discretisation, stretch
         (q, jnp.asarray(stretch_m, dtype=q.dtype)),
         (q_dot, jnp.asarray(stretch_rate_m_s, dtype=q.dtype)),
     )
-    return _joint_energy(
-        rates, seg.axial_damping_n_s_m, seg.shear_damping_n_s_m, seg.bending_damping_n_m_s, disc
-    )
+    joints = _joint_energy(rates, seg.axial_damping_n_s_m, seg.shear_damping_n_s_m, seg.bending_damping_n_m_s, disc)
+    translation = jnp.sum(jnp.where(segment_mask(disc)[:, None], q_dot[:, :2] ** 2, 0.0))
+    return joints + 0.5 * cable.mass_damping_1_s * seg.mass_kg * translation
 
 
 def mass_diagonal(cable: Cable, disc: Discretisation) -> jax.Array:

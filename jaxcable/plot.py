@@ -12,7 +12,14 @@ import numpy as np  # noqa: E402
 
 from .files import write_atomically  # noqa: E402
 
-__all__ = ["figure_bytes", "save_figure", "plot_mode_shapes", "tension_sweep_png", "convergence_png"]
+__all__ = [
+    "figure_bytes",
+    "save_figure",
+    "plot_mode_shapes",
+    "tension_sweep_png",
+    "convergence_png",
+    "calibration_png",
+]
 
 _KIND_COLOURS = {0: "tab:blue", 1: "tab:red"}  # symmetric, antisymmetric
 
@@ -103,5 +110,38 @@ def convergence_png(study) -> bytes:
         ax.set_ylabel("relative sensitivity error")
         ax.legend(fontsize=7)
         ax.grid(alpha=0.3, which="both")
+    fig.tight_layout()
+    return figure_bytes(fig)
+
+
+def calibration_png(data, fit: dict) -> bytes:
+    """Frequency and damping ratio against tension: measured, calibrated model (hold-out marked) and the
+    paper's simulation, one marker per measured mode."""
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.4))
+    held = np.asarray(fit["holdout"])
+    series = (
+        ("measured_hz", "measured_damping_ratio", data, "ko", "measured", None),
+        ("model_hz", "model_damping_ratio", fit, "bx", "calibrated (fitted)", ~held),
+        ("model_hz", "model_damping_ratio", fit, "D", "calibrated (hold-out)", held),
+        ("paper_hz", "paper_damping_ratio", data, "r^", "paper's simulation", None),
+    )
+    for f_key, z_key, source, style, label, mask in series:
+        f = np.asarray(source[f_key] if isinstance(source, dict) else getattr(source, f_key))
+        z = np.asarray(source[z_key] if isinstance(source, dict) else getattr(source, z_key))
+        t = data.tension_n
+        keep = np.ones_like(t, dtype=bool) if mask is None else mask
+        if not keep.any():
+            continue
+        kwargs = {"mfc": "none", "ms": 7} if style in ("ko", "D") else {"ms": 6}
+        if style == "D":
+            kwargs["color"] = "tab:orange"
+        axes[0].plot(t[keep], f[keep], style, label=label, **kwargs)
+        axes[1].semilogy(t[keep], z[keep], style, label=label, **kwargs)
+    axes[0].set_ylabel("frequency [Hz]")
+    axes[1].set_ylabel("damping ratio [-]")
+    for ax in axes:
+        ax.set_xlabel("load-cell tension [N]")
+        ax.grid(alpha=0.3, which="both")
+        ax.legend(fontsize=7)
     fig.tight_layout()
     return figure_bytes(fig)

@@ -12,6 +12,7 @@ from jaxcable import (
     discretise,
     equilibrium,
     linearise,
+    mass_diagonal,
     modes,
     solve_modes,
     state_space_eigenvalues,
@@ -163,3 +164,16 @@ def test_clamped_ends_raise_frequencies_as_tensioned_beam_asymptotics():
 def test_count_larger_than_resolvable_is_rejected():
     with pytest.raises(ValueError, match=r"^count=12 is invalid"):
         solve_modes(Cable(), 200.0, 10, count=12)
+
+
+def test_mass_proportional_damping_gives_alpha_over_two_omega():
+    alpha = 0.4
+    res = solve_modes(Cable(mass_damping_1_s=alpha), 300.0, 20, count=4)
+    omega = 2 * np.pi * np.asarray(res.modes.undamped_frequency_hz)
+    # only translations are damped: zeta = alpha / (2 omega) times the translational share of the modal mass
+    # (the rotational share, J theta^2, grows like (k pi l / L)^2 / 12: 3 % for mode 4 at n = 20)
+    m = np.asarray(mass_diagonal(Cable(), discretise(20)))
+    u = np.asarray(res.modes.shapes)
+    translational = np.sum(m[:, :2] * u[..., :2] ** 2, axis=(1, 2)) / np.sum(m * u**2, axis=(1, 2))
+    assert np.all(translational < 1.0) and np.all(translational > 0.95)
+    np.testing.assert_allclose(np.asarray(res.modes.damping_ratio), alpha * translational / (2 * omega), rtol=1e-3)

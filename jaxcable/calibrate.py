@@ -1,0 +1,370 @@
+"""Gradient-based calibration of physical parameters to measured modal data (e.g. the paper's Table 3).
+
+One parameter set is shared by all test tensions.  Free parameters (`PARAMETERS`) are mapped to an
+unconstrained vector u by a log-sigmoid (positive, bounded) or sigmoid (signed, bounded) transform, so
+positivity and bounds hold by construction.  The loss is
+
+    L = sum_i rho(sqrt(w_f) (f_i - f_i^meas) / f_i^meas; 0.05) + rho(sqrt(w_z) log(zeta_i / zeta_i^meas); 0.5)
+
+over the fitted measured modes i, with rho(r; d) = r^2 for |r| << d (least squares) growing only
+linearly beyond d (soft-L1, the default ``robust=True``): a few modes no planar model can explain (the
+paper's 91.4 N set) then cannot drag the whole fit.  ``robust=False`` gives plain least squares.
+
+At each tension the measured modes are matched to the model's lowest modes
+by an order-preserving assignment that minimises the squared log-frequency distance (dynamic
+programming), recomputed at every iteration: it survives mode crossings (frequencies, not ranks or labels,
+are matched) and modes the test missed.  Gradients flow through the equilibrium (optimistix implicit
+adjoint) and the eigen-analysis (Rayleigh-quotient / implicit-function derivatives) — no finite
+differences: one compiled function returns the residual vector and its forward-mode Jacobian in u
+(p <= 8 tangents), which gives the gradient 2 J^T r, the L-BFGS line search values and, at the end, the
+Gauss-Newton covariance, so the whole calibration compiles once.  optax Adam, then optax's L-BFGS
+direction with a backtracking (Armijo) line search, from several starts; the best is kept.
+
+Uncertainty: Gauss-Newton covariance s^2 (J^T J)^-1 of the physical parameters from the residual
+Jacobian (forward-mode autodiff), s^2 = RSS / (m - p); correlations; warnings for parameters whose
+relative standard error exceeds 50 %, that sit at a bound, or whose J^T J direction is near-singular.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+
+from .cable import Cable
+from .measurements import ModalData
+from .modal import modes
+from .model import discretise
+from .statics import check_tension, equilibrium
+
+__all__ = ["PARAMETERS", "Calibration", "calibrate", "predict", "match_modes", "DEFAULT_FREE"]
+
+#: name -> (kind, lower, upper, default start, unit).  Cable fields keep their Cable names.
+PARAMETERS = {
+    "axial_stiffness_n": ("log", 1e4, 1e8, 1e6, "N"),
+    "bending_stiffness_n_m2": ("log", 1e-3, 10.0, 0.5153, "N m^2"),
+    "tension_scale": ("log", 0.8, 1.25, 1.0, "-"),
+    "tension_offset_n": ("linear", -20.0, 20.0, 0.0, "N"),
+    "axial_damping_n_s": ("log", 1e-4, 1e4, 1.0, "N s"),
+    "shear_damping_n_s": ("log", 1e-4, 1e4, 1.0, "N s"),
+    "bending_damping_n_m2_s": ("log", 1e-7, 1.0, 1e-4, "N m^2 s"),
+    "mass_damping_1_s": ("log", 1e-4, 10.0, 0.1, "1/s"),
+}
+DEFAULT_FREE = ("axial_stiffness_n", "tension_scale", "axial_damping_n_s", "bending_damping_n_m2_s",
+                "mass_damping_1_s")
+_CABLE_FREE = ("axial_stiffness_n", "bending_stiffness_n_m2", "axial_damping_n_s", "shear_damping_n_s",
+               "bending_damping_n_m2_s", "mass_damping_1_s")
+
+
+def _to_physical(name, u):
+    kind, lo, hi, _, _ = PARAMETERS[name]
+    s = jax.nn.sigmoid(u)
+    if kind == "log":
+        return jnp.exp(math.log(lo) + (math.log(hi) - math.log(lo)) * s)
+    return lo + (hi - lo) * s
+
+
+def _to_unconstrained(name, value):
+    kind, lo, hi, _, _ = PARAMETERS[name]
+    s = (math.log(value) - math.log(lo)) / (math.log(hi) - math.log(lo)) if kind == "log" else (value - lo) / (hi - lo)
+    s = min(max(s, 1e-9), 1 - 1e-9)
+    return math.log(s / (1 - s))
+
+
+def _configure(cable: Cable, params: dict) -> tuple[Cable, jax.Array, jax.Array]:
+    fields = [k for k in params if k in _CABLE_FREE]
+    cable = eqx.tree_at(lambda c: [getattr(c, f) for f in fields], cable, [params[f] for f in fields])
+    return cable, params.get("tension_scale", 1.0), params.get("tension_offset_n", 0.0)
+
+
+@eqx.filter_jit
+def _model_modes(cable, params, tensions, segment_count, count):
+    """Frequencies, damping ratios and validity ``(T, count)`` at the measured tensions ``(T,)``."""
+    cable, scale, offset = _configure(cable, params)
+    disc = discretise(segment_count)
+
+    def one(t):
+        eq = equilibrium(cable, scale * t + offset, disc)
+        md = modes(cable, eq, disc, count)
+        return md.frequency_hz, md.damping_ratio, md.valid
+
+    return jax.vmap(one)(tensions)
+
+
+def match_modes(model_hz: np.ndarray, measured_hz: np.ndarray) -> np.ndarray:
+    """Order-preserving assignment of measured modes ``(k,)`` to model modes ``(m,)``, m >= k, minimising
+    the sum of squared log-frequency ratios (dynamic programming).  Returns model indices ``(k,)``;
+    model modes that are NaN (invalid) are never chosen."""
+    k, m = measured_hz.size, model_hz.size
+    with np.errstate(invalid="ignore"):
+        cost = np.log(model_hz[None, :] / measured_hz[:, None]) ** 2
+    cost = np.where(np.isfinite(cost), cost, np.inf)
+    best = np.full((k + 1, m + 1), np.inf)
+    best[0, :] = 0.0
+    take = np.zeros((k + 1, m + 1), dtype=bool)
+    for i in range(1, k + 1):
+        for j in range(i, m + 1):
+            skip, use = best[i, j - 1], best[i - 1, j - 1] + cost[i - 1, j - 1]
+            take[i, j] = use <= skip
+            best[i, j] = min(skip, use)
+    out, j = np.empty(k, dtype=int), m
+    for i in range(k, 0, -1):
+        while not take[i, j]:
+            j -= 1
+        out[i - 1] = j - 1
+        j -= 1
+    return out
+
+
+class Calibration(eqx.Module):
+    """Result of `calibrate` (numpy / Python values).
+
+    Attributes: free (names); values, standard_errors ``(p,)`` physical units; correlation ``(p, p)``;
+    warnings (strings); loss; iterations; starts (final loss of each start); cable (calibrated Cable);
+    tension_scale, tension_offset_n; fit (dict of arrays per measured mode: model_hz,
+    model_damping_ratio, holdout, matched); wall_time_s.
+    """
+
+    free: tuple
+    values: np.ndarray
+    standard_errors: np.ndarray
+    correlation: np.ndarray
+    warnings: tuple
+    loss: float
+    iterations: int
+    starts: tuple
+    cable: Cable
+    tension_scale: float
+    tension_offset_n: float
+    fit: dict
+    wall_time_s: float
+
+
+def _layout(data: ModalData):
+    tensions = np.unique(data.tension_n)
+    rows = [np.flatnonzero(data.tension_n == t) for t in tensions]
+    return tensions, [r[np.argsort(data.measured_hz[r])] for r in rows]
+
+
+def _robust(r, scale):
+    """Pseudo-residual with r~^2 = soft-L1 rho(r) = 2 d^2 (sqrt(1 + (r/d)^2) - 1), smooth at 0."""
+    return r * jnp.sqrt(2.0 / (jnp.sqrt(1.0 + (r / scale) ** 2) + 1.0))
+
+
+class _Problem(eqx.Module):
+    """Everything fixed during a calibration; `residual` maps u (p,) to the residual vector."""
+
+    cable: Cable
+    free: tuple = eqx.field(static=True)
+    tensions: jax.Array
+    rows: tuple
+    f_meas: jax.Array
+    z_meas: jax.Array
+    fitted: jax.Array
+    sqrt_weights: tuple = eqx.field(static=True)
+    robust: bool = eqx.field(static=True)
+    segment_count: int = eqx.field(static=True)
+    count: int = eqx.field(static=True)
+
+    def residual(self, u, assignment):
+        params = {name: _to_physical(name, u[i]) for i, name in enumerate(self.free)}
+        f, z, valid = _model_modes(self.cable, params, self.tensions, self.segment_count, self.count)
+        fm = jnp.concatenate([f[t, idx] for t, idx in enumerate(assignment)])
+        zm = jnp.concatenate([z[t, idx] for t, idx in enumerate(assignment)])
+        rf = self.sqrt_weights[0] * (fm - self.f_meas) / self.f_meas
+        known = jnp.isfinite(self.z_meas)
+        rz = self.sqrt_weights[1] * jnp.log(jnp.maximum(zm, 1e-12) / jnp.where(known, self.z_meas, 1.0))
+        rz = jnp.where(known, rz, 0.0)
+        if self.robust:
+            rf, rz = _robust(rf, 0.05), _robust(rz, 0.5)
+        r = jnp.concatenate([rf, rz]) * jnp.concatenate([self.fitted, self.fitted])
+        return r, (f, z, valid)
+
+
+@eqx.filter_jit
+def _residual_and_jacobian(problem: _Problem, u, assignment):
+    def with_value(v):
+        r, aux = problem.residual(v, assignment)
+        return r, (r, aux)
+
+    jac, (r, aux) = jax.jacfwd(with_value, has_aux=True)(u)
+    return r, jac, aux
+
+
+def calibrate(
+    cable: Cable,
+    data: ModalData,
+    free=DEFAULT_FREE,
+    *,
+    holdout_tensions=(),
+    segment_count: int = 30,
+    weights=(1.0, 0.02),
+    robust: bool = True,
+    starts: int = 3,
+    adam_steps: int = 30,
+    lbfgs_steps: int = 60,
+    seed: int = 0,
+    progress: Callable[[str], None] | None = None,
+    start_values: dict | None = None,
+) -> Calibration:
+    """Fit the ``free`` parameters (names from `PARAMETERS`) to ``data`` at the tensions not held out.
+
+    ``weights = (w_f, w_z)`` weight the relative frequency errors and the log damping ratios.
+    ``starts`` optimisations from the default start (or ``start_values``) and random points of the
+    parameter box; each runs Adam (learning rate 0.05 on u), then L-BFGS, and stops when the loss changes
+    by < 1e-10 relative over 5 iterations.  ``progress`` receives one line per iteration.
+    """
+    t0 = time.perf_counter()
+    free = tuple(free)
+    unknown = [f for f in free if f not in PARAMETERS]
+    if unknown or not free:
+        raise ValueError(f"free={unknown[0] if unknown else free!r} is invalid: choose from {', '.join(PARAMETERS)}")
+    if len(set(free)) != len(free):
+        raise ValueError(f"free={free!r} is invalid: a parameter is named twice")
+    held = np.zeros(len(data), dtype=bool)
+    for t in holdout_tensions:
+        match = np.isclose(data.tension_n, float(t), rtol=0, atol=1e-6)
+        if not match.any():
+            raise ValueError(f"holdout={t!r} is invalid: no measured mode at that tension ({data.tensions_n.tolist()})")
+        held |= match
+    if held.all():
+        raise ValueError("holdout is invalid: it holds out every tension, nothing is left to fit")
+    cable.validate()
+    check_tension(cable, data.tension_n)
+    tensions, rows = _layout(data)
+    order = np.concatenate(rows)
+    count = min(max(len(r) for r in rows) + 2, segment_count - 1)
+    problem = _Problem(
+        cable, free, jnp.asarray(tensions), tuple(jnp.asarray(r) for r in rows),
+        jnp.asarray(data.measured_hz[order]), jnp.asarray(data.measured_damping_ratio[order]),
+        jnp.asarray((~held[order]).astype(float)), (math.sqrt(weights[0]), math.sqrt(weights[1])), bool(robust),
+        int(segment_count), int(count),
+    )
+
+    def assign(f):
+        f = np.where(np.isfinite(f), f, np.nan)
+        return tuple(jnp.asarray(match_modes(f[t], data.measured_hz[r])) for t, r in enumerate(rows))
+
+    def evaluate(u, assignment):
+        r, jac, (f, z, valid) = _residual_and_jacobian(problem, jnp.asarray(u), assignment)
+        f = np.where(np.asarray(valid), np.asarray(f), np.nan)
+        return float(jnp.sum(r**2)), np.asarray(2.0 * jac.T @ r), (np.asarray(r), np.asarray(jac), f, np.asarray(z))
+
+    rng = np.random.default_rng(seed)
+    defaults = {name: PARAMETERS[name][3] for name in free}
+    defaults.update({k: v for k, v in (start_values or {}).items() if k in defaults})
+    u_default = np.asarray([_to_unconstrained(n, defaults[n]) for n in free])
+    say = progress or (lambda line: None)
+    results, total_iterations = [], 0
+    for start in range(starts):
+        u = u_default if start == 0 else rng.uniform(-2.5, 2.5, size=len(free))
+        _, _, (_, _, f, _) = evaluate(u, assign(np.full((len(rows), count), 1.0)))
+        assignment = assign(f)
+        loss, grad, (_, _, f, _) = evaluate(u, assignment)
+        history = [loss]
+        adam, adam_state = optax.adam(0.05), None
+        lbfgs, lbfgs_state = optax.scale_by_lbfgs(), None
+        for it in range(adam_steps + lbfgs_steps):
+            phase = "adam" if it < adam_steps else "lbfgs"
+            if phase == "adam":
+                adam_state = adam.init(jnp.asarray(u)) if adam_state is None else adam_state
+                step, adam_state = adam.update(jnp.asarray(grad), adam_state)
+                u_new = u + np.asarray(step)
+                new = evaluate(u_new, assignment)
+            else:
+                lbfgs_state = lbfgs.init(jnp.asarray(u)) if lbfgs_state is None else lbfgs_state
+                direction, next_state = lbfgs.update(jnp.asarray(grad), lbfgs_state, jnp.asarray(u))
+                direction = -np.asarray(direction)
+                slope = float(grad @ direction)
+                if slope >= 0:  # not a descent direction: fall back to steepest descent
+                    direction, slope = -grad, -float(grad @ grad)
+                alpha, new = 1.0, None
+                for _ in range(20):  # backtracking Armijo line search
+                    trial = evaluate(u + alpha * direction, assignment)
+                    if np.isfinite(trial[0]) and trial[0] <= loss + 1e-4 * alpha * slope:
+                        new = trial
+                        break
+                    alpha *= 0.5
+                if new is None:
+                    break
+                u_new = u + alpha * direction
+                lbfgs_state = next_state
+            if not np.isfinite(new[0]):
+                break
+            u, (loss, grad, (_, _, f, _)) = u_new, new
+            assignment = assign(f)
+            history.append(loss)
+            total_iterations += 1
+            say(f"start {start + 1}/{starts} {phase:<5} {it + 1:>3}  loss {loss:.6e}  "
+                f"|grad| {np.linalg.norm(grad):.2e}")
+            if phase == "lbfgs" and len(history) > 5 and abs(history[-6] - loss) <= 1e-10 * abs(loss):
+                break
+        loss, grad, _ = evaluate(u, assignment)
+        results.append((loss, np.asarray(u), assignment))
+    best_loss, u_best, assignment = min(results, key=lambda item: item[0] if np.isfinite(item[0]) else np.inf)
+    if not np.isfinite(best_loss):
+        raise ValueError("calibration failed: the loss is not finite at any start (check the data and bounds)")
+    _, _, (r, jac_u, f, z) = evaluate(u_best, assignment)
+    values = np.asarray([float(_to_physical(n, u_best[i])) for i, n in enumerate(free)])
+    errors, correlation, warnings = _uncertainty(free, u_best, values, r, jac_u, int((~held).sum()))
+    model_hz, model_zeta = np.full(len(data), np.nan), np.full(len(data), np.nan)
+    for t, rws in enumerate(rows):
+        model_hz[rws], model_zeta[rws] = f[t, np.asarray(assignment[t])], z[t, np.asarray(assignment[t])]
+    fitted, scale, offset = _configure(cable, {n: jnp.asarray(values[i]) for i, n in enumerate(free)})
+    fit = {"model_hz": model_hz, "model_damping_ratio": model_zeta, "holdout": held}
+    return Calibration(free, values, errors, correlation, tuple(warnings), best_loss, total_iterations,
+                       tuple(item[0] for item in results), fitted, float(scale), float(offset), fit,
+                       time.perf_counter() - t0)
+
+
+def _uncertainty(free, u, values, r, jac_u, fitted_modes):
+    """Gauss-Newton covariance s^2 (J^T J)^-1 of the physical parameters (J by the chain rule from the
+    Jacobian in u), their correlation, and warnings for what the data do not constrain."""
+    d_theta_d_u = np.asarray([float(jax.grad(lambda v, n=n: _to_physical(n, v))(float(u[i])))
+                              for i, n in enumerate(free)])
+    jac = jac_u / d_theta_d_u[None, :]
+    keep = np.any(jac != 0.0, axis=1) | (r != 0.0)  # drop the zeroed rows of held-out modes
+    r, jac = r[keep], jac[keep]
+    m, p = jac.shape
+    s2 = float(r @ r) / max(m - p, 1)
+    scale = np.where(values != 0, np.abs(values), 1.0)
+    jn = jac * scale[None, :]  # relative parameters: better conditioned
+    gram = jn.T @ jn
+    eig = np.linalg.eigvalsh(gram)
+    cov = np.linalg.pinv(gram, rcond=1e-12) * s2 * np.outer(scale, scale)
+    errors = np.sqrt(np.maximum(np.diag(cov), 0.0))
+    d = np.sqrt(np.maximum(np.diag(cov), 1e-300))
+    correlation = cov / np.outer(d, d)
+    warnings = []
+    for i, name in enumerate(free):
+        rel = errors[i] / abs(values[i]) if values[i] != 0 else np.inf
+        _, lo, hi, _, _ = PARAMETERS[name]
+        if rel > 0.5:
+            warnings.append(f"{name} is poorly constrained by the data (standard error {100 * rel:.0f} %)")
+        if abs(float(u[i])) > 8.0:
+            warnings.append(f"{name}={values[i]:.4g} sits at a bound of [{lo:g}, {hi:g}]")
+    if eig[0] <= 1e-10 * eig[-1]:
+        warnings.append("the data do not separate all free parameters (J^T J is near-singular)")
+    if 2 * fitted_modes <= p:
+        warnings.append(f"{2 * fitted_modes} residuals for {p} parameters: the standard errors are not meaningful")
+    return errors, correlation, warnings
+
+
+def predict(cable: Cable, data: ModalData, segment_count: int = 30, tension_scale=1.0, tension_offset_n=0.0) -> dict:
+    """Model frequencies and damping ratios matched to every measured mode of ``data`` (numpy arrays)."""
+    tensions, rows = _layout(data)
+    count = min(max(len(r) for r in rows) + 2, segment_count - 1)
+    params = {"tension_scale": jnp.asarray(tension_scale), "tension_offset_n": jnp.asarray(tension_offset_n)}
+    f, z, valid = (np.asarray(a) for a in _model_modes(cable, params, jnp.asarray(tensions), segment_count, count))
+    f = np.where(valid, f, np.nan)
+    model_hz, model_zeta = np.full(len(data), np.nan), np.full(len(data), np.nan)
+    for t, r in enumerate(rows):
+        idx = match_modes(f[t], data.measured_hz[r])
+        model_hz[r], model_zeta[r] = f[t, idx], z[t, idx]
+    return {"model_hz": model_hz, "model_damping_ratio": model_zeta}
