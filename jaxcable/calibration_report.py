@@ -51,11 +51,11 @@ def load_calibration_study(path: str | Path | None) -> dict:
             _fail("study", str(path), err.strerror)
         except tomllib.TOMLDecodeError as err:
             raise ValueError(f"study={str(path)!r} is not valid TOML: {err}") from None
+    if raw.get("study", "calibration") != "calibration":
+        _fail("study", raw["study"], "jaxcable calibrate runs study = 'calibration' (use jaxcable sweep for others)")
     for key in raw:
         if key not in _TOP:
             raise ValueError(f"{key} is an unknown key (known: {', '.join(sorted(_TOP))})")
-    if raw.get("study", "calibration") != "calibration":
-        _fail("study", raw["study"], "use 'calibration' with jaxcable calibrate")
     study = {"name": str(raw.get("name", path.stem if path else "calibration"))}
     data = raw.get("data", "table3")
     if not isinstance(data, str) or not data:

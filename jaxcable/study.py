@@ -91,10 +91,12 @@ def load_study(path: str | Path) -> dict:
         raise ValueError(f"study={str(path)!r} is invalid: {err.strerror}") from None
     except tomllib.TOMLDecodeError as err:
         raise ValueError(f"study={str(path)!r} is not valid TOML: {err}") from None
-    _check_keys(raw, _TOP, "")
     kind = raw.get("study")
+    if kind == "calibration":
+        raise ValueError("study='calibration' is invalid here: run calibration studies with 'jaxcable calibrate'")
     if kind not in ("tension_sweep", "convergence"):
         raise ValueError(f"study={kind!r} is invalid: use 'tension_sweep' or 'convergence'")
+    _check_keys(raw, _TOP, "")
     cable_fields = raw.get("cable", {})
     _check_keys(cable_fields, set(Cable.__dataclass_fields__), "cable")
     for key, value in cable_fields.items():

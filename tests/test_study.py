@@ -96,3 +96,12 @@ def test_shipped_study_files_load():
     for name in ("tension_sweep", "convergence"):
         study = load_study(Path(__file__).resolve().parents[1] / "sweeps" / f"{name}.toml")
         assert study["study"] == name
+
+
+def test_each_command_points_to_the_other_for_the_wrong_study_kind(tmp_path):
+    from jaxcable.calibration_report import load_calibration_study
+
+    with pytest.raises(ValueError, match="jaxcable calibrate"):
+        load_study(write(tmp_path, 'study = "calibration"\ndata = "table3"\n'))
+    with pytest.raises(ValueError, match="jaxcable sweep"):
+        load_calibration_study(write(tmp_path, SMALL_SWEEP))
