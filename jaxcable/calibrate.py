@@ -43,7 +43,7 @@ from .modal import modes
 from .model import discretise
 from .statics import check_tension, equilibrium
 
-__all__ = ["PARAMETERS", "Calibration", "calibrate", "predict", "match_modes", "DEFAULT_FREE"]
+__all__ = ["PARAMETERS", "Calibration", "calibrate", "predict", "match_modes", "check_free", "DEFAULT_FREE"]
 
 #: name -> (kind, lower, upper, default start, unit).  Cable fields keep their Cable names.
 PARAMETERS = {
@@ -60,6 +60,32 @@ DEFAULT_FREE = ("axial_stiffness_n", "tension_scale", "axial_damping_n_s", "bend
                 "mass_damping_1_s")
 _CABLE_FREE = ("axial_stiffness_n", "bending_stiffness_n_m2", "axial_damping_n_s", "shear_damping_n_s",
                "bending_damping_n_m2_s", "mass_damping_1_s")
+
+
+def check_free(free, label: str = "free") -> tuple:
+    """The free-parameter names as a tuple; ValueError naming ``label`` for an unknown, repeated or empty
+    choice."""
+    free = tuple(free)
+    for name in free:
+        if name not in PARAMETERS:
+            raise ValueError(f"{label}={name!r} is invalid: choose from {', '.join(PARAMETERS)}")
+    if not free or len(set(free)) != len(free):
+        raise ValueError(f"{label}={free!r} is invalid: name each free parameter once, at least one")
+    return free
+
+
+def _mode_count(rows, segment_count: int) -> int:
+    """Model modes per tension: the most measured at any tension plus 2 (room for missed modes)."""
+    return min(max(len(r) for r in rows) + 2, segment_count - 1)
+
+
+def _per_mode(rows, f, z, assignment, size: int):
+    """Model frequency and damping ratio ``(size,)`` for each measured mode from the assigned model modes."""
+    model_hz, model_zeta = np.full(size, np.nan), np.full(size, np.nan)
+    for t, r in enumerate(rows):
+        idx = np.asarray(assignment[t])
+        model_hz[r], model_zeta[r] = f[t, idx], z[t, idx]
+    return model_hz, model_zeta
 
 
 def _to_physical(name, u):
@@ -128,7 +154,7 @@ class Calibration(eqx.Module):
     Attributes: free (names); values, standard_errors ``(p,)`` physical units; correlation ``(p, p)``;
     warnings (strings); loss; iterations; starts (final loss of each start); cable (calibrated Cable);
     tension_scale, tension_offset_n; fit (dict of arrays per measured mode: model_hz,
-    model_damping_ratio, holdout, matched); wall_time_s.
+    model_damping_ratio, holdout); wall_time_s.
     """
 
     free: tuple
@@ -221,12 +247,7 @@ def calibrate(
     by < 1e-10 relative over 5 iterations.  ``progress`` receives one line per iteration.
     """
     t0 = time.perf_counter()
-    free = tuple(free)
-    unknown = [f for f in free if f not in PARAMETERS]
-    if unknown or not free:
-        raise ValueError(f"free={unknown[0] if unknown else free!r} is invalid: choose from {', '.join(PARAMETERS)}")
-    if len(set(free)) != len(free):
-        raise ValueError(f"free={free!r} is invalid: a parameter is named twice")
+    free = check_free(free)
     held = np.zeros(len(data), dtype=bool)
     for t in holdout_tensions:
         match = np.isclose(data.tension_n, float(t), rtol=0, atol=1e-6)
@@ -239,7 +260,7 @@ def calibrate(
     check_tension(cable, data.tension_n)
     tensions, rows = _layout(data)
     order = np.concatenate(rows)
-    count = min(max(len(r) for r in rows) + 2, segment_count - 1)
+    count = _mode_count(rows, segment_count)
     problem = _Problem(
         cable, free, jnp.asarray(tensions), tuple(jnp.asarray(r) for r in rows),
         jnp.asarray(data.measured_hz[order]), jnp.asarray(data.measured_damping_ratio[order]),
@@ -305,17 +326,16 @@ def calibrate(
                 f"|grad| {np.linalg.norm(grad):.2e}")
             if phase == "lbfgs" and len(history) > 5 and abs(history[-6] - loss) <= 1e-10 * abs(loss):
                 break
-        loss, grad, _ = evaluate(u, assignment)
-        results.append((loss, np.asarray(u), assignment))
-    best_loss, u_best, assignment = min(results, key=lambda item: item[0] if np.isfinite(item[0]) else np.inf)
+        loss, _, final = evaluate(u, assignment)
+        results.append((loss, np.asarray(u), assignment, final))
+    best_loss, u_best, assignment, (r, jac_u, f, z) = min(
+        results, key=lambda item: item[0] if np.isfinite(item[0]) else np.inf
+    )
     if not np.isfinite(best_loss):
         raise ValueError("calibration failed: the loss is not finite at any start (check the data and bounds)")
-    _, _, (r, jac_u, f, z) = evaluate(u_best, assignment)
     values = np.asarray([float(_to_physical(n, u_best[i])) for i, n in enumerate(free)])
     errors, correlation, warnings = _uncertainty(free, u_best, values, r, jac_u, int((~held).sum()))
-    model_hz, model_zeta = np.full(len(data), np.nan), np.full(len(data), np.nan)
-    for t, rws in enumerate(rows):
-        model_hz[rws], model_zeta[rws] = f[t, np.asarray(assignment[t])], z[t, np.asarray(assignment[t])]
+    model_hz, model_zeta = _per_mode(rows, f, z, assignment, len(data))
     fitted, scale, offset = _configure(cable, {n: jnp.asarray(values[i]) for i, n in enumerate(free)})
     fit = {"model_hz": model_hz, "model_damping_ratio": model_zeta, "holdout": held}
     return Calibration(free, values, errors, correlation, tuple(warnings), best_loss, total_iterations,
@@ -359,12 +379,10 @@ def _uncertainty(free, u, values, r, jac_u, fitted_modes):
 def predict(cable: Cable, data: ModalData, segment_count: int = 30, tension_scale=1.0, tension_offset_n=0.0) -> dict:
     """Model frequencies and damping ratios matched to every measured mode of ``data`` (numpy arrays)."""
     tensions, rows = _layout(data)
-    count = min(max(len(r) for r in rows) + 2, segment_count - 1)
+    count = _mode_count(rows, segment_count)
     params = {"tension_scale": jnp.asarray(tension_scale), "tension_offset_n": jnp.asarray(tension_offset_n)}
     f, z, valid = (np.asarray(a) for a in _model_modes(cable, params, jnp.asarray(tensions), segment_count, count))
     f = np.where(valid, f, np.nan)
-    model_hz, model_zeta = np.full(len(data), np.nan), np.full(len(data), np.nan)
-    for t, r in enumerate(rows):
-        idx = match_modes(f[t], data.measured_hz[r])
-        model_hz[r], model_zeta[r] = f[t, idx], z[t, idx]
+    assignment = [match_modes(f[t], data.measured_hz[r]) for t, r in enumerate(rows)]
+    model_hz, model_zeta = _per_mode(rows, f, z, assignment, len(data))
     return {"model_hz": model_hz, "model_damping_ratio": model_zeta}

@@ -16,8 +16,6 @@ Study file (TOML; every key optional; unknown keys are errors naming the key)::
 
 from __future__ import annotations
 
-import csv
-import io
 import json
 import math
 import tomllib
@@ -25,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .files import write_atomically
+from .files import csv_text, json_ready, write_atomically
 
 __all__ = ["load_calibration_study", "run_calibration", "agreement_counts"]
 
@@ -39,7 +37,7 @@ def _fail(key, value, why):
 def load_calibration_study(path: str | Path | None) -> dict:
     """Read a calibration study file (``None``: all defaults, the shipped Table 3)."""
     from .cable import Cable
-    from .calibrate import DEFAULT_FREE, PARAMETERS
+    from .calibrate import DEFAULT_FREE, PARAMETERS, check_free
 
     raw, base = {}, Path(".")
     if path is not None:
@@ -62,12 +60,9 @@ def load_calibration_study(path: str | Path | None) -> dict:
         _fail("data", data, "'table3' or a CSV / JSON file path")
     study["data"] = data if data == "table3" or Path(data).is_absolute() else str(base / data)
     free = raw.get("free", list(DEFAULT_FREE))
-    if not isinstance(free, list) or not free:
-        _fail("free", free, "a non-empty list of parameter names")
-    for name in free:
-        if name not in PARAMETERS:
-            _fail("free", name, f"choose from {', '.join(PARAMETERS)}")
-    study["free"] = free
+    if not isinstance(free, list):
+        _fail("free", free, "a list of parameter names")
+    study["free"] = list(check_free(free))
     holdout = raw.get("holdout_n", [])
     if not isinstance(holdout, list) or not all(isinstance(t, (int, float)) for t in holdout):
         _fail("holdout_n", holdout, "a list of tensions [N]")
@@ -131,19 +126,19 @@ def run_calibration(study: dict, out_dir: str | Path | None, progress=None) -> d
     report = {
         "name": study["name"],
         "data": data.source,
-        "parameters": {name: {"value": float(cal.values[i]), "standard_error": float(cal.standard_errors[i]),
+        "parameters": {name: {"value": cal.values[i], "standard_error": cal.standard_errors[i],
                               "unit": PARAMETERS[name][4]} for i, name in enumerate(cal.free)},
-        "correlation": np.round(cal.correlation, 4).tolist(),
-        "warnings": list(cal.warnings),
+        "correlation": np.round(cal.correlation, 4),
+        "warnings": cal.warnings,
         "loss": cal.loss,
-        "starts_loss": list(cal.starts),
+        "starts_loss": cal.starts,
         "iterations": cal.iterations,
         "wall_time_s": cal.wall_time_s,
         "modes": [
-            {"tension_n": float(data.tension_n[i]), "measured_hz": float(data.measured_hz[i]),
-             "model_hz": _num(fit["model_hz"][i]), "measured_damping_ratio": _num(data.measured_damping_ratio[i]),
-             "model_damping_ratio": _num(fit["model_damping_ratio"][i]), "holdout": bool(held[i]),
-             "paper_hz": _num(data.paper_hz[i]), "paper_damping_ratio": _num(data.paper_damping_ratio[i])}
+            {"tension_n": data.tension_n[i], "measured_hz": data.measured_hz[i],
+             "model_hz": fit["model_hz"][i], "measured_damping_ratio": data.measured_damping_ratio[i],
+             "model_damping_ratio": fit["model_damping_ratio"][i], "holdout": bool(held[i]),
+             "paper_hz": data.paper_hz[i], "paper_damping_ratio": data.paper_damping_ratio[i]}
             for i in range(len(data))
         ],
     }
@@ -155,25 +150,15 @@ def run_calibration(study: dict, out_dir: str | Path | None, progress=None) -> d
     if np.isfinite(data.paper_hz).any():
         paper = (data.measured_hz, data.paper_hz, data.measured_damping_ratio, data.paper_damping_ratio)
         report["agreement"]["paper_simulation"] = agreement_counts(*paper)
+    report = json_ready(report)
     if out_dir is not None:
         from .plot import calibration_png
 
         stem = Path(out_dir) / study["name"]
         paths = {"json": f"{stem}.json", "csv": f"{stem}.csv", "png": f"{stem}.png"}
         report["files"] = paths
-        write_atomically({paths["json"]: json.dumps(report, indent=1), paths["csv"]: _modes_csv(report["modes"]),
+        modes = report["modes"]
+        write_atomically({paths["json"]: json.dumps(report, indent=1),
+                          paths["csv"]: csv_text(list(modes[0]), [list(m.values()) for m in modes]),
                           paths["png"]: calibration_png(data, fit)})
     return report
-
-
-def _num(value):
-    value = float(value)
-    return value if math.isfinite(value) else None
-
-
-def _modes_csv(rows: list[dict]) -> str:
-    buffer = io.StringIO()
-    writer = csv.DictWriter(buffer, fieldnames=list(rows[0]), lineterminator="\n")
-    writer.writeheader()
-    writer.writerows(rows)
-    return buffer.getvalue()

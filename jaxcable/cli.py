@@ -146,12 +146,9 @@ def _calibrate_command(args) -> dict:
     if args.data:
         study["data"] = args.data
     if args.free:
-        from .calibrate import PARAMETERS
+        from .calibrate import check_free
 
-        for name in args.free:
-            if name not in PARAMETERS:
-                raise CliError(f"--free={name!r} is invalid: choose from {', '.join(PARAMETERS)}")
-        study["free"] = list(args.free)
+        study["free"] = list(check_free(args.free, "--free"))
         study["start"] = {k: v for k, v in study["start"].items() if k in study["free"]}
     if args.holdout:
         study["holdout_n"] = list(args.holdout)

@@ -23,8 +23,6 @@ that fails leaves no half-written file.
 
 from __future__ import annotations
 
-import csv
-import io
 import json
 import math
 import time
@@ -33,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .files import write_atomically
+from .files import csv_text, json_ready, write_atomically
 
 __all__ = ["load_study", "run_study"]
 
@@ -146,29 +144,6 @@ def load_study(path: str | Path) -> dict:
     return study
 
 
-def _csv(header: list[str], rows: list[list]) -> str:
-    buffer = io.StringIO()
-    writer = csv.writer(buffer, lineterminator="\n")
-    writer.writerow(header)
-    writer.writerows(rows)
-    return buffer.getvalue()
-
-
-def _clean(value):
-    """JSON-ready copy: arrays to lists, non-finite numbers to null."""
-    if isinstance(value, dict):
-        return {k: _clean(v) for k, v in value.items()}
-    if isinstance(value, (float, np.floating)):
-        return float(value) if math.isfinite(value) else None
-    if isinstance(value, np.ndarray):
-        return [_clean(v) for v in value.tolist()] if value.ndim else _clean(value.item())
-    if isinstance(value, (list, tuple)):
-        return [_clean(v) for v in value]
-    if isinstance(value, (np.integer, np.bool_)):
-        return value.item()
-    return value
-
-
 def _tension_sweep(study: dict, progress):
     from .modal import ANTISYMMETRIC, KIND_NAMES, SYMMETRIC
     from .sweep import sweep, track_modes
@@ -212,9 +187,10 @@ def _tension_sweep(study: dict, progress):
         n_sym, n_anti = max(len(sym), 1), max(len(anti), 1)
         sym_curve, anti_curve = [], []
         for hb in h:
-            lam2 = irvine_lambda2(hb, span, w, ea) if w > 0 else np.inf
-            sym_curve.append(irvine_symmetric_frequencies_hz(hb, span, mu, lam2, n_sym) if w > 0 else
-                             (2 * np.arange(n_sym) + 1) / (2 * span) * np.sqrt(hb / mu))
+            if w > 0:
+                sym_curve.append(irvine_symmetric_frequencies_hz(hb, span, mu, irvine_lambda2(hb, span, w, ea), n_sym))
+            else:  # no sag: the taut string's odd modes
+                sym_curve.append((2 * np.arange(n_sym) + 1) / (2 * span) * np.sqrt(hb / mu))
             anti_curve.append(taut_string_antisymmetric_frequencies_hz(hb, span, mu, n_anti))
         continuum = {"symmetric_hz": np.asarray(sym_curve), "antisymmetric_hz": np.asarray(anti_curve)}
     measured = None
@@ -238,7 +214,7 @@ def _tension_sweep(study: dict, progress):
                       for j, n in enumerate(names)}}
     figure = {"tension_n": tension, "frequency_hz": f, "names": names, "kind": kind[0],
               "continuum": continuum, "measured": measured}
-    return summary, data, _csv(header, rows), ("tension_sweep", figure)
+    return summary, data, csv_text(header, rows), ("tension_sweep", figure)
 
 
 def _convergence(study: dict, progress):
@@ -272,7 +248,7 @@ def _convergence(study: dict, progress):
                  "sensitivity": {name: {"unit": unit, "values": res.sensitivity[p],
                                         "extrapolated": res.extrapolated_sensitivity[p]}
                                  for p, (name, _, unit) in enumerate(SENSITIVITY_PARAMETERS)}})
-    return summary, data, _csv(header, rows), ("convergence", res)
+    return summary, data, csv_text(header, rows), ("convergence", res)
 
 
 def run_study(study: dict, out_dir: str | Path, progress=None) -> dict:
@@ -294,5 +270,7 @@ def run_study(study: dict, out_dir: str | Path, progress=None) -> dict:
     summary = {"study": study["study"], "name": study["name"], **summary,
                "wall_time_s": time.perf_counter() - start, "files": paths}
     document = {"summary": summary, "cable": study["cable"], "results": data}
-    write_atomically({paths["csv"]: table, paths["json"]: json.dumps(_clean(document), indent=1), paths["png"]: png})
-    return _clean(summary)
+    write_atomically(
+        {paths["csv"]: table, paths["json"]: json.dumps(json_ready(document), indent=1), paths["png"]: png}
+    )
+    return json_ready(summary)
