@@ -81,8 +81,13 @@ def richardson(n: np.ndarray, values: np.ndarray) -> tuple[np.ndarray, np.ndarra
     p = 0.5 * (lo + hi)
     valid = np.isfinite(ratio) & (ratio > model_ratio(0.05)) & (ratio < model_ratio(12.0))
     p = np.where(valid, p, np.nan)
-    limit = f3 - (f2 - f3) * n3**-p / (n2**-p - n3**-p)
-    return np.where(valid, limit, f3), p
+    return np.where(valid, _richardson_limit(n, values, p), f3), p
+
+
+def _richardson_limit(n: np.ndarray, values: np.ndarray, order) -> np.ndarray:
+    """f_inf = f_N - (f_{N-1} - f_N) n_N^-p / (n_{N-1}^-p - n_N^-p) for ``values (N, k)`` and order p."""
+    n2, n3 = float(n[-2]), float(n[-1])
+    return values[-1] - (values[-2] - values[-1]) * n3**-order / (n2**-order - n3**-order)
 
 
 @eqx.filter_jit
@@ -134,11 +139,8 @@ def convergence_study(
         tension = jnp.full(n.size, float(tension_n))
         s = _sensitivities(cable, tension, jnp.asarray(n, jnp.int32), int(n.max()), end_condition, int(count))
         sens = np.moveaxis(np.asarray(s), 1, 0)  # (P, N, k)
-        for i in range(sens.shape[0]):
-            values = sens[i]
-            p = np.where(np.isfinite(order), order, 2.0)
-            n2, n3 = float(n[-2]), float(n[-1])
-            sens_limit[i] = values[-1] - (values[-2] - values[-1]) * n3**-p / (n2**-p - n3**-p)
+        p = np.where(np.isfinite(order), order, 2.0)  # the frequencies' observed order
+        sens_limit = np.stack([_richardson_limit(n, values, p) for values in sens])
     return ConvergenceStudy(
         segment_count=n,
         frequency_hz=f,
