@@ -157,6 +157,10 @@ def _tension_residual(y, args):
     return force, load_cell_force(q, stretch_m, cable, disc) / tension_n - 1.0
 
 
+def _all_finite(tree) -> jax.Array:
+    return jnp.all(jnp.stack([jnp.all(jnp.isfinite(x)) for x in jax.tree_util.tree_leaves(tree)]))
+
+
 def _polish(residual, y, args):
     """One more Newton step on the value only.  Newton stops once the step is below its tolerance, so this
     step takes the solution to round-off (quadratic convergence); gradients still come from the implicit
@@ -165,7 +169,7 @@ def _polish(residual, y, args):
     value, linear = jax.linearize(lambda z: residual(z, args_fixed), y_fixed)
     operator = lx.FunctionLinearOperator(linear, jax.eval_shape(lambda: y_fixed))
     step = lx.linear_solve(operator, value, ChainSolver(), throw=False).value
-    finite = jnp.all(jnp.stack([jnp.all(jnp.isfinite(x)) for x in jax.tree_util.tree_leaves(step)]))
+    finite = _all_finite(step)
     return jax.tree_util.tree_map(lambda a, b: a - jnp.where(finite, b, 0.0), y, step)
 
 
@@ -175,8 +179,7 @@ def _root_find(residual, y0, args):
         residual, _NEWTON, y0, args=args, max_steps=_MAX_STEPS, throw=False, adjoint=_ADJOINT
     )
     value = _polish(residual, sol.value, args)
-    finite = jnp.all(jnp.stack([jnp.all(jnp.isfinite(x)) for x in jax.tree_util.tree_leaves(value)]))
-    return value, (sol.result == optx.RESULTS.successful) & finite, sol.stats["num_steps"]
+    return value, (sol.result == optx.RESULTS.successful) & _all_finite(value), sol.stats["num_steps"]
 
 
 def _finish(q, stretch_m, cable, disc, ok, steps) -> Equilibrium:
@@ -205,9 +208,9 @@ def equilibrium(cable: Cable, tension_n, disc: Discretisation) -> Equilibrium:
     q0, chord = catenary_guess(cable, _horizontal_from_tension(cable, tension_n), disc)
     y0 = (q0, chord - cable.span_m)
     (q, stretch), ok, steps = _root_find(_tension_residual, y0, (cable, disc, tension_n))
-    reading = load_cell_force(q, stretch, cable, disc)
-    ok = ok & (jnp.abs(reading - tension_n) <= TENSION_RTOL * jnp.abs(tension_n))
-    return _finish(q, stretch, cable, disc, ok, steps)
+    eq = _finish(q, stretch, cable, disc, ok, steps)
+    on_target = jnp.abs(eq.tension_n - tension_n) <= TENSION_RTOL * jnp.abs(tension_n)
+    return eqx.tree_at(lambda e: e.converged, eq, ok & on_target)
 
 
 def _chord_of(cable: Cable, h, disc):
