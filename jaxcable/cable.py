@@ -102,6 +102,14 @@ class Cable(eqx.Module):
         return self.density_kg_m3 * self.area_m2
 
     @property
+    def damping_coefficients(self) -> jax.Array:
+        """``(4,)``: every damping input (axial, shear, bending dampers, mass-proportional); all zero means
+        C = 0 exactly."""
+        return jnp.stack(
+            [self.axial_damping_n_s, self.shear_damping_n_s, self.bending_damping_n_m2_s, self.mass_damping_1_s]
+        )
+
+    @property
     def weight_per_length_n_m(self) -> jax.Array:
         """w = mu * g [N/m]."""
         return self.mass_per_length_kg_m * self.gravity_m_s2

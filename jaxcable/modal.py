@@ -120,8 +120,7 @@ def undamped_modes(lin: Linearisation) -> tuple[jax.Array, jax.Array]:
     """All eigenpairs of K phi = omega^2 M phi (dense ``eigh``, the reference): ``omega^2 (3 size,)``
     ascending [rad^2/s^2] and mass-normalised shapes ``(3 size, 3 size)`` (columns; phi^T M phi = 1)."""
     scale = 1.0 / jnp.sqrt(lin.mass)
-    stiffness = lin.stiffness
-    reduced = scale[:, None] * stiffness * scale[None, :]
+    reduced = scale[:, None] * lin.stiffness * scale[None, :]
     omega2, vectors = jnp.linalg.eigh(0.5 * (reduced + reduced.T))
     return omega2, scale[:, None] * vectors
 
@@ -346,10 +345,7 @@ def modes(
 
     # decided from the cable alone, so that under vmap over tensions the predicate stays unbatched and
     # an undamped sweep skips the refinement instead of computing both branches
-    dampers = jnp.stack(
-        [cable.axial_damping_n_s, cable.shear_damping_n_s, cable.bending_damping_n_m2_s, cable.mass_damping_1_s]
-    )
-    has_damping = jnp.any(dampers != 0.0)
+    has_damping = jnp.any(cable.damping_coefficients != 0.0)
     lam, ok = jax.lax.cond(has_damping, damped, undamped, None)
     magnitude = jnp.abs(lam)
     two_pi = 2.0 * jnp.pi

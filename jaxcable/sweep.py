@@ -144,8 +144,9 @@ def sweep(
     ``equilibrium.converged`` and ``modes.valid`` (their numbers are not to be used).
     """
     tension = np.atleast_1d(np.asarray(tension_n, dtype=np.float64))
-    leaves = [np.asarray(leaf) for leaf in jax.tree_util.tree_leaves(cable)] if isinstance(cable, Cable) else []
-    batch = max([tension.size, np.size(segment_count)] + [leaf.size for leaf in leaves])
+    leaves, treedef = jax.tree_util.tree_flatten(cable) if isinstance(cable, Cable) else ([], None)
+    host_leaves = [np.asarray(leaf) for leaf in leaves]
+    batch = max([tension.size, np.size(segment_count)] + [leaf.size for leaf in host_leaves])
     counts = np.atleast_1d(np.asarray(segment_count, dtype=np.float64))
     for name, values in (("tension_n", tension), ("segment_count", counts)):
         if values.shape not in ((1,), (batch,)):
@@ -160,9 +161,7 @@ def sweep(
     chunk = min(int(chunk_size), batch)
     chunk = -(-chunk // len(devices)) * len(devices)  # a multiple of the device count
     sharding = NamedSharding(Mesh(np.asarray(devices), ("batch",)), PartitionSpec("batch"))
-    leaves, treedef = jax.tree_util.tree_flatten(cable)
-    cable_axes = tuple(0 if np.ndim(leaf) == 1 else None for leaf in leaves)
-    host_leaves = [np.asarray(leaf) for leaf in leaves]
+    cable_axes = tuple(0 if leaf.ndim == 1 else None for leaf in host_leaves)
     pieces = []
     for start in range(0, batch, chunk):
         take = np.minimum(np.arange(start, start + chunk), batch - 1)  # pad the tail with its last element
