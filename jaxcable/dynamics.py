@@ -1,0 +1,263 @@
+"""Time response of the chain: equations of motion from the energy and dissipation of `model`, sensors,
+and two solutions of them.
+
+Equations of motion.  With the constant diagonal mass M of `model`,
+``M dv/dt = -dV/dq - dD/dv + Q_hammer(t, q)`` and ``dq/dt = v`` (`vector_field`, a diffrax vector field):
+the forces are autodiff gradients of `potential_energy` and `dissipation`, the hammer's generalised force
+is the gradient of its virtual work (`loads`).  The right support stays where pre-tensioning put it.
+
+Solutions.  `simulate` integrates the nonlinear equations with diffrax and the `GeneralisedAlpha`
+solver (fixed steps sized for the modes of interest, kHz modes damped numerically; see `integrators`
+and benchmarks/RESULTS.md for the measurements behind that choice).  `linear_response` is the exact
+response of the equations linearised at the equilibrium (M, C, K of `modal.linearise`): the state is
+propagated between samples by one matrix exponential, the half-sine pulse is carried exactly by two
+extra oscillator states, so there is no discretisation error at all — the reference for small
+amplitudes, and 10-100x cheaper.
+
+Sensors.  Each reads, at a material point (arclength from the left support), the displacement, velocity
+and acceleration normal to the span (+y) from the point's rest position, by forward-mode autodiff of its
+position; the load cell reads the left wall joint's axial force (`model.load_cell_force`).
+"""
+
+from __future__ import annotations
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+
+from .cable import Cable
+from .integrators import GeneralisedAlpha
+from .loads import Hammer, material_point, point_force
+from .modal import linearise, undamped_modes
+from .model import Discretisation, dissipation, load_cell_force, mass_diagonal, potential_energy, segment_mask
+from .statics import Equilibrium
+
+__all__ = [
+    "Motion",
+    "Response",
+    "vector_field",
+    "mechanical_energy",
+    "simulate",
+    "linear_response",
+    "sample_times",
+]
+
+
+class Motion(eqx.Module):
+    """The arguments of `vector_field`: the cable, its discretisation, the fixed end stretch [m] and an
+    optional hammer."""
+
+    cable: Cable
+    disc: Discretisation
+    stretch_m: jax.Array
+    hammer: Hammer | None = None
+
+
+def vector_field(t, y, motion: Motion):
+    """``dy/dt`` for ``y = (q, v)``, each ``(size, 3)`` [m, m, rad] and [m/s, m/s, rad/s]; inert padding
+    segments stay at rest."""
+    q, v = y
+    cable, disc = motion.cable, motion.disc
+    force = -jax.grad(potential_energy)(q, motion.stretch_m, cable, disc)
+    force = force - jax.grad(dissipation, argnums=1)(q, v, motion.stretch_m, cable, disc)
+    if motion.hammer is not None:
+        pulse = jnp.stack([jnp.zeros_like(t), motion.hammer.force_n(t)])
+        force = force + point_force(q, pulse, motion.hammer.arclength_m, cable, disc)
+    real = segment_mask(disc)[:, None]
+    return v, jnp.where(real, force / mass_diagonal(cable, disc), 0.0)
+
+
+def mechanical_energy(y, motion: Motion) -> jax.Array:
+    """Kinetic plus potential energy [J] of the state ``y = (q, v)`` (inert padding segments stay at 0 and
+    contribute nothing)."""
+    q, v = y
+    real = segment_mask(motion.disc)[:, None]
+    kinetic = 0.5 * jnp.sum(jnp.where(real, mass_diagonal(motion.cable, motion.disc) * v**2, 0.0))
+    return kinetic + potential_energy(q, motion.stretch_m, motion.cable, motion.disc)
+
+
+class Response(eqx.Module):
+    """Sampled sensor signals of one simulation (``T`` samples, ``k`` sensors).
+
+    Attributes:
+        time_s: ``(T,)`` sample times [s], from 0.
+        positions_m: ``(k,)`` sensor arclengths from the left support [m].
+        displacement_m, velocity_m_s, acceleration_m_s2: ``(T, k)`` motion normal to the span (+y up) of
+            each sensor's material point, displacement from its rest position.
+        load_cell_n: ``(T,)`` left load-cell force [N].
+        force_n: ``(T,)`` hammer force [N] (zero without a hammer).
+        ok: bool; False when the integration failed (Newton did not converge, non-finite state).
+    """
+
+    time_s: jax.Array
+    positions_m: jax.Array
+    displacement_m: jax.Array
+    velocity_m_s: jax.Array
+    acceleration_m_s2: jax.Array
+    load_cell_n: jax.Array
+    force_n: jax.Array
+    ok: jax.Array
+
+
+def sample_times(sample_interval_s, sample_count: int) -> jax.Array:
+    """``(sample_count,)`` times ``k * sample_interval_s`` [s]."""
+    return jnp.arange(sample_count) * sample_interval_s
+
+
+def _hammer_history(hammer: Hammer | None, times):
+    return jnp.zeros_like(times) if hammer is None else jax.vmap(hammer.force_n)(times)
+
+
+def _read_sensors(times, states, rates, motion: Motion, eq: Equilibrium, positions_m):
+    """Sensor signals of states ``(q, v)`` and rates ``(v, a)`` sampled at ``times``."""
+    cable, disc = motion.cable, motion.disc
+
+    def one(q, v, a):
+        def point(qq):
+            return jax.vmap(lambda s: material_point(qq, s, cable, disc)[1])(positions_m)
+
+        def point_and_rate(qq, vv):
+            return jax.jvp(point, (qq,), (vv,))
+
+        (y, y_dot), (_, y_ddot) = jax.jvp(point_and_rate, (q, v), (v, a))
+        return y, y_dot, y_ddot, load_cell_force(q, motion.stretch_m, cable, disc)
+
+    y, y_dot, y_ddot, load = jax.vmap(one)(states[0], states[1], rates[1])
+    rest = jax.vmap(lambda s: material_point(eq.coordinates, s, cable, disc)[1])(positions_m)
+    return Response(times, positions_m, y - rest, y_dot, y_ddot, load, _hammer_history(motion.hammer, times), True)
+
+
+def simulate(
+    cable: Cable,
+    eq: Equilibrium,
+    disc: Discretisation,
+    y0,
+    positions_m,
+    sample_interval_s,
+    sample_count: int,
+    hammer: Hammer | None = None,
+    substeps: int = 4,
+    rho_inf: float = 0.8,
+) -> tuple[Response, diffrax.Solution]:
+    """Nonlinear response from the state ``y0 = (q, v)`` at the supports of ``eq``.
+
+    ``sample_count`` samples every ``sample_interval_s`` [s]; the integrator takes ``substeps`` fixed
+    generalised-alpha steps per sample (static), spectral radius ``rho_inf``.  Unbatched and un-jitted.
+    Returns the sensor `Response` and the diffrax solution (its ``stats`` and ``result``).
+    """
+    motion = Motion(cable, disc, eq.stretch_m, hammer)
+    times = sample_times(sample_interval_s, sample_count)
+    steps = (sample_count - 1) * substeps
+    grid = jnp.arange(steps + 1) * (sample_interval_s / substeps)
+    grid = grid.at[::substeps].set(times)  # sample times are step ends, bit for bit
+    solution = diffrax.diffeqsolve(
+        diffrax.ODETerm(vector_field),
+        GeneralisedAlpha(rho_inf=rho_inf),
+        t0=grid[0],
+        t1=grid[-1],
+        dt0=None,
+        y0=y0,
+        args=motion,
+        saveat=diffrax.SaveAt(ts=times),
+        stepsize_controller=diffrax.StepTo(ts=grid),
+        max_steps=steps + 1,
+        throw=False,
+    )
+    states = solution.ys
+    rates = jax.vmap(lambda t, q, v: vector_field(t, (q, v), motion))(times, *states)
+    response = _read_sensors(times, states, rates, motion, eq, positions_m)
+    finite = jnp.all(jnp.isfinite(states[0])) & jnp.all(jnp.isfinite(states[1]))
+    ok = (solution.result == diffrax.RESULTS.successful) & finite & eq.converged
+    return eqx.tree_at(lambda r: r.ok, response, ok), solution
+
+
+def linear_response(
+    cable: Cable,
+    eq: Equilibrium,
+    disc: Discretisation,
+    y0,
+    positions_m,
+    sample_interval_s,
+    sample_count: int,
+    hammer: Hammer | None = None,
+    cutoff_hz=None,
+) -> Response:
+    """Response of the equations linearised at ``eq`` from ``y0 = (q, v)``, by modal superposition.
+
+    The undamped modes (K phi = omega^2 M phi, mass-normalised) below ``cutoff_hz`` are kept — by default
+    0.45 / sample_interval_s, the ideal anti-aliasing filter of a delta-sigma acquisition; ``inf`` keeps
+    all 3n modes, which makes the result the exact response of the linearised system.  The modal
+    damping matrix Phi^T C Phi of the kept modes is kept whole (C is not proportional).  The modal state
+    ``z = (omega eta, d eta / dt, s, c)`` (balanced for the matrix exponential) with an oscillator
+    ``(sin, cos)(pi t / tau)`` driving the hammer is propagated sample to sample by ``expm(A dt)``, and the
+    pulse is switched off at t = tau exactly by superposing a second sine started at tau
+    (``sin(pi (t - tau) / tau) = -sin(pi t / tau)``): no time-discretisation error at all.  Sensors and
+    load cell are the linearisations of their nonlinear readings.
+    """
+    lin = linearise(cable, eq, disc)
+    q_eq = eq.coordinates
+    size = disc.size
+    nd = 3 * size
+    omega2, shapes = undamped_modes(lin)  # (nd,), (nd, nd) with shapes^T M shapes = I
+    cutoff = 0.45 / sample_interval_s if cutoff_hz is None else cutoff_hz
+    kept = (omega2 > 0.0) & (omega2 <= (2.0 * jnp.pi * cutoff) ** 2)
+    shapes = jnp.where(kept[None, :], shapes, 0.0)
+    omega = jnp.sqrt(jnp.where(kept, omega2, 0.0))
+    modal_damping = shapes.T @ lin.damping @ shapes
+    if hammer is None:
+        drive = jnp.zeros(nd)
+        omega_p, tau = jnp.asarray(jnp.pi), jnp.asarray(jnp.inf)
+    else:
+        unit = point_force(q_eq, jnp.array([0.0, 1.0]), hammer.arclength_m, cable, disc).reshape(-1)
+        drive = hammer.peak_n * (shapes.T @ unit)
+        tau = hammer.duration_s
+        omega_p = jnp.pi / tau
+    diag = jnp.diag(omega)
+    top = jnp.concatenate([jnp.zeros((nd, nd)), diag, jnp.zeros((nd, 2))], axis=1)
+    middle = jnp.concatenate([-diag, -modal_damping, drive[:, None], jnp.zeros((nd, 1))], axis=1)
+    oscillator = jnp.zeros((2, 2 * nd + 2)).at[0, -1].set(omega_p).at[1, -2].set(-omega_p)
+    system = jnp.concatenate([top, middle, oscillator], axis=0)
+
+    weight = lin.mass[:, None] * shapes  # eta = Phi^T M dq
+    eta0 = weight.T @ (y0[0] - q_eq).reshape(-1)
+    eta_dot0 = weight.T @ y0[1].reshape(-1)
+    on = 0.0 if hammer is None else 1.0
+    z0 = jnp.concatenate([omega * eta0, eta_dot0, jnp.array([0.0, on])])
+    dt = sample_interval_s
+    propagator = jax.scipy.linalg.expm(system * dt)
+    if hammer is None:
+        switch, kick = jnp.int32(sample_count + 1), jnp.zeros(2 * nd + 2)
+    else:  # the second sine, started at tau, at the first sample after tau
+        switch = jnp.floor(tau / dt).astype(jnp.int32) + 1
+        kick = jax.scipy.linalg.expm(system * (switch * dt - tau))[:, -1]
+
+    def advance(z, k):
+        z_next = propagator @ z + jnp.where(k + 1 == switch, kick, 0.0)
+        return z_next, z_next
+
+    _, rest = jax.lax.scan(advance, z0, jnp.arange(sample_count - 1))
+    states = jnp.concatenate([z0[None], rest], axis=0)  # (T, 2 nd + 2)
+
+    def point(qq):
+        return jax.vmap(lambda s: material_point(qq, s, cable, disc)[1])(positions_m)
+
+    sensing = jax.jacfwd(lambda d: point(q_eq + d.reshape(size, 3)))(jnp.zeros(nd)) @ shapes  # (k, nd)
+    cell = jax.grad(lambda d: load_cell_force(q_eq + d.reshape(size, 3), eq.stretch_m, cable, disc))(
+        jnp.zeros(nd)
+    ) @ shapes
+    eta = states[:, :nd] / jnp.where(kept, omega, 1.0)
+    eta_dot = states[:, nd : 2 * nd]
+    eta_ddot = states @ system[nd : 2 * nd].T
+    force = hammer.peak_n * states[:, -2] if hammer is not None else jnp.zeros(sample_count)
+    ok = eq.converged & jnp.all(jnp.isfinite(states))
+    return Response(
+        sample_times(dt, sample_count),
+        positions_m,
+        eta @ sensing.T,
+        eta_dot @ sensing.T,
+        eta_ddot @ sensing.T,
+        eq.tension_n + eta @ cell,
+        force,
+        ok,
+    )

@@ -1,0 +1,142 @@
+"""A diffrax solver for stiff second-order systems: generalised-alpha with a frozen-Jacobian Newton.
+
+Why this solver.  The chain's axial and shear springs put modes near 1-12 kHz next to the 2-20 Hz modes of
+interest.  Explicit schemes are bound to the kHz stability limit (dt ~ 2e-5 s); adaptive implicit schemes
+(diffrax Kvaerno5 + PID) resolve the kHz transients they excite and re-factor a dense Jacobian every step.
+The generalised-alpha method of Chung & Hulbert, in the first-order form of Jansen, Whiting & Hulbert
+(2000), is the structural-dynamics answer: second order, unconditionally stable, and with a user-chosen
+spectral radius ``rho_inf`` at infinite frequency, so modes with omega h >> 1 are damped out in a few
+steps while modes with omega h << 1 see an algorithmic damping of order (omega h)^3.  Steps are then sized
+for the modes of interest alone.
+
+The implicit equations are solved by Newton's method with the Jacobian of the vector field frozen at the
+initial state (simplified Newton).  For ``y = (q, v)`` with ``q' = v`` the q-rows of the Newton system are
+eliminated exactly, leaving one dense ``(N, N)`` matrix ``alpha_m^2 I - alpha_m c J_vv - c^2 J_vq`` that is
+inverted once per solve; each Newton iteration is then one vector-field evaluation and one matrix-vector
+product.  Around a static equilibrium the frozen Jacobian is the exact tangent to first order in the
+amplitude, so the iteration contracts at a rate proportional to the amplitude (1-3 iterations at the
+amplitudes of a modal test); an iteration that fails to converge is reported in the solution's ``result``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import ClassVar
+
+import diffrax
+import jax
+import jax.numpy as jnp
+from jax.flatten_util import ravel_pytree
+
+__all__ = ["GeneralisedAlpha"]
+
+
+class GeneralisedAlpha(diffrax.AbstractSolver):
+    """Generalised-alpha (first-order form) for ``y = (q, v)`` with ``dq/dt = v``, fixed steps only.
+
+    Attributes:
+        rho_inf: spectral radius at infinite frequency in [0, 1]; 1 is the (non-dissipative) trapezoidal
+            rule, smaller values damp high-frequency modes harder.
+        newton_rtol, newton_atol: Newton stops once the largest velocity increment of an iteration is below
+            ``newton_rtol * max |v| + newton_atol`` [units of v].  The default atol, 1e-10, sits just
+            above the round-off floor of the chain's velocity increments (forces of 1e7 N/m springs on
+            coordinates of ~1 m carry ~1e-9 N of round-off).
+        max_newton_steps: iterations per step before the step is reported as failed.
+
+    Use with ``diffrax.StepTo`` or ``diffrax.ConstantStepSize``: the Newton matrix is built for the first
+    step's size.  Dense output is cubic Hermite from the end-point states and rates.
+    """
+
+    rho_inf: float = 0.8
+    newton_rtol: float = 1e-8
+    newton_atol: float = 1e-10
+    max_newton_steps: int = 12
+
+    term_structure: ClassVar = diffrax.AbstractTerm
+    interpolation_cls: ClassVar[Callable[..., diffrax.AbstractLocalInterpolation]] = (
+        diffrax.ThirdOrderHermitePolynomialInterpolation
+    )
+
+    def __check_init__(self):
+        if not 0.0 <= self.rho_inf <= 1.0:
+            raise ValueError(f"rho_inf={self.rho_inf!r} is invalid: it must lie in [0, 1]")
+
+    def order(self, terms):
+        return 2
+
+    @property
+    def coefficients(self) -> tuple[float, float, float]:
+        """(alpha_m, alpha_f, gamma) of Jansen, Whiting & Hulbert (2000), Eqs. 19-20."""
+        rho = self.rho_inf
+        alpha_m = 0.5 * (3.0 - rho) / (1.0 + rho)
+        alpha_f = 1.0 / (1.0 + rho)
+        return alpha_m, alpha_f, 0.5 + alpha_m - alpha_f
+
+    def init(self, terms, t0, t1, y0, args):
+        q0, v0 = y0
+        rate = terms.vf(t0, y0, args)
+        flat_q, unravel_q = ravel_pytree(q0)
+        flat_v, unravel_v = ravel_pytree(v0)
+
+        def acceleration(fq, fv):
+            return ravel_pytree(terms.vf(t0, (unravel_q(fq), unravel_v(fv)), args)[1])[0]
+
+        j_vq, j_vv = jax.jacfwd(acceleration, argnums=(0, 1))(flat_q, flat_v)
+        alpha_m, alpha_f, gamma = self.coefficients
+        c = alpha_f * gamma * (t1 - t0)
+        eye = jnp.eye(flat_v.shape[0], dtype=flat_v.dtype)
+        newton_inverse = jnp.linalg.inv(alpha_m**2 * eye - alpha_m * c * j_vv - c**2 * j_vq)
+        return rate, newton_inverse
+
+    def step(self, terms, t0, t1, y0, args, solver_state, made_jump):
+        del made_jump
+        rate0, newton_inverse = solver_state
+        q0, v0 = y0
+        aq0, av0 = rate0
+        alpha_m, alpha_f, gamma = self.coefficients
+        h = t1 - t0
+        t_alpha = t0 + alpha_f * h
+        flat_av0, unravel_v = ravel_pytree(av0)
+        tree = jax.tree_util.tree_map
+
+        def states(flat_av1):
+            av1 = unravel_v(flat_av1)
+            v1 = tree(lambda v, a0, a1: v + h * a0 + gamma * h * (a1 - a0), v0, av0, av1)
+            v_alpha = tree(lambda a, b: a + alpha_f * (b - a), v0, v1)
+            # q-rows solved exactly: aq at t_{n+alpha_m} equals v at t_{n+alpha_f}
+            aq1 = tree(lambda a0, va: a0 + (va - a0) / alpha_m, aq0, v_alpha)
+            q1 = tree(lambda q, a0, a1: q + h * a0 + gamma * h * (a1 - a0), q0, aq0, aq1)
+            q_alpha = tree(lambda a, b: a + alpha_f * (b - a), q0, q1)
+            return (q1, v1), (aq1, av1), (q_alpha, v_alpha)
+
+        def residual(flat_av1):
+            _, _, y_alpha = states(flat_av1)
+            force = ravel_pytree(terms.vf(t_alpha, y_alpha, args)[1])[0]
+            return flat_av0 + alpha_m * (flat_av1 - flat_av0) - force
+
+        def body(carry):
+            flat_av1, _, it = carry
+            increment = -alpha_m * (newton_inverse @ residual(flat_av1))
+            return flat_av1 + increment, gamma * h * jnp.max(jnp.abs(increment)), it + 1
+
+        def cond(carry):
+            flat_av1, change, it = carry
+            v1 = ravel_pytree(states(flat_av1)[0][1])[0]
+            tolerance = self.newton_rtol * jnp.max(jnp.abs(v1)) + self.newton_atol
+            return (it < self.max_newton_steps) & ~(change <= tolerance)
+
+        flat_av1, change, _ = jax.lax.while_loop(cond, body, (flat_av0, jnp.inf, 0))
+        y1, rate1, _ = states(flat_av1)
+        v1 = ravel_pytree(y1[1])[0]
+        ok = (change <= self.newton_rtol * jnp.max(jnp.abs(v1)) + self.newton_atol) & jnp.all(
+            jnp.isfinite(flat_av1)
+        )
+        result = diffrax.RESULTS.where(ok, diffrax.RESULTS.successful, diffrax.RESULTS.nonlinear_divergence)
+        k0 = tree(lambda a: h * a, rate0)
+        k1 = tree(lambda a: h * a, rate1)
+        dense_info = dict(y0=y0, y1=y1, k0=k0, k1=k1)
+        return y1, None, dense_info, (rate1, newton_inverse), result
+
+    def func(self, terms, t0, y0, args):
+        return terms.vf(t0, y0, args)
+
