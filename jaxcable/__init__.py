@@ -21,6 +21,20 @@ from .cable import (  # noqa: E402
 from .calibrate import PARAMETERS as CALIBRATION_PARAMETERS  # noqa: E402
 from .calibrate import Calibration, calibrate, match_modes, predict  # noqa: E402
 from .convergence import ConvergenceStudy, convergence_study, richardson  # noqa: E402
+from .dynamics import Motion, Response, linear_response, mechanical_energy, simulate, vector_field  # noqa: E402
+from .experiment import (  # noqa: E402
+    InitialFields,
+    ModalTest,
+    Release,
+    modal_test,
+    paper_sensors_m,
+    release,
+    response_at,
+    time_response,
+)
+from .identify import FRF, IdentifiedModes, Stabilisation, frf_h1, identify_modes, lscf_poles, stabilisation  # noqa: E402
+from .integrators import GeneralisedAlpha  # noqa: E402
+from .loads import Hammer, hammer, material_point, point_force, weighted_equilibrium  # noqa: E402
 from .measurements import ModalData, load_modal_data, table3  # noqa: E402
 from .modal import (  # noqa: E402
     KIND_NAMES,
@@ -56,7 +70,15 @@ from .statics import (  # noqa: E402
     midspan_sag,
     minimum_tension_n,
 )
-from .sweep import Sweep, TrackedModes, broadcast_cable, progress_bar, sweep, track_modes  # noqa: E402
+from .sweep import (  # noqa: E402
+    Sweep,
+    TrackedModes,
+    broadcast_cable,
+    progress_bar,
+    response_sweep,
+    sweep,
+    track_modes,
+)
 
 __all__ = [
     "Cable",
@@ -117,4 +139,32 @@ __all__ = [
     "calibrate",
     "match_modes",
     "predict",
+    "Motion",
+    "Response",
+    "vector_field",
+    "mechanical_energy",
+    "simulate",
+    "linear_response",
+    "GeneralisedAlpha",
+    "Hammer",
+    "hammer",
+    "material_point",
+    "point_force",
+    "weighted_equilibrium",
+    "Release",
+    "release",
+    "InitialFields",
+    "paper_sensors_m",
+    "time_response",
+    "response_at",
+    "response_sweep",
+    "ModalTest",
+    "modal_test",
+    "FRF",
+    "frf_h1",
+    "lscf_poles",
+    "Stabilisation",
+    "stabilisation",
+    "IdentifiedModes",
+    "identify_modes",
 ]

@@ -180,6 +180,73 @@ def _print_calibration(out: dict) -> None:
         print(f"  wrote {kind}: {path}")
 
 
+def _experiment_options(args):
+    from .experiment_report import excitation_from
+
+    cable = _cable_from(args)
+    if args.tension is None or not (math.isfinite(args.tension) and args.tension > 0):
+        raise CliError(f"--tension={args.tension!r} is invalid: it must be a positive number of newtons")
+    excitation, description = excitation_from(
+        cable, args.segments, args.hammer_segment, args.hammer_position, args.peak, args.impulse,
+        args.pulse_duration, args.release_mass, args.release_position)
+    return cable, excitation, description
+
+
+def _progress(args):
+    quiet = args.json or args.quiet
+    return None if quiet else (lambda line: print(line, file=sys.stderr, flush=True))
+
+
+def _simulate_command(args) -> dict:
+    from .experiment_report import run_simulate
+
+    if args.csv and not os.path.isdir(os.path.dirname(os.path.abspath(args.csv))):
+        raise CliError(f"--csv={args.csv!r}: its folder does not exist")
+    cable, excitation, description = _experiment_options(args)
+    return run_simulate(cable, args.tension, args.segments, excitation, description, args.sensor, args.duration,
+                        args.sample_rate, args.linear, args.plot, args.csv, _progress(args))
+
+
+def _modaltest_command(args) -> dict:
+    from .experiment_report import run_modaltest
+
+    cable, excitation, description = _experiment_options(args)
+    return run_modaltest(cable, args.tension, args.segments, excitation, description, args.sensor, args.duration,
+                         args.sample_rate, args.linear, (args.band[0], args.band[1]), args.plot, _progress(args))
+
+
+def _print_simulate(out: dict) -> None:
+    print(f"{out['method']} {out['excitation']['kind']} response at T = {out['tension_n']:g} N, "
+          f"{out['duration_s']:g} s at {out['sample_rate_hz']:g} Hz ({out['wall_time_s']:.1f} s)")
+    for s in out["sensors"]:
+        acc = [abs(v) for v in s["acceleration_m_s2"] if v is not None]
+        disp = [abs(v) for v in s["displacement_m"] if v is not None]
+        print(f"  sensor at {s['position_m']:.3f} m ({s['from_right_m']:.3f} m from right): "
+              f"peak |a| = {max(acc):.4g} m/s^2, peak |w| = {max(disp) * 1e3:.4g} mm")
+    cell = [v for v in out["load_cell_n"] if v is not None]
+    print(f"  load cell: {min(cell):.4f} .. {max(cell):.4f} N")
+    for key in ("csv", "plot"):
+        if key in out:
+            print(f"  wrote {key}: {out[key]}")
+
+
+def _print_modaltest(out: dict) -> None:
+    print(f"modal test at T = {out['tension_n']:g} N ({out['method']}), band {out['band_hz']} Hz, "
+          f"{out['wall_time_s']:.1f} s")
+    print(f"  {'model Hz':>9} {'model zeta':>10} {'ident Hz':>9} {'ident zeta':>10} {'df %':>7} {'dzeta %':>8}  kind")
+    for m in out["model"]:
+        if m["identified_hz"] is None:
+            print(f"  {m['frequency_hz']:>9.4f} {m['damping_ratio']:>10.5f} {'-':>9} {'-':>10} {'':>7} {'':>8}  "
+                  f"{m['kind']}")
+            continue
+        dz = m["damping_error"]
+        print(f"  {m['frequency_hz']:>9.4f} {m['damping_ratio']:>10.5f} {m['identified_hz']:>9.4f} "
+              f"{m['identified_damping_ratio']:>10.5f} {100 * m['frequency_error']:>7.3f} "
+              f"{'' if dz is None else f'{100 * dz:.2f}':>8}  {m['kind']}")
+    if "plot" in out:
+        print(f"  wrote plot: {out['plot']}")
+
+
 def _print_sweep(out: dict) -> None:
     print(f"{out['study']} '{out['name']}' done in {out['wall_time_s']:.1f} s")
     for key, value in out.items():
@@ -235,6 +302,36 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--quiet", action="store_true", help="no per-iteration progress")
     p.set_defaults(run=_calibrate_command, show=_print_calibration)
+    for name, helptext in (("simulate", "time response to a hammer hit or a released weight"),
+                           ("modaltest", "virtual hammer modal test: FRFs, LSCF, stabilisation diagram")):
+        p = sub.add_parser(name, help=helptext)
+        p.add_argument("--tension", type=float, default=350.0, help="load-cell tension [N] (default 350)")
+        _cable_arguments(p)
+        p.add_argument("--hammer-segment", type=int, help="hammer at the centre of this segment, 1-based (default 7)")
+        p.add_argument("--hammer-position", type=float, help="hammer at this arclength from the left support [m]")
+        p.add_argument("--peak", type=float, help="hammer peak force [N] (default 1)")
+        p.add_argument("--impulse", type=float, help="hammer impulse [N s] instead of --peak")
+        p.add_argument("--pulse-duration", type=float, default=0.003, help="half-sine length [s] (default 0.003)")
+        if name == "simulate":
+            p.add_argument("--release-mass", type=float, help="experiment B: weight hung and released [kg]")
+            p.add_argument("--release-position", type=float, help="where the weight hangs [m] (default midspan)")
+        p.add_argument("--sensor", type=float, action="append",
+                       help="sensor arclength from the left support [m]; repeatable (default: midspan and 0.3 m "
+                            "from the right end)")
+        p.add_argument("--duration", type=float, default=2.0 if name == "simulate" else 4.0,
+                       help=f"record length [s] (default {2 if name == 'simulate' else 4})")
+        p.add_argument("--sample-rate", type=float, default=1000.0, help="sampling rate [Hz] (default 1000)")
+        p.add_argument("--linear", action="store_true", help="linearised (modal superposition) response")
+        p.add_argument("--json", action="store_true", help="print one JSON object")
+        p.add_argument("--quiet", action="store_true", help="no progress lines")
+        p.add_argument("--plot", metavar="FILE.png", help="write a figure")
+        if name == "simulate":
+            p.add_argument("--csv", metavar="FILE.csv", help="write the signals as CSV")
+            p.set_defaults(run=_simulate_command, show=_print_simulate, release_mass=None)
+        else:
+            p.add_argument("--band", type=float, nargs=2, default=[1.0, 25.0], metavar=("LOW", "HIGH"),
+                           help="identification band [Hz] (default 1 25)")
+            p.set_defaults(run=_modaltest_command, show=_print_modaltest, release_mass=None, release_position=None)
     return parser
 
 

@@ -19,6 +19,8 @@ __all__ = [
     "tension_sweep_png",
     "convergence_png",
     "calibration_png",
+    "response_png",
+    "stabilisation_png",
 ]
 
 _KIND_COLOURS = {0: "tab:blue", 1: "tab:red"}  # symmetric, antisymmetric
@@ -143,5 +145,64 @@ def calibration_png(data, fit: dict) -> bytes:
         ax.set_xlabel("load-cell tension [N]")
         ax.grid(alpha=0.3, which="both")
         ax.legend(fontsize=7)
+    fig.tight_layout()
+    return figure_bytes(fig)
+
+
+def response_png(out: dict) -> bytes:
+    """Time response (``simulate`` JSON object): force and each sensor's acceleration against time, and the
+    acceleration spectra (log magnitude)."""
+    t = np.asarray(out["time_s"])
+    sensors = out["sensors"]
+    fig, axes = plt.subplots(3, 1, figsize=(8, 8))
+    axes[0].plot(t, out["force_n"], color="k", lw=0.8, label="hammer force [N]")
+    axes[0].plot(t, np.asarray(out["load_cell_n"]) - out["load_cell_n"][0], color="tab:green", lw=0.8,
+                 label="load cell change [N]")
+    axes[0].legend(fontsize=7)
+    axes[0].set_title(f"T = {out['tension_n']:g} N, {out['excitation']['kind']}, {out['method']}")
+    freq = np.fft.rfftfreq(t.size, t[1] - t[0])
+    for s in sensors:
+        label = f"{s['position_m']:.3g} m ({s['from_right_m']:.3g} m from right)"
+        axes[1].plot(t, s["acceleration_m_s2"], lw=0.7, label=label)
+        spectrum = np.abs(np.fft.rfft(np.asarray(s["acceleration_m_s2"])))
+        axes[2].semilogy(freq, spectrum + 1e-300, lw=0.7, label=label)
+    axes[1].set_xlabel("time [s]")
+    axes[1].set_ylabel("acceleration [m/s^2]")
+    axes[1].legend(fontsize=7)
+    axes[2].set_xlim(0, min(60.0, freq[-1]))
+    axes[2].set_xlabel("frequency [Hz]")
+    axes[2].set_ylabel("|FFT| of acceleration")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+    fig.tight_layout()
+    return figure_bytes(fig)
+
+
+def stabilisation_png(diagram, identified, model_rows: list[dict]) -> bytes:
+    """Stabilisation diagram like the paper's Fig. 9: poles per model order (stable in frequency and
+    damping: filled, frequency only: open, new: dots) over the summed FRF magnitude, with the identified
+    and model frequencies marked."""
+    fig, ax = plt.subplots(figsize=(8, 5))
+    styles = {0: dict(marker=".", color="0.6", ms=3, ls=""), 1: dict(marker="o", mfc="none", color="tab:orange",
+              ms=4, ls=""), 2: dict(marker="o", color="tab:blue", ms=4, ls="")}
+    labels = {0: "new pole", 1: "stable frequency", 2: "stable frequency and damping"}
+    for code in (0, 1, 2):
+        f = np.concatenate([fi[si == code] for fi, si in zip(diagram.frequency_hz, diagram.status, strict=True)])
+        p = np.concatenate([np.full(np.count_nonzero(si == code), o)
+                            for o, si in zip(diagram.orders, diagram.status, strict=True)])
+        ax.plot(f, p, label=labels[code], **styles[code])
+    for row in model_rows:
+        ax.axvline(row["frequency_hz"], color="tab:red", lw=0.6, ls=":")
+    ax.set_xlabel("frequency [Hz]")
+    ax.set_ylabel("model order")
+    ax.set_xlim(*diagram.band_hz)
+    frf = diagram.frf
+    keep = (frf.frequency_hz >= diagram.band_hz[0]) & (frf.frequency_hz <= diagram.band_hz[1])
+    twin = ax.twinx()
+    twin.semilogy(frf.frequency_hz[keep], np.sum(np.abs(frf.h[keep]), axis=1), color="k", lw=0.8)
+    twin.set_ylabel("sum of |H1| (accelerance) [m/s^2/N]")
+    ax.set_title("identified: " + ", ".join(f"{f:.3f} Hz" for f in identified.frequency_hz)
+                 + "   (red: eigen-analysis)", fontsize=8)
+    ax.legend(fontsize=7, loc="upper left")
     fig.tight_layout()
     return figure_bytes(fig)

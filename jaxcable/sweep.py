@@ -22,11 +22,14 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from .cable import Cable
+from .dynamics import Response
+from .experiment import check_excitation, check_sampling, paper_sensors_m, response_at
+from .loads import check_position
 from .modal import Modes, modes
-from .model import EndCondition, discretise, mass_diagonal
+from .model import Discretisation, EndCondition, discretise, mass_diagonal
 from .statics import Equilibrium, check_tension, equilibrium
 
-__all__ = ["Sweep", "sweep", "broadcast_cable", "track_modes", "TrackedModes", "progress_bar"]
+__all__ = ["Sweep", "sweep", "broadcast_cable", "track_modes", "TrackedModes", "progress_bar", "response_sweep"]
 
 
 class Sweep(eqx.Module):
@@ -250,3 +253,67 @@ def track_modes(result: Sweep) -> TrackedModes:
     order, mac = _track(jnp.asarray(md.shapes).reshape(batch, count, -1), weight)
     take = lambda a: jnp.take_along_axis(jnp.asarray(a), order, axis=1)  # noqa: E731
     return TrackedModes(order, take(md.frequency_hz), take(md.damping_ratio), take(md.kind), mac)
+
+
+@eqx.filter_jit
+def _batched_response(cable, tension_n, disc, excitation, sensors_m, sample_interval_s, sample_count, linear,
+                      substeps, rho_inf, cable_axes):
+    axes = jax.tree_util.tree_unflatten(jax.tree_util.tree_structure(cable), list(cable_axes))
+
+    def one(cable_i, tension_i):
+        eq = equilibrium(cable_i, tension_i, disc)
+        return response_at(cable_i, eq, disc, excitation, sensors_m, sample_interval_s, sample_count, linear,
+                           substeps, rho_inf)
+
+    return jax.vmap(one, in_axes=(axes, 0))(cable, tension_n)
+
+
+def response_sweep(
+    cable: Cable,
+    tension_n,
+    excitation=None,
+    segment_count: int = 30,
+    sensors_m=None,
+    duration_s: float = 2.0,
+    sample_rate_hz: float = 1000.0,
+    linear: bool = False,
+    substeps: int = 4,
+    rho_inf: float = 0.8,
+    end_condition: EndCondition = "pinned",
+    devices=None,
+) -> Response:
+    """`experiment.time_response` for ``B`` tensions (and any ``(B,)`` cable fields) in one vmapped program,
+    sharded over ``devices`` along the batch axis.  Every leaf of the returned `Response` has a leading
+    axis ``B``; ``ok (B,)`` flags each element's own failure (its signals are then not to be used)."""
+    tension = np.atleast_1d(np.asarray(tension_n, dtype=np.float64))
+    if not isinstance(cable, Cable):
+        raise TypeError(f"cable must be a jaxcable.Cable, not {type(cable).__name__}")
+    leaves, treedef = jax.tree_util.tree_flatten(cable)
+    host_leaves = [np.asarray(leaf) for leaf in leaves]
+    batch = max([tension.size] + [leaf.size for leaf in host_leaves])
+    if tension.shape not in ((1,), (batch,)):
+        raise ValueError(f"tension_n of shape {tension.shape} is invalid: it must be a scalar or ({batch},)")
+    tension = np.broadcast_to(tension, (batch,))
+    disc: Discretisation = discretise(segment_count, end_condition=end_condition)
+    cable.validate()
+    check_tension(cable, tension)
+    sample_count = check_sampling(duration_s, sample_rate_hz)
+    sensors = paper_sensors_m(cable) if sensors_m is None else np.atleast_1d(np.asarray(sensors_m, dtype=float))
+    check_position("sensor position_m", sensors, cable)
+    check_excitation(excitation, cable, disc)
+    broadcast_cable(cable, batch)  # checks every swept field's shape
+    devices = list(jax.devices() if devices is None else devices)
+    padded = -(-batch // len(devices)) * len(devices)
+    take = np.minimum(np.arange(padded), batch - 1)
+    cable_axes = tuple(0 if leaf.ndim == 1 else None for leaf in host_leaves)
+    sharding = NamedSharding(Mesh(np.asarray(devices), ("batch",)), PartitionSpec("batch"))
+    swept = [leaf[take] if axis == 0 else leaf for leaf, axis in zip(host_leaves, cable_axes, strict=True)]
+    if len(devices) > 1:
+        swept = [jax.device_put(leaf, sharding) if axis == 0 else leaf
+                 for leaf, axis in zip(swept, cable_axes, strict=True)]
+    out = _batched_response(
+        jax.tree_util.tree_unflatten(treedef, swept), jax.device_put(tension[take], sharding), disc, excitation,
+        jnp.asarray(sensors), jnp.float64(1.0 / sample_rate_hz), sample_count, bool(linear), int(substeps),
+        float(rho_inf), cable_axes,
+    )
+    return jax.tree_util.tree_map(lambda a: a[:batch], out)

@@ -1,0 +1,242 @@
+"""Virtual experiments, jitted: the hammer and release tests of the paper and the modal test built on them.
+
+`time_response` pre-tensions the cable to the target load-cell reading, applies an excitation — a
+`Hammer`, a `Release` (experiment B: a weight hung at midspan, its string cut at t = 0) or
+`InitialFields` — and returns the sampled sensor signals, nonlinear (`dynamics.simulate`) or linearised
+(`dynamics.linear_response`).  `modal_test` runs a hammer test, forms H1 FRFs of the accelerations,
+identifies modes by LSCF and compares them with the eigen-analysis at the same equilibrium.
+
+Configuration errors raise one-line ValueErrors before anything is traced; one program is compiled per
+(segment count, sample count, method, substeps, sensor count, excitation kind).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .cable import Cable
+from .dynamics import Response, linear_response, simulate
+from .identify import IdentifiedModes, Stabilisation, frf_h1, identify_modes, stabilisation
+from .loads import Hammer, check_position, initial_state, weighted_equilibrium
+from .modal import Modes, modes
+from .model import Discretisation, EndCondition, discretise
+from .statics import Equilibrium, check_tension, equilibrium
+
+__all__ = [
+    "Release",
+    "release",
+    "InitialFields",
+    "paper_sensors_m",
+    "time_response",
+    "response_at",
+    "check_sampling",
+    "ModalTest",
+    "modal_test",
+]
+
+
+class Release(eqx.Module):
+    """Experiment B: a weight ``mass_kg * g`` [kg] hung at ``arclength_m`` [m] (from the left support) on
+    the tensioned cable, released at t = 0 from rest."""
+
+    mass_kg: jax.Array
+    arclength_m: jax.Array
+
+
+def release(cable: Cable, mass_kg: float, position_m: float | None = None) -> Release:
+    """A `Release` of ``mass_kg`` [kg] hung at ``position_m`` [m] from the left support (default midspan)."""
+    if not (np.isfinite(mass_kg) and mass_kg > 0):
+        raise ValueError(f"release_mass_kg={mass_kg!r} is invalid: it must be a positive mass in kg")
+    position = 0.5 * float(np.asarray(cable.span_m)) if position_m is None else position_m
+    check_position("release position_m", position, cable)
+    return Release(jnp.float64(mass_kg), jnp.float64(position))
+
+
+class InitialFields(eqx.Module):
+    """Free vibration from the equilibrium plus ``displacement`` and with ``velocity``, each ``(size, 3)``
+    in generalised coordinates (x [m], y [m], theta [rad]) and their rates."""
+
+    displacement: jax.Array
+    velocity: jax.Array
+
+
+def paper_sensors_m(cable: Cable) -> np.ndarray:
+    """The paper's accelerometer positions as arclengths from the left support [m]: midspan (which is
+    also 1.8 m from the right end of the 3.6 m cable) and 0.3 m from the right end."""
+    span = float(np.asarray(cable.span_m))
+    return np.array([0.5 * span, span - 0.3])
+
+
+def check_sampling(duration_s: float, sample_rate_hz: float) -> int:
+    """Sample count ``round(duration * rate) + 1``; ValueError for a bad duration or rate."""
+    if not (np.isfinite(sample_rate_hz) and sample_rate_hz > 0):
+        raise ValueError(f"sample_rate_hz={sample_rate_hz!r} is invalid: it must be a positive number")
+    if not (np.isfinite(duration_s) and duration_s > 0):
+        raise ValueError(f"duration_s={duration_s!r} is invalid: it must be a positive number of seconds")
+    count = int(round(duration_s * sample_rate_hz)) + 1
+    if count < 8:
+        raise ValueError(f"duration_s={duration_s!r} is invalid: it holds fewer than 8 samples at {sample_rate_hz} Hz")
+    return count
+
+
+def response_at(
+    cable: Cable,
+    eq: Equilibrium,
+    disc: Discretisation,
+    excitation,
+    sensors_m,
+    sample_interval_s,
+    sample_count: int,
+    linear: bool = False,
+    substeps: int = 4,
+    rho_inf: float = 0.8,
+) -> Response:
+    """The response to ``excitation`` of the cable pre-tensioned to ``eq`` (unbatched, un-jitted)."""
+    hammer = excitation if isinstance(excitation, Hammer) else None
+    if isinstance(excitation, Release):
+        loaded = weighted_equilibrium(cable, eq, disc, excitation.mass_kg, excitation.arclength_m)
+        y0 = (loaded.coordinates, jnp.zeros_like(loaded.coordinates))
+        start_ok = loaded.converged
+    elif isinstance(excitation, InitialFields):
+        y0 = initial_state(eq, excitation.displacement, excitation.velocity)
+        start_ok = eq.converged
+    else:
+        y0 = initial_state(eq)
+        start_ok = eq.converged
+    if linear:
+        response = linear_response(cable, eq, disc, y0, sensors_m, sample_interval_s, sample_count, hammer)
+    else:
+        response, _ = simulate(
+            cable, eq, disc, y0, sensors_m, sample_interval_s, sample_count, hammer, substeps, rho_inf
+        )
+    return eqx.tree_at(lambda r: r.ok, response, response.ok & start_ok)
+
+
+@eqx.filter_jit
+def _time_response(cable, tension_n, disc, excitation, sensors_m, sample_interval_s, sample_count, linear,
+                   substeps, rho_inf):
+    eq = equilibrium(cable, tension_n, disc)
+    return response_at(cable, eq, disc, excitation, sensors_m, sample_interval_s, sample_count, linear,
+                       substeps, rho_inf)
+
+
+def check_excitation(excitation, cable: Cable, disc: Discretisation) -> None:
+    """ValueError for an excitation that is not one of the known kinds or lies off the cable."""
+    if excitation is None or isinstance(excitation, Hammer):
+        return
+    if isinstance(excitation, Release):
+        check_position("release position_m", excitation.arclength_m, cable)
+        mass = np.asarray(excitation.mass_kg)
+        if not isinstance(excitation.mass_kg, jax.core.Tracer) and not (np.all(np.isfinite(mass)) and np.all(mass > 0)):
+            raise ValueError(f"release_mass_kg={float(np.ravel(mass)[0])!r} is invalid: it must be a positive mass")
+        return
+    if isinstance(excitation, InitialFields):
+        shape = (disc.size, 3)
+        if excitation.displacement.shape != shape or excitation.velocity.shape != shape:
+            raise ValueError(f"InitialFields must have shape {shape}")
+        return
+    raise TypeError(f"excitation must be a Hammer, Release or InitialFields, not {type(excitation).__name__}")
+
+
+def time_response(
+    cable: Cable,
+    tension_n: float,
+    excitation=None,
+    segment_count: int = 30,
+    sensors_m=None,
+    duration_s: float = 2.0,
+    sample_rate_hz: float = 1000.0,
+    linear: bool = False,
+    substeps: int = 4,
+    rho_inf: float = 0.8,
+    end_condition: EndCondition = "pinned",
+) -> Response:
+    """Sensor signals of the cable tensioned to ``tension_n`` [N] and excited by ``excitation`` (a `Hammer`
+    from `jaxcable.hammer`, a `Release`, `InitialFields`, or None for rest), ``duration_s`` [s] sampled at
+    ``sample_rate_hz`` [Hz] at ``sensors_m`` (arclengths [m], default `paper_sensors_m`).
+
+    ``linear=True`` gives the modal-superposition response of the linearised system instead of the
+    nonlinear generalised-alpha solution (``substeps`` steps per sample, spectral radius ``rho_inf``).
+    """
+    if not isinstance(cable, Cable):
+        raise TypeError(f"cable must be a jaxcable.Cable, not {type(cable).__name__}")
+    disc = discretise(segment_count, end_condition=end_condition)
+    cable.validate()
+    check_tension(cable, tension_n)
+    sample_count = check_sampling(duration_s, sample_rate_hz)
+    if int(substeps) != substeps or substeps < 1:
+        raise ValueError(f"substeps={substeps!r} is invalid: it must be an integer >= 1")
+    if not 0.0 <= rho_inf <= 1.0:
+        raise ValueError(f"rho_inf={rho_inf!r} is invalid: it must lie in [0, 1]")
+    sensors = paper_sensors_m(cable) if sensors_m is None else np.atleast_1d(np.asarray(sensors_m, dtype=float))
+    check_position("sensor position_m", sensors, cable)
+    check_excitation(excitation, cable, disc)
+    return _time_response(
+        cable, jnp.float64(tension_n), disc, excitation, jnp.asarray(sensors), jnp.float64(1.0 / sample_rate_hz),
+        sample_count, bool(linear), int(substeps), float(rho_inf),
+    )
+
+
+@dataclass(frozen=True)
+class ModalTest:
+    """A virtual hammer modal test: the `Response`, the stabilisation diagram (with its FRFs), the
+    identified modes, the model's modes at the same equilibrium, and for each model mode in the band the
+    nearest identified one (``matched (m,)`` index, -1 where none lies within 2 %)."""
+
+    response: Response
+    diagram: Stabilisation
+    identified: IdentifiedModes
+    model: Modes
+    matched: np.ndarray
+
+
+@eqx.filter_jit
+def _model_modes(cable, tension_n, disc, count):
+    eq = equilibrium(cable, tension_n, disc)
+    return modes(cable, eq, disc, count)
+
+
+def modal_test(
+    cable: Cable,
+    tension_n: float,
+    excitation: Hammer,
+    segment_count: int = 30,
+    sensors_m=None,
+    duration_s: float = 4.0,
+    sample_rate_hz: float = 1000.0,
+    band_hz=(1.0, 25.0),
+    orders=range(4, 41, 2),
+    window_decay_1_s: float | None = None,
+    linear: bool = False,
+    model_count: int = 8,
+) -> ModalTest:
+    """Hammer test -> H1 FRFs of the accelerations -> LSCF stabilisation diagram -> modes, compared with
+    the eigen-analysis.  The exponential window defaults to a decay to 1 % at the end of the record
+    (its damping is removed from the identified poles)."""
+    if not isinstance(excitation, Hammer):
+        raise TypeError(f"excitation must be a Hammer for a modal test, not {type(excitation).__name__}")
+    lo, hi = band_hz
+    if not (0 <= lo < hi <= 0.5 * sample_rate_hz):
+        raise ValueError(f"band_hz={band_hz!r} is invalid: it must satisfy 0 <= low < high <= sample_rate_hz / 2")
+    response = time_response(cable, tension_n, excitation, segment_count, sensors_m, duration_s, sample_rate_hz,
+                             linear)
+    decay = np.log(100.0) / duration_s if window_decay_1_s is None else float(window_decay_1_s)
+    frf = frf_h1(np.asarray(response.force_n), np.asarray(response.acceleration_m_s2),
+                 1.0 / sample_rate_hz, decay)
+    diagram = stabilisation(frf, band_hz, orders)
+    found = identify_modes(diagram)
+    count = min(model_count, segment_count - 1)
+    model = _model_modes(cable, jnp.float64(tension_n), discretise(segment_count), count)
+    model_f = np.asarray(model.frequency_hz)
+    matched = np.full(count, -1)
+    for i, f in enumerate(model_f):
+        if found.frequency_hz.size and lo <= f <= hi:
+            j = int(np.argmin(np.abs(found.frequency_hz - f)))
+            if abs(found.frequency_hz[j] - f) <= 0.02 * f:
+                matched[i] = j
+    return ModalTest(response, diagram, found, model, matched)

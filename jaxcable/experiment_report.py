@@ -1,0 +1,165 @@
+"""``jaxcable simulate`` and ``jaxcable modaltest``: run a virtual experiment, build the JSON object, write
+the CSV / PNG files (all computed first, then written atomically together).
+
+JSON of ``jaxcable simulate --json``::
+
+    {"tension_n", "segments", "method": "nonlinear" | "linear", "excitation": {...},
+     "sample_rate_hz", "duration_s", "ok", "wall_time_s",
+     "time_s": [T], "force_n": [T], "load_cell_n": [T],
+     "sensors": [{"position_m", "from_right_m", "displacement_m": [T], "velocity_m_s": [T],
+                  "acceleration_m_s2": [T]}, ...]}
+
+JSON of ``jaxcable modaltest --json``::
+
+    {"tension_n", "segments", "method", "excitation", "band_hz", "window_decay_1_s", "wall_time_s",
+     "identified": [{"frequency_hz", "damping_ratio", "support"}],
+     "model": [{"frequency_hz", "damping_ratio", "kind", "identified_hz", "identified_damping_ratio",
+                "frequency_error", "damping_error"}],
+     "stabilisation": {"orders": [P], "poles": [[order, frequency_hz, damping_ratio, status], ...]}}
+
+``status`` is 0 (new), 1 (frequency stable) or 2 (frequency and damping stable); errors are relative.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from .cable import Cable
+from .files import csv_text, json_ready, write_atomically
+from .modal import KIND_NAMES
+
+__all__ = ["excitation_from", "run_simulate", "run_modaltest"]
+
+
+def excitation_from(cable: Cable, segments: int, hammer_segment=None, hammer_position=None, peak_n=None,
+                    impulse_n_s=None, duration_s=0.003, release_mass_kg=None, release_position_m=None):
+    """The `Hammer` or `Release` the options describe, and its JSON description."""
+    from .experiment import release
+    from .loads import hammer
+
+    if release_mass_kg is not None:
+        if hammer_position is not None or hammer_segment is not None:
+            raise ValueError("give either a hammer (--hammer-segment / --hammer-position) or --release-mass, not both")
+        exc = release(cable, release_mass_kg, release_position_m)
+        return exc, {"kind": "release", "mass_kg": float(exc.mass_kg), "position_m": float(exc.arclength_m)}
+    if hammer_segment is None and hammer_position is None:
+        hammer_segment = 7
+    exc = hammer(cable, segments, hammer_segment, hammer_position, peak_n, impulse_n_s, duration_s)
+    return exc, {"kind": "hammer", "position_m": float(exc.arclength_m), "segment": hammer_segment,
+                 "peak_n": float(exc.peak_n), "duration_s": float(exc.duration_s),
+                 "impulse_n_s": float(exc.impulse_n_s)}
+
+
+def _sensor_json(response, span):
+    out = []
+    for i, s in enumerate(np.asarray(response.positions_m)):
+        out.append({
+            "position_m": float(s),
+            "from_right_m": float(span - s),
+            "displacement_m": np.asarray(response.displacement_m[:, i]),
+            "velocity_m_s": np.asarray(response.velocity_m_s[:, i]),
+            "acceleration_m_s2": np.asarray(response.acceleration_m_s2[:, i]),
+        })
+    return out
+
+
+def _response_csv(response) -> str:
+    k = response.positions_m.shape[0]
+    header = ["time_s", "force_n", "load_cell_n"]
+    columns = [response.time_s, response.force_n, response.load_cell_n]
+    for i in range(k):
+        header += [f"sensor{i + 1}_displacement_m", f"sensor{i + 1}_velocity_m_s", f"sensor{i + 1}_acceleration_m_s2"]
+        columns += [response.displacement_m[:, i], response.velocity_m_s[:, i], response.acceleration_m_s2[:, i]]
+    table = np.stack([np.asarray(c) for c in columns], axis=1)
+    return csv_text(header, [[f"{v:.10g}" for v in row] for row in table])
+
+
+def run_simulate(cable: Cable, tension_n: float, segments: int, excitation, description: dict, sensors_m,
+                 duration_s: float, sample_rate_hz: float, linear: bool, plot_path=None, csv_path=None,
+                 progress=None) -> dict:
+    """Run `time_response` and return the ``simulate`` JSON object; write the optional files."""
+    from .experiment import time_response
+
+    start = time.perf_counter()
+    if progress:
+        progress(f"simulating {duration_s:g} s at {tension_n:g} N ({'linear' if linear else 'nonlinear'}; "
+                 "the first call compiles, ~10 s)")
+    response = time_response(cable, tension_n, excitation, segments, sensors_m, duration_s, sample_rate_hz, linear)
+    if not bool(response.ok):
+        raise ValueError(f"tension={tension_n!r}: the simulation failed (equilibrium or integrator did not converge)")
+    wall = time.perf_counter() - start
+    span = float(np.asarray(cable.span_m))
+    out = {
+        "tension_n": float(tension_n), "segments": segments, "method": "linear" if linear else "nonlinear",
+        "excitation": description, "sample_rate_hz": float(sample_rate_hz), "duration_s": float(duration_s),
+        "ok": bool(response.ok), "wall_time_s": wall,
+        "time_s": np.asarray(response.time_s), "force_n": np.asarray(response.force_n),
+        "load_cell_n": np.asarray(response.load_cell_n), "sensors": _sensor_json(response, span),
+    }
+    files = {}
+    if csv_path:
+        files[csv_path] = _response_csv(response)
+        out["csv"] = csv_path
+    if plot_path:
+        from .plot import response_png
+
+        files[plot_path] = response_png(out)
+        out["plot"] = plot_path
+    write_atomically(files)
+    if progress:
+        progress(f"done in {wall:.1f} s")
+    return json_ready(out)
+
+
+def run_modaltest(cable: Cable, tension_n: float, segments: int, excitation, description: dict, sensors_m,
+                  duration_s: float, sample_rate_hz: float, linear: bool, band_hz, plot_path=None,
+                  progress=None) -> dict:
+    """Run `modal_test` and return the ``modaltest`` JSON object; write the optional figure."""
+    from .experiment import modal_test
+    from .loads import Hammer
+
+    if not isinstance(excitation, Hammer):
+        raise ValueError("a modal test needs a hammer (--hammer-segment or --hammer-position), not --release-mass")
+    start = time.perf_counter()
+    if progress:
+        progress(f"hammer test of {duration_s:g} s at {tension_n:g} N, then LSCF (the first call compiles)")
+    test = modal_test(cable, tension_n, excitation, segments, sensors_m, duration_s, sample_rate_hz,
+                      tuple(band_hz), linear=linear)
+    if not bool(test.response.ok):
+        raise ValueError(f"tension={tension_n!r}: the simulation failed (equilibrium or integrator did not converge)")
+    found, model, diagram = test.identified, test.model, test.diagram
+    rows = []
+    for i in range(model.frequency_hz.shape[0]):
+        f, z = float(model.frequency_hz[i]), float(model.damping_ratio[i])
+        if not (band_hz[0] <= f <= band_hz[1]) or not bool(model.valid[i]):
+            continue
+        j = int(test.matched[i])
+        row = {"frequency_hz": f, "damping_ratio": z, "kind": KIND_NAMES[int(model.kind[i])],
+               "identified_hz": None, "identified_damping_ratio": None, "frequency_error": None,
+               "damping_error": None}
+        if j >= 0:
+            fi, zi = float(found.frequency_hz[j]), float(found.damping_ratio[j])
+            row.update(identified_hz=fi, identified_damping_ratio=zi, frequency_error=fi / f - 1,
+                       damping_error=zi / z - 1 if z > 0 else None)
+        rows.append(row)
+    poles = [[int(p), float(fi), float(zi), int(si)]
+             for p, fs, zs, ss in zip(diagram.orders, diagram.frequency_hz, diagram.damping_ratio, diagram.status,
+                                      strict=True)
+             for fi, zi, si in zip(fs, zs, ss, strict=True)]
+    out = {
+        "tension_n": float(tension_n), "segments": segments, "method": "linear" if linear else "nonlinear",
+        "excitation": description, "band_hz": list(band_hz), "window_decay_1_s": diagram.frf.window_decay_1_s,
+        "wall_time_s": time.perf_counter() - start,
+        "identified": [{"frequency_hz": float(f), "damping_ratio": float(z), "support": int(s)}
+                       for f, z, s in zip(found.frequency_hz, found.damping_ratio, found.support, strict=True)],
+        "model": rows,
+        "stabilisation": {"orders": np.asarray(diagram.orders), "poles": poles},
+    }
+    if plot_path:
+        from .plot import stabilisation_png
+
+        write_atomically({plot_path: stabilisation_png(diagram, found, rows)})
+        out["plot"] = plot_path
+    return json_ready(out)
