@@ -72,8 +72,14 @@ class NumpyChain:
         """Gradient of the potential energy, ``(n, 3)``, and the load-cell reading [N]."""
         axial, shear, bend, c, s = self._joints(q, stretch)
         fa, fs = self.w * self.ka * axial, self.w * self.ks * shear
-        force_right = np.stack([fa * c - fs * s, fa * s + fs * c], axis=1)  # dE/d(right point)
-        torque_frame = self.w * (self.ka - self.ks) * axial * shear  # dE/d(frame angle)
+        grad = self.generalised(q, fa, fs, fa * shear - fs * axial, self.wb * self.kb * bend, c, s)
+        grad[:, 1] += self.m * self.g
+        return grad, 2.0 * self.ka * axial[0]
+
+    def generalised(self, q, fa, fs, torque_frame, moment, c, s):
+        """Generalised forces ``(n, 3)`` of joint forces fa (axial), fs (shear) in the joint frames, the
+        frame torques and the bending moments (the transpose of the joint kinematics)."""
+        force_right = np.stack([fa * c - fs * s, fa * s + fs * c], axis=1)  # on the right point
         grad = np.zeros((self.n, 3))
         th = q[:, 2]
         dpoint = 0.5 * self.l * np.stack([-np.sin(th), np.cos(th)], axis=1)  # dA/dtheta = -dB/dtheta
@@ -84,10 +90,8 @@ class NumpyChain:
         grad[:, 2] -= np.sum(force_right[1:] * dpoint, axis=1)
         grad[:, 2] += torque_frame[:-1]
         grad[-1, 2] += torque_frame[-1]
-        moment = self.wb * self.kb * bend
         grad[:, 2] += moment[:-1] - moment[1:]
-        grad[:, 1] += self.m * self.g
-        return grad, 2.0 * self.ka * axial[0]
+        return grad
 
     def modes(self, cable, tension_n, count=6):
         q0, chord = catenary_guess(cable, _horizontal_from_tension(cable, tension_n), jc.discretise(self.n))

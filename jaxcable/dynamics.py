@@ -144,7 +144,8 @@ def simulate(
 
     ``sample_count`` samples every ``sample_interval_s`` [s]; the integrator takes ``substeps`` fixed
     generalised-alpha steps per sample (static), spectral radius ``rho_inf``.  Unbatched and un-jitted.
-    Returns the sensor `Response` and the diffrax solution (its ``stats`` and ``result``).
+    Returns the sensor `Response` and the diffrax solution (its ``stats`` and ``result``).  Differentiable
+    in forward mode (``jax.jvp``, ``jax.jacfwd``) with respect to every cable parameter and the load.
     """
     motion = Motion(cable, disc, eq.stretch_m, hammer)
     times = sample_times(sample_interval_s, sample_count)
@@ -163,6 +164,9 @@ def simulate(
         stepsize_controller=diffrax.StepTo(ts=grid),
         max_steps=steps + 1,
         throw=False,
+        # the Newton while-loop inside each step has no reverse-mode rule: derivatives are forward mode
+        # (jax.jvp / jacfwd; cheap for a few parameters); reverse mode is available on `linear_response`
+        adjoint=diffrax.ForwardMode(),
     )
     states = solution.ys
     rates = jax.vmap(lambda t, q, v: vector_field(t, (q, v), motion))(times, *states)

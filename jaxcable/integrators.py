@@ -48,7 +48,7 @@ class GeneralisedAlpha(diffrax.AbstractSolver):
     """
 
     rho_inf: float = 0.8
-    newton_rtol: float = 1e-8
+    newton_rtol: float = 1e-7
     newton_atol: float = 1e-10
     max_newton_steps: int = 12
 
@@ -86,11 +86,11 @@ class GeneralisedAlpha(diffrax.AbstractSolver):
         c = alpha_f * gamma * (t1 - t0)
         eye = jnp.eye(flat_v.shape[0], dtype=flat_v.dtype)
         newton_inverse = jnp.linalg.inv(alpha_m**2 * eye - alpha_m * c * j_vv - c**2 * j_vq)
-        return rate, newton_inverse
+        return rate, newton_inverse, jnp.asarray(1.0, flat_v.dtype)  # theta = 1: iterate twice at first
 
     def step(self, terms, t0, t1, y0, args, solver_state, made_jump):
         del made_jump
-        rate0, newton_inverse = solver_state
+        rate0, newton_inverse, theta0 = solver_state
         q0, v0 = y0
         aq0, av0 = rate0
         alpha_m, alpha_f, gamma = self.coefficients
@@ -114,28 +114,39 @@ class GeneralisedAlpha(diffrax.AbstractSolver):
             force = ravel_pytree(terms.vf(t_alpha, y_alpha, args)[1])[0]
             return flat_av0 + alpha_m * (flat_av1 - flat_av0) - force
 
+        # Hairer & Wanner's stopping rule for simplified Newton: with the contraction rate theta (the ratio
+        # of successive increments, or the last step's when only one increment exists), the remaining
+        # error after an increment d is about theta / (1 - theta) d; stop once that is below tolerance.
+        # At small amplitudes theta ~ 1e-3 and one vector-field evaluation per step suffices.
+        def tolerance(flat_av1):
+            v1 = ravel_pytree(states(flat_av1)[0][1])[0]
+            return self.newton_rtol * jnp.max(jnp.abs(v1)) + self.newton_atol
+
+        def remaining(change, theta):
+            return jnp.where(theta < 1.0, theta / (1.0 - theta), jnp.inf) * change
+
         def body(carry):
-            flat_av1, _, it = carry
+            flat_av1, change, theta, it = carry
             increment = -alpha_m * (newton_inverse @ residual(flat_av1))
-            return flat_av1 + increment, gamma * h * jnp.max(jnp.abs(increment)), it + 1
+            new_change = gamma * h * jnp.max(jnp.abs(increment))
+            theta = jnp.where(it >= 1, new_change / jnp.maximum(change, 1e-300), theta)
+            return flat_av1 + increment, new_change, theta, it + 1
 
         def cond(carry):
-            flat_av1, change, it = carry
-            v1 = ravel_pytree(states(flat_av1)[0][1])[0]
-            tolerance = self.newton_rtol * jnp.max(jnp.abs(v1)) + self.newton_atol
-            return (it < self.max_newton_steps) & ~(change <= tolerance)
+            flat_av1, change, theta, it = carry
+            done = (it >= 1) & (remaining(change, theta) <= tolerance(flat_av1))
+            return (it < self.max_newton_steps) & ~done
 
-        flat_av1, change, _ = jax.lax.while_loop(cond, body, (flat_av0, jnp.inf, 0))
+        init = (flat_av0, jnp.asarray(jnp.inf, flat_av0.dtype), theta0, 0)
+        flat_av1, change, theta, _ = jax.lax.while_loop(cond, body, init)
         y1, rate1, _ = states(flat_av1)
-        v1 = ravel_pytree(y1[1])[0]
-        ok = (change <= self.newton_rtol * jnp.max(jnp.abs(v1)) + self.newton_atol) & jnp.all(
-            jnp.isfinite(flat_av1)
-        )
+        ok = (remaining(change, theta) <= tolerance(flat_av1)) & jnp.all(jnp.isfinite(flat_av1))
         result = diffrax.RESULTS.where(ok, diffrax.RESULTS.successful, diffrax.RESULTS.nonlinear_divergence)
         k0 = tree(lambda a: h * a, rate0)
         k1 = tree(lambda a: h * a, rate1)
         dense_info = dict(y0=y0, y1=y1, k0=k0, k1=k1)
-        return y1, None, dense_info, (rate1, newton_inverse), result
+        # a fresh contraction estimate next step: never below 1e-6 (a lucky ratio must not stop Newton early)
+        return y1, None, dense_info, (rate1, newton_inverse, jnp.clip(theta, 1e-6, 1.0)), result
 
     def func(self, terms, t0, y0, args):
         return terms.vf(t0, y0, args)

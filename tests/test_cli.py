@@ -65,3 +65,62 @@ def test_bad_input_is_one_line_exit_2_without_traceback(args, message, tmp_path)
     assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
     assert out == ""
     assert not plot.exists() and os.listdir(tmp_path) == []
+
+
+def test_simulate_json_csv_and_plot(capsys, tmp_path):
+    """``simulate --json``: one object with time_s and per-sensor channels whose midspan displacement
+    equals the library call's; the CSV has the same numbers; the figure is written."""
+    csv_path, plot = tmp_path / "sim.csv", tmp_path / "sim.png"
+    code = main(["simulate", "--tension", "350", "--segments", "30", "--hammer-segment", "7", "--duration", "0.5",
+                 "--linear", "--mass-damping", "0.47", "--json", "--csv", str(csv_path), "--plot", str(plot)])
+    assert code == 0
+    out = json.loads(capsys.readouterr().out)
+    assert len(out["time_s"]) == 501 and out["time_s"][1] == pytest.approx(1e-3)
+    assert [round(s["from_right_m"], 9) for s in out["sensors"]] == [1.8, 0.3]
+    assert out["excitation"]["kind"] == "hammer" and out["excitation"]["segment"] == 7
+    import jaxcable as jc
+
+    cable = jc.Cable(mass_damping_1_s=0.47)
+    ref = jc.time_response(cable, 350.0, jc.hammer(cable, 30, segment=7), 30, duration_s=0.5, linear=True)
+    assert np.allclose(out["sensors"][0]["acceleration_m_s2"], ref.acceleration_m_s2[:, 0], rtol=1e-9, atol=1e-12)
+    table = np.loadtxt(csv_path, delimiter=",", skiprows=1)
+    assert table.shape == (501, 9)
+    assert np.allclose(table[:, 3], out["sensors"][0]["displacement_m"], rtol=1e-8, atol=1e-15)
+    assert plot.stat().st_size > 10_000
+
+
+def test_modaltest_json_identifies_the_model_modes(tmp_path):
+    """``modaltest --json`` (nonlinear, 1 N hit): every model mode in 1-25 Hz is identified within 0.5 %
+    in frequency and 10 % in damping ratio; the stabilisation diagram is written."""
+    plot = tmp_path / "stab.png"
+    code, out, err = run_cli("modaltest", "--tension", "350", "--bending-damping", "2.8e-3", "--mass-damping", "0.47",
+                             "--json", "--plot", str(plot))
+    assert code == 0, err
+    out = json.loads(out)
+    assert len(out["model"]) == 4
+    for mode in out["model"]:
+        assert abs(mode["frequency_error"]) < 0.005 and abs(mode["damping_error"]) < 0.10, mode
+    assert out["stabilisation"]["poles"] and plot.stat().st_size > 10_000
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["simulate", "--hammer-segment", "31"], "segment=31 is invalid"),
+        (["simulate", "--release-mass", "0"], "release_mass_kg=0.0 is invalid"),
+        (["simulate", "--duration", "-1"], "duration_s=-1.0 is invalid"),
+        (["simulate", "--sample-rate", "0"], "sample_rate_hz=0.0 is invalid"),
+        (["simulate", "--sensor", "9"], "sensor position_m=9.0 is invalid"),
+        (["simulate", "--hammer-position", "-0.5"], "position_m=-0.5 is invalid"),
+        (["simulate", "--tension", "2"], "tension_n=2.0 cannot be reached"),
+        (["modaltest", "--band", "30", "10"], "band_hz=(30.0, 10.0) is invalid"),
+    ],
+)
+def test_experiment_bad_input_is_one_line_exit_2(args, message, tmp_path):
+    plot, csv_path = tmp_path / "never.png", tmp_path / "never.csv"
+    extra = ["--csv", str(csv_path)] if args[0] == "simulate" else []
+    code, out, err = run_cli(*args, "--plot", str(plot), *extra)
+    assert code == 2, err
+    assert message in err
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
+    assert out == "" and os.listdir(tmp_path) == []

@@ -1,0 +1,301 @@
+"""Time response: the integrator against closed forms, the chain's response against its eigen-analysis,
+energy conservation, nonlinear against linearised, step-size independence, batching and gradients.
+
+Cases share compiled programs (same segment count, sample count and sensor count) to keep the suite
+fast; every tolerance is explicit and every comparison is against something independent.
+"""
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+import scipy.signal
+
+import jaxcable as jc
+from jaxcable.dynamics import Motion, mechanical_energy, simulate, vector_field
+from jaxcable.experiment import InitialFields
+from jaxcable.loads import initial_state
+from jaxcable.modal import linearise
+from jaxcable.statics import equilibrium
+
+N = 30
+TENSION = 350.0
+DAMPED = jc.Cable(bending_damping_n_m2_s=2.8e-3, mass_damping_1_s=0.47)  # the calibrated damping of issue 4
+UNDAMPED = jc.Cable()
+SENSORS = np.array([1.8, 3.3])
+
+
+def rms_error(a, b):
+    return float(np.sqrt(np.mean((np.asarray(a) - np.asarray(b)) ** 2) / np.mean(np.asarray(b) ** 2)))
+
+
+# --- the integrator alone -----------------------------------------------------------------------------
+
+
+def _oscillator(t, y, args):
+    omega2, zeta = args
+    q, v = y
+    return v, -omega2 * q - 2.0 * zeta * jnp.sqrt(omega2) * v
+
+
+@pytest.mark.parametrize("rho_inf", [0.8, 1.0])
+def test_generalised_alpha_is_second_order_on_an_oscillator(rho_inf):
+    """q'' + 2 zeta w q' + w^2 q = 0 against its closed form: the largest error over 1.05 s (an end time
+    that is no zero of the phase error's sine) falls 4x per halving of the step."""
+    omega, zeta, t1 = 2 * np.pi * 5.0, 0.01, 1.05
+    exact_q = lambda t: np.exp(-zeta * omega * t) * np.cos(omega * np.sqrt(1 - zeta**2) * t)  # noqa: E731
+    errors = []
+    for steps in (200, 400, 800):
+        sol = diffrax.diffeqsolve(
+            diffrax.ODETerm(_oscillator), jc.GeneralisedAlpha(rho_inf=rho_inf), 0.0, t1, t1 / steps,
+            (jnp.array([1.0]), jnp.array([-zeta * omega])), args=(omega**2, zeta),
+            stepsize_controller=diffrax.ConstantStepSize(), max_steps=steps + 1, saveat=diffrax.SaveAt(steps=True),
+        )
+        done = np.isfinite(np.asarray(sol.ts))
+        errors.append(np.max(np.abs(np.asarray(sol.ys[0][done, 0]) - exact_q(np.asarray(sol.ts[done])))))
+    ratios = np.array(errors[:-1]) / np.array(errors[1:])
+    assert np.all((ratios > 3.5) & (ratios < 4.5)), ratios
+
+
+def _amplification_radius(rho_inf, omega_h):
+    """Spectral radius of one generalised-alpha step on q'' = -w^2 q, from Jansen et al.'s equations."""
+    alpha_m, alpha_f = 0.5 * (3 - rho_inf) / (1 + rho_inf), 1 / (1 + rho_inf)
+    gamma, h, eye = 0.5 + alpha_m - alpha_f, omega_h, np.eye(2)
+    a = np.array([[0.0, 1.0], [-1.0, 0.0]])
+    lhs = alpha_m * eye - alpha_f * gamma * h * a
+    from_y = np.linalg.solve(lhs, a)
+    from_rate = np.linalg.solve(lhs, alpha_f * h * (1 - gamma) * a - (1 - alpha_m) * eye)
+    step = np.block([[eye + gamma * h * from_y, (1 - gamma) * h * eye + gamma * h * from_rate], [from_y, from_rate]])
+    return np.max(np.abs(np.linalg.eigvals(step)))
+
+
+def test_generalised_alpha_damps_stiff_modes_by_rho_inf():
+    """A mode with omega h = 1000 decays per step by the spectral radius of the scheme's amplification
+    matrix (within 1 %), and that radius tends to rho_inf as omega h grows."""
+    omega, h, rho_inf, steps = 1e5, 1e-2, 0.6, 200
+    sol = diffrax.diffeqsolve(
+        diffrax.ODETerm(_oscillator), jc.GeneralisedAlpha(rho_inf=rho_inf), 0.0, steps * h, h,
+        (jnp.array([1.0]), jnp.array([0.0])), args=(omega**2, 0.0),
+        stepsize_controller=diffrax.ConstantStepSize(), saveat=diffrax.SaveAt(steps=True), max_steps=steps + 1,
+    )
+    q = np.abs(np.asarray(sol.ys[0][:steps, 0]))
+    observed = (q[-1] / q[steps // 2]) ** (1.0 / (steps - 1 - steps // 2))
+    assert abs(observed / _amplification_radius(rho_inf, omega * h) - 1) < 0.01
+    assert abs(_amplification_radius(rho_inf, 1e6) / rho_inf - 1) < 0.002
+    assert _amplification_radius(rho_inf, 0.05) > 0.9999  # the modes of interest are not damped
+
+
+def test_generalised_alpha_rejects_bad_rho():
+    with pytest.raises(ValueError, match="rho_inf=1.5"):
+        jc.GeneralisedAlpha(rho_inf=1.5)
+
+
+# --- the chain --------------------------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def damped():
+    result = jc.solve_modes(DAMPED, TENSION, N, 4)
+    return jc.discretise(N), result.equilibrium, result.modes
+
+
+@eqx.filter_jit
+def _jacobians(cable, eq, disc):
+    motion = Motion(cable, disc, eq.stretch_m)
+    q = eq.coordinates
+
+    def acceleration(dq, v):
+        return vector_field(0.0, (q + dq.reshape(q.shape), v.reshape(q.shape)), motion)[1].reshape(-1)
+
+    zero = jnp.zeros(q.size)
+    j_q, j_v = jax.jacfwd(acceleration, argnums=(0, 1))(zero, zero)
+    lin = linearise(cable, eq, disc)
+    return j_q, j_v, lin.stiffness / lin.mass[:, None], lin.damping / lin.mass[:, None], acceleration(zero, zero)
+
+
+def test_vector_field_jacobian_is_the_linearisation(damped):
+    """d(acceleration)/d(q, v) of the vector field at rest equals -M^-1 K and -M^-1 C of `linearise`."""
+    disc, eq, _ = damped
+    j_q, j_v, k_over_m, c_over_m, at_rest = _jacobians(DAMPED, eq, disc)
+    assert np.max(np.abs(j_q + k_over_m)) < 1e-9 * np.max(np.abs(k_over_m))
+    assert np.max(np.abs(j_v + c_over_m)) < 1e-9 * np.max(np.abs(c_over_m))
+    assert np.max(np.abs(at_rest)) < 1e-5 * 9.81  # the equilibrium is at rest (to its solver tolerance)
+
+
+@eqx.filter_jit
+def _free_vibration(cable, tension, fields, sample_count, rho_inf):
+    disc = jc.discretise(N)
+    eq = equilibrium(cable, tension, disc)
+    y0 = initial_state(eq, fields.displacement, fields.velocity)
+    response, sol = simulate(cable, eq, disc, y0, jnp.asarray(SENSORS), 1e-3, sample_count, rho_inf=rho_inf)
+    motion = Motion(cable, disc, eq.stretch_m)
+    energy = jax.vmap(lambda q, v: mechanical_energy((q, v), motion))(*sol.ys)
+    return response, energy
+
+
+def _mode_fields(shapes, amplitudes, velocity=False):
+    field = jnp.einsum("k,kij->ij", jnp.asarray(amplitudes), shapes)
+    zero = jnp.zeros_like(field)
+    return InitialFields(zero, field) if velocity else InitialFields(field, zero)
+
+
+def test_undamped_energy_is_conserved(damped):
+    """Undamped, non-dissipative scheme (rho_inf = 1), free vibration of the two lowest modes with
+    ~0.5 mm peak normal displacement for 1 s: the mechanical energy changes by less than 5e-6 of the
+    energy given (1.1e-6 measured)."""
+    disc = jc.discretise(N)
+    md = jc.solve_modes(UNDAMPED, TENSION, N, 4).modes
+    fields = _mode_fields(md.shapes[:2], [0.02, 0.02], velocity=True)  # m/s in mass-normalised units
+    response, energy = _free_vibration(UNDAMPED, jnp.float64(TENSION), fields, 1001, 1.0)
+    assert bool(response.ok)
+    assert 1e-4 < np.max(np.abs(response.displacement_m)) < 2e-3
+    work = energy - energy[0]
+    scale = 0.5 * float(np.sum(jc.mass_diagonal(UNDAMPED, disc) * fields.velocity**2))  # the kinetic energy given
+    drift = np.max(np.abs(np.asarray(work))) / scale
+    assert drift < 5e-6, drift  # measured 1.1e-6
+
+
+def test_decay_rates_match_the_damping_ratios(damped):
+    """Free decay from the shape of each of the two lowest modes: the log of its Hilbert envelope falls
+    with the slope zeta * omega of the damped eigenvalue, within 5 %."""
+    disc, eq, md = damped
+    for k, sensor in ((0, 0), (1, 1)):  # the symmetric mode seen at midspan, the antisymmetric at 3.3 m
+        amplitudes = np.zeros(md.shapes.shape[0])
+        amplitudes[k] = 2e-5  # ~0.1 mm: linear regime
+        fields = _mode_fields(md.shapes, amplitudes)
+        response, _ = _free_vibration(DAMPED, jnp.float64(TENSION), fields, 1001, 0.8)
+        signal = np.asarray(response.displacement_m[:, sensor])
+        envelope = np.abs(scipy.signal.hilbert(signal - signal.mean()))
+        t = np.asarray(response.time_s)
+        keep = (t > 0.1) & (t < 0.9)  # away from the Hilbert transform's end effects
+        slope = np.polyfit(t[keep], np.log(envelope[keep]), 1)[0]
+        expected = -float(md.eigenvalue[k].real)
+        assert abs(-slope / expected - 1) < 0.05, (k, -slope, expected)
+
+
+@pytest.fixture(scope="module")
+def hammer_responses():
+    """Hammer at segment 7, 2 s: small (0.1 N) nonlinear at 4 and 8 substeps, its linearised response,
+    and a large (10 N) one, nonlinear and linearised."""
+    small = jc.hammer(DAMPED, N, segment=7, peak_n=0.1)
+    large = jc.hammer(DAMPED, N, segment=7, peak_n=10.0)
+    out = {}
+    for name, ham in (("small", small), ("large", large)):
+        out[name] = jc.time_response(DAMPED, TENSION, ham, N)
+        out[name + "_linear"] = jc.time_response(DAMPED, TENSION, ham, N, linear=True)
+    out["small_fine"] = jc.time_response(DAMPED, TENSION, small, N, substeps=8)
+    out["small_coarse"] = jc.time_response(DAMPED, TENSION, small, N, substeps=2)
+    return out
+
+
+def test_nonlinear_matches_linearised_at_small_amplitude(hammer_responses):
+    """0.1 N hammer (~0.1 mm): nonlinear and linearised agree within 1 % RMS on every channel; a 10 N hit
+    (~1 mm, a tenth of the sag) makes them differ by several per cent (quadratic sag nonlinearity)."""
+    nl, lin = hammer_responses["small"], hammer_responses["small_linear"]
+    assert bool(nl.ok) and bool(lin.ok)
+    for channel in ("displacement_m", "velocity_m_s", "acceleration_m_s2"):
+        assert rms_error(getattr(nl, channel), getattr(lin, channel)) < 0.01, channel
+    assert rms_error(nl.load_cell_n - TENSION, lin.load_cell_n - TENSION) < 0.01
+    big, big_lin = hammer_responses["large"], hammer_responses["large_linear"]
+    assert rms_error(big.displacement_m, big_lin.displacement_m) > 0.05
+    # the difference grows with the amplitude: relative difference ~ amplitude
+    small_diff = rms_error(nl.displacement_m, lin.displacement_m)
+    assert rms_error(big.displacement_m, big_lin.displacement_m) > 20 * small_diff
+
+
+def test_response_is_step_size_independent(hammer_responses):
+    """Substeps 2 -> 4 -> 8: second-order convergence of the displacement, and 4 substeps (the default)
+    within 0.5 % RMS of 8."""
+    coarse, mid, fine = (hammer_responses[k].displacement_m for k in ("small_coarse", "small", "small_fine"))
+    d1, d2 = rms_error(coarse, fine), rms_error(mid, fine)
+    assert d2 < 0.005
+    assert 2.5 < d1 / d2 < 6.0, (d1, d2)
+
+
+def test_spectral_peaks_are_the_eigenfrequencies(hammer_responses, damped):
+    """Peaks of the zero-padded, Hann-windowed spectrum of the 2 s nonlinear response lie within 0.5 % of
+    the damped natural frequencies (symmetric modes at midspan, antisymmetric at 3.3 m)."""
+    _, _, md = damped
+    response = hammer_responses["small"]
+    for k in range(4):
+        sensor = 0 if int(md.kind[k]) == 0 else 1
+        signal = np.asarray(response.displacement_m[:, sensor])
+        spectrum = np.abs(np.fft.rfft(signal * np.hanning(signal.size), 64 * signal.size))
+        freq = np.fft.rfftfreq(64 * signal.size, 1e-3)
+        f_k = float(md.frequency_hz[k])
+        near = (freq > 0.9 * f_k) & (freq < 1.1 * f_k)
+        peak = freq[near][np.argmax(spectrum[near])]
+        assert abs(peak / f_k - 1) < 0.005, (k, peak, f_k)
+
+
+def test_release_starts_from_the_loaded_equilibrium():
+    """Experiment B: the response starts at rest at the weighted equilibrium; for a light weight the static
+    deflection is the linear one K^-1 f (within 1 %) and the load cell reads more than the target."""
+    mass = 0.01
+
+    @eqx.filter_jit
+    def static(cable):
+        disc = jc.discretise(N)
+        eq = equilibrium(cable, TENSION, disc)
+        loaded = jc.weighted_equilibrium(cable, eq, disc, mass, 1.8)
+        load = jc.point_force(eq.coordinates, jnp.array([0.0, -mass * 9.81]), 1.8, cable, disc).reshape(-1)
+        linear = jnp.linalg.solve(linearise(cable, eq, disc).stiffness, load)
+        return eq, loaded, linear
+
+    eq, loaded, linear = static(DAMPED)
+    assert bool(loaded.converged) and float(loaded.tension_n) > TENSION
+    actual = np.asarray(loaded.coordinates - eq.coordinates).reshape(-1)
+    assert np.linalg.norm(actual - linear) < 0.01 * np.linalg.norm(linear)
+    response = jc.time_response(DAMPED, TENSION, jc.release(DAMPED, mass), N, duration_s=0.5, linear=True)
+    rest = float(jc.material_point(loaded.coordinates, 1.8, DAMPED, jc.discretise(N))[1]
+                 - jc.material_point(eq.coordinates, 1.8, DAMPED, jc.discretise(N))[1])
+    assert abs(float(response.displacement_m[0, 0]) / rest - 1) < 1e-4  # modes above 450 Hz are cut
+    assert abs(float(response.velocity_m_s[0, 0])) < 1e-12
+
+
+def test_batched_response_equals_single_calls_and_masks_failures():
+    """response_sweep over 3 tensions equals three time_response calls; a NaN tension (past validation)
+    flags only its own element."""
+    ham = jc.hammer(DAMPED, N, segment=7, peak_n=0.1)
+    tensions = np.array([200.0, 300.0, 400.0])
+    batch = jc.response_sweep(DAMPED, tensions, ham, N, linear=True, duration_s=0.5)
+    for i, t in enumerate(tensions):
+        single = jc.time_response(DAMPED, t, ham, N, linear=True, duration_s=0.5)
+        assert np.allclose(batch.acceleration_m_s2[i], single.acceleration_m_s2, rtol=1e-9,
+                           atol=1e-9 * np.max(np.abs(single.acceleration_m_s2)))
+    assert np.all(batch.ok)
+    from jaxcable.sweep import _batched_response
+
+    leaves, _ = jax.tree_util.tree_flatten(DAMPED)
+    bad = _batched_response(DAMPED, jnp.array([200.0, np.nan, 400.0]), jc.discretise(N), ham, jnp.asarray(SENSORS),
+                            jnp.float64(1e-3), 501, True, 4, 0.8, tuple(None for _ in leaves))
+    assert list(np.asarray(bad.ok)) == [True, False, True]
+    assert np.allclose(bad.acceleration_m_s2[0], batch.acceleration_m_s2[0], rtol=1e-12, atol=1e-12)
+
+
+def _loss(damping, target, linear):
+    cable = eqx.tree_at(lambda c: (c.bending_damping_n_m2_s, c.mass_damping_1_s), DAMPED, (damping[0], damping[1]))
+    ham = jc.hammer(DAMPED, N, segment=7, peak_n=0.1)
+    disc = jc.discretise(N)
+    eq = equilibrium(cable, TENSION, disc)
+    response = jc.response_at(cable, eq, disc, ham, jnp.asarray(SENSORS), 1e-3, 301, linear)
+    return jnp.mean((response.acceleration_m_s2 - target) ** 2)
+
+
+def test_response_loss_gradients_match_finite_differences():
+    """d(loss)/d(bending damping, mass damping) of a 0.3 s response loss: reverse mode through the
+    linearised response against central differences with step sqrt(eps) times the value (rtol 1e-6), and
+    forward mode through the nonlinear integration against steps of 1e-3 times the value (rtol 1e-3: the
+    Newton tolerance, 1e-7 of the velocities, leaves noise in the loss that smaller steps amplify)."""
+    base = jnp.array([2.8e-3, 0.47])
+    target = jc.time_response(DAMPED, TENSION, jc.hammer(DAMPED, N, segment=7, peak_n=0.1), N, linear=True,
+                              duration_s=0.3).acceleration_m_s2 * 1.01
+    for linear, derivative, rel, rtol in ((True, jax.grad, np.sqrt(np.finfo(float).eps), 1e-6),
+                                          (False, jax.jacfwd, 1e-3, 1e-3)):
+        loss = jax.jit(lambda d, lin=linear: _loss(d, target, lin))
+        grad = np.asarray(jax.jit(derivative(lambda d, lin=linear: _loss(d, target, lin)))(base))
+        h = rel * np.asarray(base)
+        fd = np.array([(loss(base.at[i].add(h[i])) - loss(base.at[i].add(-h[i]))) / (2 * h[i]) for i in range(2)])
+        assert np.allclose(grad, fd, rtol=rtol), (linear, grad, fd)

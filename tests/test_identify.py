@@ -1,0 +1,51 @@
+"""Modal identification: LSCF against FRFs of known poles, and against the eigen-analysis through a
+simulated hammer test."""
+
+import numpy as np
+import pytest
+
+import jaxcable as jc
+from jaxcable.identify import FRF, identify_modes, lscf_poles, stabilisation
+
+
+def _synthetic_frf(poles, residues, freq):
+    s = 2j * np.pi * freq[:, None]
+    h = sum(r[None, :] / (s - p) + np.conj(r)[None, :] / (s - np.conj(p)) for p, r in zip(poles, residues, strict=True))
+    return FRF(freq, h, np.ones(h.shape), 0.0, 1e-3)
+
+
+def test_lscf_recovers_known_poles():
+    """FRFs that are exact sums of three continuous-time modes (two outputs): the stabilisation diagram's
+    columns are those modes, frequencies to 1e-4 and damping ratios to 1 % (the z-domain model is not
+    exactly rational in s; the extra poles of higher orders absorb the difference)."""
+    freq = np.linspace(0.5, 25.0, 400)
+    true = [(5.0, 0.01), (11.0, 0.005), (17.5, 0.02)]
+    poles = [-z * 2 * np.pi * f + 1j * 2 * np.pi * f * np.sqrt(1 - z**2) for f, z in true]
+    residues = [np.array([1.0, 0.5]), np.array([0.3 - 0.2j, -1.0]), np.array([2.0, 0.1j])]
+    frf = _synthetic_frf(poles, residues, freq)
+    found = lscf_poles(freq, frf.h, 30, 0.5 / 25.0)
+    for p in poles:
+        assert np.min(np.abs(found - p)) < 1e-4 * abs(p)
+    modes = identify_modes(stabilisation(frf, (0.5, 25.0), range(6, 41, 2)))
+    assert np.allclose(modes.frequency_hz, [f for f, _ in true], rtol=1e-4)
+    assert np.allclose(modes.damping_ratio, [z for _, z in true], rtol=1e-2)
+
+
+@pytest.fixture(scope="module")
+def hammer_test():
+    cable = jc.Cable(bending_damping_n_m2_s=2.8e-3, mass_damping_1_s=0.47)
+    return jc.modal_test(cable, 350.0, jc.hammer(cable, 30, segment=7, peak_n=1.0), 30, linear=True)
+
+
+def test_modal_test_identifies_the_eigen_analysis(hammer_test):
+    """Linearised 4 s hammer test at 350 N, exponential window: the four modes in 1-25 Hz are found, each
+    within 0.5 % in frequency and 10 % in damping ratio of the damped eigenvalues (and no other mode)."""
+    model, found = hammer_test.model, hammer_test.identified
+    in_band = np.asarray(model.frequency_hz) < 25.0
+    assert found.frequency_hz.size == np.count_nonzero(in_band) == 4
+    for i in np.nonzero(in_band)[0]:
+        j = hammer_test.matched[i]
+        assert j >= 0
+        assert abs(found.frequency_hz[j] / float(model.frequency_hz[i]) - 1) < 0.005
+        assert abs(found.damping_ratio[j] / float(model.damping_ratio[i]) - 1) < 0.10
+
