@@ -255,9 +255,8 @@ def track_modes(result: Sweep) -> TrackedModes:
     return TrackedModes(order, take(md.frequency_hz), take(md.damping_ratio), take(md.kind), mac)
 
 
-@eqx.filter_jit
-def _batched_response(cable, tension_n, disc, excitation, sensors_m, sample_interval_s, sample_count, linear,
-                      substeps, rho_inf, cable_axes):
+def _batched_response_traced(cable, tension_n, disc, excitation, sensors_m, sample_interval_s, sample_count, linear,
+                             substeps, rho_inf, cable_axes):
     axes = jax.tree_util.tree_unflatten(jax.tree_util.tree_structure(cable), list(cable_axes))
 
     def one(cable_i, tension_i):
@@ -266,6 +265,28 @@ def _batched_response(cable, tension_n, disc, excitation, sensors_m, sample_inte
                            substeps, rho_inf)
 
     return jax.vmap(one, in_axes=(axes, 0))(cable, tension_n)
+
+
+_batched_response = eqx.filter_jit(_batched_response_traced)
+_PROGRAMS: dict = {}
+
+
+def _constant_excitation_program(excitation, sensors, sample_interval_s, key):
+    """A jitted `_batched_response` with the excitation, sensor positions and sample interval baked in as
+    constants, one program per distinct value.
+
+    Workaround: on the CPU backend (jax 0.10.2), the vmapped linearised response with the hammer and the
+    sensor positions as traced arguments deadlocks in execution (reproducibly at 64 tensions: 0 % CPU in
+    ``block_until_ready``); the same program with them as constants, or unbatched, runs.  A sweep shares
+    one excitation and one set of sensors, so baking them in costs one compile per distinct test.
+    """
+    if key not in _PROGRAMS:
+        fixed = jax.tree_util.tree_map(np.asarray, excitation)
+        positions, interval = np.asarray(sensors), float(sample_interval_s)
+        _PROGRAMS[key] = eqx.filter_jit(
+            lambda cable, tension, disc, *rest: _batched_response_traced(cable, tension, disc, fixed, positions,
+                                                                         interval, *rest))
+    return _PROGRAMS[key]
 
 
 def response_sweep(
@@ -308,12 +329,17 @@ def response_sweep(
     cable_axes = tuple(0 if leaf.ndim == 1 else None for leaf in host_leaves)
     sharding = NamedSharding(Mesh(np.asarray(devices), ("batch",)), PartitionSpec("batch"))
     swept = [leaf[take] if axis == 0 else leaf for leaf, axis in zip(host_leaves, cable_axes, strict=True)]
+    tension_b = jnp.asarray(tension[take])
     if len(devices) > 1:
         swept = [jax.device_put(leaf, sharding) if axis == 0 else leaf
                  for leaf, axis in zip(swept, cable_axes, strict=True)]
-    out = _batched_response(
-        jax.tree_util.tree_unflatten(treedef, swept), jax.device_put(tension[take], sharding), disc, excitation,
-        jnp.asarray(sensors), jnp.float64(1.0 / sample_rate_hz), sample_count, bool(linear), int(substeps),
+        tension_b = jax.device_put(tension_b, sharding)
+    leaves_e = jax.tree_util.tree_leaves(excitation)
+    key = (type(excitation).__name__, tuple(np.asarray(x).tobytes() for x in leaves_e), sensors.tobytes(),
+           float(sample_rate_hz))
+    program = _constant_excitation_program(excitation, sensors, 1.0 / sample_rate_hz, key)
+    out = program(
+        jax.tree_util.tree_unflatten(treedef, swept), tension_b, disc, sample_count, bool(linear), int(substeps),
         float(rho_inf), cable_axes,
     )
     return jax.tree_util.tree_map(lambda a: a[:batch], out)

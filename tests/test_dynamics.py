@@ -266,11 +266,11 @@ def test_batched_response_equals_single_calls_and_masks_failures():
         assert np.allclose(batch.acceleration_m_s2[i], single.acceleration_m_s2, rtol=1e-9,
                            atol=1e-9 * np.max(np.abs(single.acceleration_m_s2)))
     assert np.all(batch.ok)
-    from jaxcable.sweep import _batched_response
+    from jaxcable.sweep import _constant_excitation_program
 
-    leaves, _ = jax.tree_util.tree_flatten(DAMPED)
-    bad = _batched_response(DAMPED, jnp.array([200.0, np.nan, 400.0]), jc.discretise(N), ham, jnp.asarray(SENSORS),
-                            jnp.float64(1e-3), 501, True, 4, 0.8, tuple(None for _ in leaves))
+    axes = tuple(None for _ in jax.tree_util.tree_leaves(DAMPED))
+    program = _constant_excitation_program(ham, SENSORS, 1e-3, ("test", "nan"))
+    bad = program(DAMPED, jnp.array([200.0, np.nan, 400.0]), jc.discretise(N), 501, True, 4, 0.8, axes)
     assert list(np.asarray(bad.ok)) == [True, False, True]
     assert np.allclose(bad.acceleration_m_s2[0], batch.acceleration_m_s2[0], rtol=1e-12, atol=1e-12)
 
