@@ -35,6 +35,8 @@ __all__ = [
     "time_response",
     "response_at",
     "check_sampling",
+    "check_test",
+    "check_band",
     "ModalTest",
     "modal_test",
 ]
@@ -143,6 +145,34 @@ def check_excitation(excitation, cable: Cable, disc: Discretisation) -> None:
     raise TypeError(f"excitation must be a Hammer, Release or InitialFields, not {type(excitation).__name__}")
 
 
+def check_test(cable, tension_n, excitation, segment_count, sensors_m, duration_s, sample_rate_hz, substeps,
+               rho_inf, end_condition):
+    """Validate a virtual test before anything is traced; returns (discretisation, sample count, sensor
+    arclengths ``(k,)`` as numpy)."""
+    if not isinstance(cable, Cable):
+        raise TypeError(f"cable must be a jaxcable.Cable, not {type(cable).__name__}")
+    disc = discretise(segment_count, end_condition=end_condition)
+    cable.validate()
+    check_tension(cable, tension_n)
+    sample_count = check_sampling(duration_s, sample_rate_hz)
+    if int(substeps) != substeps or substeps < 1:
+        raise ValueError(f"substeps={substeps!r} is invalid: it must be an integer >= 1")
+    if not 0.0 <= rho_inf <= 1.0:
+        raise ValueError(f"rho_inf={rho_inf!r} is invalid: it must lie in [0, 1]")
+    sensors = paper_sensors_m(cable) if sensors_m is None else np.atleast_1d(np.asarray(sensors_m, dtype=float))
+    check_position("sensor position_m", sensors, cable)
+    check_excitation(excitation, cable, disc)
+    return disc, sample_count, sensors
+
+
+def check_band(band_hz, sample_rate_hz: float) -> tuple[float, float]:
+    """(low, high) [Hz]; ValueError unless 0 <= low < high <= sample_rate_hz / 2."""
+    lo, hi = band_hz
+    if not (0 <= lo < hi <= 0.5 * sample_rate_hz):
+        raise ValueError(f"band_hz={tuple(band_hz)!r} is invalid: it must satisfy 0 <= low < high <= sample rate / 2")
+    return lo, hi
+
+
 def time_response(
     cable: Cable,
     tension_n: float,
@@ -163,19 +193,8 @@ def time_response(
     ``linear=True`` gives the modal-superposition response of the linearised system instead of the
     nonlinear generalised-alpha solution (``substeps`` steps per sample, spectral radius ``rho_inf``).
     """
-    if not isinstance(cable, Cable):
-        raise TypeError(f"cable must be a jaxcable.Cable, not {type(cable).__name__}")
-    disc = discretise(segment_count, end_condition=end_condition)
-    cable.validate()
-    check_tension(cable, tension_n)
-    sample_count = check_sampling(duration_s, sample_rate_hz)
-    if int(substeps) != substeps or substeps < 1:
-        raise ValueError(f"substeps={substeps!r} is invalid: it must be an integer >= 1")
-    if not 0.0 <= rho_inf <= 1.0:
-        raise ValueError(f"rho_inf={rho_inf!r} is invalid: it must lie in [0, 1]")
-    sensors = paper_sensors_m(cable) if sensors_m is None else np.atleast_1d(np.asarray(sensors_m, dtype=float))
-    check_position("sensor position_m", sensors, cable)
-    check_excitation(excitation, cable, disc)
+    disc, sample_count, sensors = check_test(cable, tension_n, excitation, segment_count, sensors_m, duration_s,
+                                             sample_rate_hz, substeps, rho_inf, end_condition)
     return _time_response(
         cable, jnp.float64(tension_n), disc, excitation, jnp.asarray(sensors), jnp.float64(1.0 / sample_rate_hz),
         sample_count, bool(linear), int(substeps), float(rho_inf),
@@ -220,9 +239,7 @@ def modal_test(
     (its damping is removed from the identified poles)."""
     if not isinstance(excitation, Hammer):
         raise TypeError(f"excitation must be a Hammer for a modal test, not {type(excitation).__name__}")
-    lo, hi = band_hz
-    if not (0 <= lo < hi <= 0.5 * sample_rate_hz):
-        raise ValueError(f"band_hz={band_hz!r} is invalid: it must satisfy 0 <= low < high <= sample_rate_hz / 2")
+    lo, hi = check_band(band_hz, sample_rate_hz)
     response = time_response(cable, tension_n, excitation, segment_count, sensors_m, duration_s, sample_rate_hz,
                              linear)
     decay = np.log(100.0) / duration_s if window_decay_1_s is None else float(window_decay_1_s)

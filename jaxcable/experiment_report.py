@@ -80,8 +80,9 @@ def run_simulate(cable: Cable, tension_n: float, segments: int, excitation, desc
                  duration_s: float, sample_rate_hz: float, linear: bool, plot_path=None, csv_path=None,
                  progress=None) -> dict:
     """Run `time_response` and return the ``simulate`` JSON object; write the optional files."""
-    from .experiment import time_response
+    from .experiment import check_test, time_response
 
+    check_test(cable, tension_n, excitation, segments, sensors_m, duration_s, sample_rate_hz, 4, 0.8, "pinned")
     start = time.perf_counter()
     if progress:
         progress(f"simulating {duration_s:g} s at {tension_n:g} N ({'linear' if linear else 'nonlinear'}; "
@@ -117,11 +118,13 @@ def run_modaltest(cable: Cable, tension_n: float, segments: int, excitation, des
                   duration_s: float, sample_rate_hz: float, linear: bool, band_hz, plot_path=None,
                   progress=None) -> dict:
     """Run `modal_test` and return the ``modaltest`` JSON object; write the optional figure."""
-    from .experiment import modal_test
+    from .experiment import check_band, check_test, modal_test
     from .loads import Hammer
 
     if not isinstance(excitation, Hammer):
         raise ValueError("a modal test needs a hammer (--hammer-segment or --hammer-position), not --release-mass")
+    check_test(cable, tension_n, excitation, segments, sensors_m, duration_s, sample_rate_hz, 4, 0.8, "pinned")
+    check_band(band_hz, sample_rate_hz)
     start = time.perf_counter()
     if progress:
         progress(f"hammer test of {duration_s:g} s at {tension_n:g} N, then LSCF (the first call compiles)")

@@ -23,10 +23,9 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from .cable import Cable
 from .dynamics import Response
-from .experiment import check_excitation, check_sampling, paper_sensors_m, response_at
-from .loads import check_position
+from .experiment import check_test, response_at
 from .modal import Modes, modes
-from .model import Discretisation, EndCondition, discretise, mass_diagonal
+from .model import EndCondition, discretise, mass_diagonal
 from .statics import Equilibrium, check_tension, equilibrium
 
 __all__ = ["Sweep", "sweep", "broadcast_cable", "track_modes", "TrackedModes", "progress_bar", "response_sweep"]
@@ -309,19 +308,14 @@ def response_sweep(
     tension = np.atleast_1d(np.asarray(tension_n, dtype=np.float64))
     if not isinstance(cable, Cable):
         raise TypeError(f"cable must be a jaxcable.Cable, not {type(cable).__name__}")
-    leaves, treedef = jax.tree_util.tree_flatten(cable)
+    leaves, treedef = jax.tree_util.tree_flatten(cable)  # (checked first: its fields set the batch size)
     host_leaves = [np.asarray(leaf) for leaf in leaves]
     batch = max([tension.size] + [leaf.size for leaf in host_leaves])
     if tension.shape not in ((1,), (batch,)):
         raise ValueError(f"tension_n of shape {tension.shape} is invalid: it must be a scalar or ({batch},)")
     tension = np.broadcast_to(tension, (batch,))
-    disc: Discretisation = discretise(segment_count, end_condition=end_condition)
-    cable.validate()
-    check_tension(cable, tension)
-    sample_count = check_sampling(duration_s, sample_rate_hz)
-    sensors = paper_sensors_m(cable) if sensors_m is None else np.atleast_1d(np.asarray(sensors_m, dtype=float))
-    check_position("sensor position_m", sensors, cable)
-    check_excitation(excitation, cable, disc)
+    disc, sample_count, sensors = check_test(cable, tension, excitation, segment_count, sensors_m, duration_s,
+                                             sample_rate_hz, substeps, rho_inf, end_condition)
     broadcast_cable(cable, batch)  # checks every swept field's shape
     devices = list(jax.devices() if devices is None else devices)
     padded = -(-batch // len(devices)) * len(devices)
