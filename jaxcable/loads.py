@@ -89,7 +89,7 @@ def hammer(
     duration_s: float = 0.003,
 ) -> Hammer:
     """A `Hammer` at the centre of ``segment`` (1-based, as the paper's "7th of 30") or at arclength
-    ``position_m`` [m], given its ``peak_n`` [N] or its ``impulse_n_s`` [N s] (default peak 10 N).
+    ``position_m`` [m], given its ``peak_n`` [N] or its ``impulse_n_s`` [N s] (default peak 1 N: ~0.1 mm at midspan at 350 N, in the linear range).
 
     Checks the configuration before anything is traced.
     """
@@ -108,7 +108,7 @@ def hammer(
         if not np.isfinite(impulse_n_s):
             raise ValueError(f"impulse_n_s={impulse_n_s!r} is invalid: it must be finite")
         peak_n = np.pi * impulse_n_s / (2.0 * duration_s)
-    peak_n = 10.0 if peak_n is None else peak_n
+    peak_n = 1.0 if peak_n is None else peak_n
     if not np.isfinite(peak_n):
         raise ValueError(f"peak_n={peak_n!r} is invalid: it must be finite")
     f64 = lambda x: jnp.asarray(x, dtype=jnp.float64)  # noqa: E731
