@@ -89,7 +89,8 @@ def hammer(
     duration_s: float = 0.003,
 ) -> Hammer:
     """A `Hammer` at the centre of ``segment`` (1-based, as the paper's "7th of 30") or at arclength
-    ``position_m`` [m], given its ``peak_n`` [N] or its ``impulse_n_s`` [N s] (default peak 1 N: ~0.1 mm at midspan at 350 N, in the linear range).
+    ``position_m`` [m], given its ``peak_n`` [N] or its ``impulse_n_s`` [N s] (default peak 1 N: ~0.1 mm
+    at midspan at 350 N, in the linear range).
 
     Checks the configuration before anything is traced.
     """
