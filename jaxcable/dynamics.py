@@ -109,22 +109,24 @@ def _hammer_history(hammer: Hammer | None, times):
     return jnp.zeros_like(times) if hammer is None else jax.vmap(hammer.force_n)(times)
 
 
+def _sensor_heights(q, positions_m, cable: Cable, disc: Discretisation) -> jax.Array:
+    """Height y [m] ``(k,)`` of the material points at ``positions_m`` for coordinates ``q``."""
+    return jax.vmap(lambda s: material_point(q, s, cable, disc)[1])(positions_m)
+
+
 def _read_sensors(times, states, rates, motion: Motion, eq: Equilibrium, positions_m):
     """Sensor signals of states ``(q, v)`` and rates ``(v, a)`` sampled at ``times``."""
     cable, disc = motion.cable, motion.disc
 
     def one(q, v, a):
-        def point(qq):
-            return jax.vmap(lambda s: material_point(qq, s, cable, disc)[1])(positions_m)
-
         def point_and_rate(qq, vv):
-            return jax.jvp(point, (qq,), (vv,))
+            return jax.jvp(lambda x: _sensor_heights(x, positions_m, cable, disc), (qq,), (vv,))
 
         (y, y_dot), (_, y_ddot) = jax.jvp(point_and_rate, (q, v), (v, a))
         return y, y_dot, y_ddot, load_cell_force(q, motion.stretch_m, cable, disc)
 
     y, y_dot, y_ddot, load = jax.vmap(one)(states[0], states[1], rates[1])
-    rest = jax.vmap(lambda s: material_point(eq.coordinates, s, cable, disc)[1])(positions_m)
+    rest = _sensor_heights(eq.coordinates, positions_m, cable, disc)
     return Response(times, positions_m, y - rest, y_dot, y_ddot, load, _hammer_history(motion.hammer, times), True)
 
 
@@ -243,10 +245,9 @@ def linear_response(
     _, rest = jax.lax.scan(advance, z0, jnp.arange(sample_count - 1))
     states = jnp.concatenate([z0[None], rest], axis=0)  # (T, 2 nd + 2)
 
-    def point(qq):
-        return jax.vmap(lambda s: material_point(qq, s, cable, disc)[1])(positions_m)
-
-    sensing = jax.jacfwd(lambda d: point(q_eq + d.reshape(size, 3)))(jnp.zeros(nd)) @ shapes  # (k, nd)
+    sensing = jax.jacfwd(lambda d: _sensor_heights(q_eq + d.reshape(size, 3), positions_m, cable, disc))(
+        jnp.zeros(nd)
+    ) @ shapes  # (k, nd)
     cell = jax.grad(lambda d: load_cell_force(q_eq + d.reshape(size, 3), eq.stretch_m, cable, disc))(
         jnp.zeros(nd)
     ) @ shapes

@@ -23,8 +23,9 @@ from .cable import Cable
 from .dynamics import Response, linear_response, simulate
 from .identify import IdentifiedModes, Stabilisation, frf_h1, identify_modes, stabilisation
 from .loads import Hammer, check_position, initial_state, weighted_equilibrium
-from .modal import Modes, modes
+from .modal import Modes
 from .model import Discretisation, EndCondition, discretise
+from .solve import solve_modes
 from .statics import Equilibrium, check_tension, equilibrium
 
 __all__ = [
@@ -214,12 +215,6 @@ class ModalTest:
     matched: np.ndarray
 
 
-@eqx.filter_jit
-def _model_modes(cable, tension_n, disc, count):
-    eq = equilibrium(cable, tension_n, disc)
-    return modes(cable, eq, disc, count)
-
-
 def modal_test(
     cable: Cable,
     tension_n: float,
@@ -248,7 +243,7 @@ def modal_test(
     diagram = stabilisation(frf, band_hz, orders)
     found = identify_modes(diagram)
     count = min(model_count, segment_count - 1)
-    model = _model_modes(cable, jnp.float64(tension_n), discretise(segment_count), count)
+    model = solve_modes(cable, tension_n, segment_count, count).modes
     model_f = np.asarray(model.frequency_hz)
     matched = np.full(count, -1)
     for i, f in enumerate(model_f):

@@ -266,11 +266,10 @@ def _batched_response_traced(cable, tension_n, disc, excitation, sensors_m, samp
     return jax.vmap(one, in_axes=(axes, 0))(cable, tension_n)
 
 
-_batched_response = eqx.filter_jit(_batched_response_traced)
 _PROGRAMS: dict = {}
 
 
-def _constant_excitation_program(excitation, sensors, sample_interval_s, key):
+def _constant_excitation_program(excitation, sensors, sample_interval_s):
     """A jitted `_batched_response` with the excitation, sensor positions and sample interval baked in as
     constants, one program per distinct value.
 
@@ -279,6 +278,9 @@ def _constant_excitation_program(excitation, sensors, sample_interval_s, key):
     ``block_until_ready``); the same program with them as constants, or unbatched, runs.  A sweep shares
     one excitation and one set of sensors, so baking them in costs one compile per distinct test.
     """
+    sensors = np.asarray(sensors, dtype=np.float64)
+    key = (type(excitation).__name__, tuple(np.asarray(x).tobytes() for x in jax.tree_util.tree_leaves(excitation)),
+           sensors.tobytes(), float(sample_interval_s))
     if key not in _PROGRAMS:
         fixed = jax.tree_util.tree_map(np.asarray, excitation)
         positions, interval = np.asarray(sensors), float(sample_interval_s)
@@ -328,10 +330,7 @@ def response_sweep(
         swept = [jax.device_put(leaf, sharding) if axis == 0 else leaf
                  for leaf, axis in zip(swept, cable_axes, strict=True)]
         tension_b = jax.device_put(tension_b, sharding)
-    leaves_e = jax.tree_util.tree_leaves(excitation)
-    key = (type(excitation).__name__, tuple(np.asarray(x).tobytes() for x in leaves_e), sensors.tobytes(),
-           float(sample_rate_hz))
-    program = _constant_excitation_program(excitation, sensors, 1.0 / sample_rate_hz, key)
+    program = _constant_excitation_program(excitation, sensors, 1.0 / sample_rate_hz)
     out = program(
         jax.tree_util.tree_unflatten(treedef, swept), tension_b, disc, sample_count, bool(linear), int(substeps),
         float(rho_inf), cable_axes,

@@ -269,7 +269,7 @@ def test_batched_response_equals_single_calls_and_masks_failures():
     from jaxcable.sweep import _constant_excitation_program
 
     axes = tuple(None for _ in jax.tree_util.tree_leaves(DAMPED))
-    program = _constant_excitation_program(ham, SENSORS, 1e-3, ("test", "nan"))
+    program = _constant_excitation_program(ham, SENSORS, 1e-3)
     bad = program(DAMPED, jnp.array([200.0, np.nan, 400.0]), jc.discretise(N), 501, True, 4, 0.8, axes)
     assert list(np.asarray(bad.ok)) == [True, False, True]
     assert np.allclose(bad.acceleration_m_s2[0], batch.acceleration_m_s2[0], rtol=1e-12, atol=1e-12)
