@@ -42,9 +42,15 @@ def check_position(name: str, arclength_m, cable: Cable) -> None:
 
 
 def material_point(q, arclength_m, cable: Cable, disc: Discretisation) -> jax.Array:
-    """Position ``(2,)`` [m] of the material point at arclength ``arclength_m`` for coordinates ``q``."""
+    """Position ``(2,)`` [m] of the material point at arclength ``arclength_m`` for coordinates ``q``.
+
+    A point on a joint (within 1e-9 of a segment length) belongs to the segment on its right: the two
+    segment ends there are distinct points joined by the axial and shear springs, and a tie left to
+    round-off would pick either end depending on how the division was compiled (their accelerations differ
+    by the kHz spring modes).
+    """
     length = segment_constants(cable, disc.segment_count).length_m
-    index = jnp.clip(jnp.floor(arclength_m / length), 0, disc.segment_count - 1).astype(jnp.int32)
+    index = jnp.clip(jnp.floor(arclength_m / length + 1e-9), 0, disc.segment_count - 1).astype(jnp.int32)
     offset = arclength_m - (index + 0.5) * length
     x, y, theta = q[index, 0], q[index, 1], q[index, 2]
     return jnp.stack([x + offset * jnp.cos(theta), y + offset * jnp.sin(theta)])
