@@ -33,7 +33,7 @@ from .experiment import (  # noqa: E402
     time_response,
 )
 from .identify import FRF, IdentifiedModes, Stabilisation, frf_h1, identify_modes, lscf_poles, stabilisation  # noqa: E402
-from .integrators import GeneralisedAlpha  # noqa: E402
+from .integrators import ExponentialPropagator, ExponentialRK2, GeneralisedAlpha, exponential_propagator  # noqa: E402
 from .loads import Hammer, hammer, material_point, point_force, weighted_equilibrium  # noqa: E402
 from .measurements import ModalData, load_modal_data, table3  # noqa: E402
 from .modal import (  # noqa: E402
@@ -146,6 +146,9 @@ __all__ = [
     "simulate",
     "linear_response",
     "GeneralisedAlpha",
+    "ExponentialRK2",
+    "ExponentialPropagator",
+    "exponential_propagator",
     "Hammer",
     "hammer",
     "material_point",

@@ -6,9 +6,11 @@ Equations of motion.  With the constant diagonal mass M of `model`,
 the forces are autodiff gradients of `potential_energy` and `dissipation`, the hammer's generalised force
 is the gradient of its virtual work (`loads`).  The right support stays where pre-tensioning put it.
 
-Solutions.  `simulate` integrates the nonlinear equations with diffrax and the `GeneralisedAlpha`
-solver (fixed steps sized for the modes of interest, kHz modes damped numerically; see `integrators`
-and benchmarks/RESULTS.md for the measurements behind that choice).  `linear_response` is the exact
+Solutions.  `simulate` integrates the nonlinear equations with diffrax and one of two solvers of
+`integrators`, both with fixed steps sized for the modes of interest: `GeneralisedAlpha` (implicit, kHz
+modes damped numerically; robust at any amplitude) or `ExponentialRK2` (the linearised dynamics, kHz
+modes included, carried exactly by a matrix exponential; fastest and most accurate for small motions).
+See benchmarks/RESULTS.md for the measurements behind these choices.  `linear_response` is the exact
 response of the equations linearised at the equilibrium (M, C, K of `modal.linearise`): the state is
 propagated between samples by one matrix exponential, the half-sine pulse is carried exactly by two
 extra oscillator states, so there is no discretisation error at all — the reference for small
@@ -25,9 +27,10 @@ import diffrax
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from .cable import Cable
-from .integrators import GeneralisedAlpha
+from .integrators import ExponentialRK2, GeneralisedAlpha, exponential_propagator
 from .loads import Hammer, material_point, point_force
 from .modal import linearise, undamped_modes
 from .model import Discretisation, dissipation, load_cell_force, mass_diagonal, potential_energy, segment_mask
@@ -41,6 +44,8 @@ __all__ = [
     "simulate",
     "linear_response",
     "sample_times",
+    "pulse_sample_count",
+    "INTEGRATORS",
 ]
 
 
@@ -130,33 +135,33 @@ def _read_sensors(times, states, rates, motion: Motion, eq: Equilibrium, positio
     return Response(times, positions_m, y - rest, y_dot, y_ddot, load, _hammer_history(motion.hammer, times), True)
 
 
-def simulate(
-    cable: Cable,
-    eq: Equilibrium,
-    disc: Discretisation,
-    y0,
-    positions_m,
-    sample_interval_s,
-    sample_count: int,
-    hammer: Hammer | None = None,
-    substeps: int = 4,
-    rho_inf: float = 0.8,
-) -> tuple[Response, diffrax.Solution]:
-    """Nonlinear response from the state ``y0 = (q, v)`` at the supports of ``eq``.
+INTEGRATORS = ("generalised-alpha", "exponential")
+PULSE_STEPS = 48  # fewest integration steps across the hammer pulse
 
-    ``sample_count`` samples every ``sample_interval_s`` [s]; the integrator takes ``substeps`` fixed
-    generalised-alpha steps per sample (static), spectral radius ``rho_inf``.  Unbatched and un-jitted.
-    Returns the sensor `Response` and the diffrax solution (its ``stats`` and ``result``).  Differentiable
-    in forward mode (``jax.jvp``, ``jax.jacfwd``) with respect to every cable parameter and the load.
-    """
-    motion = Motion(cable, disc, eq.stretch_m, hammer)
-    times = sample_times(sample_interval_s, sample_count)
-    steps = (sample_count - 1) * substeps
-    grid = jnp.arange(steps + 1) * (sample_interval_s / substeps)
+
+def pulse_sample_count(hammer: Hammer | None, sample_interval_s) -> int | None:
+    """Samples that cover the hammer pulse, ``ceil(tau / dt)``; 0 without a hammer, None when the duration
+    or the interval is traced (call it before tracing, as `jaxcable.time_response` does)."""
+    if hammer is None:
+        return 0
+    if isinstance(hammer.duration_s, jax.core.Tracer) or isinstance(sample_interval_s, jax.core.Tracer):
+        return None
+    return max(1, int(np.ceil(float(hammer.duration_s) / float(sample_interval_s) - 1e-9)))
+
+
+def _ceil_div(a: int, b: int) -> int:
+    return -(-a // b)
+
+
+def _integrate(solver, y0, motion: Motion, times, substeps: int):
+    """Fixed steps, ``substeps`` per sample interval, across ``times`` (``(T,)``, uniform); the states at
+    ``times`` and whether every step succeeded."""
+    steps = (times.shape[0] - 1) * substeps
+    grid = times[0] + jnp.arange(steps + 1) * ((times[1] - times[0]) / substeps)
     grid = grid.at[::substeps].set(times)  # sample times are step ends, bit for bit
     solution = diffrax.diffeqsolve(
         diffrax.ODETerm(vector_field),
-        GeneralisedAlpha(rho_inf=rho_inf),
+        solver,
         t0=grid[0],
         t1=grid[-1],
         dt0=None,
@@ -170,12 +175,76 @@ def simulate(
         # (jax.jvp / jacfwd; cheap for a few parameters); reverse mode is available on `linear_response`
         adjoint=diffrax.ForwardMode(),
     )
-    states = solution.ys
+    return solution.ys, solution.result == diffrax.RESULTS.successful
+
+
+def simulate(
+    cable: Cable,
+    eq: Equilibrium,
+    disc: Discretisation,
+    y0,
+    positions_m,
+    sample_interval_s,
+    sample_count: int,
+    hammer: Hammer | None = None,
+    substeps: int = 4,
+    rho_inf: float = 0.8,
+    integrator: str = "generalised-alpha",
+    pulse_samples: int | None = None,
+) -> tuple[Response, tuple[jax.Array, jax.Array]]:
+    """Nonlinear response from the state ``y0 = (q, v)`` at the supports of ``eq``.
+
+    ``sample_count`` samples every ``sample_interval_s`` [s], ``substeps`` fixed steps per sample (static)
+    of ``integrator``: ``"generalised-alpha"`` (`GeneralisedAlpha`, implicit, spectral radius ``rho_inf``;
+    robust at any amplitude) or ``"exponential"`` (`ExponentialRK2`, explicit with the kHz modes carried
+    exactly, linearised about ``eq``; for the near-linear motions of hammer tests, where it is ~7x more
+    accurate per step, but its error grows with the nonlinearity: see benchmarks/RESULTS.md).
+    With a hammer the first ``pulse_samples`` samples (static; default ``ceil(tau / dt)`` from concrete
+    values) are integrated with at least 48 steps across them and the rest without the hammer's
+    (then zero) force; with a traced hammer and no ``pulse_samples``, generalised-alpha integrates the
+    whole record with the hammer at ``substeps``.  Unbatched and un-jitted.
+
+    Returns the sensor `Response` and the states ``(q, v)``, each ``(T, size, 3)``, at the samples.
+    Differentiable in forward mode (``jax.jvp``, ``jax.jacfwd``) with respect to every cable parameter and
+    the load.
+    """
+    if integrator not in INTEGRATORS:
+        raise ValueError(f"integrator={integrator!r} is invalid: it must be one of {', '.join(INTEGRATORS)}")
+    motion = Motion(cable, disc, eq.stretch_m, hammer)
+    pulse = pulse_sample_count(hammer, sample_interval_s) if pulse_samples is None else int(pulse_samples)
+    if pulse is None and integrator == "exponential":
+        raise ValueError("pulse_samples is needed by the exponential integrator when the hammer is traced")
+    pulse = 0 if pulse is None else min(pulse, sample_count - 1)  # traced hammer: one phase, hammer throughout
+    # steps per sample over the pulse: at least PULSE_STEPS across it, and a multiple of `substeps`
+    fine = substeps * max(1, _ceil_div(_ceil_div(PULSE_STEPS, pulse), substeps)) if pulse else substeps
+    if integrator == "exponential":  # one linearisation, about the equilibrium the motion oscillates about
+        at_rest = (eq.coordinates, jnp.zeros_like(eq.coordinates))
+        exact = exponential_propagator(diffrax.ODETerm(vector_field), 0.0, at_rest, motion, sample_interval_s / fine)
+
+    def solver(steps_per_sample):
+        if integrator == "generalised-alpha":
+            return GeneralisedAlpha(rho_inf=rho_inf)
+        return ExponentialRK2(exact.times(fine // steps_per_sample))  # coarser steps: composed, no 2nd expm
+
+    if pulse and hammer is not None:  # the free phase drops the hammer: its force must be over by then
+        sample_interval_s = eqx.error_if(jnp.asarray(sample_interval_s), pulse * sample_interval_s < hammer.duration_s,
+                                         "pulse_samples does not cover the hammer pulse")
+    times = sample_times(sample_interval_s, sample_count)
+    if pulse == 0:
+        states, ok = _integrate(solver(substeps), y0, motion, times, substeps)
+    else:
+        first, ok = _integrate(solver(fine), y0, motion, times[: pulse + 1], fine)
+        states = first
+        if pulse < sample_count - 1:
+            end = jax.tree_util.tree_map(lambda x: x[-1], first)
+            free = Motion(cable, disc, eq.stretch_m)
+            rest, ok_rest = _integrate(solver(substeps), end, free, times[pulse:], substeps)
+            states = jax.tree_util.tree_map(lambda a, b: jnp.concatenate([a, b[1:]]), first, rest)
+            ok = ok & ok_rest
     rates = jax.vmap(lambda t, q, v: vector_field(t, (q, v), motion))(times, *states)
     response = _read_sensors(times, states, rates, motion, eq, positions_m)
     finite = jnp.all(jnp.isfinite(states[0])) & jnp.all(jnp.isfinite(states[1]))
-    ok = (solution.result == diffrax.RESULTS.successful) & finite & eq.converged
-    return eqx.tree_at(lambda r: r.ok, response, ok), solution
+    return eqx.tree_at(lambda r: r.ok, response, ok & finite & eq.converged), states
 
 
 def linear_response(

@@ -24,11 +24,25 @@ from collections.abc import Callable
 from typing import ClassVar
 
 import diffrax
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 from jax.flatten_util import ravel_pytree
 
-__all__ = ["GeneralisedAlpha"]
+__all__ = ["GeneralisedAlpha", "ExponentialRK2", "ExponentialPropagator", "exponential_propagator"]
+
+
+def _acceleration_jacobian(terms, t0, y0, args) -> tuple[jax.Array, jax.Array]:
+    """``(d a / d q, d a / d v)``, each ``(N, N)``, of the acceleration part ``a`` of the vector field at
+    ``(t0, y0)``, ``y0 = (q, v)``, in the flattened coordinates of `ravel_pytree`."""
+    q0, v0 = y0
+    flat_q, unravel_q = ravel_pytree(q0)
+    flat_v, unravel_v = ravel_pytree(v0)
+
+    def acceleration(fq, fv):
+        return ravel_pytree(terms.vf(t0, (unravel_q(fq), unravel_v(fv)), args)[1])[0]
+
+    return jax.jacfwd(acceleration, argnums=(0, 1))(flat_q, flat_v)
 
 
 class GeneralisedAlpha(diffrax.AbstractSolver):
@@ -73,15 +87,9 @@ class GeneralisedAlpha(diffrax.AbstractSolver):
         return alpha_m, alpha_f, 0.5 + alpha_m - alpha_f
 
     def init(self, terms, t0, t1, y0, args):
-        q0, v0 = y0
         rate = terms.vf(t0, y0, args)
-        flat_q, unravel_q = ravel_pytree(q0)
-        flat_v, unravel_v = ravel_pytree(v0)
-
-        def acceleration(fq, fv):
-            return ravel_pytree(terms.vf(t0, (unravel_q(fq), unravel_v(fv)), args)[1])[0]
-
-        j_vq, j_vv = jax.jacfwd(acceleration, argnums=(0, 1))(flat_q, flat_v)
+        j_vq, j_vv = _acceleration_jacobian(terms, t0, y0, args)
+        flat_v = ravel_pytree(y0[1])[0]
         alpha_m, alpha_f, gamma = self.coefficients
         c = alpha_f * gamma * (t1 - t0)
         eye = jnp.eye(flat_v.shape[0], dtype=flat_v.dtype)
@@ -151,3 +159,150 @@ class GeneralisedAlpha(diffrax.AbstractSolver):
     def func(self, terms, t0, y0, args):
         return terms.vf(t0, y0, args)
 
+
+
+class ExponentialPropagator(eqx.Module):
+    """The exact step of ``du/dt = A u + B F`` for ``F`` linear in time over a step of ``step_s`` [s].
+
+    ``u = (omega (q - q0), v)`` in coordinates balanced by each coordinate's own frequency ``omega``
+    ``(N,)``; ``B`` puts ``F`` ``(N,)`` into the v-rows.  ``propagator = exp(h A)`` ``(2N, 2N)``,
+    ``phi_1 = h phi_1(h A) B`` and ``phi_2 = h phi_2(h A) B`` ``(2N, N)``; ``linear = [J_vq, J_vv]``
+    ``(N, 2N)`` in unbalanced coordinates; ``origin = (q0, 0)`` ``(2N,)``.
+    """
+
+    propagator: jax.Array
+    phi_1: jax.Array
+    phi_2: jax.Array
+    step_s: jax.Array
+    linear: jax.Array
+    omega: jax.Array
+    origin: jax.Array
+
+    def then(self, other: ExponentialPropagator) -> ExponentialPropagator:
+        """The propagator of this step followed by ``other`` (same linearisation), by the block algebra of
+        the augmented exponential ``[[exp(hA), h phi_1 B, h^2 phi_2 B], [0, I, h I], [0, 0, I]]``."""
+        e1, p1, r1, h1 = self.propagator, self.phi_1, self.phi_2 * self.step_s, self.step_s
+        e2, p2, r2, h2 = other.propagator, other.phi_1, other.phi_2 * other.step_s, other.step_s
+        h = h1 + h2
+        r = e2 @ r1 + h1 * p2 + r2
+        return eqx.tree_at(lambda x: (x.propagator, x.phi_1, x.phi_2, x.step_s), self,
+                           (e2 @ e1, e2 @ p1 + p2, r / h, h))
+
+    def times(self, count: int) -> ExponentialPropagator:
+        """The propagator of ``count`` (static) consecutive steps, by repeated doubling."""
+        result, power = None, self
+        while count:
+            if count & 1:
+                result = power if result is None else result.then(power)
+            count >>= 1
+            if count:
+                power = power.then(power)
+        return result
+
+
+def exponential_propagator(terms, t0, y0, args, step_s) -> ExponentialPropagator:
+    """`ExponentialPropagator` of the vector field of ``terms`` linearised at ``(t0, y0)``, ``y0 = (q, v)``,
+    for steps of ``step_s`` [s]: one matrix exponential of the ``(4N, 4N)`` augmented matrix (Al-Mohy &
+    Higham's construction of the phi functions), balanced so that scaling and squaring needs few squarings.
+    """
+    j_vq, j_vv = _acceleration_jacobian(terms, t0, y0, args)
+    nd = j_vq.shape[0]
+    dtype = j_vq.dtype
+    omega = jnp.sqrt(jnp.abs(jnp.diagonal(j_vq)))
+    omega = jnp.where(omega > 0.0, omega, 1.0)  # inert coordinates (zero rows) keep unit scale
+    zeros, eye = jnp.zeros((nd, nd), dtype), jnp.eye(nd, dtype=dtype)
+    h = jnp.asarray(step_s, dtype)
+    system = jnp.block([[zeros, jnp.diag(omega)], [j_vq / omega[None, :], j_vv]])  # A on (omega dq, v)
+    augmented = jnp.block(
+        [
+            [h * system, h * jnp.concatenate([zeros, eye]), jnp.zeros((2 * nd, nd), dtype)],
+            [jnp.zeros((nd, 3 * nd), dtype), h * eye],
+            [jnp.zeros((nd, 4 * nd), dtype)],
+        ]
+    )
+    exponential = jax.scipy.linalg.expm(augmented, max_squarings=64)
+    origin = jnp.concatenate([ravel_pytree(y0[0])[0], jnp.zeros(nd, dtype)])
+    return ExponentialPropagator(
+        exponential[: 2 * nd, : 2 * nd], exponential[: 2 * nd, 2 * nd : 3 * nd],
+        exponential[: 2 * nd, 3 * nd :] / h, h, jnp.concatenate([j_vq, j_vv], axis=1), omega, origin,
+    )
+
+
+class ExponentialRK2(diffrax.AbstractSolver):
+    """Exponential Runge-Kutta of order 2 (Cox & Matthews 2002, ETD2RK) for ``y = (q, v)``, ``dq/dt = v``,
+    with the linear part frozen; fixed steps only.
+
+    Write ``u = (q - q0, v)`` and ``du/dt = A u + F(t, u)`` with ``A`` the Jacobian of the vector field at
+    the linearisation point, and ``F`` the rest: the forcing, the nonlinearity and ``f`` there.  ``A`` is
+    carried exactly by ``exp(h A)``, so the kHz axial and shear modes are neither unstable nor damped
+    numerically: they keep their physical frequencies and damping at any step.  ``F`` (nonzero in the
+    v-rows only) is interpolated linearly over the step::
+
+        a = exp(h A) u_n + h phi_1(h A) F_n,    u_{n+1} = a + h phi_2(h A) (F(t_n + h, a) - F_n)
+
+    Two vector-field evaluations and ~5 N^2 multiply-adds per step; no Newton iteration.
+
+    Exact for linear systems with forcing linear in time over each step; second order otherwise, with an
+    error constant proportional to the size of ``F``'s variation.  That makes it the method for the
+    small, near-linear motions of a modal test; for large motions (``F`` comparable to ``A u``) the
+    implicit `GeneralisedAlpha` with its Newton iteration is the robust choice.
+
+    Attributes:
+        propagator: an `ExponentialPropagator` for the step size used (e.g. from another solve, composed
+            with `ExponentialPropagator.times`); None builds one at the initial state and first step.
+
+    Use with ``diffrax.StepTo`` or ``diffrax.ConstantStepSize`` at the propagator's step size.
+    """
+
+    propagator: ExponentialPropagator | None = None
+
+    term_structure: ClassVar = diffrax.AbstractTerm
+    interpolation_cls: ClassVar[Callable[..., diffrax.AbstractLocalInterpolation]] = (
+        diffrax.ThirdOrderHermitePolynomialInterpolation
+    )
+
+    def order(self, terms):
+        return 2
+
+    def init(self, terms, t0, t1, y0, args):
+        prop = exponential_propagator(terms, t0, y0, args, t1 - t0) if self.propagator is None else self.propagator
+        rate = terms.vf(t0, y0, args)
+        return rate, prop, self._remainder(prop, rate, _balanced(prop, y0))
+
+    @staticmethod
+    def _remainder(prop, rate, balanced):
+        scale = jnp.concatenate([prop.omega, jnp.ones_like(prop.omega)])
+        return ravel_pytree(rate[1])[0] - prop.linear @ (balanced / scale)
+
+    def step(self, terms, t0, t1, y0, args, solver_state, made_jump):
+        del made_jump
+        rate0, prop, remainder0 = solver_state
+        nd = prop.omega.shape[0]
+        _, unravel_q = ravel_pytree(y0[0])
+        _, unravel_v = ravel_pytree(y0[1])
+        scale = jnp.concatenate([prop.omega, jnp.ones_like(prop.omega)])
+
+        def state(balanced):
+            flat = prop.origin + balanced / scale
+            return unravel_q(flat[:nd]), unravel_v(flat[nd:])
+
+        a = prop.propagator @ _balanced(prop, y0) + prop.phi_1 @ remainder0
+        remainder_a = self._remainder(prop, terms.vf(t1, state(a), args), a)
+        u1 = a + prop.phi_2 @ (remainder_a - remainder0)
+        y1 = state(u1)
+        rate1 = terms.vf(t1, y1, args)
+        ok = jnp.all(jnp.isfinite(u1))
+        result = diffrax.RESULTS.where(ok, diffrax.RESULTS.successful, diffrax.RESULTS.nonlinear_divergence)
+        tree = jax.tree_util.tree_map
+        h = t1 - t0
+        dense_info = dict(y0=y0, y1=y1, k0=tree(lambda r: h * r, rate0), k1=tree(lambda r: h * r, rate1))
+        return y1, None, dense_info, (rate1, prop, self._remainder(prop, rate1, u1)), result
+
+    def func(self, terms, t0, y0, args):
+        return terms.vf(t0, y0, args)
+
+
+def _balanced(prop: ExponentialPropagator, y) -> jax.Array:
+    """``(2N,)`` balanced coordinates ``(omega (q - q0), v)`` of the state ``y = (q, v)``."""
+    flat = jnp.concatenate([ravel_pytree(y[0])[0], ravel_pytree(y[1])[0]]) - prop.origin
+    return flat * jnp.concatenate([prop.omega, jnp.ones_like(prop.omega)])
