@@ -204,7 +204,7 @@ def _simulate_command(args) -> dict:
         raise CliError(f"--csv={args.csv!r}: its folder does not exist")
     cable, excitation, description = _experiment_options(args)
     return run_simulate(cable, args.tension, args.segments, excitation, description, args.sensor, args.duration,
-                        args.sample_rate, args.linear, args.plot, args.csv, _progress(args))
+                        args.sample_rate, args.linear, args.plot, args.csv, _progress(args), args.integrator)
 
 
 def _modaltest_command(args) -> dict:
@@ -212,7 +212,8 @@ def _modaltest_command(args) -> dict:
 
     cable, excitation, description = _experiment_options(args)
     return run_modaltest(cable, args.tension, args.segments, excitation, description, args.sensor, args.duration,
-                         args.sample_rate, args.linear, (args.band[0], args.band[1]), args.plot, _progress(args))
+                         args.sample_rate, args.linear, (args.band[0], args.band[1]), args.plot, _progress(args),
+                         args.integrator)
 
 
 def _print_simulate(out: dict) -> None:
@@ -322,6 +323,9 @@ def _parser() -> argparse.ArgumentParser:
                        help=f"record length [s] (default {2 if name == 'simulate' else 4})")
         p.add_argument("--sample-rate", type=float, default=1000.0, help="sampling rate [Hz] (default 1000)")
         p.add_argument("--linear", action="store_true", help="linearised (modal superposition) response")
+        p.add_argument("--integrator", choices=("generalised-alpha", "exponential"), default="generalised-alpha",
+                       help="nonlinear integrator: implicit generalised-alpha (default, any amplitude) or "
+                            "exponential (faster and more accurate for small hammer hits)")
         p.add_argument("--json", action="store_true", help="print one JSON object")
         p.add_argument("--quiet", action="store_true", help="no progress lines")
         p.add_argument("--plot", metavar="FILE.png", help="write a figure")

@@ -7,7 +7,8 @@
 identifies modes by LSCF and compares them with the eigen-analysis at the same equilibrium.
 
 Configuration errors raise one-line ValueErrors before anything is traced; one program is compiled per
-(segment count, sample count, method, substeps, sensor count, excitation kind).
+(segment count, sample count, method, integrator, substeps, samples covering the hammer pulse, sensor
+count, excitation kind).
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .cable import Cable
-from .dynamics import Response, linear_response, simulate
+from .dynamics import INTEGRATORS, Response, linear_response, pulse_sample_count, simulate
 from .identify import IdentifiedModes, Stabilisation, frf_h1, identify_modes, stabilisation
 from .loads import Hammer, check_position, initial_state, weighted_equilibrium
 from .modal import Modes
@@ -98,8 +99,11 @@ def response_at(
     linear: bool = False,
     substeps: int = 4,
     rho_inf: float = 0.8,
+    integrator: str = "generalised-alpha",
+    pulse_samples: int | None = None,
 ) -> Response:
-    """The response to ``excitation`` of the cable pre-tensioned to ``eq`` (unbatched, un-jitted)."""
+    """The response to ``excitation`` of the cable pre-tensioned to ``eq`` (unbatched, un-jitted; the
+    arguments after ``linear`` are those of `dynamics.simulate`)."""
     hammer = excitation if isinstance(excitation, Hammer) else None
     if isinstance(excitation, Release):
         loaded = weighted_equilibrium(cable, eq, disc, excitation.mass_kg, excitation.arclength_m)
@@ -114,18 +118,17 @@ def response_at(
     if linear:
         response = linear_response(cable, eq, disc, y0, sensors_m, sample_interval_s, sample_count, hammer)
     else:
-        response, _ = simulate(
-            cable, eq, disc, y0, sensors_m, sample_interval_s, sample_count, hammer, substeps, rho_inf
-        )
+        response, _ = simulate(cable, eq, disc, y0, sensors_m, sample_interval_s, sample_count, hammer, substeps,
+                               rho_inf, integrator, pulse_samples)
     return eqx.tree_at(lambda r: r.ok, response, response.ok & start_ok)
 
 
 @eqx.filter_jit
 def _time_response(cable, tension_n, disc, excitation, sensors_m, sample_interval_s, sample_count, linear,
-                   substeps, rho_inf):
+                   substeps, rho_inf, integrator, pulse_samples):
     eq = equilibrium(cable, tension_n, disc)
     return response_at(cable, eq, disc, excitation, sensors_m, sample_interval_s, sample_count, linear,
-                       substeps, rho_inf)
+                       substeps, rho_inf, integrator, pulse_samples)
 
 
 def check_excitation(excitation, cable: Cable, disc: Discretisation) -> None:
@@ -147,9 +150,9 @@ def check_excitation(excitation, cable: Cable, disc: Discretisation) -> None:
 
 
 def check_test(cable, tension_n, excitation, segment_count, sensors_m, duration_s, sample_rate_hz, substeps,
-               rho_inf, end_condition):
+               rho_inf, end_condition, integrator="generalised-alpha"):
     """Validate a virtual test before anything is traced; returns (discretisation, sample count, sensor
-    arclengths ``(k,)`` as numpy)."""
+    arclengths ``(k,)`` as numpy, samples covering the hammer pulse)."""
     if not isinstance(cable, Cable):
         raise TypeError(f"cable must be a jaxcable.Cable, not {type(cable).__name__}")
     disc = discretise(segment_count, end_condition=end_condition)
@@ -163,7 +166,10 @@ def check_test(cable, tension_n, excitation, segment_count, sensors_m, duration_
     sensors = paper_sensors_m(cable) if sensors_m is None else np.atleast_1d(np.asarray(sensors_m, dtype=float))
     check_position("sensor position_m", sensors, cable)
     check_excitation(excitation, cable, disc)
-    return disc, sample_count, sensors
+    if integrator not in INTEGRATORS:
+        raise ValueError(f"integrator={integrator!r} is invalid: it must be one of {', '.join(INTEGRATORS)}")
+    pulse = pulse_sample_count(excitation if isinstance(excitation, Hammer) else None, 1.0 / sample_rate_hz)
+    return disc, sample_count, sensors, pulse
 
 
 def check_band(band_hz, sample_rate_hz: float) -> tuple[float, float]:
@@ -186,19 +192,24 @@ def time_response(
     substeps: int = 4,
     rho_inf: float = 0.8,
     end_condition: EndCondition = "pinned",
+    integrator: str = "generalised-alpha",
 ) -> Response:
     """Sensor signals of the cable tensioned to ``tension_n`` [N] and excited by ``excitation`` (a `Hammer`
     from `jaxcable.hammer`, a `Release`, `InitialFields`, or None for rest), ``duration_s`` [s] sampled at
     ``sample_rate_hz`` [Hz] at ``sensors_m`` (arclengths [m], default `paper_sensors_m`).
 
     ``linear=True`` gives the modal-superposition response of the linearised system instead of the
-    nonlinear generalised-alpha solution (``substeps`` steps per sample, spectral radius ``rho_inf``).
+    nonlinear solution by ``integrator`` (``"generalised-alpha"``, the robust default, or
+    ``"exponential"``, faster and more accurate at the small amplitudes of a hammer test; see
+    `dynamics.simulate`) with ``substeps`` steps per sample (spectral radius ``rho_inf`` for
+    generalised-alpha).
     """
-    disc, sample_count, sensors = check_test(cable, tension_n, excitation, segment_count, sensors_m, duration_s,
-                                             sample_rate_hz, substeps, rho_inf, end_condition)
+    disc, sample_count, sensors, pulse = check_test(cable, tension_n, excitation, segment_count, sensors_m,
+                                                    duration_s, sample_rate_hz, substeps, rho_inf, end_condition,
+                                                    integrator)
     return _time_response(
         cable, jnp.float64(tension_n), disc, excitation, jnp.asarray(sensors), jnp.float64(1.0 / sample_rate_hz),
-        sample_count, bool(linear), int(substeps), float(rho_inf),
+        sample_count, bool(linear), int(substeps), float(rho_inf), integrator, pulse,
     )
 
 
@@ -228,6 +239,7 @@ def modal_test(
     window_decay_1_s: float | None = None,
     linear: bool = False,
     model_count: int = 8,
+    integrator: str = "generalised-alpha",
 ) -> ModalTest:
     """Hammer test -> H1 FRFs of the accelerations -> LSCF stabilisation diagram -> modes, compared with
     the eigen-analysis.  The exponential window defaults to a decay to 1 % at the end of the record
@@ -236,7 +248,7 @@ def modal_test(
         raise TypeError(f"excitation must be a Hammer for a modal test, not {type(excitation).__name__}")
     lo, hi = check_band(band_hz, sample_rate_hz)
     response = time_response(cable, tension_n, excitation, segment_count, sensors_m, duration_s, sample_rate_hz,
-                             linear)
+                             linear, integrator=integrator)
     decay = np.log(100.0) / duration_s if window_decay_1_s is None else float(window_decay_1_s)
     frf = frf_h1(np.asarray(response.force_n), np.asarray(response.acceleration_m_s2),
                  1.0 / sample_rate_hz, decay)

@@ -255,15 +255,24 @@ def track_modes(result: Sweep) -> TrackedModes:
 
 
 def _batched_response_traced(cable, tension_n, disc, excitation, sensors_m, sample_interval_s, sample_count, linear,
-                             substeps, rho_inf, cable_axes):
-    axes = jax.tree_util.tree_unflatten(jax.tree_util.tree_structure(cable), list(cable_axes))
+                             substeps, rho_inf, integrator, pulse_samples, batch_size, cable_axes):
+    leaves, treedef = jax.tree_util.tree_flatten(cable)
 
-    def one(cable_i, tension_i):
+    def one(swept_i, tension_i):
+        swept_leaves = iter(swept_i)
+        cable_i = jax.tree_util.tree_unflatten(
+            treedef, [next(swept_leaves) if axis == 0 else leaf for leaf, axis in zip(leaves, cable_axes, strict=True)]
+        )
         eq = equilibrium(cable_i, tension_i, disc)
         return response_at(cable_i, eq, disc, excitation, sensors_m, sample_interval_s, sample_count, linear,
-                           substeps, rho_inf)
+                           substeps, rho_inf, integrator, pulse_samples)
 
-    return jax.vmap(one, in_axes=(axes, 0))(cable, tension_n)
+    swept = [leaf for leaf, axis in zip(leaves, cable_axes, strict=True) if axis == 0]
+    if batch_size is None:
+        return jax.vmap(one)(swept, tension_n)
+    # batch_size elements vmapped at a time, the groups looped over inside the program (1: no vmap at all,
+    # so the integrators' matrix-vector products stay unbatched)
+    return jax.lax.map(lambda args: one(*args), (swept, tension_n), batch_size=None if batch_size == 1 else batch_size)
 
 
 _PROGRAMS: dict = {}
@@ -303,10 +312,17 @@ def response_sweep(
     rho_inf: float = 0.8,
     end_condition: EndCondition = "pinned",
     devices=None,
+    integrator: str = "generalised-alpha",
+    batch_size: int | None = None,
 ) -> Response:
     """`experiment.time_response` for ``B`` tensions (and any ``(B,)`` cable fields) in one vmapped program,
     sharded over ``devices`` along the batch axis.  Every leaf of the returned `Response` has a leading
-    axis ``B``; ``ok (B,)`` flags each element's own failure (its signals are then not to be used)."""
+    axis ``B``; ``ok (B,)`` flags each element's own failure (its signals are then not to be used).
+
+    ``batch_size`` (static): vmap that many elements at a time and loop over the groups inside the
+    program (`jax.lax.map`); None vmaps all at once.  On a CPU the per-element dense matrices of the
+    integrators make wide batches memory-bound: the exponential integrator runs 2x faster with
+    ``batch_size=1`` than vmapped 64 wide (benchmarks/RESULTS.md)."""
     tension = np.atleast_1d(np.asarray(tension_n, dtype=np.float64))
     if not isinstance(cable, Cable):
         raise TypeError(f"cable must be a jaxcable.Cable, not {type(cable).__name__}")
@@ -316,8 +332,11 @@ def response_sweep(
     if tension.shape not in ((1,), (batch,)):
         raise ValueError(f"tension_n of shape {tension.shape} is invalid: it must be a scalar or ({batch},)")
     tension = np.broadcast_to(tension, (batch,))
-    disc, sample_count, sensors = check_test(cable, tension, excitation, segment_count, sensors_m, duration_s,
-                                             sample_rate_hz, substeps, rho_inf, end_condition)
+    if batch_size is not None and (int(batch_size) != batch_size or batch_size < 1):
+        raise ValueError(f"batch_size={batch_size!r} is invalid: it must be None or an integer >= 1")
+    disc, sample_count, sensors, pulse = check_test(cable, tension, excitation, segment_count, sensors_m,
+                                                    duration_s, sample_rate_hz, substeps, rho_inf, end_condition,
+                                                    integrator)
     broadcast_cable(cable, batch)  # checks every swept field's shape
     devices = list(jax.devices() if devices is None else devices)
     padded = -(-batch // len(devices)) * len(devices)
@@ -333,6 +352,6 @@ def response_sweep(
     program = _constant_excitation_program(excitation, sensors, 1.0 / sample_rate_hz)
     out = program(
         jax.tree_util.tree_unflatten(treedef, swept), tension_b, disc, sample_count, bool(linear), int(substeps),
-        float(rho_inf), cable_axes,
+        float(rho_inf), integrator, pulse, None if batch_size is None else int(batch_size), cable_axes,
     )
     return jax.tree_util.tree_map(lambda a: a[:batch], out)

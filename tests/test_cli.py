@@ -113,6 +113,7 @@ def test_modaltest_json_identifies_the_model_modes(tmp_path):
         (["simulate", "--sensor", "9"], "sensor position_m=9.0 is invalid"),
         (["simulate", "--hammer-position", "-0.5"], "position_m=-0.5 is invalid"),
         (["simulate", "--tension", "2"], "tension_n=2.0 cannot be reached"),
+        (["simulate", "--integrator", "rk4"], "argument --integrator: invalid choice: 'rk4'"),
         (["modaltest", "--band", "30", "10"], "band_hz=(30.0, 10.0) is invalid"),
     ],
 )

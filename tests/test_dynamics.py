@@ -92,6 +92,66 @@ def test_generalised_alpha_rejects_bad_rho():
         jc.GeneralisedAlpha(rho_inf=1.5)
 
 
+def _forced_oscillator(t, y, args):
+    omega2, zeta, force, cubic = args
+    q, v = y
+    return v, -omega2 * q - 2.0 * zeta * jnp.sqrt(omega2) * v + force - cubic * q**3
+
+
+def _exponential_solve(args, q0, t1, steps, propagator=None):
+    return diffrax.diffeqsolve(
+        diffrax.ODETerm(_forced_oscillator), jc.ExponentialRK2(propagator), 0.0, t1, t1 / steps,
+        (jnp.array([q0]), jnp.array([0.0])), args=args, stepsize_controller=diffrax.ConstantStepSize(),
+        max_steps=steps + 1,
+    )
+
+
+def test_exponential_rk2_is_exact_for_a_stiff_linear_oscillator():
+    """q'' + 2 zeta w q' + w^2 q = f with w h = 100 (far past any explicit stability limit): the 50-step
+    solution equals the closed form to 1e-10 of the amplitude, the kHz-like mode neither blown up nor
+    damped numerically."""
+    omega, zeta, force, t1, steps = 1e4, 1e-3, 2e8, 0.5, 50
+    sol = _exponential_solve((omega**2, zeta, force, 0.0), 1.0, t1, steps)
+    rest = force / omega**2
+    wd = omega * np.sqrt(1 - zeta**2)
+    decay = np.exp(-zeta * omega * t1)
+    exact = rest + (1 - rest) * decay * (np.cos(wd * t1) + zeta * omega / wd * np.sin(wd * t1))
+    assert abs(float(sol.ys[0][-1, 0]) - exact) < 1e-10 * abs(1 - rest)
+
+
+def test_exponential_rk2_is_second_order_on_a_nonlinear_oscillator():
+    """q'' = -w^2 q - eps q^3 from q = 1 (the cubic term is 30 % of the linear one) against Tsit5 at rtol
+    1e-12: the error at t = 1.05 s falls 4x (3.5-4.5) per halving of the step (400-1600 steps)."""
+    args, t1 = ((2 * np.pi * 5.0) ** 2, 0.0, 0.0, 300.0), 1.05
+    reference = diffrax.diffeqsolve(
+        diffrax.ODETerm(_forced_oscillator), diffrax.Tsit5(), 0.0, t1, 1e-4, (jnp.array([1.0]), jnp.array([0.0])),
+        args=args, stepsize_controller=diffrax.PIDController(rtol=1e-12, atol=1e-12), max_steps=10**6,
+    ).ys[0][-1, 0]
+    errors = [abs(float(_exponential_solve(args, 1.0, t1, steps).ys[0][-1, 0] - reference))
+              for steps in (400, 800, 1600)]
+    ratios = np.array(errors[:-1]) / np.array(errors[1:])
+    assert np.all((ratios > 3.5) & (ratios < 4.5)), ratios
+
+
+def test_exponential_propagator_composes_to_longer_steps():
+    """`ExponentialPropagator.times(k)` of a step h equals the propagator built at step k h (k = 6, by
+    doubling and one product), to 1e-12 of its largest entry; and solving with it reproduces the solve
+    that builds its own propagator."""
+    args = ((2 * np.pi * 50.0) ** 2, 0.05, 3.0, 0.0)
+    y0 = (jnp.array([0.2]), jnp.array([0.0]))
+    term = diffrax.ODETerm(_forced_oscillator)
+    short = jc.exponential_propagator(term, 0.0, y0, args, 1e-3)
+    long = jc.exponential_propagator(term, 0.0, y0, args, 6e-3)
+    composed = short.times(6)
+    for name in ("propagator", "phi_1", "phi_2"):
+        a, b = getattr(composed, name), getattr(long, name)
+        assert np.max(np.abs(a - b)) < 1e-12 * np.max(np.abs(b)), name
+    assert abs(float(composed.step_s) - 6e-3) < 1e-18
+    own = _exponential_solve(args, 0.2, 0.6, 100).ys[0][-1, 0]
+    given = _exponential_solve(args, 0.2, 0.6, 100, composed).ys[0][-1, 0]
+    assert abs(float(own - given)) < 1e-12
+
+
 # --- the chain --------------------------------------------------------------------------------------------
 
 
@@ -129,9 +189,9 @@ def _free_vibration(cable, tension, fields, sample_count, rho_inf):
     disc = jc.discretise(N)
     eq = equilibrium(cable, tension, disc)
     y0 = initial_state(eq, fields.displacement, fields.velocity)
-    response, sol = simulate(cable, eq, disc, y0, jnp.asarray(SENSORS), 1e-3, sample_count, rho_inf=rho_inf)
+    response, states = simulate(cable, eq, disc, y0, jnp.asarray(SENSORS), 1e-3, sample_count, rho_inf=rho_inf)
     motion = Motion(cable, disc, eq.stretch_m)
-    energy = jax.vmap(lambda q, v: mechanical_energy((q, v), motion))(*sol.ys)
+    energy = jax.vmap(lambda q, v: mechanical_energy((q, v), motion))(*states)
     return response, energy
 
 
@@ -187,6 +247,7 @@ def hammer_responses():
         out[name + "_linear"] = jc.time_response(DAMPED, TENSION, ham, N, linear=True)
     out["small_fine"] = jc.time_response(DAMPED, TENSION, small, N, substeps=8)
     out["small_coarse"] = jc.time_response(DAMPED, TENSION, small, N, substeps=2)
+    out["small_exponential"] = jc.time_response(DAMPED, TENSION, small, N, substeps=1, integrator="exponential")
     return out
 
 
@@ -212,6 +273,17 @@ def test_response_is_step_size_independent(hammer_responses):
     d1, d2 = rms_error(coarse, fine), rms_error(mid, fine)
     assert d2 < 0.005
     assert 2.5 < d1 / d2 < 6.0, (d1, d2)
+
+
+def test_exponential_integrator_matches_generalised_alpha(hammer_responses):
+    """The exponential integrator at one step per sample (48 over the pulse) against generalised-alpha at
+    8 substeps: displacement and velocity within 0.3 % RMS (both are within 0.1 % of a Tsit5 rtol 1e-11
+    reference; benchmarks/RESULTS.md), and within 1 % of the linearised response."""
+    exp, ga = hammer_responses["small_exponential"], hammer_responses["small_fine"]
+    assert bool(exp.ok)
+    for channel in ("displacement_m", "velocity_m_s"):
+        assert rms_error(getattr(exp, channel), getattr(ga, channel)) < 0.003, channel
+        assert rms_error(getattr(exp, channel), getattr(hammer_responses["small_linear"], channel)) < 0.01
 
 
 def test_spectral_peaks_are_the_eigenfrequencies(hammer_responses, damped):
@@ -256,8 +328,8 @@ def test_release_starts_from_the_loaded_equilibrium():
 
 
 def test_batched_response_equals_single_calls_and_masks_failures():
-    """response_sweep over 3 tensions equals three time_response calls; a NaN tension (past validation)
-    flags only its own element."""
+    """response_sweep over 3 tensions equals three time_response calls, vmapped at once or 2 at a time
+    (lax.map); a NaN tension (past validation) flags only its own element."""
     ham = jc.hammer(DAMPED, N, segment=7, peak_n=0.1)
     tensions = np.array([200.0, 300.0, 400.0])
     batch = jc.response_sweep(DAMPED, tensions, ham, N, linear=True, duration_s=0.5)
@@ -266,13 +338,25 @@ def test_batched_response_equals_single_calls_and_masks_failures():
         assert np.allclose(batch.acceleration_m_s2[i], single.acceleration_m_s2, rtol=1e-9,
                            atol=1e-9 * np.max(np.abs(single.acceleration_m_s2)))
     assert np.all(batch.ok)
+    looped = jc.response_sweep(DAMPED, tensions, ham, N, linear=True, duration_s=0.5, batch_size=2)
+    assert np.allclose(looped.acceleration_m_s2, batch.acceleration_m_s2, rtol=1e-9,
+                       atol=1e-9 * np.max(np.abs(batch.acceleration_m_s2)))
     from jaxcable.sweep import _constant_excitation_program
 
     axes = tuple(None for _ in jax.tree_util.tree_leaves(DAMPED))
     program = _constant_excitation_program(ham, SENSORS, 1e-3)
-    bad = program(DAMPED, jnp.array([200.0, np.nan, 400.0]), jc.discretise(N), 501, True, 4, 0.8, axes)
+    bad = program(DAMPED, jnp.array([200.0, np.nan, 400.0]), jc.discretise(N), 501, True, 4, 0.8,
+                  "generalised-alpha", 3, None, axes)
     assert list(np.asarray(bad.ok)) == [True, False, True]
     assert np.allclose(bad.acceleration_m_s2[0], batch.acceleration_m_s2[0], rtol=1e-12, atol=1e-12)
+
+
+def test_bad_integrator_and_batch_size_are_named():
+    ham = jc.hammer(DAMPED, N, segment=7)
+    with pytest.raises(ValueError, match="integrator='rk4' is invalid"):
+        jc.time_response(DAMPED, TENSION, ham, N, integrator="rk4")
+    with pytest.raises(ValueError, match="batch_size=0 is invalid"):
+        jc.response_sweep(DAMPED, [200.0, 300.0], ham, N, batch_size=0)
 
 
 def _loss(damping, target, linear):
