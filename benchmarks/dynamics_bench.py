@@ -1,4 +1,4 @@
-"""Hammer responses: jaxcable (nonlinear generalised-alpha and linearised modal) against scipy's stiff
+"""Hammer responses: jaxcable (nonlinear generalised-alpha and exponential, and linearised modal) against scipy's stiff
 solvers on a numpy version of the same equations, each against a tight-tolerance reference; and 64
 tensions in one batched call against 64 sequential calls.
 
@@ -16,6 +16,9 @@ scipy: solve_ivp Radau and LSODA on a hand-written numpy vector field (springs, 
 hammer), given its constant Jacobian at rest (finite differences, once), integrated over the pulse and
 the free decay separately so neither method steps across the pulse's kink.  BLAS threads are pinned to
 1 (set below, before numpy loads): multi-threaded OpenBLAS is pathologically slow on this 2-core machine.
+
+"Equal accuracy": for each jaxcable setting, the fastest scipy run whose displacement and velocity errors
+are both no larger than that setting's larger one.
 
 Run: .venv/bin/python benchmarks/dynamics_bench.py [--reference /tmp/ref.npz] [--quick]
 """
@@ -174,42 +177,57 @@ def main():
           f"raw point-sampled vs anti-aliased acceleration differ by {rms(ref['a_raw'][:, 0], ref['a'][:, 0]):.3f} RMS")
     ham = jc.hammer(CABLE, N, segment=7, peak_n=1.0)
     rows = []
-    print(f"\n{'method':<34} {'wall [s]':>9} {'disp err':>9} {'vel err':>9} {'acc err':>9}")
-    for substeps in (2, 4, 8):
-        resp = jc.time_response(CABLE, TENSION, ham, N, substeps=substeps)
-        t = timed(lambda s=substeps: jc.time_response(CABLE, TENSION, ham, N, substeps=s), 5)
+    print(f"\n{'method':<38} {'wall [s]':>9} {'disp err':>9} {'vel err':>9} {'acc err':>9} {'raw acc':>9}")
+    cases = [("generalised-alpha", 2), ("generalised-alpha", 4), ("generalised-alpha", 8), ("exponential", 1),
+             ("exponential", 2)]
+    for integrator, substeps in cases:
+        def run(i=integrator, s=substeps):
+            return jc.time_response(CABLE, TENSION, ham, N, substeps=s, integrator=i)
+
+        resp = run()
+        t = timed(run, 5)
         e = errors(resp, ref)
-        rows.append((f"jaxcable nonlinear, {substeps} substeps", t, e))
-        print(f"{rows[-1][0]:<34} {t:>9.3f} {e[0]:>9.2e} {e[1]:>9.2e} {e[2]:>9.2e}", flush=True)
+        raw = rms(resp.acceleration_m_s2[:, 0], ref["a_raw"][:, 0])
+        rows.append((f"jaxcable {integrator}, {substeps} substeps", t, e))
+        print(f"{rows[-1][0]:<38} {t:>9.3f} {e[0]:>9.2e} {e[1]:>9.2e} {e[2]:>9.2e} {raw:>9.2e}", flush=True)
     resp = jc.time_response(CABLE, TENSION, ham, N, linear=True)
     t_lin = timed(lambda: jc.time_response(CABLE, TENSION, ham, N, linear=True), 10)
     e = errors(resp, ref)
-    print(f"{'jaxcable linearised (modal)':<34} {t_lin:>9.3f} {e[0]:>9.2e} {e[1]:>9.2e} {e[2]:>9.2e}"
+    print(f"{'jaxcable linearised (modal)':<38} {t_lin:>9.3f} {e[0]:>9.2e} {e[1]:>9.2e} {e[2]:>9.2e}"
           "   (differs by the 1 N hit's nonlinearity)", flush=True)
-    best = None
+    scipy_rows = []
     # LSODA needs ~370,000 right-hand sides at rtol 1e-4 (70 s here): it is run at its loosest setting only
-    settings = [("Radau", 1e-2), ("Radau", 1e-3), ("Radau", 1e-4), ("Radau", 1e-6), ("LSODA", 1e-3)]
-    for method, rtol in settings[:2] if args.quick else settings:
-        if True:
-            seconds, nfev, (ed, ev), agreement = scipy_run(method, rtol, ref)
-            print(f"{'scipy ' + method + f' rtol {rtol:g}':<34} {seconds:>9.3f} {ed:>9.2e} {ev:>9.2e} {'':>9}"
-                  f"   ({nfev} rhs calls)", flush=True)
-            if max(ed, ev) <= 0.01 and (best is None or seconds < best[1]):
-                best = (f"{method} rtol {rtol:g}", seconds)
+    settings = [("Radau", 1e-2), ("Radau", 5e-3), ("Radau", 2e-3), ("Radau", 1e-3), ("Radau", 1e-4), ("Radau", 1e-6),
+                ("LSODA", 1e-3)]
+    for method, rtol in settings[:4] if args.quick else settings:
+        seconds, nfev, (ed, ev), agreement = scipy_run(method, rtol, ref)
+        scipy_rows.append((f"{method} rtol {rtol:g}", seconds, max(ed, ev)))
+        print(f"{'scipy ' + method + f' rtol {rtol:g}':<38} {seconds:>9.3f} {ed:>9.2e} {ev:>9.2e} {'':>9} {'':>9}"
+              f"   ({nfev} rhs calls)", flush=True)
     print(f"numpy vector field agrees with jaxcable's to {agreement:.1e} (max relative)")
     default = rows[1]
-    print(f"\nnonlinear 2 s response, 4 substeps: {default[1]:.3f} s at {max(default[2][:2]):.2e} RMS error "
-          f"(target <= 0.3 s at <= 1 %); linearised: {1e3 * t_lin:.1f} ms (target <= 20 ms)")
-    if best:
-        print(f"best scipy at <= 1 % error: {best[0]}, {best[1]:.2f} s -> jaxcable is "
-              f"{best[1] / default[1]:.1f}x faster (target >= 10x)")
+    print(f"\nnonlinear 2 s response, generalised-alpha 4 substeps: {default[1]:.3f} s at {max(default[2][:2]):.2e} "
+          f"RMS error (target <= 0.3 s at <= 1 %); linearised: {1e3 * t_lin:.1f} ms (target <= 20 ms)")
+    for name, seconds, err in rows:  # equal accuracy: the fastest scipy run at least as accurate (disp and vel)
+        matches = [r for r in scipy_rows if r[2] <= max(err[:2])]
+        if matches:
+            best = min(matches, key=lambda r: r[1])
+            print(f"{name} ({max(err[:2]):.1e}): best scipy as accurate is {best[0]} ({best[2]:.1e}), {best[1]:.2f} s "
+                  f"-> {best[1] / seconds:.1f}x faster (target >= 10x)")
     tensions = np.linspace(150.0, 450.0, 64)
-    for linear in (False, True):
-        label = "linearised" if linear else "nonlinear"
-        t_batch = timed(lambda lin=linear: jc.response_sweep(CABLE, tensions, ham, N, linear=lin), 2)
+    for label, linear, integrator, substeps, batch_size in (
+        ("generalised-alpha", False, "generalised-alpha", 4, None),
+        ("generalised-alpha, batch_size 8", False, "generalised-alpha", 4, 8),
+        ("exponential", False, "exponential", 1, None),
+        ("exponential, batch_size 1", False, "exponential", 1, 1),
+        ("linearised", True, "generalised-alpha", 4, None),
+    ):
+        options = dict(linear=linear, integrator=integrator, substeps=substeps)
+        t_batch = timed(lambda o=options, b=batch_size: jc.response_sweep(CABLE, tensions, ham, N, batch_size=b, **o),
+                        2)
 
-        def loop(lin=linear):
-            return [jc.time_response(CABLE, float(t), ham, N, linear=lin) for t in tensions]
+        def loop(o=options):
+            return [jc.time_response(CABLE, float(t), ham, N, **o) for t in tensions]
 
         t_loop = timed(loop, 1)
         print(f"64 tensions, {label}: batched {t_batch:.3f} s, sequential {t_loop:.3f} s -> "
