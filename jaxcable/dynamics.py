@@ -46,6 +46,7 @@ __all__ = [
     "sample_times",
     "pulse_sample_count",
     "INTEGRATORS",
+    "DEFAULT_SUBSTEPS",
 ]
 
 
@@ -136,6 +137,8 @@ def _read_sensors(times, states, rates, motion: Motion, eq: Equilibrium, positio
 
 
 INTEGRATORS = ("generalised-alpha", "exponential")
+#: steps per sample when none are given: where each integrator's error on a 1 kHz hammer test is ~0.1-0.4 %
+DEFAULT_SUBSTEPS = {"generalised-alpha": 4, "exponential": 1}
 PULSE_STEPS = 48  # fewest integration steps across the hammer pulse
 
 
@@ -187,16 +190,17 @@ def simulate(
     sample_interval_s,
     sample_count: int,
     hammer: Hammer | None = None,
-    substeps: int = 4,
+    substeps: int | None = None,
     rho_inf: float = 0.8,
     integrator: str = "generalised-alpha",
     pulse_samples: int | None = None,
 ) -> tuple[Response, tuple[jax.Array, jax.Array]]:
     """Nonlinear response from the state ``y0 = (q, v)`` at the supports of ``eq``.
 
-    ``sample_count`` samples every ``sample_interval_s`` [s], ``substeps`` fixed steps per sample (static)
-    of ``integrator``: ``"generalised-alpha"`` (`GeneralisedAlpha`, implicit, spectral radius ``rho_inf``;
-    robust at any amplitude) or ``"exponential"`` (`ExponentialRK2`, explicit with the kHz modes carried
+    ``sample_count`` samples every ``sample_interval_s`` [s], ``substeps`` fixed steps per sample (static;
+    default `DEFAULT_SUBSTEPS`: 4 for generalised-alpha, 1 for exponential) of ``integrator``:
+    ``"generalised-alpha"`` (`GeneralisedAlpha`, implicit, spectral radius ``rho_inf``; robust at any
+    amplitude) or ``"exponential"`` (`ExponentialRK2`, explicit with the kHz modes carried
     exactly, linearised about ``eq``; for the near-linear motions of hammer tests, where it is ~7x more
     accurate per step, but its error grows with the nonlinearity: see benchmarks/RESULTS.md).
     With a hammer the first ``pulse_samples`` samples (static; default ``ceil(tau / dt)`` from concrete
@@ -210,6 +214,7 @@ def simulate(
     """
     if integrator not in INTEGRATORS:
         raise ValueError(f"integrator={integrator!r} is invalid: it must be one of {', '.join(INTEGRATORS)}")
+    substeps = DEFAULT_SUBSTEPS[integrator] if substeps is None else int(substeps)
     motion = Motion(cable, disc, eq.stretch_m, hammer)
     pulse = pulse_sample_count(hammer, sample_interval_s) if pulse_samples is None else int(pulse_samples)
     if pulse is None and integrator == "exponential":

@@ -21,7 +21,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .cable import Cable
-from .dynamics import INTEGRATORS, Response, linear_response, pulse_sample_count, simulate
+from .dynamics import DEFAULT_SUBSTEPS, INTEGRATORS, Response, linear_response, pulse_sample_count, simulate
 from .identify import IdentifiedModes, Stabilisation, frf_h1, identify_modes, stabilisation
 from .loads import Hammer, check_position, initial_state, weighted_equilibrium
 from .modal import Modes
@@ -97,7 +97,7 @@ def response_at(
     sample_interval_s,
     sample_count: int,
     linear: bool = False,
-    substeps: int = 4,
+    substeps: int | None = None,
     rho_inf: float = 0.8,
     integrator: str = "generalised-alpha",
     pulse_samples: int | None = None,
@@ -159,7 +159,7 @@ def check_test(cable, tension_n, excitation, segment_count, sensors_m, duration_
     cable.validate()
     check_tension(cable, tension_n)
     sample_count = check_sampling(duration_s, sample_rate_hz)
-    if int(substeps) != substeps or substeps < 1:
+    if substeps is not None and (int(substeps) != substeps or substeps < 1):
         raise ValueError(f"substeps={substeps!r} is invalid: it must be an integer >= 1")
     if not 0.0 <= rho_inf <= 1.0:
         raise ValueError(f"rho_inf={rho_inf!r} is invalid: it must lie in [0, 1]")
@@ -189,7 +189,7 @@ def time_response(
     duration_s: float = 2.0,
     sample_rate_hz: float = 1000.0,
     linear: bool = False,
-    substeps: int = 4,
+    substeps: int | None = None,
     rho_inf: float = 0.8,
     end_condition: EndCondition = "pinned",
     integrator: str = "generalised-alpha",
@@ -201,15 +201,16 @@ def time_response(
     ``linear=True`` gives the modal-superposition response of the linearised system instead of the
     nonlinear solution by ``integrator`` (``"generalised-alpha"``, the robust default, or
     ``"exponential"``, faster and more accurate at the small amplitudes of a hammer test; see
-    `dynamics.simulate`) with ``substeps`` steps per sample (spectral radius ``rho_inf`` for
-    generalised-alpha).
+    `dynamics.simulate`) with ``substeps`` steps per sample (default 4 for generalised-alpha, 1 for
+    exponential; spectral radius ``rho_inf`` for generalised-alpha).
     """
     disc, sample_count, sensors, pulse = check_test(cable, tension_n, excitation, segment_count, sensors_m,
                                                     duration_s, sample_rate_hz, substeps, rho_inf, end_condition,
                                                     integrator)
     return _time_response(
         cable, jnp.float64(tension_n), disc, excitation, jnp.asarray(sensors), jnp.float64(1.0 / sample_rate_hz),
-        sample_count, bool(linear), int(substeps), float(rho_inf), integrator, pulse,
+        sample_count, bool(linear), DEFAULT_SUBSTEPS[integrator] if substeps is None else int(substeps),
+        float(rho_inf), integrator, pulse,
     )
 
 

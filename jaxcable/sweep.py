@@ -22,7 +22,7 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from .cable import Cable
-from .dynamics import Response
+from .dynamics import DEFAULT_SUBSTEPS, Response
 from .experiment import check_test, response_at
 from .modal import Modes, modes
 from .model import EndCondition, discretise, mass_diagonal
@@ -308,7 +308,7 @@ def response_sweep(
     duration_s: float = 2.0,
     sample_rate_hz: float = 1000.0,
     linear: bool = False,
-    substeps: int = 4,
+    substeps: int | None = None,
     rho_inf: float = 0.8,
     end_condition: EndCondition = "pinned",
     devices=None,
@@ -351,7 +351,8 @@ def response_sweep(
         tension_b = jax.device_put(tension_b, sharding)
     program = _constant_excitation_program(excitation, sensors, 1.0 / sample_rate_hz)
     out = program(
-        jax.tree_util.tree_unflatten(treedef, swept), tension_b, disc, sample_count, bool(linear), int(substeps),
-        float(rho_inf), integrator, pulse, None if batch_size is None else int(batch_size), cable_axes,
+        jax.tree_util.tree_unflatten(treedef, swept), tension_b, disc, sample_count, bool(linear),
+        DEFAULT_SUBSTEPS[integrator] if substeps is None else int(substeps), float(rho_inf), integrator, pulse,
+        None if batch_size is None else int(batch_size), cable_axes,
     )
     return jax.tree_util.tree_map(lambda a: a[:batch], out)
