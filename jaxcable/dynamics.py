@@ -45,6 +45,7 @@ __all__ = [
     "linear_response",
     "sample_times",
     "pulse_sample_count",
+    "resolve_substeps",
     "INTEGRATORS",
     "DEFAULT_SUBSTEPS",
 ]
@@ -142,6 +143,18 @@ DEFAULT_SUBSTEPS = {"generalised-alpha": 4, "exponential": 1}
 PULSE_STEPS = 48  # fewest integration steps across the hammer pulse
 
 
+def resolve_substeps(integrator: str, substeps: int | None) -> int:
+    """Steps per sample for ``integrator`` (`DEFAULT_SUBSTEPS` when ``substeps`` is None); ValueError for an
+    unknown integrator or a substep count that is not an integer >= 1."""
+    if integrator not in INTEGRATORS:
+        raise ValueError(f"integrator={integrator!r} is invalid: it must be one of {', '.join(INTEGRATORS)}")
+    if substeps is None:
+        return DEFAULT_SUBSTEPS[integrator]
+    if int(substeps) != substeps or substeps < 1:
+        raise ValueError(f"substeps={substeps!r} is invalid: it must be an integer >= 1")
+    return int(substeps)
+
+
 def pulse_sample_count(hammer: Hammer | None, sample_interval_s) -> int | None:
     """Samples that cover the hammer pulse, ``ceil(tau / dt)``; 0 without a hammer, None when the duration
     or the interval is traced (call it before tracing, as `jaxcable.time_response` does)."""
@@ -212,9 +225,7 @@ def simulate(
     Differentiable in forward mode (``jax.jvp``, ``jax.jacfwd``) with respect to every cable parameter and
     the load.
     """
-    if integrator not in INTEGRATORS:
-        raise ValueError(f"integrator={integrator!r} is invalid: it must be one of {', '.join(INTEGRATORS)}")
-    substeps = DEFAULT_SUBSTEPS[integrator] if substeps is None else int(substeps)
+    substeps = resolve_substeps(integrator, substeps)
     motion = Motion(cable, disc, eq.stretch_m, hammer)
     pulse = pulse_sample_count(hammer, sample_interval_s) if pulse_samples is None else int(pulse_samples)
     if pulse is None and integrator == "exponential":

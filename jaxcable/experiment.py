@@ -21,7 +21,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .cable import Cable
-from .dynamics import DEFAULT_SUBSTEPS, INTEGRATORS, Response, linear_response, pulse_sample_count, simulate
+from .dynamics import Response, linear_response, pulse_sample_count, resolve_substeps, simulate
 from .identify import IdentifiedModes, Stabilisation, frf_h1, identify_modes, stabilisation
 from .loads import Hammer, check_position, initial_state, weighted_equilibrium
 from .modal import Modes
@@ -152,24 +152,21 @@ def check_excitation(excitation, cable: Cable, disc: Discretisation) -> None:
 def check_test(cable, tension_n, excitation, segment_count, sensors_m, duration_s, sample_rate_hz, substeps,
                rho_inf, end_condition, integrator="generalised-alpha"):
     """Validate a virtual test before anything is traced; returns (discretisation, sample count, sensor
-    arclengths ``(k,)`` as numpy, samples covering the hammer pulse)."""
+    arclengths ``(k,)`` as numpy, steps per sample, samples covering the hammer pulse)."""
     if not isinstance(cable, Cable):
         raise TypeError(f"cable must be a jaxcable.Cable, not {type(cable).__name__}")
     disc = discretise(segment_count, end_condition=end_condition)
     cable.validate()
     check_tension(cable, tension_n)
     sample_count = check_sampling(duration_s, sample_rate_hz)
-    if substeps is not None and (int(substeps) != substeps or substeps < 1):
-        raise ValueError(f"substeps={substeps!r} is invalid: it must be an integer >= 1")
+    substeps = resolve_substeps(integrator, substeps)
     if not 0.0 <= rho_inf <= 1.0:
         raise ValueError(f"rho_inf={rho_inf!r} is invalid: it must lie in [0, 1]")
     sensors = paper_sensors_m(cable) if sensors_m is None else np.atleast_1d(np.asarray(sensors_m, dtype=float))
     check_position("sensor position_m", sensors, cable)
     check_excitation(excitation, cable, disc)
-    if integrator not in INTEGRATORS:
-        raise ValueError(f"integrator={integrator!r} is invalid: it must be one of {', '.join(INTEGRATORS)}")
     pulse = pulse_sample_count(excitation if isinstance(excitation, Hammer) else None, 1.0 / sample_rate_hz)
-    return disc, sample_count, sensors, pulse
+    return disc, sample_count, sensors, substeps, pulse
 
 
 def check_band(band_hz, sample_rate_hz: float) -> tuple[float, float]:
@@ -204,13 +201,12 @@ def time_response(
     `dynamics.simulate`) with ``substeps`` steps per sample (default 4 for generalised-alpha, 1 for
     exponential; spectral radius ``rho_inf`` for generalised-alpha).
     """
-    disc, sample_count, sensors, pulse = check_test(cable, tension_n, excitation, segment_count, sensors_m,
-                                                    duration_s, sample_rate_hz, substeps, rho_inf, end_condition,
-                                                    integrator)
+    disc, sample_count, sensors, substeps, pulse = check_test(cable, tension_n, excitation, segment_count,
+                                                              sensors_m, duration_s, sample_rate_hz, substeps,
+                                                              rho_inf, end_condition, integrator)
     return _time_response(
         cable, jnp.float64(tension_n), disc, excitation, jnp.asarray(sensors), jnp.float64(1.0 / sample_rate_hz),
-        sample_count, bool(linear), DEFAULT_SUBSTEPS[integrator] if substeps is None else int(substeps),
-        float(rho_inf), integrator, pulse,
+        sample_count, bool(linear), substeps, float(rho_inf), integrator, pulse,
     )
 
 

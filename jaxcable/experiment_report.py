@@ -83,7 +83,7 @@ def run_simulate(cable: Cable, tension_n: float, segments: int, excitation, desc
     """Run `time_response` and return the ``simulate`` JSON object; write the optional files."""
     from .experiment import check_test, time_response
 
-    check_test(cable, tension_n, excitation, segments, sensors_m, duration_s, sample_rate_hz, 4, 0.8, "pinned",
+    check_test(cable, tension_n, excitation, segments, sensors_m, duration_s, sample_rate_hz, None, 0.8, "pinned",
                integrator)
     start = time.perf_counter()
     if progress:
@@ -127,7 +127,7 @@ def run_modaltest(cable: Cable, tension_n: float, segments: int, excitation, des
 
     if not isinstance(excitation, Hammer):
         raise ValueError("a modal test needs a hammer (--hammer-segment or --hammer-position), not --release-mass")
-    check_test(cable, tension_n, excitation, segments, sensors_m, duration_s, sample_rate_hz, 4, 0.8, "pinned",
+    check_test(cable, tension_n, excitation, segments, sensors_m, duration_s, sample_rate_hz, None, 0.8, "pinned",
                integrator)
     check_band(band_hz, sample_rate_hz)
     start = time.perf_counter()

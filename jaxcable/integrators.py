@@ -89,12 +89,11 @@ class GeneralisedAlpha(diffrax.AbstractSolver):
     def init(self, terms, t0, t1, y0, args):
         rate = terms.vf(t0, y0, args)
         j_vq, j_vv = _acceleration_jacobian(terms, t0, y0, args)
-        flat_v = ravel_pytree(y0[1])[0]
         alpha_m, alpha_f, gamma = self.coefficients
         c = alpha_f * gamma * (t1 - t0)
-        eye = jnp.eye(flat_v.shape[0], dtype=flat_v.dtype)
+        eye = jnp.eye(j_vq.shape[0], dtype=j_vq.dtype)
         newton_inverse = jnp.linalg.inv(alpha_m**2 * eye - alpha_m * c * j_vv - c**2 * j_vq)
-        return rate, newton_inverse, jnp.asarray(1.0, flat_v.dtype)  # theta = 1: iterate twice at first
+        return rate, newton_inverse, jnp.asarray(1.0, j_vq.dtype)  # theta = 1: iterate twice at first
 
     def step(self, terms, t0, t1, y0, args, solver_state, made_jump):
         del made_jump
@@ -160,14 +159,13 @@ class GeneralisedAlpha(diffrax.AbstractSolver):
         return terms.vf(t0, y0, args)
 
 
-
 class ExponentialPropagator(eqx.Module):
     """The exact step of ``du/dt = A u + B F`` for ``F`` linear in time over a step of ``step_s`` [s].
 
-    ``u = (omega (q - q0), v)`` in coordinates balanced by each coordinate's own frequency ``omega``
-    ``(N,)``; ``B`` puts ``F`` ``(N,)`` into the v-rows.  ``propagator = exp(h A)`` ``(2N, 2N)``,
-    ``phi_1 = h phi_1(h A) B`` and ``phi_2 = h phi_2(h A) B`` ``(2N, N)``; ``linear = [J_vq, J_vv]``
-    ``(N, 2N)`` in unbalanced coordinates; ``origin = (q0, 0)`` ``(2N,)``.
+    ``u = scale * (y - origin)`` in coordinates balanced by each coordinate's own frequency ``omega``:
+    ``scale = (omega, 1)`` ``(2N,)``, ``origin = (q0, 0)`` ``(2N,)``; ``B`` puts ``F`` ``(N,)`` into the
+    v-rows.  ``propagator = exp(h A)`` ``(2N, 2N)``, ``phi_1 = h phi_1(h A) B`` and
+    ``phi_2 = h phi_2(h A) B`` ``(2N, N)``; ``linear = [J_vq, J_vv]`` ``(N, 2N)`` in unbalanced coordinates.
     """
 
     propagator: jax.Array
@@ -175,7 +173,7 @@ class ExponentialPropagator(eqx.Module):
     phi_2: jax.Array
     step_s: jax.Array
     linear: jax.Array
-    omega: jax.Array
+    scale: jax.Array
     origin: jax.Array
 
     def then(self, other: ExponentialPropagator) -> ExponentialPropagator:
@@ -224,7 +222,8 @@ def exponential_propagator(terms, t0, y0, args, step_s) -> ExponentialPropagator
     origin = jnp.concatenate([ravel_pytree(y0[0])[0], jnp.zeros(nd, dtype)])
     return ExponentialPropagator(
         exponential[: 2 * nd, : 2 * nd], exponential[: 2 * nd, 2 * nd : 3 * nd],
-        exponential[: 2 * nd, 3 * nd :] / h, h, jnp.concatenate([j_vq, j_vv], axis=1), omega, origin,
+        exponential[: 2 * nd, 3 * nd :] / h, h, jnp.concatenate([j_vq, j_vv], axis=1),
+        jnp.concatenate([omega, jnp.ones_like(omega)]), origin,
     )
 
 
@@ -271,19 +270,17 @@ class ExponentialRK2(diffrax.AbstractSolver):
 
     @staticmethod
     def _remainder(prop, rate, balanced):
-        scale = jnp.concatenate([prop.omega, jnp.ones_like(prop.omega)])
-        return ravel_pytree(rate[1])[0] - prop.linear @ (balanced / scale)
+        return ravel_pytree(rate[1])[0] - prop.linear @ (balanced / prop.scale)
 
     def step(self, terms, t0, t1, y0, args, solver_state, made_jump):
         del made_jump
         rate0, prop, remainder0 = solver_state
-        nd = prop.omega.shape[0]
+        nd = prop.scale.shape[0] // 2
         _, unravel_q = ravel_pytree(y0[0])
         _, unravel_v = ravel_pytree(y0[1])
-        scale = jnp.concatenate([prop.omega, jnp.ones_like(prop.omega)])
 
         def state(balanced):
-            flat = prop.origin + balanced / scale
+            flat = prop.origin + balanced / prop.scale
             return unravel_q(flat[:nd]), unravel_v(flat[nd:])
 
         a = prop.propagator @ _balanced(prop, y0) + prop.phi_1 @ remainder0
@@ -304,5 +301,4 @@ class ExponentialRK2(diffrax.AbstractSolver):
 
 def _balanced(prop: ExponentialPropagator, y) -> jax.Array:
     """``(2N,)`` balanced coordinates ``(omega (q - q0), v)`` of the state ``y = (q, v)``."""
-    flat = jnp.concatenate([ravel_pytree(y[0])[0], ravel_pytree(y[1])[0]]) - prop.origin
-    return flat * jnp.concatenate([prop.omega, jnp.ones_like(prop.omega)])
+    return prop.scale * (jnp.concatenate([ravel_pytree(y[0])[0], ravel_pytree(y[1])[0]]) - prop.origin)

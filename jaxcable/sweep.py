@@ -22,7 +22,7 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from .cable import Cable
-from .dynamics import DEFAULT_SUBSTEPS, Response
+from .dynamics import Response
 from .experiment import check_test, response_at
 from .modal import Modes, modes
 from .model import EndCondition, discretise, mass_diagonal
@@ -334,9 +334,9 @@ def response_sweep(
     tension = np.broadcast_to(tension, (batch,))
     if batch_size is not None and (int(batch_size) != batch_size or batch_size < 1):
         raise ValueError(f"batch_size={batch_size!r} is invalid: it must be None or an integer >= 1")
-    disc, sample_count, sensors, pulse = check_test(cable, tension, excitation, segment_count, sensors_m,
-                                                    duration_s, sample_rate_hz, substeps, rho_inf, end_condition,
-                                                    integrator)
+    disc, sample_count, sensors, substeps, pulse = check_test(cable, tension, excitation, segment_count, sensors_m,
+                                                              duration_s, sample_rate_hz, substeps, rho_inf,
+                                                              end_condition, integrator)
     broadcast_cable(cable, batch)  # checks every swept field's shape
     devices = list(jax.devices() if devices is None else devices)
     padded = -(-batch // len(devices)) * len(devices)
@@ -351,8 +351,7 @@ def response_sweep(
         tension_b = jax.device_put(tension_b, sharding)
     program = _constant_excitation_program(excitation, sensors, 1.0 / sample_rate_hz)
     out = program(
-        jax.tree_util.tree_unflatten(treedef, swept), tension_b, disc, sample_count, bool(linear),
-        DEFAULT_SUBSTEPS[integrator] if substeps is None else int(substeps), float(rho_inf), integrator, pulse,
-        None if batch_size is None else int(batch_size), cable_axes,
+        jax.tree_util.tree_unflatten(treedef, swept), tension_b, disc, sample_count, bool(linear), substeps,
+        float(rho_inf), integrator, pulse, None if batch_size is None else int(batch_size), cable_axes,
     )
     return jax.tree_util.tree_map(lambda a: a[:batch], out)
