@@ -46,6 +46,9 @@ def _f64_or_none(x):
 class Cable(eqx.Module):
     """A planar cable between two pinned supports at equal height.
 
+    Constructing one validates it (`validate`): a NaN, infinite, negative or meaningless zero value is a
+    one-line ValueError naming the field, raised before anything is computed.
+
     Every field is a float64 array (scalar for one cable, or with leading batch axes inside `vmap`), so
     changing a value never retraces a jitted function and `grad` sees every parameter.
 
@@ -96,6 +99,11 @@ class Cable(eqx.Module):
                 self, "shear_stiffness_n", DEFAULT_SHEAR_COEFFICIENT * shear_modulus * self.area_m2
             )
 
+    def __check_init__(self):
+        # Validated once, at construction and before anything is traced; fields that are tracers (a Cable
+        # built inside jit / vmap / grad) skip the value checks, and failures there are per-element flags.
+        self.validate()
+
     @property
     def mass_per_length_kg_m(self) -> jax.Array:
         """mu = density * area [kg/m]."""
@@ -116,7 +124,9 @@ class Cable(eqx.Module):
 
     def validate(self) -> Cable:
         """Raise ValueError naming the first bad field (NaN, infinite, negative, or zero where a zero is
-        meaningless).  Skips fields that are tracers.  Returns self so calls can be chained."""
+        meaningless).  Skips fields that are tracers.  Returns self so calls can be chained.
+
+        Construction already calls it; call it again on a Cable changed with ``eqx.tree_at``."""
         positive = (
             "span_m",
             "density_kg_m3",

@@ -28,7 +28,8 @@ from .modal import Modes, modes
 from .model import EndCondition, discretise, mass_diagonal
 from .statics import Equilibrium, check_tension, equilibrium
 
-__all__ = ["Sweep", "sweep", "broadcast_cable", "track_modes", "TrackedModes", "progress_bar", "response_sweep"]
+__all__ = ["Sweep", "sweep", "broadcast_cable", "track_modes", "TrackedModes", "progress_bar", "response_sweep",
+           "clear_programs"]
 
 
 class Sweep(eqx.Module):
@@ -276,6 +277,12 @@ def _batched_response_traced(cable, tension_n, disc, excitation, sensors_m, samp
 
 
 _PROGRAMS: dict = {}
+
+
+def clear_programs() -> None:
+    """Forget the response programs `response_sweep` compiled (each holds its excitation as constants);
+    with ``jax.clear_caches()`` this releases their memory mappings."""
+    _PROGRAMS.clear()
 
 
 def _constant_excitation_program(excitation, sensors, sample_interval_s):

@@ -1,22 +1,88 @@
+"""Test-run wide settings: float64, one persistent compilation cache for the whole run, and compiled
+programs released after each module.
+
+The cache folder lives under the run's base temporary directory (pytest's ``tmp_path_factory``, which
+pytest prunes itself), so a CI checkout stays clean.  It is chosen once by the controlling process and
+exported as ``JAX_COMPILATION_CACHE_DIR`` before pytest-xdist starts its workers: every worker and every
+subprocess a test starts (the end-to-end CLI tests) then share the programs any of them compiled.
+"""
+
 import gc
-import importlib
+import os
 
 import jax
 import pytest
 
-jax.config.update("jax_enable_x64", True)
+_CACHE_ENV = "JAX_COMPILATION_CACHE_DIR"
+_LOWERED = [0]
+
+
+def _count_lowerings(event: str, duration_secs: float, **kwargs) -> None:
+    if event == "/jax/core/compile/jaxpr_to_mlir_module_duration":  # once per top-level program built
+        _LOWERED[0] += 1
+
+
+jax.monitoring.register_event_duration_secs_listener(_count_lowerings)
+
+
+def programs_lowered() -> int:
+    """How many top-level programs JAX has traced and lowered in this process so far (eager operations
+    included, each once per shape): a public entry point called again with other values must add none."""
+    return _LOWERED[0]
+
+
+@pytest.hookimpl(trylast=True)  # after pytest's tmp_path plugin has configured the base temp directory
+def pytest_configure(config):
+    if not hasattr(config, "workerinput") and _CACHE_ENV not in os.environ:  # the controller (or no xdist)
+        base = config._tmp_path_factory.getbasetemp()
+        os.environ[_CACHE_ENV] = str(base / "jax-compilation-cache")
+    os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0")
+    jax.config.update("jax_enable_x64", True)
+    jax.config.update("jax_compilation_cache_dir", os.environ[_CACHE_ENV])
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+    jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
 
 
 @pytest.fixture(autouse=True, scope="module")
 def _release_compiled_programs():
-    """Drop every compiled program after each test module.
+    """Drop every in-memory compiled program after each test module.
 
     XLA:CPU maps each compiled program's code into memory regions of its own (~30-200 per program).  The
     whole suite compiles enough programs to pass Linux's default ``vm.max_map_count`` (65,530) and then
     crashes inside an XLA compile (measured: test_dynamics alone reaches ~20,000 maps).  Clearing the
-    caches unmaps them; each module recompiles what it needs.
+    caches unmaps them; the next module that needs a program loads it from the persistent cache instead
+    of compiling it again.
     """
     yield
-    importlib.import_module("jaxcable.sweep")._PROGRAMS.clear()  # (jaxcable.sweep is also a function)
+    from jaxcable.sweep import clear_programs
+
+    clear_programs()
     jax.clear_caches()
     gc.collect()
+
+
+@pytest.fixture
+def cli(capsys):
+    """Run the ``jaxcable`` command in this process: ``cli(*args) -> (exit code, stdout, stderr)``.
+
+    In-process calls share the compiled programs of the test run; the few true end-to-end tests start
+    ``python -m jaxcable.cli`` in a subprocess instead (see ``run_cli_subprocess``)."""
+    from jaxcable.cli import main
+
+    def run(*args):
+        capsys.readouterr()
+        code = main([str(a) for a in args])
+        captured = capsys.readouterr()
+        return code, captured.out, captured.err
+
+    return run
+
+
+def run_cli_subprocess(*args, timeout=600):
+    """``python -m jaxcable.cli ARGS`` in a fresh process (it inherits the run's compilation cache)."""
+    import subprocess
+    import sys
+
+    proc = subprocess.run([sys.executable, "-m", "jaxcable.cli", *map(str, args)], capture_output=True, text=True,
+                          timeout=timeout)
+    return proc.returncode, proc.stdout, proc.stderr

@@ -1,5 +1,6 @@
 import math
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -39,11 +40,22 @@ def test_all_fields_are_float64_arrays_and_differentiable():
     "field, value", [("density_kg_m3", -1.0), ("area_m2", 0.0), ("bending_stiffness_n_m2", float("nan")),
                      ("axial_damping_n_s", -0.1), ("axial_stiffness_n", float("inf"))]
 )
-def test_validate_names_the_field_and_value(field, value):
+def test_construction_validates_and_names_the_field_and_value(field, value):
     with pytest.raises(ValueError, match=f"^{field}={value!r} is invalid"):
-        Cable(**{field: value}).validate()
+        Cable(**{field: value})
+    changed = eqx.tree_at(lambda c: getattr(c, field), Cable(), jnp.float64(value))  # bypasses construction
+    with pytest.raises(ValueError, match=f"^{field}={value!r} is invalid"):
+        changed.validate()
+
+
+def test_traced_fields_skip_the_value_checks():
+    """Inside jit the values are unknown: construction must not fail on a tracer (nor on a NaN in it)."""
+    out = jax.jit(lambda span: Cable(span_m=span).mass_per_length_kg_m * span)(jnp.nan)
+    assert np.isnan(float(out))
 
 
 def test_zero_gravity_and_zero_ei_are_allowed():
-    Cable(gravity_m_s2=0.0, bending_stiffness_n_m2=0.0).validate()
-    assert np.isfinite(float(Cable().mass_per_length_kg_m))
+    c = Cable(gravity_m_s2=0.0, bending_stiffness_n_m2=0.0)
+    assert float(c.weight_per_length_n_m) == 0.0  # no gravity: a weightless cable, not an error
+    assert float(c.mass_per_length_kg_m) == pytest.approx(9537.0 * 2.78e-5, rel=1e-15)
+    assert float(segment_constants(c, 10).bending_n_m) == 0.0

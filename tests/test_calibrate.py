@@ -2,8 +2,6 @@
 reported standard errors, hold-out prediction, data files and the CLI."""
 
 import json
-import subprocess
-import sys
 
 import jax.numpy as jnp
 import numpy as np
@@ -113,18 +111,17 @@ def test_bad_data_files_name_the_key(tmp_path, text, message):
         load_modal_data(path)
 
 
-def test_calibrate_command_json(tmp_path):
+def test_calibrate_command_json(tmp_path, cli):
     data = synthetic(noise_f=0.002, noise_z=0.05)
     path = tmp_path / "modes.json"
     path.write_text(json.dumps({"modes": data.records()}))
     study = tmp_path / "study.toml"
     study.write_text(f'study = "calibration"\nsegment_count = {N}\nstarts = 1\n')
-    cmd = [sys.executable, "-m", "jaxcable.cli", "calibrate", str(study), "--data", str(path), "--free",
-           "axial_stiffness_n", "tension_scale", "mass_damping_1_s", "bending_damping_n_m2_s",
-           "--holdout", "200", "--out", str(tmp_path), "--json"]
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
-    assert proc.returncode == 0, proc.stderr[-2000:]
-    out = json.loads(proc.stdout)
+    code, stdout, err = cli("calibrate", study, "--data", path, "--free", "axial_stiffness_n", "tension_scale",
+                            "mass_damping_1_s", "bending_damping_n_m2_s", "--holdout", "200", "--out", tmp_path,
+                            "--json")
+    assert code == 0, err[-2000:]
+    out = json.loads(stdout)
     assert set(out["parameters"]) == set(FREE)
     assert all({"value", "standard_error"} <= set(p) for p in out["parameters"].values())
     assert len(out["modes"]) == 12 and sum(m["holdout"] for m in out["modes"]) == 3
@@ -132,6 +129,5 @@ def test_calibrate_command_json(tmp_path):
     assert all(keys <= set(m) for m in out["modes"])
     names = sorted(p.name for p in tmp_path.iterdir())
     assert names == ["modes.json", "study.csv", "study.json", "study.png", "study.toml"]
-    bad = subprocess.run([sys.executable, "-m", "jaxcable.cli", "calibrate", "--free", "colour"],
-                         capture_output=True, text=True, timeout=300)
-    assert bad.returncode == 2 and bad.stderr.count("\n") == 1 and "--free='colour'" in bad.stderr
+    code, _, err = cli("calibrate", "--free", "colour")
+    assert code == 2 and err.count("\n") == 1 and "--free='colour'" in err

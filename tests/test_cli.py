@@ -2,21 +2,13 @@
 
 import json
 import os
-import subprocess
-import sys
 
 import numpy as np
 import pytest
+from conftest import run_cli_subprocess
 
 from jaxcable.cli import main
 from jaxcable.theory import beam_string_frequencies_hz
-
-
-def run_cli(*args):
-    proc = subprocess.run(
-        [sys.executable, "-m", "jaxcable.cli", *args], capture_output=True, text=True, timeout=300
-    )
-    return proc.returncode, proc.stdout, proc.stderr
 
 
 def test_modes_json_schema_and_values(capsys, tmp_path):
@@ -57,9 +49,9 @@ def test_no_gravity_table_matches_beam_string(capsys):
         (["--tension", "abc"], "invalid float value: 'abc'"),
     ],
 )
-def test_bad_input_is_one_line_exit_2_without_traceback(args, message, tmp_path):
+def test_bad_input_is_one_line_exit_2_without_traceback(args, message, tmp_path, cli):
     plot = tmp_path / "never.png"
-    code, out, err = run_cli("modes", *args, "--plot", str(plot))
+    code, out, err = cli("modes", *args, "--plot", str(plot))
     assert code == 2
     assert message in err
     assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
@@ -90,11 +82,11 @@ def test_simulate_json_csv_and_plot(capsys, tmp_path):
 
 
 def test_modaltest_json_identifies_the_model_modes(tmp_path):
-    """``modaltest --json`` (nonlinear, 1 N hit): every model mode in 1-25 Hz is identified within 0.5 %
-    in frequency and 10 % in damping ratio; the stabilisation diagram is written."""
+    """``modaltest --json`` (nonlinear, 1 N hit), end to end in a fresh process: every model mode in 1-25 Hz
+    is identified within 0.5 % in frequency and 10 % in damping ratio; the stabilisation diagram is written."""
     plot = tmp_path / "stab.png"
-    code, out, err = run_cli("modaltest", "--tension", "350", "--bending-damping", "2.8e-3", "--mass-damping", "0.47",
-                             "--json", "--plot", str(plot))
+    code, out, err = run_cli_subprocess("modaltest", "--tension", "350", "--bending-damping", "2.8e-3",
+                                        "--mass-damping", "0.47", "--json", "--plot", plot)
     assert code == 0, err
     out = json.loads(out)
     assert len(out["model"]) == 4
@@ -117,11 +109,21 @@ def test_modaltest_json_identifies_the_model_modes(tmp_path):
         (["modaltest", "--band", "30", "10"], "band_hz=(30.0, 10.0) is invalid"),
     ],
 )
-def test_experiment_bad_input_is_one_line_exit_2(args, message, tmp_path):
+def test_experiment_bad_input_is_one_line_exit_2(args, message, tmp_path, cli):
     plot, csv_path = tmp_path / "never.png", tmp_path / "never.csv"
     extra = ["--csv", str(csv_path)] if args[0] == "simulate" else []
-    code, out, err = run_cli(*args, "--plot", str(plot), *extra)
+    code, out, err = cli(*args, "--plot", str(plot), *extra)
     assert code == 2, err
     assert message in err
     assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
     assert out == "" and os.listdir(tmp_path) == []
+
+
+def test_bad_input_end_to_end_in_a_fresh_process(tmp_path):
+    """The installed entry point itself: a bad value is one stderr line, exit 2, no traceback, no file."""
+    plot = tmp_path / "never.png"
+    code, out, err = run_cli_subprocess("modes", "--tension", "-5", "--plot", plot)
+    assert code == 2 and out == ""
+    assert err.strip().splitlines() == [
+        "jaxcable: error: tension_n=-5.0 is invalid: it must be a positive finite number"]
+    assert os.listdir(tmp_path) == []

@@ -1,11 +1,11 @@
 """Modes against the beam-string formula, Irvine's suspended-cable theory, and the dense state-space
 eigenproblem; damping against the first-order estimate; no retracing."""
 
-import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from conftest import programs_lowered
 
 from jaxcable import (
     Cable,
@@ -19,7 +19,6 @@ from jaxcable import (
     undamped_modes,
 )
 from jaxcable.modal import ANTISYMMETRIC, SYMMETRIC
-from jaxcable.solve import _modes
 from jaxcable.theory import (
     beam_string_frequencies_hz,
     irvine_lambda2,
@@ -135,20 +134,24 @@ def test_frequency_gradients_match_beam_string_derivatives():
 
 
 def test_changing_values_does_not_retrace():
-    disc = discretise(10)
-    counted = eqx.debug.assert_max_traces(_modes.__wrapped__ if hasattr(_modes, "__wrapped__") else _modes,
-                                          max_traces=1)
-    jitted = eqx.filter_jit(counted)
+    """`solve_modes` with other tensions and material values reuses its program: nothing is traced or
+    lowered again (counted by JAX's own monitoring events, through the public entry point)."""
+    assert bool(solve_modes(Cable(), 150.0, 10, count=4).equilibrium.converged)  # compiles
+    before = programs_lowered()
     for tension, ea, ei in ((100.0, 5e6, 0.5), (200.0, 4e6, 0.3), (350.0, 1e6, 0.9)):
-        out = jitted(Cable(axial_stiffness_n=ea, bending_stiffness_n_m2=ei), jnp.asarray(tension), disc, 4)
+        out = solve_modes(Cable(axial_stiffness_n=ea, bending_stiffness_n_m2=ei), tension, 10, count=4)
         assert bool(out.equilibrium.converged)
+    assert programs_lowered() == before
 
 
 def test_public_entry_point_compiles_once_per_segment_count():
-    before = _modes._cached._cache_size()
+    before = programs_lowered()
+    solve_modes(Cable(gravity_m_s2=9.0), 100.0, 11, count=3)
+    assert programs_lowered() > before  # a new segment count is a new program
+    before = programs_lowered()
     for tension, ei in ((120.0, 0.4), (220.0, 0.6), (320.0, 0.2)):
         solve_modes(Cable(bending_stiffness_n_m2=ei, gravity_m_s2=9.0), tension, 11, count=3)
-    assert _modes._cached._cache_size() - before == 1
+    assert programs_lowered() == before
 
 
 def test_clamped_ends_raise_frequencies_as_tensioned_beam_asymptotics():

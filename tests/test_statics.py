@@ -58,36 +58,42 @@ def test_equilibrium_at_stretch_inverts_equilibrium_at_tension():
     np.testing.assert_allclose(eq_s.coordinates, eq_t.coordinates, atol=1e-12)
 
 
-def _fd(f, x, scale):
+def _fd(f, x, step):
     # Outputs carry ~1e-12 relative round-off (stiff 1e7 N/m springs times position ulps), so the central
     # difference uses the step eps^(1/3) * scale that balances round-off against O(h^2) truncation.
-    h = EPS ** (1 / 3) * scale
-    return (f(x + h) - f(x - h)) / (2 * h)
+    h = np.max(np.abs(step))
+    return (f(x + step) - f(x - step)) / (2 * h)
 
 
-@pytest.mark.parametrize(
-    "field, scale",
-    [("tension", 150.0), ("axial_stiffness_n", 5e6), ("density_kg_m3", 9537.0), ("bending_stiffness_n_m2", 0.5),
-     ("gravity_m_s2", 9.81), ("span_m", 3.6)],
-)
-def test_equilibrium_gradients_match_finite_differences(field, scale):
+GRADIENT_FIELDS = ("tension", "axial_stiffness_n", "density_kg_m3", "bending_stiffness_n_m2", "gravity_m_s2", "span_m")
+GRADIENT_POINT = np.array([150.0, 5e6, 9537.0, 0.5, 9.81, 3.6])  # each field's value, also its FD scale
+
+
+@pytest.fixture(scope="module")
+def equilibrium_jacobians():
+    """Forward-mode, reverse-mode and central-difference Jacobians ``(3, 6)`` of (stretch, sag, H) with
+    respect to the tension and five cable fields at 150 N, n = 20: one program per mode for all fields."""
     disc = discretise(20)
 
     @jax.jit
     def outputs(x):
-        if field == "tension":
-            eq = equilibrium(Cable(), x, disc)
-        else:
-            eq = equilibrium(Cable(**{field: x}), 150.0, disc)
+        cable = Cable(**dict(zip(GRADIENT_FIELDS[1:], x[1:], strict=True)))
+        eq = equilibrium(cable, x[0], disc)
         return jnp.stack([eq.stretch_m, eq.sag_m, eq.horizontal_tension_n])
 
-    x0 = jnp.asarray(scale)
-    grad = jax.jacfwd(outputs)(x0)
-    rev = jax.jacrev(outputs)(x0)
-    fd = _fd(outputs, x0, scale)
+    x0 = jnp.asarray(GRADIENT_POINT)
+    steps = np.diag(EPS ** (1 / 3) * GRADIENT_POINT)
+    fd = np.stack([_fd(lambda x: np.asarray(outputs(x)), x0, step) for step in steps], axis=1)
+    return jax.jacfwd(outputs)(x0), jax.jacrev(outputs)(x0), fd, np.asarray(outputs(x0))
+
+
+@pytest.mark.parametrize("column, field", list(enumerate(GRADIENT_FIELDS)))
+def test_equilibrium_gradients_match_finite_differences(equilibrium_jacobians, column, field):
+    forward, reverse, fd, value = equilibrium_jacobians
+    grad, rev, fd = forward[:, column], reverse[:, column], fd[:, column]
     # compare normalised sensitivities (x / |y|) dy/dx, so that outputs that barely depend on x (FD noise
     # only) are judged on an absolute scale
-    norm = scale / np.abs(np.asarray(outputs(x0)))
+    norm = GRADIENT_POINT[column] / np.abs(value)
     # (H carries ~3e-12 relative round-off from the 1e7 N/m shear springs: +-2e-7 in these units)
     np.testing.assert_allclose(grad * norm, fd * norm, rtol=2e-5, atol=1e-6)
     # forward and reverse mode solve differently-ordered linear systems: cond(J) ~ 4e7 times eps

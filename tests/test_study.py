@@ -1,8 +1,6 @@
 """Study files and ``jaxcable sweep``: validation naming the key, outputs written atomically, JSON."""
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -68,7 +66,7 @@ def test_a_failed_run_leaves_no_file(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["study.toml"]
 
 
-def test_sweep_command_json_and_one_line_errors(tmp_path, capsys):
+def test_sweep_command_json_and_one_line_errors(tmp_path, capsys, cli):
     study = write(tmp_path, SMALL_SWEEP)
     assert main(["sweep", str(study), "--out", str(tmp_path), "--json"]) == 0
     captured = capsys.readouterr()
@@ -76,10 +74,9 @@ def test_sweep_command_json_and_one_line_errors(tmp_path, capsys):
     assert out["study"] == "tension_sweep" and out["failed"] == 0
     assert captured.err == ""  # --json is quiet
     bad = write(tmp_path, 'study = "tension_sweep"\n[sweep]\nsegments = 3\n', "bad.toml")
-    proc = subprocess.run([sys.executable, "-m", "jaxcable.cli", "sweep", str(bad)], capture_output=True,
-                          text=True, timeout=300)
-    assert proc.returncode == 2 and proc.stdout == ""
-    assert proc.stderr.count("\n") == 1 and "sweep.segments is an unknown key" in proc.stderr
+    code, out, err = cli("sweep", bad)
+    assert code == 2 and out == ""
+    assert err.count("\n") == 1 and "sweep.segments is an unknown key" in err
     assert main(["sweep", str(study), "--out", str(tmp_path / "nowhere")]) == 2
 
 

@@ -51,8 +51,10 @@ def test_mixed_segment_counts_run_in_one_trace_and_equal_per_n_results():
 def test_chunks_reuse_one_program_and_match_an_unchunked_run():
     tension = np.linspace(80.0, 420.0, 10)
     before = eqx.debug.get_num_traces(_batched_traced)
-    chunked = sweep(Cable(), tension, 12, 3, chunk_size=4, progress=lambda done, total: None)
+    calls = []
+    chunked = sweep(Cable(), tension, 12, 3, chunk_size=4, progress=lambda done, total: calls.append((done, total)))
     assert eqx.debug.get_num_traces(_batched_traced) - before == 1  # 3 chunks (last one padded), one trace
+    assert calls == [(4, 10), (8, 10), (10, 10)]  # once per chunk, the padded tail counted as its real 2
     whole = sweep(Cable(), tension, 12, 3)
     np.testing.assert_allclose(chunked.modes.frequency_hz, whole.modes.frequency_hz, rtol=1e-12)
 
