@@ -26,7 +26,7 @@ import math
 import os
 import sys
 
-__all__ = ["main"]
+__all__ = ["main", "build_parser"]
 
 
 class CliError(Exception):
@@ -70,6 +70,10 @@ def _cable_from(args):
     return Cable(**fields).validate()
 
 
+def _end_condition(args) -> str:
+    return "clamped" if args.clamped else "pinned"
+
+
 def _float(value: float) -> float | None:
     value = float(value)
     return value if math.isfinite(value) else None
@@ -84,7 +88,7 @@ def _modes_command(args) -> dict:
 
     tensions = args.tension or [350.0]
     cable = _cable_from(args)
-    end = "clamped" if args.clamped else "pinned"
+    end = _end_condition(args)
     disc = discretise(args.segments, end_condition=end)
     out = {"segments": args.segments, "gravity": not args.no_gravity, "end_condition": end, "results": []}
     figures = []
@@ -204,7 +208,8 @@ def _simulate_command(args) -> dict:
         raise CliError(f"--csv={args.csv!r}: its folder does not exist")
     cable, excitation, description = _experiment_options(args)
     return run_simulate(cable, args.tension, args.segments, excitation, description, args.sensor, args.duration,
-                        args.sample_rate, args.linear, args.plot, args.csv, _progress(args), args.integrator)
+                        args.sample_rate, args.linear, args.plot, args.csv, _progress(args), args.integrator,
+                        _end_condition(args))
 
 
 def _modaltest_command(args) -> dict:
@@ -213,7 +218,7 @@ def _modaltest_command(args) -> dict:
     cable, excitation, description = _experiment_options(args)
     return run_modaltest(cable, args.tension, args.segments, excitation, description, args.sensor, args.duration,
                          args.sample_rate, args.linear, (args.band[0], args.band[1]), args.plot, _progress(args),
-                         args.integrator)
+                         args.integrator, _end_condition(args))
 
 
 def _print_simulate(out: dict) -> None:
@@ -278,7 +283,8 @@ class _OneLineParser(argparse.ArgumentParser):
         raise SystemExit(2)
 
 
-def _parser() -> argparse.ArgumentParser:
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of the `jaxcable` command (its sub-commands and every option)."""
     parser = _OneLineParser(prog="jaxcable", description="Lumped-segment cable dynamics in JAX.")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_OneLineParser)
     p = sub.add_parser("modes", help="equilibrium and lowest transverse modes at given tensions")
@@ -340,7 +346,7 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = _parser()
+    parser = build_parser()
     try:
         args = parser.parse_args(argv)
     except SystemExit as exc:  # argparse already printed a one-line usage error

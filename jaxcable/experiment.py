@@ -21,12 +21,11 @@ import jax.numpy as jnp
 import numpy as np
 
 from .cable import Cable
-from .dynamics import Response, linear_response, pulse_sample_count, resolve_substeps, simulate
+from .dynamics import INTEGRATORS, Response, linear_response, pulse_sample_count, resolve_substeps, simulate
 from .identify import IdentifiedModes, Stabilisation, frf_h1, identify_modes, stabilisation
 from .loads import Hammer, check_position, initial_state, weighted_equilibrium
-from .modal import Modes
+from .modal import Modes, modes
 from .model import Discretisation, EndCondition, discretise
-from .solve import solve_modes
 from .statics import Equilibrium, check_tension, equilibrium
 
 __all__ = [
@@ -204,6 +203,8 @@ def time_response(
     disc, sample_count, sensors, substeps, pulse = check_test(cable, tension_n, excitation, segment_count,
                                                               sensors_m, duration_s, sample_rate_hz, substeps,
                                                               rho_inf, end_condition, integrator)
+    if linear:  # no integrator setting enters the linearised response: one program serves them all
+        substeps, rho_inf, integrator, pulse = 1, 0.8, INTEGRATORS[0], 0
     return _time_response(
         cable, jnp.float64(tension_n), disc, excitation, jnp.asarray(sensors), jnp.float64(1.0 / sample_rate_hz),
         sample_count, bool(linear), substeps, float(rho_inf), integrator, pulse,
@@ -223,6 +224,16 @@ class ModalTest:
     matched: np.ndarray
 
 
+@eqx.filter_jit
+def _modal_test_run(cable, tension_n, disc, excitation, sensors_m, sample_interval_s, sample_count, linear,
+                    integrator, pulse_samples, model_count):
+    """The hammer test's response and the model's modes, from one equilibrium."""
+    eq = equilibrium(cable, tension_n, disc)
+    response = response_at(cable, eq, disc, excitation, sensors_m, sample_interval_s, sample_count, linear,
+                           integrator=integrator, pulse_samples=pulse_samples)
+    return response, modes(cable, eq, disc, model_count)
+
+
 def modal_test(
     cable: Cable,
     tension_n: float,
@@ -237,22 +248,28 @@ def modal_test(
     linear: bool = False,
     model_count: int = 8,
     integrator: str = "generalised-alpha",
+    end_condition: EndCondition = "pinned",
 ) -> ModalTest:
     """Hammer test -> H1 FRFs of the accelerations -> LSCF stabilisation diagram -> modes, compared with
-    the eigen-analysis.  The exponential window defaults to a decay to 1 % at the end of the record
-    (its damping is removed from the identified poles)."""
+    the eigen-analysis at the same equilibrium (solved once for both).  The exponential window defaults
+    to a decay to 1 % at the end of the record (its damping is removed from the identified poles)."""
     if not isinstance(excitation, Hammer):
         raise TypeError(f"excitation must be a Hammer for a modal test, not {type(excitation).__name__}")
+    disc, sample_count, sensors, _, pulse = check_test(cable, tension_n, excitation, segment_count, sensors_m,
+                                                       duration_s, sample_rate_hz, None, 0.8, end_condition,
+                                                       integrator)
     lo, hi = check_band(band_hz, sample_rate_hz)
-    response = time_response(cable, tension_n, excitation, segment_count, sensors_m, duration_s, sample_rate_hz,
-                             linear, integrator=integrator)
+    if linear:
+        integrator, pulse = INTEGRATORS[0], 0
+    count = min(model_count, segment_count - 1)
+    response, model = _modal_test_run(cable, jnp.float64(tension_n), disc, excitation, jnp.asarray(sensors),
+                                      jnp.float64(1.0 / sample_rate_hz), sample_count, bool(linear), integrator,
+                                      pulse, int(count))
     decay = np.log(100.0) / duration_s if window_decay_1_s is None else float(window_decay_1_s)
     frf = frf_h1(np.asarray(response.force_n), np.asarray(response.acceleration_m_s2),
                  1.0 / sample_rate_hz, decay)
     diagram = stabilisation(frf, band_hz, orders)
     found = identify_modes(diagram)
-    count = min(model_count, segment_count - 1)
-    model = solve_modes(cable, tension_n, segment_count, count).modes
     model_f = np.asarray(model.frequency_hz)
     matched = np.full(count, -1)
     for i, f in enumerate(model_f):

@@ -79,26 +79,26 @@ def _response_csv(response) -> str:
 
 def run_simulate(cable: Cable, tension_n: float, segments: int, excitation, description: dict, sensors_m,
                  duration_s: float, sample_rate_hz: float, linear: bool, plot_path=None, csv_path=None,
-                 progress=None, integrator: str = "generalised-alpha") -> dict:
+                 progress=None, integrator: str = "generalised-alpha", end_condition: str = "pinned") -> dict:
     """Run `time_response` and return the ``simulate`` JSON object; write the optional files."""
     from .experiment import check_test, time_response
 
-    check_test(cable, tension_n, excitation, segments, sensors_m, duration_s, sample_rate_hz, None, 0.8, "pinned",
-               integrator)
+    check_test(cable, tension_n, excitation, segments, sensors_m, duration_s, sample_rate_hz, None, 0.8,
+               end_condition, integrator)
     start = time.perf_counter()
     if progress:
         progress(f"simulating {duration_s:g} s at {tension_n:g} N ({'linear' if linear else integrator}; "
                  "the first call compiles, ~10 s)")
     response = time_response(cable, tension_n, excitation, segments, sensors_m, duration_s, sample_rate_hz, linear,
-                             integrator=integrator)
+                             end_condition=end_condition, integrator=integrator)
     if not bool(response.ok):
         raise ValueError(f"tension={tension_n!r}: the simulation failed (equilibrium or integrator did not converge)")
     wall = time.perf_counter() - start
     span = float(np.asarray(cable.span_m))
     out = {
-        "tension_n": float(tension_n), "segments": segments, "method": "linear" if linear else "nonlinear",
-        "integrator": None if linear else integrator, "excitation": description,
-        "sample_rate_hz": float(sample_rate_hz), "duration_s": float(duration_s),
+        "tension_n": float(tension_n), "segments": segments, "end_condition": end_condition,
+        "method": "linear" if linear else "nonlinear", "integrator": None if linear else integrator,
+        "excitation": description, "sample_rate_hz": float(sample_rate_hz), "duration_s": float(duration_s),
         "ok": bool(response.ok), "wall_time_s": wall,
         "time_s": np.asarray(response.time_s), "force_n": np.asarray(response.force_n),
         "load_cell_n": np.asarray(response.load_cell_n), "sensors": _sensor_json(response, span),
@@ -120,21 +120,21 @@ def run_simulate(cable: Cable, tension_n: float, segments: int, excitation, desc
 
 def run_modaltest(cable: Cable, tension_n: float, segments: int, excitation, description: dict, sensors_m,
                   duration_s: float, sample_rate_hz: float, linear: bool, band_hz, plot_path=None,
-                  progress=None, integrator: str = "generalised-alpha") -> dict:
+                  progress=None, integrator: str = "generalised-alpha", end_condition: str = "pinned") -> dict:
     """Run `modal_test` and return the ``modaltest`` JSON object; write the optional figure."""
     from .experiment import check_band, check_test, modal_test
     from .loads import Hammer
 
     if not isinstance(excitation, Hammer):
         raise ValueError("a modal test needs a hammer (--hammer-segment or --hammer-position), not --release-mass")
-    check_test(cable, tension_n, excitation, segments, sensors_m, duration_s, sample_rate_hz, None, 0.8, "pinned",
-               integrator)
+    check_test(cable, tension_n, excitation, segments, sensors_m, duration_s, sample_rate_hz, None, 0.8,
+               end_condition, integrator)
     check_band(band_hz, sample_rate_hz)
     start = time.perf_counter()
     if progress:
         progress(f"hammer test of {duration_s:g} s at {tension_n:g} N, then LSCF (the first call compiles)")
     test = modal_test(cable, tension_n, excitation, segments, sensors_m, duration_s, sample_rate_hz,
-                      tuple(band_hz), linear=linear, integrator=integrator)
+                      tuple(band_hz), linear=linear, integrator=integrator, end_condition=end_condition)
     if not bool(test.response.ok):
         raise ValueError(f"tension={tension_n!r}: the simulation failed (equilibrium or integrator did not converge)")
     found, model, diagram = test.identified, test.model, test.diagram
@@ -157,9 +157,9 @@ def run_modaltest(cable: Cable, tension_n: float, segments: int, excitation, des
                                       strict=True)
              for fi, zi, si in zip(fs, zs, ss, strict=True)]
     out = {
-        "tension_n": float(tension_n), "segments": segments, "method": "linear" if linear else "nonlinear",
-        "integrator": None if linear else integrator, "excitation": description,
-        "band_hz": list(band_hz), "window_decay_1_s": diagram.frf.window_decay_1_s,
+        "tension_n": float(tension_n), "segments": segments, "end_condition": end_condition,
+        "method": "linear" if linear else "nonlinear", "integrator": None if linear else integrator,
+        "excitation": description, "band_hz": list(band_hz), "window_decay_1_s": diagram.frf.window_decay_1_s,
         "wall_time_s": time.perf_counter() - start,
         "identified": [{"frequency_hz": float(f), "damping_ratio": float(z), "support": int(s)}
                        for f, z, s in zip(found.frequency_hz, found.damping_ratio, found.support, strict=True)],

@@ -1,0 +1,111 @@
+"""Every option of every ``jaxcable`` command reaches the computation: changing it changes the result (or,
+for output options, what is written or printed).  The option tables are checked against the parser, so a
+new option without a case here fails the suite (that is how ``simulate --clamped`` went unnoticed)."""
+
+import argparse
+import json
+
+import pytest
+
+from jaxcable.cli import build_parser
+
+# (option, base args, changed args): the result with `changed` must differ from the result with `base`.
+CABLE_CASES = [
+    ("--segments", [], ["--segments", "9"]),
+    ("--no-gravity", [], ["--no-gravity"]),
+    ("--ea", [], ["--ea", "1e6"]),
+    ("--ei", [], ["--ei", "2.0"]),
+    ("--span", [], ["--span", "3.0"]),
+    ("--axial-damping", [], ["--axial-damping", "50"]),
+    ("--shear-damping", [], ["--shear-damping", "50"]),
+    ("--bending-damping", [], ["--bending-damping", "0.01"]),
+    ("--mass-damping", [], ["--mass-damping", "0.6"]),
+    ("--clamped", [], ["--clamped"]),
+]
+MODES = ["modes", "--tension", "200", "--segments", "8", "--count", "2"]
+MODES_CASES = CABLE_CASES + [
+    ("--tension", [], ["--tension", "300"]),
+    ("--count", [], ["--count", "3"]),
+]
+EXPERIMENT_CASES = CABLE_CASES + [
+    ("--tension", [], ["--tension", "350"]),
+    ("--hammer-segment", [], ["--hammer-segment", "3"]),
+    ("--hammer-position", [], ["--hammer-position", "0.5"]),
+    ("--peak", [], ["--peak", "2"]),
+    ("--impulse", [], ["--impulse", "0.01"]),
+    ("--pulse-duration", [], ["--pulse-duration", "0.004"]),
+    ("--sensor", [], ["--sensor", "1.0", "--sensor", "2.0"]),  # two sensors, as the default: same program
+    ("--duration", [], ["--duration", "0.6"]),
+    ("--sample-rate", [], ["--sample-rate", "800"]),
+]
+SIMULATE = ["simulate", "--tension", "300", "--segments", "8", "--duration", "0.1", "--mass-damping", "0.47"]
+SIMULATE_CASES = [case if case[0] != "--duration" else ("--duration", [], ["--duration", "0.12"])
+                  for case in EXPERIMENT_CASES] + [
+    ("--release-mass", [], ["--release-mass", "0.1"]),
+    ("--release-position", ["--release-mass", "0.1"], ["--release-mass", "0.1", "--release-position", "1.0"]),
+]
+MODALTEST = ["modaltest", "--tension", "300", "--segments", "8", "--duration", "0.5", "--mass-damping", "0.47"]
+MODALTEST_CASES = EXPERIMENT_CASES + [("--band", [], ["--band", "2", "20"])]
+# options that choose the method: compared without --linear (nonlinear, generalised-alpha by default)
+METHOD_CASES = [("--linear", [], ["--linear"]), ("--integrator", [], ["--integrator", "exponential"])]
+OUTPUT_OPTIONS = {"--json", "--quiet", "--plot", "--csv"}  # checked in test_output_options_take_effect
+
+
+def _options(command: str) -> set[str]:
+    sub = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
+    return {s for a in sub.choices[command]._actions for s in a.option_strings if s.startswith("--")} - {"--help"}
+
+
+@pytest.mark.parametrize("command, cases", [("modes", MODES_CASES), ("simulate", SIMULATE_CASES + METHOD_CASES),
+                                            ("modaltest", MODALTEST_CASES + METHOD_CASES)])
+def test_every_option_has_a_case(command, cases):
+    assert _options(command) - OUTPUT_OPTIONS == {option for option, _, _ in cases}
+
+
+def _result(cli, args):
+    code, out, err = cli(*args, "--json")
+    assert code == 0, (args, err)
+    result = json.loads(out)
+    result.pop("wall_time_s", None)
+    return result
+
+
+@pytest.mark.parametrize(
+    "prefix, cases",
+    [(MODES, MODES_CASES), (SIMULATE + ["--linear"], SIMULATE_CASES), (MODALTEST + ["--linear"], MODALTEST_CASES),
+     (SIMULATE, METHOD_CASES)],
+    ids=["modes", "simulate", "modaltest", "simulate-method"],
+)
+def test_every_option_changes_the_result(cli, prefix, cases):
+    results = {}
+
+    def result(args):
+        if tuple(args) not in results:
+            results[tuple(args)] = _result(cli, args)
+        return results[tuple(args)]
+
+    unchanged = [option for option, base, changed in cases if result(prefix + base) == result(prefix + changed)]
+    assert unchanged == []
+
+
+def test_modaltest_method_options_change_the_result(cli):
+    base = _result(cli, MODALTEST)
+    assert _result(cli, MODALTEST + ["--linear"]) != base
+    assert _result(cli, MODALTEST + ["--integrator", "exponential"]) != base
+
+
+@pytest.mark.parametrize("prefix", [MODES, SIMULATE + ["--linear"], MODALTEST + ["--linear"]],
+                         ids=["modes", "simulate", "modaltest"])
+def test_output_options_take_effect(cli, prefix, tmp_path):
+    code, text, _ = cli(*prefix)
+    assert code == 0 and not text.lstrip().startswith("{")  # without --json: a table, not JSON
+    plot = tmp_path / "figure.png"
+    code, out, _ = cli(*prefix, "--json", "--plot", plot)
+    assert code == 0 and json.loads(out)["plot"] == str(plot) and plot.read_bytes()[:4] == b"\x89PNG"
+    if prefix[0] != "modes":  # progress lines go to stderr unless --quiet (or --json)
+        assert cli(*prefix)[2] != "" and cli(*prefix, "--quiet")[2] == ""
+    if prefix[0] == "simulate":
+        table = tmp_path / "signals.csv"
+        code, out, _ = cli(*prefix, "--json", "--csv", table)
+        assert code == 0 and json.loads(out)["csv"] == str(table)
+        assert table.read_text().splitlines()[0].startswith("time_s,force_n,load_cell_n")
