@@ -1,13 +1,15 @@
 """jaxcable: a differentiable lumped-segment model of vibrating cables in JAX (float64 throughout).
 
-Importing jaxcable enables ``jax_enable_x64``: omega^2 spans 1e2 to 1e10 rad^2/s^2 and float32 would
-destroy the low modes.
+Importing jaxcable enables ``jax_enable_x64`` for the whole process: omega^2 spans 1e2 to 1e10 rad^2/s^2
+and float32 would destroy the low modes.  Switching it off again afterwards makes every `Cable` and entry
+point raise a one-line RuntimeError (`require_float64`) rather than compute in float32.
 """
 
 import jax as _jax
 
 _jax.config.update("jax_enable_x64", True)
 
+from .batching import Batch, batch_trace_count, plan_batch, run_batch, vmap_configurations  # noqa: E402
 from .blocks import ChainSolver, block_tridiagonal, probe_block_tridiagonal, solve_block_tridiagonal  # noqa: E402
 from .cable import (  # noqa: E402
     DEFAULT_POISSON_RATIO,
@@ -16,25 +18,17 @@ from .cable import (  # noqa: E402
     TABLE2_EI_N_M2,
     Cable,
     SegmentConstants,
+    require_float64,
     segment_constants,
 )
 from .calibrate import PARAMETERS as CALIBRATION_PARAMETERS  # noqa: E402
 from .calibrate import Calibration, calibrate, match_modes, predict  # noqa: E402
 from .convergence import ConvergenceStudy, convergence_study, richardson  # noqa: E402
 from .dynamics import Motion, Response, linear_response, mechanical_energy, simulate, vector_field  # noqa: E402
-from .experiment import (  # noqa: E402
-    InitialFields,
-    ModalTest,
-    Release,
-    modal_test,
-    paper_sensors_m,
-    release,
-    response_at,
-    time_response,
-)
+from .experiment import ModalTest, modal_test, paper_sensors_m, response_at, time_response  # noqa: E402
 from .identify import FRF, IdentifiedModes, Stabilisation, frf_h1, identify_modes, lscf_poles, stabilisation  # noqa: E402
 from .integrators import ExponentialPropagator, ExponentialRK2, GeneralisedAlpha, exponential_propagator  # noqa: E402
-from .loads import Hammer, hammer, material_point, point_force, weighted_equilibrium  # noqa: E402
+from .loads import Excitation, Hammer, InitialFields, Release, Rest, hammer, release  # noqa: E402
 from .measurements import ModalData, load_modal_data, table3  # noqa: E402
 from .modal import (  # noqa: E402
     KIND_NAMES,
@@ -55,12 +49,17 @@ from .model import (  # noqa: E402
     dissipation,
     joint_deflections,
     joint_points,
+    kinetic_energy,
     load_cell_force,
     mass_diagonal,
+    material_point,
+    point_force,
     potential_energy,
+    spring_energies,
     support_reaction,
+    support_reactions,
 )
-from .solve import ModalResult, solve_equilibrium, solve_modes  # noqa: E402
+from .solve import ModalResult, ModesProblem, equilibrium_and_modes, solve_equilibrium, solve_modes  # noqa: E402
 from .statics import (  # noqa: E402
     TENSION_RTOL,
     Equilibrium,
@@ -69,19 +68,32 @@ from .statics import (  # noqa: E402
     equilibrium_at_stretch,
     midspan_sag,
     minimum_tension_n,
+    weighted_equilibrium,
 )
 from .sweep import (  # noqa: E402
+    ResponseProblem,
     Sweep,
     TrackedModes,
     broadcast_cable,
     progress_bar,
+    response_problem,
     response_sweep,
     sweep,
     track_modes,
 )
 
 __all__ = [
+    "Batch",
+    "plan_batch",
+    "run_batch",
+    "vmap_configurations",
+    "batch_trace_count",
+    "ModesProblem",
+    "ResponseProblem",
+    "response_problem",
+    "equilibrium_and_modes",
     "Cable",
+    "require_float64",
     "SegmentConstants",
     "segment_constants",
     "TABLE1",
@@ -98,6 +110,9 @@ __all__ = [
     "mass_diagonal",
     "load_cell_force",
     "support_reaction",
+    "support_reactions",
+    "kinetic_energy",
+    "spring_energies",
     "INERT_EIGENVALUE",
     "Equilibrium",
     "equilibrium",
@@ -149,6 +164,8 @@ __all__ = [
     "ExponentialRK2",
     "ExponentialPropagator",
     "exponential_propagator",
+    "Excitation",
+    "Rest",
     "Hammer",
     "hammer",
     "material_point",

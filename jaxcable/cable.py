@@ -15,6 +15,7 @@ import jax.numpy as jnp
 import numpy as np
 
 __all__ = [
+    "require_float64",
     "Cable",
     "SegmentConstants",
     "segment_constants",
@@ -35,7 +36,20 @@ DEFAULT_SHEAR_COEFFICIENT = 0.9
 _EI_DEFAULT = float(np.mean(TABLE2_EI_N_M2))
 
 
+def require_float64() -> None:
+    """Raise RuntimeError unless JAX computes in float64.
+
+    Importing jaxcable switches ``jax_enable_x64`` on for the whole process (omega^2 spans 1e2 to 1e10
+    rad^2/s^2; float32 would destroy the low modes).  Code in the same process that switches it off again
+    gets this one-line error from every `Cable` and every entry point, instead of silent float32 results.
+    """
+    if not jax.config.jax_enable_x64:
+        raise RuntimeError("jax_enable_x64 is off: jaxcable computes in float64 only (importing jaxcable turns it "
+                           "on); call jax.config.update('jax_enable_x64', True) again")
+
+
 def _f64(x) -> jax.Array:
+    require_float64()
     return jnp.asarray(x, dtype=jnp.float64)
 
 

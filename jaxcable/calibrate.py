@@ -37,11 +37,11 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
+from .batching import vmap_configurations
 from .cable import Cable
 from .measurements import ModalData
-from .modal import modes
-from .model import discretise
-from .statics import check_tension, equilibrium
+from .solve import ModesProblem
+from .statics import check_tension
 
 __all__ = ["PARAMETERS", "Calibration", "calibrate", "predict", "match_modes", "check_free", "DEFAULT_FREE"]
 
@@ -113,14 +113,11 @@ def _configure(cable: Cable, params: dict) -> tuple[Cable, jax.Array, jax.Array]
 def _model_modes(cable, params, tensions, segment_count, count):
     """Frequencies, damping ratios and validity ``(T, count)`` at the measured tensions ``(T,)``."""
     cable, scale, offset = _configure(cable, params)
-    disc = discretise(segment_count)
-
-    def one(t):
-        eq = equilibrium(cable, scale * t + offset, disc)
-        md = modes(cable, eq, disc, count)
-        return md.frequency_hz, md.damping_ratio, md.valid
-
-    return jax.vmap(one)(tensions)
+    counts = jnp.full(tensions.shape, segment_count, dtype=jnp.int32)
+    shared = (None,) * len(jax.tree_util.tree_leaves(cable))  # one cable for every tension
+    md = vmap_configurations(ModesProblem(segment_count, count), cable, scale * tensions + offset, counts,
+                             shared).modes
+    return md.frequency_hz, md.damping_ratio, md.valid
 
 
 def match_modes(model_hz: np.ndarray, measured_hz: np.ndarray) -> np.ndarray:

@@ -17,15 +17,15 @@ Study file (TOML; every key optional; unknown keys are errors naming the key)::
 from __future__ import annotations
 
 import json
-import math
-import tomllib
 from pathlib import Path
 
 import numpy as np
 
-from .files import csv_text, json_ready, write_atomically
+from . import studyfile
+from .files import csv_text, json_ready
+from .studyfile import Table, check_number
 
-__all__ = ["load_calibration_study", "run_calibration", "agreement_counts"]
+__all__ = ["load_calibration_study", "run_calibration", "load_calibration", "agreement_counts"]
 
 _TOP = {"study", "name", "data", "free", "holdout_n", "segment_count", "starts", "weights", "cable", "start"}
 
@@ -34,66 +34,42 @@ def _fail(key, value, why):
     raise ValueError(f"{key}={value!r} is invalid: {why}")
 
 
-def load_calibration_study(path: str | Path | None) -> dict:
-    """Read a calibration study file (``None``: all defaults, the shipped Table 3)."""
-    from .cable import Cable
+def load_calibration(raw: dict, path: Path | None) -> dict:
+    """The ``calibration`` study of the table ``raw`` read from ``path`` (None: all defaults, the shipped
+    Table 3); see the module docstring."""
     from .calibrate import DEFAULT_FREE, PARAMETERS, check_free
 
-    raw, base = {}, Path(".")
-    if path is not None:
-        path = Path(path)
-        base = path.parent
-        try:
-            raw = tomllib.loads(path.read_text())
-        except OSError as err:
-            _fail("study", str(path), err.strerror)
-        except tomllib.TOMLDecodeError as err:
-            raise ValueError(f"study={str(path)!r} is not valid TOML: {err}") from None
-    if raw.get("study", "calibration") != "calibration":
-        _fail("study", raw["study"], "jaxcable calibrate runs study = 'calibration' (use jaxcable sweep for others)")
-    for key in raw:
-        if key not in _TOP:
-            raise ValueError(f"{key} is an unknown key (known: {', '.join(sorted(_TOP))})")
+    top = Table(raw, "", _TOP)
+    base = Path(".") if path is None else path.parent
     study = {"name": str(raw.get("name", path.stem if path else "calibration"))}
-    data = raw.get("data", "table3")
-    if not isinstance(data, str) or not data:
+    data = top.string("data", "table3", what="'table3' or a CSV / JSON file path")
+    if not data:
         _fail("data", data, "'table3' or a CSV / JSON file path")
     study["data"] = data if data == "table3" or Path(data).is_absolute() else str(base / data)
-    free = raw.get("free", list(DEFAULT_FREE))
-    if not isinstance(free, list):
-        _fail("free", free, "a list of parameter names")
-    study["free"] = list(check_free(free))
-    holdout = raw.get("holdout_n", [])
-    if not isinstance(holdout, list) or not all(isinstance(t, (int, float)) for t in holdout):
-        _fail("holdout_n", holdout, "a list of tensions [N]")
-    study["holdout_n"] = [float(t) for t in holdout]
-    for key, default, low in (("segment_count", 30, 2), ("starts", 3, 1)):
-        value = raw.get(key, default)
-        if isinstance(value, bool) or not isinstance(value, int) or value < low:
-            _fail(key, value, f"an integer >= {low}")
-        study[key] = value
-    weights = raw.get("weights", {})
-    for key in weights:
-        if key not in ("frequency", "damping"):
-            raise ValueError(f"weights.{key} is an unknown key (known: damping, frequency)")
-    study["weights"] = (float(weights.get("frequency", 1.0)), float(weights.get("damping", 0.02)))
-    if not all(math.isfinite(w) and w >= 0 for w in study["weights"]) or sum(study["weights"]) == 0:
+    study["free"] = list(check_free(top.list("free", list(DEFAULT_FREE), "a list of parameter names")))
+    holdout = top.list("holdout_n", [], "a list of tensions [N]")
+    study["holdout_n"] = [check_number(t, "holdout_n", positive=False) for t in holdout]
+    study["segment_count"] = top.integer("segment_count", 30, 2)
+    study["starts"] = top.integer("starts", 3, 1)
+    weights = top.table("weights", {"frequency", "damping"})
+    study["weights"] = (weights.number("frequency", 1.0, positive=False, minimum=0.0),
+                        weights.number("damping", 0.02, positive=False, minimum=0.0))
+    if sum(study["weights"]) == 0:
         _fail("weights", study["weights"], "non-negative, not both zero")
-    cable_fields = raw.get("cable", {})
-    for key in cable_fields:
-        if key not in Cable.__dataclass_fields__:
-            raise ValueError(f"cable.{key} is an unknown key (a jaxcable.Cable field)")
-    study["cable"] = Cable(**cable_fields).validate()
-    study["cable_fields"] = dict(cable_fields)
-    start = raw.get("start", {})
-    for key, value in start.items():
-        if key not in study["free"]:
-            raise ValueError(f"start.{key} is an unknown key (the free parameters: {', '.join(study['free'])})")
+    study["cable"], study["cable_fields"] = top.cable()
+    start = top.table("start", set(study["free"]))
+    for key, value in start.raw.items():
         _, lo, hi, _, _ = PARAMETERS[key]
-        if not isinstance(value, (int, float)) or not (lo < value < hi):
+        if not (lo < check_number(value, start.name(key), positive=False) < hi):
             _fail(f"start.{key}", value, f"inside the bounds ({lo:g}, {hi:g})")
-    study["start"] = dict(start)
+    study["start"] = dict(start.raw)
     return study
+
+
+def load_calibration_study(path: str | Path | None) -> dict:
+    """Read a calibration study file (``None``: all defaults, the shipped Table 3) through
+    `studyfile.load_study`; ValueError naming the key otherwise."""
+    return studyfile.load_study(path, "calibrate", default_kind="calibration")
 
 
 def agreement_counts(measured_hz, model_hz, measured_zeta, model_zeta) -> dict:
@@ -115,8 +91,8 @@ def run_calibration(study: dict, out_dir: str | Path | None, progress=None) -> d
     from .calibrate import PARAMETERS, calibrate
     from .measurements import load_modal_data, table3
 
-    if out_dir is not None and not Path(out_dir).is_dir():
-        _fail("out", str(out_dir), "the folder does not exist")
+    if out_dir is not None:
+        studyfile.output_folder(out_dir)  # checked before the fit
     data = table3() if study["data"] == "table3" else load_modal_data(study["data"])
     cal = calibrate(study["cable"], data, study["free"], holdout_tensions=study["holdout_n"],
                     segment_count=study["segment_count"], weights=study["weights"], starts=study["starts"],
@@ -154,11 +130,10 @@ def run_calibration(study: dict, out_dir: str | Path | None, progress=None) -> d
     if out_dir is not None:
         from .plot import calibration_png
 
-        stem = Path(out_dir) / study["name"]
-        paths = {"json": f"{stem}.json", "csv": f"{stem}.csv", "png": f"{stem}.png"}
-        report["files"] = paths
+        report["files"] = studyfile.output_paths(out_dir, study["name"], ("json", "csv", "png"))
         modes = report["modes"]
-        write_atomically({paths["json"]: json.dumps(report, indent=1),
-                          paths["csv"]: csv_text(list(modes[0]), [list(m.values()) for m in modes]),
-                          paths["png"]: calibration_png(data, fit)})
+        studyfile.write_outputs(out_dir, study["name"], {
+            "json": json.dumps(report, indent=1),
+            "csv": csv_text(list(modes[0]), [list(m.values()) for m in modes]),
+            "png": calibration_png(data, fit)})
     return report

@@ -1,9 +1,10 @@
 """Segment-count convergence: frequencies and their sensitivities against n, Richardson extrapolation,
 observed order of convergence, and the n needed for a requested accuracy.
 
-All segment counts run in one padded, compiled program (`sweep`).  Sensitivities are forward-mode
-autodiff derivatives of each frequency with respect to the tension, EI and EA, through the equilibrium
-(implicit adjoint) and the eigen-analysis — the derivatives a gradient-based calibration relies on.
+All segment counts run in one padded, compiled program (the batching engine).  Sensitivities are
+forward-mode autodiff derivatives of each frequency with respect to the tension, EI and EA, through the
+equilibrium (implicit adjoint) and the eigen-analysis — the derivatives a gradient-based calibration relies
+on — carried as tangents of the same solve that gives the frequencies.
 """
 
 from __future__ import annotations
@@ -13,13 +14,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .batching import plan_batch, run_batch
 from .cable import Cable
-from .modal import modes
 from .model import EndCondition, discretise
-from .statics import equilibrium
-from .sweep import sweep
+from .solve import ModesProblem, equilibrium_and_modes
+from .sweep import validate_sweep
 
-__all__ = ["ConvergenceStudy", "convergence_study", "richardson", "SENSITIVITY_PARAMETERS"]
+__all__ = ["ConvergenceStudy", "convergence_study", "richardson", "SENSITIVITY_PARAMETERS", "SensitivityProblem"]
 
 #: Parameters whose frequency sensitivities the study reports: (name, Cable field or None for tension, unit).
 SENSITIVITY_PARAMETERS = (
@@ -90,21 +91,27 @@ def _richardson_limit(n: np.ndarray, values: np.ndarray, order) -> np.ndarray:
     return values[-1] - (values[-2] - values[-1]) * n3**-order / (n2**-order - n3**-order)
 
 
-@eqx.filter_jit
-def _sensitivities(cable, tension_n, segment_count, size, end_condition, count):
-    fields = [field for _, field, _ in SENSITIVITY_PARAMETERS if field is not None]
+class SensitivityProblem(eqx.Module):
+    """Equilibrium, modes and the frequency sensitivities ``(P, count)`` to `SENSITIVITY_PARAMETERS` of one
+    configuration, as a problem of the batching engine: forward mode (``jacfwd`` with the modal result as
+    auxiliary output), so the tangents ride on the primal solve instead of solving again."""
 
-    def frequencies(params, cable_i, n_i):
-        cable_p = eqx.tree_at(lambda c: [getattr(c, f) for f in fields], cable_i, list(params[1:]))
-        disc = discretise(n_i, size=size, end_condition=end_condition)
-        eq = equilibrium(cable_p, params[0], disc)
-        return modes(cable_p, eq, disc, count).frequency_hz
+    size: int = eqx.field(static=True)
+    count: int = eqx.field(static=True)
+    end_condition: EndCondition = eqx.field(static=True, default="pinned")
 
-    def one(cable_i, tension_i, n_i):
-        params = jnp.stack([tension_i] + [getattr(cable_i, f) for f in fields])
-        return jax.jacfwd(frequencies)(params, cable_i, n_i).T  # (P, count)
+    def __call__(self, cable: Cable, tension_n, segment_count):
+        fields = [field for _, field, _ in SENSITIVITY_PARAMETERS if field is not None]
+        disc = discretise(segment_count, size=self.size, end_condition=self.end_condition)
 
-    return jax.vmap(one, in_axes=(None, 0, 0))(cable, tension_n, segment_count)
+        def frequencies(params):
+            cable_p = eqx.tree_at(lambda c: [getattr(c, f) for f in fields], cable, list(params[1:]))
+            result = equilibrium_and_modes(cable_p, params[0], disc, self.count)
+            return result.modes.frequency_hz, result
+
+        params = jnp.stack([jnp.asarray(tension_n, jnp.float64)] + [getattr(cable, f) for f in fields])
+        jacobian, result = jax.jacfwd(frequencies, has_aux=True)(params)
+        return result, jacobian.T  # (P, count)
 
 
 def convergence_study(
@@ -126,7 +133,12 @@ def convergence_study(
         raise ValueError(f"segment_counts={list(n)!r} is invalid: give at least three ascending counts")
     if not (0 < accuracy < 1):
         raise ValueError(f"accuracy={accuracy!r} is invalid: a relative accuracy in (0, 1)")
-    result = sweep(cable, tension_n, n, count, end_condition=end_condition, progress=progress)
+    batch = plan_batch(cable, tension_n, n)
+    validate_sweep(cable, batch.tension_n, batch.segment_count, count, int(n.max()))
+    problem = (SensitivityProblem if sensitivities else ModesProblem)(int(n.max()), int(count), end_condition)
+    out = run_batch(problem, batch, progress=progress)
+    result, jacobians = out if sensitivities else (out, None)
+    ok = np.asarray(result.equilibrium.converged) & np.all(np.asarray(result.modes.valid), axis=-1)
     f = np.asarray(result.modes.frequency_hz)
     limit, order = richardson(n, f)
     error = np.abs(f - limit) / np.abs(limit)
@@ -136,9 +148,7 @@ def convergence_study(
     sens = np.full((len(SENSITIVITY_PARAMETERS), n.size, count), np.nan)
     sens_limit = np.full((len(SENSITIVITY_PARAMETERS), count), np.nan)
     if sensitivities:
-        tension = jnp.full(n.size, float(tension_n))
-        s = _sensitivities(cable, tension, jnp.asarray(n, jnp.int32), int(n.max()), end_condition, int(count))
-        sens = np.moveaxis(np.asarray(s), 1, 0)  # (P, N, k)
+        sens = np.moveaxis(jacobians, 1, 0)  # (P, N, k)
         p = np.where(np.isfinite(order), order, 2.0)  # the frequencies' observed order
         sens_limit = np.stack([_richardson_limit(n, values, p) for values in sens])
     return ConvergenceStudy(
@@ -152,5 +162,5 @@ def convergence_study(
         sensitivity=sens,
         extrapolated_sensitivity=sens_limit,
         kind=np.asarray(result.modes.kind),
-        ok=np.asarray(result.ok),
+        ok=ok,
     )

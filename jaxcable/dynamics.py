@@ -31,9 +31,19 @@ import numpy as np
 
 from .cable import Cable
 from .integrators import ExponentialRK2, GeneralisedAlpha, exponential_propagator
-from .loads import Hammer, material_point, point_force
+from .loads import Hammer
 from .modal import linearise, undamped_modes
-from .model import Discretisation, dissipation, load_cell_force, mass_diagonal, potential_energy, segment_mask
+from .model import (
+    Discretisation,
+    dissipation,
+    kinetic_energy,
+    load_cell_force,
+    mass_diagonal,
+    material_point,
+    point_force,
+    potential_energy,
+    segment_mask,
+)
 from .statics import Equilibrium
 
 __all__ = [
@@ -79,9 +89,8 @@ def mechanical_energy(y, motion: Motion) -> jax.Array:
     """Kinetic plus potential energy [J] of the state ``y = (q, v)`` (inert padding segments stay at 0 and
     contribute nothing)."""
     q, v = y
-    real = segment_mask(motion.disc)[:, None]
-    kinetic = 0.5 * jnp.sum(jnp.where(real, mass_diagonal(motion.cable, motion.disc) * v**2, 0.0))
-    return kinetic + potential_energy(q, motion.stretch_m, motion.cable, motion.disc)
+    return kinetic_energy(v, motion.cable, motion.disc) + potential_energy(q, motion.stretch_m, motion.cable,
+                                                                           motion.disc)
 
 
 class Response(eqx.Module):

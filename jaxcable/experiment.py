@@ -16,22 +16,18 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import equinox as eqx
-import jax
 import jax.numpy as jnp
 import numpy as np
 
 from .cable import Cable
 from .dynamics import INTEGRATORS, Response, linear_response, pulse_sample_count, resolve_substeps, simulate
 from .identify import IdentifiedModes, Stabilisation, frf_h1, identify_modes, stabilisation
-from .loads import Hammer, check_position, initial_state, weighted_equilibrium
+from .loads import Hammer, as_excitation, check_position
 from .modal import Modes, modes
 from .model import Discretisation, EndCondition, discretise
 from .statics import Equilibrium, check_tension, equilibrium
 
 __all__ = [
-    "Release",
-    "release",
-    "InitialFields",
     "paper_sensors_m",
     "time_response",
     "response_at",
@@ -41,31 +37,6 @@ __all__ = [
     "ModalTest",
     "modal_test",
 ]
-
-
-class Release(eqx.Module):
-    """Experiment B: a weight ``mass_kg * g`` [kg] hung at ``arclength_m`` [m] (from the left support) on
-    the tensioned cable, released at t = 0 from rest."""
-
-    mass_kg: jax.Array
-    arclength_m: jax.Array
-
-
-def release(cable: Cable, mass_kg: float, position_m: float | None = None) -> Release:
-    """A `Release` of ``mass_kg`` [kg] hung at ``position_m`` [m] from the left support (default midspan)."""
-    if not (np.isfinite(mass_kg) and mass_kg > 0):
-        raise ValueError(f"release_mass_kg={mass_kg!r} is invalid: it must be a positive mass in kg")
-    position = 0.5 * float(np.asarray(cable.span_m)) if position_m is None else position_m
-    check_position("release position_m", position, cable)
-    return Release(jnp.float64(mass_kg), jnp.float64(position))
-
-
-class InitialFields(eqx.Module):
-    """Free vibration from the equilibrium plus ``displacement`` and with ``velocity``, each ``(size, 3)``
-    in generalised coordinates (x [m], y [m], theta [rad]) and their rates."""
-
-    displacement: jax.Array
-    velocity: jax.Array
 
 
 def paper_sensors_m(cable: Cable) -> np.ndarray:
@@ -103,17 +74,9 @@ def response_at(
 ) -> Response:
     """The response to ``excitation`` of the cable pre-tensioned to ``eq`` (unbatched, un-jitted; the
     arguments after ``linear`` are those of `dynamics.simulate`)."""
-    hammer = excitation if isinstance(excitation, Hammer) else None
-    if isinstance(excitation, Release):
-        loaded = weighted_equilibrium(cable, eq, disc, excitation.mass_kg, excitation.arclength_m)
-        y0 = (loaded.coordinates, jnp.zeros_like(loaded.coordinates))
-        start_ok = loaded.converged
-    elif isinstance(excitation, InitialFields):
-        y0 = initial_state(eq, excitation.displacement, excitation.velocity)
-        start_ok = eq.converged
-    else:
-        y0 = initial_state(eq)
-        start_ok = eq.converged
+    excitation = as_excitation(excitation)
+    hammer = excitation.pulse
+    y0, start_ok = excitation.initial_state(cable, eq, disc)
     if linear:
         response = linear_response(cable, eq, disc, y0, sensors_m, sample_interval_s, sample_count, hammer)
     else:
@@ -130,24 +93,6 @@ def _time_response(cable, tension_n, disc, excitation, sensors_m, sample_interva
                        substeps, rho_inf, integrator, pulse_samples)
 
 
-def check_excitation(excitation, cable: Cable, disc: Discretisation) -> None:
-    """ValueError for an excitation that is not one of the known kinds or lies off the cable."""
-    if excitation is None or isinstance(excitation, Hammer):
-        return
-    if isinstance(excitation, Release):
-        check_position("release position_m", excitation.arclength_m, cable)
-        mass = np.asarray(excitation.mass_kg)
-        if not isinstance(excitation.mass_kg, jax.core.Tracer) and not (np.all(np.isfinite(mass)) and np.all(mass > 0)):
-            raise ValueError(f"release_mass_kg={float(np.ravel(mass)[0])!r} is invalid: it must be a positive mass")
-        return
-    if isinstance(excitation, InitialFields):
-        shape = (disc.size, 3)
-        if excitation.displacement.shape != shape or excitation.velocity.shape != shape:
-            raise ValueError(f"InitialFields must have shape {shape}")
-        return
-    raise TypeError(f"excitation must be a Hammer, Release or InitialFields, not {type(excitation).__name__}")
-
-
 def check_test(cable, tension_n, excitation, segment_count, sensors_m, duration_s, sample_rate_hz, substeps,
                rho_inf, end_condition, integrator="generalised-alpha"):
     """Validate a virtual test before anything is traced; returns (discretisation, sample count, sensor
@@ -156,15 +101,17 @@ def check_test(cable, tension_n, excitation, segment_count, sensors_m, duration_
         raise TypeError(f"cable must be a jaxcable.Cable, not {type(cable).__name__}")
     disc = discretise(segment_count, end_condition=end_condition)
     cable.validate()
-    check_tension(cable, tension_n)
+    if tension_n is not None:  # None: a test set up for tensions checked elsewhere (a batch)
+        check_tension(cable, tension_n)
     sample_count = check_sampling(duration_s, sample_rate_hz)
     substeps = resolve_substeps(integrator, substeps)
     if not 0.0 <= rho_inf <= 1.0:
         raise ValueError(f"rho_inf={rho_inf!r} is invalid: it must lie in [0, 1]")
     sensors = paper_sensors_m(cable) if sensors_m is None else np.atleast_1d(np.asarray(sensors_m, dtype=float))
     check_position("sensor position_m", sensors, cable)
-    check_excitation(excitation, cable, disc)
-    pulse = pulse_sample_count(excitation if isinstance(excitation, Hammer) else None, 1.0 / sample_rate_hz)
+    excitation = as_excitation(excitation)
+    excitation.check(cable, disc)
+    pulse = pulse_sample_count(excitation.pulse, 1.0 / sample_rate_hz)
     return disc, sample_count, sensors, substeps, pulse
 
 

@@ -37,8 +37,7 @@ __all__ = ["excitation_from", "run_simulate", "run_modaltest"]
 def excitation_from(cable: Cable, segments: int, hammer_segment=None, hammer_position=None, peak_n=None,
                     impulse_n_s=None, duration_s=0.003, release_mass_kg=None, release_position_m=None):
     """The `Hammer` or `Release` the options describe, and its JSON description."""
-    from .experiment import release
-    from .loads import hammer
+    from .loads import hammer, release
 
     if release_mass_kg is not None:
         if hammer_position is not None or hammer_segment is not None:

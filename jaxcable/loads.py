@@ -1,11 +1,17 @@
-"""Excitations of a time response: material points of the chain, the hammer pulse, the released weight of
-experiment B, and initial displacement / velocity fields.
+"""Excitations of a time response, one concept behind one interface: `Rest`, `Hammer`, `Release`
+(experiment B) and `InitialFields` are `Excitation`s.  Each says, for one unbatched configuration,
 
-A material point is named by its arclength ``s`` [m] along the unstretched cable from the left support;
-it lies on segment ``i = floor(s / l)`` at ``s - (i + 1/2) l`` from that segment's centre along its axis.
-Its position is a differentiable function of the coordinates, so a force applied there becomes the
-generalised force ``grad_q (F . P(q))`` (virtual work) and a sensor there reads ``P``, ``dP/dt`` and
-``d^2P/dt^2`` by forward-mode autodiff: no kinematics is written twice.
+* ``initial_state(cable, eq, disc)``: the state ``(q, v)`` the motion starts from, and whether it is valid;
+* ``pulse``: the `Hammer` that pushes during the motion, or None (a force in time that the integrators and
+  the exact linearised response both know how to carry);
+* ``check(cable, disc)``: a one-line ValueError for values that cannot be, before anything is traced.
+
+The time response asks these three questions and nothing else, so a new excitation is a new class here.
+
+Loads act at material points (`model.material_point`, named by arclength along the unstretched cable):
+a force there becomes the generalised force ``grad_q (F . P(q))`` (virtual work, `model.point_force`),
+and a sensor there reads ``P``, ``dP/dt`` and ``d^2P/dt^2`` by forward-mode autodiff, so no kinematics is
+written twice.  The released weight of experiment B starts from `statics.weighted_equilibrium`.
 """
 
 from __future__ import annotations
@@ -15,18 +21,21 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .cable import Cable, segment_constants
-from .model import Discretisation, potential_energy
-from .statics import Equilibrium, _finish, _root_find
+from .cable import Cable
+from .model import Discretisation
+from .statics import Equilibrium, weighted_equilibrium
 
 __all__ = [
+    "Excitation",
+    "Rest",
     "Hammer",
     "hammer",
-    "material_point",
-    "point_force",
-    "weighted_equilibrium",
+    "Release",
+    "release",
+    "InitialFields",
     "initial_state",
     "check_position",
+    "as_excitation",
 ]
 
 
@@ -41,29 +50,28 @@ def check_position(name: str, arclength_m, cable: Cable) -> None:
         raise ValueError(f"{name}={float(s[bad][0])!r} is invalid: it must lie on the cable, in [0, {span:g}] m")
 
 
-def material_point(q, arclength_m, cable: Cable, disc: Discretisation) -> jax.Array:
-    """Position ``(2,)`` [m] of the material point at arclength ``arclength_m`` for coordinates ``q``.
+class Excitation(eqx.Module):
+    """What starts a free or forced vibration of the pre-tensioned cable (see the module docstring)."""
 
-    A point on a joint (within 1e-9 of a segment length) belongs to the segment on its right: the two
-    segment ends there are distinct points joined by the axial and shear springs, and a tie left to
-    round-off would pick either end depending on how the division was compiled (their accelerations differ
-    by the kHz spring modes).
-    """
-    length = segment_constants(cable, disc.segment_count).length_m
-    index = jnp.clip(jnp.floor(arclength_m / length + 1e-9), 0, disc.segment_count - 1).astype(jnp.int32)
-    offset = arclength_m - (index + 0.5) * length
-    x, y, theta = q[index, 0], q[index, 1], q[index, 2]
-    return jnp.stack([x + offset * jnp.cos(theta), y + offset * jnp.sin(theta)])
+    def initial_state(self, cable: Cable, eq: Equilibrium, disc: Discretisation):
+        """``((q, v), ok)``: the starting state, each ``(size, 3)``, and a bool; default: at rest at ``eq``."""
+        return initial_state(eq), eq.converged
 
+    @property
+    def pulse(self) -> Hammer | None:
+        """The force that acts during the motion, or None."""
+        return None
 
-def point_force(q, force_n, arclength_m, cable: Cable, disc: Discretisation) -> jax.Array:
-    """Generalised force ``(size, 3)`` of a force ``force_n (2,)`` [N] (inertial frame) applied at the
-    material point ``arclength_m``: the gradient of its virtual work."""
-    return jax.grad(lambda qq: jnp.dot(force_n, material_point(qq, arclength_m, cable, disc)))(q)
+    def check(self, cable: Cable, disc: Discretisation) -> None:
+        """ValueError for values that cannot be (concrete values only; tracers are skipped)."""
 
 
-class Hammer(eqx.Module):
-    """A half-sine force pulse normal to the span (+y is up), starting at t = 0.
+class Rest(Excitation):
+    """No excitation: the cable stays at its equilibrium (a check of the integrators)."""
+
+
+class Hammer(Excitation):
+    """A half-sine force pulse normal to the span (+y is up), starting at t = 0, from rest.
 
     Attributes:
         arclength_m: impact point along the cable from the left support [m].
@@ -83,6 +91,13 @@ class Hammer(eqx.Module):
     @property
     def impulse_n_s(self) -> jax.Array:
         return 2.0 * self.peak_n * self.duration_s / jnp.pi
+
+    @property
+    def pulse(self) -> Hammer:
+        return self
+
+    def check(self, cable: Cable, disc: Discretisation) -> None:
+        check_position("position_m", self.arclength_m, cable)
 
 
 def hammer(
@@ -122,28 +137,6 @@ def hammer(
     return Hammer(f64(position_m), f64(peak_n), f64(duration_s))
 
 
-def _weighted_residual(q, args):
-    cable, disc, stretch_m, mass_kg, arclength_m = args
-
-    def energy(qq):
-        lift = mass_kg * cable.gravity_m_s2 * material_point(qq, arclength_m, cable, disc)[1]
-        return potential_energy(qq, stretch_m, cable, disc) + lift
-
-    return jax.grad(energy)(q) / cable.axial_stiffness_n
-
-
-def weighted_equilibrium(cable: Cable, eq: Equilibrium, disc: Discretisation, mass_kg, arclength_m) -> Equilibrium:
-    """Equilibrium with a weight ``mass_kg * g`` [kg] hung at ``arclength_m`` and the supports where ``eq``
-    has them (experiment B: the cable is tensioned first, then the weight hung on it).
-
-    Newton from ``eq`` with the implicit adjoint, so the released state is differentiable in every
-    parameter and in the mass.  ``tension_n`` of the result is the load cell's reading with the weight on.
-    """
-    args = (cable, disc, eq.stretch_m, jnp.asarray(mass_kg, jnp.float64), jnp.asarray(arclength_m, jnp.float64))
-    q, ok, steps = _root_find(_weighted_residual, eq.coordinates, args)
-    return _finish(q, eq.stretch_m, cable, disc, ok & eq.converged, steps)
-
-
 def initial_state(
     eq: Equilibrium, displacement=None, velocity=None
 ) -> tuple[jax.Array, jax.Array]:
@@ -155,3 +148,58 @@ def initial_state(
     if dq.shape != q.shape or v.shape != q.shape:
         raise ValueError(f"displacement and velocity must have shape {q.shape}, not {dq.shape} / {v.shape}")
     return q + dq, v
+
+
+class Release(Excitation):
+    """Experiment B: a weight ``mass_kg * g`` [kg] hung at ``arclength_m`` [m] (from the left support) on
+    the tensioned cable, released at t = 0 from rest: the motion starts at `weighted_equilibrium`."""
+
+    mass_kg: jax.Array
+    arclength_m: jax.Array
+
+    def initial_state(self, cable: Cable, eq: Equilibrium, disc: Discretisation):
+        loaded = weighted_equilibrium(cable, eq, disc, self.mass_kg, self.arclength_m)
+        return (loaded.coordinates, jnp.zeros_like(loaded.coordinates)), loaded.converged
+
+    def check(self, cable: Cable, disc: Discretisation) -> None:
+        check_position("release position_m", self.arclength_m, cable)
+        if isinstance(self.mass_kg, jax.core.Tracer):
+            return
+        mass = np.asarray(self.mass_kg)
+        if not (np.all(np.isfinite(mass)) and np.all(mass > 0)):
+            raise ValueError(f"release_mass_kg={float(np.ravel(mass)[0])!r} is invalid: it must be a positive mass")
+
+
+def release(cable: Cable, mass_kg: float, position_m: float | None = None) -> Release:
+    """A `Release` of ``mass_kg`` [kg] hung at ``position_m`` [m] from the left support (default midspan)."""
+    if not (np.isfinite(mass_kg) and mass_kg > 0):
+        raise ValueError(f"release_mass_kg={mass_kg!r} is invalid: it must be a positive mass in kg")
+    position = 0.5 * float(np.asarray(cable.span_m)) if position_m is None else position_m
+    check_position("release position_m", position, cable)
+    return Release(jnp.float64(mass_kg), jnp.float64(position))
+
+
+class InitialFields(Excitation):
+    """Free vibration from the equilibrium plus ``displacement`` and with ``velocity``, each ``(size, 3)``
+    in generalised coordinates (x [m], y [m], theta [rad]) and their rates."""
+
+    displacement: jax.Array
+    velocity: jax.Array
+
+    def initial_state(self, cable: Cable, eq: Equilibrium, disc: Discretisation):
+        return initial_state(eq, self.displacement, self.velocity), eq.converged
+
+    def check(self, cable: Cable, disc: Discretisation) -> None:
+        shape = (disc.size, 3)
+        if self.displacement.shape != shape or self.velocity.shape != shape:
+            raise ValueError(f"InitialFields must have shape {shape}")
+
+
+def as_excitation(excitation) -> Excitation:
+    """``excitation`` itself, or `Rest` for None; TypeError for anything that is not an `Excitation`."""
+    if excitation is None:
+        return Rest()
+    if not isinstance(excitation, Excitation):
+        raise TypeError(f"excitation must be a jaxcable Excitation (Hammer, Release, InitialFields or Rest), "
+                        f"not {type(excitation).__name__}")
+    return excitation

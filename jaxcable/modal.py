@@ -29,15 +29,16 @@ from .blocks import (
     solve_block_tridiagonal,
     solve_factored,
 )
-from .cable import Cable, segment_constants
+from .cable import Cable
 from .model import (
     Discretisation,
-    _joint_weights,
     dissipation,
     joint_deflections,
+    kinetic_energy,
     mass_diagonal,
     potential_energy,
     segment_mask,
+    spring_energies,
 )
 from .statics import Equilibrium
 
@@ -210,18 +211,14 @@ def _classify(shapes, omega2, eq: Equilibrium, cable: Cable, disc: Discretisatio
     theta = eq.coordinates[:, 2]
     tangent = jnp.cos(theta) * u[..., 0] + jnp.sin(theta) * u[..., 1]
     normal = -jnp.sin(theta) * u[..., 0] + jnp.cos(theta) * u[..., 1]
-    m = mass_diagonal(cable, disc)
-    kinetic_tangent = jnp.sum(jnp.where(real, m[:, 0] * tangent**2, 0.0), axis=-1)
-    kinetic_total = jnp.sum(jnp.where(real[:, None], m * u**2, 0.0), axis=(-1, -2))
+    # kinetic energy of each mode's motion, and of its motion along the segment axes alone
+    along = jnp.stack([jnp.cos(theta) * tangent, jnp.sin(theta) * tangent, jnp.zeros_like(tangent)], axis=-1)
+    kinetic_tangent = jax.vmap(lambda mode: kinetic_energy(mode, cable, disc))(along)
+    kinetic_total = jax.vmap(lambda mode: kinetic_energy(mode, cable, disc))(u)
 
-    def shear_energy(mode):
-        _, rate = jax.jvp(
-            lambda qq: joint_deflections(qq, eq.stretch_m, cable, disc).shear_m,
-            (eq.coordinates,),
-            (mode,),
-        )
-        translational, _ = _joint_weights(disc)
-        return jnp.sum(translational * segment_constants(cable, disc.segment_count).shear_n_m * rate**2)
+    def shear_energy(mode):  # twice the shear-spring energy of the mode's joint deflections
+        _, rate = jax.jvp(lambda qq: joint_deflections(qq, eq.stretch_m, cable, disc), (eq.coordinates,), (mode,))
+        return 2.0 * spring_energies(rate, cable, disc)[1]
 
     shear_fraction = jax.vmap(shear_energy)(u) / jnp.maximum(omega2, 1e-300)
     mirror = jnp.clip(disc.segment_count - 1 - jnp.arange(size), 0, size - 1)

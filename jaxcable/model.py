@@ -33,7 +33,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .cable import Cable, SegmentConstants, segment_constants
+from .cable import Cable, SegmentConstants, require_float64, segment_constants
 
 __all__ = [
     "Discretisation",
@@ -46,8 +46,13 @@ __all__ = [
     "potential_energy",
     "dissipation",
     "mass_diagonal",
+    "spring_energies",
+    "kinetic_energy",
     "load_cell_force",
     "support_reaction",
+    "support_reactions",
+    "material_point",
+    "point_force",
     "segment_mask",
     "INERT_EIGENVALUE",
 ]
@@ -72,7 +77,9 @@ class Discretisation(eqx.Module):
 def discretise(
     segment_count: int, size: int | None = None, end_condition: EndCondition = "pinned"
 ) -> Discretisation:
-    """Build a `Discretisation`, checking the configuration before anything is traced."""
+    """Build a `Discretisation`, checking the configuration (and that JAX runs in float64) before anything
+    is traced."""
+    require_float64()
     if isinstance(segment_count, jax.core.Tracer):
         if size is None:
             raise ValueError("size must be given when segment_count is traced")
@@ -130,22 +137,23 @@ def anchors(cable: Cable, stretch_m) -> tuple[jax.Array, jax.Array]:
     return jnp.stack([zero, zero]), jnp.stack([cable.span_m + stretch_m, zero])
 
 
-def joint_points(q, stretch_m, cable: Cable, disc: Discretisation) -> tuple[jax.Array, jax.Array]:
+def joint_points(q, stretch_m, cable: Cable, disc: Discretisation, supports=None) -> tuple[jax.Array, jax.Array]:
     """The two points ``(size + 1, 2)`` [m] each joint links: left (anchor, A_0, ...) and right (B_0, ...,
-    anchor at joint n)."""
+    anchor at joint n).  ``supports``: the anchors ``(left (2,), right (2,))`` [m], default `anchors`."""
     n = disc.segment_count
     a, b = end_points(q, segment_constants(cable, n).length_m)
-    left_anchor, right_anchor = anchors(cable, stretch_m)
+    left_anchor, right_anchor = anchors(cable, stretch_m) if supports is None else supports
     j = jnp.arange(disc.size + 1)
     left = jnp.concatenate([left_anchor[None], a], axis=0)  # joint j: wall, A_0, ..., A_{size-1}
     right = jnp.concatenate([b, right_anchor[None]], axis=0)  # joint j: B_0, ..., B_{size-1}, wall
     return left, jnp.where((j == n)[:, None], right_anchor, right)
 
 
-def joint_deflections(q, stretch_m, cable: Cable, disc: Discretisation) -> JointDeflections:
-    """Deflections of all joints for coordinates ``q (size, 3)`` and end stretch ``stretch_m`` [m]."""
+def joint_deflections(q, stretch_m, cable: Cable, disc: Discretisation, supports=None) -> JointDeflections:
+    """Deflections of all joints for coordinates ``q (size, 3)`` and end stretch ``stretch_m`` [m] (or the
+    anchor positions ``supports``, see `joint_points`)."""
     n = disc.segment_count
-    left, right = joint_points(q, stretch_m, cable, disc)
+    left, right = joint_points(q, stretch_m, cable, disc, supports)
     j = jnp.arange(disc.size + 1)
     theta = q[:, 2]
     theta_right = jnp.concatenate([theta, jnp.zeros(1)])  # segment to the right of joint j (0 at a wall)
@@ -167,10 +175,24 @@ def _joint_energy(defl: JointDeflections, k_axial, k_shear, k_bend, disc: Discre
     )
 
 
-def potential_energy(q, stretch_m, cable: Cable, disc: Discretisation) -> jax.Array:
-    """Total potential energy [J]: axial, shear and bending springs, gravity, and the inert padding."""
+def spring_energies(defl: JointDeflections, cable: Cable, disc: Discretisation) -> jax.Array:
+    """Energy ``(3,)`` [J] stored in the axial, shear and torsional springs of all joints at ``defl``."""
+    seg = segment_constants(cable, disc.segment_count)
+    translational, torsional = _joint_weights(disc)
+    return 0.5 * jnp.stack([
+        jnp.sum(translational * seg.axial_n_m * defl.axial_m**2),
+        jnp.sum(translational * seg.shear_n_m * defl.shear_m**2),
+        jnp.sum(torsional * seg.bending_n_m * defl.bend_rad**2),
+    ])
+
+
+def potential_energy(q, stretch_m, cable: Cable, disc: Discretisation, supports=None) -> jax.Array:
+    """Total potential energy [J]: axial, shear and bending springs, gravity, and the inert padding.
+
+    ``supports`` (optional): the anchor positions ``(left (2,), right (2,))`` [m] instead of those of
+    ``stretch_m``; the support reactions are the energy's derivatives with respect to them."""
     seg: SegmentConstants = segment_constants(cable, disc.segment_count)
-    defl = joint_deflections(q, stretch_m, cable, disc)
+    defl = joint_deflections(q, stretch_m, cable, disc, supports)
     springs = _joint_energy(defl, seg.axial_n_m, seg.shear_n_m, seg.bending_n_m, disc)
     real = segment_mask(disc)
     gravity = seg.mass_kg * cable.gravity_m_s2 * jnp.sum(jnp.where(real, q[:, 1], 0.0))
@@ -204,10 +226,19 @@ def mass_diagonal(cable: Cable, disc: Discretisation) -> jax.Array:
     return jnp.where(real, per_segment[None, :], 1.0)
 
 
-def load_cell_force(q, stretch_m, cable: Cable, disc: Discretisation) -> jax.Array:
-    """Axial spring force [N] of the left wall joint: what the in-line load cell reads at rest."""
-    seg = segment_constants(cable, disc.segment_count)
-    return 2.0 * seg.axial_n_m * joint_deflections(q, stretch_m, cable, disc).axial_m[0]
+def kinetic_energy(v, cable: Cable, disc: Discretisation) -> jax.Array:
+    """Kinetic energy [J] of the generalised velocities ``v (size, 3)``: sum of m (xdot^2 + ydot^2) / 2 +
+    J_G thetadot^2 / 2 over the real segments (the mass matrix is `mass_diagonal`)."""
+    real = segment_mask(disc)[:, None]
+    return 0.5 * jnp.sum(jnp.where(real, mass_diagonal(cable, disc) * v**2, 0.0))
+
+
+def support_reactions(q, stretch_m, cable: Cable, disc: Discretisation) -> tuple[jax.Array, jax.Array]:
+    """Forces ``(2,)`` [N] that the cable pulls on the left and on the right anchor with, in the inertial
+    frame: minus the derivative of `potential_energy` with respect to each anchor's position."""
+    supports = anchors(cable, jnp.asarray(stretch_m, dtype=q.dtype))
+    left, right = jax.grad(lambda s: potential_energy(q, stretch_m, cable, disc, s))(supports)
+    return -left, -right
 
 
 def support_reaction(q, stretch_m, cable: Cable, disc: Discretisation) -> jax.Array:
@@ -216,9 +247,34 @@ def support_reaction(q, stretch_m, cable: Cable, disc: Discretisation) -> jax.Ar
     Its x component is the horizontal tension H of suspended-cable theory; its y component is (minus) the
     vertical support reaction.
     """
-    seg = segment_constants(cable, disc.segment_count)
-    defl = joint_deflections(q, stretch_m, cable, disc)
+    return support_reactions(q, stretch_m, cable, disc)[0]
+
+
+def load_cell_force(q, stretch_m, cable: Cable, disc: Discretisation) -> jax.Array:
+    """What the in-line load cell at the left end reads [N]: the left support reaction along the axis of
+    the first segment (the axial force of the wall joint)."""
     theta0 = q[0, 2]
-    local = 2.0 * jnp.stack([seg.axial_n_m * defl.axial_m[0], seg.shear_n_m * defl.shear_m[0]])
-    c, s = jnp.cos(theta0), jnp.sin(theta0)
-    return jnp.stack([c * local[0] - s * local[1], s * local[0] + c * local[1]])
+    return jnp.dot(support_reaction(q, stretch_m, cable, disc), jnp.stack([jnp.cos(theta0), jnp.sin(theta0)]))
+
+
+def material_point(q, arclength_m, cable: Cable, disc: Discretisation) -> jax.Array:
+    """Position ``(2,)`` [m] of the material point at arclength ``arclength_m`` [m] (along the unstretched
+    cable from the left support) for coordinates ``q``: on segment ``i = floor(s / l)``, at ``s - (i + 1/2) l``
+    from its centre along its axis.
+
+    A point on a joint (within 1e-9 of a segment length) belongs to the segment on its right: the two
+    segment ends there are distinct points joined by the axial and shear springs, and a tie left to
+    round-off would pick either end depending on how the division was compiled (their accelerations differ
+    by the kHz spring modes).
+    """
+    length = segment_constants(cable, disc.segment_count).length_m
+    index = jnp.clip(jnp.floor(arclength_m / length + 1e-9), 0, disc.segment_count - 1).astype(jnp.int32)
+    offset = arclength_m - (index + 0.5) * length
+    x, y, theta = q[index, 0], q[index, 1], q[index, 2]
+    return jnp.stack([x + offset * jnp.cos(theta), y + offset * jnp.sin(theta)])
+
+
+def point_force(q, force_n, arclength_m, cable: Cable, disc: Discretisation) -> jax.Array:
+    """Generalised force ``(size, 3)`` of a force ``force_n (2,)`` [N] (inertial frame) applied at the
+    material point ``arclength_m``: the gradient of its virtual work."""
+    return jax.grad(lambda qq: jnp.dot(force_n, material_point(qq, arclength_m, cable, disc)))(q)

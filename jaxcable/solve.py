@@ -12,10 +12,10 @@ import numpy as np
 
 from .cable import Cable
 from .modal import Modes, modes
-from .model import EndCondition, discretise
+from .model import Discretisation, EndCondition, discretise
 from .statics import Equilibrium, check_tension, equilibrium
 
-__all__ = ["ModalResult", "solve_equilibrium", "solve_modes"]
+__all__ = ["ModalResult", "equilibrium_and_modes", "ModesProblem", "solve_equilibrium", "solve_modes"]
 
 
 class ModalResult(eqx.Module):
@@ -25,6 +25,26 @@ class ModalResult(eqx.Module):
     modes: Modes
 
 
+def equilibrium_and_modes(cable: Cable, tension_n, disc: Discretisation, count: int) -> ModalResult:
+    """The load-cell equilibrium at ``tension_n`` [N] and its ``count`` lowest transverse modes (unbatched,
+    un-jitted): the one composition every modal analysis (solve, sweeps, convergence, calibration) uses."""
+    eq = equilibrium(cable, tension_n, disc)
+    return ModalResult(eq, modes(cable, eq, disc, count))
+
+
+class ModesProblem(eqx.Module):
+    """`equilibrium_and_modes` as a problem of the batching engine (`jaxcable.batching`): static padded
+    ``size``, mode ``count`` and ``end_condition``; called with one cable, tension [N] and segment count."""
+
+    size: int = eqx.field(static=True)
+    count: int = eqx.field(static=True)
+    end_condition: EndCondition = eqx.field(static=True, default="pinned")
+
+    def __call__(self, cable: Cable, tension_n, segment_count) -> ModalResult:
+        disc = discretise(segment_count, size=self.size, end_condition=self.end_condition)
+        return equilibrium_and_modes(cable, tension_n, disc, self.count)
+
+
 @eqx.filter_jit
 def _equilibrium(cable, tension_n, disc):
     return equilibrium(cable, tension_n, disc)
@@ -32,8 +52,7 @@ def _equilibrium(cable, tension_n, disc):
 
 @eqx.filter_jit
 def _modes(cable, tension_n, disc, count):
-    eq = equilibrium(cable, tension_n, disc)
-    return ModalResult(eq, modes(cable, eq, disc, count))
+    return equilibrium_and_modes(cable, tension_n, disc, count)
 
 
 def _prepare(cable: Cable, tension_n, segment_count, end_condition):

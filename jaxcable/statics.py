@@ -22,6 +22,7 @@ from .model import (
     Discretisation,
     joint_points,
     load_cell_force,
+    material_point,
     potential_energy,
     segment_mask,
     support_reaction,
@@ -36,6 +37,7 @@ __all__ = [
     "check_tension",
     "joint_positions",
     "midspan_sag",
+    "weighted_equilibrium",
     "TENSION_RTOL",
 ]
 
@@ -213,25 +215,49 @@ def equilibrium(cable: Cable, tension_n, disc: Discretisation) -> Equilibrium:
     return eqx.tree_at(lambda e: e.converged, eq, ok & on_target)
 
 
-def _chord_of(cable: Cable, h, disc):
-    return catenary_guess(cable, h, disc)[1]
+def _chord_error(log_h, args):
+    cable, disc, target = args
+    return catenary_guess(cable, jnp.exp(log_h), disc)[1] - target
+
+
+# Bisection in log H for the starting catenary: its chord grows monotonically with H.  The start only has
+# to be close for Newton; 1e-12 in log H and 1e-10 m on the chord are far inside its basin.
+_BISECTION = optx.Bisection(rtol=1e-12, atol=1e-10, flip=False)
 
 
 def equilibrium_at_stretch(cable: Cable, stretch_m, disc: Discretisation) -> Equilibrium:
     """Equilibrium with the right support displaced by ``stretch_m`` [m] from the unstretched length.
 
-    The starting catenary's horizontal tension is found by bisection (in log H) on its chord.
+    The starting catenary's horizontal tension is found by bisection (in log H, `optimistix.Bisection`) on
+    its chord, bracketed by 1e-6 N and 10 EA.
     """
     stretch_m = jnp.asarray(stretch_m, dtype=jnp.float64)
     target = cable.span_m + stretch_m
-
-    def bisect(_, bounds):
-        lo, hi = bounds
-        mid = jnp.sqrt(lo * hi)
-        short = _chord_of(cable, mid, disc) < target
-        return jnp.where(short, mid, lo), jnp.where(short, hi, mid)
-
-    lo, hi = jax.lax.fori_loop(0, 200, bisect, (jnp.asarray(1e-6), 10.0 * cable.axial_stiffness_n))
-    q0, _ = catenary_guess(cable, jnp.sqrt(lo * hi), disc)
+    lower, upper = jnp.log(1e-6), jnp.log(10.0 * cable.axial_stiffness_n)
+    start = optx.root_find(_chord_error, _BISECTION, 0.5 * (lower + upper), args=(cable, disc, target),
+                           options=dict(lower=lower, upper=upper), max_steps=200, throw=False)
+    q0, _ = catenary_guess(cable, jnp.exp(start.value), disc)
     q, ok, steps = _root_find(_stretch_residual, q0, (cable, disc, stretch_m))
     return _finish(q, stretch_m, cable, disc, ok, steps)
+
+
+def _weighted_residual(q, args):
+    cable, disc, stretch_m, mass_kg, arclength_m = args
+
+    def energy(qq):
+        lift = mass_kg * cable.gravity_m_s2 * material_point(qq, arclength_m, cable, disc)[1]
+        return potential_energy(qq, stretch_m, cable, disc) + lift
+
+    return jax.grad(energy)(q) / cable.axial_stiffness_n
+
+
+def weighted_equilibrium(cable: Cable, eq: Equilibrium, disc: Discretisation, mass_kg, arclength_m) -> Equilibrium:
+    """Equilibrium with a weight ``mass_kg * g`` [kg] hung at ``arclength_m`` and the supports where ``eq``
+    has them (experiment B: the cable is tensioned first, then the weight hung on it).
+
+    Newton from ``eq`` with the implicit adjoint, so the released state is differentiable in every
+    parameter and in the mass.  ``tension_n`` of the result is the load cell's reading with the weight on.
+    """
+    args = (cable, disc, eq.stretch_m, jnp.asarray(mass_kg, jnp.float64), jnp.asarray(arclength_m, jnp.float64))
+    q, ok, steps = _root_find(_weighted_residual, eq.coordinates, args)
+    return _finish(q, eq.stretch_m, cable, disc, ok & eq.converged, steps)

@@ -24,124 +24,83 @@ that fails leaves no half-written file.
 from __future__ import annotations
 
 import json
-import math
 import time
-import tomllib
 from pathlib import Path
 
 import numpy as np
 
-from .files import csv_text, json_ready, write_atomically
+from . import studyfile
+from .files import csv_text, json_ready
+from .studyfile import Table, check_number
 
-__all__ = ["load_study", "run_study"]
+__all__ = ["load_study", "run_study", "load_tension_sweep", "load_convergence", "run_tension_sweep",
+           "run_convergence"]
 
 _TOP = {"study", "name", "cable", "sweep", "convergence", "figure"}
 _SWEEP = {"tension_n", "segment_count", "modes", "end_condition", "chunk_size"}
 _CONVERGENCE = {"tension_n", "segment_counts", "modes", "accuracy", "sensitivities", "end_condition"}
 _FIGURE = {"measured", "continuum"}
 _RANGE = {"start", "stop", "count"}
+_END_CONDITIONS = ("pinned", "clamped")
 
 
-def _check_keys(table: dict, known: set, where: str) -> None:
-    if not isinstance(table, dict):
-        raise ValueError(f"{where}={table!r} is invalid: it must be a table")
-    for key in table:
-        if key not in known:
-            name = f"{where}.{key}" if where else key
-            raise ValueError(f"{name} is an unknown key (known: {', '.join(sorted(known))})")
-
-
-def _number(value, name: str, positive=True) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise ValueError(f"{name}={value!r} is invalid: it must be a finite number")
-    if positive and value <= 0:
-        raise ValueError(f"{name}={value!r} is invalid: it must be positive")
-    return float(value)
-
-
-def _integer(value, name: str, minimum: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
-        raise ValueError(f"{name}={value!r} is invalid: it must be an integer >= {minimum}")
-    return value
-
-
-def _tensions(value, name: str) -> np.ndarray:
+def _tensions(table: Table, key: str, default) -> np.ndarray:
+    value = table.raw.get(key, default)
+    name = table.name(key)
     if isinstance(value, dict):
-        _check_keys(value, _RANGE, name)
+        bounds = Table(value, name, _RANGE)
         missing = _RANGE - set(value)
         if missing:
             raise ValueError(f"{name}.{sorted(missing)[0]} is missing: a range needs start, stop and count")
-        start, stop = _number(value["start"], f"{name}.start"), _number(value["stop"], f"{name}.stop")
-        return np.linspace(start, stop, _integer(value["count"], f"{name}.count", 1))
+        return np.linspace(bounds.number("start"), bounds.number("stop"), bounds.integer("count", None, 1))
     if isinstance(value, list) and value:
-        return np.asarray([_number(v, name) for v in value])
-    return np.asarray([_number(value, name)])
+        return np.asarray([check_number(v, name) for v in value])
+    return np.asarray([check_number(value, name)])
+
+
+def _common(raw: dict, path: Path, kind: str) -> tuple[Table, dict]:
+    top = Table(raw, "", _TOP)
+    cable, fields = top.cable()
+    return top, {"study": kind, "name": str(raw.get("name", path.stem)), "cable": fields, "cable_object": cable}
+
+
+def load_tension_sweep(raw: dict, path: Path) -> dict:
+    """The ``tension_sweep`` study of the table ``raw`` read from ``path`` (see the module docstring)."""
+    top, study = _common(raw, path, "tension_sweep")
+    table = top.table("sweep", _SWEEP)
+    study["tension_n"] = _tensions(table, "tension_n", {"start": 50.0, "stop": 500.0, "count": 200})
+    study["segment_count"] = table.integer("segment_count", 30, 2)
+    study["modes"] = table.integer("modes", 6, 1)
+    study["chunk_size"] = table.integer("chunk_size", 256, 1)
+    study["end_condition"] = table.string("end_condition", "pinned", _END_CONDITIONS)
+    figure = top.table("figure", _FIGURE)
+    measured = figure.string("measured", "table3", what="'table3', a file path, or ''")
+    if measured not in ("", "table3") and not Path(measured).is_absolute():
+        measured = str(path.parent / measured)
+    study["measured"] = measured
+    study["continuum"] = figure.boolean("continuum", True)
+    return study
+
+
+def load_convergence(raw: dict, path: Path) -> dict:
+    """The ``convergence`` study of the table ``raw`` read from ``path`` (see the module docstring)."""
+    top, study = _common(raw, path, "convergence")
+    if "figure" in top:
+        raise ValueError("figure is an unknown key for study = 'convergence'")
+    table = top.table("convergence", _CONVERGENCE)
+    study["tension_n"] = table.number("tension_n", 350.0)
+    study["segment_counts"] = table.integers("segment_counts", [5, 10, 20, 40, 80, 160], 2)
+    study["modes"] = table.integer("modes", 4, 1)
+    study["accuracy"] = table.number("accuracy", 1e-3)
+    study["sensitivities"] = table.boolean("sensitivities", True)
+    study["end_condition"] = table.string("end_condition", "pinned", _END_CONDITIONS)
+    return study
 
 
 def load_study(path: str | Path) -> dict:
-    """Read and validate a study file; returns a normalised dict (raises ValueError naming the key)."""
-    from .cable import Cable
-
-    path = Path(path)
-    try:
-        raw = tomllib.loads(path.read_text())
-    except OSError as err:
-        raise ValueError(f"study={str(path)!r} is invalid: {err.strerror}") from None
-    except tomllib.TOMLDecodeError as err:
-        raise ValueError(f"study={str(path)!r} is not valid TOML: {err}") from None
-    kind = raw.get("study")
-    if kind == "calibration":
-        raise ValueError("study='calibration' is invalid here: run calibration studies with 'jaxcable calibrate'")
-    if kind not in ("tension_sweep", "convergence"):
-        raise ValueError(f"study={kind!r} is invalid: use 'tension_sweep' or 'convergence'")
-    _check_keys(raw, _TOP, "")
-    cable_fields = raw.get("cable", {})
-    _check_keys(cable_fields, set(Cable.__dataclass_fields__), "cable")
-    for key, value in cable_fields.items():
-        _number(value, f"cable.{key}", positive=False)
-    study = {"study": kind, "name": str(raw.get("name", path.stem)), "cable": dict(cable_fields)}
-    if kind == "tension_sweep":
-        table = raw.get("sweep", {})
-        _check_keys(table, _SWEEP, "sweep")
-        study["tension_n"] = _tensions(table.get("tension_n", {"start": 50.0, "stop": 500.0, "count": 200}),
-                                       "sweep.tension_n")
-        study["segment_count"] = _integer(table.get("segment_count", 30), "sweep.segment_count", 2)
-        study["modes"] = _integer(table.get("modes", 6), "sweep.modes", 1)
-        study["chunk_size"] = _integer(table.get("chunk_size", 256), "sweep.chunk_size", 1)
-        study["end_condition"] = table.get("end_condition", "pinned")
-        figure = raw.get("figure", {})
-        _check_keys(figure, _FIGURE, "figure")
-        measured = figure.get("measured", "table3")
-        if not isinstance(measured, str):
-            raise ValueError(f"figure.measured={measured!r} is invalid: 'table3', a file path, or ''")
-        if measured not in ("", "table3") and not Path(measured).is_absolute():
-            measured = str(path.parent / measured)
-        study["measured"] = measured
-        continuum = figure.get("continuum", True)
-        if not isinstance(continuum, bool):
-            raise ValueError(f"figure.continuum={continuum!r} is invalid: true or false")
-        study["continuum"] = continuum
-    else:
-        if "figure" in raw:
-            raise ValueError("figure is an unknown key for study = 'convergence'")
-        table = raw.get("convergence", {})
-        _check_keys(table, _CONVERGENCE, "convergence")
-        study["tension_n"] = _number(table.get("tension_n", 350.0), "convergence.tension_n")
-        counts = table.get("segment_counts", [5, 10, 20, 40, 80, 160])
-        if not isinstance(counts, list):
-            raise ValueError(f"convergence.segment_counts={counts!r} is invalid: a list of integers")
-        study["segment_counts"] = [_integer(c, "convergence.segment_counts", 2) for c in counts]
-        study["modes"] = _integer(table.get("modes", 4), "convergence.modes", 1)
-        study["accuracy"] = _number(table.get("accuracy", 1e-3), "convergence.accuracy")
-        sens = table.get("sensitivities", True)
-        if not isinstance(sens, bool):
-            raise ValueError(f"convergence.sensitivities={sens!r} is invalid: true or false")
-        study["sensitivities"] = sens
-        study["end_condition"] = table.get("end_condition", "pinned")
-    if study["end_condition"] not in ("pinned", "clamped"):
-        raise ValueError(f"end_condition={study['end_condition']!r} is invalid: use 'pinned' or 'clamped'")
-    study["cable_object"] = Cable(**study["cable"]).validate()
-    return study
+    """Read and validate a study file of `jaxcable sweep` (`studyfile.load_study`); ValueError naming the
+    key otherwise."""
+    return studyfile.load_study(path, "sweep")
 
 
 def _tension_sweep(study: dict, progress):
@@ -214,7 +173,7 @@ def _tension_sweep(study: dict, progress):
                       for j, n in enumerate(names)}}
     figure = {"tension_n": tension, "frequency_hz": f, "names": names, "kind": kind[0],
               "continuum": continuum, "measured": measured}
-    return summary, data, csv_text(header, rows), ("tension_sweep", figure)
+    return summary, data, csv_text(header, rows), figure
 
 
 def _convergence(study: dict, progress):
@@ -248,7 +207,34 @@ def _convergence(study: dict, progress):
                  "sensitivity": {name: {"unit": unit, "values": res.sensitivity[p],
                                         "extrapolated": res.extrapolated_sensitivity[p]}
                                  for p, (name, _, unit) in enumerate(SENSITIVITY_PARAMETERS)}})
-    return summary, data, csv_text(header, rows), ("convergence", res)
+    return summary, data, csv_text(header, rows), res
+
+
+def _write(study: dict, out_dir, start: float, summary: dict, data: dict, table: str, png: bytes) -> dict:
+    summary = {"study": study["study"], "name": study["name"], **summary, "wall_time_s": time.perf_counter() - start,
+               "files": studyfile.output_paths(out_dir, study["name"], ("csv", "json", "png"))}
+    document = {"summary": summary, "cable": study["cable"], "results": data}
+    contents = {"csv": table, "json": json.dumps(json_ready(document), indent=1), "png": png}
+    studyfile.write_outputs(out_dir, study["name"], contents)
+    return json_ready(summary)
+
+
+def run_tension_sweep(study: dict, out_dir, progress=None) -> dict:
+    """Run a loaded tension sweep and write ``NAME.csv``, ``NAME.json`` and ``NAME.png`` into ``out_dir``."""
+    from . import plot
+
+    out_dir, start = studyfile.output_folder(out_dir), time.perf_counter()
+    summary, data, table, figure = _tension_sweep(study, progress)
+    return _write(study, out_dir, start, summary, data, table, plot.tension_sweep_png(figure))
+
+
+def run_convergence(study: dict, out_dir, progress=None) -> dict:
+    """Run a loaded convergence study and write ``NAME.csv``, ``NAME.json`` and ``NAME.png``."""
+    from . import plot
+
+    out_dir, start = studyfile.output_folder(out_dir), time.perf_counter()
+    summary, data, table, result = _convergence(study, progress)
+    return _write(study, out_dir, start, summary, data, table, plot.convergence_png(result))
 
 
 def run_study(study: dict, out_dir: str | Path, progress=None) -> dict:
@@ -256,21 +242,4 @@ def run_study(study: dict, out_dir: str | Path, progress=None) -> dict:
 
     Returns the summary dict (with ``files`` and ``wall_time_s``), the same as ``jaxcable sweep --json``.
     """
-    from . import plot
-
-    out_dir = Path(out_dir)
-    if not out_dir.is_dir():
-        raise ValueError(f"out={str(out_dir)!r} is invalid: the folder does not exist")
-    start = time.perf_counter()
-    runner = _tension_sweep if study["study"] == "tension_sweep" else _convergence
-    summary, data, table, (figure_kind, figure) = runner(study, progress)
-    stem = out_dir / study["name"]
-    paths = {"csv": f"{stem}.csv", "json": f"{stem}.json", "png": f"{stem}.png"}
-    png = plot.tension_sweep_png(figure) if figure_kind == "tension_sweep" else plot.convergence_png(figure)
-    summary = {"study": study["study"], "name": study["name"], **summary,
-               "wall_time_s": time.perf_counter() - start, "files": paths}
-    document = {"summary": summary, "cable": study["cable"], "results": data}
-    write_atomically(
-        {paths["csv"]: table, paths["json"]: json.dumps(json_ready(document), indent=1), paths["png"]: png}
-    )
-    return json_ready(summary)
+    return studyfile.run_study(study, out_dir, progress)

@@ -19,17 +19,19 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
+from .batching import broadcast_cable, plan_batch, run_batch
 from .cable import Cable
 from .dynamics import Response
 from .experiment import check_test, response_at
-from .modal import Modes, modes
+from .modal import Modes
 from .model import EndCondition, discretise, mass_diagonal
+from .solve import ModesProblem
 from .statics import Equilibrium, check_tension, equilibrium
 
 __all__ = ["Sweep", "sweep", "broadcast_cable", "track_modes", "TrackedModes", "progress_bar", "response_sweep",
-           "clear_programs"]
+           "ResponseProblem",
+           "response_problem", "validate_sweep"]
 
 
 class Sweep(eqx.Module):
@@ -52,41 +54,6 @@ class Sweep(eqx.Module):
     ok: jax.Array
 
 
-def broadcast_cable(cable: Cable, batch: int) -> Cable:
-    """A `Cable` whose every field has shape ``(batch,)``; fields may be scalars or ``(batch,)`` already."""
-    def widen(name, value):
-        value = jnp.asarray(value, dtype=jnp.float64)
-        if value.ndim == 0:
-            return jnp.broadcast_to(value, (batch,))
-        if value.shape != (batch,):
-            raise ValueError(
-                f"{name}={value.shape} is invalid: a cable field must be a scalar or have shape ({batch},)"
-            )
-        return value
-
-    names = [f.name for f in cable.__dataclass_fields__.values()]
-    return eqx.tree_at(lambda c: [getattr(c, n) for n in names], cable, [widen(n, getattr(cable, n)) for n in names])
-
-
-@eqx.debug.assert_max_traces(max_traces=None)  # counts traces: tests check one per (size, count)
-def _batched_traced(cable, tension_n, segment_count, size, end_condition, count, cable_axes=None):
-    """vmap of equilibrium + modes; ``cable_axes`` (static): per Cable leaf 0 if swept, None if shared
-    (default: all swept).  Shared leaves stay unbatched, so e.g. an undamped cable keeps the damped
-    refinement switched off for the whole batch instead of computing both branches."""
-    treedef = jax.tree_util.tree_structure(cable)
-    axes = 0 if cable_axes is None else jax.tree_util.tree_unflatten(treedef, list(cable_axes))
-
-    def one(cable_i, tension_i, n_i):
-        disc = discretise(n_i, size=size, end_condition=end_condition)
-        eq = equilibrium(cable_i, tension_i, disc)
-        return eq, modes(cable_i, eq, disc, count)
-
-    return jax.vmap(one, in_axes=(axes, 0, 0))(cable, tension_n, segment_count)
-
-
-_batched = eqx.filter_jit(_batched_traced)
-
-
 def progress_bar(label: str, stream=None) -> Callable[[int, int], None]:
     """A progress callback ``(done, total)`` drawing a one-line bar on stderr."""
     stream = sys.stderr if stream is None else stream
@@ -101,7 +68,9 @@ def progress_bar(label: str, stream=None) -> Callable[[int, int], None]:
     return show
 
 
-def _validate(cable: Cable, tension_n: np.ndarray, counts: np.ndarray, count: int, size: int):
+def validate_sweep(cable: Cable, tension_n: np.ndarray, counts: np.ndarray, count: int, size: int) -> None:
+    """One-line ValueErrors for a modal study's configuration (segment counts, padded size, mode count,
+    cable values, tensions), before anything is traced."""
     if not isinstance(cable, Cable):
         raise TypeError(f"cable must be a jaxcable.Cable, not {type(cable).__name__}")
     bad = (counts < 2) | (counts != np.round(counts))
@@ -144,43 +113,19 @@ def sweep(
         devices: devices to shard the batch axis over (default ``jax.devices()``).
 
     Config errors raise ValueError before tracing.  Per-element failures appear in ``Sweep.ok``,
-    ``equilibrium.converged`` and ``modes.valid`` (their numbers are not to be used).
+    ``equilibrium.converged`` and ``modes.valid`` (their numbers are not to be used).  The batching itself
+    (broadcasting, chunks, padding, sharding, progress) is `jaxcable.batching`'s.
     """
-    tension = np.atleast_1d(np.asarray(tension_n, dtype=np.float64))
-    leaves, treedef = jax.tree_util.tree_flatten(cable) if isinstance(cable, Cable) else ([], None)
-    host_leaves = [np.asarray(leaf) for leaf in leaves]
-    batch = max([tension.size, np.size(segment_count)] + [leaf.size for leaf in host_leaves])
-    counts = np.atleast_1d(np.asarray(segment_count, dtype=np.float64))
-    for name, values in (("tension_n", tension), ("segment_count", counts)):
-        if values.shape not in ((1,), (batch,)):
-            raise ValueError(f"{name} of shape {values.shape} is invalid: tensions, segment counts and swept "
-                             f"cable fields must share one batch length ({batch}) or be scalars")
-    tension, counts = np.broadcast_to(tension, (batch,)), np.broadcast_to(counts, (batch,))
+    batch = plan_batch(cable, tension_n, segment_count)
+    counts = batch.segment_count
     size = int(counts.max()) if size is None else int(size)
-    _validate(cable, tension, counts, count, size)
-    wide = broadcast_cable(cable, batch)
-    counts = counts.astype(np.int32)
-    devices = list(jax.devices() if devices is None else devices)
-    chunk = min(int(chunk_size), batch)
-    chunk = -(-chunk // len(devices)) * len(devices)  # a multiple of the device count
-    sharding = NamedSharding(Mesh(np.asarray(devices), ("batch",)), PartitionSpec("batch"))
-    cable_axes = tuple(0 if leaf.ndim == 1 else None for leaf in host_leaves)
-    pieces = []
-    for start in range(0, batch, chunk):
-        take = np.minimum(np.arange(start, start + chunk), batch - 1)  # pad the tail with its last element
-        swept = [leaf[take] if axis == 0 else None for leaf, axis in zip(host_leaves, cable_axes, strict=True)]
-        swept, tension_c, counts_c = jax.device_put((swept, tension[take], counts[take]), sharding)
-        chunk_cable = jax.tree_util.tree_unflatten(
-            treedef, [s if axis == 0 else leaf for s, leaf, axis in zip(swept, leaves, cable_axes, strict=True)]
-        )
-        eq, md = _batched(chunk_cable, tension_c, counts_c, size, end_condition, int(count), cable_axes)
-        keep = min(chunk, batch - start)
-        pieces.append(jax.tree_util.tree_map(lambda a, k=keep: np.asarray(a)[:k], (eq, md)))
-        if progress is not None:
-            progress(start + keep, batch)
-    eq, md = jax.tree_util.tree_map(lambda *parts: np.concatenate(parts), *pieces)
+    validate_sweep(cable, batch.tension_n, counts, count, size)
+    result = run_batch(ModesProblem(size, int(count), end_condition), batch, chunk_size=chunk_size,
+                       progress=progress, devices=devices)
+    eq, md = result.equilibrium, result.modes
     ok = np.asarray(eq.converged) & np.all(np.asarray(md.valid), axis=-1)
-    return Sweep(jnp.asarray(tension), jnp.asarray(counts), wide, eq, md, jnp.asarray(ok))
+    return Sweep(jnp.asarray(batch.tension_n), jnp.asarray(counts.astype(np.int32)), batch.wide_cable(), eq, md,
+                 jnp.asarray(ok))
 
 
 class TrackedModes(eqx.Module):
@@ -255,55 +200,43 @@ def track_modes(result: Sweep) -> TrackedModes:
     return TrackedModes(order, take(md.frequency_hz), take(md.damping_ratio), take(md.kind), mac)
 
 
-def _batched_response_traced(cable, tension_n, disc, excitation, sensors_m, sample_interval_s, sample_count, linear,
-                             substeps, rho_inf, integrator, pulse_samples, batch_size, cable_axes):
-    leaves, treedef = jax.tree_util.tree_flatten(cable)
-
-    def one(swept_i, tension_i):
-        swept_leaves = iter(swept_i)
-        cable_i = jax.tree_util.tree_unflatten(
-            treedef, [next(swept_leaves) if axis == 0 else leaf for leaf, axis in zip(leaves, cable_axes, strict=True)]
-        )
-        eq = equilibrium(cable_i, tension_i, disc)
-        return response_at(cable_i, eq, disc, excitation, sensors_m, sample_interval_s, sample_count, linear,
-                           substeps, rho_inf, integrator, pulse_samples)
-
-    swept = [leaf for leaf, axis in zip(leaves, cable_axes, strict=True) if axis == 0]
-    if batch_size is None:
-        return jax.vmap(one)(swept, tension_n)
-    # batch_size elements vmapped at a time, the groups looped over inside the program (1: no vmap at all,
-    # so the integrators' matrix-vector products stay unbatched)
-    return jax.lax.map(lambda args: one(*args), (swept, tension_n), batch_size=None if batch_size == 1 else batch_size)
+def _frozen(value):
+    """A hashable copy of a numpy value: nested tuples of Python numbers."""
+    value = np.asarray(value).tolist()
+    freeze = lambda v: tuple(freeze(x) for x in v) if isinstance(v, list) else v  # noqa: E731
+    return freeze(value)
 
 
-_PROGRAMS: dict = {}
+class ResponseProblem(eqx.Module):
+    """`experiment.time_response` of one configuration as a problem of the batching engine.
 
+    Every setting is static, the excitation and the sensor positions included: they are baked into the
+    program as constants.  (Workaround: on the CPU backend, jax 0.10.2, the vmapped linearised response
+    with the hammer and the sensor positions as traced arguments deadlocks in execution, reproducibly at
+    64 tensions: 0 % CPU in ``block_until_ready``; with them as constants, or unbatched, it runs.  A sweep
+    shares one excitation and one set of sensors, so this costs one compile per distinct test.)"""
 
-def clear_programs() -> None:
-    """Forget the response programs `response_sweep` compiled (each holds its excitation as constants);
-    with ``jax.clear_caches()`` this releases their memory mappings."""
-    _PROGRAMS.clear()
+    size: int = eqx.field(static=True)
+    end_condition: str = eqx.field(static=True)
+    excitation_leaves: tuple = eqx.field(static=True)
+    excitation_def: object = eqx.field(static=True)
+    sensors_m: tuple = eqx.field(static=True)
+    sample_interval_s: float = eqx.field(static=True)
+    sample_count: int = eqx.field(static=True)
+    linear: bool = eqx.field(static=True)
+    substeps: int = eqx.field(static=True)
+    rho_inf: float = eqx.field(static=True)
+    integrator: str = eqx.field(static=True)
+    pulse_samples: int | None = eqx.field(static=True)
 
-
-def _constant_excitation_program(excitation, sensors, sample_interval_s):
-    """A jitted `_batched_response` with the excitation, sensor positions and sample interval baked in as
-    constants, one program per distinct value.
-
-    Workaround: on the CPU backend (jax 0.10.2), the vmapped linearised response with the hammer and the
-    sensor positions as traced arguments deadlocks in execution (reproducibly at 64 tensions: 0 % CPU in
-    ``block_until_ready``); the same program with them as constants, or unbatched, runs.  A sweep shares
-    one excitation and one set of sensors, so baking them in costs one compile per distinct test.
-    """
-    sensors = np.asarray(sensors, dtype=np.float64)
-    key = (type(excitation).__name__, tuple(np.asarray(x).tobytes() for x in jax.tree_util.tree_leaves(excitation)),
-           sensors.tobytes(), float(sample_interval_s))
-    if key not in _PROGRAMS:
-        fixed = jax.tree_util.tree_map(np.asarray, excitation)
-        positions, interval = np.asarray(sensors), float(sample_interval_s)
-        _PROGRAMS[key] = eqx.filter_jit(
-            lambda cable, tension, disc, *rest: _batched_response_traced(cable, tension, disc, fixed, positions,
-                                                                         interval, *rest))
-    return _PROGRAMS[key]
+    def __call__(self, cable: Cable, tension_n, segment_count) -> Response:
+        disc = discretise(segment_count, size=self.size, end_condition=self.end_condition)
+        excitation = jax.tree_util.tree_unflatten(self.excitation_def,
+                                                  [np.asarray(x) for x in self.excitation_leaves])
+        eq = equilibrium(cable, tension_n, disc)
+        return response_at(cable, eq, disc, excitation, np.asarray(self.sensors_m), self.sample_interval_s,
+                           self.sample_count, self.linear, self.substeps, self.rho_inf, self.integrator,
+                           self.pulse_samples)
 
 
 def response_sweep(
@@ -330,35 +263,34 @@ def response_sweep(
     program (`jax.lax.map`); None vmaps all at once.  On a CPU the per-element dense matrices of the
     integrators make wide batches memory-bound: the exponential integrator runs 2x faster with
     ``batch_size=1`` than vmapped 64 wide (benchmarks/RESULTS.md)."""
-    tension = np.atleast_1d(np.asarray(tension_n, dtype=np.float64))
-    if not isinstance(cable, Cable):
-        raise TypeError(f"cable must be a jaxcable.Cable, not {type(cable).__name__}")
-    leaves, treedef = jax.tree_util.tree_flatten(cable)  # (checked first: its fields set the batch size)
-    host_leaves = [np.asarray(leaf) for leaf in leaves]
-    batch = max([tension.size] + [leaf.size for leaf in host_leaves])
-    if tension.shape not in ((1,), (batch,)):
-        raise ValueError(f"tension_n of shape {tension.shape} is invalid: it must be a scalar or ({batch},)")
-    tension = np.broadcast_to(tension, (batch,))
+    batch = plan_batch(cable, tension_n, segment_count)
     if batch_size is not None and (int(batch_size) != batch_size or batch_size < 1):
         raise ValueError(f"batch_size={batch_size!r} is invalid: it must be None or an integer >= 1")
-    disc, sample_count, sensors, substeps, pulse = check_test(cable, tension, excitation, segment_count, sensors_m,
+    check_tension(cable, batch.tension_n)
+    problem = response_problem(cable, excitation, segment_count, sensors_m, duration_s, sample_rate_hz, linear,
+                               substeps, rho_inf, end_condition, integrator)
+    return run_batch(problem, batch, devices=devices, batch_size=batch_size)
+
+
+def response_problem(
+    cable: Cable,
+    excitation=None,
+    segment_count: int = 30,
+    sensors_m=None,
+    duration_s: float = 2.0,
+    sample_rate_hz: float = 1000.0,
+    linear: bool = False,
+    substeps: int | None = None,
+    rho_inf: float = 0.8,
+    end_condition: EndCondition = "pinned",
+    integrator: str = "generalised-alpha",
+) -> ResponseProblem:
+    """The validated `ResponseProblem` of a virtual test (arguments as `response_sweep`), for
+    `batching.run_batch` over any batch of tensions and cables (which it does not check)."""
+    disc, sample_count, sensors, substeps, pulse = check_test(cable, None, excitation, segment_count, sensors_m,
                                                               duration_s, sample_rate_hz, substeps, rho_inf,
                                                               end_condition, integrator)
-    broadcast_cable(cable, batch)  # checks every swept field's shape
-    devices = list(jax.devices() if devices is None else devices)
-    padded = -(-batch // len(devices)) * len(devices)
-    take = np.minimum(np.arange(padded), batch - 1)
-    cable_axes = tuple(0 if leaf.ndim == 1 else None for leaf in host_leaves)
-    sharding = NamedSharding(Mesh(np.asarray(devices), ("batch",)), PartitionSpec("batch"))
-    swept = [leaf[take] if axis == 0 else leaf for leaf, axis in zip(host_leaves, cable_axes, strict=True)]
-    tension_b = jnp.asarray(tension[take])
-    if len(devices) > 1:
-        swept = [jax.device_put(leaf, sharding) if axis == 0 else leaf
-                 for leaf, axis in zip(swept, cable_axes, strict=True)]
-        tension_b = jax.device_put(tension_b, sharding)
-    program = _constant_excitation_program(excitation, sensors, 1.0 / sample_rate_hz)
-    out = program(
-        jax.tree_util.tree_unflatten(treedef, swept), tension_b, disc, sample_count, bool(linear), substeps,
-        float(rho_inf), integrator, pulse, None if batch_size is None else int(batch_size), cable_axes,
-    )
-    return jax.tree_util.tree_map(lambda a: a[:batch], out)
+    leaves, treedef = jax.tree_util.tree_flatten(excitation)
+    return ResponseProblem(disc.size, end_condition, tuple(_frozen(x) for x in leaves), treedef, _frozen(sensors),
+                           float(1.0 / sample_rate_hz), sample_count, bool(linear), substeps, float(rho_inf),
+                           integrator, pulse)

@@ -54,9 +54,6 @@ def _release_compiled_programs():
     of compiling it again.
     """
     yield
-    from jaxcable.sweep import clear_programs
-
-    clear_programs()
     jax.clear_caches()
     gc.collect()
 

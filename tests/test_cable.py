@@ -59,3 +59,18 @@ def test_zero_gravity_and_zero_ei_are_allowed():
     assert float(c.weight_per_length_n_m) == 0.0  # no gravity: a weightless cable, not an error
     assert float(c.mass_per_length_kg_m) == pytest.approx(9537.0 * 2.78e-5, rel=1e-15)
     assert float(segment_constants(c, 10).bending_n_m) == 0.0
+
+
+def test_float32_mode_is_refused_with_one_line():
+    """Importing jaxcable enables float64; code that switches it off again gets a clear error, not float32."""
+    from jaxcable import discretise
+
+    jax.config.update("jax_enable_x64", False)
+    try:
+        with pytest.raises(RuntimeError, match="^jax_enable_x64 is off"):
+            Cable()
+        with pytest.raises(RuntimeError, match="^jax_enable_x64 is off"):
+            discretise(10)
+    finally:
+        jax.config.update("jax_enable_x64", True)
+    assert Cable().span_m.dtype == jnp.float64

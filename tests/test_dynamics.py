@@ -15,8 +15,7 @@ import scipy.signal
 
 import jaxcable as jc
 from jaxcable.dynamics import Motion, mechanical_energy, simulate, vector_field
-from jaxcable.experiment import InitialFields
-from jaxcable.loads import initial_state
+from jaxcable.loads import InitialFields, initial_state
 from jaxcable.modal import linearise
 from jaxcable.statics import equilibrium
 
@@ -341,12 +340,8 @@ def test_batched_response_equals_single_calls_and_masks_failures():
     looped = jc.response_sweep(DAMPED, tensions, ham, N, linear=True, duration_s=0.5, batch_size=2)
     assert np.allclose(looped.acceleration_m_s2, batch.acceleration_m_s2, rtol=1e-9,
                        atol=1e-9 * np.max(np.abs(batch.acceleration_m_s2)))
-    from jaxcable.sweep import _constant_excitation_program
-
-    axes = tuple(None for _ in jax.tree_util.tree_leaves(DAMPED))
-    program = _constant_excitation_program(ham, SENSORS, 1e-3)
-    bad = program(DAMPED, jnp.array([200.0, np.nan, 400.0]), jc.discretise(N), 501, True, 4, 0.8,
-                  "generalised-alpha", 3, None, axes)
+    problem = jc.response_problem(DAMPED, ham, N, linear=True, duration_s=0.5)  # the engine, unvalidated
+    bad = jc.run_batch(problem, jc.plan_batch(DAMPED, np.array([200.0, np.nan, 400.0]), N))
     assert list(np.asarray(bad.ok)) == [True, False, True]
     assert np.allclose(bad.acceleration_m_s2[0], batch.acceleration_m_s2[0], rtol=1e-12, atol=1e-12)
 

@@ -7,14 +7,13 @@ import subprocess
 import sys
 import textwrap
 
-import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxcable import Cable, solve_modes
+from jaxcable import Cable, ModesProblem, batch_trace_count, plan_batch, run_batch, solve_modes
 from jaxcable.modal import ANTISYMMETRIC, SYMMETRIC
-from jaxcable.sweep import _batched, _batched_traced, broadcast_cable, sweep, track_modes
+from jaxcable.sweep import sweep, track_modes
 
 RTOL = 1e-9
 
@@ -36,10 +35,10 @@ def test_batch_of_tensions_and_cable_parameters_equals_single_calls():
 def test_mixed_segment_counts_run_in_one_trace_and_equal_per_n_results():
     counts = np.array([5, 9, 16, 33, 48])
     cable = Cable(bending_damping_n_m2_s=1e-3)
-    before = eqx.debug.get_num_traces(_batched_traced)
+    before = batch_trace_count()
     padded = sweep(cable, 140.6, counts, count=4, size=48)
     again = sweep(cable, 300.0, counts[::-1], count=4, size=48)  # other values, same program
-    assert eqx.debug.get_num_traces(_batched_traced) - before == 1
+    assert batch_trace_count() - before == 1
     assert np.all(np.asarray(padded.ok)) and np.all(np.asarray(again.ok))
     for i, n in enumerate(counts):
         single = solve_modes(cable, 140.6, int(n), 4)
@@ -50,10 +49,10 @@ def test_mixed_segment_counts_run_in_one_trace_and_equal_per_n_results():
 
 def test_chunks_reuse_one_program_and_match_an_unchunked_run():
     tension = np.linspace(80.0, 420.0, 10)
-    before = eqx.debug.get_num_traces(_batched_traced)
+    before = batch_trace_count()
     calls = []
     chunked = sweep(Cable(), tension, 12, 3, chunk_size=4, progress=lambda done, total: calls.append((done, total)))
-    assert eqx.debug.get_num_traces(_batched_traced) - before == 1  # 3 chunks (last one padded), one trace
+    assert batch_trace_count() - before == 1  # 3 chunks (last one padded), one trace
     assert calls == [(4, 10), (8, 10), (10, 10)]  # once per chunk, the padded tail counted as its real 2
     whole = sweep(Cable(), tension, 12, 3)
     np.testing.assert_allclose(chunked.modes.frequency_hz, whole.modes.frequency_hz, rtol=1e-12)
@@ -62,7 +61,8 @@ def test_chunks_reuse_one_program_and_match_an_unchunked_run():
 def test_a_failing_element_is_flagged_and_does_not_disturb_the_others():
     tension = jnp.array([91.4, jnp.nan, 350.0])  # NaN bypasses validation on purpose: the solver must flag it
     counts = jnp.full(3, 12, dtype=jnp.int32)
-    eq, md = _batched(broadcast_cable(Cable(), 3), tension, counts, 12, "pinned", 3)
+    result = run_batch(ModesProblem(12, 3), plan_batch(Cable(), tension, counts))  # the engine, unvalidated
+    eq, md = result.equilibrium, result.modes
     assert list(np.asarray(eq.converged)) == [True, False, True]
     assert not np.any(np.asarray(md.valid[1]))
     assert np.all(np.asarray(md.valid)[[0, 2]])

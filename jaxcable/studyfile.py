@@ -1,0 +1,181 @@
+"""Study files, once: the TOML reader, the key and type checks, the writer of a study's outputs, and the
+registry of study kinds.
+
+A study file is TOML with ``study = KIND``.  Each kind is registered in `STUDY_KINDS` (here, and only
+here) with the command that runs it and the module that loads and runs it::
+
+    study = "tension_sweep" | "convergence"   ->  jaxcable sweep      (jaxcable/study.py)
+    study = "calibration"                     ->  jaxcable calibrate  (jaxcable/calibration_report.py)
+
+A kind's module provides ``load_<kind>(raw, path) -> dict`` (validated, normalised study) and
+``run_<kind>(study, out_dir, progress) -> dict`` (the summary its command prints).  Every error is one
+line naming the key and its value; outputs are written all at once (`files.write_atomically`).
+"""
+
+from __future__ import annotations
+
+import importlib
+import math
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+
+from .files import write_atomically
+
+__all__ = ["StudyKind", "STUDY_KINDS", "read_study", "load_study", "run_study", "Table", "write_outputs",
+           "output_paths", "output_folder", "check_number", "check_integer"]
+
+
+@dataclass(frozen=True)
+class StudyKind:
+    """A kind of study: the CLI command that runs it and the module holding ``load_<kind>`` / ``run_<kind>``."""
+
+    command: str
+    module: str
+
+    def functions(self, kind: str):
+        module = importlib.import_module(self.module)
+        return getattr(module, f"load_{kind}"), getattr(module, f"run_{kind}")
+
+
+STUDY_KINDS: dict[str, StudyKind] = {
+    "tension_sweep": StudyKind("sweep", "jaxcable.study"),
+    "convergence": StudyKind("sweep", "jaxcable.study"),
+    "calibration": StudyKind("calibrate", "jaxcable.calibration_report"),
+}
+
+
+def read_study(path: str | Path) -> dict:
+    """The TOML table of a study file; ValueError naming the file when it cannot be read or parsed."""
+    path = Path(path)
+    try:
+        return tomllib.loads(path.read_text(encoding="utf-8"))
+    except OSError as err:
+        raise ValueError(f"study={str(path)!r} is invalid: {err.strerror}") from None
+    except UnicodeDecodeError:
+        raise ValueError(f"study={str(path)!r} is invalid: it must be UTF-8 text") from None
+    except tomllib.TOMLDecodeError as err:
+        raise ValueError(f"study={str(path)!r} is not valid TOML: {err}") from None
+
+
+def load_study(path: str | Path | None, command: str, default_kind: str | None = None) -> dict:
+    """Read, check and normalise the study file at ``path`` for ``command`` (``"sweep"`` or
+    ``"calibrate"``); ``path=None`` gives the defaults of ``default_kind``.  A kind that another command
+    runs is an error that names that command."""
+    raw = {} if path is None else read_study(path)
+    kind = raw.get("study", default_kind)
+    mine = sorted(k for k, v in STUDY_KINDS.items() if v.command == command)
+    if kind not in STUDY_KINDS:
+        raise ValueError(f"study={kind!r} is invalid: use {' or '.join(repr(k) for k in mine)}")
+    if STUDY_KINDS[kind].command != command:
+        raise ValueError(f"study={kind!r} is invalid here: run it with 'jaxcable {STUDY_KINDS[kind].command}' "
+                         f"(jaxcable {command} runs {', '.join(mine)})")
+    load, _ = STUDY_KINDS[kind].functions(kind)
+    study = load(raw, None if path is None else Path(path))
+    study["study"] = kind
+    return study
+
+
+def run_study(study: dict, out_dir: str | Path | None, progress=None) -> dict:
+    """Run a study loaded by `load_study`; returns its command's summary."""
+    _, run = STUDY_KINDS[study["study"]].functions(study["study"])
+    return run(study, out_dir, progress)
+
+
+class Table:
+    """Typed, checked access to one TOML table: every unknown key, wrong type or bad value is a one-line
+    ValueError naming the key as ``where.key``."""
+
+    def __init__(self, raw, where: str, known):
+        if not isinstance(raw, dict):
+            raise ValueError(f"{where}={raw!r} is invalid: it must be a table")
+        self.raw, self.where = raw, where
+        for key in raw:
+            if key not in known:
+                raise ValueError(f"{self.name(key)} is an unknown key (known: {', '.join(sorted(known))})")
+
+    def name(self, key: str) -> str:
+        return f"{self.where}.{key}" if self.where else key
+
+    def __contains__(self, key: str) -> bool:
+        return key in self.raw
+
+    def table(self, key: str, known) -> Table:
+        return Table(self.raw.get(key, {}), self.name(key), known)
+
+    def number(self, key: str, default=None, positive: bool = True, minimum: float | None = None) -> float:
+        return check_number(self.raw.get(key, default), self.name(key), positive, minimum)
+
+    def integer(self, key: str, default: int, minimum: int) -> int:
+        return check_integer(self.raw.get(key, default), self.name(key), minimum)
+
+    def integers(self, key: str, default: list, minimum: int) -> list[int]:
+        values = self.list(key, default, "a list of integers")
+        return [check_integer(value, self.name(key), minimum) for value in values]
+
+    def boolean(self, key: str, default: bool) -> bool:
+        value = self.raw.get(key, default)
+        if not isinstance(value, bool):
+            raise ValueError(f"{self.name(key)}={value!r} is invalid: true or false")
+        return value
+
+    def string(self, key: str, default: str, allowed=None, what: str = "a string") -> str:
+        value = self.raw.get(key, default)
+        if not isinstance(value, str) or (allowed is not None and value not in allowed):
+            choices = what if allowed is None else " or ".join(repr(a) for a in allowed)
+            raise ValueError(f"{self.name(key)}={value!r} is invalid: {choices}")
+        return value
+
+    def list(self, key: str, default, what: str) -> list:
+        value = self.raw.get(key, default)
+        if not isinstance(value, list):
+            raise ValueError(f"{self.name(key)}={value!r} is invalid: {what}")
+        return value
+
+    def cable(self, key: str = "cable"):
+        """``(Cable, fields)`` from the sub-table ``key`` of `Cable` fields in SI units (validated)."""
+        from .cable import Cable
+
+        fields = self.table(key, set(Cable.__dataclass_fields__))
+        for name, value in fields.raw.items():
+            check_number(value, fields.name(name), positive=False)
+        return Cable(**fields.raw), dict(fields.raw)
+
+
+def check_integer(value, name: str, minimum: int) -> int:
+    """``value`` as an integer of at least ``minimum``; ValueError naming ``name``."""
+    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+        raise ValueError(f"{name}={value!r} is invalid: it must be an integer >= {minimum}")
+    return value
+
+
+def check_number(value, name: str, positive: bool = True, minimum: float | None = None) -> float:
+    """``value`` as a finite float (positive, or at least ``minimum``); ValueError naming ``name``."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise ValueError(f"{name}={value!r} is invalid: it must be a finite number")
+    if positive and value <= 0:
+        raise ValueError(f"{name}={value!r} is invalid: it must be positive")
+    if minimum is not None and value < minimum:
+        raise ValueError(f"{name}={value!r} is invalid: it must be >= {minimum:g}")
+    return float(value)
+
+
+def output_folder(out_dir: str | Path) -> Path:
+    """``out_dir`` as a Path; ValueError (before any computation) when the folder does not exist."""
+    out_dir = Path(out_dir)
+    if not out_dir.is_dir():
+        raise ValueError(f"out={str(out_dir)!r} is invalid: the folder does not exist")
+    return out_dir
+
+
+def output_paths(out_dir: str | Path, name: str, extensions) -> dict:
+    """``{EXT: "OUT_DIR/NAME.EXT"}``: where a study's outputs go."""
+    return {ext: f"{Path(out_dir) / name}.{ext}" for ext in extensions}
+
+
+def write_outputs(out_dir: str | Path, name: str, contents: dict) -> dict:
+    """Write ``NAME.EXT`` for each ``{EXT: text or bytes}`` into ``out_dir``, all or none; returns
+    ``{EXT: path}``."""
+    paths = output_paths(output_folder(out_dir), name, contents)
+    write_atomically({paths[ext]: content for ext, content in contents.items()})
+    return paths

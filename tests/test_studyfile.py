@@ -1,0 +1,74 @@
+"""One study-file system: the registry of kinds, the reader's one-line errors, and the shipped files."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from jaxcable.studyfile import STUDY_KINDS, load_study, run_study
+
+SWEEPS = Path(__file__).resolve().parents[1] / "sweeps"
+
+
+def write(tmp_path, text, name="study.toml", encoding="utf-8"):
+    path = tmp_path / name
+    path.write_bytes(text.encode(encoding) if isinstance(text, str) else text)
+    return path
+
+
+def test_every_registered_kind_has_a_loader_and_a_runner():
+    assert set(STUDY_KINDS) == {"tension_sweep", "convergence", "calibration"}
+    for kind, entry in STUDY_KINDS.items():
+        load, run = entry.functions(kind)
+        assert callable(load) and callable(run)
+        assert entry.command in ("sweep", "calibrate")
+
+
+@pytest.mark.parametrize("kind, command, other", [("calibration", "sweep", "calibrate"),
+                                                  ("convergence", "calibrate", "sweep")])
+def test_a_kind_of_the_other_command_names_that_command(tmp_path, kind, command, other):
+    with pytest.raises(ValueError, match=f"^study='{kind}' is invalid here: run it with 'jaxcable {other}'"):
+        load_study(write(tmp_path, f'study = "{kind}"\n'), command)
+
+
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        (b"\xff\xfe study", "study='.*study.toml' is invalid: it must be UTF-8 text"),
+        ('study = "calibration"\nweights = 3\n', "^weights=3 is invalid: it must be a table"),
+        ('study = "calibration"\n[weights]\nfrequency = "x"\n', "^weights.frequency='x' is invalid"),
+        ('study = "calibration"\n[weights]\ndamping = -1.0\n', "^weights.damping=-1.0 is invalid"),
+        ('study = "calibration"\n[cable]\nspan_m = "abc"\n', "^cable.span_m='abc' is invalid"),
+        ('study = "calibration"\nsegment_count = 1.5\n', "^segment_count=1.5 is invalid"),
+        ('study = "calibration"\nholdout_n = ["a"]\n', "^holdout_n='a' is invalid"),
+        ('study = "calibration"\n[start]\nspan_m = 3.0\n', "^start.span_m is an unknown key"),
+    ],
+)
+def test_bad_values_are_one_line_naming_the_key(tmp_path, text, message):
+    with pytest.raises(ValueError, match=message):
+        load_study(write(tmp_path, text), "calibrate")
+
+
+def test_shipped_study_files_load_with_their_command():
+    for name, command in (("tension_sweep", "sweep"), ("convergence", "sweep"), ("calibrate_table3", "calibrate")):
+        study = load_study(SWEEPS / f"{name}.toml", command)
+        assert study["name"] == name and STUDY_KINDS[study["study"]].command == command
+
+
+def test_shipped_calibration_study_runs_at_reduced_size(tmp_path):
+    """sweeps/calibrate_table3.toml as shipped (data, free set, hold-out, weights), at n = 12 and one start:
+    the 91.4 N set is held out and stays unexplained (its first mode shows no sag raise: > 10 % off, see the
+    README), the fitted frequencies land as the full study's do (>= 12 of 15 within 3 %, all within 10 %),
+    and the three files appear."""
+    study = load_study(SWEEPS / "calibrate_table3.toml", "calibrate")
+    assert study["holdout_n"] == [91.4] and study["segment_count"] == 30 and study["starts"] == 3
+    study.update(segment_count=12, starts=1)
+    report = run_study(study, tmp_path)
+    held = np.array([m["holdout"] for m in report["modes"]])
+    assert held.sum() == 3 and all(m["tension_n"] == 91.4 for m, h in zip(report["modes"], held, strict=True) if h)
+    errors = np.array([abs(m["model_hz"] / m["measured_hz"] - 1) for m in report["modes"]])
+    assert np.sum(errors[~held] <= 0.03) >= 12 and np.all(errors[~held] < 0.10), errors
+    assert errors[held][0] > 0.10
+    assert set(report["parameters"]) == set(study["free"])
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["calibrate_table3.csv", "calibrate_table3.json",
+                                                           "calibrate_table3.png"]
