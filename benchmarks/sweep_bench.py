@@ -1,4 +1,4 @@
-"""Tension sweeps and mixed-n batches: jaxcable.sweep against a Python loop and a numpy/scipy baseline.
+"""Tension sweeps and mixed-n batches: jaxcable.sweeps.sweep against a Python loop and a numpy/scipy baseline.
 
 Side by side, in one run:
 1. ``sweep``: 1,000 tensions (50-500 N) at n = 30, gravity on, 6 modes, one compiled batched program;
@@ -37,7 +37,7 @@ import scipy.optimize  # noqa: E402
 import jaxcable as jc  # noqa: E402
 from jaxcable.cable import segment_constants  # noqa: E402
 from jaxcable.statics import _horizontal_from_tension, catenary_guess  # noqa: E402
-from jaxcable.sweep import sweep  # noqa: E402
+from jaxcable.sweeps import sweep  # noqa: E402
 
 
 class NumpyChain:

@@ -3,188 +3,147 @@
 Importing jaxcable enables ``jax_enable_x64`` for the whole process: omega^2 spans 1e2 to 1e10 rad^2/s^2
 and float32 would destroy the low modes.  Switching it off again afterwards makes every `Cable` and entry
 point raise a one-line RuntimeError (`require_float64`) rather than compute in float32.
+
+Every public name is re-exported here explicitly (``name as name``); the modules hold the code.
 """
 
 import jax as _jax
 
 _jax.config.update("jax_enable_x64", True)
 
-from .batching import Batch, batch_trace_count, plan_batch, run_batch, vmap_configurations  # noqa: E402
-from .blocks import ChainSolver, block_tridiagonal, probe_block_tridiagonal, solve_block_tridiagonal  # noqa: E402
-from .cable import (  # noqa: E402
-    DEFAULT_POISSON_RATIO,
-    DEFAULT_SHEAR_COEFFICIENT,
-    TABLE1,
-    TABLE2_EI_N_M2,
-    Cable,
-    SegmentConstants,
-    require_float64,
-    segment_constants,
+from .batching import (
+    Batch as Batch,
+    batch_trace_count as batch_trace_count,
+    plan_batch as plan_batch,
+    run_batch as run_batch,
+    vmap_configurations as vmap_configurations,
 )
-from .calibrate import PARAMETERS as CALIBRATION_PARAMETERS  # noqa: E402
-from .calibrate import Calibration, calibrate, match_modes, predict  # noqa: E402
-from .convergence import ConvergenceStudy, convergence_study, richardson  # noqa: E402
-from .dynamics import Motion, Response, linear_response, mechanical_energy, simulate, vector_field  # noqa: E402
-from .experiment import ModalTest, modal_test, paper_sensors_m, response_at, time_response  # noqa: E402
-from .identify import FRF, IdentifiedModes, Stabilisation, frf_h1, identify_modes, lscf_poles, stabilisation  # noqa: E402
-from .integrators import ExponentialPropagator, ExponentialRK2, GeneralisedAlpha, exponential_propagator  # noqa: E402
-from .loads import Excitation, Hammer, InitialFields, Release, Rest, hammer, release  # noqa: E402
-from .measurements import ModalData, load_modal_data, table3  # noqa: E402
-from .modal import (  # noqa: E402
-    KIND_NAMES,
-    Linearisation,
-    Modes,
-    linearise,
-    lowest_modes,
-    modes,
-    state_space_eigenvalues,
-    transverse_shapes,
-    undamped_modes,
+from .blocks import (
+    ChainSolver as ChainSolver,
+    block_tridiagonal as block_tridiagonal,
+    probe_block_tridiagonal as probe_block_tridiagonal,
+    solve_block_tridiagonal as solve_block_tridiagonal,
 )
-from .model import (  # noqa: E402
-    INERT_EIGENVALUE,
-    Discretisation,
-    JointDeflections,
-    discretise,
-    dissipation,
-    joint_deflections,
-    joint_points,
-    kinetic_energy,
-    load_cell_force,
-    mass_diagonal,
-    material_point,
-    point_force,
-    potential_energy,
-    spring_energies,
-    support_reaction,
-    support_reactions,
+from .cable import (
+    DEFAULT_POISSON_RATIO as DEFAULT_POISSON_RATIO,
+    DEFAULT_SHEAR_COEFFICIENT as DEFAULT_SHEAR_COEFFICIENT,
+    TABLE1 as TABLE1,
+    TABLE2_EI_N_M2 as TABLE2_EI_N_M2,
+    Cable as Cable,
+    SegmentConstants as SegmentConstants,
+    require_float64 as require_float64,
+    segment_constants as segment_constants,
 )
-from .solve import ModalResult, ModesProblem, equilibrium_and_modes, solve_equilibrium, solve_modes  # noqa: E402
-from .statics import (  # noqa: E402
-    TENSION_RTOL,
-    Equilibrium,
-    catenary_guess,
-    equilibrium,
-    equilibrium_at_stretch,
-    midspan_sag,
-    minimum_tension_n,
-    weighted_equilibrium,
+from .calibrate import (
+    PARAMETERS as CALIBRATION_PARAMETERS,  # noqa: F401 (the calibration's parameter table)
+    Calibration as Calibration,
+    calibrate as calibrate,
+    match_modes as match_modes,
+    predict as predict,
 )
-from .sweep import (  # noqa: E402
-    ResponseProblem,
-    Sweep,
-    TrackedModes,
-    broadcast_cable,
-    progress_bar,
-    response_problem,
-    response_sweep,
-    sweep,
-    track_modes,
+from .convergence import (
+    ConvergenceStudy as ConvergenceStudy,
+    convergence_study as convergence_study,
+    richardson as richardson,
 )
-
-__all__ = [
-    "Batch",
-    "plan_batch",
-    "run_batch",
-    "vmap_configurations",
-    "batch_trace_count",
-    "ModesProblem",
-    "ResponseProblem",
-    "response_problem",
-    "equilibrium_and_modes",
-    "Cable",
-    "require_float64",
-    "SegmentConstants",
-    "segment_constants",
-    "TABLE1",
-    "TABLE2_EI_N_M2",
-    "DEFAULT_POISSON_RATIO",
-    "DEFAULT_SHEAR_COEFFICIENT",
-    "Discretisation",
-    "discretise",
-    "JointDeflections",
-    "joint_points",
-    "joint_deflections",
-    "potential_energy",
-    "dissipation",
-    "mass_diagonal",
-    "load_cell_force",
-    "support_reaction",
-    "support_reactions",
-    "kinetic_energy",
-    "spring_energies",
-    "INERT_EIGENVALUE",
-    "Equilibrium",
-    "equilibrium",
-    "equilibrium_at_stretch",
-    "catenary_guess",
-    "midspan_sag",
-    "minimum_tension_n",
-    "TENSION_RTOL",
-    "Linearisation",
-    "Modes",
-    "linearise",
-    "undamped_modes",
-    "lowest_modes",
-    "modes",
-    "state_space_eigenvalues",
-    "transverse_shapes",
-    "KIND_NAMES",
-    "ModalResult",
-    "solve_equilibrium",
-    "solve_modes",
-    "block_tridiagonal",
-    "solve_block_tridiagonal",
-    "probe_block_tridiagonal",
-    "ChainSolver",
-    "Sweep",
-    "sweep",
-    "broadcast_cable",
-    "progress_bar",
-    "TrackedModes",
-    "track_modes",
-    "ConvergenceStudy",
-    "convergence_study",
-    "richardson",
-    "ModalData",
-    "load_modal_data",
-    "table3",
-    "CALIBRATION_PARAMETERS",
-    "Calibration",
-    "calibrate",
-    "match_modes",
-    "predict",
-    "Motion",
-    "Response",
-    "vector_field",
-    "mechanical_energy",
-    "simulate",
-    "linear_response",
-    "GeneralisedAlpha",
-    "ExponentialRK2",
-    "ExponentialPropagator",
-    "exponential_propagator",
-    "Excitation",
-    "Rest",
-    "Hammer",
-    "hammer",
-    "material_point",
-    "point_force",
-    "weighted_equilibrium",
-    "Release",
-    "release",
-    "InitialFields",
-    "paper_sensors_m",
-    "time_response",
-    "response_at",
-    "response_sweep",
-    "ModalTest",
-    "modal_test",
-    "FRF",
-    "frf_h1",
-    "lscf_poles",
-    "Stabilisation",
-    "stabilisation",
-    "IdentifiedModes",
-    "identify_modes",
-]
+from .dynamics import (
+    Motion as Motion,
+    Response as Response,
+    linear_response as linear_response,
+    mechanical_energy as mechanical_energy,
+    simulate as simulate,
+    vector_field as vector_field,
+)
+from .experiment import (
+    ModalTest as ModalTest,
+    PreparedTest as PreparedTest,
+    modal_test as modal_test,
+    prepare_test as prepare_test,
+    response_at as response_at,
+    time_response as time_response,
+)
+from .identify import (
+    FRF as FRF,
+    IdentifiedModes as IdentifiedModes,
+    Stabilisation as Stabilisation,
+    frf_h1 as frf_h1,
+    identify_modes as identify_modes,
+    lscf_poles as lscf_poles,
+    stabilisation as stabilisation,
+)
+from .integrators import (
+    INTEGRATORS as INTEGRATORS,
+    ExponentialPropagator as ExponentialPropagator,
+    ExponentialRK2 as ExponentialRK2,
+    GeneralisedAlpha as GeneralisedAlpha,
+    exponential_propagator as exponential_propagator,
+    integrator_name as integrator_name,
+)
+from .loads import (
+    Excitation as Excitation,
+    Hammer as Hammer,
+    InitialFields as InitialFields,
+    Release as Release,
+    Rest as Rest,
+    hammer as hammer,
+    release as release,
+)
+from .measurements import ModalData as ModalData, load_modal_data as load_modal_data, table3 as table3
+from .modal import (
+    KIND_NAMES as KIND_NAMES,
+    Linearisation as Linearisation,
+    Modes as Modes,
+    linearise as linearise,
+    lowest_modes as lowest_modes,
+    modes as modes,
+    state_space_eigenvalues as state_space_eigenvalues,
+    transverse_shapes as transverse_shapes,
+    undamped_modes as undamped_modes,
+)
+from .model import (
+    INERT_EIGENVALUE as INERT_EIGENVALUE,
+    Discretisation as Discretisation,
+    JointDeflections as JointDeflections,
+    discretise as discretise,
+    dissipation as dissipation,
+    joint_deflections as joint_deflections,
+    joint_points as joint_points,
+    kinetic_energy as kinetic_energy,
+    load_cell_force as load_cell_force,
+    mass_diagonal as mass_diagonal,
+    material_point as material_point,
+    point_force as point_force,
+    potential_energy as potential_energy,
+    spring_energies as spring_energies,
+    support_reaction as support_reaction,
+    support_reactions as support_reactions,
+)
+from .rig import Rig as Rig, paper_sensors_m as paper_sensors_m
+from .solve import (
+    ModalResult as ModalResult,
+    ModesProblem as ModesProblem,
+    equilibrium_and_modes as equilibrium_and_modes,
+    solve_equilibrium as solve_equilibrium,
+    solve_modes as solve_modes,
+)
+from .statics import (
+    TENSION_RTOL as TENSION_RTOL,
+    Equilibrium as Equilibrium,
+    catenary_guess as catenary_guess,
+    equilibrium as equilibrium,
+    equilibrium_at_stretch as equilibrium_at_stretch,
+    midspan_sag as midspan_sag,
+    minimum_tension_n as minimum_tension_n,
+    weighted_equilibrium as weighted_equilibrium,
+)
+from .sweeps import (
+    ResponseProblem as ResponseProblem,
+    Sweep as Sweep,
+    TrackedModes as TrackedModes,
+    broadcast_cable as broadcast_cable,
+    progress_bar as progress_bar,
+    response_problem as response_problem,
+    response_sweep as response_sweep,
+    sweep as sweep,
+    track_modes as track_modes,
+)

@@ -132,7 +132,7 @@ def _modes_command(args) -> dict:
 
 def _sweep_command(args) -> dict:
     from .study import load_study, run_study
-    from .sweep import progress_bar
+    from .sweeps import progress_bar
 
     study = load_study(args.study)
     quiet = args.json or args.quiet
@@ -196,6 +196,12 @@ def _experiment_options(args):
     return cable, excitation, description
 
 
+def _rig(args):
+    from .rig import Rig
+
+    return Rig(args.duration, args.sample_rate, args.sensor, _end_condition(args))
+
+
 def _progress(args):
     quiet = args.json or args.quiet
     return None if quiet else (lambda line: print(line, file=sys.stderr, flush=True))
@@ -207,18 +213,16 @@ def _simulate_command(args) -> dict:
     if args.csv and not os.path.isdir(os.path.dirname(os.path.abspath(args.csv))):
         raise CliError(f"--csv={args.csv!r}: its folder does not exist")
     cable, excitation, description = _experiment_options(args)
-    return run_simulate(cable, args.tension, args.segments, excitation, description, args.sensor, args.duration,
-                        args.sample_rate, args.linear, args.plot, args.csv, _progress(args), args.integrator,
-                        _end_condition(args))
+    return run_simulate(cable, args.tension, args.segments, excitation, description, _rig(args), args.linear,
+                        args.integrator, args.plot, args.csv, _progress(args))
 
 
 def _modaltest_command(args) -> dict:
     from .experiment_report import run_modaltest
 
     cable, excitation, description = _experiment_options(args)
-    return run_modaltest(cable, args.tension, args.segments, excitation, description, args.sensor, args.duration,
-                         args.sample_rate, args.linear, (args.band[0], args.band[1]), args.plot, _progress(args),
-                         args.integrator, _end_condition(args))
+    return run_modaltest(cable, args.tension, args.segments, excitation, description, _rig(args), args.linear,
+                         (args.band[0], args.band[1]), args.integrator, args.plot, _progress(args))
 
 
 def _print_simulate(out: dict) -> None:

@@ -18,7 +18,7 @@ from .batching import plan_batch, run_batch
 from .cable import Cable
 from .model import EndCondition, discretise
 from .solve import ModesProblem, equilibrium_and_modes
-from .sweep import validate_sweep
+from .sweeps import validate_sweep
 
 __all__ = ["ConvergenceStudy", "convergence_study", "richardson", "SENSITIVITY_PARAMETERS", "SensitivityProblem"]
 

@@ -30,7 +30,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .cable import Cable
-from .integrators import ExponentialRK2, GeneralisedAlpha, exponential_propagator
+from .integrators import INTEGRATORS, ExponentialRK2, GeneralisedAlpha, exponential_propagator
 from .loads import Hammer
 from .modal import linearise, undamped_modes
 from .model import (
@@ -56,8 +56,6 @@ __all__ = [
     "sample_times",
     "pulse_sample_count",
     "resolve_substeps",
-    "INTEGRATORS",
-    "DEFAULT_SUBSTEPS",
 ]
 
 
@@ -146,19 +144,18 @@ def _read_sensors(times, states, rates, motion: Motion, eq: Equilibrium, positio
     return Response(times, positions_m, y - rest, y_dot, y_ddot, load, _hammer_history(motion.hammer, times), True)
 
 
-INTEGRATORS = ("generalised-alpha", "exponential")
-#: steps per sample when none are given: where each integrator's error on a 1 kHz hammer test is ~0.1-0.4 %
-DEFAULT_SUBSTEPS = {"generalised-alpha": 4, "exponential": 1}
 PULSE_STEPS = 48  # fewest integration steps across the hammer pulse
 
 
-def resolve_substeps(integrator: str, substeps: int | None) -> int:
-    """Steps per sample for ``integrator`` (`DEFAULT_SUBSTEPS` when ``substeps`` is None); ValueError for an
-    unknown integrator or a substep count that is not an integer >= 1."""
-    if integrator not in INTEGRATORS:
-        raise ValueError(f"integrator={integrator!r} is invalid: it must be one of {', '.join(INTEGRATORS)}")
+def resolve_substeps(solver, substeps: int | None) -> int:
+    """Steps per sample for the integrator instance ``solver`` (its ``default_substeps`` when ``substeps``
+    is None); TypeError for a solver that is not one of `INTEGRATORS`, ValueError for a substep count that
+    is not an integer >= 1."""
+    if not isinstance(solver, tuple(INTEGRATORS.values())):
+        raise TypeError(f"solver={solver!r} is invalid: use an integrator instance, "
+                        f"{' or '.join(k.__name__ + '()' for k in INTEGRATORS.values())}")
     if substeps is None:
-        return DEFAULT_SUBSTEPS[integrator]
+        return solver.default_substeps
     if int(substeps) != substeps or substeps < 1:
         raise ValueError(f"substeps={substeps!r} is invalid: it must be an integer >= 1")
     return int(substeps)
@@ -212,17 +209,16 @@ def simulate(
     sample_interval_s,
     sample_count: int,
     hammer: Hammer | None = None,
+    solver: GeneralisedAlpha | ExponentialRK2 | None = None,
     substeps: int | None = None,
-    rho_inf: float = 0.8,
-    integrator: str = "generalised-alpha",
     pulse_samples: int | None = None,
 ) -> tuple[Response, tuple[jax.Array, jax.Array]]:
     """Nonlinear response from the state ``y0 = (q, v)`` at the supports of ``eq``.
 
     ``sample_count`` samples every ``sample_interval_s`` [s], ``substeps`` fixed steps per sample (static;
-    default `DEFAULT_SUBSTEPS`: 4 for generalised-alpha, 1 for exponential) of ``integrator``:
-    ``"generalised-alpha"`` (`GeneralisedAlpha`, implicit, spectral radius ``rho_inf``; robust at any
-    amplitude) or ``"exponential"`` (`ExponentialRK2`, explicit with the kHz modes carried
+    default the solver's ``default_substeps``: 4 for generalised-alpha, 1 for exponential) of the
+    integrator instance ``solver`` (default ``GeneralisedAlpha()``): `GeneralisedAlpha` (implicit, spectral
+    radius ``rho_inf``; robust at any amplitude) or `ExponentialRK2` (explicit with the kHz modes carried
     exactly, linearised about ``eq``; for the near-linear motions of hammer tests, where it is ~7x more
     accurate per step, but its error grows with the nonlinearity: see benchmarks/RESULTS.md).
     With a hammer the first ``pulse_samples`` samples (static; default ``ceil(tau / dt)`` from concrete
@@ -234,36 +230,40 @@ def simulate(
     Differentiable in forward mode (``jax.jvp``, ``jax.jacfwd``) with respect to every cable parameter and
     the load.
     """
-    substeps = resolve_substeps(integrator, substeps)
+    solver = GeneralisedAlpha() if solver is None else solver
+    substeps = resolve_substeps(solver, substeps)
+    exponential = isinstance(solver, ExponentialRK2)
     motion = Motion(cable, disc, eq.stretch_m, hammer)
     pulse = pulse_sample_count(hammer, sample_interval_s) if pulse_samples is None else int(pulse_samples)
-    if pulse is None and integrator == "exponential":
+    if pulse is None and exponential:
         raise ValueError("pulse_samples is needed by the exponential integrator when the hammer is traced")
     pulse = 0 if pulse is None else min(pulse, sample_count - 1)  # traced hammer: one phase, hammer throughout
     # steps per sample over the pulse: at least PULSE_STEPS across it, and a multiple of `substeps`
     fine = substeps * max(1, _ceil_div(_ceil_div(PULSE_STEPS, pulse), substeps)) if pulse else substeps
-    if integrator == "exponential":  # one linearisation, about the equilibrium the motion oscillates about
+    if exponential and solver.propagator is None:  # one linearisation, about the equilibrium of the motion
         at_rest = (eq.coordinates, jnp.zeros_like(eq.coordinates))
         exact = exponential_propagator(diffrax.ODETerm(vector_field), 0.0, at_rest, motion, sample_interval_s / fine)
 
-    def solver(steps_per_sample):
-        if integrator == "generalised-alpha":
-            return GeneralisedAlpha(rho_inf=rho_inf)
-        return ExponentialRK2(exact.times(fine // steps_per_sample))  # coarser steps: composed, no 2nd expm
+    def solver_for(steps_per_sample):
+        if not exponential or solver.propagator is not None:
+            return solver
+        # coarser steps: the fine propagator composed, no second matrix exponential
+        return eqx.tree_at(lambda s: s.propagator, solver, exact.times(fine // steps_per_sample),
+                           is_leaf=lambda x: x is None)
 
     if pulse and hammer is not None:  # the free phase drops the hammer: its force must be over by then
         sample_interval_s = eqx.error_if(jnp.asarray(sample_interval_s), pulse * sample_interval_s < hammer.duration_s,
                                          "pulse_samples does not cover the hammer pulse")
     times = sample_times(sample_interval_s, sample_count)
     if pulse == 0:
-        states, ok = _integrate(solver(substeps), y0, motion, times, substeps)
+        states, ok = _integrate(solver_for(substeps), y0, motion, times, substeps)
     else:
-        first, ok = _integrate(solver(fine), y0, motion, times[: pulse + 1], fine)
+        first, ok = _integrate(solver_for(fine), y0, motion, times[: pulse + 1], fine)
         states = first
         if pulse < sample_count - 1:
             end = jax.tree_util.tree_map(lambda x: x[-1], first)
             free = Motion(cable, disc, eq.stretch_m)
-            rest, ok_rest = _integrate(solver(substeps), end, free, times[pulse:], substeps)
+            rest, ok_rest = _integrate(solver_for(substeps), end, free, times[pulse:], substeps)
             states = jax.tree_util.tree_map(lambda a, b: jnp.concatenate([a, b[1:]]), first, rest)
             ok = ok & ok_rest
     rates = jax.vmap(lambda t, q, v: vector_field(t, (q, v), motion))(times, *states)

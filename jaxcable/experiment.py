@@ -1,14 +1,15 @@
 """Virtual experiments, jitted: the hammer and release tests of the paper and the modal test built on them.
 
-`time_response` pre-tensions the cable to the target load-cell reading, applies an excitation — a
-`Hammer`, a `Release` (experiment B: a weight hung at midspan, its string cut at t = 0) or
-`InitialFields` — and returns the sampled sensor signals, nonlinear (`dynamics.simulate`) or linearised
-(`dynamics.linear_response`).  `modal_test` runs a hammer test, forms H1 FRFs of the accelerations,
-identifies modes by LSCF and compares them with the eigen-analysis at the same equilibrium.
+`time_response` pre-tensions the cable to the target load-cell reading, applies an `Excitation` — a
+`Hammer`, a `Release` (experiment B: a weight hung at midspan, its string cut at t = 0),
+`InitialFields` or `Rest` — and returns the sampled sensor signals, nonlinear (`dynamics.simulate`, by an
+integrator instance) or linearised (`dynamics.linear_response`).  `modal_test` runs a hammer test, forms
+H1 FRFs of the accelerations, identifies modes by LSCF and compares them with the eigen-analysis at the
+same equilibrium.  What is recorded and how the cable is held is a `Rig`.
 
-Configuration errors raise one-line ValueErrors before anything is traced; one program is compiled per
-(segment count, sample count, method, integrator, substeps, samples covering the hammer pulse, sensor
-count, excitation kind).
+Configuration errors raise one-line ValueErrors before anything is traced (`prepare_test`, once per
+call); one program is compiled per (segment count, rig, method, integrator, substeps, samples covering
+the hammer pulse, excitation kind).
 """
 
 from __future__ import annotations
@@ -20,42 +21,24 @@ import jax.numpy as jnp
 import numpy as np
 
 from .cable import Cable
-from .dynamics import INTEGRATORS, Response, linear_response, pulse_sample_count, resolve_substeps, simulate
+from .dynamics import Response, linear_response, pulse_sample_count, resolve_substeps, simulate
 from .identify import IdentifiedModes, Stabilisation, frf_h1, identify_modes, stabilisation
-from .loads import Hammer, as_excitation, check_position
+from .integrators import GeneralisedAlpha
+from .loads import as_excitation
 from .modal import Modes, modes
-from .model import Discretisation, EndCondition, discretise
+from .model import Discretisation, discretise
+from .rig import Rig
 from .statics import Equilibrium, check_tension, equilibrium
 
 __all__ = [
-    "paper_sensors_m",
     "time_response",
     "response_at",
-    "check_sampling",
-    "check_test",
+    "PreparedTest",
+    "prepare_test",
     "check_band",
     "ModalTest",
     "modal_test",
 ]
-
-
-def paper_sensors_m(cable: Cable) -> np.ndarray:
-    """The paper's accelerometer positions as arclengths from the left support [m]: midspan (which is
-    also 1.8 m from the right end of the 3.6 m cable) and 0.3 m from the right end."""
-    span = float(np.asarray(cable.span_m))
-    return np.array([0.5 * span, span - 0.3])
-
-
-def check_sampling(duration_s: float, sample_rate_hz: float) -> int:
-    """Sample count ``round(duration * rate) + 1``; ValueError for a bad duration or rate."""
-    if not (np.isfinite(sample_rate_hz) and sample_rate_hz > 0):
-        raise ValueError(f"sample_rate_hz={sample_rate_hz!r} is invalid: it must be a positive number")
-    if not (np.isfinite(duration_s) and duration_s > 0):
-        raise ValueError(f"duration_s={duration_s!r} is invalid: it must be a positive number of seconds")
-    count = int(round(duration_s * sample_rate_hz)) + 1
-    if count < 8:
-        raise ValueError(f"duration_s={duration_s!r} is invalid: it holds fewer than 8 samples at {sample_rate_hz} Hz")
-    return count
 
 
 def response_at(
@@ -67,9 +50,8 @@ def response_at(
     sample_interval_s,
     sample_count: int,
     linear: bool = False,
+    solver=None,
     substeps: int | None = None,
-    rho_inf: float = 0.8,
-    integrator: str = "generalised-alpha",
     pulse_samples: int | None = None,
 ) -> Response:
     """The response to ``excitation`` of the cable pre-tensioned to ``eq`` (unbatched, un-jitted; the
@@ -80,39 +62,56 @@ def response_at(
     if linear:
         response = linear_response(cable, eq, disc, y0, sensors_m, sample_interval_s, sample_count, hammer)
     else:
-        response, _ = simulate(cable, eq, disc, y0, sensors_m, sample_interval_s, sample_count, hammer, substeps,
-                               rho_inf, integrator, pulse_samples)
+        response, _ = simulate(cable, eq, disc, y0, sensors_m, sample_interval_s, sample_count, hammer, solver,
+                               substeps, pulse_samples)
     return eqx.tree_at(lambda r: r.ok, response, response.ok & start_ok)
 
 
-@eqx.filter_jit
-def _time_response(cable, tension_n, disc, excitation, sensors_m, sample_interval_s, sample_count, linear,
-                   substeps, rho_inf, integrator, pulse_samples):
-    eq = equilibrium(cable, tension_n, disc)
-    return response_at(cable, eq, disc, excitation, sensors_m, sample_interval_s, sample_count, linear,
-                       substeps, rho_inf, integrator, pulse_samples)
+@dataclass(frozen=True)
+class PreparedTest:
+    """A validated virtual test: the discretisation, the rig, the sensor arclengths ``(k,)`` [m], the
+    integrator instance, its steps per sample and the samples covering the hammer pulse (all static; for
+    the linearised response the integrator settings are fixed, since none of them enters it)."""
+
+    disc: Discretisation
+    rig: Rig
+    sensors_m: np.ndarray
+    linear: bool
+    solver: object
+    substeps: int
+    pulse_samples: int
 
 
-def check_test(cable, tension_n, excitation, segment_count, sensors_m, duration_s, sample_rate_hz, substeps,
-               rho_inf, end_condition, integrator="generalised-alpha"):
-    """Validate a virtual test before anything is traced; returns (discretisation, sample count, sensor
-    arclengths ``(k,)`` as numpy, steps per sample, samples covering the hammer pulse)."""
+def prepare_test(cable: Cable, tension_n, excitation, segment_count: int, rig: Rig | None = None,
+                 solver=None, substeps: int | None = None, linear: bool = False) -> PreparedTest:
+    """Validate a virtual test before anything is traced (``tension_n=None``: the tensions are checked
+    elsewhere, as for a batch)."""
     if not isinstance(cable, Cable):
         raise TypeError(f"cable must be a jaxcable.Cable, not {type(cable).__name__}")
-    disc = discretise(segment_count, end_condition=end_condition)
+    rig = Rig() if rig is None else rig
+    if not isinstance(rig, Rig):
+        raise TypeError(f"rig must be a jaxcable.Rig, not {type(rig).__name__}")
+    disc = discretise(segment_count, end_condition=rig.end_condition)
     cable.validate()
-    if tension_n is not None:  # None: a test set up for tensions checked elsewhere (a batch)
+    if tension_n is not None:
         check_tension(cable, tension_n)
-    sample_count = check_sampling(duration_s, sample_rate_hz)
-    substeps = resolve_substeps(integrator, substeps)
-    if not 0.0 <= rho_inf <= 1.0:
-        raise ValueError(f"rho_inf={rho_inf!r} is invalid: it must lie in [0, 1]")
-    sensors = paper_sensors_m(cable) if sensors_m is None else np.atleast_1d(np.asarray(sensors_m, dtype=float))
-    check_position("sensor position_m", sensors, cable)
+    solver = GeneralisedAlpha() if solver is None else solver
+    substeps = resolve_substeps(solver, substeps)
+    sensors = rig.sensors(cable)
     excitation = as_excitation(excitation)
     excitation.check(cable, disc)
-    pulse = pulse_sample_count(excitation.pulse, 1.0 / sample_rate_hz)
-    return disc, sample_count, sensors, substeps, pulse
+    pulse = pulse_sample_count(excitation.pulse, rig.sample_interval_s)
+    if linear:  # no integrator setting enters the linearised response: one program serves them all
+        solver, substeps, pulse = GeneralisedAlpha(), 1, 0
+    return PreparedTest(disc, rig, sensors, bool(linear), solver, substeps, pulse)
+
+
+@eqx.filter_jit
+def _time_response(cable, tension_n, disc, excitation, sensors_m, sample_interval_s, sample_count, linear, solver,
+                   substeps, pulse_samples):
+    eq = equilibrium(cable, tension_n, disc)
+    return response_at(cable, eq, disc, excitation, sensors_m, sample_interval_s, sample_count, linear, solver,
+                       substeps, pulse_samples)
 
 
 def check_band(band_hz, sample_rate_hz: float) -> tuple[float, float]:
@@ -128,34 +127,28 @@ def time_response(
     tension_n: float,
     excitation=None,
     segment_count: int = 30,
-    sensors_m=None,
-    duration_s: float = 2.0,
-    sample_rate_hz: float = 1000.0,
-    linear: bool = False,
+    rig: Rig | None = None,
+    solver=None,
     substeps: int | None = None,
-    rho_inf: float = 0.8,
-    end_condition: EndCondition = "pinned",
-    integrator: str = "generalised-alpha",
+    linear: bool = False,
 ) -> Response:
-    """Sensor signals of the cable tensioned to ``tension_n`` [N] and excited by ``excitation`` (a `Hammer`
-    from `jaxcable.hammer`, a `Release`, `InitialFields`, or None for rest), ``duration_s`` [s] sampled at
-    ``sample_rate_hz`` [Hz] at ``sensors_m`` (arclengths [m], default `paper_sensors_m`).
+    """Sensor signals of the cable tensioned to ``tension_n`` [N] and excited by ``excitation`` (an
+    `Excitation`: `Hammer` from `jaxcable.hammer`, `Release`, `InitialFields`, or None for `Rest`),
+    recorded as ``rig`` says (default `Rig()`: 2 s at 1 kHz at the paper's sensors, pinned ends).
 
-    ``linear=True`` gives the modal-superposition response of the linearised system instead of the
-    nonlinear solution by ``integrator`` (``"generalised-alpha"``, the robust default, or
-    ``"exponential"``, faster and more accurate at the small amplitudes of a hammer test; see
-    `dynamics.simulate`) with ``substeps`` steps per sample (default 4 for generalised-alpha, 1 for
-    exponential; spectral radius ``rho_inf`` for generalised-alpha).
+    ``solver`` is the nonlinear integrator instance: ``GeneralisedAlpha(rho_inf=0.8)`` (the robust
+    default) or ``ExponentialRK2()`` (faster and more accurate at the small amplitudes of a hammer test;
+    see `dynamics.simulate`), with ``substeps`` steps per sample (default the solver's: 4 and 1).
+    ``linear=True`` gives the modal-superposition response of the linearised system instead.
     """
-    disc, sample_count, sensors, substeps, pulse = check_test(cable, tension_n, excitation, segment_count,
-                                                              sensors_m, duration_s, sample_rate_hz, substeps,
-                                                              rho_inf, end_condition, integrator)
-    if linear:  # no integrator setting enters the linearised response: one program serves them all
-        substeps, rho_inf, integrator, pulse = 1, 0.8, INTEGRATORS[0], 0
-    return _time_response(
-        cable, jnp.float64(tension_n), disc, excitation, jnp.asarray(sensors), jnp.float64(1.0 / sample_rate_hz),
-        sample_count, bool(linear), substeps, float(rho_inf), integrator, pulse,
-    )
+    test = prepare_test(cable, tension_n, excitation, segment_count, rig, solver, substeps, linear)
+    return _run(test, cable, tension_n, excitation)
+
+
+def _run(test: PreparedTest, cable, tension_n, excitation):
+    return _time_response(cable, jnp.float64(tension_n), test.disc, excitation, jnp.asarray(test.sensors_m),
+                          jnp.float64(test.rig.sample_interval_s), test.rig.sample_count, test.linear, test.solver,
+                          test.substeps, test.pulse_samples)
 
 
 @dataclass(frozen=True)
@@ -173,48 +166,45 @@ class ModalTest:
 
 @eqx.filter_jit
 def _modal_test_run(cable, tension_n, disc, excitation, sensors_m, sample_interval_s, sample_count, linear,
-                    integrator, pulse_samples, model_count):
+                    solver, substeps, pulse_samples, model_count):
     """The hammer test's response and the model's modes, from one equilibrium."""
     eq = equilibrium(cable, tension_n, disc)
     response = response_at(cable, eq, disc, excitation, sensors_m, sample_interval_s, sample_count, linear,
-                           integrator=integrator, pulse_samples=pulse_samples)
+                           solver, substeps, pulse_samples)
     return response, modes(cable, eq, disc, model_count)
 
 
 def modal_test(
     cable: Cable,
     tension_n: float,
-    excitation: Hammer,
+    excitation,
     segment_count: int = 30,
-    sensors_m=None,
-    duration_s: float = 4.0,
-    sample_rate_hz: float = 1000.0,
+    rig: Rig | None = None,
+    solver=None,
+    linear: bool = False,
     band_hz=(1.0, 25.0),
     orders=range(4, 41, 2),
     window_decay_1_s: float | None = None,
-    linear: bool = False,
     model_count: int = 8,
-    integrator: str = "generalised-alpha",
-    end_condition: EndCondition = "pinned",
 ) -> ModalTest:
     """Hammer test -> H1 FRFs of the accelerations -> LSCF stabilisation diagram -> modes, compared with
-    the eigen-analysis at the same equilibrium (solved once for both).  The exponential window defaults
-    to a decay to 1 % at the end of the record (its damping is removed from the identified poles)."""
+    the eigen-analysis at the same equilibrium (solved once for both).  ``rig`` defaults to
+    ``Rig(duration_s=4.0)``; the exponential window defaults to a decay to 1 % at the end of the record
+    (its damping is removed from the identified poles)."""
+    from .loads import Hammer
+
     if not isinstance(excitation, Hammer):
         raise TypeError(f"excitation must be a Hammer for a modal test, not {type(excitation).__name__}")
-    disc, sample_count, sensors, _, pulse = check_test(cable, tension_n, excitation, segment_count, sensors_m,
-                                                       duration_s, sample_rate_hz, None, 0.8, end_condition,
-                                                       integrator)
-    lo, hi = check_band(band_hz, sample_rate_hz)
-    if linear:
-        integrator, pulse = INTEGRATORS[0], 0
+    rig = Rig(duration_s=4.0) if rig is None else rig
+    test = prepare_test(cable, tension_n, excitation, segment_count, rig, solver, None, linear)
+    lo, hi = check_band(band_hz, rig.sample_rate_hz)
     count = min(model_count, segment_count - 1)
-    response, model = _modal_test_run(cable, jnp.float64(tension_n), disc, excitation, jnp.asarray(sensors),
-                                      jnp.float64(1.0 / sample_rate_hz), sample_count, bool(linear), integrator,
-                                      pulse, int(count))
-    decay = np.log(100.0) / duration_s if window_decay_1_s is None else float(window_decay_1_s)
-    frf = frf_h1(np.asarray(response.force_n), np.asarray(response.acceleration_m_s2),
-                 1.0 / sample_rate_hz, decay)
+    response, model = _modal_test_run(cable, jnp.float64(tension_n), test.disc, excitation,
+                                      jnp.asarray(test.sensors_m), jnp.float64(rig.sample_interval_s),
+                                      rig.sample_count, test.linear, test.solver, test.substeps,
+                                      test.pulse_samples, int(count))
+    decay = np.log(100.0) / rig.duration_s if window_decay_1_s is None else float(window_decay_1_s)
+    frf = frf_h1(np.asarray(response.force_n), np.asarray(response.acceleration_m_s2), rig.sample_interval_s, decay)
     diagram = stabilisation(frf, band_hz, orders)
     found = identify_modes(diagram)
     model_f = np.asarray(model.frequency_hz)

@@ -29,7 +29,9 @@ import numpy as np
 
 from .cable import Cable
 from .files import csv_text, json_ready, write_atomically
+from .integrators import INTEGRATORS
 from .modal import KIND_NAMES
+from .rig import Rig
 
 __all__ = ["excitation_from", "run_simulate", "run_modaltest"]
 
@@ -76,20 +78,21 @@ def _response_csv(response) -> str:
     return csv_text(header, [[f"{v:.10g}" for v in row] for row in table])
 
 
-def run_simulate(cable: Cable, tension_n: float, segments: int, excitation, description: dict, sensors_m,
-                 duration_s: float, sample_rate_hz: float, linear: bool, plot_path=None, csv_path=None,
-                 progress=None, integrator: str = "generalised-alpha", end_condition: str = "pinned") -> dict:
-    """Run `time_response` and return the ``simulate`` JSON object; write the optional files."""
-    from .experiment import check_test, time_response
+def run_simulate(cable: Cable, tension_n: float, segments: int, excitation, description: dict, rig: Rig,
+                 linear: bool, integrator: str = "generalised-alpha", plot_path=None, csv_path=None,
+                 progress=None) -> dict:
+    """Run `time_response` on ``rig`` with the integrator named ``integrator`` (see `INTEGRATORS`) and
+    return the ``simulate`` JSON object; write the optional files."""
+    from .experiment import prepare_test, time_response
 
-    check_test(cable, tension_n, excitation, segments, sensors_m, duration_s, sample_rate_hz, None, 0.8,
-               end_condition, integrator)
+    solver = INTEGRATORS[integrator]()
+    prepare_test(cable, tension_n, excitation, segments, rig, solver, None, linear)  # before any progress line
+    duration_s, sample_rate_hz, end_condition = rig.duration_s, rig.sample_rate_hz, rig.end_condition
     start = time.perf_counter()
     if progress:
         progress(f"simulating {duration_s:g} s at {tension_n:g} N ({'linear' if linear else integrator}; "
                  "the first call compiles, ~10 s)")
-    response = time_response(cable, tension_n, excitation, segments, sensors_m, duration_s, sample_rate_hz, linear,
-                             end_condition=end_condition, integrator=integrator)
+    response = time_response(cable, tension_n, excitation, segments, rig, solver, linear=linear)
     if not bool(response.ok):
         raise ValueError(f"tension={tension_n!r}: the simulation failed (equilibrium or integrator did not converge)")
     wall = time.perf_counter() - start
@@ -117,23 +120,23 @@ def run_simulate(cable: Cable, tension_n: float, segments: int, excitation, desc
     return json_ready(out)
 
 
-def run_modaltest(cable: Cable, tension_n: float, segments: int, excitation, description: dict, sensors_m,
-                  duration_s: float, sample_rate_hz: float, linear: bool, band_hz, plot_path=None,
-                  progress=None, integrator: str = "generalised-alpha", end_condition: str = "pinned") -> dict:
-    """Run `modal_test` and return the ``modaltest`` JSON object; write the optional figure."""
-    from .experiment import check_band, check_test, modal_test
+def run_modaltest(cable: Cable, tension_n: float, segments: int, excitation, description: dict, rig: Rig,
+                  linear: bool, band_hz, integrator: str = "generalised-alpha", plot_path=None,
+                  progress=None) -> dict:
+    """Run `modal_test` on ``rig`` and return the ``modaltest`` JSON object; write the optional figure."""
+    from .experiment import check_band, modal_test, prepare_test
     from .loads import Hammer
 
     if not isinstance(excitation, Hammer):
         raise ValueError("a modal test needs a hammer (--hammer-segment or --hammer-position), not --release-mass")
-    check_test(cable, tension_n, excitation, segments, sensors_m, duration_s, sample_rate_hz, None, 0.8,
-               end_condition, integrator)
-    check_band(band_hz, sample_rate_hz)
+    solver = INTEGRATORS[integrator]()
+    prepare_test(cable, tension_n, excitation, segments, rig, solver, None, linear)  # before any progress line
+    duration_s, end_condition = rig.duration_s, rig.end_condition
+    check_band(band_hz, rig.sample_rate_hz)
     start = time.perf_counter()
     if progress:
         progress(f"hammer test of {duration_s:g} s at {tension_n:g} N, then LSCF (the first call compiles)")
-    test = modal_test(cable, tension_n, excitation, segments, sensors_m, duration_s, sample_rate_hz,
-                      tuple(band_hz), linear=linear, integrator=integrator, end_condition=end_condition)
+    test = modal_test(cable, tension_n, excitation, segments, rig, solver, linear, tuple(band_hz))
     if not bool(test.response.ok):
         raise ValueError(f"tension={tension_n!r}: the simulation failed (equilibrium or integrator did not converge)")
     found, model, diagram = test.identified, test.model, test.diagram

@@ -29,7 +29,8 @@ import jax
 import jax.numpy as jnp
 from jax.flatten_util import ravel_pytree
 
-__all__ = ["GeneralisedAlpha", "ExponentialRK2", "ExponentialPropagator", "exponential_propagator"]
+__all__ = ["GeneralisedAlpha", "ExponentialRK2", "ExponentialPropagator", "exponential_propagator", "INTEGRATORS",
+           "integrator_name"]
 
 
 def _acceleration_jacobian(terms, t0, y0, args) -> tuple[jax.Array, jax.Array]:
@@ -66,6 +67,8 @@ class GeneralisedAlpha(diffrax.AbstractSolver):
     newton_atol: float = 1e-10
     max_newton_steps: int = 12
 
+    #: steps per sample of a time response when none are given (~0.2 % error on a 1 kHz hammer test)
+    default_substeps: ClassVar[int] = 4
     term_structure: ClassVar = diffrax.AbstractTerm
     interpolation_cls: ClassVar[Callable[..., diffrax.AbstractLocalInterpolation]] = (
         diffrax.ThirdOrderHermitePolynomialInterpolation
@@ -255,6 +258,8 @@ class ExponentialRK2(diffrax.AbstractSolver):
 
     propagator: ExponentialPropagator | None = None
 
+    #: steps per sample of a time response when none are given (~0.04 % error on a 1 kHz hammer test)
+    default_substeps: ClassVar[int] = 1
     term_structure: ClassVar = diffrax.AbstractTerm
     interpolation_cls: ClassVar[Callable[..., diffrax.AbstractLocalInterpolation]] = (
         diffrax.ThirdOrderHermitePolynomialInterpolation
@@ -302,3 +307,12 @@ class ExponentialRK2(diffrax.AbstractSolver):
 def _balanced(prop: ExponentialPropagator, y) -> jax.Array:
     """``(2N,)`` balanced coordinates ``(omega (q - q0), v)`` of the state ``y = (q, v)``."""
     return prop.scale * (jnp.concatenate([ravel_pytree(y[0])[0], ravel_pytree(y[1])[0]]) - prop.origin)
+
+
+#: The nonlinear integrators by their command-line names.
+INTEGRATORS = {"generalised-alpha": GeneralisedAlpha, "exponential": ExponentialRK2}
+
+
+def integrator_name(solver) -> str:
+    """The command-line name of an integrator instance (see `INTEGRATORS`)."""
+    return next(name for name, kind in INTEGRATORS.items() if isinstance(solver, kind))

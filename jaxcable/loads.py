@@ -23,6 +23,7 @@ import numpy as np
 
 from .cable import Cable
 from .model import Discretisation
+from .rig import check_position
 from .statics import Equilibrium, weighted_equilibrium
 
 __all__ = [
@@ -34,20 +35,8 @@ __all__ = [
     "release",
     "InitialFields",
     "initial_state",
-    "check_position",
     "as_excitation",
 ]
-
-
-def check_position(name: str, arclength_m, cable: Cable) -> None:
-    """Raise ValueError (before tracing) unless ``0 <= arclength_m <= span``."""
-    if isinstance(arclength_m, jax.core.Tracer) or isinstance(cable.span_m, jax.core.Tracer):
-        return
-    s = np.atleast_1d(np.asarray(arclength_m, dtype=float))
-    span = float(np.max(np.asarray(cable.span_m)))
-    bad = ~np.isfinite(s) | (s < 0) | (s > span)
-    if np.any(bad):
-        raise ValueError(f"{name}={float(s[bad][0])!r} is invalid: it must lie on the cable, in [0, {span:g}] m")
 
 
 class Excitation(eqx.Module):

@@ -105,7 +105,7 @@ def load_study(path: str | Path) -> dict:
 
 def _tension_sweep(study: dict, progress):
     from .modal import ANTISYMMETRIC, KIND_NAMES, SYMMETRIC
-    from .sweep import sweep, track_modes
+    from .sweeps import sweep, track_modes
     from .theory import irvine_lambda2, irvine_symmetric_frequencies_hz, taut_string_antisymmetric_frequencies_hz
 
     cable, count = study["cable_object"], study["modes"]

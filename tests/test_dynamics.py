@@ -188,7 +188,8 @@ def _free_vibration(cable, tension, fields, sample_count, rho_inf):
     disc = jc.discretise(N)
     eq = equilibrium(cable, tension, disc)
     y0 = initial_state(eq, fields.displacement, fields.velocity)
-    response, states = simulate(cable, eq, disc, y0, jnp.asarray(SENSORS), 1e-3, sample_count, rho_inf=rho_inf)
+    response, states = simulate(cable, eq, disc, y0, jnp.asarray(SENSORS), 1e-3, sample_count,
+                                solver=jc.GeneralisedAlpha(rho_inf=rho_inf))
     motion = Motion(cable, disc, eq.stretch_m)
     energy = jax.vmap(lambda q, v: mechanical_energy((q, v), motion))(*states)
     return response, energy
@@ -246,7 +247,7 @@ def hammer_responses():
         out[name + "_linear"] = jc.time_response(DAMPED, TENSION, ham, N, linear=True)
     out["small_fine"] = jc.time_response(DAMPED, TENSION, small, N, substeps=8)
     out["small_coarse"] = jc.time_response(DAMPED, TENSION, small, N, substeps=2)
-    out["small_exponential"] = jc.time_response(DAMPED, TENSION, small, N, substeps=1, integrator="exponential")
+    out["small_exponential"] = jc.time_response(DAMPED, TENSION, small, N, solver=jc.ExponentialRK2(), substeps=1)
     return out
 
 
@@ -319,7 +320,7 @@ def test_release_starts_from_the_loaded_equilibrium():
     assert bool(loaded.converged) and float(loaded.tension_n) > TENSION
     actual = np.asarray(loaded.coordinates - eq.coordinates).reshape(-1)
     assert np.linalg.norm(actual - linear) < 0.01 * np.linalg.norm(linear)
-    response = jc.time_response(DAMPED, TENSION, jc.release(DAMPED, mass), N, duration_s=0.5, linear=True)
+    response = jc.time_response(DAMPED, TENSION, jc.release(DAMPED, mass), N, jc.Rig(duration_s=0.5), linear=True)
     rest = float(jc.material_point(loaded.coordinates, 1.8, DAMPED, jc.discretise(N))[1]
                  - jc.material_point(eq.coordinates, 1.8, DAMPED, jc.discretise(N))[1])
     assert abs(float(response.displacement_m[0, 0]) / rest - 1) < 1e-4  # modes above 450 Hz are cut
@@ -331,25 +332,32 @@ def test_batched_response_equals_single_calls_and_masks_failures():
     (lax.map); a NaN tension (past validation) flags only its own element."""
     ham = jc.hammer(DAMPED, N, segment=7, peak_n=0.1)
     tensions = np.array([200.0, 300.0, 400.0])
-    batch = jc.response_sweep(DAMPED, tensions, ham, N, linear=True, duration_s=0.5)
+    rig = jc.Rig(duration_s=0.5)
+    batch = jc.response_sweep(DAMPED, tensions, ham, N, rig, linear=True)
     for i, t in enumerate(tensions):
-        single = jc.time_response(DAMPED, t, ham, N, linear=True, duration_s=0.5)
+        single = jc.time_response(DAMPED, t, ham, N, rig, linear=True)
         assert np.allclose(batch.acceleration_m_s2[i], single.acceleration_m_s2, rtol=1e-9,
                            atol=1e-9 * np.max(np.abs(single.acceleration_m_s2)))
     assert np.all(batch.ok)
-    looped = jc.response_sweep(DAMPED, tensions, ham, N, linear=True, duration_s=0.5, batch_size=2)
+    looped = jc.response_sweep(DAMPED, tensions, ham, N, rig, linear=True, batch_size=2)
     assert np.allclose(looped.acceleration_m_s2, batch.acceleration_m_s2, rtol=1e-9,
                        atol=1e-9 * np.max(np.abs(batch.acceleration_m_s2)))
-    problem = jc.response_problem(DAMPED, ham, N, linear=True, duration_s=0.5)  # the engine, unvalidated
+    problem = jc.response_problem(DAMPED, ham, N, rig, linear=True)  # the engine, unvalidated
     bad = jc.run_batch(problem, jc.plan_batch(DAMPED, np.array([200.0, np.nan, 400.0]), N))
     assert list(np.asarray(bad.ok)) == [True, False, True]
     assert np.allclose(bad.acceleration_m_s2[0], batch.acceleration_m_s2[0], rtol=1e-12, atol=1e-12)
 
 
-def test_bad_integrator_and_batch_size_are_named():
+def test_bad_solver_rig_and_batch_size_are_named():
     ham = jc.hammer(DAMPED, N, segment=7)
-    with pytest.raises(ValueError, match="integrator='rk4' is invalid"):
-        jc.time_response(DAMPED, TENSION, ham, N, integrator="rk4")
+    with pytest.raises(TypeError, match="^solver='rk4' is invalid: use an integrator instance"):
+        jc.time_response(DAMPED, TENSION, ham, N, solver="rk4")
+    with pytest.raises(ValueError, match="^duration_s=0.001 is invalid: it holds fewer than 8 samples"):
+        jc.Rig(duration_s=1e-3)
+    with pytest.raises(ValueError, match="^end_condition='glued' is invalid"):
+        jc.Rig(end_condition="glued")
+    with pytest.raises(ValueError, match=r"^sensor position_m=9.0 is invalid"):
+        jc.time_response(DAMPED, TENSION, ham, N, jc.Rig(sensors_m=[1.0, 9.0]))
     with pytest.raises(ValueError, match="batch_size=0 is invalid"):
         jc.response_sweep(DAMPED, [200.0, 300.0], ham, N, batch_size=0)
 
@@ -369,8 +377,8 @@ def test_response_loss_gradients_match_finite_differences():
     forward mode through the nonlinear integration against steps of 1e-3 times the value (rtol 1e-3: the
     Newton tolerance, 1e-7 of the velocities, leaves noise in the loss that smaller steps amplify)."""
     base = jnp.array([2.8e-3, 0.47])
-    target = jc.time_response(DAMPED, TENSION, jc.hammer(DAMPED, N, segment=7, peak_n=0.1), N, linear=True,
-                              duration_s=0.3).acceleration_m_s2 * 1.01
+    target = jc.time_response(DAMPED, TENSION, jc.hammer(DAMPED, N, segment=7, peak_n=0.1), N, jc.Rig(duration_s=0.3),
+                              linear=True).acceleration_m_s2 * 1.01
     for linear, derivative, rel, rtol in ((True, jax.grad, np.sqrt(np.finfo(float).eps), 1e-6),
                                           (False, jax.jacfwd, 1e-3, 1e-3)):
         loss = jax.jit(lambda d, lin=linear: _loss(d, target, lin))

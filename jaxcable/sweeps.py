@@ -23,9 +23,10 @@ import numpy as np
 from .batching import broadcast_cable, plan_batch, run_batch
 from .cable import Cable
 from .dynamics import Response
-from .experiment import check_test, response_at
+from .experiment import prepare_test, response_at
 from .modal import Modes
 from .model import EndCondition, discretise, mass_diagonal
+from .rig import Rig
 from .solve import ModesProblem
 from .statics import Equilibrium, check_tension, equilibrium
 
@@ -217,26 +218,22 @@ class ResponseProblem(eqx.Module):
     shares one excitation and one set of sensors, so this costs one compile per distinct test.)"""
 
     size: int = eqx.field(static=True)
-    end_condition: str = eqx.field(static=True)
+    rig: Rig = eqx.field(static=True)
     excitation_leaves: tuple = eqx.field(static=True)
     excitation_def: object = eqx.field(static=True)
     sensors_m: tuple = eqx.field(static=True)
-    sample_interval_s: float = eqx.field(static=True)
-    sample_count: int = eqx.field(static=True)
     linear: bool = eqx.field(static=True)
+    solver: object = eqx.field(static=True)
     substeps: int = eqx.field(static=True)
-    rho_inf: float = eqx.field(static=True)
-    integrator: str = eqx.field(static=True)
     pulse_samples: int | None = eqx.field(static=True)
 
     def __call__(self, cable: Cable, tension_n, segment_count) -> Response:
-        disc = discretise(segment_count, size=self.size, end_condition=self.end_condition)
+        disc = discretise(segment_count, size=self.size, end_condition=self.rig.end_condition)
         excitation = jax.tree_util.tree_unflatten(self.excitation_def,
                                                   [np.asarray(x) for x in self.excitation_leaves])
         eq = equilibrium(cable, tension_n, disc)
-        return response_at(cable, eq, disc, excitation, np.asarray(self.sensors_m), self.sample_interval_s,
-                           self.sample_count, self.linear, self.substeps, self.rho_inf, self.integrator,
-                           self.pulse_samples)
+        return response_at(cable, eq, disc, excitation, np.asarray(self.sensors_m), self.rig.sample_interval_s,
+                           self.rig.sample_count, self.linear, self.solver, self.substeps, self.pulse_samples)
 
 
 def response_sweep(
@@ -244,15 +241,11 @@ def response_sweep(
     tension_n,
     excitation=None,
     segment_count: int = 30,
-    sensors_m=None,
-    duration_s: float = 2.0,
-    sample_rate_hz: float = 1000.0,
-    linear: bool = False,
+    rig: Rig | None = None,
+    solver=None,
     substeps: int | None = None,
-    rho_inf: float = 0.8,
-    end_condition: EndCondition = "pinned",
+    linear: bool = False,
     devices=None,
-    integrator: str = "generalised-alpha",
     batch_size: int | None = None,
 ) -> Response:
     """`experiment.time_response` for ``B`` tensions (and any ``(B,)`` cable fields) in one vmapped program,
@@ -267,30 +260,15 @@ def response_sweep(
     if batch_size is not None and (int(batch_size) != batch_size or batch_size < 1):
         raise ValueError(f"batch_size={batch_size!r} is invalid: it must be None or an integer >= 1")
     check_tension(cable, batch.tension_n)
-    problem = response_problem(cable, excitation, segment_count, sensors_m, duration_s, sample_rate_hz, linear,
-                               substeps, rho_inf, end_condition, integrator)
+    problem = response_problem(cable, excitation, segment_count, rig, solver, substeps, linear)
     return run_batch(problem, batch, devices=devices, batch_size=batch_size)
 
 
-def response_problem(
-    cable: Cable,
-    excitation=None,
-    segment_count: int = 30,
-    sensors_m=None,
-    duration_s: float = 2.0,
-    sample_rate_hz: float = 1000.0,
-    linear: bool = False,
-    substeps: int | None = None,
-    rho_inf: float = 0.8,
-    end_condition: EndCondition = "pinned",
-    integrator: str = "generalised-alpha",
-) -> ResponseProblem:
+def response_problem(cable: Cable, excitation=None, segment_count: int = 30, rig: Rig | None = None, solver=None,
+                     substeps: int | None = None, linear: bool = False) -> ResponseProblem:
     """The validated `ResponseProblem` of a virtual test (arguments as `response_sweep`), for
     `batching.run_batch` over any batch of tensions and cables (which it does not check)."""
-    disc, sample_count, sensors, substeps, pulse = check_test(cable, None, excitation, segment_count, sensors_m,
-                                                              duration_s, sample_rate_hz, substeps, rho_inf,
-                                                              end_condition, integrator)
+    test = prepare_test(cable, None, excitation, segment_count, rig, solver, substeps, linear)
     leaves, treedef = jax.tree_util.tree_flatten(excitation)
-    return ResponseProblem(disc.size, end_condition, tuple(_frozen(x) for x in leaves), treedef, _frozen(sensors),
-                           float(1.0 / sample_rate_hz), sample_count, bool(linear), substeps, float(rho_inf),
-                           integrator, pulse)
+    return ResponseProblem(test.disc.size, test.rig, tuple(_frozen(x) for x in leaves), treedef,
+                           _frozen(test.sensors_m), test.linear, test.solver, test.substeps, test.pulse_samples)

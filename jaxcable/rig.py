@@ -1,0 +1,87 @@
+"""The set-up of a virtual test: what the data acquisition records and how the cable is held.
+
+`Rig` is a small option object, validated when it is built (one-line ValueErrors naming the field), that
+replaces the duration / sample rate / sensors / end condition arguments of every time-response function.
+All its fields set shapes or code paths and are static; the sensor positions are passed to compiled
+programs as values.
+"""
+
+from __future__ import annotations
+
+import math
+
+import equinox as eqx
+import numpy as np
+
+from .cable import Cable
+
+__all__ = ["Rig", "paper_sensors_m", "check_position", "MIN_SAMPLES"]
+
+MIN_SAMPLES = 8  # fewest samples a record may hold
+
+
+def paper_sensors_m(cable: Cable) -> np.ndarray:
+    """The paper's accelerometer positions as arclengths from the left support [m]: midspan (which is
+    also 1.8 m from the right end of the 3.6 m cable) and 0.3 m from the right end."""
+    span = float(np.asarray(cable.span_m))
+    return np.array([0.5 * span, span - 0.3])
+
+
+def check_position(name: str, arclength_m, cable: Cable) -> None:
+    """Raise ValueError (before tracing) unless ``0 <= arclength_m <= span``."""
+    import jax
+
+    if isinstance(arclength_m, jax.core.Tracer) or isinstance(cable.span_m, jax.core.Tracer):
+        return
+    s = np.atleast_1d(np.asarray(arclength_m, dtype=float))
+    span = float(np.max(np.asarray(cable.span_m)))
+    bad = ~np.isfinite(s) | (s < 0) | (s > span)
+    if np.any(bad):
+        raise ValueError(f"{name}={float(s[bad][0])!r} is invalid: it must lie on the cable, in [0, {span:g}] m")
+
+
+def _sensors(value):
+    return None if value is None else tuple(float(s) for s in np.atleast_1d(np.asarray(value, dtype=float)))
+
+
+class Rig(eqx.Module):
+    """A virtual test set-up.
+
+    Attributes:
+        duration_s: record length [s]; the record holds ``round(duration * rate) + 1`` samples (>= 8).
+        sample_rate_hz: sampling rate [Hz].
+        sensors_m: sensor positions as arclengths from the left support [m]; None: `paper_sensors_m`.
+        end_condition: ``"pinned"`` or ``"clamped"`` ends.
+    """
+
+    duration_s: float = eqx.field(static=True, default=2.0, converter=float)
+    sample_rate_hz: float = eqx.field(static=True, default=1000.0, converter=float)
+    sensors_m: tuple | None = eqx.field(static=True, default=None, converter=_sensors)
+    end_condition: str = eqx.field(static=True, default="pinned")
+
+    def __check_init__(self):
+        if not (math.isfinite(self.sample_rate_hz) and self.sample_rate_hz > 0):
+            raise ValueError(f"sample_rate_hz={self.sample_rate_hz!r} is invalid: it must be a positive number")
+        if not (math.isfinite(self.duration_s) and self.duration_s > 0):
+            raise ValueError(f"duration_s={self.duration_s!r} is invalid: it must be a positive number of seconds")
+        if self.sample_count < MIN_SAMPLES:
+            raise ValueError(f"duration_s={self.duration_s!r} is invalid: it holds fewer than {MIN_SAMPLES} samples "
+                             f"at {self.sample_rate_hz:g} Hz")
+        if self.end_condition not in ("pinned", "clamped"):
+            raise ValueError(f"end_condition={self.end_condition!r} is invalid: use 'pinned' or 'clamped'")
+        if self.sensors_m is not None and (not self.sensors_m or not all(map(math.isfinite, self.sensors_m))):
+            raise ValueError(f"sensors_m={self.sensors_m!r} is invalid: give one or more finite arclengths [m]")
+
+    @property
+    def sample_count(self) -> int:
+        return int(round(self.duration_s * self.sample_rate_hz)) + 1
+
+    @property
+    def sample_interval_s(self) -> float:
+        return 1.0 / self.sample_rate_hz
+
+    def sensors(self, cable: Cable) -> np.ndarray:
+        """Sensor arclengths ``(k,)`` [m] on ``cable``; ValueError for one off the cable."""
+        sensors = paper_sensors_m(cable) if self.sensors_m is None else np.asarray(self.sensors_m)
+        check_position("sensor position_m", sensors, cable)
+        return sensors
