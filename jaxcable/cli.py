@@ -368,11 +368,18 @@ def main(argv: list[str] | None = None) -> int:
     except (ValueError, CliError, TypeError) as exc:
         print(f"jaxcable: error: {exc}", file=sys.stderr)
         return 2
-    if args.json:
-        json.dump(out, sys.stdout)
-        sys.stdout.write("\n")
-    else:
-        args.show(out)
+    try:
+        if args.json:
+            json.dump(out, sys.stdout)
+            sys.stdout.write("\n")
+        else:
+            args.show(out)
+        sys.stdout.flush()
+    except BrokenPipeError:  # the reader closed the pipe (``| head``): stop quietly, as Unix tools do
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())  # so that the interpreter's last flush finds no broken pipe
+        os.close(devnull)
+        return 141
     return 0
 
 

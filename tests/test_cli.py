@@ -127,3 +127,15 @@ def test_bad_input_end_to_end_in_a_fresh_process(tmp_path):
     assert err.strip().splitlines() == [
         "jaxcable: error: tension_n=-5.0 is invalid: it must be a positive finite number"]
     assert os.listdir(tmp_path) == []
+
+
+def test_a_closed_pipe_ends_quietly(monkeypatch, capsys):
+    """``jaxcable modes --json | head -c 10``: the reader goes away; exit 141 (SIGPIPE's), no traceback."""
+    read_end, write_end = os.pipe()
+    os.close(read_end)
+    with os.fdopen(write_end, "w") as closed:
+        monkeypatch.setattr("sys.stdout", closed)
+        code = main(["modes", "--tension", "350", "--segments", "6", "--count", "2", "--json"])
+        monkeypatch.undo()
+    assert code == 141
+    assert capsys.readouterr().err == ""
