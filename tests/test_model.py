@@ -77,3 +77,29 @@ def test_straight_chain_at_rest_is_unstrained_and_padding_is_inert():
     # Moving a padding segment changes the energy only by its own inert term.
     moved = q.at[6].set(jnp.array([1.0, 2.0, 3.0]))
     assert float(potential_energy(moved, 0.0, cable, disc)) == pytest.approx(-0.5 * 14.0, rel=1e-14)
+
+
+def test_support_reactions_balance_the_weight_and_match_the_wall_springs(state):
+    """At equilibrium the two anchor reactions (derivatives of the energy with respect to the anchors) hold
+    the cable's whole weight, pull apart with one horizontal tension H (statics of a free body), and equal
+    the forces of the doubled wall springs written out by hand; the load cell is the left reaction along
+    the first segment's axis."""
+    import jaxcable as jc
+
+    cable, disc, eq = state
+    q, stretch = eq.coordinates, eq.stretch_m
+    left, right = (np.asarray(f) for f in jc.support_reactions(q, stretch, cable, disc))
+    weight = float(cable.weight_per_length_n_m * cable.span_m)
+    scale = float(eq.tension_n)
+    # the cable pulls the left anchor to the right (+x, toward it) and down; equilibrium of the free body
+    np.testing.assert_allclose(left + right, [0.0, -weight], atol=1e-7 * scale)
+    assert left[0] > 0 and right[0] < 0 and left[1] < 0 and right[1] < 0
+    seg = jc.segment_constants(cable, 12)
+    defl = joint_deflections(q, stretch, cable, disc)
+    theta0 = float(q[0, 2])
+    local = 2.0 * np.array([float(seg.axial_n_m * defl.axial_m[0]), float(seg.shear_n_m * defl.shear_m[0])])
+    rotation = np.array([[np.cos(theta0), -np.sin(theta0)], [np.sin(theta0), np.cos(theta0)]])
+    np.testing.assert_allclose(left, rotation @ local, rtol=1e-10)
+    axis = np.array([np.cos(theta0), np.sin(theta0)])
+    np.testing.assert_allclose(float(jc.load_cell_force(q, stretch, cable, disc)), left @ axis, rtol=1e-12)
+    np.testing.assert_allclose(float(eq.horizontal_tension_n), left[0], rtol=1e-11)  # jitted vs eager round-off
