@@ -60,6 +60,7 @@ from .experiment import (
     modal_test as modal_test,
     prepare_test as prepare_test,
     response_at as response_at,
+    run_test as run_test,
     time_response as time_response,
 )
 from .identify import (

@@ -35,6 +35,7 @@ __all__ = [
     "response_at",
     "PreparedTest",
     "prepare_test",
+    "run_test",
     "check_band",
     "ModalTest",
     "modal_test",
@@ -107,11 +108,22 @@ def prepare_test(cable: Cable, tension_n, excitation, segment_count: int, rig: R
 
 
 @eqx.filter_jit
-def _time_response(cable, tension_n, disc, excitation, sensors_m, sample_interval_s, sample_count, linear, solver,
-                   substeps, pulse_samples):
+def _test_program(cable, tension_n, disc, excitation, sensors_m, sample_interval_s, sample_count, linear, solver,
+                  substeps, pulse_samples, model_count):
+    """The response of one virtual test and, when ``model_count`` (static) > 0, the model's lowest
+    ``model_count`` modes, both from one equilibrium."""
     eq = equilibrium(cable, tension_n, disc)
-    return response_at(cable, eq, disc, excitation, sensors_m, sample_interval_s, sample_count, linear, solver,
-                       substeps, pulse_samples)
+    response = response_at(cable, eq, disc, excitation, sensors_m, sample_interval_s, sample_count, linear, solver,
+                           substeps, pulse_samples)
+    return response, (modes(cable, eq, disc, model_count) if model_count else None)
+
+
+def run_test(test: PreparedTest, cable: Cable, tension_n, excitation, model_count: int = 0):
+    """Run a `prepare_test`-validated test (jitted): ``(Response, Modes or None)``; the modes (the lowest
+    ``model_count``) come from the same equilibrium as the response."""
+    return _test_program(cable, jnp.float64(tension_n), test.disc, excitation, jnp.asarray(test.sensors_m),
+                         jnp.float64(test.rig.sample_interval_s), test.rig.sample_count, test.linear, test.solver,
+                         test.substeps, test.pulse_samples, int(model_count))
 
 
 def check_band(band_hz, sample_rate_hz: float) -> tuple[float, float]:
@@ -142,13 +154,7 @@ def time_response(
     ``linear=True`` gives the modal-superposition response of the linearised system instead.
     """
     test = prepare_test(cable, tension_n, excitation, segment_count, rig, solver, substeps, linear)
-    return _run(test, cable, tension_n, excitation)
-
-
-def _run(test: PreparedTest, cable, tension_n, excitation):
-    return _time_response(cable, jnp.float64(tension_n), test.disc, excitation, jnp.asarray(test.sensors_m),
-                          jnp.float64(test.rig.sample_interval_s), test.rig.sample_count, test.linear, test.solver,
-                          test.substeps, test.pulse_samples)
+    return run_test(test, cable, tension_n, excitation)[0]
 
 
 @dataclass(frozen=True)
@@ -162,16 +168,6 @@ class ModalTest:
     identified: IdentifiedModes
     model: Modes
     matched: np.ndarray
-
-
-@eqx.filter_jit
-def _modal_test_run(cable, tension_n, disc, excitation, sensors_m, sample_interval_s, sample_count, linear,
-                    solver, substeps, pulse_samples, model_count):
-    """The hammer test's response and the model's modes, from one equilibrium."""
-    eq = equilibrium(cable, tension_n, disc)
-    response = response_at(cable, eq, disc, excitation, sensors_m, sample_interval_s, sample_count, linear,
-                           solver, substeps, pulse_samples)
-    return response, modes(cable, eq, disc, model_count)
 
 
 def modal_test(
@@ -199,10 +195,7 @@ def modal_test(
     test = prepare_test(cable, tension_n, excitation, segment_count, rig, solver, None, linear)
     lo, hi = check_band(band_hz, rig.sample_rate_hz)
     count = min(model_count, segment_count - 1)
-    response, model = _modal_test_run(cable, jnp.float64(tension_n), test.disc, excitation,
-                                      jnp.asarray(test.sensors_m), jnp.float64(rig.sample_interval_s),
-                                      rig.sample_count, test.linear, test.solver, test.substeps,
-                                      test.pulse_samples, int(count))
+    response, model = run_test(test, cable, tension_n, excitation, count)
     decay = np.log(100.0) / rig.duration_s if window_decay_1_s is None else float(window_decay_1_s)
     frf = frf_h1(np.asarray(response.force_n), np.asarray(response.acceleration_m_s2), rig.sample_interval_s, decay)
     diagram = stabilisation(frf, band_hz, orders)

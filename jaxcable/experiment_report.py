@@ -83,16 +83,15 @@ def run_simulate(cable: Cable, tension_n: float, segments: int, excitation, desc
                  progress=None) -> dict:
     """Run `time_response` on ``rig`` with the integrator named ``integrator`` (see `INTEGRATORS`) and
     return the ``simulate`` JSON object; write the optional files."""
-    from .experiment import prepare_test, time_response
+    from .experiment import prepare_test, run_test
 
-    solver = INTEGRATORS[integrator]()
-    prepare_test(cable, tension_n, excitation, segments, rig, solver, None, linear)  # before any progress line
+    test = prepare_test(cable, tension_n, excitation, segments, rig, INTEGRATORS[integrator](), None, linear)
     duration_s, sample_rate_hz, end_condition = rig.duration_s, rig.sample_rate_hz, rig.end_condition
     start = time.perf_counter()
     if progress:
         progress(f"simulating {duration_s:g} s at {tension_n:g} N ({'linear' if linear else integrator}; "
                  "the first call compiles, ~10 s)")
-    response = time_response(cable, tension_n, excitation, segments, rig, solver, linear=linear)
+    response, _ = run_test(test, cable, tension_n, excitation)  # validated once, before any progress line
     if not bool(response.ok):
         raise ValueError(f"tension={tension_n!r}: the simulation failed (equilibrium or integrator did not converge)")
     wall = time.perf_counter() - start

@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 
 import equinox as eqx
+import jax
 import numpy as np
 
 from .cable import Cable
@@ -29,8 +30,6 @@ def paper_sensors_m(cable: Cable) -> np.ndarray:
 
 def check_position(name: str, arclength_m, cable: Cable) -> None:
     """Raise ValueError (before tracing) unless ``0 <= arclength_m <= span``."""
-    import jax
-
     if isinstance(arclength_m, jax.core.Tracer) or isinstance(cable.span_m, jax.core.Tracer):
         return
     s = np.atleast_1d(np.asarray(arclength_m, dtype=float))

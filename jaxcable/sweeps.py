@@ -257,8 +257,6 @@ def response_sweep(
     integrators make wide batches memory-bound: the exponential integrator runs 2x faster with
     ``batch_size=1`` than vmapped 64 wide (benchmarks/RESULTS.md)."""
     batch = plan_batch(cable, tension_n, segment_count)
-    if batch_size is not None and (int(batch_size) != batch_size or batch_size < 1):
-        raise ValueError(f"batch_size={batch_size!r} is invalid: it must be None or an integer >= 1")
     check_tension(cable, batch.tension_n)
     problem = response_problem(cable, excitation, segment_count, rig, solver, substeps, linear)
     return run_batch(problem, batch, devices=devices, batch_size=batch_size)
