@@ -20,9 +20,13 @@ from .batching import (
 )
 from .blocks import (
     ChainSolver as ChainSolver,
+    assemble_block_tridiagonal as assemble_block_tridiagonal,
+    block_matvec as block_matvec,
     block_tridiagonal as block_tridiagonal,
+    factor_block_tridiagonal as factor_block_tridiagonal,
     probe_block_tridiagonal as probe_block_tridiagonal,
     solve_block_tridiagonal as solve_block_tridiagonal,
+    solve_factored as solve_factored,
 )
 from .cable import (
     DEFAULT_POISSON_RATIO as DEFAULT_POISSON_RATIO,

@@ -82,39 +82,43 @@ def block_matvec(blocks: BlockTridiagonal, x: jax.Array) -> jax.Array:
     return y.at[:-1].add(jnp.einsum("nij,nj...->ni...", upper, x[1:]))
 
 
-def _ldl3(matrix: jax.Array):
-    """LDL^T of symmetric (or complex-symmetric) ``(..., 3, 3)`` matrices, without pivoting, in closed
-    form: elementwise arithmetic that vectorises over a batch far better than batched LAPACK calls on
-    3 x 3 matrices, and backward stable for the positive definite pivots of a tensioned chain (whose
-    condition numbers reach ~1e7: axial EA/l against transverse T/l).  Returns (l10, l20, l21, d)."""
+def _lu3(matrix: jax.Array):
+    """LU of ``(..., 3, 3)`` matrices without pivoting, in closed form (Doolittle: unit lower L): elementwise
+    arithmetic that vectorises over a batch far better than batched LAPACK calls on 3 x 3 matrices.  For a
+    symmetric (or complex-symmetric) matrix it is LDL^T; it is backward stable for the positive definite
+    pivots of a tensioned chain (whose condition numbers reach ~1e7: axial EA/l against transverse T/l)
+    and for the Newton matrices of an implicit integrator, which the mass matrix dominates.
+    Returns (l10, l20, l21, u) with u the 6 entries (u00, u01, u02, u11, u12, u22)."""
     a = matrix
-    d0 = a[..., 0, 0]
-    l10 = a[..., 1, 0] / d0
-    l20 = a[..., 2, 0] / d0
-    d1 = a[..., 1, 1] - l10 * l10 * d0
-    l21 = (a[..., 2, 1] - l20 * l10 * d0) / d1
-    d2 = a[..., 2, 2] - l20 * l20 * d0 - l21 * l21 * d1
-    return l10, l20, l21, jnp.stack([d0, d1, d2], axis=-1)
+    u00, u01, u02 = a[..., 0, 0], a[..., 0, 1], a[..., 0, 2]
+    l10 = a[..., 1, 0] / u00
+    l20 = a[..., 2, 0] / u00
+    u11 = a[..., 1, 1] - l10 * u01
+    u12 = a[..., 1, 2] - l10 * u02
+    l21 = (a[..., 2, 1] - l20 * u01) / u11
+    u22 = a[..., 2, 2] - l20 * u02 - l21 * u12
+    return l10, l20, l21, (u00, u01, u02, u11, u12, u22)
 
 
-def _ldl3_solve(factor, rhs: jax.Array) -> jax.Array:
-    """Solve with the `_ldl3` factors for ``rhs (..., 3, k)``."""
-    l10, l20, l21, d = (f[..., None] for f in factor)
+def _lu3_solve(factor, rhs: jax.Array) -> jax.Array:
+    """Solve with the `_lu3` factors for ``rhs (..., 3, k)``."""
+    l10, l20, l21, u = factor
+    l10, l20, l21 = l10[..., None], l20[..., None], l21[..., None]
+    u00, u01, u02, u11, u12, u22 = (x[..., None] for x in u)
     y0 = rhs[..., 0, :]
     y1 = rhs[..., 1, :] - l10 * y0
     y2 = rhs[..., 2, :] - l20 * y0 - l21 * y1
-    z = jnp.stack([y0, y1, y2], axis=-2) / d
-    x2 = z[..., 2, :]
-    x1 = z[..., 1, :] - l21 * x2
-    x0 = z[..., 0, :] - l10 * x1 - l20 * x2
+    x2 = y2 / u22
+    x1 = (y1 - u12 * x2) / u11
+    x0 = (y0 - u01 * x1 - u02 * x2) / u00
     return jnp.stack([x0, x1, x2], axis=-2)
 
 
 def factor_block_tridiagonal(blocks: BlockTridiagonal):
-    """Block LDL^T-based LU without pivoting between blocks, for blocks of 3: returns (lower padded,
-    pivot factors, pivot^-1 upper).  Exact for any block-tridiagonal matrix whose pivots are symmetric
-    (K, and Q(lambda) = lambda^2 M + lambda C + K with symmetric M, C, K); stable for the positive
-    definite K of a tensioned chain and for Q(lambda) near its low poles, which K dominates.
+    """Block LU without pivoting, for blocks of 3: returns (lower padded, pivot factors, pivot^-1 upper).
+    Exact for any block-tridiagonal matrix with nonsingular pivots; stable for the positive definite K of
+    a tensioned chain, for Q(lambda) = lambda^2 M + lambda C + K near its low poles, which K dominates,
+    and for the Newton matrices of `GeneralisedAlpha`, which M dominates.
     """
     lower, diag, upper = blocks
     n, b, _ = diag.shape
@@ -126,8 +130,8 @@ def factor_block_tridiagonal(blocks: BlockTridiagonal):
 
     def forward(prev_gain, inputs):
         low, d, up = inputs
-        pivot = _ldl3(d - low @ prev_gain)
-        gain = _ldl3_solve(pivot, up)
+        pivot = _lu3(d - low @ prev_gain)
+        gain = _lu3_solve(pivot, up)
         return gain, (pivot, gain)
 
     _, (pivots, gains) = jax.lax.scan(forward, zeros[0], (low_pad, diag, up_pad))
@@ -142,7 +146,7 @@ def solve_factored(factors, rhs: jax.Array) -> jax.Array:
 
     def forward(prev_y, inputs):
         low, pivot, ri = inputs
-        y = _ldl3_solve(pivot, ri - low @ prev_y)
+        y = _lu3_solve(pivot, ri - low @ prev_y)
         return y, y
 
     _, y = jax.lax.scan(forward, jnp.zeros_like(r[0]), (low_pad, pivots, r))

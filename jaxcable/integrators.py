@@ -11,11 +11,14 @@ for the modes of interest alone.
 
 The implicit equations are solved by Newton's method with the Jacobian of the vector field frozen at the
 initial state (simplified Newton).  For ``y = (q, v)`` with ``q' = v`` the q-rows of the Newton system are
-eliminated exactly, leaving one dense ``(N, N)`` matrix ``alpha_m^2 I - alpha_m c J_vv - c^2 J_vq`` that is
-inverted once per solve; each Newton iteration is then one vector-field evaluation and one matrix-vector
-product.  Around a static equilibrium the frozen Jacobian is the exact tangent to first order in the
-amplitude, so the iteration contracts at a rate proportional to the amplitude (1-3 iterations at the
-amplitudes of a modal test); an iteration that fails to converge is reported in the solution's ``result``.
+eliminated exactly, leaving one matrix ``alpha_m I - c J_vv - (c^2 / alpha_m) J_vq`` for the end
+acceleration.  For the chain it is block tridiagonal, and `ChainSolver` (a lineax solver) probes it with 9
+Jacobian-vector products and factors it in O(n) once per solve; each Newton iteration is then one
+vector-field evaluation and one O(n) block solve.  Around a static equilibrium the frozen Jacobian is the
+exact tangent to first order in the amplitude, so the iteration contracts at a rate proportional to the
+amplitude (1-3 iterations at the amplitudes of a modal test); an iteration that fails to converge is
+reported in the solution's ``result``.  Why this loop and not diffrax's ``VeryChord``: see
+benchmarks/RESULTS.md (its state cannot be carried from step to step, and it always iterates twice).
 """
 
 from __future__ import annotations
@@ -27,7 +30,10 @@ import diffrax
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import lineax as lx
 from jax.flatten_util import ravel_pytree
+
+from .blocks import ChainSolver
 
 __all__ = ["GeneralisedAlpha", "ExponentialRK2", "ExponentialPropagator", "exponential_propagator", "INTEGRATORS",
            "integrator_name"]
@@ -57,6 +63,9 @@ class GeneralisedAlpha(diffrax.AbstractSolver):
             above the round-off floor of the chain's velocity increments (forces of 1e7 N/m springs on
             coordinates of ~1 m carry ~1e-9 N of round-off).
         max_newton_steps: iterations per step before the step is reported as failed.
+        linear_solver: the lineax solver of the Newton systems, factored once per solve: `ChainSolver`
+            (O(n); needs ``v`` of shape ``(size, 3)``, the chain's coordinates) or any other, e.g.
+            ``lineax.LU()`` for a system that is no chain.
 
     Use with ``diffrax.StepTo`` or ``diffrax.ConstantStepSize``: the Newton matrix is built for the first
     step's size.  Dense output is cubic Hermite from the end-point states and rates.
@@ -66,6 +75,7 @@ class GeneralisedAlpha(diffrax.AbstractSolver):
     newton_rtol: float = 1e-7
     newton_atol: float = 1e-10
     max_newton_steps: int = 12
+    linear_solver: lx.AbstractLinearSolver = ChainSolver()
 
     #: steps per sample of a time response when none are given (~0.2 % error on a 1 kHz hammer test)
     default_substeps: ClassVar[int] = 4
@@ -91,16 +101,27 @@ class GeneralisedAlpha(diffrax.AbstractSolver):
 
     def init(self, terms, t0, t1, y0, args):
         rate = terms.vf(t0, y0, args)
-        j_vq, j_vv = _acceleration_jacobian(terms, t0, y0, args)
         alpha_m, alpha_f, gamma = self.coefficients
         c = alpha_f * gamma * (t1 - t0)
-        eye = jnp.eye(j_vq.shape[0], dtype=j_vq.dtype)
-        newton_inverse = jnp.linalg.inv(alpha_m**2 * eye - alpha_m * c * j_vv - c**2 * j_vq)
-        return rate, newton_inverse, jnp.asarray(1.0, j_vq.dtype)  # theta = 1: iterate twice at first
+        q0, v0 = y0
+
+        def acceleration(q, v):
+            return terms.vf(t0, (q, v), args)[1]
+
+        tree = jax.tree_util.tree_map
+
+        def newton_matrix(d):  # (alpha_m I - c J_vv - (c^2 / alpha_m) J_vq) d, one Jacobian-vector product
+            tangent = tree(lambda x: (c**2 / alpha_m) * x, d), tree(lambda x: c * x, d)
+            change = jax.jvp(acceleration, (q0, v0), tangent)[1]
+            return tree(lambda x, a: alpha_m * x - a, d, change)
+
+        operator = lx.FunctionLinearOperator(newton_matrix, jax.eval_shape(lambda: v0))
+        factored = self.linear_solver.init(operator, {})
+        return rate, factored, jnp.asarray(1.0, ravel_pytree(rate[1])[0].dtype)  # theta = 1: iterate twice at first
 
     def step(self, terms, t0, t1, y0, args, solver_state, made_jump):
         del made_jump
-        rate0, newton_inverse, theta0 = solver_state
+        rate0, factored, theta0 = solver_state
         q0, v0 = y0
         aq0, av0 = rate0
         alpha_m, alpha_f, gamma = self.coefficients
@@ -137,7 +158,8 @@ class GeneralisedAlpha(diffrax.AbstractSolver):
 
         def body(carry):
             flat_av1, change, theta, it = carry
-            increment = -alpha_m * (newton_inverse @ residual(flat_av1))
+            solved = self.linear_solver.compute(factored, unravel_v(residual(flat_av1)), {})[0]
+            increment = -ravel_pytree(solved)[0]
             new_change = gamma * h * jnp.max(jnp.abs(increment))
             theta = jnp.where(it >= 1, new_change / jnp.maximum(change, 1e-300), theta)
             return flat_av1 + increment, new_change, theta, it + 1
@@ -156,7 +178,7 @@ class GeneralisedAlpha(diffrax.AbstractSolver):
         k1 = tree(lambda a: h * a, rate1)
         dense_info = dict(y0=y0, y1=y1, k0=k0, k1=k1)
         # a fresh contraction estimate next step: never below 1e-6 (a lucky ratio must not stop Newton early)
-        return y1, None, dense_info, (rate1, newton_inverse, jnp.clip(theta, 1e-6, 1.0)), result
+        return y1, None, dense_info, (rate1, factored, jnp.clip(theta, 1e-6, 1.0)), result
 
     def func(self, terms, t0, y0, args):
         return terms.vf(t0, y0, args)

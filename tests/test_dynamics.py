@@ -9,6 +9,7 @@ import diffrax
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import lineax as lx
 import numpy as np
 import pytest
 import scipy.signal
@@ -33,6 +34,11 @@ def rms_error(a, b):
 # --- the integrator alone -----------------------------------------------------------------------------
 
 
+def _dense_alpha(rho_inf):
+    """Generalised-alpha for a system that is no chain: its Newton systems solved by dense LU."""
+    return jc.GeneralisedAlpha(rho_inf=rho_inf, linear_solver=lx.LU())
+
+
 def _oscillator(t, y, args):
     omega2, zeta = args
     q, v = y
@@ -48,7 +54,7 @@ def test_generalised_alpha_is_second_order_on_an_oscillator(rho_inf):
     errors = []
     for steps in (200, 400, 800):
         sol = diffrax.diffeqsolve(
-            diffrax.ODETerm(_oscillator), jc.GeneralisedAlpha(rho_inf=rho_inf), 0.0, t1, t1 / steps,
+            diffrax.ODETerm(_oscillator), _dense_alpha(rho_inf), 0.0, t1, t1 / steps,
             (jnp.array([1.0]), jnp.array([-zeta * omega])), args=(omega**2, zeta),
             stepsize_controller=diffrax.ConstantStepSize(), max_steps=steps + 1, saveat=diffrax.SaveAt(steps=True),
         )
@@ -75,7 +81,7 @@ def test_generalised_alpha_damps_stiff_modes_by_rho_inf():
     matrix (within 1 %), and that radius tends to rho_inf as omega h grows."""
     omega, h, rho_inf, steps = 1e5, 1e-2, 0.6, 200
     sol = diffrax.diffeqsolve(
-        diffrax.ODETerm(_oscillator), jc.GeneralisedAlpha(rho_inf=rho_inf), 0.0, steps * h, h,
+        diffrax.ODETerm(_oscillator), _dense_alpha(rho_inf), 0.0, steps * h, h,
         (jnp.array([1.0]), jnp.array([0.0])), args=(omega**2, 0.0),
         stepsize_controller=diffrax.ConstantStepSize(), saveat=diffrax.SaveAt(steps=True), max_steps=steps + 1,
     )

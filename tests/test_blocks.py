@@ -1,0 +1,94 @@
+"""Block-tridiagonal algebra against dense numpy: probing recovers every block, the block LU solves
+non-symmetric and complex systems, and `ChainSolver` (plain and bordered) solves through lineax."""
+
+import jax
+import jax.numpy as jnp
+import lineax as lx
+import numpy as np
+import pytest
+
+import jaxcable as jc
+
+
+def _random_blocks(n, rng, dtype=float, symmetric=False):
+    """A diagonally dominant block-tridiagonal matrix of n blocks of 3 (dense numpy)."""
+    dense = np.zeros((3 * n, 3 * n), dtype)
+    for i in range(n):
+        for j in range(max(0, i - 1), min(n, i + 2)):
+            block = rng.normal(size=(3, 3))
+            if np.issubdtype(dtype, np.complexfloating):
+                block = block + 1j * rng.normal(size=(3, 3))
+            dense[3 * i : 3 * i + 3, 3 * j : 3 * j + 3] = block
+    if symmetric:
+        dense = dense + dense.T
+    return dense + 8.0 * np.eye(3 * n)
+
+
+@pytest.mark.parametrize("dtype", [float, complex])
+def test_block_lu_solves_non_symmetric_systems(dtype):
+    """Solutions of a non-symmetric (and a complex) block-tridiagonal system equal numpy's dense solve
+    to 1e-12 relative, for one right-hand side and for several."""
+    rng = np.random.default_rng(0)
+    n = 7
+    dense = _random_blocks(n, rng, dtype)
+    rhs = rng.normal(size=(3 * n,)) + (1j * rng.normal(size=(3 * n,)) if dtype is complex else 0)
+    blocks = jc.block_tridiagonal(jnp.asarray(dense))
+    x = np.asarray(jc.solve_block_tridiagonal(blocks, jnp.asarray(rhs)))
+    exact = np.linalg.solve(dense, rhs)
+    assert np.max(np.abs(x - exact)) < 1e-12 * np.max(np.abs(exact))
+    many = rng.normal(size=(n, 3, 4))
+    xs = np.asarray(jc.solve_factored(jc.factor_block_tridiagonal(blocks), jnp.asarray(many)))
+    exact_many = np.linalg.solve(dense, many.reshape(3 * n, 4)).reshape(n, 3, 4)
+    assert np.max(np.abs(xs - exact_many)) < 1e-12 * np.max(np.abs(exact_many))
+
+
+def test_probing_recovers_every_block():
+    """9 products of a block-tridiagonal map give its blocks exactly; assembling them gives the matrix."""
+    rng = np.random.default_rng(1)
+    n = 8
+    dense = jnp.asarray(_random_blocks(n, rng))
+    probed = jc.probe_block_tridiagonal(lambda v: (dense @ v.reshape(-1)).reshape(n, 3), n)
+    assert np.array_equal(np.asarray(jc.assemble_block_tridiagonal(probed)), np.asarray(dense))
+    x = rng.normal(size=(n, 3))
+    assert np.allclose(np.asarray(jc.block_matvec(probed, jnp.asarray(x))).reshape(-1),
+                       np.asarray(dense) @ x.reshape(-1), rtol=1e-14, atol=1e-13)
+
+
+@pytest.mark.parametrize("bordered", [False, True])
+def test_chain_solver_through_lineax(bordered):
+    """`ChainSolver` as a lineax solver: for a block-tridiagonal operator, and for one bordered by a full
+    row and column (the equilibrium's stretch unknown), the solution equals the dense solve to 1e-11."""
+    rng = np.random.default_rng(2)
+    n = 6
+    k = _random_blocks(n, rng)
+    if bordered:
+        col, row, corner = rng.normal(size=3 * n), rng.normal(size=3 * n), 5.0
+        dense = np.block([[k, col[:, None]], [row[None, :], np.array([[corner]])]])
+
+        def mv(x):
+            q, s = x
+            flat_q = q.reshape(-1)
+            top = (jnp.asarray(k) @ flat_q + jnp.asarray(col) * s).reshape(n, 3)
+            return top, jnp.asarray(row) @ flat_q + corner * s
+
+        structure = (jax.ShapeDtypeStruct((n, 3), jnp.float64), jax.ShapeDtypeStruct((), jnp.float64))
+        rhs = (jnp.asarray(rng.normal(size=(n, 3))), jnp.asarray(1.5))
+        flat_rhs = np.concatenate([np.asarray(rhs[0]).reshape(-1), [1.5]])
+    else:
+        dense = k
+
+        def mv(x):
+            return (jnp.asarray(k) @ x.reshape(-1)).reshape(n, 3)
+
+        structure = jax.ShapeDtypeStruct((n, 3), jnp.float64)
+        rhs = jnp.asarray(rng.normal(size=(n, 3)))
+        flat_rhs = np.asarray(rhs).reshape(-1)
+    operator = lx.FunctionLinearOperator(mv, structure)
+    solution = lx.linear_solve(operator, rhs, jc.ChainSolver())
+    value = solution.value
+    if bordered:
+        flat = np.concatenate([np.asarray(value[0]).reshape(-1), [float(value[1])]])
+    else:
+        flat = np.asarray(value).reshape(-1)
+    exact = np.linalg.solve(dense, flat_rhs)
+    assert np.max(np.abs(flat - exact)) < 1e-11 * np.max(np.abs(exact))
