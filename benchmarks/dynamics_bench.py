@@ -44,8 +44,8 @@ import scipy.integrate  # noqa: E402
 import scipy.signal  # noqa: E402
 
 import jaxcable as jc  # noqa: E402
-from jaxcable.cable import segment_constants  # noqa: E402
-from jaxcable.dynamics import Motion, _read_sensors, vector_field  # noqa: E402
+from jaxcable.physics.cable import segment_constants  # noqa: E402
+from jaxcable.solvers.dynamics import Motion, _read_sensors, vector_field  # noqa: E402
 
 sys.path.insert(0, os.path.dirname(__file__))
 from sweep_bench import NumpyChain  # noqa: E402

@@ -20,8 +20,8 @@ import jax.numpy as jnp
 import numpy as np
 
 import jaxcable as jc
-from jaxcable.model import load_cell_force, potential_energy
-from jaxcable.statics import _horizontal_from_tension, catenary_guess
+from jaxcable.physics.model import load_cell_force, potential_energy
+from jaxcable.solvers.statics import _horizontal_from_tension, catenary_guess
 
 
 def baseline(cable, tension_n, disc, iterations=8):

@@ -1,4 +1,4 @@
-"""Tension sweeps and mixed-n batches: jaxcable.sweeps.sweep against a Python loop and a numpy/scipy baseline.
+"""Tension sweeps and mixed-n batches: jaxcable.analyses.sweeps.sweep against a Python loop and a numpy/scipy baseline.
 
 Side by side, in one run:
 1. ``sweep``: 1,000 tensions (50-500 N) at n = 30, gravity on, 6 modes, one compiled batched program;
@@ -35,9 +35,9 @@ import scipy.linalg  # noqa: E402
 import scipy.optimize  # noqa: E402
 
 import jaxcable as jc  # noqa: E402
-from jaxcable.cable import segment_constants  # noqa: E402
-from jaxcable.statics import _horizontal_from_tension, catenary_guess  # noqa: E402
-from jaxcable.sweeps import sweep  # noqa: E402
+from jaxcable.analyses.sweeps import sweep  # noqa: E402
+from jaxcable.physics.cable import segment_constants  # noqa: E402
+from jaxcable.solvers.statics import _horizontal_from_tension, catenary_guess  # noqa: E402
 
 
 class NumpyChain:

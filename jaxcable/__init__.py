@@ -11,24 +11,63 @@ import jax as _jax
 
 _jax.config.update("jax_enable_x64", True)
 
-from .batching import (
+from .analyses.batching import (
     Batch as Batch,
     batch_trace_count as batch_trace_count,
     plan_batch as plan_batch,
     run_batch as run_batch,
     vmap_configurations as vmap_configurations,
 )
-from .blocks import (
-    ChainSolver as ChainSolver,
-    assemble_block_tridiagonal as assemble_block_tridiagonal,
-    block_matvec as block_matvec,
-    block_tridiagonal as block_tridiagonal,
-    factor_block_tridiagonal as factor_block_tridiagonal,
-    probe_block_tridiagonal as probe_block_tridiagonal,
-    solve_block_tridiagonal as solve_block_tridiagonal,
-    solve_factored as solve_factored,
+from .analyses.calibrate import (
+    PARAMETERS as CALIBRATION_PARAMETERS,  # noqa: F401 (the calibration's parameter table)
+    Calibration as Calibration,
+    calibrate as calibrate,
+    match_modes as match_modes,
+    predict as predict,
 )
-from .cable import (
+from .analyses.convergence import (
+    ConvergenceStudy as ConvergenceStudy,
+    convergence_study as convergence_study,
+    richardson as richardson,
+)
+from .analyses.experiment import (
+    ModalTest as ModalTest,
+    PreparedTest as PreparedTest,
+    modal_test as modal_test,
+    prepare_test as prepare_test,
+    response_at as response_at,
+    run_test as run_test,
+    time_response as time_response,
+)
+from .analyses.identify import (
+    FRF as FRF,
+    IdentifiedModes as IdentifiedModes,
+    Stabilisation as Stabilisation,
+    frf_h1 as frf_h1,
+    identify_modes as identify_modes,
+    lscf_poles as lscf_poles,
+    stabilisation as stabilisation,
+)
+from .analyses.measurements import ModalData as ModalData, load_modal_data as load_modal_data, table3 as table3
+from .analyses.solve import (
+    ModalResult as ModalResult,
+    ModesProblem as ModesProblem,
+    equilibrium_and_modes as equilibrium_and_modes,
+    solve_equilibrium as solve_equilibrium,
+    solve_modes as solve_modes,
+)
+from .analyses.sweeps import (
+    ResponseProblem as ResponseProblem,
+    Sweep as Sweep,
+    TrackedModes as TrackedModes,
+    broadcast_cable as broadcast_cable,
+    progress_bar as progress_bar,
+    response_problem as response_problem,
+    response_sweep as response_sweep,
+    sweep as sweep,
+    track_modes as track_modes,
+)
+from .physics.cable import (
     DEFAULT_POISSON_RATIO as DEFAULT_POISSON_RATIO,
     DEFAULT_SHEAR_COEFFICIENT as DEFAULT_SHEAR_COEFFICIENT,
     TABLE1 as TABLE1,
@@ -38,74 +77,7 @@ from .cable import (
     require_float64 as require_float64,
     segment_constants as segment_constants,
 )
-from .calibrate import (
-    PARAMETERS as CALIBRATION_PARAMETERS,  # noqa: F401 (the calibration's parameter table)
-    Calibration as Calibration,
-    calibrate as calibrate,
-    match_modes as match_modes,
-    predict as predict,
-)
-from .convergence import (
-    ConvergenceStudy as ConvergenceStudy,
-    convergence_study as convergence_study,
-    richardson as richardson,
-)
-from .dynamics import (
-    Motion as Motion,
-    Response as Response,
-    linear_response as linear_response,
-    mechanical_energy as mechanical_energy,
-    simulate as simulate,
-    vector_field as vector_field,
-)
-from .experiment import (
-    ModalTest as ModalTest,
-    PreparedTest as PreparedTest,
-    modal_test as modal_test,
-    prepare_test as prepare_test,
-    response_at as response_at,
-    run_test as run_test,
-    time_response as time_response,
-)
-from .identify import (
-    FRF as FRF,
-    IdentifiedModes as IdentifiedModes,
-    Stabilisation as Stabilisation,
-    frf_h1 as frf_h1,
-    identify_modes as identify_modes,
-    lscf_poles as lscf_poles,
-    stabilisation as stabilisation,
-)
-from .integrators import (
-    INTEGRATORS as INTEGRATORS,
-    ExponentialPropagator as ExponentialPropagator,
-    ExponentialRK2 as ExponentialRK2,
-    GeneralisedAlpha as GeneralisedAlpha,
-    exponential_propagator as exponential_propagator,
-    integrator_name as integrator_name,
-)
-from .loads import (
-    Excitation as Excitation,
-    Hammer as Hammer,
-    InitialFields as InitialFields,
-    Release as Release,
-    Rest as Rest,
-    hammer as hammer,
-    release as release,
-)
-from .measurements import ModalData as ModalData, load_modal_data as load_modal_data, table3 as table3
-from .modal import (
-    KIND_NAMES as KIND_NAMES,
-    Linearisation as Linearisation,
-    Modes as Modes,
-    linearise as linearise,
-    lowest_modes as lowest_modes,
-    modes as modes,
-    state_space_eigenvalues as state_space_eigenvalues,
-    transverse_shapes as transverse_shapes,
-    undamped_modes as undamped_modes,
-)
-from .model import (
+from .physics.model import (
     INERT_EIGENVALUE as INERT_EIGENVALUE,
     Discretisation as Discretisation,
     JointDeflections as JointDeflections,
@@ -123,15 +95,54 @@ from .model import (
     support_reaction as support_reaction,
     support_reactions as support_reactions,
 )
-from .rig import Rig as Rig, paper_sensors_m as paper_sensors_m
-from .solve import (
-    ModalResult as ModalResult,
-    ModesProblem as ModesProblem,
-    equilibrium_and_modes as equilibrium_and_modes,
-    solve_equilibrium as solve_equilibrium,
-    solve_modes as solve_modes,
+from .physics.rig import Rig as Rig, paper_sensors_m as paper_sensors_m
+from .solvers.blocks import (
+    ChainSolver as ChainSolver,
+    assemble_block_tridiagonal as assemble_block_tridiagonal,
+    block_matvec as block_matvec,
+    block_tridiagonal as block_tridiagonal,
+    factor_block_tridiagonal as factor_block_tridiagonal,
+    probe_block_tridiagonal as probe_block_tridiagonal,
+    solve_block_tridiagonal as solve_block_tridiagonal,
+    solve_factored as solve_factored,
 )
-from .statics import (
+from .solvers.dynamics import (
+    Motion as Motion,
+    Response as Response,
+    linear_response as linear_response,
+    mechanical_energy as mechanical_energy,
+    simulate as simulate,
+    vector_field as vector_field,
+)
+from .solvers.integrators import (
+    INTEGRATORS as INTEGRATORS,
+    ExponentialPropagator as ExponentialPropagator,
+    ExponentialRK2 as ExponentialRK2,
+    GeneralisedAlpha as GeneralisedAlpha,
+    exponential_propagator as exponential_propagator,
+    integrator_name as integrator_name,
+)
+from .solvers.loads import (
+    Excitation as Excitation,
+    Hammer as Hammer,
+    InitialFields as InitialFields,
+    Release as Release,
+    Rest as Rest,
+    hammer as hammer,
+    release as release,
+)
+from .solvers.modal import (
+    KIND_NAMES as KIND_NAMES,
+    Linearisation as Linearisation,
+    Modes as Modes,
+    linearise as linearise,
+    lowest_modes as lowest_modes,
+    modes as modes,
+    state_space_eigenvalues as state_space_eigenvalues,
+    transverse_shapes as transverse_shapes,
+    undamped_modes as undamped_modes,
+)
+from .solvers.statics import (
     TENSION_RTOL as TENSION_RTOL,
     Equilibrium as Equilibrium,
     catenary_guess as catenary_guess,
@@ -140,15 +151,4 @@ from .statics import (
     midspan_sag as midspan_sag,
     minimum_tension_n as minimum_tension_n,
     weighted_equilibrium as weighted_equilibrium,
-)
-from .sweeps import (
-    ResponseProblem as ResponseProblem,
-    Sweep as Sweep,
-    TrackedModes as TrackedModes,
-    broadcast_cable as broadcast_cable,
-    progress_bar as progress_bar,
-    response_problem as response_problem,
-    response_sweep as response_sweep,
-    sweep as sweep,
-    track_modes as track_modes,
 )

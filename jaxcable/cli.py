@@ -51,7 +51,7 @@ def _cable_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _cable_from(args):
-    from .cable import Cable
+    from .physics.cable import Cable
 
     fields = {
         "gravity_m_s2": 0.0 if args.no_gravity else 9.81,
@@ -82,9 +82,9 @@ def _float(value: float) -> float | None:
 def _modes_command(args) -> dict:
     import numpy as np
 
-    from .modal import KIND_NAMES, transverse_shapes
-    from .model import discretise
-    from .solve import solve_modes
+    from .analyses.solve import solve_modes
+    from .physics.model import discretise
+    from .solvers.modal import KIND_NAMES, transverse_shapes
 
     tensions = args.tension or [350.0]
     cable = _cable_from(args)
@@ -123,7 +123,7 @@ def _modes_command(args) -> dict:
             figures.append({"tension_n": float(tension), "x_m": np.asarray(x), "shapes": np.asarray(shapes),
                             "frequency_hz": np.asarray(md.frequency_hz), "kind": kinds})
     if args.plot:
-        from .plot import plot_mode_shapes
+        from .io.plot import plot_mode_shapes
 
         plot_mode_shapes(figures, args.plot)
         out["plot"] = args.plot
@@ -131,8 +131,8 @@ def _modes_command(args) -> dict:
 
 
 def _sweep_command(args) -> dict:
-    from .study import load_study, run_study
-    from .sweeps import progress_bar
+    from .analyses.sweeps import progress_bar
+    from .io.study import load_study, run_study
 
     study = load_study(args.study)
     quiet = args.json or args.quiet
@@ -144,13 +144,13 @@ def _sweep_command(args) -> dict:
 
 
 def _calibrate_command(args) -> dict:
-    from .calibration_report import load_calibration_study, run_calibration
+    from .io.calibration_report import load_calibration_study, run_calibration
 
     study = load_calibration_study(args.study)
     if args.data:
         study["data"] = args.data
     if args.free:
-        from .calibrate import check_free
+        from .analyses.calibrate import check_free
 
         study["free"] = list(check_free(args.free, "--free"))
         study["start"] = {k: v for k, v in study["start"].items() if k in study["free"]}
@@ -185,7 +185,7 @@ def _print_calibration(out: dict) -> None:
 
 
 def _experiment_options(args):
-    from .experiment_report import excitation_from
+    from .io.experiment_report import excitation_from
 
     cable = _cable_from(args)
     if args.tension is None or not (math.isfinite(args.tension) and args.tension > 0):
@@ -197,7 +197,7 @@ def _experiment_options(args):
 
 
 def _rig(args):
-    from .rig import Rig
+    from .physics.rig import Rig
 
     return Rig(args.duration, args.sample_rate, args.sensor, _end_condition(args))
 
@@ -208,7 +208,7 @@ def _progress(args):
 
 
 def _simulate_command(args) -> dict:
-    from .experiment_report import run_simulate
+    from .io.experiment_report import run_simulate
 
     if args.csv and not os.path.isdir(os.path.dirname(os.path.abspath(args.csv))):
         raise CliError(f"--csv={args.csv!r}: its folder does not exist")
@@ -218,7 +218,7 @@ def _simulate_command(args) -> dict:
 
 
 def _modaltest_command(args) -> dict:
-    from .experiment_report import run_modaltest
+    from .io.experiment_report import run_modaltest
 
     cable, excitation, description = _experiment_options(args)
     return run_modaltest(cable, args.tension, args.segments, excitation, description, _rig(args), args.linear,

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from jaxcable import Cable
-from jaxcable.calibrate import _Problem, _residual_and_jacobian, calibrate, match_modes, predict
-from jaxcable.measurements import ModalData, load_modal_data, table3
+from jaxcable.analyses.calibrate import _Problem, _residual_and_jacobian, calibrate, match_modes, predict
+from jaxcable.analyses.measurements import ModalData, load_modal_data, table3
 
 TRUE = {"axial_stiffness_n": 6e5, "tension_scale": 1.02, "mass_damping_1_s": 0.4, "bending_damping_n_m2_s": 2e-3}
 FREE = tuple(TRUE)

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 from conftest import run_cli_subprocess
 
+from jaxcable.analyses.theory import beam_string_frequencies_hz
 from jaxcable.cli import main
-from jaxcable.theory import beam_string_frequencies_hz
 
 
 def test_modes_json_schema_and_values(capsys, tmp_path):

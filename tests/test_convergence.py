@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 from jaxcable import Cable
-from jaxcable.convergence import convergence_study, richardson
-from jaxcable.theory import beam_string_frequencies_hz, beam_string_frequency_derivatives
+from jaxcable.analyses.convergence import convergence_study, richardson
+from jaxcable.analyses.theory import beam_string_frequencies_hz, beam_string_frequency_derivatives
 
 
 def test_richardson_recovers_limit_and_order_of_a_power_law():

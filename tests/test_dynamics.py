@@ -15,10 +15,10 @@ import pytest
 import scipy.signal
 
 import jaxcable as jc
-from jaxcable.dynamics import Motion, mechanical_energy, simulate, vector_field
-from jaxcable.loads import InitialFields, initial_state
-from jaxcable.modal import linearise
-from jaxcable.statics import equilibrium
+from jaxcable.solvers.dynamics import Motion, mechanical_energy, simulate, vector_field
+from jaxcable.solvers.loads import InitialFields, initial_state
+from jaxcable.solvers.modal import linearise
+from jaxcable.solvers.statics import equilibrium
 
 N = 30
 TENSION = 350.0

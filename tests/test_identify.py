@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 import jaxcable as jc
-from jaxcable.identify import FRF, identify_modes, lscf_poles, stabilisation
+from jaxcable.analyses.identify import FRF, identify_modes, lscf_poles, stabilisation
 
 
 def _synthetic_frf(poles, residues, freq):

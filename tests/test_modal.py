@@ -18,13 +18,13 @@ from jaxcable import (
     state_space_eigenvalues,
     undamped_modes,
 )
-from jaxcable.modal import ANTISYMMETRIC, SYMMETRIC
-from jaxcable.theory import (
+from jaxcable.analyses.theory import (
     beam_string_frequencies_hz,
     irvine_lambda2,
     irvine_symmetric_frequencies_hz,
     taut_string_antisymmetric_frequencies_hz,
 )
+from jaxcable.solvers.modal import ANTISYMMETRIC, SYMMETRIC
 
 TABLE3_TENSIONS = (91.4, 140.6, 230.8, 300.7, 350.0, 400.0)
 
@@ -124,7 +124,7 @@ def test_frequency_gradients_match_beam_string_derivatives():
         return modes(cable, equilibrium(cable, tension, disc), disc, 3).frequency_hz
 
     d_t, d_ei = jax.jit(jax.jacfwd(f, argnums=(0, 1)))(350.0, cable0.bending_stiffness_n_m2)
-    from jaxcable.theory import beam_string_frequency_derivatives
+    from jaxcable.analyses.theory import beam_string_frequency_derivatives
 
     th_t, th_ei = beam_string_frequency_derivatives(
         350.0, 3.6, float(cable0.mass_per_length_kg_m), float(cable0.bending_stiffness_n_m2), 3

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from jaxcable import Cable, discretise, equilibrium, equilibrium_at_stretch, solve_equilibrium
-from jaxcable.theory import catenary_sag_m, parabolic_sag_m
+from jaxcable.analyses.theory import catenary_sag_m, parabolic_sag_m
 
 EPS = np.finfo(float).eps
 

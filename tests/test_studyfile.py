@@ -5,7 +5,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from jaxcable.studyfile import STUDY_KINDS, load_study, run_study
+from jaxcable.io.studyfile import STUDY_KINDS, load_study, run_study
 
 SWEEPS = Path(__file__).resolve().parents[1] / "sweeps"
 

@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 
 from jaxcable import Cable, ModesProblem, batch_trace_count, plan_batch, run_batch, solve_modes
-from jaxcable.modal import ANTISYMMETRIC, SYMMETRIC
-from jaxcable.sweeps import sweep, track_modes
+from jaxcable.analyses.sweeps import sweep, track_modes
+from jaxcable.solvers.modal import ANTISYMMETRIC, SYMMETRIC
 
 RTOL = 1e-9
 
@@ -103,7 +103,7 @@ def test_two_devices_give_the_same_results_as_one(tmp_path):
         import json, sys
         import jax, numpy as np
         import jaxcable as jc
-        from jaxcable.sweeps import sweep
+        from jaxcable.analyses.sweeps import sweep
         assert len(jax.devices()) == 2, jax.devices()
         t = np.linspace(80.0, 400.0, 6)
         two = sweep(jc.Cable(), t, 10, 3, chunk_size=3)

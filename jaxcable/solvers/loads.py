@@ -21,9 +21,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .cable import Cable
-from .model import Discretisation
-from .rig import check_position
+from ..physics.cable import Cable
+from ..physics.model import Discretisation
+from ..physics.rig import check_position
 from .statics import Equilibrium, weighted_equilibrium
 
 __all__ = [

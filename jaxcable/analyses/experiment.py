@@ -20,15 +20,15 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
-from .cable import Cable
-from .dynamics import Response, linear_response, pulse_sample_count, resolve_substeps, simulate
+from ..physics.cable import Cable
+from ..physics.model import Discretisation, discretise
+from ..physics.rig import Rig
+from ..solvers.dynamics import Response, linear_response, pulse_sample_count, resolve_substeps, simulate
+from ..solvers.integrators import GeneralisedAlpha
+from ..solvers.loads import as_excitation
+from ..solvers.modal import Modes, modes
+from ..solvers.statics import Equilibrium, check_tension, equilibrium
 from .identify import IdentifiedModes, Stabilisation, frf_h1, identify_modes, stabilisation
-from .integrators import GeneralisedAlpha
-from .loads import as_excitation
-from .modal import Modes, modes
-from .model import Discretisation, discretise
-from .rig import Rig
-from .statics import Equilibrium, check_tension, equilibrium
 
 __all__ = [
     "time_response",
@@ -187,7 +187,7 @@ def modal_test(
     the eigen-analysis at the same equilibrium (solved once for both).  ``rig`` defaults to
     ``Rig(duration_s=4.0)``; the exponential window defaults to a decay to 1 % at the end of the record
     (its damping is removed from the identified poles)."""
-    from .loads import Hammer
+    from ..solvers.loads import Hammer
 
     if not isinstance(excitation, Hammer):
         raise TypeError(f"excitation must be a Hammer for a modal test, not {type(excitation).__name__}")

@@ -20,17 +20,8 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
-from .blocks import (
-    BlockTridiagonal,
-    assemble_block_tridiagonal,
-    block_matvec,
-    factor_block_tridiagonal,
-    probe_block_tridiagonal,
-    solve_block_tridiagonal,
-    solve_factored,
-)
-from .cable import Cable
-from .model import (
+from ..physics.cable import Cable
+from ..physics.model import (
     Discretisation,
     dissipation,
     joint_deflections,
@@ -39,6 +30,15 @@ from .model import (
     potential_energy,
     segment_mask,
     spring_energies,
+)
+from .blocks import (
+    BlockTridiagonal,
+    assemble_block_tridiagonal,
+    block_matvec,
+    factor_block_tridiagonal,
+    probe_block_tridiagonal,
+    solve_block_tridiagonal,
+    solve_factored,
 )
 from .statics import Equilibrium
 

@@ -4,8 +4,8 @@ Study file (TOML; every key optional; unknown keys are errors naming the key)::
 
     study = "calibration"
     name = "calibrate_table3"                 # output file stem
-    data = "table3" | "path/to/modes.csv"     # measured modes (see jaxcable.measurements)
-    free = ["axial_stiffness_n", ...]         # names from jaxcable.calibrate.PARAMETERS
+    data = "table3" | "path/to/modes.csv"     # measured modes (see jaxcable.load_modal_data)
+    free = ["axial_stiffness_n", ...]         # names from jaxcable.CALIBRATION_PARAMETERS
     holdout_n = [230.8]                       # tensions predicted, not fitted
     segment_count = 30
     starts = 3
@@ -37,7 +37,7 @@ def _fail(key, value, why):
 def load_calibration(raw: dict, path: Path | None) -> dict:
     """The ``calibration`` study of the table ``raw`` read from ``path`` (None: all defaults, the shipped
     Table 3); see the module docstring."""
-    from .calibrate import DEFAULT_FREE, PARAMETERS, check_free
+    from ..analyses.calibrate import DEFAULT_FREE, PARAMETERS, check_free
 
     top = Table(raw, "", _TOP)
     base = Path(".") if path is None else path.parent
@@ -88,8 +88,8 @@ def agreement_counts(measured_hz, model_hz, measured_zeta, model_zeta) -> dict:
 def run_calibration(study: dict, out_dir: str | Path | None, progress=None) -> dict:
     """Calibrate, write ``NAME.json``, ``NAME.csv``, ``NAME.png`` into ``out_dir`` (if given) and return
     the report (the JSON that ``jaxcable calibrate --json`` prints)."""
-    from .calibrate import PARAMETERS, calibrate
-    from .measurements import load_modal_data, table3
+    from ..analyses.calibrate import PARAMETERS, calibrate
+    from ..analyses.measurements import load_modal_data, table3
 
     if out_dir is not None:
         studyfile.output_folder(out_dir)  # checked before the fit

@@ -16,9 +16,8 @@ import lineax as lx
 import numpy as np
 import optimistix as optx
 
-from .blocks import ChainSolver
-from .cable import Cable
-from .model import (
+from ..physics.cable import Cable
+from ..physics.model import (
     Discretisation,
     joint_points,
     load_cell_force,
@@ -27,6 +26,7 @@ from .model import (
     segment_mask,
     support_reaction,
 )
+from .blocks import ChainSolver
 
 __all__ = [
     "Equilibrium",
@@ -48,7 +48,20 @@ TENSION_RTOL = 1e-9
 # Every Newton step probes the block-tridiagonal Jacobian with ~11 products and solves it in O(n)
 # (`ChainSolver`), instead of materialising a dense (3n+1)^2 Jacobian; the implicit adjoint uses it too.
 _NEWTON = optx.Newton(rtol=1e-10, atol=1e-10, linear_solver=ChainSolver())
-_ADJOINT = optx.ImplicitAdjoint(linear_solver=ChainSolver())
+
+
+class _TangentSolver(ChainSolver):
+    """`ChainSolver` for the implicit adjoint: the tangent of an equilibrium that failed (a non-finite
+    root, already flagged by ``converged``) is 0 instead of an exception that would abort a whole batch,
+    a Jacobian or an optimiser's rejected trial step."""
+
+    def compute(self, state, vector, options):
+        finite = jax.tree_util.tree_map(lambda x: jnp.where(jnp.isfinite(x), x, 0.0), vector)
+        solution, result, stats = super().compute(state, finite, options)
+        return jax.tree_util.tree_map(lambda x: jnp.where(jnp.isfinite(x), x, 0.0), solution), result, stats
+
+
+_ADJOINT = optx.ImplicitAdjoint(linear_solver=_TangentSolver())
 _MAX_STEPS = 64
 
 
@@ -204,7 +217,7 @@ def _horizontal_from_tension(cable: Cable, tension_n):
 def equilibrium(cable: Cable, tension_n, disc: Discretisation) -> Equilibrium:
     """Equilibrium at which the load cell reads ``tension_n`` [N]; the stretch is solved for.
 
-    Unbatched and un-jitted: call it inside your own jit / vmap, or use `jaxcable.solve` / `sweep`.
+    Unbatched and un-jitted: call it inside your own jit / vmap, or use `jaxcable.solve_equilibrium` / `sweep`.
     """
     tension_n = jnp.asarray(tension_n, dtype=jnp.float64)
     q0, chord = catenary_guess(cable, _horizontal_from_tension(cable, tension_n), disc)

@@ -104,9 +104,13 @@ def load_study(path: str | Path) -> dict:
 
 
 def _tension_sweep(study: dict, progress):
-    from .modal import ANTISYMMETRIC, KIND_NAMES, SYMMETRIC
-    from .sweeps import sweep, track_modes
-    from .theory import irvine_lambda2, irvine_symmetric_frequencies_hz, taut_string_antisymmetric_frequencies_hz
+    from ..analyses.sweeps import sweep, track_modes
+    from ..analyses.theory import (
+        irvine_lambda2,
+        irvine_symmetric_frequencies_hz,
+        taut_string_antisymmetric_frequencies_hz,
+    )
+    from ..solvers.modal import ANTISYMMETRIC, KIND_NAMES, SYMMETRIC
 
     cable, count = study["cable_object"], study["modes"]
     order = np.argsort(study["tension_n"])
@@ -154,7 +158,7 @@ def _tension_sweep(study: dict, progress):
         continuum = {"symmetric_hz": np.asarray(sym_curve), "antisymmetric_hz": np.asarray(anti_curve)}
     measured = None
     if study["measured"]:
-        from .measurements import load_modal_data, table3
+        from ..analyses.measurements import load_modal_data, table3
 
         measured = table3() if study["measured"] == "table3" else load_modal_data(study["measured"])
     summary = {
@@ -177,7 +181,7 @@ def _tension_sweep(study: dict, progress):
 
 
 def _convergence(study: dict, progress):
-    from .convergence import SENSITIVITY_PARAMETERS, convergence_study
+    from ..analyses.convergence import SENSITIVITY_PARAMETERS, convergence_study
 
     res = convergence_study(study["cable_object"], study["tension_n"], study["segment_counts"], study["modes"],
                             accuracy=study["accuracy"], end_condition=study["end_condition"],

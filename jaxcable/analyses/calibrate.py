@@ -12,13 +12,15 @@ paper's 91.4 N set) then cannot drag the whole fit.  ``robust=False`` gives plai
 
 At each tension the measured modes are matched to the model's lowest modes
 by an order-preserving assignment that minimises the squared log-frequency distance (dynamic
-programming), recomputed at every iteration: it survives mode crossings (frequencies, not ranks or labels,
+programming), recomputed after every least-squares solve: it survives mode crossings (frequencies, not ranks or labels,
 are matched) and modes the test missed.  Gradients flow through the equilibrium (optimistix implicit
 adjoint) and the eigen-analysis (Rayleigh-quotient / implicit-function derivatives) — no finite
 differences: one compiled function returns the residual vector and its forward-mode Jacobian in u
-(p <= 8 tangents), which gives the gradient 2 J^T r, the L-BFGS line search values and, at the end, the
-Gauss-Newton covariance, so the whole calibration compiles once.  optax Adam, then optax's L-BFGS
-direction with a backtracking (Armijo) line search, from several starts; the best is kept.
+(p <= 8 tangents), which gives the matching, the progress lines and, at the end, the
+Gauss-Newton covariance.  The loss is a sum of squares, so the optimiser is optimistix's
+Levenberg-Marquardt (its own trust-region control, no hand line search), alternated with the mode matching:
+solve with the matching fixed, match again at the solution, until the matching holds; from several starts,
+the best kept.
 
 Uncertainty: Gauss-Newton covariance s^2 (J^T J)^-1 of the physical parameters from the residual
 Jacobian (forward-mode autodiff), s^2 = RSS / (m - p); correlations; warnings for parameters whose
@@ -35,13 +37,13 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-import optax
+import optimistix as optx
 
+from ..physics.cable import Cable
+from ..solvers.statics import check_tension
 from .batching import vmap_configurations
-from .cable import Cable
 from .measurements import ModalData
 from .solve import ModesProblem
-from .statics import check_tension
 
 __all__ = ["PARAMETERS", "Calibration", "calibrate", "predict", "match_modes", "check_free", "DEFAULT_FREE"]
 
@@ -149,9 +151,9 @@ class Calibration(eqx.Module):
     """Result of `calibrate` (numpy / Python values).
 
     Attributes: free (names); values, standard_errors ``(p,)`` physical units; correlation ``(p, p)``;
-    warnings (strings); loss; iterations; starts (final loss of each start); cable (calibrated Cable);
-    tension_scale, tension_offset_n; fit (dict of arrays per measured mode: model_hz,
-    model_damping_ratio, holdout); wall_time_s.
+    warnings (strings); loss; iterations (Levenberg-Marquardt steps over all starts); starts (final loss
+    of each start); cable (calibrated Cable); tension_scale, tension_offset_n; fit (dict of arrays per
+    measured mode: model_hz, model_damping_ratio, holdout); wall_time_s.
     """
 
     free: tuple
@@ -220,6 +222,25 @@ def _residual_and_jacobian(problem: _Problem, u, assignment):
     return r, jac, aux
 
 
+_SOLVER = optx.LevenbergMarquardt(rtol=1e-10, atol=1e-12)
+
+
+def _finite_residual(u, args):
+    """The residual with non-finite entries (a trial point where the equilibrium or the modes fail)
+    replaced by a large constant, so the solver rejects that step instead of aborting."""
+    problem, assignment = args
+    r = problem.residual(u, assignment)[0]
+    return jnp.where(jnp.isfinite(r), r, 1e3)
+
+
+@eqx.filter_jit
+def _least_squares(problem: _Problem, u, assignment, max_steps: int):
+    """Levenberg-Marquardt from ``u`` with the mode ``assignment`` fixed: (solution u, steps taken)."""
+    solution = optx.least_squares(_finite_residual, _SOLVER, u, args=(problem, assignment), max_steps=max_steps,
+                                  throw=False)
+    return solution.value, solution.stats["num_steps"]
+
+
 def calibrate(
     cable: Cable,
     data: ModalData,
@@ -230,8 +251,8 @@ def calibrate(
     weights=(1.0, 0.02),
     robust: bool = True,
     starts: int = 3,
-    adam_steps: int = 30,
-    lbfgs_steps: int = 60,
+    max_steps: int = 200,
+    max_rounds: int = 5,
     seed: int = 0,
     progress: Callable[[str], None] | None = None,
     start_values: dict | None = None,
@@ -240,8 +261,10 @@ def calibrate(
 
     ``weights = (w_f, w_z)`` weight the relative frequency errors and the log damping ratios.
     ``starts`` optimisations from the default start (or ``start_values``) and random points of the
-    parameter box; each runs Adam (learning rate 0.05 on u), then L-BFGS, and stops when the loss changes
-    by < 1e-10 relative over 5 iterations.  ``progress`` receives one line per iteration.
+    parameter box.  Each alternates, for at most ``max_rounds`` rounds, a least-squares solve with the
+    mode matching held fixed (optimistix Levenberg-Marquardt, at most ``max_steps`` steps, rtol 1e-10 on
+    the loss) and a new matching at its solution, until the matching no longer changes.  ``progress``
+    receives one line per round.
     """
     t0 = time.perf_counter()
     free = check_free(free)
@@ -284,45 +307,19 @@ def calibrate(
         u = u_default if start == 0 else rng.uniform(-2.5, 2.5, size=len(free))
         _, _, (_, _, f, _) = evaluate(u, assign(np.full((len(rows), count), 1.0)))
         assignment = assign(f)
-        loss, grad, (_, _, f, _) = evaluate(u, assignment)
-        history = [loss]
-        adam, adam_state = optax.adam(0.05), None
-        lbfgs, lbfgs_state = optax.scale_by_lbfgs(), None
-        for it in range(adam_steps + lbfgs_steps):
-            phase = "adam" if it < adam_steps else "lbfgs"
-            if phase == "adam":
-                adam_state = adam.init(jnp.asarray(u)) if adam_state is None else adam_state
-                step, adam_state = adam.update(jnp.asarray(grad), adam_state)
-                u_new = u + np.asarray(step)
-                new = evaluate(u_new, assignment)
-            else:
-                lbfgs_state = lbfgs.init(jnp.asarray(u)) if lbfgs_state is None else lbfgs_state
-                direction, next_state = lbfgs.update(jnp.asarray(grad), lbfgs_state, jnp.asarray(u))
-                direction = -np.asarray(direction)
-                slope = float(grad @ direction)
-                if slope >= 0:  # not a descent direction: fall back to steepest descent
-                    direction, slope = -grad, -float(grad @ grad)
-                alpha, new = 1.0, None
-                for _ in range(20):  # backtracking Armijo line search
-                    trial = evaluate(u + alpha * direction, assignment)
-                    if np.isfinite(trial[0]) and trial[0] <= loss + 1e-4 * alpha * slope:
-                        new = trial
-                        break
-                    alpha *= 0.5
-                if new is None:
-                    break
-                u_new = u + alpha * direction
-                lbfgs_state = next_state
+        for round_ in range(1, max_rounds + 1):
+            u_new, steps = _least_squares(problem, jnp.asarray(u), assignment, max_steps)
+            total_iterations += int(steps)
+            new = evaluate(np.asarray(u_new), assignment)
             if not np.isfinite(new[0]):
                 break
-            u, (loss, grad, (_, _, f, _)) = u_new, new
-            assignment = assign(f)
-            history.append(loss)
-            total_iterations += 1
-            say(f"start {start + 1}/{starts} {phase:<5} {it + 1:>3}  loss {loss:.6e}  "
-                f"|grad| {np.linalg.norm(grad):.2e}")
-            if phase == "lbfgs" and len(history) > 5 and abs(history[-6] - loss) <= 1e-10 * abs(loss):
-                break
+            u, (loss, grad, (_, _, f, _)) = np.asarray(u_new), new
+            say(f"start {start + 1}/{starts} round {round_}: loss {loss:.6e}  |grad| {np.linalg.norm(grad):.2e}  "
+                f"({int(steps)} Levenberg-Marquardt steps)")
+            matched = assign(f)
+            if all(np.array_equal(a, b) for a, b in zip(matched, assignment, strict=True)):
+                break  # the mode matching is stable: this is a minimum of the matched problem
+            assignment = matched
         loss, _, final = evaluate(u, assignment)
         results.append((loss, np.asarray(u), assignment, final))
     best_loss, u_best, assignment, (r, jac_u, f, z) = min(

@@ -10,10 +10,10 @@ from __future__ import annotations
 import equinox as eqx
 import numpy as np
 
-from .cable import Cable
-from .modal import Modes, modes
-from .model import Discretisation, EndCondition, discretise
-from .statics import Equilibrium, check_tension, equilibrium
+from ..physics.cable import Cable
+from ..physics.model import Discretisation, EndCondition, discretise
+from ..solvers.modal import Modes, modes
+from ..solvers.statics import Equilibrium, check_tension, equilibrium
 
 __all__ = ["ModalResult", "equilibrium_and_modes", "ModesProblem", "solve_equilibrium", "solve_modes"]
 
@@ -33,7 +33,7 @@ def equilibrium_and_modes(cable: Cable, tension_n, disc: Discretisation, count: 
 
 
 class ModesProblem(eqx.Module):
-    """`equilibrium_and_modes` as a problem of the batching engine (`jaxcable.batching`): static padded
+    """`equilibrium_and_modes` as a problem of the batching engine (`jaxcable.analyses.batching`): static padded
     ``size``, mode ``count`` and ``end_condition``; called with one cable, tension [N] and segment count."""
 
     size: int = eqx.field(static=True)

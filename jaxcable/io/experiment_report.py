@@ -27,11 +27,11 @@ import time
 
 import numpy as np
 
-from .cable import Cable
+from ..physics.cable import Cable
+from ..physics.rig import Rig
+from ..solvers.integrators import INTEGRATORS
+from ..solvers.modal import KIND_NAMES
 from .files import csv_text, json_ready, write_atomically
-from .integrators import INTEGRATORS
-from .modal import KIND_NAMES
-from .rig import Rig
 
 __all__ = ["excitation_from", "run_simulate", "run_modaltest"]
 
@@ -39,7 +39,7 @@ __all__ = ["excitation_from", "run_simulate", "run_modaltest"]
 def excitation_from(cable: Cable, segments: int, hammer_segment=None, hammer_position=None, peak_n=None,
                     impulse_n_s=None, duration_s=0.003, release_mass_kg=None, release_position_m=None):
     """The `Hammer` or `Release` the options describe, and its JSON description."""
-    from .loads import hammer, release
+    from ..solvers.loads import hammer, release
 
     if release_mass_kg is not None:
         if hammer_position is not None or hammer_segment is not None:
@@ -83,7 +83,7 @@ def run_simulate(cable: Cable, tension_n: float, segments: int, excitation, desc
                  progress=None) -> dict:
     """Run `time_response` on ``rig`` with the integrator named ``integrator`` (see `INTEGRATORS`) and
     return the ``simulate`` JSON object; write the optional files."""
-    from .experiment import prepare_test, run_test
+    from ..analyses.experiment import prepare_test, run_test
 
     test = prepare_test(cable, tension_n, excitation, segments, rig, INTEGRATORS[integrator](), None, linear)
     duration_s, sample_rate_hz, end_condition = rig.duration_s, rig.sample_rate_hz, rig.end_condition
@@ -123,8 +123,8 @@ def run_modaltest(cable: Cable, tension_n: float, segments: int, excitation, des
                   linear: bool, band_hz, integrator: str = "generalised-alpha", plot_path=None,
                   progress=None) -> dict:
     """Run `modal_test` on ``rig`` and return the ``modaltest`` JSON object; write the optional figure."""
-    from .experiment import check_band, modal_test, prepare_test
-    from .loads import Hammer
+    from ..analyses.experiment import check_band, modal_test, prepare_test
+    from ..solvers.loads import Hammer
 
     if not isinstance(excitation, Hammer):
         raise ValueError("a modal test needs a hammer (--hammer-segment or --hammer-position), not --release-mass")

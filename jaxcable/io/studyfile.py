@@ -4,8 +4,8 @@ registry of study kinds.
 A study file is TOML with ``study = KIND``.  Each kind is registered in `STUDY_KINDS` (here, and only
 here) with the command that runs it and the module that loads and runs it::
 
-    study = "tension_sweep" | "convergence"   ->  jaxcable sweep      (jaxcable/study.py)
-    study = "calibration"                     ->  jaxcable calibrate  (jaxcable/calibration_report.py)
+    study = "tension_sweep" | "convergence"   ->  jaxcable sweep      (jaxcable/io/study.py)
+    study = "calibration"                     ->  jaxcable calibrate  (jaxcable/io/calibration_report.py)
 
 A kind's module provides ``load_<kind>(raw, path) -> dict`` (validated, normalised study) and
 ``run_<kind>(study, out_dir, progress) -> dict`` (the summary its command prints).  Every error is one
@@ -39,9 +39,9 @@ class StudyKind:
 
 
 STUDY_KINDS: dict[str, StudyKind] = {
-    "tension_sweep": StudyKind("sweep", "jaxcable.study"),
-    "convergence": StudyKind("sweep", "jaxcable.study"),
-    "calibration": StudyKind("calibrate", "jaxcable.calibration_report"),
+    "tension_sweep": StudyKind("sweep", "jaxcable.io.study"),
+    "convergence": StudyKind("sweep", "jaxcable.io.study"),
+    "calibration": StudyKind("calibrate", "jaxcable.io.calibration_report"),
 }
 
 
@@ -134,7 +134,7 @@ class Table:
 
     def cable(self, key: str = "cable"):
         """``(Cable, fields)`` from the sub-table ``key`` of `Cable` fields in SI units (validated)."""
-        from .cable import Cable
+        from ..physics.cable import Cable
 
         fields = self.table(key, set(Cable.__dataclass_fields__))
         for name, value in fields.raw.items():

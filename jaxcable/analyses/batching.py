@@ -31,7 +31,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-from .cable import Cable
+from ..physics.cable import Cable
 
 __all__ = ["Batch", "plan_batch", "vmap_configurations", "run_batch", "broadcast_cable", "batch_trace_count"]
 

@@ -29,11 +29,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .cable import Cable
-from .integrators import INTEGRATORS, ExponentialRK2, GeneralisedAlpha, exponential_propagator
-from .loads import Hammer
-from .modal import linearise, undamped_modes
-from .model import (
+from ..physics.cable import Cable
+from ..physics.model import (
     Discretisation,
     dissipation,
     kinetic_energy,
@@ -44,6 +41,9 @@ from .model import (
     potential_energy,
     segment_mask,
 )
+from .integrators import INTEGRATORS, ExponentialRK2, GeneralisedAlpha, exponential_propagator
+from .loads import Hammer
+from .modal import linearise, undamped_modes
 from .statics import Equilibrium
 
 __all__ = [

@@ -20,15 +20,15 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ..physics.cable import Cable
+from ..physics.model import EndCondition, discretise, mass_diagonal
+from ..physics.rig import Rig
+from ..solvers.dynamics import Response
+from ..solvers.modal import Modes
+from ..solvers.statics import Equilibrium, check_tension, equilibrium
 from .batching import broadcast_cable, plan_batch, run_batch
-from .cable import Cable
-from .dynamics import Response
 from .experiment import prepare_test, response_at
-from .modal import Modes
-from .model import EndCondition, discretise, mass_diagonal
-from .rig import Rig
 from .solve import ModesProblem
-from .statics import Equilibrium, check_tension, equilibrium
 
 __all__ = ["Sweep", "sweep", "broadcast_cable", "track_modes", "TrackedModes", "progress_bar", "response_sweep",
            "ResponseProblem",
@@ -115,7 +115,7 @@ def sweep(
 
     Config errors raise ValueError before tracing.  Per-element failures appear in ``Sweep.ok``,
     ``equilibrium.converged`` and ``modes.valid`` (their numbers are not to be used).  The batching itself
-    (broadcasting, chunks, padding, sharding, progress) is `jaxcable.batching`'s.
+    (broadcasting, chunks, padding, sharding, progress) is `jaxcable.analyses.batching`'s.
     """
     batch = plan_batch(cable, tension_n, segment_count)
     counts = batch.segment_count

@@ -14,9 +14,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ..physics.cable import Cable
+from ..physics.model import EndCondition, discretise
 from .batching import plan_batch, run_batch
-from .cable import Cable
-from .model import EndCondition, discretise
 from .solve import ModesProblem, equilibrium_and_modes
 from .sweeps import validate_sweep
 
