@@ -1,5 +1,5 @@
-"""Test-run wide settings: float64, one persistent compilation cache for the whole run, and compiled
-programs released after each module.
+"""Test-run wide settings: float64, fast compilation, one persistent compilation cache for the whole run,
+and compiled programs released after each module.
 
 The cache folder lives under the run's base temporary directory (pytest's ``tmp_path_factory``, which
 pytest prunes itself), so a CI checkout stays clean.  It is chosen once by the controlling process and
@@ -10,8 +10,16 @@ subprocess a test starts (the end-to-end CLI tests) then share the programs any 
 import gc
 import os
 
-import jax
-import pytest
+# The suite's time is ~75 % XLA compilation (measured: 1280 of ~1750 worker-seconds) of programs that then
+# run for milliseconds.  LLVM's optimisation level 0 compiles them ~25 % faster (the same HLO, the same
+# IEEE arithmetic, slower machine code); set before JAX starts its backend, inherited by the workers and
+# the subprocess tests.  The product keeps XLA's defaults; the benchmarks measure those.
+_FAST_COMPILE = "--xla_backend_optimization_level=0"
+if _FAST_COMPILE not in os.environ.get("XLA_FLAGS", ""):
+    os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " " + _FAST_COMPILE).strip()
+
+import jax  # noqa: E402
+import pytest  # noqa: E402
 
 _CACHE_ENV = "JAX_COMPILATION_CACHE_DIR"
 _LOWERED = [0]
