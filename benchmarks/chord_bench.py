@@ -22,8 +22,6 @@ from __future__ import annotations
 import argparse
 import platform
 import time
-from collections.abc import Callable
-from typing import ClassVar
 
 import diffrax
 import jax
@@ -38,87 +36,18 @@ CABLE = jc.Cable(bending_damping_n_m2_s=2.8e-3, mass_damping_1_s=0.47)
 TENSION = 350.0
 
 
-def _acceleration_jacobian(terms, t0, y0, args):
-    q0, v0 = y0
-    flat_q, unravel_q = ravel_pytree(q0)
-    flat_v, unravel_v = ravel_pytree(v0)
-
-    def acceleration(fq, fv):
-        return ravel_pytree(terms.vf(t0, (unravel_q(fq), unravel_v(fv)), args)[1])[0]
-
-    return jax.jacfwd(acceleration, argnums=(0, 1))(flat_q, flat_v)
-
-
 class DenseNewtonAlpha(jc.GeneralisedAlpha):
-    """The fourth session's generalised-alpha step: dense frozen Newton with Hairer & Wanner's rule."""
-
-    newton_rtol: float = 1e-7
-    newton_atol: float = 1e-10
-    interpolation_cls: ClassVar[Callable[..., diffrax.AbstractLocalInterpolation]] = (
-        diffrax.ThirdOrderHermitePolynomialInterpolation
-    )
+    """The fourth session's generalised-alpha: the same iteration, its Newton matrix inverted densely once
+    per solve ((3n)^3) and applied by a dense matrix-vector product ((3n)^2) per iteration."""
 
     def init(self, terms, t0, t1, y0, args):
         rate = terms.vf(t0, y0, args)
-        j_vq, j_vv = _acceleration_jacobian(terms, t0, y0, args)
-        alpha_m, alpha_f, gamma = self.coefficients
-        c = alpha_f * gamma * (t1 - t0)
-        eye = jnp.eye(j_vq.shape[0], dtype=j_vq.dtype)
-        newton_inverse = jnp.linalg.inv(alpha_m**2 * eye - alpha_m * c * j_vv - c**2 * j_vq)
-        return rate, newton_inverse, jnp.asarray(1.0, j_vq.dtype)
+        operator = self.newton_operator(terms, t0, t1, y0, args)
+        return rate, jnp.linalg.inv(operator.as_matrix()), jnp.asarray(1.0, jnp.float64)
 
-    def step(self, terms, t0, t1, y0, args, solver_state, made_jump):
-        rate0, newton_inverse, theta0 = solver_state
-        q0, v0 = y0
-        aq0, av0 = rate0
-        alpha_m, alpha_f, gamma = self.coefficients
-        h = t1 - t0
-        t_alpha = t0 + alpha_f * h
-        flat_av0, unravel_v = ravel_pytree(av0)
-        tree = jax.tree_util.tree_map
-
-        def states(flat_av1):
-            av1 = unravel_v(flat_av1)
-            v1 = tree(lambda v, a0, a1: v + h * a0 + gamma * h * (a1 - a0), v0, av0, av1)
-            v_alpha = tree(lambda a, b: a + alpha_f * (b - a), v0, v1)
-            aq1 = tree(lambda a0, va: a0 + (va - a0) / alpha_m, aq0, v_alpha)
-            q1 = tree(lambda q, a0, a1: q + h * a0 + gamma * h * (a1 - a0), q0, aq0, aq1)
-            q_alpha = tree(lambda a, b: a + alpha_f * (b - a), q0, q1)
-            return (q1, v1), (aq1, av1), (q_alpha, v_alpha)
-
-        def residual(flat_av1):
-            _, _, y_alpha = states(flat_av1)
-            force = ravel_pytree(terms.vf(t_alpha, y_alpha, args)[1])[0]
-            return flat_av0 + alpha_m * (flat_av1 - flat_av0) - force
-
-        def tolerance(flat_av1):
-            v1 = ravel_pytree(states(flat_av1)[0][1])[0]
-            return self.newton_rtol * jnp.max(jnp.abs(v1)) + self.newton_atol
-
-        def remaining(change, theta):
-            return jnp.where(theta < 1.0, theta / (1.0 - theta), jnp.inf) * change
-
-        def body(carry):
-            flat_av1, change, theta, it = carry
-            increment = -alpha_m * (newton_inverse @ residual(flat_av1))
-            new_change = gamma * h * jnp.max(jnp.abs(increment))
-            theta = jnp.where(it >= 1, new_change / jnp.maximum(change, 1e-300), theta)
-            return flat_av1 + increment, new_change, theta, it + 1
-
-        def cond(carry):
-            flat_av1, change, theta, it = carry
-            done = (it >= 1) & (remaining(change, theta) <= tolerance(flat_av1))
-            return (it < self.max_newton_steps) & ~done
-
-        init = (flat_av0, jnp.asarray(jnp.inf, flat_av0.dtype), theta0, 0)
-        flat_av1, change, theta, _ = jax.lax.while_loop(cond, body, init)
-        y1, rate1, _ = states(flat_av1)
-        ok = (remaining(change, theta) <= tolerance(flat_av1)) & jnp.all(jnp.isfinite(flat_av1))
-        result = diffrax.RESULTS.where(ok, diffrax.RESULTS.successful, diffrax.RESULTS.nonlinear_divergence)
-        k0 = tree(lambda a: h * a, rate0)
-        k1 = tree(lambda a: h * a, rate1)
-        dense_info = dict(y0=y0, y1=y1, k0=k0, k1=k1)
-        return y1, None, dense_info, (rate1, newton_inverse, jnp.clip(theta, 1e-6, 1.0)), result
+    def newton_solve(self, newton_inverse, residual):
+        flat, unravel = ravel_pytree(residual)
+        return unravel(newton_inverse @ flat)
 
 
 class LibraryChordAlpha(jc.GeneralisedAlpha):
@@ -129,26 +58,17 @@ class LibraryChordAlpha(jc.GeneralisedAlpha):
 
     def step(self, terms, t0, t1, y0, args, solver_state, made_jump):
         rate0 = solver_state
-        alpha_m, alpha_f, gamma = self.coefficients
+        alpha_m, alpha_f, _ = self.coefficients
         h = t1 - t0
-        t_alpha = t0 + alpha_f * h
-        (q0, v0), (aq0, av0) = y0, rate0
+        states = self.step_states(y0, rate0, h)
         tree = jax.tree_util.tree_map
 
-        def states(av1):
-            v1 = tree(lambda v, a0, a1: v + h * a0 + gamma * h * (a1 - a0), v0, av0, av1)
-            v_alpha = tree(lambda a, b: a + alpha_f * (b - a), v0, v1)
-            aq1 = tree(lambda a0, va: a0 + (va - a0) / alpha_m, aq0, v_alpha)
-            q1 = tree(lambda q, a0, a1: q + h * a0 + gamma * h * (a1 - a0), q0, aq0, aq1)
-            q_alpha = tree(lambda a, b: a + alpha_f * (b - a), q0, q1)
-            return (q1, v1), (aq1, av1), (q_alpha, v_alpha)
-
         def relation(av1, args):
-            acceleration = terms.vf(t_alpha, states(av1)[2], args)[1]
-            return tree(lambda a0, a1, f: a0 + alpha_m * (a1 - a0) - f, av0, av1, acceleration)
+            acceleration = terms.vf(t0 + alpha_f * h, states(av1)[2], args)[1]
+            return tree(lambda a0, a1, f: a0 + alpha_m * (a1 - a0) - f, rate0[1], av1, acceleration)
 
         chord = diffrax.VeryChord(rtol=1e-7, atol=1e-6, linear_solver=jc.ChainSolver())
-        solution = optx.root_find(relation, chord, av0, args, throw=False, max_steps=self.max_newton_steps)
+        solution = optx.root_find(relation, chord, rate0[1], args, throw=False, max_steps=self.max_newton_steps)
         y1, rate1, _ = states(solution.value)
         ok = solution.result == optx.RESULTS.successful
         result = diffrax.RESULTS.where(ok, diffrax.RESULTS.successful, diffrax.RESULTS.nonlinear_divergence)

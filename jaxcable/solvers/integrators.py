@@ -99,46 +99,65 @@ class GeneralisedAlpha(diffrax.AbstractSolver):
         alpha_f = 1.0 / (1.0 + rho)
         return alpha_m, alpha_f, 0.5 + alpha_m - alpha_f
 
-    def init(self, terms, t0, t1, y0, args):
-        rate = terms.vf(t0, y0, args)
+    def newton_operator(self, terms, t0, t1, y0, args) -> lx.FunctionLinearOperator:
+        """The Newton matrix of a step from ``t0`` to ``t1``, linearised at ``(t0, y0)``: the derivative of
+        the step's implicit equation with respect to the end acceleration,
+        ``alpha_m I - c J_vv - (c^2 / alpha_m) J_vq`` with ``c = alpha_f gamma h``, one Jacobian-vector
+        product of the vector field per application."""
         alpha_m, alpha_f, gamma = self.coefficients
         c = alpha_f * gamma * (t1 - t0)
         q0, v0 = y0
+        tree = jax.tree_util.tree_map
 
         def acceleration(q, v):
             return terms.vf(t0, (q, v), args)[1]
 
-        tree = jax.tree_util.tree_map
-
-        def newton_matrix(d):  # (alpha_m I - c J_vv - (c^2 / alpha_m) J_vq) d, one Jacobian-vector product
+        def newton_matrix(d):
             tangent = tree(lambda x: (c**2 / alpha_m) * x, d), tree(lambda x: c * x, d)
             change = jax.jvp(acceleration, (q0, v0), tangent)[1]
             return tree(lambda x, a: alpha_m * x - a, d, change)
 
-        operator = lx.FunctionLinearOperator(newton_matrix, jax.eval_shape(lambda: v0))
-        factored = self.linear_solver.init(operator, {})
+        return lx.FunctionLinearOperator(newton_matrix, jax.eval_shape(lambda: v0))
+
+    def newton_solve(self, factored, residual):
+        """The Newton matrix's inverse applied to ``residual`` (structure of ``v``), from `init`'s factors."""
+        return self.linear_solver.compute(factored, residual, {})[0]
+
+    def step_states(self, y0, rate0, h):
+        """The states of a step of size ``h`` from ``y0`` with rates ``rate0`` as a function of the end
+        acceleration ``a1``: ``a1 -> (y1, rate1, y_alpha)``, the q-rows solved exactly (the rate of q at
+        t_{n+alpha_m} equals v at t_{n+alpha_f})."""
+        alpha_m, alpha_f, gamma = self.coefficients
+        (q0, v0), (aq0, av0) = y0, rate0
+        tree = jax.tree_util.tree_map
+
+        def states(av1):
+            v1 = tree(lambda v, a0, a1: v + h * a0 + gamma * h * (a1 - a0), v0, av0, av1)
+            v_alpha = tree(lambda a, b: a + alpha_f * (b - a), v0, v1)
+            aq1 = tree(lambda a0, va: a0 + (va - a0) / alpha_m, aq0, v_alpha)
+            q1 = tree(lambda q, a0, a1: q + h * a0 + gamma * h * (a1 - a0), q0, aq0, aq1)
+            q_alpha = tree(lambda a, b: a + alpha_f * (b - a), q0, q1)
+            return (q1, v1), (aq1, av1), (q_alpha, v_alpha)
+
+        return states
+
+    def init(self, terms, t0, t1, y0, args):
+        rate = terms.vf(t0, y0, args)
+        factored = self.linear_solver.init(self.newton_operator(terms, t0, t1, y0, args), {})
         return rate, factored, jnp.asarray(1.0, ravel_pytree(rate[1])[0].dtype)  # theta = 1: iterate twice at first
 
     def step(self, terms, t0, t1, y0, args, solver_state, made_jump):
         del made_jump
         rate0, factored, theta0 = solver_state
-        q0, v0 = y0
-        aq0, av0 = rate0
         alpha_m, alpha_f, gamma = self.coefficients
         h = t1 - t0
         t_alpha = t0 + alpha_f * h
-        flat_av0, unravel_v = ravel_pytree(av0)
+        flat_av0, unravel_v = ravel_pytree(rate0[1])
         tree = jax.tree_util.tree_map
+        tree_states = self.step_states(y0, rate0, h)
 
         def states(flat_av1):
-            av1 = unravel_v(flat_av1)
-            v1 = tree(lambda v, a0, a1: v + h * a0 + gamma * h * (a1 - a0), v0, av0, av1)
-            v_alpha = tree(lambda a, b: a + alpha_f * (b - a), v0, v1)
-            # q-rows solved exactly: aq at t_{n+alpha_m} equals v at t_{n+alpha_f}
-            aq1 = tree(lambda a0, va: a0 + (va - a0) / alpha_m, aq0, v_alpha)
-            q1 = tree(lambda q, a0, a1: q + h * a0 + gamma * h * (a1 - a0), q0, aq0, aq1)
-            q_alpha = tree(lambda a, b: a + alpha_f * (b - a), q0, q1)
-            return (q1, v1), (aq1, av1), (q_alpha, v_alpha)
+            return tree_states(unravel_v(flat_av1))
 
         def residual(flat_av1):
             _, _, y_alpha = states(flat_av1)
@@ -158,8 +177,7 @@ class GeneralisedAlpha(diffrax.AbstractSolver):
 
         def body(carry):
             flat_av1, change, theta, it = carry
-            solved = self.linear_solver.compute(factored, unravel_v(residual(flat_av1)), {})[0]
-            increment = -ravel_pytree(solved)[0]
+            increment = -ravel_pytree(self.newton_solve(factored, unravel_v(residual(flat_av1))))[0]
             new_change = gamma * h * jnp.max(jnp.abs(increment))
             theta = jnp.where(it >= 1, new_change / jnp.maximum(change, 1e-300), theta)
             return flat_av1 + increment, new_change, theta, it + 1
