@@ -51,19 +51,34 @@ def pytest_configure(config):
     jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
 
 
+#: Clear once a worker maps more regions than this: one module maps at most ~20,000 (test_dynamics), so
+#: the next one always fits under the kernel's default limit of 65,530.
+_MAP_BUDGET = 30_000
+
+
+def _mapped_regions() -> int:
+    try:
+        with open("/proc/self/maps", "rb") as maps:
+            return sum(1 for _ in maps)
+    except OSError:  # no /proc (not Linux): assume the worst
+        return _MAP_BUDGET + 1
+
+
 @pytest.fixture(autouse=True, scope="module")
 def _release_compiled_programs():
-    """Drop every in-memory compiled program after each test module.
+    """Drop every in-memory compiled program after a test module once the process maps many regions.
 
     XLA:CPU maps each compiled program's code into memory regions of its own (~30-200 per program).  The
     whole suite compiles enough programs to pass Linux's default ``vm.max_map_count`` (65,530) and then
     crashes inside an XLA compile (measured: test_dynamics alone reaches ~20,000 maps).  Clearing the
-    caches unmaps them; the next module that needs a program loads it from the persistent cache instead
-    of compiling it again.
+    caches unmaps them; the next module that needs a program traces it again and loads it from the
+    persistent cache instead of compiling it.  Clearing only past `_MAP_BUDGET` (not after every module)
+    keeps the traced and compiled programs that the following modules share.
     """
     yield
-    jax.clear_caches()
-    gc.collect()
+    if _mapped_regions() > _MAP_BUDGET:
+        jax.clear_caches()
+        gc.collect()
 
 
 @pytest.fixture

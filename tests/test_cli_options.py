@@ -10,6 +10,8 @@ import pytest
 from jaxcable.cli import build_parser
 
 # (option, base args, changed args): the result with `changed` must differ from the result with `base`.
+# Changed values are chosen so that cases share compiled programs where the option is a traced value
+# (the pulse duration within the same number of samples; duration and sample rate giving one sample count).
 CABLE_CASES = [
     ("--segments", [], ["--segments", "9"]),
     ("--no-gravity", [], ["--no-gravity"]),
@@ -33,13 +35,13 @@ EXPERIMENT_CASES = CABLE_CASES + [
     ("--hammer-position", [], ["--hammer-position", "0.5"]),
     ("--peak", [], ["--peak", "2"]),
     ("--impulse", [], ["--impulse", "0.01"]),
-    ("--pulse-duration", [], ["--pulse-duration", "0.004"]),
+    ("--pulse-duration", [], ["--pulse-duration", "0.0025"]),  # still 3 samples at 1 kHz: the base's program
     ("--sensor", [], ["--sensor", "1.0", "--sensor", "2.0"]),  # two sensors, as the default: same program
-    ("--duration", [], ["--duration", "0.6"]),
+    ("--duration", [], ["--duration", "0.4"]),  # 400 samples, as 0.5 s at 800 Hz: one program for both
     ("--sample-rate", [], ["--sample-rate", "800"]),
 ]
 SIMULATE = ["simulate", "--tension", "300", "--segments", "8", "--duration", "0.1", "--mass-damping", "0.47"]
-SIMULATE_CASES = [case if case[0] != "--duration" else ("--duration", [], ["--duration", "0.12"])
+SIMULATE_CASES = [case if case[0] != "--duration" else ("--duration", [], ["--duration", "0.08"])
                   for case in EXPERIMENT_CASES] + [
     ("--release-mass", [], ["--release-mass", "0.1"]),
     ("--release-position", ["--release-mass", "0.1"], ["--release-mass", "0.1", "--release-position", "1.0"]),

@@ -338,7 +338,7 @@ def test_batched_response_equals_single_calls_and_masks_failures():
     (lax.map); a NaN tension (past validation) flags only its own element."""
     ham = jc.hammer(DAMPED, N, segment=7, peak_n=0.1)
     tensions = np.array([200.0, 300.0, 400.0])
-    rig = jc.Rig(duration_s=0.5)
+    rig = jc.Rig()  # the record of `hammer_responses`: its single-call program is reused
     batch = jc.response_sweep(DAMPED, tensions, ham, N, rig, linear=True)
     for i, t in enumerate(tensions):
         single = jc.time_response(DAMPED, t, ham, N, rig, linear=True)
@@ -387,8 +387,10 @@ def test_response_loss_gradients_match_finite_differences():
                               linear=True).acceleration_m_s2 * 1.01
     for linear, derivative, rel, rtol in ((True, jax.grad, np.sqrt(np.finfo(float).eps), 1e-6),
                                           (False, jax.jacfwd, 1e-3, 1e-3)):
-        loss = jax.jit(lambda d, lin=linear: _loss(d, target, lin))
-        grad = np.asarray(jax.jit(derivative(lambda d, lin=linear: _loss(d, target, lin)))(base))
+        # one program per method gives the derivative and (as its aux output) the loss for the differences
+        with_loss = jax.jit(derivative(lambda d, lin=linear: (_loss(d, target, lin),) * 2, has_aux=True))
+        grad = np.asarray(with_loss(base)[0])
         h = rel * np.asarray(base)
+        loss = lambda d, f=with_loss: f(d)[1]  # noqa: E731
         fd = np.array([(loss(base.at[i].add(h[i])) - loss(base.at[i].add(-h[i]))) / (2 * h[i]) for i in range(2)])
         assert np.allclose(grad, fd, rtol=rtol), (linear, grad, fd)

@@ -1,6 +1,7 @@
 """Modes against the beam-string formula, Irvine's suspended-cable theory, and the dense state-space
 eigenproblem; damping against the first-order estimate; no retracing."""
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -70,11 +71,21 @@ def _damped_cable(scale):
 def test_refined_poles_equal_dense_state_space_eigenvalues():
     cable, disc = _damped_cable(10.0), discretise(20)
     res = solve_modes(cable, 230.8, 20, count=8)
-    dense = np.asarray(state_space_eigenvalues(linearise(cable, res.equilibrium, disc)))
+    dense_poles = eqx.filter_jit(lambda c, eq: state_space_eigenvalues(linearise(c, eq, disc)))
+    dense = np.asarray(dense_poles(cable, res.equilibrium))
     for lam in np.asarray(res.modes.eigenvalue):
         nearest = dense[np.argmin(np.abs(dense - lam))]
         assert abs(nearest - lam) <= 1e-9 * abs(lam)
     assert np.all(np.asarray(res.modes.valid))
+
+
+@eqx.filter_jit
+def _first_order_damping(cable, eq, disc, index):
+    """First-order damping ratios phi^T C phi / (2 omega) of the undamped modes ``index``."""
+    lin = linearise(cable, eq, disc)
+    omega2, shapes = undamped_modes(lin)
+    phi = shapes[:, index]
+    return jnp.einsum("ik,ij,jk->k", phi, lin.damping, phi) / (2 * jnp.sqrt(omega2[index]))
 
 
 def test_damped_tends_to_undamped_and_light_damping_matches_first_order():
@@ -86,12 +97,8 @@ def test_damped_tends_to_undamped_and_light_damping_matches_first_order():
         md = res.modes
         omega_n = 2 * np.pi * np.asarray(md.undamped_frequency_hz)
         errors.append(np.max(np.abs(np.asarray(md.eigenvalue) / (1j * omega_n) - 1)))
-        lin = linearise(cable, res.equilibrium, disc)
-        omega2, shapes = undamped_modes(lin)
-        phi = shapes[:, md.index]
-        omega = jnp.sqrt(omega2[md.index])
-        first_order = jnp.einsum("ik,ij,jk->k", phi, lin.damping, phi) / (2 * omega)
-        np.testing.assert_allclose(md.damping_ratio, first_order, rtol=5 * scale)
+        np.testing.assert_allclose(md.damping_ratio, _first_order_damping(cable, res.equilibrium, disc, md.index),
+                                   rtol=5 * scale)
     # the poles approach +-i omega linearly in the damping
     assert 0.8e-2 < errors[2] / errors[0] < 1.2e-2 and 0.08 < errors[1] / errors[0] < 0.12
 
@@ -145,6 +152,7 @@ def test_changing_values_does_not_retrace():
 
 
 def test_public_entry_point_compiles_once_per_segment_count():
+    jax.clear_caches()  # this worker may have compiled the program in an earlier module
     before = programs_lowered()
     solve_modes(Cable(gravity_m_s2=9.0), 100.0, 11, count=3)
     assert programs_lowered() > before  # a new segment count is a new program

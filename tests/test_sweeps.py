@@ -7,6 +7,7 @@ import subprocess
 import sys
 import textwrap
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -35,6 +36,7 @@ def test_batch_of_tensions_and_cable_parameters_equals_single_calls():
 def test_mixed_segment_counts_run_in_one_trace_and_equal_per_n_results():
     counts = np.array([5, 9, 16, 33, 48])
     cable = Cable(bending_damping_n_m2_s=1e-3)
+    jax.clear_caches()  # this worker may have traced the program in an earlier module
     before = batch_trace_count()
     padded = sweep(cable, 140.6, counts, count=4, size=48)
     again = sweep(cable, 300.0, counts[::-1], count=4, size=48)  # other values, same program
@@ -49,6 +51,7 @@ def test_mixed_segment_counts_run_in_one_trace_and_equal_per_n_results():
 
 def test_chunks_reuse_one_program_and_match_an_unchunked_run():
     tension = np.linspace(80.0, 420.0, 10)
+    jax.clear_caches()
     before = batch_trace_count()
     calls = []
     chunked = sweep(Cable(), tension, 12, 3, chunk_size=4, progress=lambda done, total: calls.append((done, total)))
