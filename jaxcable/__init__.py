@@ -4,12 +4,20 @@ Importing jaxcable enables ``jax_enable_x64`` for the whole process: omega^2 spa
 and float32 would destroy the low modes.  Switching it off again afterwards makes every `Cable` and entry
 point raise a one-line RuntimeError (`require_float64`) rather than compute in float32.
 
+Importing jaxcable also turns on JAX's persistent compilation cache in the user's cache folder, unless
+JAX already has one or ``JAXCABLE_NO_CACHE=1`` (see `jaxcable.io.cache`): a second run of the same
+program loads it from disk instead of compiling it again.
+
 Every public name is re-exported here explicitly (``name as name``); the modules hold the code.
 """
 
 import jax as _jax
 
 _jax.config.update("jax_enable_x64", True)
+
+from .io.cache import default_cache_dir as default_cache_dir, enable_compilation_cache as _enable_compilation_cache
+
+_enable_compilation_cache()
 
 from .analyses.batching import (
     Batch as Batch,

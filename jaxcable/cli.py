@@ -136,11 +136,19 @@ def _sweep_command(args) -> dict:
 
     study = load_study(args.study)
     quiet = args.json or args.quiet
-    out_dir = args.out or "."
-    if not os.path.isdir(out_dir):
-        raise CliError(f"--out={out_dir!r} is invalid: the folder does not exist")
+    out_dir = _make_folder(args.out or ".")
     progress = None if quiet else progress_bar(f"{study['study']} {study['name']}")
     return run_study(study, out_dir, progress=progress)
+
+
+def _make_folder(out_dir: str) -> str:
+    """``--out DIR``: create the folder (and its parents) before computing; a one-line error when that
+    is impossible (a file of that name, no permission)."""
+    try:
+        os.makedirs(out_dir, exist_ok=True)
+    except OSError as exc:
+        raise CliError(f"--out={out_dir!r} is invalid: the folder cannot be created ({exc.strerror})") from None
+    return out_dir
 
 
 def _calibrate_command(args) -> dict:
@@ -156,8 +164,8 @@ def _calibrate_command(args) -> dict:
         study["start"] = {k: v for k, v in study["start"].items() if k in study["free"]}
     if args.holdout:
         study["holdout_n"] = list(args.holdout)
-    if args.out and not os.path.isdir(args.out):
-        raise CliError(f"--out={args.out!r} is invalid: the folder does not exist")
+    if args.out:
+        _make_folder(args.out)
     quiet = args.json or args.quiet
     progress = None if quiet else (lambda line: print(line, file=sys.stderr, flush=True))
     return run_calibration(study, args.out, progress=progress)
@@ -287,9 +295,19 @@ class _OneLineParser(argparse.ArgumentParser):
         raise SystemExit(2)
 
 
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("jaxcable")
+    except PackageNotFoundError:  # run from a source tree that was never installed
+        return "unknown (not installed)"
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the `jaxcable` command (its sub-commands and every option)."""
     parser = _OneLineParser(prog="jaxcable", description="Lumped-segment cable dynamics in JAX.")
+    parser.add_argument("--version", action="version", version=f"jaxcable {_version()}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_OneLineParser)
     p = sub.add_parser("modes", help="equilibrium and lowest transverse modes at given tensions")
     p.add_argument("--tension", type=float, action="append", help="load-cell tension [N]; repeatable")

@@ -42,7 +42,8 @@ def test_loss_gradient_matches_finite_differences():
     tensions = np.unique(data.tension_n)
     rows = tuple(jnp.asarray(np.flatnonzero(data.tension_n == t)) for t in tensions)
     problem = _Problem(Cable(), FREE, jnp.asarray(tensions), rows, jnp.asarray(data.measured_hz) * 1.03,
-                       jnp.asarray(data.measured_damping_ratio) * 1.5, jnp.ones(len(data)), (1.0, 0.1), True, N, 5)
+                       jnp.asarray(data.measured_damping_ratio) * 1.5, jnp.ones(len(data)), jnp.asarray([1.0, 0.1]),
+                       jnp.asarray(True), N, 5)
     assignment = tuple(jnp.arange(3) for _ in tensions)
     u = jnp.asarray([0.3, -0.2, 0.4, -0.5])
     r, jac, _ = _residual_and_jacobian(problem, u, assignment)
@@ -118,8 +119,8 @@ def test_calibrate_command_json(tmp_path, cli):
     study = tmp_path / "study.toml"
     study.write_text(f'study = "calibration"\nsegment_count = {N}\nstarts = 1\n')
     code, stdout, err = cli("calibrate", study, "--data", path, "--free", "axial_stiffness_n", "tension_scale",
-                            "mass_damping_1_s", "bending_damping_n_m2_s", "--holdout", "200", "--out", tmp_path,
-                            "--json")
+                            "mass_damping_1_s", "bending_damping_n_m2_s", "--holdout", "200", "--out",
+                            tmp_path / "results", "--json")  # --out creates the folder
     assert code == 0, err[-2000:]
     out = json.loads(stdout)
     assert set(out["parameters"]) == set(FREE)
@@ -127,7 +128,6 @@ def test_calibrate_command_json(tmp_path, cli):
     assert len(out["modes"]) == 12 and sum(m["holdout"] for m in out["modes"]) == 3
     keys = {"tension_n", "measured_hz", "model_hz", "measured_damping_ratio", "model_damping_ratio", "holdout"}
     assert all(keys <= set(m) for m in out["modes"])
-    names = sorted(p.name for p in tmp_path.iterdir())
-    assert names == ["modes.json", "study.csv", "study.json", "study.png", "study.toml"]
+    assert sorted(p.name for p in (tmp_path / "results").iterdir()) == ["study.csv", "study.json", "study.png"]
     code, _, err = cli("calibrate", "--free", "colour")
     assert code == 2 and err.count("\n") == 1 and "--free='colour'" in err

@@ -139,3 +139,10 @@ def test_a_closed_pipe_ends_quietly(monkeypatch, capsys):
         monkeypatch.undo()
     assert code == 141
     assert capsys.readouterr().err == ""
+
+
+def test_version_is_the_installed_distribution(cli):
+    from importlib.metadata import version
+
+    code, out, _ = cli("--version")
+    assert code == 0 and out.strip() == f"jaxcable {version('jaxcable')}"

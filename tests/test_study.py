@@ -70,14 +70,19 @@ def test_sweep_command_json_and_one_line_errors(tmp_path, capsys, cli):
     study = write(tmp_path, SMALL_SWEEP)
     assert main(["sweep", str(study), "--out", str(tmp_path), "--json"]) == 0
     captured = capsys.readouterr()
-    out = json.loads(captured.out)
-    assert out["study"] == "tension_sweep" and out["failed"] == 0
+    result = json.loads(captured.out)
+    assert result["study"] == "tension_sweep" and result["failed"] == 0
     assert captured.err == ""  # --json is quiet
     bad = write(tmp_path, 'study = "tension_sweep"\n[sweep]\nsegments = 3\n', "bad.toml")
     code, out, err = cli("sweep", bad)
     assert code == 2 and out == ""
     assert err.count("\n") == 1 and "sweep.segments is an unknown key" in err
-    assert main(["sweep", str(study), "--out", str(tmp_path / "nowhere")]) == 2
+    nested = tmp_path / "new" / "nested"  # --out creates the folder, parents too
+    assert main(["sweep", str(study), "--out", str(nested), "--json"]) == 0
+    assert sorted(p.suffix for p in nested.iterdir()) == sorted(Path(p).suffix for p in result["files"].values())
+    capsys.readouterr()
+    code, _, err = cli("sweep", study, "--out", study)  # a file where the folder should be
+    assert code == 2 and err.count("\n") == 1 and "the folder cannot be created" in err
 
 
 def test_progress_bar_on_stderr_unless_quiet(tmp_path, capsys):

@@ -192,8 +192,8 @@ class _Problem(eqx.Module):
     f_meas: jax.Array
     z_meas: jax.Array
     fitted: jax.Array
-    sqrt_weights: tuple = eqx.field(static=True)
-    robust: bool = eqx.field(static=True)
+    sqrt_weights: jax.Array  # (2,): frequency, damping; values, not shapes: traced
+    robust: jax.Array  # bool: soft-L1 or plain least squares, traced (both are cheap)
     segment_count: int = eqx.field(static=True)
     count: int = eqx.field(static=True)
 
@@ -206,8 +206,8 @@ class _Problem(eqx.Module):
         known = jnp.isfinite(self.z_meas)
         rz = self.sqrt_weights[1] * jnp.log(jnp.maximum(zm, 1e-12) / jnp.where(known, self.z_meas, 1.0))
         rz = jnp.where(known, rz, 0.0)
-        if self.robust:
-            rf, rz = _robust(rf, 0.05), _robust(rz, 0.5)
+        rf = jnp.where(self.robust, _robust(rf, 0.05), rf)
+        rz = jnp.where(self.robust, _robust(rz, 0.5), rz)
         r = jnp.concatenate([rf, rz]) * jnp.concatenate([self.fitted, self.fitted])
         return r, (f, z, valid)
 
@@ -284,7 +284,8 @@ def calibrate(
     problem = _Problem(
         cable, free, jnp.asarray(tensions), tuple(jnp.asarray(r) for r in rows),
         jnp.asarray(data.measured_hz[order]), jnp.asarray(data.measured_damping_ratio[order]),
-        jnp.asarray((~held[order]).astype(float)), (math.sqrt(weights[0]), math.sqrt(weights[1])), bool(robust),
+        jnp.asarray((~held[order]).astype(float)), jnp.sqrt(jnp.asarray(weights, dtype=jnp.float64)),
+        jnp.asarray(bool(robust)),
         int(segment_count), int(count),
     )
 
