@@ -251,9 +251,12 @@ def simulate(
         return eqx.tree_at(lambda s: s.propagator, solver, exact.times(fine // steps_per_sample),
                            is_leaf=lambda x: x is None)
 
-    if pulse and hammer is not None:  # the free phase drops the hammer: its force must be over by then
-        sample_interval_s = eqx.error_if(jnp.asarray(sample_interval_s), pulse * sample_interval_s < hammer.duration_s,
-                                         "pulse_samples does not cover the hammer pulse")
+    # the free phase drops the hammer: its force must be over by then (a flag, not a runtime error: a
+    # program with an error callback cannot be kept in the persistent compilation cache)
+    covered = True if not (pulse and hammer is not None) else pulse * sample_interval_s >= hammer.duration_s
+    if not isinstance(covered, jax.core.Tracer) and not bool(covered):
+        raise ValueError(f"pulse_samples={pulse!r} is invalid: {pulse} samples of {float(sample_interval_s)!r} s do "
+                         f"not cover the hammer pulse of {float(hammer.duration_s)!r} s")
     times = sample_times(sample_interval_s, sample_count)
     if pulse == 0:
         states, ok = _integrate(solver_for(substeps), y0, motion, times, substeps)
@@ -269,7 +272,7 @@ def simulate(
     rates = jax.vmap(lambda t, q, v: vector_field(t, (q, v), motion))(times, *states)
     response = _read_sensors(times, states, rates, motion, eq, positions_m)
     finite = jnp.all(jnp.isfinite(states[0])) & jnp.all(jnp.isfinite(states[1]))
-    return eqx.tree_at(lambda r: r.ok, response, ok & finite & eq.converged), states
+    return eqx.tree_at(lambda r: r.ok, response, ok & finite & eq.converged & covered), states
 
 
 def linear_response(
