@@ -46,6 +46,7 @@ import scipy.signal  # noqa: E402
 import jaxcable as jc  # noqa: E402
 from jaxcable.physics.cable import segment_constants  # noqa: E402
 from jaxcable.solvers.dynamics import Motion, _read_sensors, vector_field  # noqa: E402
+from jaxcable.solvers.loads import initial_state  # noqa: E402
 
 sys.path.insert(0, os.path.dirname(__file__))
 from sweep_bench import NumpyChain  # noqa: E402
@@ -113,7 +114,7 @@ def reference(path):
     ts = jnp.arange(int(DURATION * 8 * FS) + 1) / (8 * FS)
     start = time.perf_counter()
     sol = diffrax.diffeqsolve(
-        diffrax.ODETerm(vector_field), diffrax.Tsit5(), 0.0, DURATION, 1e-6, jc.loads.initial_state(eq), args=motion,
+        diffrax.ODETerm(vector_field), diffrax.Tsit5(), 0.0, DURATION, 1e-6, initial_state(eq), args=motion,
         saveat=diffrax.SaveAt(ts=ts),
         stepsize_controller=diffrax.PIDController(rtol=1e-11, atol=1e-13, jump_ts=jnp.array([0.003])),
         max_steps=2 * 10**7,

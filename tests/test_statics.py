@@ -83,8 +83,11 @@ def equilibrium_jacobians():
 
     x0 = jnp.asarray(GRADIENT_POINT)
     steps = np.diag(EPS ** (1 / 3) * GRADIENT_POINT)
-    fd = np.stack([_fd(lambda x: np.asarray(outputs(x)), x0, step) for step in steps], axis=1)
-    return jax.jacfwd(outputs)(x0), jax.jacrev(outputs)(x0), fd, np.asarray(outputs(x0))
+    # the forward-mode program also returns the value (aux): the differences need no program of their own
+    forward = jax.jit(jax.jacfwd(lambda x: (outputs(x),) * 2, has_aux=True))
+    fd = np.stack([_fd(lambda x: np.asarray(forward(x)[1]), x0, step) for step in steps], axis=1)
+    jacobian, value = forward(x0)
+    return jacobian, jax.jacrev(outputs)(x0), fd, np.asarray(value)
 
 
 @pytest.mark.parametrize("column, field", list(enumerate(GRADIENT_FIELDS)))
