@@ -10,10 +10,10 @@ over the fitted measured modes i, with rho(r; d) = r^2 for |r| << d (least squar
 linearly beyond d (soft-L1, the default ``robust=True``): a few modes no planar model can explain (the
 paper's 91.4 N set) then cannot drag the whole fit.  ``robust=False`` gives plain least squares.
 
-At each tension the measured modes are matched to the model's lowest modes
-by an order-preserving assignment that minimises the squared log-frequency distance (dynamic
-programming), recomputed after every least-squares solve: it survives mode crossings (frequencies, not ranks or labels,
-are matched) and modes the test missed.  Gradients flow through the equilibrium (optimistix implicit
+At each tension the measured modes are matched to the model's lowest modes by an order-preserving
+assignment that minimises the squared log-frequency distance (dynamic programming), recomputed after every
+least-squares solve: it survives mode crossings (frequencies, not ranks or labels, are matched) and modes
+the test missed.  Gradients flow through the equilibrium (optimistix implicit
 adjoint) and the eigen-analysis (Rayleigh-quotient / implicit-function derivatives) — no finite
 differences: one compiled function returns the residual vector and its forward-mode Jacobian in u
 (p <= 8 tangents), which gives the matching, the progress lines and, at the end, the
@@ -308,6 +308,7 @@ def calibrate(
         u = u_default if start == 0 else rng.uniform(-2.5, 2.5, size=len(free))
         _, _, (_, _, f, _) = evaluate(u, assign(np.full((len(rows), count), 1.0)))
         assignment = assign(f)
+        at_solution = None  # evaluate(u, assignment) once both are final, kept to avoid a second call
         for round_ in range(1, max_rounds + 1):
             u_new, steps = _least_squares(problem, jnp.asarray(u), assignment, max_steps)
             total_iterations += int(steps)
@@ -319,9 +320,10 @@ def calibrate(
                 f"({int(steps)} Levenberg-Marquardt steps)")
             matched = assign(f)
             if all(np.array_equal(a, b) for a, b in zip(matched, assignment, strict=True)):
-                break  # the mode matching is stable: this is a minimum of the matched problem
+                at_solution = new  # the mode matching is stable: this is a minimum of the matched problem
+                break
             assignment = matched
-        loss, _, final = evaluate(u, assignment)
+        loss, _, final = evaluate(u, assignment) if at_solution is None else at_solution
         results.append((loss, np.asarray(u), assignment, final))
     best_loss, u_best, assignment, (r, jac_u, f, z) = min(
         results, key=lambda item: item[0] if np.isfinite(item[0]) else np.inf
