@@ -5,17 +5,26 @@ and float32 would destroy the low modes.  Switching it off again afterwards make
 point raise a one-line RuntimeError (`require_float64`) rather than compute in float32.
 
 Importing jaxcable also turns on JAX's persistent compilation cache in the user's cache folder, unless
-JAX already has one or ``JAXCABLE_NO_CACHE=1`` (see `jaxcable.io.cache`): a second run of the same
-program loads it from disk instead of compiling it again.
+JAX already has one or ``JAXCABLE_NO_CACHE=1`` (see `jaxcable.runtime.cache`): a second run of the same
+program loads it from disk instead of compiling it again; the public entry points also store their traced
+programs there (`jaxcable.runtime.programs`), so a second process does not trace them again either.
+
+Equinox's runtime checks (inside diffrax, optimistix, lineax) are set to ``EQX_ON_ERROR=nan`` unless you
+set that variable yourself before importing equinox: jaxcable reports every solver failure through its own
+per-result flags, and programs without the checks' host callbacks can be stored and loaded.
 
 Every public name is re-exported here explicitly (``name as name``); the modules hold the code.
 """
+
+import os as _os
+
+_os.environ.setdefault("EQX_ON_ERROR", "nan")  # before equinox is imported; see the docstring
 
 import jax as _jax
 
 _jax.config.update("jax_enable_x64", True)
 
-from .io.cache import default_cache_dir as default_cache_dir, enable_compilation_cache as _enable_compilation_cache
+from .runtime.cache import default_cache_dir as default_cache_dir, enable_compilation_cache as _enable_compilation_cache
 
 _enable_compilation_cache()
 

@@ -18,6 +18,11 @@ _FAST_COMPILE = "--xla_backend_optimization_level=0"
 if _FAST_COMPILE not in os.environ.get("XLA_FLAGS", ""):
     os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " " + _FAST_COMPILE).strip()
 
+# Stored traced programs (`jaxcable.runtime.programs`) are off for the suite: tests count traces and
+# compilations of the entry points, which a program loaded from disk skips.  tests/test_programs.py turns
+# them on in its own processes.
+os.environ.setdefault("JAXCABLE_NO_STORED_PROGRAMS", "1")
+
 import jax  # noqa: E402
 import pytest  # noqa: E402
 

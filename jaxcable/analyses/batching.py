@@ -32,6 +32,7 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from ..physics.cable import Cable
+from ..runtime.programs import stored_program
 
 __all__ = ["Batch", "plan_batch", "vmap_configurations", "run_batch", "broadcast_cable", "batch_trace_count"]
 
@@ -124,7 +125,7 @@ def _run_chunk_traced(problem, cable, tension_n, segment_count, cable_axes, batc
     return vmap_configurations(problem, cable, tension_n, segment_count, cable_axes, batch_size)
 
 
-_run_chunk = eqx.filter_jit(_run_chunk_traced)
+_run_chunk = stored_program(_run_chunk_traced)
 
 
 def batch_trace_count() -> int:

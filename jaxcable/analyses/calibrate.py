@@ -40,6 +40,7 @@ import numpy as np
 import optimistix as optx
 
 from ..physics.cable import Cable
+from ..runtime.programs import stored_program
 from ..solvers.statics import check_tension
 from .batching import vmap_configurations
 from .measurements import ModalData
@@ -111,7 +112,7 @@ def _configure(cable: Cable, params: dict) -> tuple[Cable, jax.Array, jax.Array]
     return cable, params.get("tension_scale", 1.0), params.get("tension_offset_n", 0.0)
 
 
-@eqx.filter_jit
+@stored_program
 def _model_modes(cable, params, tensions, segment_count, count):
     """Frequencies, damping ratios and validity ``(T, count)`` at the measured tensions ``(T,)``."""
     cable, scale, offset = _configure(cable, params)
@@ -212,7 +213,7 @@ class _Problem(eqx.Module):
         return r, (f, z, valid)
 
 
-@eqx.filter_jit
+@stored_program
 def _residual_and_jacobian(problem: _Problem, u, assignment):
     def with_value(v):
         r, aux = problem.residual(v, assignment)
@@ -233,7 +234,7 @@ def _finite_residual(u, args):
     return jnp.where(jnp.isfinite(r), r, 1e3)
 
 
-@eqx.filter_jit
+@stored_program
 def _least_squares(problem: _Problem, u, assignment, max_steps: int):
     """Levenberg-Marquardt from ``u`` with the mode ``assignment`` fixed: (solution u, steps taken)."""
     solution = optx.least_squares(_finite_residual, _SOLVER, u, args=(problem, assignment), max_steps=max_steps,

@@ -23,6 +23,7 @@ import numpy as np
 from ..physics.cable import Cable
 from ..physics.model import Discretisation, discretise
 from ..physics.rig import Rig
+from ..runtime.programs import stored_program
 from ..solvers.dynamics import Response, linear_response, pulse_sample_count, resolve_substeps, simulate
 from ..solvers.integrators import GeneralisedAlpha
 from ..solvers.loads import as_excitation
@@ -107,7 +108,7 @@ def prepare_test(cable: Cable, tension_n, excitation, segment_count: int, rig: R
     return PreparedTest(disc, rig, sensors, bool(linear), solver, substeps, pulse)
 
 
-@eqx.filter_jit
+@stored_program
 def _test_program(cable, tension_n, disc, excitation, sensors_m, sample_interval_s, sample_count, linear, solver,
                   substeps, pulse_samples, model_count):
     """The response of one virtual test and, when ``model_count`` (static) > 0, the model's lowest

@@ -12,6 +12,7 @@ import numpy as np
 
 from ..physics.cable import Cable
 from ..physics.model import Discretisation, EndCondition, discretise
+from ..runtime.programs import stored_program
 from ..solvers.modal import Modes, modes
 from ..solvers.statics import Equilibrium, check_tension, equilibrium
 
@@ -45,12 +46,12 @@ class ModesProblem(eqx.Module):
         return equilibrium_and_modes(cable, tension_n, disc, self.count)
 
 
-@eqx.filter_jit
+@stored_program
 def _equilibrium(cable, tension_n, disc):
     return equilibrium(cable, tension_n, disc)
 
 
-@eqx.filter_jit
+@stored_program
 def _modes(cable, tension_n, disc, count):
     return equilibrium_and_modes(cable, tension_n, disc, count)
 

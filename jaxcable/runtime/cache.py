@@ -54,4 +54,7 @@ def enable_compilation_cache() -> Path | None:
     except OSError:
         return None
     jax.config.update("jax_compilation_cache_dir", str(folder))
+    # JAX keeps only programs that took >= 1 s to compile by default; a command's dozen small eager
+    # programs (40 ms each) then compile again in every process.
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
     return folder
