@@ -112,7 +112,7 @@ from .physics.model import (
     support_reaction as support_reaction,
     support_reactions as support_reactions,
 )
-from .physics.rig import Rig as Rig, paper_sensors_m as paper_sensors_m
+from .physics.rig import LoadCell as LoadCell, Rig as Rig, paper_sensors_m as paper_sensors_m
 from .solvers.blocks import (
     ChainSolver as ChainSolver,
     assemble_block_tridiagonal as assemble_block_tridiagonal,

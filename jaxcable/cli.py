@@ -25,6 +25,9 @@ import json
 import math
 import os
 import sys
+from pathlib import Path
+
+from .runtime import jaxcable_version
 
 __all__ = ["main", "build_parser"]
 
@@ -33,41 +36,47 @@ class CliError(Exception):
     """A user error: printed as one line, exit code 2."""
 
 
-def _cable_arguments(parser: argparse.ArgumentParser) -> None:
+def _cable_arguments(parser: argparse.ArgumentParser, default_cable: str | None = "paper") -> None:
+    shown = default_cable or "the study's"
+    parser.add_argument("--cable", metavar="NAME|FILE", default=default_cable,
+                        help=f"cable file, or a named cable: paper (the Table 3 calibration), nominal "
+                             f"(Table 1/2) (default {shown}); the options below override single fields")
     parser.add_argument("--segments", type=int, default=30, help="segment count n (default 30)")
     parser.add_argument("--no-gravity", action="store_true", help="switch gravity off")
     parser.add_argument("--ea", type=float, default=None, help="effective axial stiffness EA [N]")
     parser.add_argument("--ei", type=float, default=None, help="bending stiffness EI [N m^2]")
-    parser.add_argument("--span", type=float, default=None, help="span [m] (default 3.6)")
-    parser.add_argument("--axial-damping", type=float, default=0.0, help="axial damper modulus [N s]")
-    parser.add_argument("--shear-damping", type=float, default=0.0, help="shear damper modulus [N s]")
-    parser.add_argument(
-        "--bending-damping", type=float, default=0.0, help="bending damper modulus [N m^2 s]"
-    )
-    parser.add_argument(
-        "--mass-damping", type=float, default=0.0, help="mass-proportional damping alpha [1/s]"
-    )
+    parser.add_argument("--span", type=float, default=None, help="span [m]")
+    parser.add_argument("--axial-damping", type=float, default=None, help="axial damper modulus [N s]")
+    parser.add_argument("--shear-damping", type=float, default=None, help="shear damper modulus [N s]")
+    parser.add_argument("--bending-damping", type=float, default=None, help="bending damper modulus [N m^2 s]")
+    parser.add_argument("--mass-damping", type=float, default=None, help="mass-proportional damping alpha [1/s]")
     parser.add_argument("--clamped", action="store_true", help="clamped instead of pinned ends")
 
 
-def _cable_from(args):
-    from .physics.cable import Cable
+_FIELD_OPTIONS = (("--ea", "ea", "axial_stiffness_n", True), ("--ei", "ei", "bending_stiffness_n_m2", False),
+                  ("--span", "span", "span_m", True), ("--axial-damping", "axial_damping", "axial_damping_n_s", False),
+                  ("--shear-damping", "shear_damping", "shear_damping_n_s", False),
+                  ("--bending-damping", "bending_damping", "bending_damping_n_m2_s", False),
+                  ("--mass-damping", "mass_damping", "mass_damping_1_s", False))
 
-    fields = {
-        "gravity_m_s2": 0.0 if args.no_gravity else 9.81,
-        "axial_damping_n_s": args.axial_damping,
-        "shear_damping_n_s": args.shear_damping,
-        "bending_damping_n_m2_s": args.bending_damping,
-        "mass_damping_1_s": args.mass_damping,
-    }
-    for name, value in (("axial_stiffness_n", args.ea), ("bending_stiffness_n_m2", args.ei),
-                        ("span_m", args.span)):
-        if value is not None:
-            fields[name] = value
-    for flag, value in (("--ea", args.ea), ("--ei", args.ei), ("--span", args.span)):
-        if value is not None and not (math.isfinite(value) and value > 0):
-            raise CliError(f"{flag}={value!r} is invalid: it must be a positive finite number")
-    return Cable(**fields).validate()
+
+def _cable_file_from(args):
+    """The `CableFile` a command uses: ``--cable`` (a name or a file), then single fields from the options."""
+    from .io.cablefile import read_cable_file, with_overrides
+
+    for flag, attr, _, positive in _FIELD_OPTIONS:
+        value = getattr(args, attr)
+        if value is not None and not (math.isfinite(value) and (value > 0 if positive else value >= 0)):
+            need = "a positive finite number" if positive else "a finite number >= 0"
+            raise CliError(f"{flag}={value!r} is invalid: it must be {need}")
+    try:
+        base = read_cable_file(args.cable or "nominal")
+    except ValueError as exc:
+        raise CliError(str(exc).replace("cable=", "--cable=", 1)) from None
+    fields = {field: getattr(args, attr) for _, attr, field, _ in _FIELD_OPTIONS}
+    if args.no_gravity:
+        fields["gravity_m_s2"] = 0.0
+    return with_overrides(base, **fields)
 
 
 def _end_condition(args) -> str:
@@ -79,55 +88,116 @@ def _float(value: float) -> float | None:
     return value if math.isfinite(value) else None
 
 
+#: Warn when pre-tensioning moves the right support by more than this fraction of the span.
+_STRETCH_WARNING = 0.05
+
+
+def _check_tensions(cable_file, readings, flag: str = "--tension"):
+    """Every load-cell reading checked before anything is computed: ``(readings, cable tensions)``."""
+    from .solvers.statics import check_tension
+
+    for reading in readings:
+        if not (math.isfinite(reading) and reading > 0):
+            raise CliError(f"{flag}={reading!r} is invalid: it must be a positive number of newtons")
+    tensions = [float(t) for t in cable_file.cable_tension_n(readings)]
+    for reading, tension in zip(readings, tensions, strict=True):
+        try:
+            check_tension(cable_file.cable, tension)
+        except ValueError as exc:
+            scaled = "" if tension == reading else f" (cable tension {tension:g} N after the load-cell calibration)"
+            raise CliError(f"{flag}={reading!r}{scaled} {str(exc).split(' ', 1)[1]}") from None
+    return tensions
+
+
+def _stretch_warning(stretch_m: float, span_m: float, reading: float) -> str | None:
+    if abs(stretch_m) <= _STRETCH_WARNING * span_m:
+        return None
+    return (f"at --tension={reading:g} N pre-tensioning moves the right support {abs(stretch_m):.3f} m "
+            f"{'inward' if stretch_m < 0 else 'outward'} ({100 * abs(stretch_m) / span_m:.0f} % of the "
+            f"{span_m:g} m span): the chord is {span_m + stretch_m:.3f} m")
+
+
 def _modes_command(args) -> dict:
     import numpy as np
 
     from .analyses.solve import solve_modes
+    from .analyses.theory import continuum_curves
+    from .io.cablefile import cable_record
     from .physics.model import discretise
-    from .solvers.modal import KIND_NAMES, transverse_shapes
+    from .solvers.modal import KIND_NAMES, joint_shapes
 
-    tensions = args.tension or [350.0]
-    cable = _cable_from(args)
+    cable_file = _cable_file_from(args)
+    cable = cable_file.cable
+    readings = args.tension or [350.0]
+    tensions = _check_tensions(cable_file, readings)
     end = _end_condition(args)
     disc = discretise(args.segments, end_condition=end)
-    out = {"segments": args.segments, "gravity": not args.no_gravity, "end_condition": end, "results": []}
+    if args.count < 1 or args.count > args.segments - 1:
+        raise CliError(f"--count={args.count!r} is invalid: a {args.segments}-segment chain has 1 to "
+                       f"{args.segments - 1} transverse modes")
+    out = {"segments": args.segments, "gravity": bool(float(cable.gravity_m_s2) > 0), "end_condition": end,
+           "cable": cable_record(cable_file), "results": [], "warnings": []}
     figures = []
-    for tension in tensions:
+    span = float(cable.span_m)
+    for reading, tension in zip(readings, tensions, strict=True):
         res = solve_modes(cable, tension, args.segments, args.count, end)
         eq, md = res.equilibrium, res.modes
-        if not bool(eq.converged):
-            raise CliError(f"tension={tension!r}: the equilibrium solver did not converge")
+        result = {"tension_n": float(reading), "cable_tension_n": tension, "converged": bool(eq.converged)}
+        if not result["converged"]:
+            result["reason"] = (f"the equilibrium (Newton on the load-cell tension) did not converge in "
+                                f"{int(eq.steps)} steps")
+            out["results"].append(result)
+            continue
         kinds = [KIND_NAMES[int(k)] for k in np.asarray(md.kind)]
-        out["results"].append(
-            {
-                "tension_n": float(tension),
-                "stretch_m": float(eq.stretch_m),
-                "sag_m": float(eq.sag_m),
-                "horizontal_tension_n": float(eq.horizontal_tension_n),
-                "converged": bool(eq.converged),
-                "modes": [
-                    {
-                        "frequency_hz": _float(md.frequency_hz[i]),
-                        "damped_frequency_hz": _float(md.damped_frequency_hz[i]),
-                        "undamped_frequency_hz": _float(md.undamped_frequency_hz[i]),
-                        "damping_ratio": _float(md.damping_ratio[i]),
-                        "kind": kinds[i],
-                    }
-                    for i in range(args.count)
-                    if bool(md.valid[i])
-                ],
-            }
-        )
-        if args.plot:
-            x, shapes = transverse_shapes(md, eq, cable, disc)
-            figures.append({"tension_n": float(tension), "x_m": np.asarray(x), "shapes": np.asarray(shapes),
-                            "frequency_hz": np.asarray(md.frequency_hz), "kind": kinds})
-    if args.plot:
+        result.update(stretch_m=float(eq.stretch_m), sag_m=float(eq.sag_m),
+                      horizontal_tension_n=float(eq.horizontal_tension_n))
+        result["modes"] = [
+            {"mode": i + 1, "frequency_hz": _float(md.frequency_hz[i]),
+             "damped_frequency_hz": _float(md.damped_frequency_hz[i]),
+             "undamped_frequency_hz": _float(md.undamped_frequency_hz[i]),
+             "damping_ratio": _float(md.damping_ratio[i]), "kind": kinds[i]}
+            if bool(md.valid[i]) else
+            {"mode": i + 1, "frequency_hz": None, "kind": None,
+             "reason": "not resolved: the damped pole could not be refined (overdamped or no such mode)"}
+            for i in range(args.count)
+        ]
+        warning = _stretch_warning(result["stretch_m"], span, reading)
+        if warning:
+            out["warnings"].append(warning)
+        if args.plot or args.shapes:
+            x, y, shapes = (np.asarray(a) for a in joint_shapes(md, eq, cable, disc))
+            joints = slice(0, args.segments + 1)
+            if args.shapes:
+                result["shapes"] = {"x_m": x[joints].tolist(), "y_m": y[joints].tolist(),
+                                    "normal_displacement": shapes[:, joints].tolist()}
+            n_sym = max(kinds.count("symmetric"), 1)
+            figures.append({"tension_n": float(reading), "x_m": x[joints], "y_m": y[joints],
+                            "shapes": shapes[:, joints], "frequency_hz": np.asarray(md.frequency_hz),
+                            "kind": kinds, "continuum": continuum_curves(
+                                cable, float(eq.horizontal_tension_n), n_sym, max(args.count - n_sym, 1))})
+        out["results"].append(result)
+    out["failed"] = sum(not r["converged"] for r in out["results"])
+    if args.plot and figures:
         from .io.plot import plot_mode_shapes
 
-        plot_mode_shapes(figures, args.plot)
+        plot_mode_shapes(figures, args.plot, _figure_title(cable_file, args.segments), _measured_modes(cable_file))
         out["plot"] = args.plot
     return out
+
+
+def _measured_modes(cable_file):
+    """The measured modes a cable was calibrated to, when they are the shipped Table 3 (else None)."""
+    from .analyses.measurements import table3
+
+    data = table3()
+    return data if cable_file.provenance.get("data") == data.source else None
+
+
+def _figure_title(cable_file, segments: int) -> str:
+    """The parameters a figure states: the cable, n, EA, EI, gravity."""
+    cable = cable_file.cable
+    return (f"cable '{cable_file.name}': n = {segments}, EA = {float(cable.axial_stiffness_n):.4g} N, "
+            f"EI = {float(cable.bending_stiffness_n_m2):.4g} N m², g = {float(cable.gravity_m_s2):g} m/s²")
 
 
 def _sweep_command(args) -> dict:
@@ -135,6 +205,10 @@ def _sweep_command(args) -> dict:
     from .io.study import load_study, run_study
 
     study = load_study(args.study)
+    if args.cable:
+        from .io.cablefile import study_cable
+
+        study["cable_file"], _ = study_cable(study["top"], Path(args.study), args.cable)
     quiet = args.json or args.quiet
     out_dir = _make_folder(args.out or ".")
     progress = None if quiet else progress_bar(f"{study['study']} {study['name']}")
@@ -152,7 +226,7 @@ def _make_folder(out_dir: str) -> str:
 
 
 def _calibrate_command(args) -> dict:
-    from .io.calibration_report import load_calibration_study, run_calibration
+    from .io.calibration_report import load_calibration_study, run_calibration, set_study_cable
 
     study = load_calibration_study(args.study)
     if args.data:
@@ -164,11 +238,15 @@ def _calibrate_command(args) -> dict:
         study["start"] = {k: v for k, v in study["start"].items() if k in study["free"]}
     if args.holdout:
         study["holdout_n"] = list(args.holdout)
-    if args.out:
-        _make_folder(args.out)
+    if args.cable or args.free:
+        try:
+            set_study_cable(study, args.cable)
+        except ValueError as exc:
+            raise CliError(str(exc)) from None
+    out_dir = _make_folder(args.out or ".")
     quiet = args.json or args.quiet
     progress = None if quiet else (lambda line: print(line, file=sys.stderr, flush=True))
-    return run_calibration(study, args.out, progress=progress)
+    return run_calibration(study, out_dir, progress=progress)
 
 
 def _print_calibration(out: dict) -> None:
@@ -195,13 +273,19 @@ def _print_calibration(out: dict) -> None:
 def _experiment_options(args):
     from .io.experiment_report import excitation_from
 
-    cable = _cable_from(args)
-    if args.tension is None or not (math.isfinite(args.tension) and args.tension > 0):
-        raise CliError(f"--tension={args.tension!r} is invalid: it must be a positive number of newtons")
+    cable_file = _cable_file_from(args)
+    (tension,) = _check_tensions(cable_file, [args.tension])
     excitation, description = excitation_from(
-        cable, args.segments, args.hammer_segment, args.hammer_position, args.peak, args.impulse,
+        cable_file.cable, args.segments, args.hammer_segment, args.hammer_position, args.peak, args.impulse,
         args.pulse_duration, args.release_mass, args.release_position)
-    return cable, excitation, description
+    return cable_file, tension, excitation, description
+
+
+def _with_cable(out: dict, cable_file, reading: float, tension: float) -> dict:
+    from .io.cablefile import cable_record
+
+    return {"tension_n": float(reading), "cable_tension_n": tension, "cable": cable_record(cable_file),
+            **{k: v for k, v in out.items() if k != "tension_n"}}
 
 
 def _rig(args):
@@ -220,17 +304,19 @@ def _simulate_command(args) -> dict:
 
     if args.csv and not os.path.isdir(os.path.dirname(os.path.abspath(args.csv))):
         raise CliError(f"--csv={args.csv!r}: its folder does not exist")
-    cable, excitation, description = _experiment_options(args)
-    return run_simulate(cable, args.tension, args.segments, excitation, description, _rig(args), args.linear,
-                        args.integrator, args.plot, args.csv, _progress(args))
+    cable_file, tension, excitation, description = _experiment_options(args)
+    out = run_simulate(cable_file.cable, tension, args.segments, excitation, description, _rig(args), args.linear,
+                       args.integrator, args.plot, args.csv, _progress(args))
+    return _with_cable(out, cable_file, args.tension, tension)
 
 
 def _modaltest_command(args) -> dict:
     from .io.experiment_report import run_modaltest
 
-    cable, excitation, description = _experiment_options(args)
-    return run_modaltest(cable, args.tension, args.segments, excitation, description, _rig(args), args.linear,
-                         (args.band[0], args.band[1]), args.integrator, args.plot, _progress(args))
+    cable_file, tension, excitation, description = _experiment_options(args)
+    out = run_modaltest(cable_file.cable, tension, args.segments, excitation, description, _rig(args), args.linear,
+                        (args.band[0], args.band[1]), args.integrator, args.plot, _progress(args))
+    return _with_cable(out, cable_file, args.tension, tension)
 
 
 def _print_simulate(out: dict) -> None:
@@ -274,15 +360,34 @@ def _print_sweep(out: dict) -> None:
         print(f"  wrote {kind}: {path}")
 
 
+def _print_cable(out: dict) -> None:
+    record = out["cable"]
+    cable, cell = record["cable"], record["load_cell"]
+    print(f"cable '{record['name']}': EA = {cable['axial_stiffness_n']:.6g} N, EI = "
+          f"{cable['bending_stiffness_n_m2']:.4g} N m^2, span {cable['span_m']:g} m, g = {cable['gravity_m_s2']:g} "
+          f"m/s^2; load cell: cable tension = {cell['scale']:.5g} x reading + {cell['offset_n']:.4g} N")
+
+
 def _print_modes(out: dict) -> None:
+    _print_cable(out)
     for res in out["results"]:
-        print(
-            f"T = {res['tension_n']:g} N   stretch = {res['stretch_m'] * 1e3:.4f} mm   "
-            f"sag = {res['sag_m'] * 1e3:.3f} mm   H = {res['horizontal_tension_n']:.3f} N"
-        )
-        print(f"  {'mode':>4}  {'freq [Hz]':>10}  {'damping':>9}  kind")
-        for i, mode in enumerate(res["modes"], 1):
-            print(f"  {i:>4}  {mode['frequency_hz']:>10.4f}  {mode['damping_ratio']:>9.3e}  {mode['kind']}")
+        head = f"T = {res['tension_n']:g} N (load cell; cable {res['cable_tension_n']:.4g} N)"
+        if not res["converged"]:
+            print(f"{head}   FAILED: {res['reason']}")
+            continue
+        print(f"{head}   stretch = {res['stretch_m'] * 1e3:.4f} mm   sag = {res['sag_m'] * 1e3:.3f} mm   "
+              f"H = {res['horizontal_tension_n']:.3f} N")
+        print(f"  {'mode':>4}  {'freq [Hz]':>10}  {'damping ratio':>13}  kind")
+        for mode in res["modes"]:
+            if mode["frequency_hz"] is None:
+                print(f"  {mode['mode']:>4}  {'-':>10}  {'-':>13}  {mode['reason']}")
+                continue
+            print(f"  {mode['mode']:>4}  {mode['frequency_hz']:>10.4f}  {mode['damping_ratio']:>13.3e}  "
+                  f"{mode['kind']}")
+    for line in out["warnings"]:
+        print(f"warning: {line}")
+    if out["failed"]:
+        print(f"{out['failed']} of {len(out['results'])} tensions failed")
     if "plot" in out:
         print(f"figure written to {out['plot']}")
 
@@ -295,30 +400,25 @@ class _OneLineParser(argparse.ArgumentParser):
         raise SystemExit(2)
 
 
-def _version() -> str:
-    from importlib.metadata import PackageNotFoundError, version
-
-    try:
-        return version("jaxcable")
-    except PackageNotFoundError:  # run from a source tree that was never installed
-        return "unknown (not installed)"
-
-
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the `jaxcable` command (its sub-commands and every option)."""
     parser = _OneLineParser(prog="jaxcable", description="Lumped-segment cable dynamics in JAX.")
-    parser.add_argument("--version", action="version", version=f"jaxcable {_version()}")
+    parser.add_argument("--version", action="version", version=f"jaxcable {jaxcable_version()}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_OneLineParser)
     p = sub.add_parser("modes", help="equilibrium and lowest transverse modes at given tensions")
     p.add_argument("--tension", type=float, action="append", help="load-cell tension [N]; repeatable")
     p.add_argument("--count", type=int, default=6, help="number of transverse modes (default 6)")
     _cable_arguments(p)
     p.add_argument("--json", action="store_true", help="print one JSON object")
-    p.add_argument("--plot", metavar="FILE.png", help="write a mode-shape figure")
+    p.add_argument("--plot", metavar="FILE.png",
+                   help="write a figure: mode shapes and sag for up to 4 tensions, frequency against tension beyond")
+    p.add_argument("--shapes", action="store_true", help="include the mode shapes at the joints in --json")
     p.set_defaults(run=_modes_command, show=_print_modes)
     p = sub.add_parser("sweep", help="run a study file (tension sweep or convergence study)")
     p.add_argument("study", metavar="FILE.toml", help="study file, e.g. sweeps/tension_sweep.toml")
     p.add_argument("--out", metavar="DIR", help="folder for the CSV, JSON and PNG outputs (default .)")
+    p.add_argument("--cable", metavar="NAME|FILE", help="the cable instead of the study's cable_file "
+                                                          "(its [cable] fields still apply)")
     p.add_argument("--json", action="store_true", help="print one JSON object (files and key numbers)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(run=_sweep_command, show=_print_sweep)
@@ -327,7 +427,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--data", metavar="FILE", help="measured modes, CSV or JSON (default: the paper's Table 3)")
     p.add_argument("--free", metavar="NAME", nargs="+", help="free parameters (see jaxcable.calibrate)")
     p.add_argument("--holdout", metavar="TENSION", type=float, nargs="+", help="tensions to predict, not fit")
-    p.add_argument("--out", metavar="DIR", help="write NAME.json, NAME.csv, NAME.png into DIR")
+    p.add_argument("--out", metavar="DIR",
+                   help="write NAME.json, .csv, .png and NAME.cable.toml (the calibrated cable) into DIR (default .)")
+    p.add_argument("--cable", metavar="NAME|FILE",
+                   help="start from this cable instead of the study's cable_file (default nominal)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--quiet", action="store_true", help="no per-iteration progress")
     p.set_defaults(run=_calibrate_command, show=_print_calibration)
@@ -336,8 +439,10 @@ def build_parser() -> argparse.ArgumentParser:
         p = sub.add_parser(name, help=helptext)
         p.add_argument("--tension", type=float, default=350.0, help="load-cell tension [N] (default 350)")
         _cable_arguments(p)
-        p.add_argument("--hammer-segment", type=int, help="hammer at the centre of this segment, 1-based (default 7)")
-        p.add_argument("--hammer-position", type=float, help="hammer at this arclength from the left support [m]")
+        p.add_argument("--hammer-segment", type=int, help="hammer at the centre of this segment, 1-based")
+        p.add_argument("--hammer-position", type=float,
+                       help="hammer at this arclength from the left support [m] (default: the paper's point, "
+                            "6.5/30 of the span, 0.78 m on the 3.6 m cable, for every n)")
         p.add_argument("--peak", type=float, help="hammer peak force [N] (default 1)")
         p.add_argument("--impulse", type=float, help="hammer impulse [N s] instead of --peak")
         p.add_argument("--pulse-duration", type=float, default=0.003, help="half-sine length [s] (default 0.003)")
@@ -393,12 +498,15 @@ def main(argv: list[str] | None = None) -> int:
         else:
             args.show(out)
         sys.stdout.flush()
+        if out.get("warnings") and args.json:
+            for line in out["warnings"]:
+                print(f"jaxcable: warning: {line}", file=sys.stderr)
     except BrokenPipeError:  # the reader closed the pipe (``| head``): stop quietly, as Unix tools do
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())  # so that the interpreter's last flush finds no broken pipe
         os.close(devnull)
         return 141
-    return 0
+    return 1 if out.get("failed") else 0
 
 
 if __name__ == "__main__":

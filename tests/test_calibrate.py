@@ -128,6 +128,16 @@ def test_calibrate_command_json(tmp_path, cli):
     assert len(out["modes"]) == 12 and sum(m["holdout"] for m in out["modes"]) == 3
     keys = {"tension_n", "measured_hz", "model_hz", "measured_damping_ratio", "model_damping_ratio", "holdout"}
     assert all(keys <= set(m) for m in out["modes"])
-    assert sorted(p.name for p in (tmp_path / "results").iterdir()) == ["study.csv", "study.json", "study.png"]
+    assert sorted(p.name for p in (tmp_path / "results").iterdir()) == ["study.cable.toml", "study.csv", "study.json",
+                                                                        "study.png"]
+    # the calibrated cable as the start point: the fit starts at its solution and stays there
+    code, again, err = cli("calibrate", study, "--data", path, "--free", "axial_stiffness_n", "tension_scale",
+                           "mass_damping_1_s", "bending_damping_n_m2_s", "--holdout", "200", "--out",
+                           tmp_path / "again", "--json", "--cable", tmp_path / "results" / "study.cable.toml")
+    assert code == 0, err[-2000:]
+    again = json.loads(again)
+    assert again["loss"] <= out["loss"] * (1 + 1e-6) and again["iterations"] < out["iterations"]
+    for name, p in again["parameters"].items():
+        assert p["value"] == pytest.approx(out["parameters"][name]["value"], rel=1e-4), name
     code, _, err = cli("calibrate", "--free", "colour")
     assert code == 2 and err.count("\n") == 1 and "--free='colour'" in err

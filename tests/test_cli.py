@@ -7,45 +7,80 @@ import numpy as np
 import pytest
 from conftest import run_cli_subprocess
 
+from jaxcable import Cable
 from jaxcable.analyses.theory import beam_string_frequencies_hz
 from jaxcable.cli import main
 
 
 def test_modes_json_schema_and_values(capsys, tmp_path):
+    """The default cable is the shipped Table 3 calibration: the JSON echoes it whole, solves at the
+    calibrated cable tension (scale x reading), numbers the modes with integers and, with --shapes, gives
+    the shapes at the joints from support to support (zero at the pins)."""
     plot = tmp_path / "modes.png"
     code = main(["modes", "--tension", "350", "--tension", "91.4", "--segments", "20", "--count", "3",
-                 "--json", "--plot", str(plot)])
+                 "--json", "--shapes", "--plot", str(plot)])
     assert code == 0
     out = json.loads(capsys.readouterr().out)
-    assert out["segments"] == 20 and out["gravity"] is True
+    assert out["segments"] == 20 and out["gravity"] is True and out["failed"] == 0 and out["warnings"] == []
+    record = out["cable"]
+    assert record["name"] == "paper" and set(record["cable"]) == set(Cable.__dataclass_fields__)
+    scale = record["load_cell"]["scale"]
+    assert 0.9 < scale < 1.1 and record["provenance"]["data"] == "table3 (paper, Table 3)"
     assert [r["tension_n"] for r in out["results"]] == [350.0, 91.4]
     for res in out["results"]:
-        assert set(res) >= {"tension_n", "stretch_m", "sag_m", "modes"}
+        assert res["cable_tension_n"] == pytest.approx(scale * res["tension_n"] + record["load_cell"]["offset_n"])
+        assert set(res) >= {"tension_n", "stretch_m", "sag_m", "modes", "shapes", "converged"}
         freqs = [m["frequency_hz"] for m in res["modes"]]
         assert len(freqs) == 3 and freqs == sorted(freqs)
+        assert [m["mode"] for m in res["modes"]] == [1, 2, 3]
         assert {m["kind"] for m in res["modes"]} <= {"symmetric", "antisymmetric"}
+        shapes = np.asarray(res["shapes"]["normal_displacement"])
+        x = np.asarray(res["shapes"]["x_m"])
+        assert shapes.shape == (3, 21) and x[0] == pytest.approx(0.0, abs=1e-4)  # the pin, where its springs hold it
+        assert x[-1] == pytest.approx(3.6 + res["stretch_m"], abs=1e-4)
+        assert np.abs(shapes[:, [0, -1]]).max() < 1e-3 and np.abs(shapes).max() == pytest.approx(1.0)
+        assert max(res["shapes"]["y_m"]) <= 1e-12 and min(res["shapes"]["y_m"]) == pytest.approx(-res["sag_m"],
+                                                                                                  rel=0.02)
     assert plot.stat().st_size > 10_000
 
 
 def test_no_gravity_table_matches_beam_string(capsys):
-    assert main(["modes", "--tension", "350", "--segments", "40", "--no-gravity", "--count", "2", "--json"]) == 0
+    assert main(["modes", "--cable", "nominal", "--tension", "350", "--segments", "40", "--no-gravity", "--count",
+                 "2", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     freqs = [m["frequency_hz"] for m in out["results"][0]["modes"]]
     np.testing.assert_allclose(freqs, beam_string_frequencies_hz(350.0, 3.6, 9537 * 2.78e-5, 1.546 / 3, 2), rtol=2e-3)
     assert main(["modes", "--tension", "350", "--segments", "10", "--count", "2"]) == 0
-    assert "antisymmetric" in capsys.readouterr().out
+    text = capsys.readouterr().out
+    assert "antisymmetric" in text and "cable 'paper'" in text and "load cell" in text
+
+
+def test_a_failing_tension_is_reported_per_result_and_the_others_are_kept(cli):
+    """4.7 N (load cell) sags the cable by more than a metre: a warning names the support's move; 5 N does
+    not converge: that result says so and why, the others are printed, the exit code is 1."""
+    code, out, err = cli("modes", "--tension", "350", "--tension", "4.7", "--tension", "5", "--segments", "30",
+                         "--count", "2", "--json")
+    assert code == 1
+    out = json.loads(out)
+    converged = [r["converged"] for r in out["results"]]
+    assert converged == [True, True, False] and out["failed"] == 1
+    assert "did not converge" in out["results"][2]["reason"] and "modes" not in out["results"][2]
+    assert len(out["results"][0]["modes"]) == 2
+    assert len(out["warnings"]) == 1 and "--tension=4.7 N" in out["warnings"][0] and "inward" in out["warnings"][0]
+    assert "jaxcable: warning:" in err
 
 
 @pytest.mark.parametrize(
     "args, message",
     [
-        (["--tension", "-5"], "tension_n=-5.0 is invalid"),
-        (["--tension", "3"], "tension_n=3.0 cannot be reached"),
+        (["--tension", "-5"], "--tension=-5.0 is invalid"),
+        (["--tension", "350", "--tension", "3"], "--tension=3.0 (cable tension 3.06"),
+        (["--cable", "no/such.toml"], "--cable='no/such.toml' is invalid: no such file"),
         (["--segments", "1"], "segment_count=1 is invalid"),
         (["--ea", "nan"], "--ea=nan is invalid"),
         (["--ei", "-1"], "--ei=-1.0 is invalid"),
-        (["--axial-damping", "-2"], "axial_damping_n_s=-2.0 is invalid"),
-        (["--count", "50"], "count=50 is invalid"),
+        (["--axial-damping", "-2"], "--axial-damping=-2.0 is invalid"),
+        (["--count", "50"], "--count=50 is invalid"),
         (["--tension", "abc"], "invalid float value: 'abc'"),
     ],
 )
@@ -63,7 +98,8 @@ def test_simulate_json_csv_and_plot(capsys, tmp_path):
     """``simulate --json``: one object with time_s and per-sensor channels whose midspan displacement
     equals the library call's; the CSV has the same numbers; the figure is written."""
     csv_path, plot = tmp_path / "sim.csv", tmp_path / "sim.png"
-    code = main(["simulate", "--tension", "350", "--segments", "30", "--hammer-segment", "7", "--duration", "0.5",
+    code = main(["simulate", "--cable", "nominal", "--tension", "350", "--segments", "30", "--hammer-segment", "7",
+                 "--duration", "0.5",
                  "--linear", "--mass-damping", "0.47", "--json", "--csv", str(csv_path), "--plot", str(plot)])
     assert code == 0
     out = json.loads(capsys.readouterr().out)
@@ -85,8 +121,8 @@ def test_modaltest_json_identifies_the_model_modes(tmp_path):
     """``modaltest --json`` (nonlinear, 1 N hit), end to end in a fresh process: every model mode in 1-25 Hz
     is identified within 0.5 % in frequency and 10 % in damping ratio; the stabilisation diagram is written."""
     plot = tmp_path / "stab.png"
-    code, out, err = run_cli_subprocess("modaltest", "--tension", "350", "--bending-damping", "2.8e-3",
-                                        "--mass-damping", "0.47", "--json", "--plot", plot)
+    code, out, err = run_cli_subprocess("modaltest", "--cable", "nominal", "--tension", "350", "--bending-damping",
+                                        "2.8e-3", "--mass-damping", "0.47", "--json", "--plot", plot)
     assert code == 0, err
     out = json.loads(out)
     assert len(out["model"]) == 4
@@ -104,7 +140,9 @@ def test_modaltest_json_identifies_the_model_modes(tmp_path):
         (["simulate", "--sample-rate", "0"], "sample_rate_hz=0.0 is invalid"),
         (["simulate", "--sensor", "9"], "sensor position_m=9.0 is invalid"),
         (["simulate", "--hammer-position", "-0.5"], "position_m=-0.5 is invalid"),
-        (["simulate", "--tension", "2"], "tension_n=2.0 cannot be reached"),
+        (["simulate", "--tension", "2"], "--tension=2.0 (cable tension 2.04"),
+        (["modaltest", "--cable", "nominal"], "the cable is undamped (every damping field is 0)"),
+        (["modaltest", "--sample-rate", "200"], "pulse_duration=0.003 s is invalid at sample_rate=200 Hz"),
         (["simulate", "--integrator", "rk4"], "argument --integrator: invalid choice: 'rk4'"),
         (["modaltest", "--band", "30", "10"], "band_hz=(30.0, 10.0) is invalid"),
     ],
@@ -125,7 +163,7 @@ def test_bad_input_end_to_end_in_a_fresh_process(tmp_path):
     code, out, err = run_cli_subprocess("modes", "--tension", "-5", "--plot", plot)
     assert code == 2 and out == ""
     assert err.strip().splitlines() == [
-        "jaxcable: error: tension_n=-5.0 is invalid: it must be a positive finite number"]
+        "jaxcable: error: --tension=-5.0 is invalid: it must be a positive number of newtons"]
     assert os.listdir(tmp_path) == []
 
 

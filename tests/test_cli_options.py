@@ -13,6 +13,7 @@ from jaxcable.cli import build_parser
 # Changed values are chosen so that cases share compiled programs where the option is a traced value
 # (the pulse duration within the same number of samples; duration and sample rate giving one sample count).
 CABLE_CASES = [
+    ("--cable", [], ["--cable", "nominal"]),
     ("--segments", [], ["--segments", "9"]),
     ("--no-gravity", [], ["--no-gravity"]),
     ("--ea", [], ["--ea", "1e6"]),
@@ -50,7 +51,7 @@ MODALTEST = ["modaltest", "--tension", "300", "--segments", "8", "--duration", "
 MODALTEST_CASES = EXPERIMENT_CASES + [("--band", [], ["--band", "2", "20"])]
 # options that choose the method: compared without --linear (nonlinear, generalised-alpha by default)
 METHOD_CASES = [("--linear", [], ["--linear"]), ("--integrator", [], ["--integrator", "exponential"])]
-OUTPUT_OPTIONS = {"--json", "--quiet", "--plot", "--csv"}  # checked in test_output_options_take_effect
+OUTPUT_OPTIONS = {"--json", "--quiet", "--plot", "--csv", "--shapes"}  # test_output_options_take_effect
 
 
 def _options(command: str) -> set[str]:
@@ -104,6 +105,9 @@ def test_output_options_take_effect(cli, prefix, tmp_path):
     plot = tmp_path / "figure.png"
     code, out, _ = cli(*prefix, "--json", "--plot", plot)
     assert code == 0 and json.loads(out)["plot"] == str(plot) and plot.read_bytes()[:4] == b"\x89PNG"
+    if prefix[0] == "modes":
+        code, out, _ = cli(*prefix, "--json", "--shapes")
+        assert code == 0 and all("shapes" in r for r in json.loads(out)["results"])
     if prefix[0] != "modes":  # progress lines go to stderr unless --quiet (or --json)
         assert cli(*prefix)[2] != "" and cli(*prefix, "--quiet")[2] == ""
     if prefix[0] == "simulate":

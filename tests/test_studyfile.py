@@ -5,6 +5,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from jaxcable.io.cablefile import read_cable_file
 from jaxcable.io.studyfile import STUDY_KINDS, load_study, run_study
 
 SWEEPS = Path(__file__).resolve().parents[1] / "sweeps"
@@ -70,5 +71,11 @@ def test_shipped_calibration_study_runs_at_reduced_size(tmp_path):
     assert np.sum(errors[~held] <= 0.03) >= 12 and np.all(errors[~held] < 0.10), errors
     assert errors[held][0] > 0.10
     assert set(report["parameters"]) == set(study["free"])
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["calibrate_table3.csv", "calibrate_table3.json",
-                                                           "calibrate_table3.png"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["calibrate_table3.cable.toml", "calibrate_table3.csv",
+                                                           "calibrate_table3.json", "calibrate_table3.png"]
+    written = read_cable_file(tmp_path / "calibrate_table3.cable.toml")  # the calibrated cable, exactly
+    for name, parameter in report["parameters"].items():
+        value = written.load_cell.scale if name == "tension_scale" else getattr(written.cable, name)
+        assert float(value) == parameter["value"], name
+    assert written.provenance["free"] == study["free"] and written.provenance["loss"] == report["loss"]
+    assert report["cable"]["cable"]["axial_stiffness_n"] == report["parameters"]["axial_stiffness_n"]["value"]

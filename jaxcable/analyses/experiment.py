@@ -17,6 +17,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -38,6 +39,8 @@ __all__ = [
     "prepare_test",
     "run_test",
     "check_band",
+    "check_identifiable",
+    "MIN_PULSE_SAMPLES",
     "ModalTest",
     "modal_test",
 ]
@@ -127,6 +130,26 @@ def run_test(test: PreparedTest, cable: Cable, tension_n, excitation, model_coun
                          test.substeps, test.pulse_samples, int(model_count))
 
 
+#: The sampled hammer force must hold at least this many samples inside the pulse.
+MIN_PULSE_SAMPLES = 2
+
+
+def check_identifiable(cable: Cable, hammer, rig: Rig) -> None:
+    """ValueError (before any computation) for a modal test that cannot identify anything: an undamped
+    cable (its poles sit on the imaginary axis, every FRF peak is unbounded) or a hammer pulse shorter
+    than `MIN_PULSE_SAMPLES` sample intervals (the sampled force is ~zero, so H1 = S_xf / S_ff is 0/0)."""
+    if not any(isinstance(c, jax.core.Tracer) for c in jax.tree.leaves(cable)):
+        if not np.any(np.asarray(cable.damping_coefficients) > 0):
+            raise ValueError("the cable is undamped (every damping field is 0): an undamped cable has no poles to "
+                             "identify; give it damping (e.g. the calibrated cable 'paper')")
+    duration = float(np.asarray(hammer.duration_s))
+    if duration * rig.sample_rate_hz < MIN_PULSE_SAMPLES:
+        raise ValueError(f"pulse_duration={duration:g} s is invalid at sample_rate={rig.sample_rate_hz:g} Hz: the "
+                         f"{1e3 * duration:g} ms pulse spans fewer than {MIN_PULSE_SAMPLES} samples, so the sampled "
+                         f"force is ~zero; use a sample rate >= {MIN_PULSE_SAMPLES / duration:g} Hz or a pulse "
+                         f">= {MIN_PULSE_SAMPLES / rig.sample_rate_hz:g} s")
+
+
 def check_band(band_hz, sample_rate_hz: float) -> tuple[float, float]:
     """(low, high) [Hz]; ValueError unless 0 <= low < high <= sample_rate_hz / 2."""
     lo, hi = band_hz
@@ -195,6 +218,7 @@ def modal_test(
     rig = Rig(duration_s=4.0) if rig is None else rig
     test = prepare_test(cable, tension_n, excitation, segment_count, rig, solver, None, linear)
     lo, hi = check_band(band_hz, rig.sample_rate_hz)
+    check_identifiable(cable, excitation, rig)
     count = min(model_count, segment_count - 1)
     response, model = run_test(test, cable, tension_n, excitation, count)
     decay = np.log(100.0) / rig.duration_s if window_decay_1_s is None else float(window_decay_1_s)

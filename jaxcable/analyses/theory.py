@@ -14,6 +14,7 @@ __all__ = [
     "taut_string_antisymmetric_frequencies_hz",
     "parabolic_sag_m",
     "catenary_sag_m",
+    "continuum_curves",
 ]
 
 
@@ -79,3 +80,20 @@ def taut_string_antisymmetric_frequencies_hz(horizontal_tension_n, span_m, mass_
     """Antisymmetric in-plane modes, unaffected by sag: f_k = (k / L) sqrt(H / mu) [Hz]."""
     k = np.arange(1, count + 1)
     return k / span_m * np.sqrt(float(horizontal_tension_n) / mass_per_length_kg_m)
+
+
+def continuum_curves(cable, horizontal_tension_n, symmetric_count: int, antisymmetric_count: int) -> dict:
+    """The continuum theory along a tension sweep, at the model's horizontal tensions ``(T,)`` [N]:
+    ``{"symmetric_hz": (T, symmetric_count), "antisymmetric_hz": (T, antisymmetric_count)}`` — Irvine's
+    symmetric modes (the taut string's odd modes without gravity) and the taut string's antisymmetric ones."""
+    mu, w = float(cable.mass_per_length_kg_m), float(cable.weight_per_length_n_m)
+    span, ea = float(cable.span_m), float(cable.axial_stiffness_n)
+    sym_curve, anti_curve = [], []
+    for h in np.atleast_1d(np.asarray(horizontal_tension_n, dtype=float)):
+        if w > 0:
+            sym_curve.append(irvine_symmetric_frequencies_hz(h, span, mu, irvine_lambda2(h, span, w, ea),
+                                                             symmetric_count))
+        else:
+            sym_curve.append((2 * np.arange(symmetric_count) + 1) / (2 * span) * np.sqrt(h / mu))
+        anti_curve.append(taut_string_antisymmetric_frequencies_hz(h, span, mu, antisymmetric_count))
+    return {"symmetric_hz": np.asarray(sym_curve), "antisymmetric_hz": np.asarray(anti_curve)}

@@ -10,8 +10,10 @@ Study file (TOML; every key optional; unknown keys are errors naming the key)::
     segment_count = 30
     starts = 3
     [weights]   frequency = 1.0   damping = 0.02
-    [cable]     any jaxcable.Cable field held fixed (SI units)
-    [start]     start values of free parameters (physical units)
+    cable_file = "nominal" | "paper" | "path/to/x.cable.toml"   # the starting cable (default nominal)
+    [cable]     single jaxcable.Cable fields over it (SI units); the fields not freed stay fixed
+    [start]     start values of free parameters (physical units; default the cable's own values, and its
+                load-cell calibration for tension_scale / tension_offset_n, where inside the bounds)
 """
 
 from __future__ import annotations
@@ -21,13 +23,17 @@ from pathlib import Path
 
 import numpy as np
 
+from ..physics.rig import LoadCell
 from . import studyfile
+from .cablefile import CableFile, cable_file_text, cable_record, study_cable, today
 from .files import csv_text, json_ready
 from .studyfile import Table, check_number
 
-__all__ = ["load_calibration_study", "run_calibration", "load_calibration", "agreement_counts"]
+__all__ = ["load_calibration_study", "run_calibration", "run_calibration_fit", "calibrated_cable",
+           "load_calibration", "agreement_counts"]
 
-_TOP = {"study", "name", "data", "free", "holdout_n", "segment_count", "starts", "weights", "cable", "start"}
+_TOP = {"study", "name", "data", "free", "holdout_n", "segment_count", "starts", "weights", "cable_file", "cable",
+        "start"}
 
 
 def _fail(key, value, why):
@@ -56,7 +62,8 @@ def load_calibration(raw: dict, path: Path | None) -> dict:
                         weights.number("damping", 0.02, positive=False, minimum=0.0))
     if sum(study["weights"]) == 0:
         _fail("weights", study["weights"], "non-negative, not both zero")
-    study["cable"], study["cable_fields"] = top.cable()
+    study["top"], study["path"] = top, path
+    set_study_cable(study)
     start = top.table("start", set(study["free"]))
     for key, value in start.raw.items():
         _, lo, hi, _, _ = PARAMETERS[key]
@@ -64,6 +71,23 @@ def load_calibration(raw: dict, path: Path | None) -> dict:
             _fail(f"start.{key}", value, f"inside the bounds ({lo:g}, {hi:g})")
     study["start"] = dict(start.raw)
     return study
+
+
+def set_study_cable(study: dict, replace: str | None = None) -> None:
+    """Set the study's cable (its ``cable_file`` and ``[cable]``, or ``replace`` as the base) and the start
+    values it implies for the free parameters: a cable file given explicitly starts the fit at its own
+    values (where inside the bounds); without one, the fit starts from `PARAMETERS`' defaults."""
+    from ..analyses.calibrate import PARAMETERS
+
+    cable_file, _ = study_cable(study["top"], study["path"], replace)
+    study["cable_file"], study["cable"] = cable_file, cable_file.cable
+    own = {name: float(np.asarray(getattr(cable_file.cable, name))) for name in study["free"]
+           if hasattr(cable_file.cable, name)}
+    own["tension_scale"] = float(np.asarray(cable_file.load_cell.scale))
+    own["tension_offset_n"] = float(np.asarray(cable_file.load_cell.offset_n))
+    explicit = replace is not None or "cable_file" in study["top"]
+    study["cable_start"] = {k: v for k, v in own.items()
+                            if explicit and k in study["free"] and PARAMETERS[k][1] < v < PARAMETERS[k][2]}
 
 
 def load_calibration_study(path: str | Path | None) -> dict:
@@ -88,15 +112,33 @@ def agreement_counts(measured_hz, model_hz, measured_zeta, model_zeta) -> dict:
 def run_calibration(study: dict, out_dir: str | Path | None, progress=None) -> dict:
     """Calibrate, write ``NAME.json``, ``NAME.csv``, ``NAME.png`` into ``out_dir`` (if given) and return
     the report (the JSON that ``jaxcable calibrate --json`` prints)."""
+    if out_dir is not None:
+        studyfile.output_folder(out_dir)  # checked before the fit
+    report, cal, data, calibrated = run_calibration_fit(study, progress)
+    fit = cal.fit
+    if out_dir is not None:
+        from .plot import calibration_png
+
+        report["files"] = studyfile.output_paths(out_dir, study["name"], ("json", "csv", "png", "cable.toml"))
+        modes = report["modes"]
+        studyfile.write_outputs(out_dir, study["name"], {
+            "json": json.dumps(report, indent=1),
+            "csv": csv_text(list(modes[0]), [list(m.values()) for m in modes]),
+            "png": calibration_png(data, fit),
+            "cable.toml": cable_file_text(calibrated)})
+    return report
+
+
+def run_calibration_fit(study: dict, progress=None):
+    """The fit of a loaded calibration study, nothing written: ``(report, Calibration, ModalData,
+    CableFile)`` — the report (JSON-ready), the fit, the measured data and the calibrated cable."""
     from ..analyses.calibrate import PARAMETERS, calibrate
     from ..analyses.measurements import load_modal_data, table3
 
-    if out_dir is not None:
-        studyfile.output_folder(out_dir)  # checked before the fit
     data = table3() if study["data"] == "table3" else load_modal_data(study["data"])
     cal = calibrate(study["cable"], data, study["free"], holdout_tensions=study["holdout_n"],
                     segment_count=study["segment_count"], weights=study["weights"], starts=study["starts"],
-                    progress=progress, start_values=study["start"])
+                    progress=progress, start_values={**study["cable_start"], **study["start"]})
     fit = cal.fit
     held = fit["holdout"]
     report = {
@@ -126,14 +168,19 @@ def run_calibration(study: dict, out_dir: str | Path | None, progress=None) -> d
     if np.isfinite(data.paper_hz).any():
         paper = (data.measured_hz, data.paper_hz, data.measured_damping_ratio, data.paper_damping_ratio)
         report["agreement"]["paper_simulation"] = agreement_counts(*paper)
-    report = json_ready(report)
-    if out_dir is not None:
-        from .plot import calibration_png
+    calibrated = calibrated_cable(study, report, cal)
+    report["cable"] = cable_record(calibrated)
+    return json_ready(report), cal, data, calibrated
 
-        report["files"] = studyfile.output_paths(out_dir, study["name"], ("json", "csv", "png"))
-        modes = report["modes"]
-        studyfile.write_outputs(out_dir, study["name"], {
-            "json": json.dumps(report, indent=1),
-            "csv": csv_text(list(modes[0]), [list(m.values()) for m in modes]),
-            "png": calibration_png(data, fit)})
-    return report
+
+def calibrated_cable(study: dict, report: dict, cal) -> CableFile:
+    """The cable file of a calibration: the calibrated cable, its load cell and the fit's provenance."""
+    from ..runtime import jaxcable_version
+
+    counts = report["agreement"].get("fitted", report["agreement"]["all"])
+    provenance = {"study": study["name"], "data": report["data"], "date": today(), "free": list(cal.free),
+                  "loss": float(cal.loss), "iterations": int(cal.iterations),
+                  "frequency_within_3pct": int(counts["frequency_within_3pct"]),
+                  "damping_within_factor_1_5": int(counts["damping_within_x1.5"]), "jaxcable": jaxcable_version()}
+    return CableFile(study["name"], cal.cable, LoadCell(cal.tension_scale, cal.tension_offset_n),
+                     f"calibrated to {report['data']} by jaxcable calibrate", provenance, study["name"])

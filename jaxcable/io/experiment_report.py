@@ -33,7 +33,11 @@ from ..solvers.integrators import INTEGRATORS
 from ..solvers.modal import KIND_NAMES
 from .files import csv_text, json_ready, write_atomically
 
-__all__ = ["excitation_from", "run_simulate", "run_modaltest"]
+__all__ = ["excitation_from", "run_simulate", "run_modaltest", "PAPER_HAMMER_FRACTION"]
+
+#: The paper's hammer point as a fraction of the span: the centre of segment 7 of 30, 0.78 m along the
+#: 3.6 m cable.  The default hammer sits there by arclength whatever the segment count.
+PAPER_HAMMER_FRACTION = 6.5 / 30
 
 
 def excitation_from(cable: Cable, segments: int, hammer_segment=None, hammer_position=None, peak_n=None,
@@ -47,7 +51,7 @@ def excitation_from(cable: Cable, segments: int, hammer_segment=None, hammer_pos
         exc = release(cable, release_mass_kg, release_position_m)
         return exc, {"kind": "release", "mass_kg": float(exc.mass_kg), "position_m": float(exc.arclength_m)}
     if hammer_segment is None and hammer_position is None:
-        hammer_segment = 7
+        hammer_position = PAPER_HAMMER_FRACTION * float(np.asarray(cable.span_m))
     exc = hammer(cable, segments, hammer_segment, hammer_position, peak_n, impulse_n_s, duration_s)
     return exc, {"kind": "hammer", "position_m": float(exc.arclength_m), "segment": hammer_segment,
                  "peak_n": float(exc.peak_n), "duration_s": float(exc.duration_s),
@@ -123,7 +127,7 @@ def run_modaltest(cable: Cable, tension_n: float, segments: int, excitation, des
                   linear: bool, band_hz, integrator: str = "generalised-alpha", plot_path=None,
                   progress=None) -> dict:
     """Run `modal_test` on ``rig`` and return the ``modaltest`` JSON object; write the optional figure."""
-    from ..analyses.experiment import check_band, modal_test, prepare_test
+    from ..analyses.experiment import check_band, check_identifiable, modal_test, prepare_test
     from ..solvers.loads import Hammer
 
     if not isinstance(excitation, Hammer):
@@ -132,6 +136,7 @@ def run_modaltest(cable: Cable, tension_n: float, segments: int, excitation, des
     prepare_test(cable, tension_n, excitation, segments, rig, solver, None, linear)  # before any progress line
     duration_s, end_condition = rig.duration_s, rig.end_condition
     check_band(band_hz, rig.sample_rate_hz)
+    check_identifiable(cable, excitation, rig)
     start = time.perf_counter()
     if progress:
         progress(f"hammer test of {duration_s:g} s at {tension_n:g} N, then LSCF (the first call compiles)")

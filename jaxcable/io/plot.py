@@ -16,6 +16,8 @@ __all__ = [
     "figure_bytes",
     "save_figure",
     "plot_mode_shapes",
+    "frequency_tension_png",
+    "MAX_SHAPE_PANELS",
     "tension_sweep_png",
     "convergence_png",
     "calibration_png",
@@ -41,24 +43,87 @@ def save_figure(fig, path: str) -> None:
     write_atomically({path: figure_bytes(fig)})
 
 
-def plot_mode_shapes(results: list[dict], path: str) -> None:
-    """Transverse mode shapes, one panel per tension.
+#: `plot_mode_shapes` draws one panel per tension up to this many; beyond, frequency against tension.
+MAX_SHAPE_PANELS = 4
 
-    ``results``: dicts with ``tension_n``, ``x_m`` ``(n,)``, ``shapes`` ``(count, n)``, ``frequency_hz``
-    ``(count,)`` and ``kind`` ``(count,)`` (strings).
+
+def _legend_outside(ax, **kwargs) -> None:
+    """A legend to the right of the axes, never over the data; one entry per label."""
+    handles, labels = ax.get_legend_handles_labels()
+    unique = dict(zip(labels, handles, strict=True))
+    ax.legend(unique.values(), unique.keys(), fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0),
+              borderaxespad=0.0, **kwargs)
+
+
+def plot_mode_shapes(results: list[dict], path: str, title: str = "", measured=None) -> None:
+    """The modes of `jaxcable modes`: for up to `MAX_SHAPE_PANELS` tensions one panel each with the mode
+    shapes from support to support and the sag profile; for more, frequency against load-cell tension
+    (`frequency_tension_png`).
+
+    ``results``: dicts with ``tension_n``, joint ``x_m`` and ``y_m`` ``(n + 1,)``, ``shapes``
+    ``(count, n + 1)``, ``frequency_hz`` and ``kind`` ``(count,)``, optionally ``continuum`` (see
+    `theory.continuum_curves`, one row per result); ``measured``: `ModalData` to overlay, or None.
     """
-    fig, axes = plt.subplots(len(results), 1, figsize=(7, 2.4 * len(results) + 0.6), squeeze=False)
+    if len(results) > MAX_SHAPE_PANELS:
+        write_atomically({path: frequency_tension_png(results, title, measured)})
+        return
+    fig, axes = plt.subplots(len(results), 1, figsize=(8.5, 2.5 * len(results) + 0.9), squeeze=False)
     for ax, res in zip(axes[:, 0], results, strict=True):
         x = np.asarray(res["x_m"])
-        for shape, freq, kind in zip(res["shapes"], res["frequency_hz"], res["kind"], strict=True):
-            ax.plot(x, shape, marker=".", ms=3, label=f"{freq:.2f} Hz ({kind})")
+        for j, (shape, freq, kind) in enumerate(zip(res["shapes"], res["frequency_hz"], res["kind"], strict=True)):
+            ax.plot(x, shape, marker=".", ms=3, lw=1.2, label=f"mode {j + 1}: {freq:.3f} Hz, {kind}")
         ax.axhline(0.0, color="0.6", lw=0.5)
-        ax.set_title(f"T = {res['tension_n']:g} N")
-        ax.set_ylabel("normal displacement [-]")
-        ax.legend(fontsize=7, ncol=3, loc="upper right")
-    axes[-1, 0].set_xlabel("x along span [m]")
+        ax.set_title(f"load-cell tension {res['tension_n']:g} N", fontsize=9)
+        ax.set_ylabel("normal displacement [-]\n(unit peak)", fontsize=8)
+        ax.set_xlim(x[0], x[-1])
+        sag = ax.twinx()
+        sag.plot(x, 1e3 * np.asarray(res["y_m"]), color="0.45", lw=2.0, ls="--", label="sag profile")
+        sag.set_ylabel("sag profile y [mm]", fontsize=8, color="0.35")
+        handles, labels = ax.get_legend_handles_labels()
+        more_handles, more_labels = sag.get_legend_handles_labels()
+        ax.legend(handles + more_handles, labels + more_labels, fontsize=7, loc="upper left",
+                  bbox_to_anchor=(1.12, 1.0), borderaxespad=0.0)
+    axes[-1, 0].set_xlabel("x along the span [m] (supports at the ends)")
+    if title:
+        fig.suptitle(title, fontsize=9)
     fig.tight_layout()
     save_figure(fig, path)
+
+
+def frequency_tension_png(results: list[dict], title: str = "", measured=None) -> bytes:
+    """Frequency against load-cell tension for many tensions: the model's modes (coloured by symmetry),
+    the continuum theory when given, and measured points."""
+    fig, ax = plt.subplots(figsize=(8.5, 5))
+    tension = np.asarray([r["tension_n"] for r in results])
+    order = np.argsort(tension)
+    frequency = np.asarray([r["frequency_hz"] for r in results], dtype=float)[order]
+    kinds = np.asarray([r["kind"] for r in results], dtype=object)[order]
+    tension = tension[order]
+    for j in range(frequency.shape[1]):
+        ax.plot(tension, frequency[:, j], color="0.75", lw=0.8, zorder=1)
+    for kind, colour in (("symmetric", "tab:blue"), ("antisymmetric", "tab:red")):
+        mask = kinds == kind
+        if mask.any():
+            ax.plot(np.broadcast_to(tension[:, None], mask.shape)[mask], frequency[mask], "o", ms=4, color=colour,
+                    label=f"model, {kind}", zorder=3)
+    if all("continuum" in r for r in results):
+        curves = [results[i]["continuum"] for i in order]
+        for key, colour, label in (("symmetric_hz", "tab:blue", "Irvine (symmetric)"),
+                                   ("antisymmetric_hz", "tab:red", "taut string (antisymmetric)")):
+            values = np.asarray([c[key] for c in curves])
+            for j in range(values.shape[1]):
+                ax.plot(tension, values[:, j], color=colour, ls=":", lw=1.0, label=label)
+    if measured is not None:
+        ax.plot(measured.tension_n, measured.measured_hz, "ks", ms=5, mfc="none", label="measured")
+    ax.set_xlabel("load-cell tension [N]")
+    ax.set_ylabel("frequency [Hz]")
+    ax.set_ylim(0, np.nanmax(frequency) * 1.05)
+    ax.grid(alpha=0.3)
+    _legend_outside(ax)
+    if title:
+        ax.set_title(title, fontsize=9)
+    fig.tight_layout()
+    return figure_bytes(fig)
 
 
 def tension_sweep_png(figure: dict) -> bytes:

@@ -5,7 +5,8 @@ Schema (every key optional unless marked; unknown keys are errors naming the key
 
     study = "tension_sweep" | "convergence"        # required
     name = "..."                                   # output file stem, default the study file's stem
-    [cable]                                        # any jaxcable.Cable field, SI units
+    cable_file = "nominal" | "paper" | "path/to/x.cable.toml"   # the cable (default nominal: Table 1/2)
+    [cable]                                        # single jaxcable.Cable fields over it, SI units
     [sweep]                                        # study = "tension_sweep"
     tension_n = {start = 50.0, stop = 500.0, count = 200} | [91.4, 350.0, ...]
     segment_count = 30        modes = 6        end_condition = "pinned" | "clamped"
@@ -36,7 +37,7 @@ from .studyfile import Table, check_number
 __all__ = ["load_study", "run_study", "load_tension_sweep", "load_convergence", "run_tension_sweep",
            "run_convergence"]
 
-_TOP = {"study", "name", "cable", "sweep", "convergence", "figure"}
+_TOP = {"study", "name", "cable_file", "cable", "sweep", "convergence", "figure"}
 _SWEEP = {"tension_n", "segment_count", "modes", "end_condition", "chunk_size"}
 _CONVERGENCE = {"tension_n", "segment_counts", "modes", "accuracy", "sensitivities", "end_condition"}
 _FIGURE = {"measured", "continuum"}
@@ -59,9 +60,11 @@ def _tensions(table: Table, key: str, default) -> np.ndarray:
 
 
 def _common(raw: dict, path: Path, kind: str) -> tuple[Table, dict]:
+    from .cablefile import study_cable
+
     top = Table(raw, "", _TOP)
-    cable, fields = top.cable()
-    return top, {"study": kind, "name": str(raw.get("name", path.stem)), "cable": fields, "cable_object": cable}
+    cable_file, _ = study_cable(top, path)
+    return top, {"study": kind, "name": str(raw.get("name", path.stem)), "cable_file": cable_file, "top": top}
 
 
 def load_tension_sweep(raw: dict, path: Path) -> dict:
@@ -105,18 +108,14 @@ def load_study(path: str | Path) -> dict:
 
 def _tension_sweep(study: dict, progress):
     from ..analyses.sweeps import sweep, track_modes
-    from ..analyses.theory import (
-        irvine_lambda2,
-        irvine_symmetric_frequencies_hz,
-        taut_string_antisymmetric_frequencies_hz,
-    )
+    from ..analyses.theory import continuum_curves
     from ..solvers.modal import ANTISYMMETRIC, KIND_NAMES, SYMMETRIC
 
-    cable, count = study["cable_object"], study["modes"]
+    cable, count = study["cable_file"].cable, study["modes"]
     order = np.argsort(study["tension_n"])
-    tension = study["tension_n"][order]
-    result = sweep(cable, tension, study["segment_count"], count, end_condition=study["end_condition"],
-                   chunk_size=study["chunk_size"], progress=progress)
+    tension = study["tension_n"][order]  # load-cell readings: the axis of every output
+    result = sweep(cable, study["cable_file"].cable_tension_n(tension), study["segment_count"], count,
+                   end_condition=study["end_condition"], chunk_size=study["chunk_size"], progress=progress)
     tracked = track_modes(result)
     eq = result.equilibrium
     f, kind, mac = (np.asarray(a) for a in (tracked.frequency_hz, tracked.kind, tracked.mac))
@@ -144,18 +143,8 @@ def _tension_sweep(study: dict, progress):
             crossover = float(tension[i] - diff[i] * (tension[i + 1] - tension[i]) / (diff[i + 1] - diff[i]))
     continuum = None
     if study["continuum"]:
-        mu, w = float(cable.mass_per_length_kg_m), float(cable.weight_per_length_n_m)
-        span, ea = float(cable.span_m), float(cable.axial_stiffness_n)
-        h = np.asarray(eq.horizontal_tension_n)
-        n_sym, n_anti = max(len(sym), 1), max(len(anti), 1)
-        sym_curve, anti_curve = [], []
-        for hb in h:
-            if w > 0:
-                sym_curve.append(irvine_symmetric_frequencies_hz(hb, span, mu, irvine_lambda2(hb, span, w, ea), n_sym))
-            else:  # no sag: the taut string's odd modes
-                sym_curve.append((2 * np.arange(n_sym) + 1) / (2 * span) * np.sqrt(hb / mu))
-            anti_curve.append(taut_string_antisymmetric_frequencies_hz(hb, span, mu, n_anti))
-        continuum = {"symmetric_hz": np.asarray(sym_curve), "antisymmetric_hz": np.asarray(anti_curve)}
+        continuum = continuum_curves(cable, np.asarray(eq.horizontal_tension_n), max(len(sym), 1),
+                                     max(len(anti), 1))
     measured = None
     if study["measured"]:
         from ..analyses.measurements import load_modal_data, table3
@@ -183,8 +172,10 @@ def _tension_sweep(study: dict, progress):
 def _convergence(study: dict, progress):
     from ..analyses.convergence import SENSITIVITY_PARAMETERS, convergence_study
 
-    res = convergence_study(study["cable_object"], study["tension_n"], study["segment_counts"], study["modes"],
-                            accuracy=study["accuracy"], end_condition=study["end_condition"],
+    cable_file = study["cable_file"]
+    res = convergence_study(cable_file.cable, float(cable_file.cable_tension_n(study["tension_n"])),
+                            study["segment_counts"], study["modes"], accuracy=study["accuracy"],
+                            end_condition=study["end_condition"],
                             sensitivities=study["sensitivities"], progress=progress)
     count = study["modes"]
     header = ["segment_count", "ok"] + [f"mode{j + 1}_{c}" for j in range(count) for c in ("hz", "rel_error")]
@@ -217,7 +208,9 @@ def _convergence(study: dict, progress):
 def _write(study: dict, out_dir, start: float, summary: dict, data: dict, table: str, png: bytes) -> dict:
     summary = {"study": study["study"], "name": study["name"], **summary, "wall_time_s": time.perf_counter() - start,
                "files": studyfile.output_paths(out_dir, study["name"], ("csv", "json", "png"))}
-    document = {"summary": summary, "cable": study["cable"], "results": data}
+    from .cablefile import cable_record
+
+    document = {"summary": summary, "cable": cable_record(study["cable_file"]), "results": data}
     contents = {"csv": table, "json": json.dumps(json_ready(document), indent=1), "png": png}
     studyfile.write_outputs(out_dir, study["name"], contents)
     return json_ready(summary)

@@ -16,9 +16,42 @@ import numpy as np
 
 from .cable import Cable
 
-__all__ = ["Rig", "paper_sensors_m", "check_position", "MIN_SAMPLES"]
+__all__ = ["Rig", "LoadCell", "paper_sensors_m", "check_position", "MIN_SAMPLES"]
 
 MIN_SAMPLES = 8  # fewest samples a record may hold
+
+
+def _finite(x) -> jax.Array:
+    import jax.numpy as jnp
+
+    return jnp.asarray(x, dtype=jnp.float64)
+
+
+class LoadCell(eqx.Module):
+    """The calibration of the load cell that reads the pre-tension: the force the cable really carries is
+    ``scale * reading_n + offset_n`` [N].  A calibration against measured modes fits it (the
+    ``tension_scale`` and ``tension_offset_n`` parameters); the ideal cell is ``LoadCell()``.
+
+    Both fields are traced float64 (sweepable, differentiable); construction validates them: ``scale``
+    positive and finite, ``offset_n`` finite (one-line ValueError naming the field)."""
+
+    scale: jax.Array = eqx.field(converter=_finite, default=1.0)
+    offset_n: jax.Array = eqx.field(converter=_finite, default=0.0)
+
+    def __check_init__(self):
+        for name, positive in (("scale", True), ("offset_n", False)):
+            value = getattr(self, name)
+            if isinstance(value, jax.core.Tracer):
+                continue
+            arr = np.asarray(value)
+            bad = ~np.isfinite(arr) | ((arr <= 0) if positive else np.zeros(arr.shape, bool))
+            if np.any(bad):
+                need = "a positive finite number" if positive else "a finite number"
+                raise ValueError(f"load_cell.{name}={float(arr[bad].flat[0])!r} is invalid: it must be {need}")
+
+    def cable_tension_n(self, reading_n):
+        """The tension the cable carries [N] when the cell reads ``reading_n`` [N] (any shape)."""
+        return self.scale * reading_n + self.offset_n
 
 
 def paper_sensors_m(cable: Cable) -> np.ndarray:

@@ -40,9 +40,10 @@ from .blocks import (
     solve_block_tridiagonal,
     solve_factored,
 )
-from .statics import Equilibrium
+from .statics import Equilibrium, joint_positions
 
 __all__ = [
+    "joint_shapes",
     "Linearisation",
     "Modes",
     "linearise",
@@ -388,3 +389,32 @@ def transverse_shapes(
     peak = jnp.take_along_axis(normal, peak_index[:, None], axis=-1)
     x = jnp.where(real, eq.coordinates[:, 0], jnp.nan)
     return x, normal / peak
+
+
+def joint_shapes(modal: Modes, eq: Equilibrium, cable: Cable, disc: Discretisation) -> tuple[jax.Array, jax.Array,
+                                                                                             jax.Array]:
+    """Mode shapes at the joints, from support to support: what a mode-shape figure draws.
+
+    Returns the equilibrium centreline at the ``size + 1`` joints, x and y ``(size + 1,)`` [m] (joints
+    beyond ``segment_count``: NaN), and the joint displacements normal to the equilibrium curve
+    ``(count, size + 1)``: the forward-mode derivative of the joint positions along each mode shape,
+    normalised to unit peak with the largest entry positive.  At a pinned wall the joint is the wall pin,
+    whose displacement is the (tiny) deflection of the wall's springs.
+    """
+    stretch = eq.stretch_m
+
+    def positions(q):
+        return joint_positions(q, stretch, cable, disc)
+
+    points = positions(eq.coordinates)
+    tangent = jnp.gradient(points, axis=0)
+    angle = jnp.arctan2(tangent[:, 1], tangent[:, 0])
+    move = jax.vmap(lambda u: jax.jvp(positions, (eq.coordinates,), (u,))[1])(modal.shapes)
+    normal = -jnp.sin(angle) * move[..., 0] + jnp.cos(angle) * move[..., 1]
+    real = jnp.arange(disc.size + 1) <= disc.segment_count
+    normal = jnp.where(real, normal, 0.0)
+    peak_index = jnp.argmax(jnp.abs(normal), axis=-1)
+    peak = jnp.take_along_axis(normal, peak_index[:, None], axis=-1)
+    x = jnp.where(real, points[:, 0], jnp.nan)
+    y = jnp.where(real, points[:, 1], jnp.nan)
+    return x, y, normal / peak
