@@ -122,7 +122,7 @@ def _modes_command(args) -> dict:
 
     from .analyses.solve import solve_modes
     from .analyses.theory import continuum_curves
-    from .io.cablefile import cable_record
+    from .io.cablefile import cable_record, figure_title
     from .physics.model import discretise
     from .solvers.modal import KIND_NAMES, joint_shapes
 
@@ -180,7 +180,7 @@ def _modes_command(args) -> dict:
     if args.plot and figures:
         from .io.plot import plot_mode_shapes
 
-        plot_mode_shapes(figures, args.plot, _figure_title(cable_file, args.segments), _measured_modes(cable_file))
+        plot_mode_shapes(figures, args.plot, figure_title(cable_file, args.segments), _measured_modes(cable_file))
         out["plot"] = args.plot
     return out
 
@@ -191,13 +191,6 @@ def _measured_modes(cable_file):
 
     data = table3()
     return data if cable_file.provenance.get("data") == data.source else None
-
-
-def _figure_title(cable_file, segments: int) -> str:
-    """The parameters a figure states: the cable, n, EA, EI, gravity."""
-    cable = cable_file.cable
-    return (f"cable '{cable_file.name}': n = {segments}, EA = {float(cable.axial_stiffness_n):.4g} N, "
-            f"EI = {float(cable.bending_stiffness_n_m2):.4g} N m², g = {float(cable.gravity_m_s2):g} m/s²")
 
 
 def _sweep_command(args) -> dict:
@@ -253,7 +246,8 @@ def _print_calibration(out: dict) -> None:
     print(f"calibration '{out['name']}' to {out['data']}: loss {out['loss']:.4e} after {out['iterations']} "
           f"iterations, {out['wall_time_s']:.1f} s")
     for name, p in out["parameters"].items():
-        print(f"  {name:<24} {p['value']:>12.5g} +- {p['standard_error']:<10.3g} {p['unit']}")
+        error = "unidentified" if p["standard_error"] is None else f"{p['standard_error']:.3g}"
+        print(f"  {name:<24} {p['value']:>12.5g} +- {error:<12} {p['unit']}")
     for line in out["warnings"]:
         print(f"  warning: {line}")
     print(f"  {'T [N]':>6} {'meas Hz':>8} {'model Hz':>8} {'err %':>6} {'meas zeta':>9} {'model zeta':>10}")
@@ -263,9 +257,11 @@ def _print_calibration(out: dict) -> None:
         measured_zeta = m["measured_damping_ratio"] if m["measured_damping_ratio"] is not None else float("nan")
         print(f"  {m['tension_n']:>6g} {m['measured_hz']:>8.3f} {model:>8.3f} "
               f"{100 * (model / m['measured_hz'] - 1):>6.2f} {measured_zeta:>9.4f} {zeta:>10.4f}"
-              f"{'  hold-out' if m['holdout'] else ''}")
-    for part, counts in out["agreement"].items():
-        print(f"  {part}: {counts}")
+              f"{'  hold-out' if m['holdout'] else ''}{'  outlier' if m.get('outlier') else ''}")
+    for part, c in out["agreement"].items():
+        print(f"  {part.replace('_', ' ')} ({c['modes']} modes, {c['modelled']} modelled): frequency within 3 % "
+              f"{c['frequency_within_3pct']}, within 5 % {c['frequency_within_5pct']}; damping ratio within x1.5 "
+              f"{c['damping_within_x1.5']}")
     for kind, path in out.get("files", {}).items():
         print(f"  wrote {kind}: {path}")
 
@@ -279,6 +275,13 @@ def _experiment_options(args):
         cable_file.cable, args.segments, args.hammer_segment, args.hammer_position, args.peak, args.impulse,
         args.pulse_duration, args.release_mass, args.release_position)
     return cable_file, tension, excitation, description
+
+
+def _experiment_title(cable_file, args, tension: float) -> str:
+    from .io.cablefile import figure_title
+
+    return (f"load-cell tension {args.tension:g} N (cable {tension:.4g} N), "
+            f"{figure_title(cable_file, args.segments)}")
 
 
 def _with_cable(out: dict, cable_file, reading: float, tension: float) -> dict:
@@ -306,7 +309,8 @@ def _simulate_command(args) -> dict:
         raise CliError(f"--csv={args.csv!r}: its folder does not exist")
     cable_file, tension, excitation, description = _experiment_options(args)
     out = run_simulate(cable_file.cable, tension, args.segments, excitation, description, _rig(args), args.linear,
-                       args.integrator, args.plot, args.csv, _progress(args))
+                       args.integrator, args.plot, args.csv, _progress(args),
+                       _experiment_title(cable_file, args, tension))
     return _with_cable(out, cable_file, args.tension, tension)
 
 
@@ -315,7 +319,8 @@ def _modaltest_command(args) -> dict:
 
     cable_file, tension, excitation, description = _experiment_options(args)
     out = run_modaltest(cable_file.cable, tension, args.segments, excitation, description, _rig(args), args.linear,
-                        (args.band[0], args.band[1]), args.integrator, args.plot, _progress(args))
+                        (args.band[0], args.band[1]), args.integrator, args.plot, _progress(args),
+                        _experiment_title(cable_file, args, tension))
     return _with_cable(out, cable_file, args.tension, tension)
 
 
@@ -347,15 +352,34 @@ def _print_modaltest(out: dict) -> None:
         print(f"  {m['frequency_hz']:>9.4f} {m['damping_ratio']:>10.5f} {m['identified_hz']:>9.4f} "
               f"{m['identified_damping_ratio']:>10.5f} {100 * m['frequency_error']:>7.3f} "
               f"{'' if dz is None else f'{100 * dz:.2f}':>8}  {m['kind']}")
+    matched = {m["identified_hz"] for m in out["model"] if m["identified_hz"] is not None}
+    for mode in out["identified"]:
+        if mode["frequency_hz"] not in matched:
+            what = (f"a combination tone ({mode['combination']}), not a mode" if mode["combination"]
+                    else "no model mode within 2 %")
+            print(f"  also identified: {mode['frequency_hz']:.4f} Hz, damping ratio {mode['damping_ratio']:.5f}: "
+                  f"{what}")
     if "plot" in out:
         print(f"  wrote plot: {out['plot']}")
 
 
 def _print_sweep(out: dict) -> None:
     print(f"{out['study']} '{out['name']}' done in {out['wall_time_s']:.1f} s")
-    for key, value in out.items():
-        if key not in ("study", "name", "wall_time_s", "files"):
-            print(f"  {key}: {value}")
+    if out["study"] == "tension_sweep":
+        crossover = out["crossover_tension_n"]
+        print(f"  {out['configurations']} tensions ({out['failed']} failed), n = {out['segment_count']}, "
+              f"lowest MAC between neighbours {out['min_mac']:.3f}, first symmetric / antisymmetric crossover "
+              f"{'none' if crossover is None else f'at {crossover:.1f} N'}")
+        print(f"  {'mode':<18} {'lowest [Hz]':>11} {'highest [Hz]':>12}")
+        for name, (low, high) in out["frequency_range_hz"].items():
+            print(f"  {name:<18} {low:>11.4f} {high:>12.4f}")
+    else:
+        print(f"  n = {', '.join(str(n) for n in out['segment_counts'])} ({out['failed']} failed); accuracy "
+              f"{out['accuracy']:g}")
+        print(f"  {'mode':>4} {'extrapolated [Hz]':>17} {'observed order':>14} {'segments needed':>15}")
+        for i, (f, p, n) in enumerate(zip(out["extrapolated_hz"], out["observed_order"], out["required_segments"],
+                                          strict=True), 1):
+            print(f"  {i:>4} {f:>17.6f} {p:>14.3f} {'-' if n is None else n:>15}")
     for kind, path in out["files"].items():
         print(f"  wrote {kind}: {path}")
 

@@ -141,3 +141,20 @@ def test_calibrate_command_json(tmp_path, cli):
         assert p["value"] == pytest.approx(out["parameters"][name]["value"], rel=1e-4), name
     code, _, err = cli("calibrate", "--free", "colour")
     assert code == 2 and err.count("\n") == 1 and "--free='colour'" in err
+
+
+def test_parameters_the_data_cannot_inform_are_not_freed_or_get_no_standard_error():
+    """Frequency-only data: the damping parameters are not freed (a warning says so).  One mode for two
+    parameters: no residual degree of freedom, so no standard errors (NaN, null in JSON), not a tiny one."""
+    data = synthetic()
+    frequencies_only = ModalData([{"tension_n": t, "measured_hz": f} for t, f in
+                                  zip(data.tension_n, data.measured_hz, strict=True)], "synthetic")
+    cal = calibrate(Cable(), frequencies_only, FREE, segment_count=N, starts=1)
+    assert cal.free == ("axial_stiffness_n", "tension_scale")
+    assert sum("is not freed: the data hold no damping ratio" in w for w in cal.warnings) == 2
+    np.testing.assert_allclose(cal.values, [TRUE["axial_stiffness_n"], TRUE["tension_scale"]], rtol=2e-2)
+    assert np.all(np.isfinite(cal.standard_errors))
+    one = ModalData([{"tension_n": 200.0, "measured_hz": float(data.measured_hz[3])}], "synthetic")
+    few = calibrate(Cable(), one, ("axial_stiffness_n", "tension_scale"), segment_count=N, starts=1)
+    assert np.all(np.isnan(few.standard_errors))
+    assert any("no standard errors" in w for w in few.warnings)

@@ -277,6 +277,7 @@ def calibrate(
         held |= match
     if held.all():
         raise ValueError("holdout is invalid: it holds out every tension, nothing is left to fit")
+    free, unfreed = _informed(free, data, held)
     cable.validate()
     check_tension(cable, data.tension_n)
     tensions, rows = _layout(data)
@@ -332,7 +333,8 @@ def calibrate(
     if not np.isfinite(best_loss):
         raise ValueError("calibration failed: the loss is not finite at any start (check the data and bounds)")
     values = np.asarray([float(_to_physical(n, u_best[i])) for i, n in enumerate(free)])
-    errors, correlation, warnings = _uncertainty(free, u_best, values, r, jac_u, int((~held).sum()))
+    errors, correlation, warnings = _uncertainty(free, u_best, values, r, jac_u)
+    warnings = unfreed + warnings
     model_hz, model_zeta = _per_mode(rows, f, z, assignment, len(data))
     fitted, scale, offset = _configure(cable, {n: jnp.asarray(values[i]) for i, n in enumerate(free)})
     fit = {"model_hz": model_hz, "model_damping_ratio": model_zeta, "holdout": held}
@@ -341,7 +343,24 @@ def calibrate(
                        time.perf_counter() - t0)
 
 
-def _uncertainty(free, u, values, r, jac_u, fitted_modes):
+_DAMPING_PARAMETERS = ("axial_damping_n_s", "shear_damping_n_s", "bending_damping_n_m2_s", "mass_damping_1_s")
+
+
+def _informed(free, data: ModalData, held) -> tuple[tuple, list[str]]:
+    """The free parameters the data can inform, and a warning for each one they cannot: without a
+    measured damping ratio among the fitted modes, no damping parameter is freed (it would only fit noise
+    of nothing and report a meaningless standard error)."""
+    if np.isfinite(data.measured_damping_ratio[~held]).any():
+        return free, []
+    dropped = [name for name in free if name in _DAMPING_PARAMETERS]
+    kept = tuple(name for name in free if name not in _DAMPING_PARAMETERS)
+    if not kept:
+        raise ValueError(f"free={free!r} is invalid: the data hold no damping ratio, so none of these can be fitted")
+    return kept, [f"{name} is not freed: the data hold no damping ratio to inform it (kept at the cable's value)"
+                  for name in dropped]
+
+
+def _uncertainty(free, u, values, r, jac_u):
     """Gauss-Newton covariance s^2 (J^T J)^-1 of the physical parameters (J by the chain rule from the
     Jacobian in u), their correlation, and warnings for what the data do not constrain."""
     d_theta_d_u = np.asarray([float(jax.grad(lambda v, n=n: _to_physical(n, v))(float(u[i])))
@@ -357,20 +376,30 @@ def _uncertainty(free, u, values, r, jac_u, fitted_modes):
     eig = np.linalg.eigvalsh(gram)
     cov = np.linalg.pinv(gram, rcond=1e-12) * s2 * np.outer(scale, scale)
     errors = np.sqrt(np.maximum(np.diag(cov), 0.0))
+    # What the data cannot support has no standard error (NaN, null in JSON): a parameter the residuals do
+    # not depend on, or a fit with no residual degrees of freedom (the errors would be 0/0).
+    column = np.linalg.norm(jn, axis=0)
+    unidentified = column <= 1e-8 * max(float(column.max()), 1e-300)
+    if m <= p:
+        unidentified[:] = True
+    errors = np.where(unidentified, np.nan, errors)
     d = np.sqrt(np.maximum(np.diag(cov), 1e-300))
     correlation = cov / np.outer(d, d)
     warnings = []
     for i, name in enumerate(free):
         rel = errors[i] / abs(values[i]) if values[i] != 0 else np.inf
         _, lo, hi, _, _ = PARAMETERS[name]
-        if rel > 0.5:
+        if unidentified[i] and m > p:
+            warnings.append(f"{name} is not identified by the data (the residuals do not depend on it): "
+                            "no standard error")
+        elif rel > 0.5:
             warnings.append(f"{name} is poorly constrained by the data (standard error {100 * rel:.0f} %)")
         if abs(float(u[i])) > 8.0:
             warnings.append(f"{name}={values[i]:.4g} sits at a bound of [{lo:g}, {hi:g}]")
     if eig[0] <= 1e-10 * eig[-1]:
         warnings.append("the data do not separate all free parameters (J^T J is near-singular)")
-    if 2 * fitted_modes <= p:
-        warnings.append(f"{2 * fitted_modes} residuals for {p} parameters: the standard errors are not meaningful")
+    if m <= p:
+        warnings.append(f"{m} informative residuals for {p} parameters: no standard errors")
     return errors, correlation, warnings
 
 

@@ -221,6 +221,11 @@ def modal_test(
     check_identifiable(cable, excitation, rig)
     count = min(model_count, segment_count - 1)
     response, model = run_test(test, cable, tension_n, excitation, count)
+    if not bool(response.ok):
+        raise ValueError(f"the {'linear' if linear else 'nonlinear'} simulation of the hammer test failed at "
+                         f"tension_n={float(tension_n):g} with a {float(np.asarray(excitation.peak_n)):g} N peak "
+                         "(the equilibrium or the integrator's Newton iteration did not converge); a smaller "
+                         "peak or more substeps may help")
     decay = np.log(100.0) / rig.duration_s if window_decay_1_s is None else float(window_decay_1_s)
     frf = frf_h1(np.asarray(response.force_n), np.asarray(response.acceleration_m_s2), rig.sample_interval_s, decay)
     diagram = stabilisation(frf, band_hz, orders)

@@ -20,6 +20,8 @@ from dataclasses import dataclass
 import numpy as np
 
 __all__ = [
+    "combination_tone",
+    "combination_columns",
     "FRF",
     "frf_h1",
     "lscf_poles",
@@ -175,3 +177,56 @@ def identify_modes(diagram: Stabilisation, min_support: float = 0.3, cluster_tol
             damps.append(np.median(z[a:b]))
             support.append(b - a)
     return IdentifiedModes(np.array(freqs), np.array(damps), np.array(support, dtype=int))
+
+
+def combination_tone(frequency_hz: float, model_hz, tolerance: float = 0.015, mode_gap: float = 0.03) -> str | None:
+    """``"f2 - f1"`` (1-based model modes) when ``frequency_hz`` [Hz] is the sum or difference of two model
+    frequencies ``f_i, f_j`` within ``tolerance * (f_i + f_j)`` (the errors of both add, and a nonlinear
+    test shifts them) and not within ``mode_gap`` (relative) of a model frequency: a combination tone of a
+    nonlinear response, not a mode.  None otherwise."""
+    model = np.asarray(model_hz, dtype=float)
+    if model.size == 0 or np.min(np.abs(model - frequency_hz)) <= mode_gap * frequency_hz:
+        return None
+    best, best_error = None, np.inf
+    for i in range(model.size):
+        for j in range(i, model.size):
+            for value, text in ((model[j] - model[i], f"f{j + 1} - f{i + 1}"),
+                                (model[i] + model[j], f"f{i + 1} + f{j + 1}")):
+                error = abs(value - frequency_hz)
+                if value > 0 and error <= tolerance * (model[i] + model[j]) and error < best_error:
+                    best, best_error = text, error
+    return best
+
+
+def combination_columns(diagram: Stabilisation, model_hz, tolerance: float = 0.015, min_orders: int = 3) -> list:
+    """Stable columns of a stabilisation diagram that sit at sums or differences of the model frequencies
+    ``model_hz`` [Hz] (and not at a model frequency; see `combination_tone`):
+    ``[{"frequency_hz", "combination", "stable_orders"}]`` for each combination in the band with a
+    frequency-stable pole near it (within ``tolerance * (f_i + f_j)``) at ``min_orders`` orders or more.
+    ``frequency_hz`` is the median of those poles.  They read like extra modes and are not."""
+    model = np.asarray(model_hz, dtype=float)
+    lo, hi = diagram.band_hz
+    found = {}
+    for i in range(model.size):
+        for j in range(i, model.size):
+            for value, text in ((model[j] - model[i], f"f{j + 1} - f{i + 1}"),
+                                (model[i] + model[j], f"f{i + 1} + f{j + 1}")):
+                width = tolerance * (model[i] + model[j])
+                if not lo <= value <= hi or text in found:
+                    continue
+                poles = [f[(np.abs(f - value) <= width) & (status >= 1)]
+                         for f, status in zip(diagram.frequency_hz, diagram.status, strict=True)]
+                orders = sum(p.size > 0 for p in poles)
+                if orders < min_orders:
+                    continue
+                centre = float(np.median(np.concatenate(poles)))
+                if combination_tone(centre, model, tolerance) is not None:
+                    found[text] = {"frequency_hz": centre, "combination": text, "stable_orders": int(orders)}
+    merged = []  # one entry per column: combinations that land on the same poles share it
+    for tone in sorted(found.values(), key=lambda tone: tone["frequency_hz"]):
+        if merged and abs(tone["frequency_hz"] - merged[-1]["frequency_hz"]) <= 0.005 * tone["frequency_hz"]:
+            merged[-1]["combination"] += f" = {tone['combination']}"
+            merged[-1]["stable_orders"] = max(merged[-1]["stable_orders"], tone["stable_orders"])
+        else:
+            merged.append(dict(tone))
+    return merged

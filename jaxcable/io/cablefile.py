@@ -32,7 +32,7 @@ from ..physics.rig import LoadCell
 from .studyfile import Table, check_number
 
 __all__ = ["CableFile", "NAMED_CABLES", "read_cable_file", "cable_file_text", "cable_record", "with_overrides",
-           "study_cable"]
+           "study_cable", "figure_title"]
 
 FORMAT = "jaxcable-cable/1"
 #: ``--cable NAME``: the cables shipped with the package (None: the `Cable()` defaults).
@@ -138,6 +138,13 @@ def cable_record(cable_file: CableFile) -> dict:
             "load_cell": {"scale": float(np.asarray(cable_file.load_cell.scale)),
                           "offset_n": float(np.asarray(cable_file.load_cell.offset_n))},
             "provenance": cable_file.provenance}
+
+
+def figure_title(cable_file: CableFile, segment_count: int) -> str:
+    """The parameters a figure states: the cable's name, n, EA, EI and gravity."""
+    cable = cable_file.cable
+    return (f"cable '{cable_file.name}': n = {segment_count}, EA = {float(cable.axial_stiffness_n):.4g} N, "
+            f"EI = {float(cable.bending_stiffness_n_m2):.4g} N m², g = {float(cable.gravity_m_s2):g} m/s²")
 
 
 def _toml_value(value) -> str:

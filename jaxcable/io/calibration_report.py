@@ -7,6 +7,7 @@ Study file (TOML; every key optional; unknown keys are errors naming the key)::
     data = "table3" | "path/to/modes.csv"     # measured modes (see jaxcable.load_modal_data)
     free = ["axial_stiffness_n", ...]         # names from jaxcable.CALIBRATION_PARAMETERS
     holdout_n = [230.8]                       # tensions predicted, not fitted
+    outlier_sets = 1                          # tension sets the outlier test may set aside (0: no test)
     segment_count = 30
     starts = 3
     [weights]   frequency = 1.0   damping = 0.02
@@ -19,6 +20,7 @@ Study file (TOML; every key optional; unknown keys are errors naming the key)::
 from __future__ import annotations
 
 import json
+import time
 from pathlib import Path
 
 import numpy as np
@@ -32,8 +34,8 @@ from .studyfile import Table, check_number
 __all__ = ["load_calibration_study", "run_calibration", "run_calibration_fit", "calibrated_cable",
            "load_calibration", "agreement_counts"]
 
-_TOP = {"study", "name", "data", "free", "holdout_n", "segment_count", "starts", "weights", "cable_file", "cable",
-        "start"}
+_TOP = {"study", "name", "data", "free", "holdout_n", "outlier_sets", "segment_count", "starts", "weights",
+        "cable_file", "cable", "start"}
 
 
 def _fail(key, value, why):
@@ -55,6 +57,7 @@ def load_calibration(raw: dict, path: Path | None) -> dict:
     study["free"] = list(check_free(top.list("free", list(DEFAULT_FREE), "a list of parameter names")))
     holdout = top.list("holdout_n", [], "a list of tensions [N]")
     study["holdout_n"] = [check_number(t, "holdout_n", positive=False) for t in holdout]
+    study["outlier_sets"] = top.integer("outlier_sets", 1, 0)
     study["segment_count"] = top.integer("segment_count", 30, 2)
     study["starts"] = top.integer("starts", 3, 1)
     weights = top.table("weights", {"frequency", "damping"})
@@ -124,7 +127,8 @@ def run_calibration(study: dict, out_dir: str | Path | None, progress=None) -> d
         studyfile.write_outputs(out_dir, study["name"], {
             "json": json.dumps(report, indent=1),
             "csv": csv_text(list(modes[0]), [list(m.values()) for m in modes]),
-            "png": calibration_png(data, fit),
+            "png": calibration_png(data, fit, np.array([m["outlier"] for m in report["modes"]]),
+                                   f"calibration '{study['name']}' to {report['data']}"),
             "cable.toml": cable_file_text(calibrated)})
     return report
 
@@ -132,39 +136,51 @@ def run_calibration(study: dict, out_dir: str | Path | None, progress=None) -> d
 def run_calibration_fit(study: dict, progress=None):
     """The fit of a loaded calibration study, nothing written: ``(report, Calibration, ModalData,
     CableFile)`` — the report (JSON-ready), the fit, the measured data and the calibrated cable."""
-    from ..analyses.calibrate import PARAMETERS, calibrate
+    from ..analyses.calibrate import PARAMETERS
     from ..analyses.measurements import load_modal_data, table3
+    from ..analyses.outliers import calibrate_with_outliers
 
+    start = time.perf_counter()
     data = table3() if study["data"] == "table3" else load_modal_data(study["data"])
-    cal = calibrate(study["cable"], data, study["free"], holdout_tensions=study["holdout_n"],
-                    segment_count=study["segment_count"], weights=study["weights"], starts=study["starts"],
-                    progress=progress, start_values={**study["cable_start"], **study["start"]})
+    cal, outliers = calibrate_with_outliers(
+        study["cable"], data, study["free"], holdout_tensions=study["holdout_n"],
+        max_outlier_sets=study["outlier_sets"], segment_count=study["segment_count"], weights=study["weights"],
+        starts=study["starts"], progress=progress, start_values={**study["cable_start"], **study["start"]})
     fit = cal.fit
-    held = fit["holdout"]
+    outlier = np.zeros(len(data), dtype=bool)
+    for found in outliers:
+        outlier |= np.isclose(data.tension_n, found.tension_n)
+    held = fit["holdout"] & ~outlier
     report = {
         "name": study["name"],
         "data": data.source,
         "parameters": {name: {"value": cal.values[i], "standard_error": cal.standard_errors[i],
                               "unit": PARAMETERS[name][4]} for i, name in enumerate(cal.free)},
         "correlation": np.round(cal.correlation, 4),
-        "warnings": cal.warnings,
+        "outliers": [{"tension_n": o.tension_n, "measured_hz": list(o.measured_hz),
+                      "prediction_error": o.prediction_error} for o in outliers],
+        "warnings": [o.describe() for o in outliers] + list(cal.warnings),
         "loss": cal.loss,
         "starts_loss": cal.starts,
         "iterations": cal.iterations,
-        "wall_time_s": cal.wall_time_s,
+        "wall_time_s": time.perf_counter() - start,
         "modes": [
             {"tension_n": data.tension_n[i], "measured_hz": data.measured_hz[i],
              "model_hz": fit["model_hz"][i], "measured_damping_ratio": data.measured_damping_ratio[i],
              "model_damping_ratio": fit["model_damping_ratio"][i], "holdout": bool(held[i]),
+             "outlier": bool(outlier[i]),
              "paper_hz": data.paper_hz[i], "paper_damping_ratio": data.paper_damping_ratio[i]}
             for i in range(len(data))
         ],
     }
     args = (data.measured_hz, fit["model_hz"], data.measured_damping_ratio, fit["model_damping_ratio"])
     report["agreement"] = {"all": agreement_counts(*args)}
+    if held.any() or outlier.any():
+        report["agreement"]["fitted"] = agreement_counts(*(a[~(held | outlier)] for a in args))
     if held.any():
-        report["agreement"]["fitted"] = agreement_counts(*(a[~held] for a in args))
         report["agreement"]["holdout"] = agreement_counts(*(a[held] for a in args))
+    if outlier.any():
+        report["agreement"]["outliers"] = agreement_counts(*(a[outlier] for a in args))
     if np.isfinite(data.paper_hz).any():
         paper = (data.measured_hz, data.paper_hz, data.measured_damping_ratio, data.paper_damping_ratio)
         report["agreement"]["paper_simulation"] = agreement_counts(*paper)

@@ -6,17 +6,23 @@ JSON of ``jaxcable simulate --json``::
     {"tension_n", "segments", "method": "nonlinear" | "linear",
      "integrator": "generalised-alpha" | "exponential" | null (linear), "excitation": {...},
      "sample_rate_hz", "duration_s", "ok", "wall_time_s",
-     "time_s": [T], "force_n": [T], "load_cell_n": [T],
+     "time_s": [T], "force_n": [T], "load_cell_n": [T], "model_frequency_hz": [6 lowest model modes],
      "sensors": [{"position_m", "from_right_m", "displacement_m": [T], "velocity_m_s": [T],
                   "acceleration_m_s2": [T]}, ...]}
 
 JSON of ``jaxcable modaltest --json``::
 
     {"tension_n", "segments", "method", "integrator", "excitation", "band_hz", "window_decay_1_s", "wall_time_s",
-     "identified": [{"frequency_hz", "damping_ratio", "support"}],
+     "sensors_m": [k],
+     "identified": [{"frequency_hz", "damping_ratio", "support", "shape_at_sensors": [k],
+                     "combination": null | "f2 - f1" (a combination tone of model modes, not a mode)}],
      "model": [{"frequency_hz", "damping_ratio", "kind", "identified_hz", "identified_damping_ratio",
                 "frequency_error", "damping_error"}],
-     "stabilisation": {"orders": [P], "poles": [[order, frequency_hz, damping_ratio, status], ...]}}
+     "stabilisation": {"orders": [P], "poles": [[order, frequency_hz, damping_ratio, status], ...]},
+     "combination_tones": [{"frequency_hz", "combination": "f2 - f1", "stable_orders"}],  (stable columns at
+                     sums / differences of model frequencies: a nonlinear test's tones, not modes)
+     "frf": {"frequency_hz": [F], "accelerance_real_m_s2_n": [F][k], "accelerance_imag_m_s2_n": [F][k],
+             "coherence": [F][k]}}                     (H1 accelerance in the band, per sensor)
 
 ``status`` is 0 (new), 1 (frequency stable) or 2 (frequency and damping stable); errors are relative.
 """
@@ -34,6 +40,8 @@ from ..solvers.modal import KIND_NAMES
 from .files import csv_text, json_ready, write_atomically
 
 __all__ = ["excitation_from", "run_simulate", "run_modaltest", "PAPER_HAMMER_FRACTION"]
+
+_MODEL_MODES = 6  # model frequencies a simulation reports (markers on its spectrum)
 
 #: The paper's hammer point as a fraction of the span: the centre of segment 7 of 30, 0.78 m along the
 #: 3.6 m cable.  The default hammer sits there by arclength whatever the segment count.
@@ -84,7 +92,7 @@ def _response_csv(response) -> str:
 
 def run_simulate(cable: Cable, tension_n: float, segments: int, excitation, description: dict, rig: Rig,
                  linear: bool, integrator: str = "generalised-alpha", plot_path=None, csv_path=None,
-                 progress=None) -> dict:
+                 progress=None, title: str = "") -> dict:
     """Run `time_response` on ``rig`` with the integrator named ``integrator`` (see `INTEGRATORS`) and
     return the ``simulate`` JSON object; write the optional files."""
     from ..analyses.experiment import prepare_test, run_test
@@ -95,7 +103,7 @@ def run_simulate(cable: Cable, tension_n: float, segments: int, excitation, desc
     if progress:
         progress(f"simulating {duration_s:g} s at {tension_n:g} N ({'linear' if linear else integrator}; "
                  "the first call compiles, ~10 s)")
-    response, _ = run_test(test, cable, tension_n, excitation)  # validated once, before any progress line
+    response, model = run_test(test, cable, tension_n, excitation, min(_MODEL_MODES, segments - 1))
     if not bool(response.ok):
         raise ValueError(f"tension={tension_n!r}: the simulation failed (equilibrium or integrator did not converge)")
     wall = time.perf_counter() - start
@@ -107,6 +115,7 @@ def run_simulate(cable: Cable, tension_n: float, segments: int, excitation, desc
         "ok": bool(response.ok), "wall_time_s": wall,
         "time_s": np.asarray(response.time_s), "force_n": np.asarray(response.force_n),
         "load_cell_n": np.asarray(response.load_cell_n), "sensors": _sensor_json(response, span),
+        "model_frequency_hz": np.asarray(model.frequency_hz)[np.asarray(model.valid)],
     }
     files = {}
     if csv_path:
@@ -115,7 +124,7 @@ def run_simulate(cable: Cable, tension_n: float, segments: int, excitation, desc
     if plot_path:
         from .plot import response_png
 
-        files[plot_path] = response_png(out)
+        files[plot_path] = response_png(out, title)
         out["plot"] = plot_path
     write_atomically(files)
     if progress:
@@ -125,9 +134,10 @@ def run_simulate(cable: Cable, tension_n: float, segments: int, excitation, desc
 
 def run_modaltest(cable: Cable, tension_n: float, segments: int, excitation, description: dict, rig: Rig,
                   linear: bool, band_hz, integrator: str = "generalised-alpha", plot_path=None,
-                  progress=None) -> dict:
+                  progress=None, title: str = "") -> dict:
     """Run `modal_test` on ``rig`` and return the ``modaltest`` JSON object; write the optional figure."""
     from ..analyses.experiment import check_band, check_identifiable, modal_test, prepare_test
+    from ..analyses.identify import combination_columns, combination_tone
     from ..solvers.loads import Hammer
 
     if not isinstance(excitation, Hammer):
@@ -162,19 +172,33 @@ def run_modaltest(cable: Cable, tension_n: float, segments: int, excitation, des
              for p, fs, zs, ss in zip(diagram.orders, diagram.frequency_hz, diagram.damping_ratio, diagram.status,
                                       strict=True)
              for fi, zi, si in zip(fs, zs, ss, strict=True)]
+    frf = diagram.frf
+    in_band = (frf.frequency_hz >= band_hz[0]) & (frf.frequency_hz <= band_hz[1])
+    model_hz = [row["frequency_hz"] for row in rows]
+    identified = []
+    for f, z, support in zip(found.frequency_hz, found.damping_ratio, found.support, strict=True):
+        nearest = int(np.argmin(np.abs(frf.frequency_hz - f)))
+        shape = np.imag(frf.h[nearest])  # quadrature picking: the imaginary part of H1 at the pole
+        shape = shape / shape[np.argmax(np.abs(shape))]
+        identified.append({"frequency_hz": float(f), "damping_ratio": float(z), "support": int(support),
+                           "shape_at_sensors": shape, "combination": combination_tone(float(f), model_hz)})
+    tones = combination_columns(diagram, model_hz)
     out = {
         "tension_n": float(tension_n), "segments": segments, "end_condition": end_condition,
         "method": "linear" if linear else "nonlinear", "integrator": None if linear else integrator,
-        "excitation": description, "band_hz": list(band_hz), "window_decay_1_s": diagram.frf.window_decay_1_s,
+        "excitation": description, "band_hz": list(band_hz), "window_decay_1_s": frf.window_decay_1_s,
         "wall_time_s": time.perf_counter() - start,
-        "identified": [{"frequency_hz": float(f), "damping_ratio": float(z), "support": int(s)}
-                       for f, z, s in zip(found.frequency_hz, found.damping_ratio, found.support, strict=True)],
+        "sensors_m": np.asarray(test.response.positions_m),
+        "identified": identified,
         "model": rows,
         "stabilisation": {"orders": np.asarray(diagram.orders), "poles": poles},
+        "combination_tones": tones,
+        "frf": {"frequency_hz": frf.frequency_hz[in_band], "accelerance_real_m_s2_n": np.real(frf.h[in_band]),
+                "accelerance_imag_m_s2_n": np.imag(frf.h[in_band]), "coherence": frf.coherence[in_band]},
     }
     if plot_path:
         from .plot import stabilisation_png
 
-        write_atomically({plot_path: stabilisation_png(diagram, found, rows)})
+        write_atomically({plot_path: stabilisation_png(diagram, found, rows, tones, title)})
         out["plot"] = plot_path
     return json_ready(out)

@@ -127,28 +127,36 @@ def frequency_tension_png(results: list[dict], title: str = "", measured=None) -
 
 
 def tension_sweep_png(figure: dict) -> bytes:
-    """Tracked frequencies against tension, coloured by symmetry, with the continuum theory (Irvine for
-    symmetric, taut string for antisymmetric modes, at the model's H) and measured points."""
-    fig, ax = plt.subplots(figsize=(7.5, 5))
+    """Tracked frequencies against tension, coloured by symmetry and named at their right end, with the
+    continuum theory (Irvine for symmetric, taut string for antisymmetric modes, at the model's H) and
+    measured points; the legend sits beside the axes, one entry per kind of line."""
+    fig, ax = plt.subplots(figsize=(9, 5))
     t = figure["tension_n"]
+    kind_names = {0: "symmetric", 1: "antisymmetric"}
     for j, name in enumerate(figure["names"]):
-        ax.plot(t, figure["frequency_hz"][:, j], color=_KIND_COLOURS.get(int(figure["kind"][j]), "k"),
-                lw=1.6, label=name.replace("_", " "))
+        kind = int(figure["kind"][j])
+        colour = _KIND_COLOURS.get(kind, "k")
+        ax.plot(t, figure["frequency_hz"][:, j], color=colour, lw=1.6, label=f"model, {kind_names.get(kind, '?')}")
+        ax.annotate(name.replace("antisymmetric_", "A").replace("symmetric_", "S"),
+                    (t[-1], figure["frequency_hz"][-1, j]), xytext=(3, 0), textcoords="offset points",
+                    fontsize=7, color=colour, va="center")
     theory = figure["continuum"]
     if theory is not None:
-        for key, colour, label in (("symmetric_hz", "tab:blue", "Irvine (symmetric)"),
+        for key, colour, label in (("symmetric_hz", "tab:blue", "Irvine (symmetric, no bending)"),
                                    ("antisymmetric_hz", "tab:red", "taut string (antisymmetric)")):
             curves = theory[key]
             for j in range(curves.shape[1]):
-                ax.plot(t, curves[:, j], color=colour, ls=":", lw=1.0, label=label if j == 0 else None)
+                ax.plot(t, curves[:, j], color=colour, ls=":", lw=1.0, label=label)
     measured = figure["measured"]
     if measured is not None:
-        ax.plot(measured.tension_n, measured.measured_hz, "ko", ms=5, mfc="none", label="measured")
+        ax.plot(measured.tension_n, measured.measured_hz, "ko", ms=5, mfc="none", label=f"measured ({measured.source})")
     ax.set_xlabel("load-cell tension [N]")
     ax.set_ylabel("frequency [Hz]")
     ax.set_ylim(0, np.nanmax(figure["frequency_hz"]) * 1.05)
-    ax.legend(fontsize=7, ncol=2)
     ax.grid(alpha=0.3)
+    _legend_outside(ax)
+    if figure.get("title"):
+        ax.set_title(figure["title"], fontsize=9)
     fig.tight_layout()
     return figure_bytes(fig)
 
@@ -181,73 +189,88 @@ def convergence_png(study) -> bytes:
     return figure_bytes(fig)
 
 
-def calibration_png(data, fit: dict) -> bytes:
-    """Frequency and damping ratio against tension: measured, calibrated model (hold-out marked) and the
-    paper's simulation, one marker per measured mode."""
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4.4))
+def calibration_png(data, fit: dict, outlier=None, title: str = "") -> bytes:
+    """Frequency and damping ratio against tension: measured, calibrated model (fitted, hold-out and
+    outlier modes marked apart) and the paper's simulation where the data carry it; series without a
+    finite value are left out, the legend sits beside the axes."""
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4.6))
     held = np.asarray(fit["holdout"])
+    outlier = np.zeros_like(held) if outlier is None else np.asarray(outlier)
     series = (
         ("measured_hz", "measured_damping_ratio", data, "ko", "measured", None),
-        ("model_hz", "model_damping_ratio", fit, "bx", "calibrated (fitted)", ~held),
-        ("model_hz", "model_damping_ratio", fit, "D", "calibrated (hold-out)", held),
+        ("model_hz", "model_damping_ratio", fit, "bx", "calibrated model (fitted)", ~held),
+        ("model_hz", "model_damping_ratio", fit, "D", "calibrated model (hold-out)", held & ~outlier),
+        ("model_hz", "model_damping_ratio", fit, "s", "calibrated model (outlier set)", outlier),
         ("paper_hz", "paper_damping_ratio", data, "r^", "paper's simulation", None),
     )
     for f_key, z_key, source, style, label, mask in series:
-        f = np.asarray(source[f_key] if isinstance(source, dict) else getattr(source, f_key))
-        z = np.asarray(source[z_key] if isinstance(source, dict) else getattr(source, z_key))
+        f = np.asarray(source[f_key] if isinstance(source, dict) else getattr(source, f_key), dtype=float)
+        z = np.asarray(source[z_key] if isinstance(source, dict) else getattr(source, z_key), dtype=float)
         t = data.tension_n
         keep = np.ones_like(t, dtype=bool) if mask is None else mask
-        if not keep.any():
-            continue
-        kwargs = {"mfc": "none", "ms": 7} if style in ("ko", "D") else {"ms": 6}
-        if style == "D":
-            kwargs["color"] = "tab:orange"
-        axes[0].plot(t[keep], f[keep], style, label=label, **kwargs)
-        axes[1].semilogy(t[keep], z[keep], style, label=label, **kwargs)
+        kwargs = {"mfc": "none", "ms": 7} if style in ("ko", "D", "s") else {"ms": 6}
+        if style in ("D", "s"):
+            kwargs["color"] = "tab:orange" if style == "D" else "tab:purple"
+        for ax, values, log in ((axes[0], f, False), (axes[1], z, True)):
+            shown = keep & np.isfinite(values)
+            if shown.any():
+                (ax.semilogy if log else ax.plot)(t[shown], values[shown], style, label=label, **kwargs)
     axes[0].set_ylabel("frequency [Hz]")
     axes[1].set_ylabel("damping ratio [-]")
     for ax in axes:
         ax.set_xlabel("load-cell tension [N]")
         ax.grid(alpha=0.3, which="both")
-        ax.legend(fontsize=7)
+    _legend_outside(axes[1])
+    if title:
+        fig.suptitle(title, fontsize=9)
     fig.tight_layout()
     return figure_bytes(fig)
 
 
-def response_png(out: dict) -> bytes:
-    """Time response (``simulate`` JSON object): force and each sensor's acceleration against time, and the
-    acceleration spectra (log magnitude)."""
+def response_png(out: dict, title: str = "") -> bytes:
+    """Time response (``simulate`` JSON object): the excitation (hammer force, or the load cell for a
+    release), each sensor's displacement and acceleration against time, and the acceleration amplitude
+    spectra with the model's frequencies marked."""
     t = np.asarray(out["time_s"])
     sensors = out["sensors"]
-    fig, axes = plt.subplots(3, 1, figsize=(8, 8))
-    axes[0].plot(t, out["force_n"], color="k", lw=0.8, label="hammer force [N]")
-    axes[0].plot(t, np.asarray(out["load_cell_n"]) - out["load_cell_n"][0], color="tab:green", lw=0.8,
-                 label="load cell change [N]")
-    axes[0].legend(fontsize=7)
-    axes[0].set_title(f"T = {out['tension_n']:g} N, {out['excitation']['kind']}, {out['method']}")
+    hammer = out["excitation"]["kind"] == "hammer"
+    fig, axes = plt.subplots(4, 1, figsize=(9, 10.5))
+    cell = np.asarray(out["load_cell_n"], dtype=float)
+    if hammer:
+        axes[0].plot(t, out["force_n"], color="k", lw=0.8, label="hammer force")
+    axes[0].plot(t, cell - cell[0], color="tab:green", lw=0.8, label="load-cell change")
+    axes[0].set_ylabel("force [N]")
+    fig.suptitle(("hammer" if hammer else "released weight") + f" test, {out['method']} response"
+                 + (f"\n{title}" if title else ""), fontsize=9)
     freq = np.fft.rfftfreq(t.size, t[1] - t[0])
     for s in sensors:
-        label = f"{s['position_m']:.3g} m ({s['from_right_m']:.3g} m from right)"
-        axes[1].plot(t, s["acceleration_m_s2"], lw=0.7, label=label)
-        spectrum = np.abs(np.fft.rfft(np.asarray(s["acceleration_m_s2"])))
-        axes[2].semilogy(freq, spectrum + 1e-300, lw=0.7, label=label)
-    axes[1].set_xlabel("time [s]")
-    axes[1].set_ylabel("acceleration [m/s^2]")
-    axes[1].legend(fontsize=7)
-    axes[2].set_xlim(0, min(60.0, freq[-1]))
-    axes[2].set_xlabel("frequency [Hz]")
-    axes[2].set_ylabel("|FFT| of acceleration")
+        label = f"sensor at {s['position_m']:.3g} m ({s['from_right_m']:.3g} m from the right end)"
+        axes[1].plot(t, 1e3 * np.asarray(s["displacement_m"], dtype=float), lw=0.7, label=label)
+        axes[2].plot(t, s["acceleration_m_s2"], lw=0.7, label=label)
+        amplitude = 2.0 * np.abs(np.fft.rfft(np.asarray(s["acceleration_m_s2"], dtype=float))) / t.size
+        axes[3].semilogy(freq, amplitude + 1e-300, lw=0.7, label=label)
+    for f in out.get("model_frequency_hz", []):
+        axes[3].axvline(f, color="tab:red", lw=0.6, ls=":", label="model frequencies")
+    axes[1].set_ylabel("displacement [mm]")
+    axes[2].set_ylabel("acceleration [m/s²]")
+    for ax in axes[:3]:
+        ax.set_xlabel("time [s]")
+    axes[3].set_xlim(0, min(60.0, freq[-1]))
+    axes[3].set_xlabel("frequency [Hz]")
+    axes[3].set_ylabel("acceleration amplitude [m/s²]")
     for ax in axes:
         ax.grid(alpha=0.3)
+        _legend_outside(ax)
     fig.tight_layout()
     return figure_bytes(fig)
 
 
-def stabilisation_png(diagram, identified, model_rows: list[dict]) -> bytes:
+def stabilisation_png(diagram, identified, model_rows: list[dict], tones=(), title: str = "") -> bytes:
     """Stabilisation diagram like the paper's Fig. 9: poles per model order (stable in frequency and
-    damping: filled, frequency only: open, new: dots) over the summed FRF magnitude, with the identified
-    and model frequencies marked."""
-    fig, ax = plt.subplots(figsize=(8, 5))
+    damping: filled, frequency only: open, new: dots) over the summed FRF magnitude, with the model
+    frequencies and the identified ones marked, and the stable columns at combination tones of a nonlinear
+    test (``tones``, see `identify.combination_columns`) labelled as such."""
+    fig, ax = plt.subplots(figsize=(10, 5.2))
     styles = {0: dict(marker=".", color="0.6", ms=3, ls=""), 1: dict(marker="o", mfc="none", color="tab:orange",
               ms=4, ls=""), 2: dict(marker="o", color="tab:blue", ms=4, ls="")}
     labels = {0: "new pole", 1: "stable frequency", 2: "stable frequency and damping"}
@@ -255,9 +278,15 @@ def stabilisation_png(diagram, identified, model_rows: list[dict]) -> bytes:
         f = np.concatenate([fi[si == code] for fi, si in zip(diagram.frequency_hz, diagram.status, strict=True)])
         p = np.concatenate([np.full(np.count_nonzero(si == code), o)
                             for o, si in zip(diagram.orders, diagram.status, strict=True)])
-        ax.plot(f, p, label=labels[code], **styles[code])
+        if f.size:
+            ax.plot(f, p, label=labels[code], **styles[code])
     for row in model_rows:
-        ax.axvline(row["frequency_hz"], color="tab:red", lw=0.6, ls=":")
+        ax.axvline(row["frequency_hz"], color="tab:red", lw=0.8, ls=":", label="model (eigen-analysis)")
+    top = float(np.max(diagram.orders))
+    for tone in tones:
+        ax.axvline(tone["frequency_hz"], color="tab:purple", lw=0.8, ls="--", label="combination tone (not a mode)")
+        ax.text(tone["frequency_hz"], top, tone["combination"], rotation=90, fontsize=7, color="tab:purple",
+                ha="right", va="top")
     ax.set_xlabel("frequency [Hz]")
     ax.set_ylabel("model order")
     ax.set_xlim(*diagram.band_hz)
@@ -265,9 +294,12 @@ def stabilisation_png(diagram, identified, model_rows: list[dict]) -> bytes:
     keep = (frf.frequency_hz >= diagram.band_hz[0]) & (frf.frequency_hz <= diagram.band_hz[1])
     twin = ax.twinx()
     twin.semilogy(frf.frequency_hz[keep], np.sum(np.abs(frf.h[keep]), axis=1), color="k", lw=0.8)
-    twin.set_ylabel("sum of |H1| (accelerance) [m/s^2/N]")
-    ax.set_title("identified: " + ", ".join(f"{f:.3f} Hz" for f in identified.frequency_hz)
-                 + "   (red: eigen-analysis)", fontsize=8)
-    ax.legend(fontsize=7, loc="upper left")
+    twin.set_ylabel("sum of |H1| (accelerance) [m/s²/N]")
+    ax.set_title((f"{title}\n" if title else "") + "identified: "
+                 + ", ".join(f"{f:.3f} Hz" for f in identified.frequency_hz), fontsize=8)
+    handles, names = ax.get_legend_handles_labels()
+    unique = dict(zip(names, handles, strict=True))
+    ax.legend(unique.values(), unique.keys(), fontsize=7, loc="upper left", bbox_to_anchor=(1.1, 1.0),
+              borderaxespad=0.0)
     fig.tight_layout()
     return figure_bytes(fig)

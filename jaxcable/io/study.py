@@ -110,6 +110,7 @@ def _tension_sweep(study: dict, progress):
     from ..analyses.sweeps import sweep, track_modes
     from ..analyses.theory import continuum_curves
     from ..solvers.modal import ANTISYMMETRIC, KIND_NAMES, SYMMETRIC
+    from .cablefile import figure_title
 
     cable, count = study["cable_file"].cable, study["modes"]
     order = np.argsort(study["tension_n"])
@@ -165,7 +166,8 @@ def _tension_sweep(study: dict, progress):
             "modes": {n: {"frequency_hz": f[:, j], "damping_ratio": zeta[:, j], "mac": mac[:, j]}
                       for j, n in enumerate(names)}}
     figure = {"tension_n": tension, "frequency_hz": f, "names": names, "kind": kind[0],
-              "continuum": continuum, "measured": measured}
+              "continuum": continuum, "measured": measured,
+              "title": figure_title(study["cable_file"], study["segment_count"])}
     return summary, data, csv_text(header, rows), figure
 
 
@@ -194,7 +196,7 @@ def _convergence(study: dict, progress):
         "extrapolated_hz": res.extrapolated_hz,
         "observed_order": res.order,
         "accuracy": res.accuracy,
-        "required_segments": res.required_segments,
+        "required_segments": [int(n) if np.isfinite(n) else None for n in res.required_segments],
         "failed": int((~res.ok).sum()),
     }
     data = dict(summary)
