@@ -60,12 +60,15 @@ from .analyses.identify import (
     FRF as FRF,
     IdentifiedModes as IdentifiedModes,
     Stabilisation as Stabilisation,
+    combination_columns as combination_columns,
+    combination_tone as combination_tone,
     frf_h1 as frf_h1,
     identify_modes as identify_modes,
     lscf_poles as lscf_poles,
     stabilisation as stabilisation,
 )
 from .analyses.measurements import ModalData as ModalData, load_modal_data as load_modal_data, table3 as table3
+from .analyses.outliers import OutlierSet as OutlierSet, calibrate_with_outliers as calibrate_with_outliers
 from .analyses.solve import (
     ModalResult as ModalResult,
     ModesProblem as ModesProblem,
@@ -83,6 +86,12 @@ from .analyses.sweeps import (
     response_sweep as response_sweep,
     sweep as sweep,
     track_modes as track_modes,
+)
+from .io.cablefile import (
+    NAMED_CABLES as NAMED_CABLES,
+    CableFile as CableFile,
+    cable_file_text as cable_file_text,
+    read_cable_file as read_cable_file,
 )
 from .physics.cable import (
     DEFAULT_POISSON_RATIO as DEFAULT_POISSON_RATIO,
@@ -152,6 +161,7 @@ from .solvers.modal import (
     KIND_NAMES as KIND_NAMES,
     Linearisation as Linearisation,
     Modes as Modes,
+    joint_shapes as joint_shapes,
     linearise as linearise,
     lowest_modes as lowest_modes,
     modes as modes,

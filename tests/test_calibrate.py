@@ -158,3 +158,19 @@ def test_parameters_the_data_cannot_inform_are_not_freed_or_get_no_standard_erro
     few = calibrate(Cable(), one, ("axial_stiffness_n", "tension_scale"), segment_count=N, starts=1)
     assert np.all(np.isnan(few.standard_errors))
     assert any("no standard errors" in w for w in few.warnings)
+
+
+def test_the_default_calibration_names_the_outlying_set_and_fits_the_rest(tmp_path, cli):
+    """`jaxcable calibrate` on all 18 Table 3 modes (here at n = 12, one start): the leave-one-set-out test
+    names the 91.4 N set as the outlier, and the rest fits as the hand-made study does: at least 13 of 18
+    frequencies within 3 % and 12 of 18 damping ratios within x1.5 (the issue's target)."""
+    study = tmp_path / "default.toml"
+    study.write_text("segment_count = 12\nstarts = 1\n", encoding="utf-8")
+    code, out, err = cli("calibrate", study, "--json", "--out", tmp_path)
+    assert code == 0, err[-2000:]
+    out = json.loads(out)
+    assert [o["tension_n"] for o in out["outliers"]] == [91.4]
+    assert any("91.4 N set (2.37, 4.52, 6.88 Hz) is an outlier" in w for w in out["warnings"])
+    assert all(m["outlier"] == (m["tension_n"] == 91.4) for m in out["modes"])
+    counts = out["agreement"]["all"]
+    assert counts["frequency_within_3pct"] >= 13 and counts["damping_within_x1.5"] >= 12, counts

@@ -49,3 +49,24 @@ def test_modal_test_identifies_the_eigen_analysis(hammer_test):
         assert abs(found.frequency_hz[j] / float(model.frequency_hz[i]) - 1) < 0.005
         assert abs(found.damping_ratio[j] / float(model.damping_ratio[i]) - 1) < 0.10
 
+
+
+def test_combination_tones_are_named_and_modes_are_not():
+    model = [6.95, 10.13, 15.37, 20.51]
+    assert jc.combination_tone(3.18, model) == "f2 - f1"
+    assert jc.combination_tone(17.08, model) == "f1 + f2"
+    assert jc.combination_tone(10.13, model) is None  # a mode itself
+    assert jc.combination_tone(12.0, model) is None  # nothing adds up to it
+
+
+def test_stable_columns_at_combination_frequencies_are_labelled():
+    """A synthetic diagram whose FRF has the two modes and, like a nonlinear test, a third column at their
+    difference: that column is reported as the combination tone f2 - f1, the modes are not."""
+    freq = np.linspace(0.5, 25.0, 400)
+    true = [(3.2, 0.01), (7.0, 0.01), (10.2, 0.005)]  # 3.2 = 10.2 - 7.0
+    poles = [-z * 2 * np.pi * f + 1j * 2 * np.pi * f * np.sqrt(1 - z**2) for f, z in true]
+    residues = [np.array([0.2, 0.1]), np.array([1.0, 0.5]), np.array([0.3, -1.0])]
+    diagram = stabilisation(_synthetic_frf(poles, residues, freq), (0.5, 25.0), range(6, 41, 2))
+    tones = jc.combination_columns(diagram, [7.0, 10.2])
+    assert [t["combination"] for t in tones] == ["f2 - f1"]
+    assert tones[0]["frequency_hz"] == pytest.approx(3.2, rel=1e-3) and tones[0]["stable_orders"] >= 3

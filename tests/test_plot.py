@@ -1,0 +1,115 @@
+"""Every figure the commands write, inspected before it is rendered: each axes that holds data has axis
+labels, those of physical quantities with a unit in brackets; legend entries are unique and none names an
+empty series; figures state their parameters (title)."""
+
+import json
+import re
+
+import numpy as np
+import pytest
+
+import jaxcable as jc
+from jaxcable.io import plot
+from jaxcable.io.study import load_study, run_study
+
+_UNITLESS = ("model order", "normal displacement", "damping ratio", "|f_n - f_inf| / f_inf", "segments n",
+             "relative error")
+
+
+@pytest.fixture
+def figures(monkeypatch):
+    """The matplotlib figures the code under test renders (checked, then rendered as usual)."""
+    seen = []
+    render = plot.figure_bytes
+
+    def capture(fig):
+        seen.append(_describe(fig))
+        return render(fig)
+
+    monkeypatch.setattr(plot, "figure_bytes", capture)
+    return seen
+
+
+def _describe(fig) -> dict:
+    axes = []
+    for ax in fig.axes:
+        lines = [ln for ln in ax.get_lines() if ln.get_label() and not ln.get_label().startswith("_")]
+        legend = ax.get_legend()
+        axes.append({"xlabel": ax.get_xlabel(), "ylabel": ax.get_ylabel(), "title": ax.get_title(),
+                     "has_data": any(np.size(ln.get_xdata()) for ln in ax.get_lines()),
+                     "legend": [t.get_text() for t in legend.get_texts()] if legend else [],
+                     "series": {ln.get_label(): int(np.sum(np.isfinite(np.asarray(ln.get_ydata(), float))))
+                                for ln in lines}})
+    return {"suptitle": fig._suptitle.get_text() if fig._suptitle else "", "axes": axes}
+
+
+def _check(figure: dict, title_pattern: str) -> None:
+    titles = " ".join([figure["suptitle"]] + [a["title"] for a in figure["axes"]])
+    assert re.search(title_pattern, titles), titles
+    for ax in figure["axes"]:
+        if not ax["has_data"]:
+            continue
+        for label in (ax["xlabel"], ax["ylabel"]):
+            if label:
+                assert "[" in label or label.startswith(_UNITLESS), label
+        assert ax["xlabel"] or ax["ylabel"]
+        assert len(ax["legend"]) == len(set(ax["legend"])), ax["legend"]
+        for entry in ax["legend"]:
+            if entry in ax["series"]:
+                assert ax["series"][entry] > 0, entry
+
+
+def test_mode_figures(figures, tmp_path, cli):
+    code, _, err = cli("modes", "--tension", "91.4", "--tension", "350", "--segments", "12", "--count", "3",
+                       "--plot", tmp_path / "few.png")
+    assert code == 0, err
+    tensions = [a for t in (100, 150, 200, 250, 300, 350) for a in ("--tension", str(t))]
+    code, _, err = cli("modes", *tensions, "--segments", "12", "--count", "3", "--plot", tmp_path / "many.png")
+    assert code == 0, err
+    few, many = figures
+    assert len(few["axes"]) == 4  # two tensions: shapes and the sag profile on a twin axis
+    assert len(many["axes"]) == 1 and many["axes"][0]["xlabel"] == "load-cell tension [N]"
+    assert "measured" in many["axes"][0]["legend"]  # the paper cable: Table 3 on the figure
+    for figure in figures:
+        _check(figure, r"cable 'paper': n = 12, EA = .* N, EI = .* N m², g = 9.81")
+
+
+def test_experiment_figures(figures, tmp_path, cli):
+    base = ["--tension", "300", "--segments", "8", "--linear", "--quiet"]
+    assert cli("simulate", *base, "--duration", "0.5", "--plot", tmp_path / "hit.png")[0] == 0
+    assert cli("simulate", *base, "--duration", "0.5", "--release-mass", "0.1", "--plot", tmp_path / "drop.png")[0] == 0
+    code, out, err = cli("modaltest", *base, "--duration", "2", "--json", "--plot", tmp_path / "stab.png")
+    assert code == 0, err
+    hit, drop, stabilisation = figures
+    assert "hammer force" in hit["axes"][0]["legend"] and "hammer force" not in drop["axes"][0]["legend"]
+    assert [a["ylabel"] for a in hit["axes"]] == ["force [N]", "displacement [mm]", "acceleration [m/s²]",
+                                                 "acceleration amplitude [m/s²]"]
+    assert "model frequencies" in hit["axes"][3]["legend"]
+    for figure in figures:
+        _check(figure, r"load-cell tension 300 N \(cable .* N\), cable 'paper'")
+    out = json.loads(out)
+    frf = out["frf"]
+    assert len(frf["frequency_hz"]) == len(frf["accelerance_real_m_s2_n"]) > 10
+    assert min(frf["frequency_hz"]) >= 1.0 and max(frf["frequency_hz"]) <= 25.0
+    assert all(len(m["shape_at_sensors"]) == 2 and max(abs(v) for v in m["shape_at_sensors"]) == 1.0
+               for m in out["identified"])
+
+
+def test_study_and_calibration_figures(figures, tmp_path):
+    study = tmp_path / "sweep.toml"
+    study.write_text('study = "tension_sweep"\ncable_file = "paper"\n[sweep]\n'
+                     'tension_n = {start = 100.0, stop = 400.0, count = 8}\nsegment_count = 10\nmodes = 4\n',
+                     encoding="utf-8")
+    run_study(load_study(study), tmp_path)
+    data = jc.table3()
+    own = jc.ModalData([{"tension_n": t, "measured_hz": f} for t, f in zip(data.tension_n, data.measured_hz,
+                                                                           strict=True)], "mine.csv")
+    fit = {"model_hz": own.measured_hz * 1.01, "model_damping_ratio": np.full(len(own), np.nan),
+           "holdout": own.tension_n == 91.4}
+    plot.calibration_png(own, fit, own.tension_n == 91.4, "calibration 'x' to mine.csv")
+    sweep_figure, calibration = figures
+    _check(sweep_figure, r"cable 'paper': n = 10")
+    assert sorted(sweep_figure["axes"][0]["legend"][:2]) == ["model, antisymmetric", "model, symmetric"]
+    _check(calibration, r"calibration 'x' to mine.csv")
+    legend = calibration["axes"][1]["legend"]
+    assert "paper's simulation" not in legend and "measured" not in legend  # no damping data, no paper values
