@@ -184,3 +184,12 @@ def test_version_is_the_installed_distribution(cli):
 
     code, out, _ = cli("--version")
     assert code == 0 and out.strip() == f"jaxcable {version('jaxcable')}"
+
+
+@pytest.mark.parametrize("segments", [12, 30])
+def test_the_default_hammer_sits_at_the_papers_arclength_for_every_n(segments, cli):
+    code, out, err = cli("simulate", "--tension", "300", "--segments", segments, "--duration", "0.1", "--linear",
+                         "--json")
+    assert code == 0, err
+    excitation = json.loads(out)["excitation"]
+    assert excitation["position_m"] == pytest.approx(0.78, abs=1e-12) and excitation["segment"] is None

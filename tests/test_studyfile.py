@@ -79,3 +79,22 @@ def test_shipped_calibration_study_runs_at_reduced_size(tmp_path):
         assert float(value) == parameter["value"], name
     assert written.provenance["free"] == study["free"] and written.provenance["loss"] == report["loss"]
     assert report["cable"]["cable"]["axial_stiffness_n"] == report["parameters"]["axial_stiffness_n"]["value"]
+
+
+def test_the_commands_in_the_shipped_study_files_work_as_written():
+    """Every ``# Run:`` line of sweeps/*.toml names a command, options and files that exist (parsed by the
+    real parser, from the repository root, where the comments say to run them)."""
+    import shlex
+
+    from jaxcable.cli import build_parser
+
+    commands = []
+    for path in sorted(SWEEPS.glob("*.toml")):
+        for line in path.read_text(encoding="utf-8").splitlines():
+            if line.startswith("# Run:"):
+                words = shlex.split(line.removeprefix("# Run:").split("(")[0])
+                assert words[0] == "jaxcable", line
+                args = build_parser().parse_args(words[1:])
+                assert (SWEEPS.parent / args.study).is_file(), line
+                commands.append(args.command)
+    assert sorted(set(commands)) == ["calibrate", "sweep"] and len(commands) >= 4
