@@ -10,6 +10,7 @@ import pytest
 from jaxcable import Cable
 from jaxcable.analyses.calibrate import _Problem, _residual_and_jacobian, calibrate, match_modes, predict
 from jaxcable.analyses.measurements import ModalData, load_modal_data, table3
+from jaxcable.io.cablefile import read_cable_file
 
 TRUE = {"axial_stiffness_n": 6e5, "tension_scale": 1.02, "mass_damping_1_s": 0.4, "bending_damping_n_m2_s": 2e-3}
 FREE = tuple(TRUE)
@@ -174,3 +175,15 @@ def test_the_default_calibration_names_the_outlying_set_and_fits_the_rest(tmp_pa
     assert all(m["outlier"] == (m["tension_n"] == 91.4) for m in out["modes"])
     counts = out["agreement"]["all"]
     assert counts["frequency_within_3pct"] >= 13 and counts["damping_within_x1.5"] >= 12, counts
+    errors = np.array([abs(m["model_hz"] / m["measured_hz"] - 1) for m in out["modes"]])
+    outlier = np.array([m["outlier"] for m in out["modes"]])
+    assert np.all(errors[~outlier] < 0.10) and errors[outlier][0] > 0.10  # 91.4 N shows no sag raise
+    # the four files, and the calibrated cable exactly as fitted
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["default.cable.toml", "default.csv", "default.json",
+                                                           "default.png", "default.toml"]
+    written = read_cable_file(tmp_path / "default.cable.toml")
+    for name, parameter in out["parameters"].items():
+        value = written.load_cell.scale if name == "tension_scale" else getattr(written.cable, name)
+        assert float(value) == parameter["value"], name
+    assert written.provenance["free"] == list(out["parameters"]) and written.provenance["loss"] == out["loss"]
+    assert out["cable"]["cable"]["axial_stiffness_n"] == out["parameters"]["axial_stiffness_n"]["value"]

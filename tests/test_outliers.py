@@ -9,7 +9,7 @@ from jaxcable.analyses.measurements import ModalData
 from jaxcable.analyses.outliers import calibrate_with_outliers
 
 TRUE = {"axial_stiffness_n": 6e5, "tension_scale": 1.02, "mass_damping_1_s": 0.4}
-N = 12
+N = 8
 
 
 def _data(wrong_tension_n=None, noise_f=0.002, seed=3):

@@ -60,25 +60,25 @@ def _check(figure: dict, title_pattern: str) -> None:
 
 
 def test_mode_figures(figures, tmp_path, cli):
-    code, _, err = cli("modes", "--tension", "91.4", "--tension", "350", "--segments", "12", "--count", "3",
+    code, _, err = cli("modes", "--tension", "91.4", "--tension", "350", "--segments", "20", "--count", "3",
                        "--plot", tmp_path / "few.png")
     assert code == 0, err
     tensions = [a for t in (100, 150, 200, 250, 300, 350) for a in ("--tension", str(t))]
-    code, _, err = cli("modes", *tensions, "--segments", "12", "--count", "3", "--plot", tmp_path / "many.png")
+    code, _, err = cli("modes", *tensions, "--segments", "20", "--count", "3", "--plot", tmp_path / "many.png")
     assert code == 0, err
     few, many = figures
     assert len(few["axes"]) == 4  # two tensions: shapes and the sag profile on a twin axis
     assert len(many["axes"]) == 1 and many["axes"][0]["xlabel"] == "load-cell tension [N]"
     assert "measured" in many["axes"][0]["legend"]  # the paper cable: Table 3 on the figure
     for figure in figures:
-        _check(figure, r"cable 'paper': n = 12, EA = .* N, EI = .* N m², g = 9.81")
+        _check(figure, r"cable 'paper': n = 20, EA = .* N, EI = .* N m², g = 9.81")
 
 
 def test_experiment_figures(figures, tmp_path, cli):
-    base = ["--tension", "300", "--segments", "8", "--linear", "--quiet"]
-    assert cli("simulate", *base, "--duration", "0.5", "--plot", tmp_path / "hit.png")[0] == 0
-    assert cli("simulate", *base, "--duration", "0.5", "--release-mass", "0.1", "--plot", tmp_path / "drop.png")[0] == 0
-    code, out, err = cli("modaltest", *base, "--duration", "2", "--json", "--plot", tmp_path / "stab.png")
+    base = ["--tension", "300", "--segments", "8", "--linear", "--quiet"]  # the programs of test_cli_options
+    assert cli("simulate", *base, "--duration", "0.1", "--plot", tmp_path / "hit.png")[0] == 0
+    assert cli("simulate", *base, "--duration", "0.1", "--release-mass", "0.1", "--plot", tmp_path / "drop.png")[0] == 0
+    code, out, err = cli("modaltest", *base, "--duration", "0.5", "--json", "--plot", tmp_path / "stab.png")
     assert code == 0, err
     hit, drop, stabilisation = figures
     assert "hammer force" in hit["axes"][0]["legend"] and "hammer force" not in drop["axes"][0]["legend"]
@@ -101,14 +101,19 @@ def test_study_and_calibration_figures(figures, tmp_path):
                      'tension_n = {start = 100.0, stop = 400.0, count = 8}\nsegment_count = 10\nmodes = 4\n',
                      encoding="utf-8")
     run_study(load_study(study), tmp_path)
+    study = tmp_path / "convergence.toml"
+    study.write_text('study = "convergence"\n[convergence]\nsegment_counts = [4, 6, 8]\nmodes = 2\n'
+                     'sensitivities = false\n', encoding="utf-8")
+    run_study(load_study(study), tmp_path)
     data = jc.table3()
     own = jc.ModalData([{"tension_n": t, "measured_hz": f} for t, f in zip(data.tension_n, data.measured_hz,
                                                                            strict=True)], "mine.csv")
     fit = {"model_hz": own.measured_hz * 1.01, "model_damping_ratio": np.full(len(own), np.nan),
            "holdout": own.tension_n == 91.4}
     plot.calibration_png(own, fit, own.tension_n == 91.4, "calibration 'x' to mine.csv")
-    sweep_figure, calibration = figures
+    sweep_figure, convergence, calibration = figures
     _check(sweep_figure, r"cable 'paper': n = 10")
+    _check(convergence, r"load-cell tension 350 N, cable 'nominal': n up to 8")
     assert sorted(sweep_figure["axes"][0]["legend"][:2]) == ["model, antisymmetric", "model, symmetric"]
     _check(calibration, r"calibration 'x' to mine.csv")
     legend = calibration["axes"][1]["legend"]

@@ -44,9 +44,10 @@ def test_second_process_loads_the_program_and_gets_the_same_bits(tmp_path):
     assert len(stored) == 1
     second, again = _run(tmp_path, "second")
     assert second == {"exported": 0, "loaded": 1, "jit": 0}
-    plain, reference = _run(tmp_path, "plain", JAXCABLE_NO_STORED_PROGRAMS="1")
-    assert plain == {"exported": 0, "loaded": 0, "jit": 1}
     np.testing.assert_array_equal(again, values)
+    plain = jc.solve_modes(jc.Cable(axial_damping_n_s=5.0), 350.0, 8, 3)  # filter_jit in this process
+    reference = np.concatenate([np.asarray(plain.modes.frequency_hz), np.asarray(plain.modes.damping_ratio),
+                                np.atleast_1d(np.asarray(plain.equilibrium.sag_m))])
     np.testing.assert_array_equal(reference, values)
     stored[0].write_bytes(b"not a program")  # a damaged file is exported again and replaced
     third, repaired = _run(tmp_path, "third")

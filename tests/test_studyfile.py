@@ -2,11 +2,9 @@
 
 from pathlib import Path
 
-import numpy as np
 import pytest
 
-from jaxcable.io.cablefile import read_cable_file
-from jaxcable.io.studyfile import STUDY_KINDS, load_study, run_study
+from jaxcable.io.studyfile import STUDY_KINDS, load_study
 
 SWEEPS = Path(__file__).resolve().parents[1] / "sweeps"
 
@@ -56,29 +54,13 @@ def test_shipped_study_files_load_with_their_command():
         assert study["name"] == name and STUDY_KINDS[study["study"]].command == command
 
 
-def test_shipped_calibration_study_runs_at_reduced_size(tmp_path):
-    """sweeps/calibrate_table3.toml as shipped (data, free set, hold-out, weights), at n = 12 and one start:
-    the 91.4 N set is held out and stays unexplained (its first mode shows no sag raise: > 10 % off, see the
-    README), the fitted frequencies land as the full study's do (>= 12 of 15 within 3 %, all within 10 %),
-    and the three files appear."""
+def test_shipped_calibration_study_holds_the_outlier_out_by_hand():
+    """sweeps/calibrate_table3.toml holds 91.4 N out by hand and switches the outlier test off; the default
+    `jaxcable calibrate` finds the same set and fits the rest the same way (run in test_calibrate)."""
     study = load_study(SWEEPS / "calibrate_table3.toml", "calibrate")
-    assert study["holdout_n"] == [91.4] and study["segment_count"] == 30 and study["starts"] == 3
-    study.update(segment_count=12, starts=1)
-    report = run_study(study, tmp_path)
-    held = np.array([m["holdout"] for m in report["modes"]])
-    assert held.sum() == 3 and all(m["tension_n"] == 91.4 for m, h in zip(report["modes"], held, strict=True) if h)
-    errors = np.array([abs(m["model_hz"] / m["measured_hz"] - 1) for m in report["modes"]])
-    assert np.sum(errors[~held] <= 0.03) >= 12 and np.all(errors[~held] < 0.10), errors
-    assert errors[held][0] > 0.10
-    assert set(report["parameters"]) == set(study["free"])
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["calibrate_table3.cable.toml", "calibrate_table3.csv",
-                                                           "calibrate_table3.json", "calibrate_table3.png"]
-    written = read_cable_file(tmp_path / "calibrate_table3.cable.toml")  # the calibrated cable, exactly
-    for name, parameter in report["parameters"].items():
-        value = written.load_cell.scale if name == "tension_scale" else getattr(written.cable, name)
-        assert float(value) == parameter["value"], name
-    assert written.provenance["free"] == study["free"] and written.provenance["loss"] == report["loss"]
-    assert report["cable"]["cable"]["axial_stiffness_n"] == report["parameters"]["axial_stiffness_n"]["value"]
+    assert study["holdout_n"] == [91.4] and study["outlier_sets"] == 0
+    assert study["segment_count"] == 30 and study["starts"] == 3 and study["weights"] == (1.0, 0.02)
+    assert load_study(None, "calibrate", default_kind="calibration")["outlier_sets"] == 1
 
 
 def test_the_commands_in_the_shipped_study_files_work_as_written():

@@ -96,6 +96,7 @@ def run_simulate(cable: Cable, tension_n: float, segments: int, excitation, desc
     """Run `time_response` on ``rig`` with the integrator named ``integrator`` (see `INTEGRATORS`) and
     return the ``simulate`` JSON object; write the optional files."""
     from ..analyses.experiment import prepare_test, run_test
+    from ..analyses.solve import solve_modes
 
     test = prepare_test(cable, tension_n, excitation, segments, rig, INTEGRATORS[integrator](), None, linear)
     duration_s, sample_rate_hz, end_condition = rig.duration_s, rig.sample_rate_hz, rig.end_condition
@@ -103,7 +104,10 @@ def run_simulate(cable: Cable, tension_n: float, segments: int, excitation, desc
     if progress:
         progress(f"simulating {duration_s:g} s at {tension_n:g} N ({'linear' if linear else integrator}; "
                  "the first call compiles, ~10 s)")
-    response, model = run_test(test, cable, tension_n, excitation, min(_MODEL_MODES, segments - 1))
+    response, _ = run_test(test, cable, tension_n, excitation)  # validated once, before any progress line
+    # the model frequencies for the figure and the JSON: their own (small) program, shared by every record
+    # length and excitation, rather than a modal solve compiled into each simulation program
+    model = solve_modes(cable, tension_n, segments, min(_MODEL_MODES, segments - 1), rig.end_condition).modes
     if not bool(response.ok):
         raise ValueError(f"tension={tension_n!r}: the simulation failed (equilibrium or integrator did not converge)")
     wall = time.perf_counter() - start

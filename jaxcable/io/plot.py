@@ -161,8 +161,9 @@ def tension_sweep_png(figure: dict) -> bytes:
     return figure_bytes(fig)
 
 
-def convergence_png(study) -> bytes:
-    """Relative frequency error and sensitivity error against the segment count (log-log)."""
+def convergence_png(study, title: str = "") -> bytes:
+    """Relative frequency error and sensitivity error against the segment count (log-log); ``title``
+    states the parameters."""
     panels = 2 if np.any(np.isfinite(study.sensitivity)) else 1
     fig, axes = plt.subplots(1, panels, figsize=(5.5 * panels, 4.2), squeeze=False)
     n = study.segment_count
@@ -185,6 +186,8 @@ def convergence_png(study) -> bytes:
         ax.set_ylabel("relative sensitivity error")
         ax.legend(fontsize=7)
         ax.grid(alpha=0.3, which="both")
+    if title:
+        fig.suptitle(title, fontsize=9)
     fig.tight_layout()
     return figure_bytes(fig)
 

@@ -233,7 +233,11 @@ def run_convergence(study: dict, out_dir, progress=None) -> dict:
 
     out_dir, start = studyfile.output_folder(out_dir), time.perf_counter()
     summary, data, table, result = _convergence(study, progress)
-    return _write(study, out_dir, start, summary, data, table, plot.convergence_png(result))
+    from .cablefile import figure_title
+
+    title = (f"load-cell tension {study['tension_n']:g} N, "
+             + figure_title(study["cable_file"], max(study["segment_counts"])).replace("n = ", "n up to "))
+    return _write(study, out_dir, start, summary, data, table, plot.convergence_png(result, title))
 
 
 def run_study(study: dict, out_dir: str | Path, progress=None) -> dict:
