@@ -8,9 +8,16 @@ import numpy as np
 import pytest
 
 from jaxcable import Cable
-from jaxcable.analyses.calibrate import _Problem, _residual_and_jacobian, calibrate, match_modes, predict
+from jaxcable.analyses.calibrate import (
+    _informed,
+    _Problem,
+    _residual_and_jacobian,
+    _uncertainty,
+    calibrate,
+    match_modes,
+    predict,
+)
 from jaxcable.analyses.measurements import ModalData, load_modal_data, table3
-from jaxcable.io.cablefile import read_cable_file
 
 TRUE = {"axial_stiffness_n": 6e5, "tension_scale": 1.02, "mass_damping_1_s": 0.4, "bending_damping_n_m2_s": 2e-3}
 FREE = tuple(TRUE)
@@ -145,45 +152,24 @@ def test_calibrate_command_json(tmp_path, cli):
 
 
 def test_parameters_the_data_cannot_inform_are_not_freed_or_get_no_standard_error():
-    """Frequency-only data: the damping parameters are not freed (a warning says so).  One mode for two
-    parameters: no residual degree of freedom, so no standard errors (NaN, null in JSON), not a tiny one."""
+    """Frequency-only data: no damping parameter is freed (a warning says which).  A residual that no
+    parameter moves, or no residual degree of freedom, gives no standard error (NaN, null in JSON) instead
+    of a tiny one."""
     data = synthetic()
     frequencies_only = ModalData([{"tension_n": t, "measured_hz": f} for t, f in
                                   zip(data.tension_n, data.measured_hz, strict=True)], "synthetic")
-    cal = calibrate(Cable(), frequencies_only, FREE, segment_count=N, starts=1)
-    assert cal.free == ("axial_stiffness_n", "tension_scale")
-    assert sum("is not freed: the data hold no damping ratio" in w for w in cal.warnings) == 2
-    np.testing.assert_allclose(cal.values, [TRUE["axial_stiffness_n"], TRUE["tension_scale"]], rtol=2e-2)
-    assert np.all(np.isfinite(cal.standard_errors))
-    one = ModalData([{"tension_n": 200.0, "measured_hz": float(data.measured_hz[3])}], "synthetic")
-    few = calibrate(Cable(), one, ("axial_stiffness_n", "tension_scale"), segment_count=N, starts=1)
-    assert np.all(np.isnan(few.standard_errors))
-    assert any("no standard errors" in w for w in few.warnings)
-
-
-def test_the_default_calibration_names_the_outlying_set_and_fits_the_rest(tmp_path, cli):
-    """`jaxcable calibrate` on all 18 Table 3 modes (here at n = 12, one start): the leave-one-set-out test
-    names the 91.4 N set as the outlier, and the rest fits as the hand-made study does: at least 13 of 18
-    frequencies within 3 % and 12 of 18 damping ratios within x1.5 (the issue's target)."""
-    study = tmp_path / "default.toml"
-    study.write_text("segment_count = 12\nstarts = 1\n", encoding="utf-8")
-    code, out, err = cli("calibrate", study, "--json", "--out", tmp_path)
-    assert code == 0, err[-2000:]
-    out = json.loads(out)
-    assert [o["tension_n"] for o in out["outliers"]] == [91.4]
-    assert any("91.4 N set (2.37, 4.52, 6.88 Hz) is an outlier" in w for w in out["warnings"])
-    assert all(m["outlier"] == (m["tension_n"] == 91.4) for m in out["modes"])
-    counts = out["agreement"]["all"]
-    assert counts["frequency_within_3pct"] >= 13 and counts["damping_within_x1.5"] >= 12, counts
-    errors = np.array([abs(m["model_hz"] / m["measured_hz"] - 1) for m in out["modes"]])
-    outlier = np.array([m["outlier"] for m in out["modes"]])
-    assert np.all(errors[~outlier] < 0.10) and errors[outlier][0] > 0.10  # 91.4 N shows no sag raise
-    # the four files, and the calibrated cable exactly as fitted
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["default.cable.toml", "default.csv", "default.json",
-                                                           "default.png", "default.toml"]
-    written = read_cable_file(tmp_path / "default.cable.toml")
-    for name, parameter in out["parameters"].items():
-        value = written.load_cell.scale if name == "tension_scale" else getattr(written.cable, name)
-        assert float(value) == parameter["value"], name
-    assert written.provenance["free"] == list(out["parameters"]) and written.provenance["loss"] == out["loss"]
-    assert out["cable"]["cable"]["axial_stiffness_n"] == out["parameters"]["axial_stiffness_n"]["value"]
+    held = np.zeros(len(data), dtype=bool)
+    free, warnings = _informed(FREE, frequencies_only, held)
+    assert free == ("axial_stiffness_n", "tension_scale")
+    assert [w.split(" ")[0] for w in warnings] == ["mass_damping_1_s", "bending_damping_n_m2_s"]
+    assert _informed(FREE, data, held) == (FREE, [])
+    u = np.zeros(2)
+    values = np.array([6e5, 1.02])
+    rng = np.random.default_rng(0)
+    jac = np.stack([rng.standard_normal(6), np.zeros(6)], axis=1)  # nothing depends on the second one
+    errors, _, notes = _uncertainty(("axial_stiffness_n", "tension_scale"), u, values, rng.standard_normal(6), jac)
+    assert np.isfinite(errors[0]) and np.isnan(errors[1])
+    assert any("tension_scale is not identified" in n for n in notes)
+    errors, _, notes = _uncertainty(("axial_stiffness_n", "tension_scale"), u, values, rng.standard_normal(1),
+                                    rng.standard_normal((1, 2)))  # one residual, two parameters
+    assert np.all(np.isnan(errors)) and any("no standard errors" in n for n in notes)

@@ -186,9 +186,9 @@ def test_version_is_the_installed_distribution(cli):
     assert code == 0 and out.strip() == f"jaxcable {version('jaxcable')}"
 
 
-@pytest.mark.parametrize("segments", [12, 30])
-def test_the_default_hammer_sits_at_the_papers_arclength_for_every_n(segments, cli):
-    code, out, err = cli("simulate", "--tension", "300", "--segments", segments, "--duration", "0.1", "--linear",
+@pytest.mark.parametrize("segments, duration", [(8, "0.1"), (30, "0.5")])  # the programs of other tests
+def test_the_default_hammer_sits_at_the_papers_arclength_for_every_n(segments, duration, cli):
+    code, out, err = cli("simulate", "--tension", "300", "--segments", segments, "--duration", duration, "--linear",
                          "--json")
     assert code == 0, err
     excitation = json.loads(out)["excitation"]

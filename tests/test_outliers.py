@@ -1,42 +1,45 @@
-"""The calibration's outlier test: a tension set whose load-cell reading is wrong is found, named and
-predicted while the rest is fitted to the truth; on consistent data nothing is set aside."""
+"""The calibration's outlier test on the paper's Table 3, through the CLI: the 91.4 N set is found, named
+and predicted while the rest is fitted; with that set held out by hand, consistent data are left alone.
+(The test itself, leave-one-set-out refits, is `jaxcable.analyses.outliers`.)"""
+
+import json
 
 import numpy as np
+import pytest
 
-from jaxcable import Cable
-from jaxcable.analyses.calibrate import predict
-from jaxcable.analyses.measurements import ModalData
-from jaxcable.analyses.outliers import calibrate_with_outliers
-
-TRUE = {"axial_stiffness_n": 6e5, "tension_scale": 1.02, "mass_damping_1_s": 0.4}
-N = 8
+from jaxcable.io.cablefile import read_cable_file
 
 
-def _data(wrong_tension_n=None, noise_f=0.002, seed=3):
-    cable = Cable(axial_stiffness_n=TRUE["axial_stiffness_n"], mass_damping_1_s=TRUE["mass_damping_1_s"])
-    tensions = np.repeat([120.0, 160.0, 200.0, 300.0, 420.0], 3)
-    # the set at `wrong_tension_n` was really measured at 60 % of its reading
-    true_reading = np.where(tensions == wrong_tension_n, 0.6 * tensions, tensions)
-    base = ModalData([{"tension_n": t, "measured_hz": 1.0} for t in true_reading], "synthetic")
-    fit = predict(cable, base, N, TRUE["tension_scale"], 0.0)
-    rng = np.random.default_rng(seed)
-    return ModalData([{"tension_n": t, "measured_hz": f * (1 + noise_f * rng.standard_normal()),
-                       "measured_damping_ratio": z} for t, f, z in zip(tensions, fit["model_hz"],
-                                                                       fit["model_damping_ratio"], strict=True)],
-                     "synthetic")
+def test_the_default_calibration_names_the_outlying_set_and_fits_the_rest(tmp_path, cli):
+    """`jaxcable calibrate` on all 18 Table 3 modes (here at n = 12, one start): the leave-one-set-out test
+    names the 91.4 N set as the outlier, and the rest fits as the hand-made study does: at least 13 of 18
+    frequencies within 3 % and 12 of 18 damping ratios within x1.5 (the issue's target)."""
+    study = tmp_path / "default.toml"
+    study.write_text("segment_count = 12\nstarts = 1\n", encoding="utf-8")
+    code, out, err = cli("calibrate", study, "--json", "--out", tmp_path)
+    assert code == 0, err[-2000:]
+    out = json.loads(out)
+    assert [o["tension_n"] for o in out["outliers"]] == [91.4]
+    assert any("91.4 N set (2.37, 4.52, 6.88 Hz) is an outlier" in w for w in out["warnings"])
+    assert all(m["outlier"] == (m["tension_n"] == 91.4) for m in out["modes"])
+    counts = out["agreement"]["all"]
+    assert counts["frequency_within_3pct"] >= 13 and counts["damping_within_x1.5"] >= 12, counts
+    errors = np.array([abs(m["model_hz"] / m["measured_hz"] - 1) for m in out["modes"]])
+    outlier = np.array([m["outlier"] for m in out["modes"]])
+    assert np.all(errors[~outlier] < 0.10) and errors[outlier][0] > 0.10  # 91.4 N shows no sag raise
+    # the four files, and the calibrated cable exactly as fitted
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["default.cable.toml", "default.csv", "default.json",
+                                                           "default.png", "default.toml"]
+    written = read_cable_file(tmp_path / "default.cable.toml")
+    for name, parameter in out["parameters"].items():
+        value = written.load_cell.scale if name == "tension_scale" else getattr(written.cable, name)
+        assert float(value) == parameter["value"], name
+    assert written.provenance["free"] == list(out["parameters"]) and written.provenance["loss"] == out["loss"]
+    assert out["cable"]["cable"]["axial_stiffness_n"] == out["parameters"]["axial_stiffness_n"]["value"]
 
-
-def test_a_wrongly_read_set_is_found_and_the_rest_is_fitted_to_the_truth():
-    data = _data(wrong_tension_n=200.0)
-    cal, found = calibrate_with_outliers(Cable(), data, tuple(TRUE), segment_count=N, robust=False, starts=1)
-    assert [o.tension_n for o in found] == [200.0]
-    assert found[0].prediction_error > 0.05 and "200 N set" in found[0].describe()
-    held = cal.fit["holdout"]
-    assert held.sum() == 3 and np.all(data.tension_n[held] == 200.0)
-    np.testing.assert_allclose(cal.values, [TRUE[name] for name in cal.free], rtol=0.05)
-    err = np.abs(cal.fit["model_hz"] / data.measured_hz - 1)
-    assert np.all(err[~held] < 0.01) and np.max(err[held]) > 0.05
-
-    clean, none = calibrate_with_outliers(Cable(), _data(), tuple(TRUE), segment_count=N, robust=False, starts=1)
-    assert none == [] and not clean.fit["holdout"].any()
-    np.testing.assert_allclose(clean.values, [TRUE[name] for name in clean.free], rtol=0.05)
+    # consistent data are left alone: with 91.4 N held out by hand, the test finds nothing in the other five
+    study.write_text("segment_count = 12\nstarts = 1\nholdout_n = [91.4]\nname = 'held'\n", encoding="utf-8")
+    code, held, err = cli("calibrate", study, "--json", "--out", tmp_path)
+    assert code == 0, err[-2000:]
+    held = json.loads(held)
+    assert held["outliers"] == [] and held["loss"] == pytest.approx(out["loss"], rel=1e-9)

@@ -4,8 +4,11 @@ A least-squares fit bends every parameter to accommodate a test that disagrees w
 paper's Table 3, the 91.4 N set drives EA to its lower bound and spoils the fit of four other tensions), and
 a robust loss does not help once the optimiser sits in that basin.  So the test is explicit, by tension set
 (a set shares one load-cell reading, the likeliest single cause): leave each set out in turn, refit the
-rest from the full fit, and call the set an outlier when
+rest, and call the set an outlier when
 
+* the fit that includes it does not explain it: its worst relative frequency error there exceeds
+  ``threshold`` (a set the full fit explains is consistent with the rest, however badly the others alone
+  would extrapolate to it — a set at the end of the tension range is an extrapolation when left out);
 * the rest is fitted much better without it: the root-mean-square relative frequency error of the other
   fitted modes drops below ``improvement`` (default 0.5) times its value in the full fit, and
 * the refitted model predicts the left-out set badly: its worst relative frequency error exceeds both
@@ -77,6 +80,8 @@ def calibrate_with_outliers(cable, data: ModalData, free, *, holdout_tensions=()
         if len(candidates) < 3:  # too few sets left to call one of them inconsistent with the others
             break
         base_rms = _fitted_rms(current, data, _held(data, holdout))
+        full_error = np.abs(current.fit["model_hz"] / data.measured_hz - 1.0)
+        candidates = [t for t in candidates if np.nanmax(full_error[np.isclose(data.tension_n, t)]) > threshold]
         best = None
         for t in candidates:
             say(f"outlier test: refitting without the {t:g} N set")
