@@ -98,7 +98,7 @@ def test_experiment_figures(figures, tmp_path, cli):
 def test_study_and_calibration_figures(figures, tmp_path):
     study = tmp_path / "sweep.toml"
     study.write_text('study = "tension_sweep"\ncable_file = "paper"\n[sweep]\n'
-                     'tension_n = {start = 100.0, stop = 400.0, count = 8}\nsegment_count = 10\nmodes = 4\n',
+                     'tension_n = {start = 120.0, stop = 380.0, count = 9}\nsegment_count = 12\nmodes = 3\n',
                      encoding="utf-8")
     run_study(load_study(study), tmp_path)
     study = tmp_path / "convergence.toml"
@@ -112,7 +112,7 @@ def test_study_and_calibration_figures(figures, tmp_path):
            "holdout": own.tension_n == 91.4}
     plot.calibration_png(own, fit, own.tension_n == 91.4, "calibration 'x' to mine.csv")
     sweep_figure, convergence, calibration = figures
-    _check(sweep_figure, r"cable 'paper': n = 10")
+    _check(sweep_figure, r"cable 'paper': n = 12")
     _check(convergence, r"load-cell tension 350 N, cable 'nominal': n up to 8")
     assert sorted(sweep_figure["axes"][0]["legend"][:2]) == ["model, antisymmetric", "model, symmetric"]
     _check(calibration, r"calibration 'x' to mine.csv")
