@@ -38,6 +38,7 @@ modes = 3
         ('study = "tension_sweep"\n[sweep]\nmodes = "six"\n', "sweep.modes='six'"),
         ('study = "walk"\n', "study='walk'"),
         ('study = "convergence"\n[convergence]\naccuracy = -1\n', "convergence.accuracy=-1"),
+        ('study = "tension_sweep"\nname = "../escaped"\n', "name='../escaped' is invalid: it must be a plain"),
         ('study = [unclosed\n', "not valid TOML"),
         ('study = "tension_sweep"\n[cable]\nspan_m = -3.6\n', "span_m"),
     ],

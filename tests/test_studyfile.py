@@ -41,6 +41,9 @@ def test_a_kind_of_the_other_command_names_that_command(tmp_path, kind, command,
         ('study = "calibration"\nsegment_count = 1.5\n', "^segment_count=1.5 is invalid"),
         ('study = "calibration"\nholdout_n = ["a"]\n', "^holdout_n='a' is invalid"),
         ('study = "calibration"\n[start]\nspan_m = 3.0\n', "^start.span_m is an unknown key"),
+        ('study = "calibration"\nname = "../escaped"\n', "^name='../escaped' is invalid: it must be a plain file"),
+        ('study = "calibration"\nname = "sub/x"\n', "^name='sub/x' is invalid"),
+        ('study = "calibration"\nname = 3\n', "^name=3 is invalid"),
     ],
 )
 def test_bad_values_are_one_line_naming_the_key(tmp_path, text, message):

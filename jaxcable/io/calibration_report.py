@@ -49,7 +49,7 @@ def load_calibration(raw: dict, path: Path | None) -> dict:
 
     top = Table(raw, "", _TOP)
     base = Path(".") if path is None else path.parent
-    study = {"name": str(raw.get("name", path.stem if path else "calibration"))}
+    study = {"name": studyfile.check_name(raw.get("name"), path.stem if path else "calibration")}
     data = top.string("data", "table3", what="'table3' or a CSV / JSON file path")
     if not data:
         _fail("data", data, "'table3' or a CSV / JSON file path")

@@ -64,7 +64,8 @@ def _common(raw: dict, path: Path, kind: str) -> tuple[Table, dict]:
 
     top = Table(raw, "", _TOP)
     cable_file, _ = study_cable(top, path)
-    return top, {"study": kind, "name": str(raw.get("name", path.stem)), "cable_file": cable_file, "top": top}
+    name = studyfile.check_name(raw.get("name"), path.stem)
+    return top, {"study": kind, "name": name, "cable_file": cable_file, "top": top}
 
 
 def load_tension_sweep(raw: dict, path: Path) -> dict:

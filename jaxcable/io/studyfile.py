@@ -23,7 +23,7 @@ from pathlib import Path
 from .files import write_atomically
 
 __all__ = ["StudyKind", "STUDY_KINDS", "read_study", "load_study", "run_study", "Table", "write_outputs",
-           "output_paths", "output_folder", "check_number", "check_integer"]
+           "output_paths", "output_folder", "check_number", "check_integer", "check_name"]
 
 
 @dataclass(frozen=True)
@@ -140,6 +140,17 @@ class Table:
         for name, value in fields.raw.items():
             check_number(value, fields.name(name), positive=False)
         return Cable(**fields.raw), dict(fields.raw)
+
+
+def check_name(value, default: str) -> str:
+    """A study's ``name``, the stem of its output files: a plain file name (no folder, not ``.`` or
+    ``..``, no path separator), so every output lands inside ``--out``; ValueError naming it otherwise."""
+    value = default if value is None else value
+    if (not isinstance(value, str) or not value.strip() or value in (".", "..") or "/" in value or "\\" in value
+            or "\0" in value):
+        raise ValueError(f"name={value!r} is invalid: it must be a plain file name (no folder), the stem of the "
+                         "output files")
+    return value
 
 
 def check_integer(value, name: str, minimum: int) -> int:
