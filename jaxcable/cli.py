@@ -36,11 +36,10 @@ class CliError(Exception):
     """A user error: printed as one line, exit code 2."""
 
 
-def _cable_arguments(parser: argparse.ArgumentParser, default_cable: str | None = "paper") -> None:
-    shown = default_cable or "the study's"
-    parser.add_argument("--cable", metavar="NAME|FILE", default=default_cable,
-                        help=f"cable file, or a named cable: paper (the Table 3 calibration), nominal "
-                             f"(Table 1/2) (default {shown}); the options below override single fields")
+def _cable_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--cable", metavar="NAME|FILE", default="paper",
+                        help="cable file, or a named cable: paper (the Table 3 calibration), nominal "
+                             "(Table 1/2) (default paper); the options below override single fields")
     parser.add_argument("--segments", type=int, default=30, help="segment count n (default 30)")
     parser.add_argument("--no-gravity", action="store_true", help="switch gravity off")
     parser.add_argument("--ea", type=float, default=None, help="effective axial stiffness EA [N]")

@@ -75,11 +75,11 @@ def calibrate_with_outliers(cable, data: ModalData, free, *, holdout_tensions=()
     found: list[OutlierSet] = []
     trial_options = {**options, "starts": 1}
     for _ in range(max_outlier_sets):
-        candidates = [float(t) for t in np.unique(data.tension_n) if not _held(data, holdout + [t]).all()
-                      and not _held(data, holdout)[np.isclose(data.tension_n, t)].any()]
+        held = _held(data, holdout)
+        candidates = [float(t) for t in np.unique(data.tension_n[~held])]
         if len(candidates) < 3:  # too few sets left to call one of them inconsistent with the others
             break
-        base_rms = _fitted_rms(current, data, _held(data, holdout))
+        base_rms = _fitted_rms(current, data, held)
         full_error = np.abs(current.fit["model_hz"] / data.measured_hz - 1.0)
         candidates = [t for t in candidates if np.nanmax(full_error[np.isclose(data.tension_n, t)]) > threshold]
         best = None

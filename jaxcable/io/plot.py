@@ -47,12 +47,13 @@ def save_figure(fig, path: str) -> None:
 MAX_SHAPE_PANELS = 4
 
 
-def _legend_outside(ax, **kwargs) -> None:
-    """A legend to the right of the axes, never over the data; one entry per label."""
+def _legend_outside(ax, x: float = 1.01) -> None:
+    """A legend to the right of the axes (its left edge at ``x`` axes widths; beyond a twin axis's labels
+    use more), never over the data; one entry per label."""
     handles, labels = ax.get_legend_handles_labels()
     unique = dict(zip(labels, handles, strict=True))
-    ax.legend(unique.values(), unique.keys(), fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0),
-              borderaxespad=0.0, **kwargs)
+    ax.legend(unique.values(), unique.keys(), fontsize=7, loc="upper left", bbox_to_anchor=(x, 1.0),
+              borderaxespad=0.0)
 
 
 def plot_mode_shapes(results: list[dict], path: str, title: str = "", measured=None) -> None:
@@ -300,9 +301,6 @@ def stabilisation_png(diagram, identified, model_rows: list[dict], tones=(), tit
     twin.set_ylabel("sum of |H1| (accelerance) [m/s²/N]")
     ax.set_title((f"{title}\n" if title else "") + "identified: "
                  + ", ".join(f"{f:.3f} Hz" for f in identified.frequency_hz), fontsize=8)
-    handles, names = ax.get_legend_handles_labels()
-    unique = dict(zip(names, handles, strict=True))
-    ax.legend(unique.values(), unique.keys(), fontsize=7, loc="upper left", bbox_to_anchor=(1.1, 1.0),
-              borderaxespad=0.0)
+    _legend_outside(ax, x=1.1)
     fig.tight_layout()
     return figure_bytes(fig)

@@ -121,7 +121,6 @@ def stored_program(fn):
             return jitted(*args)
         return jax.tree.unflatten(out_def, program(*leaves))
 
-    call.jitted = jitted
     return call
 
 
