@@ -11,12 +11,16 @@ import gc
 import os
 
 # The suite's time is ~75 % XLA compilation (measured: 1280 of ~1750 worker-seconds) of programs that then
-# run for milliseconds.  LLVM's optimisation level 0 compiles them ~25 % faster (the same HLO, the same
-# IEEE arithmetic, slower machine code); set before JAX starts its backend, inherited by the workers and
-# the subprocess tests.  The product keeps XLA's defaults; the benchmarks measure those.
-_FAST_COMPILE = "--xla_backend_optimization_level=0"
-if _FAST_COMPILE not in os.environ.get("XLA_FLAGS", ""):
-    os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " " + _FAST_COMPILE).strip()
+# run for milliseconds.  Three XLA:CPU options compile them ~2x faster (measured on solve_modes at n = 8:
+# backend compile 5.9 s -> 2.0 s): LLVM optimisation level 0, no expensive LLVM passes, and the older
+# elemental emitters instead of the fusion emitters (the same HLO and IEEE arithmetic, slower machine
+# code).  Set before JAX starts its backend, inherited by the workers and the subprocess tests.  The
+# product keeps XLA's defaults; the benchmarks measure those.
+_FAST_COMPILE = ("--xla_backend_optimization_level=0", "--xla_llvm_disable_expensive_passes=true",
+                 "--xla_cpu_use_fusion_emitters=false")
+for _flag in _FAST_COMPILE:
+    if _flag.split("=")[0] not in os.environ.get("XLA_FLAGS", ""):
+        os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " " + _flag).strip()
 
 # Stored traced programs (`jaxcable.runtime.programs`) are off for the suite: tests count traces and
 # compilations of the entry points, which a program loaded from disk skips.  tests/test_programs.py turns
@@ -84,6 +88,26 @@ def _release_compiled_programs():
     if _mapped_regions() > _MAP_BUDGET:
         jax.clear_caches()
         gc.collect()
+
+
+#: Every compiled program of jaxcable (module, name): what an input refused up front must never reach.
+PROGRAMS = [("jaxcable.analyses.solve", "_equilibrium"), ("jaxcable.analyses.solve", "_modes"),
+            ("jaxcable.analyses.experiment", "_test_program"), ("jaxcable.analyses.batching", "_run_chunk"),
+            ("jaxcable.analyses.calibrate", "_model_modes"), ("jaxcable.analyses.calibrate", "_residual_and_jacobian"),
+            ("jaxcable.analyses.calibrate", "_least_squares")]
+
+
+@pytest.fixture
+def no_computation(monkeypatch):
+    """Every compiled entry point of jaxcable replaced by one that fails the test: for inputs that must be
+    refused before anything is computed."""
+    import importlib
+
+    for module, name in PROGRAMS:
+        def computed(*args, _name=name):
+            raise AssertionError(f"the input reached {_name}: it was refused only after computing")
+
+        monkeypatch.setattr(importlib.import_module(module), name, computed)
 
 
 @pytest.fixture
