@@ -36,8 +36,8 @@ def synthetic(noise_f=0.0, noise_z=0.0, seed=1):
     cable = Cable(axial_stiffness_n=TRUE["axial_stiffness_n"], mass_damping_1_s=TRUE["mass_damping_1_s"],
                   bending_damping_n_m2_s=TRUE["bending_damping_n_m2_s"])
     tensions = np.repeat([120.0, 200.0, 300.0, 420.0], 3)
-    base = ModalData([{"tension_n": t, "measured_hz": 1.0} for t in tensions], "synthetic")
-    fit = predict(cable, base, N, TRUE["tension_scale"], 0.0)  # 1 Hz placeholders: matched to modes 1-3
+    base = ModalData([{"tension_n": t, "measured_hz": 1.0 + i % 3} for i, t in enumerate(tensions)], "synthetic")
+    fit = predict(cable, base, N, TRUE["tension_scale"], 0.0)  # 1-3 Hz placeholders: matched to modes 1-3
     rng = np.random.default_rng(seed)
     records = [{"tension_n": t, "measured_hz": f * (1 + noise_f * rng.standard_normal()),
                 "measured_damping_ratio": z * np.exp(noise_z * rng.standard_normal())}

@@ -25,6 +25,7 @@ __all__ = ["ModalData", "load_modal_data", "table3"]
 
 _REQUIRED = ("tension_n", "measured_hz")
 _OPTIONAL = ("measured_damping_ratio", "mode", "paper_hz", "paper_damping_ratio")
+_EXTRA = "\0extra fields"  # DictReader's key for the fields of a row beyond the header
 
 
 class ModalData:
@@ -69,6 +70,7 @@ class ModalData:
                 at = np.flatnonzero(self.tension_n == t)
                 mode[at[np.argsort(self.measured_hz[at])]] = np.arange(1, at.size + 1)
         self.mode = mode.astype(int)
+        _check_duplicates(self.tension_n, self.measured_hz, self.mode, source)
         for key, values, low in (("tension_n", self.tension_n, 0.0), ("measured_hz", self.measured_hz, 0.0)):
             bad = ~(values > low) | ~np.isfinite(values)
             if np.any(bad):
@@ -96,6 +98,19 @@ class ModalData:
         return out
 
 
+def _check_duplicates(tension_n, measured_hz, mode, source: str) -> None:
+    """Two records of one mode (the same tension and rank, or the same tension and frequency) are an error
+    naming both records: fitted twice, a mode would silently count double."""
+    seen: dict = {}
+    for number in range(1, tension_n.size + 1):
+        t, f, rank = tension_n[number - 1].item(), measured_hz[number - 1].item(), int(mode[number - 1])
+        for key, what in (((t, "mode", rank), f"mode {rank}"), ((t, "hz", f), f"{f!r} Hz")):
+            if key in seen:
+                raise ValueError(f"tension_n={t!r} is invalid: records {seen[key]} and {number} of {source} are "
+                                 f"both {what} at that tension; remove the duplicate")
+            seen[key] = number
+
+
 def _parse(text: str, source: str) -> list[dict]:
     stripped = text.lstrip()
     if stripped.startswith("[") or stripped.startswith("{"):
@@ -110,21 +125,35 @@ def _parse(text: str, source: str) -> list[dict]:
         if not isinstance(data, list) or not all(isinstance(r, dict) for r in data):
             raise ValueError(f"data={source!r} is invalid: JSON must be a list of mode records")
         return data
-    lines = [line for line in text.splitlines() if line.strip() and not line.lstrip().startswith("#")]
-    return [dict(row) for row in csv.DictReader(io.StringIO("\n".join(lines)))]
+    numbered = [(number, line) for number, line in enumerate(text.splitlines(), start=1)
+                if line.strip() and not line.lstrip().startswith("#")]
+    if not numbered:
+        return []
+    reader = csv.DictReader(io.StringIO("\n".join(line for _, line in numbered)), restkey=_EXTRA, restval=None)
+    records = []
+    for (line_number, _), row in zip(numbered[1:], reader, strict=True):
+        if _EXTRA in row or None in row.values():
+            found = len(reader.fieldnames) + len(row.get(_EXTRA, [])) - sum(v is None for v in row.values())
+            raise ValueError(f"data={source!r} is invalid: line {line_number} has {found} fields, the header "
+                             f"has {len(reader.fieldnames)} ({', '.join(reader.fieldnames)})")
+        records.append(dict(row))
+    return records
 
 
 def load_modal_data(path: str | Path) -> ModalData:
     """Read measured modes from a CSV or JSON file (format in the module docstring)."""
     path = Path(path)
     try:
-        text = path.read_text()
+        text = path.read_text(encoding="utf-8-sig")  # a byte-order mark is accepted and dropped
     except OSError as err:
         raise ValueError(f"data={str(path)!r} is invalid: {err.strerror}") from None
+    except UnicodeDecodeError as err:
+        raise ValueError(f"data={str(path)!r} is invalid: it must be UTF-8 text (byte {err.start} is "
+                         f"0x{err.object[err.start]:02x})") from None
     return ModalData(_parse(text, str(path)), str(path))
 
 
 def table3() -> ModalData:
     """The paper's Table 3: 18 measured modes at six tensions, with the paper's simulated values."""
-    text = resources.files("jaxcable").joinpath("data/table3.csv").read_text()
+    text = resources.files("jaxcable").joinpath("data/table3.csv").read_text(encoding="utf-8")
     return ModalData(_parse(text, "table3"), "table3 (paper, Table 3)")

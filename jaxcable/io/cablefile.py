@@ -28,6 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from ..physics.cable import Cable
+from ..physics.limits import check_plausible
 from ..physics.rig import LoadCell
 from .studyfile import Table, check_number
 
@@ -74,7 +75,7 @@ def read_cable_file(name_or_path: str | Path) -> CableFile:
         return _parse(text, text_name, text_name)
     path = Path(name_or_path)
     try:
-        text = path.read_text(encoding="utf-8")
+        text = path.read_text(encoding="utf-8-sig")
     except FileNotFoundError:
         known = ", ".join(sorted(NAMED_CABLES))
         raise ValueError(f"cable={text_name!r} is invalid: no such file (or use a named cable: {known})") from None
@@ -95,6 +96,10 @@ def _parse(text: str, default_name: str, source: str) -> CableFile:
     if fmt != FORMAT:
         raise ValueError(f"format={fmt!r} is invalid in {source}: this jaxcable reads {FORMAT!r}")
     cable, _ = top.cable()
+    try:
+        check_plausible(cable)
+    except ValueError as exc:
+        raise ValueError(f"cable.{exc} (in {source})") from None
     cell = top.table("load_cell", {"scale", "offset_n"})
     load_cell = LoadCell(cell.number("scale", 1.0), cell.number("offset_n", 0.0, positive=False))
     provenance = top.table("provenance", _PROVENANCE)
@@ -102,15 +107,21 @@ def _parse(text: str, default_name: str, source: str) -> CableFile:
                      dict(provenance.raw), source)
 
 
-def with_overrides(base: CableFile, **fields) -> CableFile:
-    """``base`` with single `Cable` fields replaced (``None`` values are ignored); the provenance notes
-    which fields were overridden."""
+def with_overrides(base: CableFile, names: dict | None = None, **fields) -> CableFile:
+    """``base`` with single `Cable` fields replaced (``None`` values are ignored) and checked
+    (`check_plausible`); the provenance notes which fields were overridden.  Errors name a given field
+    as ``names[field]`` (a command-line flag, a study-file key) where ``names`` has it."""
     given = {k: v for k, v in fields.items() if v is not None}
     if not given:
         return base
-    for key, value in given.items():
-        check_number(value, key, positive=False)
-    cable = Cable(**{**_cable_fields(base.cable), **given})
+    names = names or {}
+    try:
+        for key, value in given.items():
+            check_number(value, key, positive=False)
+        cable = check_plausible(Cable(**{**_cable_fields(base.cable), **given}))
+    except ValueError as exc:
+        field = str(exc).split("=", 1)[0]
+        raise ValueError(names.get(field, field) + str(exc)[len(field):] if field in given else str(exc)) from None
     provenance = {**base.provenance, "overridden": sorted(given)}
     return CableFile(base.name, cable, base.load_cell, base.description, provenance, base.source)
 
@@ -128,7 +139,7 @@ def study_cable(top: Table, study_path: Path | None, replace: str | None = None)
         key = "--cable" if replace is not None else "cable_file"
         raise ValueError(str(exc).replace("cable=", f"{key}=", 1)) from None
     _, fields = top.cable()
-    return with_overrides(base, **fields), fields
+    return with_overrides(base, {field: f"cable.{field}" for field in fields}, **fields), fields
 
 
 def cable_record(cable_file: CableFile) -> dict:

@@ -20,10 +20,10 @@ import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
-from .files import write_atomically
+from .files import check_writable, write_atomically
 
 __all__ = ["StudyKind", "STUDY_KINDS", "read_study", "load_study", "run_study", "Table", "write_outputs",
-           "output_paths", "output_folder", "check_number", "check_integer", "check_name"]
+           "output_paths", "check_outputs", "check_number", "check_integer", "check_name"]
 
 
 @dataclass(frozen=True)
@@ -49,7 +49,7 @@ def read_study(path: str | Path) -> dict:
     """The TOML table of a study file; ValueError naming the file when it cannot be read or parsed."""
     path = Path(path)
     try:
-        return tomllib.loads(path.read_text(encoding="utf-8"))
+        return tomllib.loads(path.read_text(encoding="utf-8-sig"))
     except OSError as err:
         raise ValueError(f"study={str(path)!r} is invalid: {err.strerror}") from None
     except UnicodeDecodeError:
@@ -171,12 +171,15 @@ def check_number(value, name: str, positive: bool = True, minimum: float | None 
     return float(value)
 
 
-def output_folder(out_dir: str | Path) -> Path:
-    """``out_dir`` as a Path; ValueError (before any computation) when the folder does not exist."""
-    out_dir = Path(out_dir)
-    if not out_dir.is_dir():
+def check_outputs(out_dir: str | Path, name: str, extensions) -> dict:
+    """Before any computation: ``{EXT: "OUT_DIR/NAME.EXT"}``, each checked writable
+    (`files.check_writable`); ValueError naming ``out`` when the folder does not exist or refuses files."""
+    if not Path(out_dir).is_dir():
         raise ValueError(f"out={str(out_dir)!r} is invalid: the folder does not exist")
-    return out_dir
+    paths = output_paths(out_dir, name, extensions)
+    for path in paths.values():
+        check_writable(path, "out")
+    return paths
 
 
 def output_paths(out_dir: str | Path, name: str, extensions) -> dict:
@@ -187,6 +190,6 @@ def output_paths(out_dir: str | Path, name: str, extensions) -> dict:
 def write_outputs(out_dir: str | Path, name: str, contents: dict) -> dict:
     """Write ``NAME.EXT`` for each ``{EXT: text or bytes}`` into ``out_dir``, all or none; returns
     ``{EXT: path}``."""
-    paths = output_paths(output_folder(out_dir), name, contents)
+    paths = output_paths(out_dir, name, contents)
     write_atomically({paths[ext]: content for ext, content in contents.items()})
     return paths
