@@ -22,6 +22,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..physics.cable import Cable
+from ..physics.limits import check_load
 from ..physics.model import Discretisation
 from ..physics.rig import check_position
 from .statics import Equilibrium, weighted_equilibrium
@@ -122,6 +123,9 @@ def hammer(
     peak_n = 1.0 if peak_n is None else peak_n
     if not np.isfinite(peak_n):
         raise ValueError(f"peak_n={peak_n!r} is invalid: it must be finite")
+    if impulse_n_s is not None:
+        check_load("impulse_n_s", impulse_n_s, peak_n, cable)
+    check_load("peak_n", peak_n, peak_n, cable)
     f64 = lambda x: jnp.asarray(x, dtype=jnp.float64)  # noqa: E731
     return Hammer(f64(position_m), f64(peak_n), f64(duration_s))
 
@@ -163,6 +167,7 @@ def release(cable: Cable, mass_kg: float, position_m: float | None = None) -> Re
     """A `Release` of ``mass_kg`` [kg] hung at ``position_m`` [m] from the left support (default midspan)."""
     if not (np.isfinite(mass_kg) and mass_kg > 0):
         raise ValueError(f"release_mass_kg={mass_kg!r} is invalid: it must be a positive mass in kg")
+    check_load("release_mass_kg", mass_kg, mass_kg * np.asarray(cable.gravity_m_s2), cable)
     position = 0.5 * float(np.asarray(cable.span_m)) if position_m is None else position_m
     check_position("release position_m", position, cable)
     return Release(jnp.float64(mass_kg), jnp.float64(position))
