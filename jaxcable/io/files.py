@@ -1,17 +1,124 @@
-"""Output: every file a command writes goes through `write_atomically`; `json_ready` and `csv_text`
-turn results into the text that is written (and, for JSON, printed)."""
+"""Output: every file a command writes goes through `write_atomically`; `check_writable` proves, before
+anything is computed, that it will be able to; `json_ready` and `csv_text` turn results into the text
+that is written (and, for JSON, printed).
+
+Temporaries are named ``.jaxcable-PID-RANDOM.part`` in the folder of the file they become.  Each one is
+registered for removal before it exists, so an interrupt at any moment (`runtime.interrupts`) leaves
+none; a process killed outright (SIGKILL, power loss) can, and the next write into that folder removes
+the temporaries of processes that no longer run.
+"""
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import io
 import math
 import os
-import tempfile
+import re
+import secrets
 
 import numpy as np
 
-__all__ = ["write_atomically", "json_ready", "csv_text"]
+from ..runtime import interrupts
+
+__all__ = ["write_atomically", "check_writable", "remove_stale_temporaries", "json_ready", "csv_text"]
+
+_TEMPORARY = re.compile(r"\.jaxcable-(\d+)-[0-9a-f]{8}\.part")
+_LIVE: set[str] = set()  # this process's temporaries that still exist (or are about to)
+
+
+def _remove_live() -> None:
+    for path in list(_LIVE):
+        with contextlib.suppress(OSError):
+            os.remove(path)
+        _LIVE.discard(path)
+
+
+interrupts.on_exit(_remove_live)
+
+
+def _create_temporary(folder: str) -> tuple[int, str]:
+    """A new temporary file in ``folder``, registered before it is created: ``(descriptor, path)``."""
+    while True:
+        path = os.path.join(folder, f".jaxcable-{os.getpid()}-{secrets.token_hex(4)}.part")
+        _LIVE.add(path)
+        try:
+            return os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666), path  # 0o666 less the umask
+        except FileExistsError:
+            _LIVE.discard(path)
+        except BaseException:
+            _LIVE.discard(path)
+            raise
+
+
+def _discard(path: str) -> None:
+    with contextlib.suppress(FileNotFoundError):
+        os.remove(path)
+    _LIVE.discard(path)
+
+
+def _running(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's process
+        return True
+    return True
+
+
+def remove_stale_temporaries(folder: str) -> list[str]:
+    """Remove the temporaries in ``folder`` left by jaxcable processes that no longer run; returns them."""
+    removed = []
+    with contextlib.suppress(OSError):
+        for entry in os.scandir(folder):
+            match = _TEMPORARY.fullmatch(entry.name)
+            if match and int(match.group(1)) != os.getpid() and not _running(int(match.group(1))):
+                with contextlib.suppress(OSError):
+                    os.remove(entry.path)
+                    removed.append(entry.path)
+    return removed
+
+
+def check_writable(path: str, parameter: str) -> str:
+    """Before any computation: ``path`` can be written (its folder exists and accepts a new file, and it is
+    not a folder); ValueError naming ``parameter`` otherwise.  Returns ``path``."""
+    full = os.path.abspath(path)
+    folder = os.path.dirname(full)
+    if os.path.isdir(full):
+        raise ValueError(f"{parameter}={path!r} is invalid: it is a folder, not a file name")
+    if not os.path.isdir(folder):
+        raise ValueError(f"{parameter}={path!r} is invalid: its folder {folder!r} does not exist")
+    try:
+        descriptor, probe = _create_temporary(folder)
+    except OSError as err:
+        raise ValueError(f"{parameter}={path!r} is invalid: its folder {folder!r} is not writable "
+                         f"({err.strerror})") from None
+    os.close(descriptor)
+    _discard(probe)
+    return path
+
+
+def write_atomically(files: dict[str, bytes | str]) -> None:
+    """Write every file to a temporary in its folder, then rename them all (a signal during the renames
+    waits for them); on any failure remove the temporaries, so no file is ever half written."""
+    staged = []
+    try:
+        for path, content in files.items():
+            folder = os.path.dirname(os.path.abspath(path))
+            remove_stale_temporaries(folder)
+            descriptor, temporary = _create_temporary(folder)
+            staged.append((temporary, path))
+            with os.fdopen(descriptor, "wb") as handle:
+                handle.write(content.encode() if isinstance(content, str) else content)
+        with interrupts.deferred():
+            for temporary, path in staged:
+                os.replace(temporary, path)
+                _LIVE.discard(temporary)
+    finally:
+        for temporary, _ in staged:
+            _discard(temporary)
 
 
 def json_ready(value):
@@ -36,24 +143,3 @@ def csv_text(header: list[str], rows: list[list]) -> str:
     writer.writerow(header)
     writer.writerows(rows)
     return buffer.getvalue()
-
-
-def write_atomically(files: dict[str, bytes | str]) -> None:
-    """Write every file to a temporary name in its folder, then rename them all; on any failure remove
-    the temporaries, so no file is ever half written."""
-    staged = []
-    umask = os.umask(0)
-    os.umask(umask)
-    try:
-        for path, content in files.items():
-            fd, tmp = tempfile.mkstemp(dir=os.path.dirname(os.path.abspath(path)), suffix=".part")
-            with os.fdopen(fd, "wb") as handle:
-                handle.write(content.encode() if isinstance(content, str) else content)
-            os.chmod(tmp, 0o666 & ~umask)  # mkstemp creates 0600; give the file normal permissions
-            staged.append((tmp, path))
-        for tmp, path in staged:
-            os.replace(tmp, path)
-    finally:
-        for tmp, _ in staged:
-            if os.path.exists(tmp):
-                os.remove(tmp)
