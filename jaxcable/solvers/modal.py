@@ -54,6 +54,8 @@ __all__ = [
     "state_space_eigenvalues",
     "transverse_shapes",
     "KIND_NAMES",
+    "MODE_STATUS",
+    "MODE_STATUS_NAMES",
     "SYMMETRIC",
     "ANTISYMMETRIC",
     "AXIAL",
@@ -63,12 +65,24 @@ __all__ = [
 
 SYMMETRIC, ANTISYMMETRIC, AXIAL, SHEAR, INERT = 0, 1, 2, 3, 4
 KIND_NAMES = ("symmetric", "antisymmetric", "axial", "shear", "inert")
+MODE_RESOLVED, MODE_NOT_FOUND, MODE_OVERDAMPED, MODE_NOT_CONVERGED, MODE_EQUILIBRIUM_FAILED = 0, 1, 2, 3, 4
+MODE_STATUS_NAMES = ("resolved", "not_found", "overdamped", "not_converged", "equilibrium_failed")
+#: Why a mode has no values, by `Modes.status` code.
+MODE_STATUS = (
+    "resolved",
+    "no such mode: fewer transverse cable modes than asked for among the lowest computed pairs (the rest are "
+    "axial, shear or unconverged pairs; bending or shear stiffness may dominate the tension)",
+    "overdamped: the damping ratio is at least 1, the pole pair is real and the mode does not oscillate",
+    "the damped pole did not converge (Newton on the quadratic eigenproblem from the undamped mode)",
+    "the equilibrium did not converge",
+)
 _DAMPED_ITERATIONS = 30
 # Stop the (v, lambda) Newton iteration at this relative step.  lambda itself carries ~1e-12 relative
 # round-off, so a tighter stop would never be met; the closing Rayleigh-quotient correction squares the
 # remaining eigenvector error, so the value still ends at round-off.
 _DAMPED_STEP_RTOL = 1e-10
 _DAMPED_STALL_RTOL = 1e-7  # a refinement stalled above this is reported as not converged
+_OVERDAMPED_RTOL = 1e-9  # a converged pole with |Im| below this fraction of |lambda| is real: overdamped
 _SUBSPACE_ITERATIONS = 200
 _SUBSPACE_STOP_RTOL = 1e-8
 _SUBSPACE_VALID_RTOL = 1e-6
@@ -233,6 +247,53 @@ def _classify(shapes, omega2, eq: Equilibrium, cable: Cable, disc: Discretisatio
     return kind, symmetry
 
 
+#: Neighbouring undamped pairs closer than this relative gap in omega^2 are separated by the mirror.
+_NEAR_DOUBLE_RTOL = 1e-3
+
+
+def _mirror(shapes, disc: Discretisation):
+    """The midspan mirror applied to shapes ``(3 size, k)``: segment i's (u_x, u_y, theta) becomes
+    (-u_x, u_y, -theta) at segment n - 1 - i; inert (padding) coordinates are left in place."""
+    size = disc.size
+    u = shapes.reshape(size, 3, -1)
+    real = segment_mask(disc)
+    mirrored = u[jnp.where(real, disc.segment_count - 1 - jnp.arange(size), jnp.arange(size))]
+    flip = jnp.where(real[:, None], jnp.asarray([-1.0, 1.0, -1.0])[None, :], 1.0)
+    return (flip[..., None] * mirrored).reshape(3 * size, -1)
+
+
+def _separate_near_doubles(lin: Linearisation, omega2, shapes, disc: Discretisation):
+    """Rotate each pair of neighbouring undamped pairs that nearly coincide (relative gap in omega^2 below
+    `_NEAR_DOUBLE_RTOL`) onto the eigenvectors of the midspan mirror within the pair (a Jacobi rotation).
+
+    The chain is mirror symmetric (equal ends, uniform segments), so the mirror commutes with M, K and C
+    and every mode is symmetric or antisymmetric.  Where a symmetric and an antisymmetric frequency cross
+    (the sag-driven crossover), the two computed vectors are an arbitrary mixture of the two modes: the
+    labels are then wrong, and damped refinements started from the mixture stall or land on the same
+    pole.  The rotation makes them pure again; pure pairs are not turned (their mirror matrix is already
+    diagonal).  Returns the Rayleigh quotients ``omega^2`` of the rotated shapes (exact to round-off and
+    differentiable in K, as `lowest_modes`') and the shapes.
+    """
+    size = disc.size
+    width = shapes.shape[1]
+    gap = jax.lax.stop_gradient(omega2)
+
+    def rotate(k, x):
+        pair = jax.lax.dynamic_slice_in_dim(x, k, 2, axis=1)
+        s = pair.T @ (lin.mass[:, None] * _mirror(pair, disc))
+        w2 = jax.lax.dynamic_slice_in_dim(gap, k, 2)
+        near = jnp.abs(w2[1] - w2[0]) <= _NEAR_DOUBLE_RTOL * jnp.abs(w2).max()
+        angle = jnp.where(near & (s[0, 1] != 0.0), 0.5 * jnp.arctan2(2.0 * s[0, 1], s[0, 0] - s[1, 1]), 0.0)
+        cos, sin = jnp.cos(angle), jnp.sin(angle)
+        rotated = jnp.stack([cos * pair[:, 0] + sin * pair[:, 1], -sin * pair[:, 0] + cos * pair[:, 1]], axis=1)
+        return jax.lax.dynamic_update_slice_in_dim(x, rotated, k, axis=1)
+
+    shapes = jax.lax.stop_gradient(jax.lax.fori_loop(0, width - 1, rotate, jax.lax.stop_gradient(shapes)))
+    stiffness_shapes = block_matvec(lin.stiffness_blocks, shapes.reshape(size, 3, width)).reshape(3 * size, -1)
+    rayleigh = jnp.sum(shapes * stiffness_shapes, axis=0) / jnp.sum(lin.mass[:, None] * shapes**2, axis=0)
+    return rayleigh, shapes
+
+
 def _refine_damped(lin: Linearisation, omega2, shape):
     """Root lambda (complex) of Q(lambda) v = 0 near the undamped pair (omega^2, shape)."""
     m = lin.mass
@@ -279,7 +340,7 @@ def _refine_damped(lin: Linearisation, omega2, shape):
     # to -(v^T dQ v) / (v^T Q'(lambda) v), the implicit-function formula for complex-symmetric Q.
     quad = lam**2 * (v @ (m * v)) + lam * (v @ damping_times(v)) + v @ stiffness_times(v)
     slope = 2.0 * lam * (v @ (m * v)) + v @ damping_times(v)
-    return lam - quad / slope, rel <= _DAMPED_STALL_RTOL
+    return lam - quad / slope, rel <= _DAMPED_STALL_RTOL, zeta1
 
 
 class Modes(eqx.Module):
@@ -294,9 +355,10 @@ class Modes(eqx.Module):
         kind: int code, see `KIND_NAMES`.
         symmetry: mirror correlation of the normal displacement in [-1, 1].
         shapes: ``(count, size, 3)`` mass-normalised undamped shapes in (x, y, theta) coordinates.
-        index: position of each mode among the computed undamped pairs, ascending (the full spectrum for
+        index: position of each mode among the computed undamped pairs (the full spectrum for
             ``method="dense"``, the Ritz pairs of `lowest_modes` otherwise; inert pairs come first).
-        valid: False where fewer than ``count`` cable modes exist or the damped refinement failed.
+        status: int code per mode, see `MODE_STATUS`: 0 resolved; otherwise why there is no mode.
+        valid: ``status == 0``.  The modes come in ascending ``frequency_hz``, valid ones first.
     """
 
     frequency_hz: jax.Array
@@ -308,6 +370,7 @@ class Modes(eqx.Module):
     symmetry: jax.Array
     shapes: jax.Array
     index: jax.Array
+    status: jax.Array
     valid: jax.Array
 
 
@@ -327,6 +390,7 @@ def modes(
         converged = jnp.ones(omega2.shape, dtype=bool)
     else:
         raise ValueError(f"method={method!r} is invalid: use 'subspace' or 'dense'")
+    omega2, shapes = _separate_near_doubles(lin, omega2, shapes, disc)
     kind, symmetry = _classify(shapes, omega2, eq, cable, disc)
     is_cable = (kind <= ANTISYMMETRIC) & converged
     (index,) = jnp.nonzero(is_cable, size=count, fill_value=0)
@@ -339,14 +403,24 @@ def modes(
 
     def undamped(_):  # C == 0 exactly: the poles are +-i omega, no refinement needed
         omega = jnp.sqrt(jnp.abs(sel_omega2))
-        return (1j * omega).astype(jnp.complex128), jnp.ones(count, dtype=bool)
+        return (1j * omega).astype(jnp.complex128), jnp.ones(count, dtype=bool), jnp.zeros(count)
 
     # decided from the cable alone, so that under vmap over tensions the predicate stays unbatched and
     # an undamped sweep skips the refinement instead of computing both branches
     has_damping = jnp.any(cable.damping_coefficients != 0.0)
-    lam, ok = jax.lax.cond(has_damping, damped, undamped, None)
+    lam, ok, first_order_zeta = jax.lax.cond(has_damping, damped, undamped, None)
     magnitude = jnp.abs(lam)
+    overdamped = (first_order_zeta >= 1.0) | (ok & (jnp.abs(lam.imag) <= _OVERDAMPED_RTOL * magnitude))
+    status = jnp.select([~eq.converged, ~found, overdamped, ~ok | ~jnp.isfinite(magnitude)],
+                        [MODE_EQUILIBRIUM_FAILED, MODE_NOT_FOUND, MODE_OVERDAMPED, MODE_NOT_CONVERGED],
+                        MODE_RESOLVED).astype(jnp.int32)
+    valid = status == MODE_RESOLVED
+    # ascending in the reported (damped) frequency, valid modes first: damping can reorder two modes
+    # whose undamped frequencies nearly coincide
+    order = jnp.argsort(jnp.where(valid, jax.lax.stop_gradient(magnitude), jnp.inf))
     two_pi = 2.0 * jnp.pi
+    lam, magnitude, sel_omega2, index, status, valid = (a[order] for a in (lam, magnitude, sel_omega2, index,
+                                                                           status, valid))
     return Modes(
         frequency_hz=magnitude / two_pi,
         damped_frequency_hz=jnp.abs(lam.imag) / two_pi,
@@ -355,9 +429,10 @@ def modes(
         eigenvalue=lam,
         kind=kind[index],
         symmetry=symmetry[index],
-        shapes=sel_shapes.T.reshape(count, disc.size, 3),
+        shapes=shapes[:, index].T.reshape(count, disc.size, 3),
         index=index,
-        valid=found & ok & eq.converged,
+        status=status,
+        valid=valid,
     )
 
 
