@@ -40,9 +40,11 @@ import numpy as np
 import optimistix as optx
 
 from ..physics.cable import Cable
+from ..runtime.memory import check_memory
 from ..runtime.programs import stored_program
 from ..solvers.statics import check_tension
 from .batching import vmap_configurations
+from .footprint import modes_bytes
 from .measurements import ModalData
 from .solve import ModesProblem
 
@@ -283,6 +285,9 @@ def calibrate(
     tensions, rows = _layout(data)
     order = np.concatenate(rows)
     count = _mode_count(rows, segment_count)
+    # the residual's Jacobian: every tension at once, one forward-mode tangent per free parameter
+    check_memory(modes_bytes(int(segment_count), int(count), len(tensions), len(free)),
+                 f"segment_count={segment_count!r} with {len(tensions)} tensions and {len(free)} free parameters")
     problem = _Problem(
         cable, free, jnp.asarray(tensions), tuple(jnp.asarray(r) for r in rows),
         jnp.asarray(data.measured_hz[order]), jnp.asarray(data.measured_damping_ratio[order]),

@@ -24,12 +24,14 @@ import numpy as np
 from ..physics.cable import Cable
 from ..physics.model import Discretisation, discretise
 from ..physics.rig import Rig
+from ..runtime.memory import check_memory
 from ..runtime.programs import stored_program
 from ..solvers.dynamics import Response, linear_response, pulse_sample_count, resolve_substeps, simulate
 from ..solvers.integrators import GeneralisedAlpha
 from ..solvers.loads import as_excitation
 from ..solvers.modal import Modes, modes
 from ..solvers.statics import Equilibrium, check_tension, equilibrium
+from .footprint import response_bytes
 from .identify import IdentifiedModes, Stabilisation, frf_h1, identify_modes, stabilisation
 
 __all__ = [
@@ -105,7 +107,15 @@ def prepare_test(cable: Cable, tension_n, excitation, segment_count: int, rig: R
     sensors = rig.sensors(cable)
     excitation = as_excitation(excitation)
     excitation.check(cable, disc)
+    if excitation.pulse is not None and not isinstance(excitation.pulse.duration_s, jax.core.Tracer):
+        pulse_s = float(np.max(np.asarray(excitation.pulse.duration_s)))
+        if pulse_s >= rig.duration_s:
+            raise ValueError(f"pulse_duration={pulse_s!r} s is invalid: the hammer pulse must end inside the "
+                             f"{rig.duration_s:g} s record (give a shorter pulse or a longer duration)")
     pulse = pulse_sample_count(excitation.pulse, rig.sample_interval_s)
+    check_memory(response_bytes(disc.size, rig.sample_count, linear),
+                 f"duration_s={rig.duration_s!r} at sample_rate_hz={rig.sample_rate_hz!r} ({rig.sample_count:,} "
+                 f"samples at n = {disc.size})")
     if linear:  # no integrator setting enters the linearised response: one program serves them all
         solver, substeps, pulse = GeneralisedAlpha(), 1, 0
     return PreparedTest(disc, rig, sensors, bool(linear), solver, substeps, pulse)

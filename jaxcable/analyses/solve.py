@@ -12,9 +12,11 @@ import numpy as np
 
 from ..physics.cable import Cable
 from ..physics.model import Discretisation, EndCondition, discretise
+from ..runtime.memory import check_memory
 from ..runtime.programs import stored_program
 from ..solvers.modal import Modes, modes
 from ..solvers.statics import Equilibrium, check_tension, equilibrium
+from .footprint import modes_bytes
 
 __all__ = ["ModalResult", "equilibrium_and_modes", "ModesProblem", "solve_equilibrium", "solve_modes"]
 
@@ -56,10 +58,11 @@ def _modes(cable, tension_n, disc, count):
     return equilibrium_and_modes(cable, tension_n, disc, count)
 
 
-def _prepare(cable: Cable, tension_n, segment_count, end_condition):
+def _prepare(cable: Cable, tension_n, segment_count, end_condition, count: int = 1):
     if not isinstance(cable, Cable):
         raise TypeError(f"cable must be a jaxcable.Cable, not {type(cable).__name__}")
     disc = discretise(segment_count, end_condition=end_condition)
+    check_memory(modes_bytes(disc.size, count), f"segment_count={segment_count!r}")
     cable.validate()
     check_tension(cable, tension_n)
     return disc, np.float64(tension_n)
@@ -81,7 +84,6 @@ def solve_modes(
     end_condition: EndCondition = "pinned",
 ) -> ModalResult:
     """Equilibrium at ``tension_n`` [N] and its ``count`` lowest transverse cable modes (jitted)."""
-    disc, tension = _prepare(cable, tension_n, segment_count, end_condition)
     if int(count) != count or count < 1:
         raise ValueError(f"count={count!r} is invalid: it must be an integer >= 1")
     if count > segment_count - 1:
@@ -89,4 +91,5 @@ def solve_modes(
             f"count={count!r} is invalid: a {segment_count}-segment chain resolves at most "
             f"{segment_count - 1} transverse modes"
         )
+    disc, tension = _prepare(cable, tension_n, segment_count, end_condition, int(count))
     return _modes(cable, tension, disc, int(count))

@@ -1,0 +1,45 @@
+"""Memory footprints of jaxcable's programs, estimated from their sizes before anything is compiled.
+
+The coefficients are XLA's own accounting (``Compiled.memory_analysis()``: arguments, outputs and
+temporaries) of the compiled programs on CPU, measured at several sizes (jaxcable 0.x, jax 0.10,
+float64), rounded up, plus the host copies the commands make of the outputs:
+
+* `modes_bytes`: equilibrium and modes of one configuration, ~9.0 kB per segment for 6 modes (at
+  n = 100, 400, 1600: 9005, 8965, 8955 B), linear in the subspace width; the equilibrium alone is
+  ~3.2 kB per segment, which the modes include.
+* `response_bytes`: one time response, per sample and segment ~137 B (linear) and ~400 B (nonlinear,
+  generalised-alpha), plus the dense work on the (6 size)^2 state matrix (the linear response's
+  eigen-decomposition and matrix exponential); the signals' host copies (numpy arrays, JSON or CSV text)
+  add ~1 kB per sample.
+
+tests/test_footprint.py checks each estimate against ``memory_analysis`` of the real program: never
+below it, and within a factor 3.
+"""
+
+from __future__ import annotations
+
+from ..solvers.modal import subspace_width
+
+__all__ = ["modes_bytes", "response_bytes"]
+
+_MODES_PER_SEGMENT_PER_VECTOR = 700.0  # bytes per segment per Ritz vector (~9.0 kB / 14 vectors at 6 modes)
+_MODES_PER_SEGMENT = 1000.0
+_RESPONSE_PER_SAMPLE_SEGMENT = {True: 160.0, False: 450.0}  # linear, nonlinear
+_RESPONSE_HOST_PER_SAMPLE = 1000.0
+_RESPONSE_PER_STATE_SQUARED = 40.0  # the linear response's dense eigen / expm work on the (6 size)^2 system
+
+
+def modes_bytes(segment_count: int, count: int, configurations: int = 1, tangents: int = 0) -> float:
+    """Bytes to compute equilibrium and ``count`` modes of ``configurations`` configurations at once,
+    each carrying ``tangents`` forward-mode tangents (a Jacobian in parameters)."""
+    width = subspace_width(count, segment_count)
+    per = segment_count * (_MODES_PER_SEGMENT_PER_VECTOR * width + _MODES_PER_SEGMENT)
+    return float(per) * configurations * (1 + tangents)
+
+
+def response_bytes(segment_count: int, sample_count: int, linear: bool) -> float:
+    """Bytes of one time response of ``sample_count`` samples on ``segment_count`` segments, host copies
+    of the signals included."""
+    device = _RESPONSE_PER_SAMPLE_SEGMENT[bool(linear)] * segment_count
+    fixed = _RESPONSE_PER_STATE_SQUARED * (6 * segment_count) ** 2
+    return float(sample_count) * (device + _RESPONSE_HOST_PER_SAMPLE) + fixed

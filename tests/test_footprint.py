@@ -1,0 +1,35 @@
+"""The memory estimates (jaxcable.analyses.footprint) against XLA's own accounting of the compiled
+programs (``memory_analysis``: arguments, outputs, temporaries): never below it, within a factor 3."""
+
+import equinox as eqx
+import jax.numpy as jnp
+import pytest
+
+import jaxcable as jc
+from jaxcable.analyses import experiment, solve
+from jaxcable.analyses.footprint import modes_bytes, response_bytes
+from jaxcable.io.experiment_report import excitation_from
+
+
+def _xla_bytes(fn, *args):
+    compiled = eqx.filter_jit(fn).lower(*args).compile()
+    analysis = getattr(compiled, "compiled", compiled).memory_analysis()
+    return analysis.argument_size_in_bytes + analysis.output_size_in_bytes + analysis.temp_size_in_bytes
+
+
+@pytest.mark.parametrize("segments", [12, 100])
+def test_the_modes_estimate_bounds_the_compiled_program(segments):
+    measured = _xla_bytes(solve._modes.__wrapped__, jc.Cable(), jnp.float64(300.0), jc.discretise(segments), 3)
+    assert measured <= modes_bytes(segments, 3) <= 3 * measured
+
+
+@pytest.mark.parametrize("linear", [True, False])
+def test_the_response_estimate_bounds_the_compiled_program(linear):
+    cable = jc.Cable(mass_damping_1_s=0.47)
+    hammer, _ = excitation_from(cable, 8)
+    rig = jc.Rig(0.1, 1000.0)
+    test = jc.prepare_test(cable, 300.0, hammer, 8, rig, linear=linear)
+    measured = _xla_bytes(experiment._test_program.__wrapped__, cable, jnp.float64(300.0), test.disc, hammer,
+                          jnp.asarray(test.sensors_m), jnp.float64(rig.sample_interval_s), rig.sample_count,
+                          test.linear, test.solver, test.substeps, test.pulse_samples, 0)
+    assert measured <= response_bytes(8, rig.sample_count, linear) <= 3 * measured + 1000 * rig.sample_count
