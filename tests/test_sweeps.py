@@ -56,9 +56,13 @@ def test_chunks_reuse_one_program_and_match_an_unchunked_run():
     calls = []
     chunked = sweep(Cable(), tension, 12, 3, chunk_size=4, progress=lambda done, total: calls.append((done, total)))
     assert batch_trace_count() - before == 1  # 3 chunks (last one padded), one trace
-    assert calls == [(4, 10), (8, 10), (10, 10)]  # once per chunk, the padded tail counted as its real 2
+    assert calls == [(0, 10), (4, 10), (8, 10), (10, 10)]  # a start, then once per chunk (the padded tail
+    # counted as its real 2)
     whole = sweep(Cable(), tension, 12, 3)
-    np.testing.assert_allclose(chunked.modes.frequency_hz, whole.modes.frequency_hz, rtol=1e-12)
+    # two programs (batches of 4 and 10): a vmapped Newton runs until its slowest element converges, so an
+    # element may take one more step in the larger batch; both stop within the solvers' 1e-10 tolerance
+    # (measured: 6e-12 under the suite's compile options, 1e-12 under XLA's defaults)
+    np.testing.assert_allclose(chunked.modes.frequency_hz, whole.modes.frequency_hz, rtol=1e-10)
 
 
 def test_a_failing_element_is_flagged_and_does_not_disturb_the_others():

@@ -140,9 +140,9 @@ def run_batch(problem, batch: Batch, *, chunk_size: int | None = None, progress=
     ``B``, as numpy arrays.
 
     ``chunk_size`` configurations per compiled call (default all; rounded up to a multiple of the device
-    count), the last chunk padded by repeating its last configuration; ``progress(done, total)`` after
-    each chunk; ``devices`` to shard the batch axis over (default ``jax.devices()``); ``batch_size`` as in
-    `vmap_configurations`."""
+    count), the last chunk padded by repeating its last configuration; ``progress(done, total)`` once
+    before the first chunk (``done = 0``) and after each chunk; ``devices`` to shard the batch axis over
+    (default ``jax.devices()``); ``batch_size`` as in `vmap_configurations`."""
     if chunk_size is not None and (int(chunk_size) != chunk_size or chunk_size < 1):
         raise ValueError(f"chunk_size={chunk_size!r} is invalid: it must be an integer >= 1")
     if batch_size is not None and (int(batch_size) != batch_size or batch_size < 1):
@@ -156,6 +156,8 @@ def run_batch(problem, batch: Batch, *, chunk_size: int | None = None, progress=
     host = batch.cable_leaves()
     counts = batch.segment_count.astype(np.int32)
     pieces = []
+    if progress is not None:
+        progress(0, total)  # started: a bar (or a line) before the first chunk compiles and runs
     for start in range(0, total, chunk):
         take = np.minimum(np.arange(start, start + chunk), total - 1)  # pad the tail with its last element
         swept = [h[take] if axis == 0 else None for h, axis in zip(host, batch.cable_axes, strict=True)]

@@ -13,6 +13,7 @@ modal assurance criterion (MAC) between neighbouring configurations.
 from __future__ import annotations
 
 import sys
+import time
 from collections.abc import Callable
 
 import equinox as eqx
@@ -23,14 +24,17 @@ import numpy as np
 from ..physics.cable import Cable
 from ..physics.model import EndCondition, discretise, mass_diagonal
 from ..physics.rig import Rig
+from ..runtime.memory import available_memory_bytes, check_memory
 from ..solvers.dynamics import Response
-from ..solvers.modal import Modes
+from ..solvers.modal import MODE_RESOLVED, MODE_STATUS, Modes
 from ..solvers.statics import Equilibrium, check_tension, equilibrium
 from .batching import broadcast_cable, plan_batch, run_batch
 from .experiment import prepare_test, response_at
+from .footprint import modes_bytes
 from .solve import ModesProblem
 
-__all__ = ["Sweep", "sweep", "broadcast_cable", "track_modes", "TrackedModes", "progress_bar", "response_sweep",
+__all__ = ["Sweep", "sweep", "configuration_reasons", "equilibrium_failure", "memory_chunk_size",
+           "broadcast_cable", "track_modes", "TrackedModes", "progress_bar", "response_sweep",
            "ResponseProblem",
            "response_problem", "validate_sweep"]
 
@@ -55,18 +59,37 @@ class Sweep(eqx.Module):
     ok: jax.Array
 
 
-def progress_bar(label: str, stream=None) -> Callable[[int, int], None]:
-    """A progress callback ``(done, total)`` drawing a one-line bar on stderr."""
+def progress_bar(label: str, stream=None, clock=time.perf_counter) -> Callable[[int, int], None]:
+    """A progress callback ``(done, total)`` drawing a one-line bar on stderr with the elapsed time and
+    an estimate of the time left: from the first chunk alone (compilation included, so an upper bound)
+    until a second chunk has run, then from the chunks after the first (the compiled program's pace)."""
     stream = sys.stderr if stream is None else stream
+    start = clock()
+    first: list = []  # (time, done) when the first chunk finished
 
     def show(done: int, total: int) -> None:
+        now = clock()
         width = 30
         filled = int(width * done / max(total, 1))
+        timing = f" {_duration(now - start)}"
+        if 0 < done < total:
+            if not first:
+                first.append((now, done))
+            t1, d1 = first[0]
+            rate = (done - d1) / (now - t1) if done > d1 and now > t1 else done / max(now - start, 1e-9)
+            timing += f", ~{_duration((total - done) / max(rate, 1e-12))} left"
         end = "\n" if done >= total else ""
-        stream.write(f"\r{label} [{'#' * filled}{'.' * (width - filled)}] {done}/{total}{end}")
+        stream.write(f"\r{label} [{'#' * filled}{'.' * (width - filled)}] {done}/{total}{timing}{end}")
         stream.flush()
 
     return show
+
+
+def _duration(seconds: float) -> str:
+    """``42 s``, ``3.5 min``, ``2.1 h``."""
+    if seconds < 120:
+        return f"{seconds:.0f} s"
+    return f"{seconds / 60:.1f} min" if seconds < 7200 else f"{seconds / 3600:.1f} h"
 
 
 def validate_sweep(cable: Cable, tension_n: np.ndarray, counts: np.ndarray, count: int, size: int) -> None:
@@ -121,6 +144,7 @@ def sweep(
     counts = batch.segment_count
     size = int(counts.max()) if size is None else int(size)
     validate_sweep(cable, batch.tension_n, counts, count, size)
+    chunk_size = memory_chunk_size(modes_bytes(size, int(count)), chunk_size, f"segment_count={size!r}")
     result = run_batch(ModesProblem(size, int(count), end_condition), batch, chunk_size=chunk_size,
                        progress=progress, devices=devices)
     eq, md = result.equilibrium, result.modes
@@ -181,6 +205,38 @@ def _track(shapes, weight):
     orders = jnp.concatenate([jnp.arange(count, dtype=jnp.int32)[None], orders])
     macs = jnp.concatenate([jnp.ones((1, count)), macs])
     return orders, macs
+
+
+def memory_chunk_size(per_configuration_bytes: float, chunk_size: int, request: str) -> int:
+    """``chunk_size``, made smaller where that many configurations would not fit in memory at once;
+    ValueError naming ``request`` when not even one configuration fits."""
+    check_memory(per_configuration_bytes, request)
+    fits = int(available_memory_bytes() // max(per_configuration_bytes, 1.0))
+    return max(1, min(int(chunk_size), fits))
+
+
+def equilibrium_failure(steps) -> str:
+    """The reason given for an equilibrium that did not converge after ``steps`` Newton steps."""
+    return f"the equilibrium (Newton on the load-cell tension) did not converge in {int(steps)} steps"
+
+
+def configuration_reasons(result: Sweep) -> list[str]:
+    """Per configuration, why it failed (``""`` where ``ok``): the equilibrium, or each mode without values
+    with its `MODE_STATUS` reason, e.g. ``"mode 3: overdamped: ..."``."""
+    converged = np.asarray(result.equilibrium.converged)
+    status = np.asarray(result.modes.status)
+    reasons = []
+    for b in range(converged.size):
+        if not converged[b]:
+            reasons.append(equilibrium_failure(np.asarray(result.equilibrium.steps)[b]))
+            continue
+        failed = np.flatnonzero(status[b] != MODE_RESOLVED)
+        groups = {}
+        for j in failed:
+            groups.setdefault(int(status[b, j]), []).append(str(j + 1))
+        reasons.append("; ".join(f"mode{'s' if len(m) > 1 else ''} {', '.join(m)}: {MODE_STATUS[code]}"
+                                 for code, m in groups.items()))
+    return reasons
 
 
 def track_modes(result: Sweep) -> TrackedModes:

@@ -34,6 +34,7 @@ from .studyfile import Table, check_number
 __all__ = ["load_calibration_study", "run_calibration", "run_calibration_fit", "calibrated_cable",
            "load_calibration", "agreement_counts"]
 
+_OUTPUTS = ("json", "csv", "png", "cable.toml")
 _TOP = {"study", "name", "data", "free", "holdout_n", "outlier_sets", "segment_count", "starts", "weights",
         "cable_file", "cable", "start"}
 
@@ -116,13 +117,13 @@ def run_calibration(study: dict, out_dir: str | Path | None, progress=None) -> d
     """Calibrate, write ``NAME.json``, ``NAME.csv``, ``NAME.png`` into ``out_dir`` (if given) and return
     the report (the JSON that ``jaxcable calibrate --json`` prints)."""
     if out_dir is not None:
-        studyfile.output_folder(out_dir)  # checked before the fit
+        files = studyfile.check_outputs(out_dir, study["name"], _OUTPUTS)  # checked before the fit
     report, cal, data, calibrated = run_calibration_fit(study, progress)
     fit = cal.fit
     if out_dir is not None:
         from .plot import calibration_png
 
-        report["files"] = studyfile.output_paths(out_dir, study["name"], ("json", "csv", "png", "cable.toml"))
+        report["files"] = files
         modes = report["modes"]
         studyfile.write_outputs(out_dir, study["name"], {
             "json": json.dumps(report, indent=1),

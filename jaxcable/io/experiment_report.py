@@ -90,6 +90,22 @@ def _response_csv(response) -> str:
     return csv_text(header, [[f"{v:.10g}" for v in row] for row in table])
 
 
+def simulation_failure(tension_n: float, equilibrium_converged: bool, description: dict, rig: Rig, linear: bool,
+                       integrator: str) -> str:
+    """Which solver failed and what it was given, for a time response whose ``ok`` flag is False."""
+    if not equilibrium_converged:
+        return (f"tension={tension_n!r} is invalid here: the equilibrium (Newton on the load-cell tension) did not "
+                "converge, so there is no state to simulate from")
+    if description["kind"] == "release":
+        load = f"a {description['mass_kg']:g} kg weight released at {description['position_m']:.3f} m"
+    else:
+        load = (f"a {description['peak_n']:g} N, {1e3 * description['duration_s']:g} ms hammer at "
+                f"{description['position_m']:.3f} m")
+    method = "the linearised response (modal superposition)" if linear else f"the {integrator} integrator"
+    return (f"tension={tension_n!r}: {method} failed on a {rig.duration_s:g} s record at {rig.sample_rate_hz:g} Hz "
+            f"with {load} (a Newton step did not converge or the state became non-finite)")
+
+
 def run_simulate(cable: Cable, tension_n: float, segments: int, excitation, description: dict, rig: Rig,
                  linear: bool, integrator: str = "generalised-alpha", plot_path=None, csv_path=None,
                  progress=None, title: str = "") -> dict:
@@ -107,9 +123,11 @@ def run_simulate(cable: Cable, tension_n: float, segments: int, excitation, desc
     response, _ = run_test(test, cable, tension_n, excitation)  # validated once, before any progress line
     # the model frequencies for the figure and the JSON: their own (small) program, shared by every record
     # length and excitation, rather than a modal solve compiled into each simulation program
-    model = solve_modes(cable, tension_n, segments, min(_MODEL_MODES, segments - 1), rig.end_condition).modes
+    solved = solve_modes(cable, tension_n, segments, min(_MODEL_MODES, segments - 1), rig.end_condition)
+    model = solved.modes
     if not bool(response.ok):
-        raise ValueError(f"tension={tension_n!r}: the simulation failed (equilibrium or integrator did not converge)")
+        raise ValueError(simulation_failure(tension_n, bool(solved.equilibrium.converged), description, rig, linear,
+                                            integrator))
     wall = time.perf_counter() - start
     span = float(np.asarray(cable.span_m))
     out = {
@@ -156,7 +174,8 @@ def run_modaltest(cable: Cable, tension_n: float, segments: int, excitation, des
         progress(f"hammer test of {duration_s:g} s at {tension_n:g} N, then LSCF (the first call compiles)")
     test = modal_test(cable, tension_n, excitation, segments, rig, solver, linear, tuple(band_hz))
     if not bool(test.response.ok):
-        raise ValueError(f"tension={tension_n!r}: the simulation failed (equilibrium or integrator did not converge)")
+        converged = bool(np.all(np.isfinite(np.asarray(test.model.undamped_frequency_hz))))
+        raise ValueError(simulation_failure(tension_n, converged, description, rig, linear, integrator))
     found, model, diagram = test.identified, test.model, test.diagram
     rows = []
     for i in range(model.frequency_hz.shape[0]):

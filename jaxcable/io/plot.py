@@ -118,13 +118,25 @@ def frequency_tension_png(results: list[dict], title: str = "", measured=None) -
         ax.plot(measured.tension_n, measured.measured_hz, "ks", ms=5, mfc="none", label="measured")
     ax.set_xlabel("load-cell tension [N]")
     ax.set_ylabel("frequency [Hz]")
-    ax.set_ylim(0, np.nanmax(frequency) * 1.05)
+    _frequency_limits(ax, frequency)
     ax.grid(alpha=0.3)
     _legend_outside(ax)
     if title:
         ax.set_title(title, fontsize=9)
     fig.tight_layout()
     return figure_bytes(fig)
+
+
+def _frequency_limits(ax, frequency_hz) -> None:
+    """A frequency axis from 0 to just above the highest finite value; when there is none (every
+    configuration failed), say so on the axes instead."""
+    finite = np.asarray(frequency_hz, dtype=float)
+    finite = finite[np.isfinite(finite)]
+    if finite.size:
+        ax.set_ylim(0, finite.max() * 1.05)
+    else:
+        ax.text(0.5, 0.5, "no mode was resolved in any configuration\n(see the reasons in the CSV and JSON)",
+                transform=ax.transAxes, ha="center", va="center", color="tab:red")
 
 
 def tension_sweep_png(figure: dict) -> bytes:
@@ -153,7 +165,7 @@ def tension_sweep_png(figure: dict) -> bytes:
         ax.plot(measured.tension_n, measured.measured_hz, "ko", ms=5, mfc="none", label=f"measured ({measured.source})")
     ax.set_xlabel("load-cell tension [N]")
     ax.set_ylabel("frequency [Hz]")
-    ax.set_ylim(0, np.nanmax(figure["frequency_hz"]) * 1.05)
+    _frequency_limits(ax, figure["frequency_hz"])
     ax.grid(alpha=0.3)
     _legend_outside(ax)
     if figure.get("title"):

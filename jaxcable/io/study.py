@@ -10,7 +10,7 @@ Schema (every key optional unless marked; unknown keys are errors naming the key
     [sweep]                                        # study = "tension_sweep"
     tension_n = {start = 50.0, stop = 500.0, count = 200} | [91.4, 350.0, ...]
     segment_count = 30        modes = 6        end_condition = "pinned" | "clamped"
-    chunk_size = 256
+    chunk_size = 256          max_configurations = 100000   # a larger sweep is refused
     [convergence]                                  # study = "convergence"
     tension_n = 350.0         segment_counts = [5, 10, 20, 40, 80, 160]      modes = 4
     accuracy = 1e-4           sensitivities = true      end_condition = "pinned"
@@ -34,15 +34,19 @@ from . import studyfile
 from .files import csv_text, json_ready
 from .studyfile import Table, check_number
 
-__all__ = ["load_study", "run_study", "load_tension_sweep", "load_convergence", "run_tension_sweep",
+__all__ = ["load_study", "run_study", "load_tension_sweep", "load_convergence", "run_tension_sweep", "check_size",
+           "MAX_CONFIGURATIONS",
            "run_convergence"]
 
 _TOP = {"study", "name", "cable_file", "cable", "sweep", "convergence", "figure"}
-_SWEEP = {"tension_n", "segment_count", "modes", "end_condition", "chunk_size"}
+_SWEEP = {"tension_n", "segment_count", "modes", "end_condition", "chunk_size", "max_configurations"}
+#: The most configurations a tension sweep runs unless its study (or ``--max-configurations``) allows more.
+MAX_CONFIGURATIONS = 100_000
 _CONVERGENCE = {"tension_n", "segment_counts", "modes", "accuracy", "sensitivities", "end_condition"}
 _FIGURE = {"measured", "continuum"}
 _RANGE = {"start", "stop", "count"}
 _END_CONDITIONS = ("pinned", "clamped")
+_OUTPUTS = ("csv", "json", "png")
 
 
 def _tensions(table: Table, key: str, default) -> np.ndarray:
@@ -72,6 +76,7 @@ def load_tension_sweep(raw: dict, path: Path) -> dict:
     """The ``tension_sweep`` study of the table ``raw`` read from ``path`` (see the module docstring)."""
     top, study = _common(raw, path, "tension_sweep")
     table = top.table("sweep", _SWEEP)
+    study["max_configurations"] = table.integer("max_configurations", MAX_CONFIGURATIONS, 1)
     study["tension_n"] = _tensions(table, "tension_n", {"start": 50.0, "stop": 500.0, "count": 200})
     study["segment_count"] = table.integer("segment_count", 30, 2)
     study["modes"] = table.integer("modes", 6, 1)
@@ -84,6 +89,15 @@ def load_tension_sweep(raw: dict, path: Path) -> dict:
     study["measured"] = measured
     study["continuum"] = figure.boolean("continuum", True)
     return study
+
+
+def check_size(study: dict) -> None:
+    """ValueError when a tension sweep holds more configurations than its ``max_configurations``."""
+    size, limit = int(study["tension_n"].size), study["max_configurations"]
+    if size > limit:
+        raise ValueError(f"sweep.tension_n={size:,} configurations is invalid: more than max_configurations = "
+                         f"{limit:,} (raise the limit with [sweep] max_configurations or --max-configurations; "
+                         f"the progress bar estimates the time left after the first chunk)")
 
 
 def load_convergence(raw: dict, path: Path) -> dict:
@@ -107,8 +121,23 @@ def load_study(path: str | Path) -> dict:
     return studyfile.load_study(path, "sweep")
 
 
+def _finite_min(values) -> float | None:
+    finite = np.asarray(values, dtype=float)[np.isfinite(values)]
+    return float(finite.min()) if finite.size else None
+
+
+def _finite_max(values) -> float | None:
+    finite = np.asarray(values, dtype=float)[np.isfinite(values)]
+    return float(finite.max()) if finite.size else None
+
+
+def _failures(tension, reasons, shown: int = 5) -> list[dict]:
+    """The first ``shown`` failed configurations with their reasons (all of them are in the CSV/JSON)."""
+    return [{"tension_n": float(t), "reason": r} for t, r in zip(tension, reasons, strict=True) if r][:shown]
+
+
 def _tension_sweep(study: dict, progress):
-    from ..analyses.sweeps import sweep, track_modes
+    from ..analyses.sweeps import configuration_reasons, sweep, track_modes
     from ..analyses.theory import continuum_curves
     from ..solvers.modal import ANTISYMMETRIC, KIND_NAMES, SYMMETRIC
     from .cablefile import figure_title
@@ -122,13 +151,14 @@ def _tension_sweep(study: dict, progress):
     eq = result.equilibrium
     f, kind, mac = (np.asarray(a) for a in (tracked.frequency_hz, tracked.kind, tracked.mac))
     zeta, ok = np.asarray(tracked.damping_ratio), np.asarray(result.ok)
-    f = np.where(ok[:, None], f, np.nan)
+    f, zeta = np.where(ok[:, None], f, np.nan), np.where(ok[:, None], zeta, np.nan)
     names = [f"{KIND_NAMES[k]}_{(kind[0, :j + 1] == k).sum()}" for j, k in enumerate(kind[0])]
-    header = ["tension_n", "ok", "stretch_m", "sag_m", "horizontal_tension_n"]
+    reasons = configuration_reasons(result)
+    header = ["tension_n", "ok", "reason", "stretch_m", "sag_m", "horizontal_tension_n"]
     header += [f"{n}_{c}" for n in names for c in ("hz", "damping_ratio", "mac")]
     rows = []
     for b in range(tension.size):
-        row = [tension[b], bool(ok[b]), float(eq.stretch_m[b]), float(eq.sag_m[b]),
+        row = [tension[b], bool(ok[b]), reasons[b], float(eq.stretch_m[b]), float(eq.sag_m[b]),
                float(eq.horizontal_tension_n[b])]
         for j in range(count):
             row += [f[b, j], zeta[b, j], mac[b, j]]
@@ -157,12 +187,13 @@ def _tension_sweep(study: dict, progress):
         "failed": int((~ok).sum()),
         "segment_count": study["segment_count"],
         "modes": names,
-        "min_mac": float(np.nanmin(mac)),
+        "min_mac": _finite_min(mac),
         "crossover_tension_n": crossover,
-        "frequency_range_hz": {n: [float(np.nanmin(f[:, j])), float(np.nanmax(f[:, j]))]
-                               for j, n in enumerate(names)},
+        "frequency_range_hz": {n: [_finite_min(f[:, j]), _finite_max(f[:, j])] for j, n in enumerate(names)},
+        "failures": _failures(tension, reasons),
     }
-    data = {"tension_n": tension, "ok": ok, "stretch_m": np.asarray(eq.stretch_m), "sag_m": np.asarray(eq.sag_m),
+    data = {"tension_n": tension, "ok": ok, "reason": reasons, "stretch_m": np.asarray(eq.stretch_m),
+            "sag_m": np.asarray(eq.sag_m),
             "horizontal_tension_n": np.asarray(eq.horizontal_tension_n),
             "modes": {n: {"frequency_hz": f[:, j], "damping_ratio": zeta[:, j], "mac": mac[:, j]}
                       for j, n in enumerate(names)}}
@@ -210,7 +241,7 @@ def _convergence(study: dict, progress):
 
 def _write(study: dict, out_dir, start: float, summary: dict, data: dict, table: str, png: bytes) -> dict:
     summary = {"study": study["study"], "name": study["name"], **summary, "wall_time_s": time.perf_counter() - start,
-               "files": studyfile.output_paths(out_dir, study["name"], ("csv", "json", "png"))}
+               "files": studyfile.output_paths(out_dir, study["name"], _OUTPUTS)}
     from .cablefile import cable_record
 
     document = {"summary": summary, "cable": cable_record(study["cable_file"]), "results": data}
@@ -223,7 +254,9 @@ def run_tension_sweep(study: dict, out_dir, progress=None) -> dict:
     """Run a loaded tension sweep and write ``NAME.csv``, ``NAME.json`` and ``NAME.png`` into ``out_dir``."""
     from . import plot
 
-    out_dir, start = studyfile.output_folder(out_dir), time.perf_counter()
+    start = time.perf_counter()
+    check_size(study)
+    studyfile.check_outputs(out_dir, study["name"], _OUTPUTS)
     summary, data, table, figure = _tension_sweep(study, progress)
     return _write(study, out_dir, start, summary, data, table, plot.tension_sweep_png(figure))
 
@@ -232,7 +265,8 @@ def run_convergence(study: dict, out_dir, progress=None) -> dict:
     """Run a loaded convergence study and write ``NAME.csv``, ``NAME.json`` and ``NAME.png``."""
     from . import plot
 
-    out_dir, start = studyfile.output_folder(out_dir), time.perf_counter()
+    start = time.perf_counter()
+    studyfile.check_outputs(out_dir, study["name"], _OUTPUTS)
     summary, data, table, result = _convergence(study, progress)
     from .cablefile import figure_title
 
