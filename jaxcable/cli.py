@@ -7,9 +7,14 @@ JSON schema of ``jaxcable modes --json`` (one object on stdout)::
                   "horizontal_tension_n": float, "converged": bool,
                   "modes": [{"frequency_hz": float, "damped_frequency_hz": float,
                              "undamped_frequency_hz": float, "damping_ratio": float,
-                             "kind": "symmetric" | "antisymmetric"}, ...]}, ...]}
+                             "kind": "symmetric" | "antisymmetric"}
+                            | {"frequency_hz": null, "status": "overdamped" | "not_found" | "not_converged",
+                               "reason": str}, ...]}, ...],
+     "failed": int, "unresolved_modes": int, "warnings": [str, ...]}
 
-``modes`` holds the ``--count`` lowest transverse cable modes in ascending frequency.
+``modes`` holds the ``--count`` lowest transverse cable modes in ascending frequency; a mode without
+values says why.  Exit codes: 0 done, 1 some tension or mode failed, 2 bad input (one line on stderr,
+nothing computed or written), 130 / 143 interrupted by SIGINT / SIGTERM (`runtime.interrupts`).
 
 JSON of ``jaxcable sweep FILE --json``: ``{"study", "name", "files": {"csv", "json", "png"},
 "wall_time_s", ...}`` plus the study's key numbers — tension sweep: ``configurations``, ``failed``,
@@ -75,7 +80,7 @@ def _cable_file_from(args):
     fields = {field: getattr(args, attr) for _, attr, field, _ in _FIELD_OPTIONS}
     if args.no_gravity:
         fields["gravity_m_s2"] = 0.0
-    return with_overrides(base, **fields)
+    return with_overrides(base, {field: flag for flag, _, field, _ in _FIELD_OPTIONS}, **fields)
 
 
 def _end_condition(args) -> str:
@@ -120,10 +125,11 @@ def _modes_command(args) -> dict:
     import numpy as np
 
     from .analyses.solve import solve_modes
+    from .analyses.sweeps import equilibrium_failure
     from .analyses.theory import continuum_curves
     from .io.cablefile import cable_record, figure_title
     from .physics.model import discretise
-    from .solvers.modal import KIND_NAMES, joint_shapes
+    from .solvers.modal import KIND_NAMES, MODE_STATUS, MODE_STATUS_NAMES, joint_shapes
 
     cable_file = _cable_file_from(args)
     cable = cable_file.cable
@@ -143,8 +149,7 @@ def _modes_command(args) -> dict:
         eq, md = res.equilibrium, res.modes
         result = {"tension_n": float(reading), "cable_tension_n": tension, "converged": bool(eq.converged)}
         if not result["converged"]:
-            result["reason"] = (f"the equilibrium (Newton on the load-cell tension) did not converge in "
-                                f"{int(eq.steps)} steps")
+            result["reason"] = equilibrium_failure(eq.steps)
             out["results"].append(result)
             continue
         kinds = [KIND_NAMES[int(k)] for k in np.asarray(md.kind)]
@@ -156,10 +161,14 @@ def _modes_command(args) -> dict:
              "undamped_frequency_hz": _float(md.undamped_frequency_hz[i]),
              "damping_ratio": _float(md.damping_ratio[i]), "kind": kinds[i]}
             if bool(md.valid[i]) else
-            {"mode": i + 1, "frequency_hz": None, "kind": None,
-             "reason": "not resolved: the damped pole could not be refined (overdamped or no such mode)"}
+            {"mode": i + 1, "frequency_hz": None, "kind": None, "status": MODE_STATUS_NAMES[int(md.status[i])],
+             "reason": MODE_STATUS[int(md.status[i])]}
             for i in range(args.count)
         ]
+        unresolved = sum(m["frequency_hz"] is None for m in result["modes"])
+        if unresolved:
+            out["warnings"].append(f"at --tension={reading:g} N {unresolved} of the {args.count} modes asked for "
+                                   "have no values (see each mode's reason)")
         warning = _stretch_warning(result["stretch_m"], span, reading)
         if warning:
             out["warnings"].append(warning)
@@ -176,6 +185,7 @@ def _modes_command(args) -> dict:
                                 cable, float(eq.horizontal_tension_n), n_sym, max(args.count - n_sym, 1))})
         out["results"].append(result)
     out["failed"] = sum(not r["converged"] for r in out["results"])
+    out["unresolved_modes"] = sum(m["frequency_hz"] is None for r in out["results"] for m in r.get("modes", []))
     if args.plot and figures:
         from .io.plot import plot_mode_shapes
 
@@ -201,6 +211,10 @@ def _sweep_command(args) -> dict:
         from .io.cablefile import study_cable
 
         study["cable_file"], _ = study_cable(study["top"], Path(args.study), args.cable)
+    if args.max_configurations is not None:
+        if args.max_configurations < 1:
+            raise CliError(f"--max-configurations={args.max_configurations!r} is invalid: it must be >= 1")
+        study["max_configurations"] = args.max_configurations
     quiet = args.json or args.quiet
     out_dir = _make_folder(args.out or ".")
     progress = None if quiet else progress_bar(f"{study['study']} {study['name']}")
@@ -304,8 +318,6 @@ def _progress(args):
 def _simulate_command(args) -> dict:
     from .io.experiment_report import run_simulate
 
-    if args.csv and not os.path.isdir(os.path.dirname(os.path.abspath(args.csv))):
-        raise CliError(f"--csv={args.csv!r}: its folder does not exist")
     cable_file, tension, excitation, description = _experiment_options(args)
     out = run_simulate(cable_file.cable, tension, args.segments, excitation, description, _rig(args), args.linear,
                        args.integrator, args.plot, args.csv, _progress(args),
@@ -362,23 +374,31 @@ def _print_modaltest(out: dict) -> None:
         print(f"  wrote plot: {out['plot']}")
 
 
+def _cell(value, spec: str) -> str:
+    """``value`` formatted with ``spec``, or ``-`` right-aligned to its width when there is none."""
+    return "-".rjust(int(spec.split(".")[0])) if value is None else format(value, spec)
+
+
 def _print_sweep(out: dict) -> None:
     print(f"{out['study']} '{out['name']}' done in {out['wall_time_s']:.1f} s")
     if out["study"] == "tension_sweep":
         crossover = out["crossover_tension_n"]
         print(f"  {out['configurations']} tensions ({out['failed']} failed), n = {out['segment_count']}, "
-              f"lowest MAC between neighbours {out['min_mac']:.3f}, first symmetric / antisymmetric crossover "
+              f"lowest MAC between neighbours {_cell(out['min_mac'], '.3f').strip()}, first symmetric / "
+              "antisymmetric crossover "
               f"{'none' if crossover is None else f'at {crossover:.1f} N'}")
         print(f"  {'mode':<18} {'lowest [Hz]':>11} {'highest [Hz]':>12}")
         for name, (low, high) in out["frequency_range_hz"].items():
-            print(f"  {name:<18} {low:>11.4f} {high:>12.4f}")
+            print(f"  {name:<18} {_cell(low, '11.4f')} {_cell(high, '12.4f')}")
+        for failure in out["failures"]:
+            print(f"  failed at {failure['tension_n']:g} N: {failure['reason']}")
     else:
         print(f"  n = {', '.join(str(n) for n in out['segment_counts'])} ({out['failed']} failed); accuracy "
               f"{out['accuracy']:g}")
         print(f"  {'mode':>4} {'extrapolated [Hz]':>17} {'observed order':>14} {'segments needed':>15}")
         for i, (f, p, n) in enumerate(zip(out["extrapolated_hz"], out["observed_order"], out["required_segments"],
                                           strict=True), 1):
-            print(f"  {i:>4} {f:>17.6f} {p:>14.3f} {'-' if n is None else n:>15}")
+            print(f"  {i:>4} {_cell(f, '17.6f')} {_cell(p, '14.3f')} {'-' if n is None else n:>15}")
     for kind, path in out["files"].items():
         print(f"  wrote {kind}: {path}")
 
@@ -442,6 +462,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", metavar="DIR", help="folder for the CSV, JSON and PNG outputs (default .)")
     p.add_argument("--cable", metavar="NAME|FILE", help="the cable instead of the study's cable_file "
                                                           "(its [cable] fields still apply)")
+    p.add_argument("--max-configurations", type=int, metavar="N",
+                   help="refuse a tension sweep of more than N configurations (default: the study's "
+                        "max_configurations, 100000)")
     p.add_argument("--json", action="store_true", help="print one JSON object (files and key numbers)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(run=_sweep_command, show=_print_sweep)
@@ -501,18 +524,29 @@ def main(argv: list[str] | None = None) -> int:
         args = parser.parse_args(argv)
     except SystemExit as exc:  # argparse already printed a one-line usage error
         return 0 if exc.code == 0 else 2
-    if getattr(args, "plot", None):
-        folder = os.path.dirname(os.path.abspath(args.plot))
-        if not os.path.isdir(folder):
-            print(f"jaxcable: error: --plot={args.plot!r}: folder {folder!r} does not exist", file=sys.stderr)
-            return 2
-    import jax
+    from .runtime.interrupts import handle_interrupts
 
-    jax.config.update("jax_enable_x64", True)
+    with handle_interrupts():
+        return _run(args)
+
+
+def _run(args) -> int:
+    from .io.files import check_writable
+
     try:
+        for flag in ("plot", "csv"):
+            if getattr(args, flag, None):
+                check_writable(getattr(args, flag), f"--{flag}")
+        import jax
+
+        jax.config.update("jax_enable_x64", True)
         out = args.run(args)
     except (ValueError, CliError, TypeError) as exc:
         print(f"jaxcable: error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # a write that the up-front checks could not foresee (a full disk)
+        print(f"jaxcable: error: {exc.strerror or exc}{f': {exc.filename!r}' if exc.filename else ''}",
+              file=sys.stderr)
         return 2
     try:
         if args.json:
@@ -529,7 +563,7 @@ def main(argv: list[str] | None = None) -> int:
         os.dup2(devnull, sys.stdout.fileno())  # so that the interpreter's last flush finds no broken pipe
         os.close(devnull)
         return 141
-    return 1 if out.get("failed") else 0
+    return 1 if out.get("failed") or out.get("unresolved_modes") else 0
 
 
 if __name__ == "__main__":

@@ -188,3 +188,56 @@ def test_mass_proportional_damping_gives_alpha_over_two_omega():
     translational = np.sum(m[:, :2] * u[..., :2] ** 2, axis=(1, 2)) / np.sum(m * u**2, axis=(1, 2))
     assert np.all(translational < 1.0) and np.all(translational > 0.95)
     np.testing.assert_allclose(np.asarray(res.modes.damping_ratio), alpha * translational / (2 * omega), rtol=1e-3)
+
+
+def test_at_the_crossover_the_modes_stay_ascending_labelled_and_valid():
+    """Damped, exactly at the symmetric / antisymmetric crossover T* (where the computed undamped pair is
+    an arbitrary mixture of the two modes) and 1e-7 N to either side: both modes are resolved, one of each
+    symmetry, in ascending frequency, and their values continue smoothly through T*."""
+    from scipy.optimize import brentq
+
+    cable = Cable(axial_damping_n_s=4.77, bending_damping_n_m2_s=2.8e-3, mass_damping_1_s=0.47)
+
+    def gap(tension):
+        md = solve_modes(cable, tension, 30, count=2).modes
+        f, kind = np.asarray(md.undamped_frequency_hz), np.asarray(md.kind)
+        return f[kind == SYMMETRIC][0] - f[kind == ANTISYMMETRIC][0]
+
+    crossover = brentq(gap, 220.0, 236.0, xtol=1e-12)
+    rows = []
+    for tension in crossover + 1e-7 * np.arange(-4, 5):
+        md = solve_modes(cable, tension, 30, count=2).modes
+        assert np.all(np.asarray(md.valid)), tension
+        f = np.asarray(md.frequency_hz)
+        assert f[0] <= f[1] and sorted(np.asarray(md.kind).tolist()) == [SYMMETRIC, ANTISYMMETRIC]
+        by_kind = dict(zip(np.asarray(md.kind).tolist(), zip(f, np.asarray(md.damping_ratio), strict=True),
+                           strict=True))
+        rows.append([*by_kind[SYMMETRIC], *by_kind[ANTISYMMETRIC]])
+    rows = np.asarray(rows)
+    # each mode's frequency and damping ratio move by round-off-sized steps, monotonically, through T*
+    steps = np.diff(rows, axis=0)
+    assert np.all(np.abs(steps) < 1e-7 * np.abs(rows[1:]))
+    assert np.all(np.sign(steps[:, 0]) == np.sign(steps[0, 0])) and np.all(np.sign(steps[:, 2]) == np.sign(steps[0, 2]))
+
+
+def test_an_overdamped_mode_is_reported_per_mode_and_the_count_is_kept():
+    """Mass-proportional damping alpha = 100 1/s gives zeta = alpha / (2 omega): > 1 for the first mode at
+    300 N (~5 Hz), < 1 for the next three.  Four modes come back: three resolved (ascending, zeta as the
+    formula) and one marked overdamped with its reason."""
+    from jaxcable.solvers.modal import MODE_OVERDAMPED, MODE_RESOLVED, MODE_STATUS
+
+    alpha = 100.0
+    res = solve_modes(Cable(mass_damping_1_s=alpha), 300.0, 20, count=4)
+    undamped = solve_modes(Cable(), 300.0, 20, count=4).modes
+    omega = 2 * np.pi * np.asarray(undamped.undamped_frequency_hz)
+    md = res.modes
+    status = np.asarray(md.status).tolist()
+    assert status == [MODE_RESOLVED] * 3 + [MODE_OVERDAMPED] and "overdamped" in MODE_STATUS[MODE_OVERDAMPED]
+    assert alpha / (2 * omega[0]) > 1 > alpha / (2 * omega[1])
+    # zeta = alpha / (2 omega) times the translational share of the modal mass, as in the test above
+    m = np.asarray(mass_diagonal(Cable(), discretise(20)))
+    u = np.asarray(undamped.shapes)
+    translational = np.sum(m[:, :2] * u[..., :2] ** 2, axis=(1, 2)) / np.sum(m * u**2, axis=(1, 2))
+    np.testing.assert_allclose(np.asarray(md.damping_ratio)[:3], alpha * translational[1:] / (2 * omega[1:]),
+                               rtol=0.01)
+    assert np.all(np.diff(np.asarray(md.frequency_hz)[:3]) > 0)

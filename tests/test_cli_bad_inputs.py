@@ -1,0 +1,125 @@
+"""Every bad input of issue 14 through the ``jaxcable`` command, in-process: exit code 2, exactly one stderr
+line that starts ``jaxcable: error:`` and names the parameter, no traceback, nothing printed on stdout,
+and no file left anywhere under the working folder.  Each is refused before anything is computed: every
+compiled entry point of jaxcable is replaced by one that fails the test, so the table compiles nothing."""
+
+import os
+
+import pytest
+
+_NON_UTF8 = b"\xff\xfetension_n,measured_hz\n350,5.3\n"
+
+# (name, argv with {in} for the input folder, input files {name: bytes}, a substring of the message)
+CASES = [
+    # outputs that cannot be written, refused before computing
+    ("plot folder missing", ["modes", "--plot", "{in}/nope/x.png"], {}, "--plot="),
+    ("plot is a folder", ["modes", "--plot", "{in}"], {}, "is a folder"),
+    ("csv is a folder", ["simulate", "--csv", "{in}"], {}, "--csv="),
+    ("out is a file", ["sweep", "{in}/s.toml", "--out", "{in}/s.toml"], {"s.toml": b'study = "tension_sweep"\n'},
+     "--out="),
+    ("calibrate out is a file", ["calibrate", "--out", "{in}/f"], {"f": b""}, "--out="),
+    ("sweep output name is a folder", ["sweep", "{in}/s.toml", "--out", "{in}"],
+     {"s.toml": b'study = "tension_sweep"\nname = "d"\n', "d.csv/x": b""}, "out='{in}/d.csv' is invalid"),
+    # sizes nobody bounded: estimated before compiling (limit 1 GB, see the fixture)
+    ("simulate duration", ["simulate", "--duration", "1e6"], {}, "duration_s=1000000.0"),
+    ("simulate sample rate", ["simulate", "--sample-rate", "1e9"], {}, "sample_rate_hz=1000000000.0"),
+    ("modaltest duration", ["modaltest", "--duration", "1e5"], {}, "duration_s=100000.0"),
+    ("modes segments", ["modes", "--segments", "200000", "--count", "3"], {}, "segment_count=200000"),
+    ("calibration segments", ["calibrate", "{in}/c.toml"],
+     {"c.toml": b'study = "calibration"\nsegment_count = 100000\n'}, "segment_count=100000"),
+    ("sweep size", ["sweep", "{in}/s.toml"],
+     {"s.toml": b'study = "tension_sweep"\n[sweep]\ntension_n = {start = 50.0, stop = 500.0, count = 1000000}\n'},
+     "max_configurations"),
+    ("sweep size flag", ["sweep", "{in}/s.toml", "--max-configurations", "10"],
+     {"s.toml": b'study = "tension_sweep"\n[sweep]\ntension_n = {start = 50.0, stop = 500.0, count = 11}\n'},
+     "max_configurations = 10"),
+    ("max configurations zero", ["sweep", "{in}/s.toml", "--max-configurations", "0"],
+     {"s.toml": b'study = "tension_sweep"\n'}, "--max-configurations=0"),
+    ("pulse longer than the record", ["simulate", "--pulse-duration", "1e3"], {}, "pulse"),
+    ("one segment", ["simulate", "--segments", "1"], {}, "segment_count=1"),
+    # files that are not UTF-8, or malformed
+    ("study not UTF-8", ["sweep", "{in}/s.toml"], {"s.toml": b"\xff\xfe"}, "must be UTF-8"),
+    ("cable file not UTF-8", ["modes", "--cable", "{in}/c.cable.toml"], {"c.cable.toml": b"\xff"}, "must be UTF-8"),
+    ("data not UTF-8", ["calibrate", "--data", "{in}/m.csv"], {"m.csv": _NON_UTF8}, "must be UTF-8"),
+    ("data extra field", ["calibrate", "--data", "{in}/m.csv"],
+     {"m.csv": b"tension_n,measured_hz\n350,5.3\n350,10.2,99\n"}, "line 3 has 3 fields, the header has 2"),
+    ("data short row", ["calibrate", "--data", "{in}/m.csv"],
+     {"m.csv": b"tension_n,measured_hz,mode\n350,5.3,1\n350,10.2\n"}, "line 3 has 2 fields"),
+    ("data duplicate rows", ["calibrate", "--data", "{in}/m.csv"],
+     {"m.csv": b"tension_n,measured_hz\n350,5.3\n350,10.2\n350,5.3\n"}, "records 1 and 3"),
+    ("data duplicate ranks", ["calibrate", "--data", "{in}/m.csv"],
+     {"m.csv": b"tension_n,measured_hz,mode\n350,5.3,1\n350,10.2,1\n"}, "both mode 1"),
+    # TOML values of the wrong type
+    ("weights not a table", ["calibrate", "{in}/c.toml"], {"c.toml": b'study = "calibration"\nweights = 3\n'},
+     "weights=3"),
+    ("weight not a number", ["calibrate", "{in}/c.toml"],
+     {"c.toml": b'study = "calibration"\n[weights]\nfrequency = "x"\n'}, "weights.frequency='x'"),
+    ("cable field not a number", ["sweep", "{in}/s.toml"],
+     {"s.toml": b'study = "tension_sweep"\n[cable]\nspan_m = "abc"\n'}, "cable.span_m='abc'"),
+    # study names: plain file names
+    ("name with a folder", ["sweep", "{in}/s.toml"], {"s.toml": b'study = "tension_sweep"\nname = "sub/x"\n'},
+     "name='sub/x'"),
+    ("name escaping", ["sweep", "{in}/s.toml"], {"s.toml": b'study = "tension_sweep"\nname = "../escaped"\n'},
+     "name='../escaped'"),
+    ("name empty", ["sweep", "{in}/s.toml"], {"s.toml": b'study = "tension_sweep"\nname = ""\n'}, "name=''"),
+    ("name a number", ["sweep", "{in}/s.toml"], {"s.toml": b'study = "tension_sweep"\nname = 5\n'}, "name=5"),
+    # physically absurd but finite values, named
+    ("EA beyond any material", ["modes", "--ea", "1e300"], {}, "--ea=1e+300"),
+    ("EI beyond any material", ["modes", "--ei", "1e12"], {}, "--ei=1000000000000.0"),
+    ("axial damper beyond any material", ["modes", "--axial-damping", "1e12"], {}, "--axial-damping="),
+    ("study damper beyond any material", ["sweep", "{in}/s.toml"],
+     {"s.toml": b'study = "tension_sweep"\n[cable]\naxial_damping_n_s = 1e300\n'}, "cable.axial_damping_n_s="),
+    ("cable file beyond any material", ["modes", "--cable", "{in}/c.cable.toml"],
+     {"c.cable.toml": b'format = "jaxcable-cable/1"\n[cable]\naxial_stiffness_n = 1e300\n'},
+     "cable.axial_stiffness_n="),
+    ("hammer beyond the elastic range", ["simulate", "--peak", "1e12"], {}, "peak_n=1000000000000.0"),
+    ("impulse beyond the elastic range", ["simulate", "--impulse", "1e9"], {}, "impulse_n_s="),
+    ("weight beyond the elastic range", ["simulate", "--release-mass", "1e6"], {}, "release_mass_kg=1000000.0"),
+    # values the parser already refuses (kept closed)
+    ("negative tension", ["modes", "--tension", "-5"], {}, "--tension=-5.0"),
+    ("tension not a number", ["modes", "--tension", "abc"], {}, "--tension"),
+    ("count zero", ["modes", "--count", "0"], {}, "--count=0"),
+    ("unknown cable", ["modes", "--cable", "nosuch"], {}, "--cable='nosuch'"),
+    ("nan ea", ["modes", "--ea", "nan"], {}, "--ea=nan"),
+]
+
+
+@pytest.fixture
+def workdir(tmp_path, monkeypatch, no_computation):
+    """An empty working folder (the command's default output folder) and a separate input folder."""
+    work, inputs = tmp_path / "work", tmp_path / "inputs"
+    work.mkdir()
+    inputs.mkdir()
+    monkeypatch.chdir(work)
+    monkeypatch.setenv("JAXCABLE_MEMORY_LIMIT_BYTES", "1e9")
+    return work, inputs
+
+
+def _listing(folder):
+    return sorted(os.path.relpath(os.path.join(root, name), folder)
+                  for root, dirs, files in os.walk(folder) for name in dirs + files)
+
+
+@pytest.mark.parametrize("name, argv, files, message", CASES, ids=[c[0] for c in CASES])
+def test_bad_input_is_one_line_exit_2_and_nothing_written(name, argv, files, message, workdir, cli):
+    work, inputs = workdir
+    for relative, content in files.items():
+        (inputs / relative).parent.mkdir(parents=True, exist_ok=True)
+        (inputs / relative).write_bytes(content)
+    before = _listing(inputs)
+    code, out, err = cli(*[a.replace("{in}", str(inputs)) for a in argv])
+    assert code == 2, (err, out)
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("jaxcable: error:") and "Traceback" not in err, err
+    assert message.replace("{in}", str(inputs)) in lines[0], lines[0]
+    assert out == ""
+    assert _listing(work) == [] and _listing(inputs) == before
+
+
+def test_a_byte_order_mark_is_accepted(tmp_path):
+    import jaxcable as jc
+
+    path = tmp_path / "m.csv"
+    path.write_bytes("tension_n,measured_hz\n350,5.3\n".encode("utf-8-sig"))
+    data = jc.load_modal_data(path)
+    assert data.tension_n.tolist() == [350.0] and data.measured_hz.tolist() == [5.3]
