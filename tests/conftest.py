@@ -60,6 +60,17 @@ def pytest_configure(config):
     jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
 
 
+#: The modules that take longest run first: pytest-xdist hands out whole modules in collection order, and a
+#: long module handed out last keeps one worker busy while the other idles (test_outliers' one test alone
+#: takes ~140 s).  Measured on 2 cores: 9 min 06 s in alphabetical order, 8 min 19 s in this one.
+_SLOW_FIRST = ("test_outliers.py", "test_dynamics.py", "test_sweeps.py", "test_cli_options.py", "test_calibrate.py")
+
+
+def pytest_collection_modifyitems(session, config, items):
+    rank = {name: i for i, name in enumerate(_SLOW_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # stable: the rest keep their order
+
+
 #: Clear once a worker maps more regions than this: one module maps at most ~20,000 (test_dynamics), so
 #: the next one always fits under the kernel's default limit of 65,530.
 _MAP_BUDGET = 30_000
