@@ -277,18 +277,25 @@ def _separate_near_doubles(lin: Linearisation, omega2, shapes, disc: Discretisat
     size = disc.size
     width = shapes.shape[1]
     gap = jax.lax.stop_gradient(omega2)
+    shapes = jax.lax.stop_gradient(shapes)
+    # the rotations act on the small (width x width) mirror matrix and accumulate in R; the shapes are
+    # turned once at the end (R is exactly the identity, and the shapes unchanged, when no pair is near)
+    mirror = shapes.T @ (jax.lax.stop_gradient(lin.mass)[:, None] * _mirror(shapes, disc))
 
-    def rotate(k, x):
-        pair = jax.lax.dynamic_slice_in_dim(x, k, 2, axis=1)
-        s = pair.T @ (lin.mass[:, None] * _mirror(pair, disc))
+    def rotate(k, carry):
+        mirror, turn = carry
+        pair = jax.lax.dynamic_slice(mirror, (k, k), (2, 2))
         w2 = jax.lax.dynamic_slice_in_dim(gap, k, 2)
         near = jnp.abs(w2[1] - w2[0]) <= _NEAR_DOUBLE_RTOL * jnp.abs(w2).max()
-        angle = jnp.where(near & (s[0, 1] != 0.0), 0.5 * jnp.arctan2(2.0 * s[0, 1], s[0, 0] - s[1, 1]), 0.0)
+        angle = jnp.where(near & (pair[0, 1] != 0.0), 0.5 * jnp.arctan2(2.0 * pair[0, 1], pair[0, 0] - pair[1, 1]),
+                          0.0)
         cos, sin = jnp.cos(angle), jnp.sin(angle)
-        rotated = jnp.stack([cos * pair[:, 0] + sin * pair[:, 1], -sin * pair[:, 0] + cos * pair[:, 1]], axis=1)
-        return jax.lax.dynamic_update_slice_in_dim(x, rotated, k, axis=1)
+        givens = jax.lax.dynamic_update_slice(jnp.eye(width), jnp.stack([jnp.stack([cos, -sin]),
+                                                                         jnp.stack([sin, cos])]), (k, k))
+        return givens.T @ mirror @ givens, turn @ givens
 
-    shapes = jax.lax.stop_gradient(jax.lax.fori_loop(0, width - 1, rotate, jax.lax.stop_gradient(shapes)))
+    _, turn = jax.lax.fori_loop(0, width - 1, rotate, (mirror, jnp.eye(width)))
+    shapes = shapes @ turn
     stiffness_shapes = block_matvec(lin.stiffness_blocks, shapes.reshape(size, 3, width)).reshape(3 * size, -1)
     rayleigh = jnp.sum(shapes * stiffness_shapes, axis=0) / jnp.sum(lin.mass[:, None] * shapes**2, axis=0)
     return rayleigh, shapes
