@@ -123,3 +123,21 @@ def test_a_byte_order_mark_is_accepted(tmp_path):
     path.write_bytes("tension_n,measured_hz\n350,5.3\n".encode("utf-8-sig"))
     data = jc.load_modal_data(path)
     assert data.tension_n.tolist() == [350.0] and data.measured_hz.tolist() == [5.3]
+
+
+def test_overdamped_modes_are_reported_per_mode_with_exit_1(cli):
+    """`modes --mass-damping 1e6` (zeta = alpha / 2 omega ~ 1e4): every mode asked for comes back, marked
+    overdamped with its reason, counted, warned about, and the exit code is 1 (it used to be 0 with
+    ``"modes": []``)."""
+    import json
+
+    code, out, err = cli("modes", "--tension", "200", "--segments", "8", "--count", "2", "--mass-damping", "1e6",
+                         "--json")
+    assert code == 1
+    result = json.loads(out)
+    modes = result["results"][0]["modes"]
+    assert [m["status"] for m in modes] == ["overdamped", "overdamped"] and all("at least 1" in m["reason"]
+                                                                                 for m in modes)
+    assert result["unresolved_modes"] == 2 and result["failed"] == 0
+    assert err.strip().splitlines() == ["jaxcable: warning: at --tension=200 N 2 of the 2 modes asked for have no "
+                                        "values (see each mode's reason)"]

@@ -108,3 +108,45 @@ def test_each_command_points_to_the_other_for_the_wrong_study_kind(tmp_path):
         load_study(write(tmp_path, 'study = "calibration"\ndata = "table3"\n'))
     with pytest.raises(ValueError, match="jaxcable sweep"):
         load_calibration_study(write(tmp_path, SMALL_SWEEP))
+
+
+def test_a_sweep_where_every_configuration_fails_says_why_without_warnings(tmp_path, cli):
+    """Mass damping 1e6 1/s overdamps every mode at every tension (the program of SMALL_SWEEP, other
+    values): exit 1, each tension's reason in the CSV, JSON and summary, None where no range exists, a
+    figure that says so, and no numpy or matplotlib warning."""
+    import warnings
+
+    study = write(tmp_path, SMALL_SWEEP.replace("gravity_m_s2 = 9.81", "mass_damping_1_s = 1e6"))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        code, out, err = cli("sweep", study, "--out", tmp_path, "--json")
+    assert code == 1, err
+    summary = json.loads(out)
+    assert summary["failed"] == 9 and summary["min_mac"] is None
+    assert all(low is None and high is None for low, high in summary["frequency_range_hz"].values())
+    assert len(summary["failures"]) == 5 and all("overdamped" in f["reason"] for f in summary["failures"])
+    document = json.loads((tmp_path / "small.json").read_text())
+    assert all(r.startswith("modes 1, 2, 3: overdamped") for r in document["results"]["reason"])
+    assert (tmp_path / "small.png").stat().st_size > 10_000 and "reason" in (tmp_path / "small.csv").read_text()
+
+
+def test_the_progress_bar_estimates_the_time_left():
+    """From the first chunk (compilation included) until a second has run, then from the later chunks."""
+    import io
+
+    from jaxcable.analyses.sweeps import progress_bar
+
+    now = [0.0]
+    stream = io.StringIO()
+    show = progress_bar("study", stream, clock=lambda: now[0])
+    show(0, 100)
+    now[0] = 10.0
+    show(10, 100)  # the first chunk took 10 s: 90 left at 1 per second
+    now[0] = 11.0
+    show(20, 100)  # later chunks run at 10 per second: 80 left, 8 s
+    now[0] = 12.0
+    show(100, 100)
+    frames = stream.getvalue().split("\r")[1:]
+    assert frames[0].endswith(" 0/100 0 s")  # started: no estimate yet
+    assert frames[1].endswith("10/100 10 s, ~90 s left") and frames[2].endswith("20/100 11 s, ~8 s left")
+    assert frames[3].endswith("100/100 12 s\n")

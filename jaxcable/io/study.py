@@ -151,7 +151,8 @@ def _tension_sweep(study: dict, progress):
     eq = result.equilibrium
     f, kind, mac = (np.asarray(a) for a in (tracked.frequency_hz, tracked.kind, tracked.mac))
     zeta, ok = np.asarray(tracked.damping_ratio), np.asarray(result.ok)
-    f, zeta = np.where(ok[:, None], f, np.nan), np.where(ok[:, None], zeta, np.nan)
+    # a failed configuration's numbers are not to be used: not in the table, the ranges or the MAC
+    f, zeta, mac = (np.where(ok[:, None], a, np.nan) for a in (f, zeta, mac))
     names = [f"{KIND_NAMES[k]}_{(kind[0, :j + 1] == k).sum()}" for j, k in enumerate(kind[0])]
     reasons = configuration_reasons(result)
     header = ["tension_n", "ok", "reason", "stretch_m", "sag_m", "horizontal_tension_n"]
