@@ -68,6 +68,11 @@ from .analyses.identify import (
     stabilisation as stabilisation,
 )
 from .analyses.measurements import ModalData as ModalData, load_modal_data as load_modal_data, table3 as table3
+from .analyses.montecarlo import (
+    Distribution as Distribution,
+    sample_parameters as sample_parameters,
+    summary_statistics as summary_statistics,
+)
 from .analyses.outliers import OutlierSet as OutlierSet, calibrate_with_outliers as calibrate_with_outliers
 from .analyses.solve import (
     ModalResult as ModalResult,
@@ -93,6 +98,7 @@ from .io.cablefile import (
     cable_file_text as cable_file_text,
     read_cable_file as read_cable_file,
 )
+from .io.montecarlo_study import open_monte_carlo_results as open_monte_carlo_results
 from .physics.cable import (
     DEFAULT_POISSON_RATIO as DEFAULT_POISSON_RATIO,
     DEFAULT_SHEAR_COEFFICIENT as DEFAULT_SHEAR_COEFFICIENT,

@@ -215,6 +215,7 @@ def _sweep_command(args) -> dict:
         if args.max_configurations < 1:
             raise CliError(f"--max-configurations={args.max_configurations!r} is invalid: it must be >= 1")
         study["max_configurations"] = args.max_configurations
+    study["overwrite"] = args.overwrite
     quiet = args.json or args.quiet
     out_dir = _make_folder(args.out or ".")
     progress = None if quiet else progress_bar(f"{study['study']} {study['name']}")
@@ -381,6 +382,22 @@ def _cell(value, spec: str) -> str:
 
 def _print_sweep(out: dict) -> None:
     print(f"{out['study']} '{out['name']}' done in {out['wall_time_s']:.1f} s")
+    if out["study"] == "monte_carlo":
+        print(f"  {out['samples']} samples ({out['failed']} failed), {out['computed_chunks']} of {out['chunks']} "
+              "chunks computed now (the rest were in the store)")
+        print(f"  {'mode':>4} {'mean [Hz]':>10} {'std [Hz]':>9} {'5 %':>8} {'95 %':>8}  strongest rank correlation")
+        for m in out["modes"]:
+            if m["mean_hz"] is None:
+                print(f"  {m['mode']:>4} {'-':>10}")
+                continue
+            name, rho = max(((k, v) for k, v in m["spearman"].items() if v is not None), key=lambda kv: abs(kv[1]),
+                            default=("-", float("nan")))
+            std = m["std_hz"] if m["std_hz"] is not None else float("nan")
+            print(f"  {m['mode']:>4} {m['mean_hz']:>10.4f} {std:>9.4f} {m['quantiles_hz'][0]:>8.4f} "
+                  f"{m['quantiles_hz'][-1]:>8.4f}  {name} ({rho:+.2f})")
+        for kind, path in out["files"].items():
+            print(f"  wrote {kind}: {path}")
+        return
     if out["study"] == "tension_sweep":
         crossover = out["crossover_tension_n"]
         print(f"  {out['configurations']} tensions ({out['failed']} failed), n = {out['segment_count']}, "
@@ -465,6 +482,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--max-configurations", type=int, metavar="N",
                    help="refuse a tension sweep of more than N configurations (default: the study's "
                         "max_configurations, 100000)")
+    p.add_argument("--overwrite", action="store_true",
+                   help="a Monte Carlo study: replace a store that holds another study (default: refuse)")
     p.add_argument("--json", action="store_true", help="print one JSON object (files and key numbers)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(run=_sweep_command, show=_print_sweep)

@@ -8,6 +8,8 @@ import os
 import pytest
 
 _NON_UTF8 = b"\xff\xfetension_n,measured_hz\n350,5.3\n"
+_MC = b'study = "monte_carlo"\n[monte_carlo]\nsamples = 10\n'
+_TENSION = b'[parameters.tension_n]\ndistribution = "normal"\nmean = 350.0\nstd = 7.0\n'
 
 # (name, argv with {in} for the input folder, input files {name: bytes}, a substring of the message)
 CASES = [
@@ -75,6 +77,27 @@ CASES = [
     ("hammer beyond the elastic range", ["simulate", "--peak", "1e12"], {}, "peak_n=1000000000000.0"),
     ("impulse beyond the elastic range", ["simulate", "--impulse", "1e9"], {}, "impulse_n_s="),
     ("weight beyond the elastic range", ["simulate", "--release-mass", "1e6"], {}, "release_mass_kg=1000000.0"),
+    # Monte Carlo study files
+    ("mc unknown distribution", ["sweep", "{in}/m.toml"],
+     {"m.toml": _MC + b'[parameters.tension_n]\ndistribution = "cauchy"\n'},
+     "parameters.tension_n.distribution='cauchy'"),
+    ("mc negative std", ["sweep", "{in}/m.toml"],
+     {"m.toml": _MC + b'[parameters.tension_n]\ndistribution = "normal"\nmean = 350.0\nstd = -1.0\n'},
+     "parameters.tension_n.std=-1.0"),
+    ("mc bounds reversed", ["sweep", "{in}/m.toml"],
+     {"m.toml": _MC + b'[parameters.bending_stiffness_n_m2]\ndistribution = "uniform"\nlow = 0.6\nhigh = 0.4\n'},
+     "parameters.bending_stiffness_n_m2.low=0.6"),
+    ("mc zero samples", ["sweep", "{in}/m.toml"],
+     {"m.toml": _MC.replace(b"samples = 10", b"samples = 0") + _TENSION}, "monte_carlo.samples=0"),
+    ("mc no samples", ["sweep", "{in}/m.toml"],
+     {"m.toml": _MC.replace(b"samples = 10\n", b"") + _TENSION}, "monte_carlo.samples is missing"),
+    ("mc negative values", ["sweep", "{in}/m.toml"],
+     {"m.toml": _MC + b'[parameters.axial_stiffness_n]\ndistribution = "normal"\nmean = 1e5\nstd = 5e4\n'},
+     "parameters.axial_stiffness_n is invalid"),
+    ("mc unknown parameter", ["sweep", "{in}/m.toml"],
+     {"m.toml": _MC + b'[parameters.colour]\ndistribution = "uniform"\nlow = 0.0\nhigh = 1.0\n'},
+     "parameters.colour is an unknown key"),
+    ("mc no parameters", ["sweep", "{in}/m.toml"], {"m.toml": _MC}, "parameters is missing"),
     # values the parser already refuses (kept closed)
     ("negative tension", ["modes", "--tension", "-5"], {}, "--tension=-5.0"),
     ("tension not a number", ["modes", "--tension", "abc"], {}, "--tension"),

@@ -96,7 +96,7 @@ def test_progress_bar_on_stderr_unless_quiet(tmp_path, capsys):
 
 
 def test_shipped_study_files_load():
-    for name in ("tension_sweep", "convergence"):
+    for name in ("tension_sweep", "convergence", "monte_carlo"):
         study = load_study(Path(__file__).resolve().parents[1] / "sweeps" / f"{name}.toml")
         assert study["study"] == name
 

@@ -316,3 +316,38 @@ def stabilisation_png(diagram, identified, model_rows: list[dict], tones=(), tit
     _legend_outside(ax, x=1.1)
     fig.tight_layout()
     return figure_bytes(fig)
+
+
+def monte_carlo_png(parameters: dict, frequency_hz, ok, summary: dict, title: str = "") -> bytes:
+    """A Monte Carlo study: a histogram of each mode's frequency over the ok samples (mean and 5-95 %
+    marked) and, per mode, the Spearman rank correlation of the frequency with each parameter."""
+    modes = frequency_hz.shape[1]
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+    ax = axes[0]
+    f = frequency_hz[ok]
+    for j in range(modes):
+        if f.shape[0]:
+            ax.hist(f[:, j], bins=40, alpha=0.6, label=f"mode {j + 1}")
+            low, high = summary["modes"][j]["quantiles_hz"][0], summary["modes"][j]["quantiles_hz"][-1]
+            ax.axvspan(low, high, alpha=0.08, color=f"C{j}")
+    if not f.shape[0]:
+        ax.text(0.5, 0.5, "no sample was resolved", transform=ax.transAxes, ha="center", color="tab:red")
+    ax.set_xlabel("frequency [Hz]")
+    ax.set_ylabel("samples")
+    ax.set_title(f"{int(ok.sum())} of {ok.size} samples resolved (shaded: 5-95 %)", fontsize=9)
+    ax = axes[1]
+    names = list(parameters)
+    width = 0.8 / max(modes, 1)
+    for j in range(modes):
+        rho = [summary["modes"][j]["spearman"][n] for n in names]
+        ax.bar(np.arange(len(names)) + j * width, [np.nan if r is None else r for r in rho], width,
+               label=f"mode {j + 1}")
+    ax.set_xticks(np.arange(len(names)) + 0.4 - width / 2, names, rotation=20, ha="right", fontsize=8)
+    ax.axhline(0.0, color="k", lw=0.6)
+    ax.set_ylim(-1, 1)
+    ax.set_ylabel("Spearman rank correlation with the frequency")
+    _legend_outside(ax)
+    if title:
+        fig.suptitle(title, fontsize=9)
+    fig.tight_layout()
+    return figure_bytes(fig)

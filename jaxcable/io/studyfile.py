@@ -6,6 +6,7 @@ here) with the command that runs it and the module that loads and runs it::
 
     study = "tension_sweep" | "convergence"   ->  jaxcable sweep      (jaxcable/io/study.py)
     study = "calibration"                     ->  jaxcable calibrate  (jaxcable/io/calibration_report.py)
+    study = "monte_carlo"                     ->  jaxcable sweep      (jaxcable/io/montecarlo_study.py)
 
 A kind's module provides ``load_<kind>(raw, path) -> dict`` (validated, normalised study) and
 ``run_<kind>(study, out_dir, progress) -> dict`` (the summary its command prints).  Every error is one
@@ -42,6 +43,7 @@ STUDY_KINDS: dict[str, StudyKind] = {
     "tension_sweep": StudyKind("sweep", "jaxcable.io.study"),
     "convergence": StudyKind("sweep", "jaxcable.io.study"),
     "calibration": StudyKind("calibrate", "jaxcable.io.calibration_report"),
+    "monte_carlo": StudyKind("sweep", "jaxcable.io.montecarlo_study"),
 }
 
 

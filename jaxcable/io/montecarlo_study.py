@@ -1,0 +1,218 @@
+"""The ``monte_carlo`` study kind (`jaxcable sweep`): uncertain parameters in, a resumable Zarr store of
+per-sample results and CSV / JSON / PNG summaries out.
+
+Schema (unknown keys are errors naming the key)::
+
+    study = "monte_carlo"
+    name = "..."                      cable_file = "paper"      [cable]  (as for every study)
+    [monte_carlo]
+    samples = 2000 (required)   seed = 0   sampling = "random" | "sobol"
+    tension_n = 350.0            # the load-cell reading when the tension is not a parameter
+    segment_count = 30   modes = 4   chunk_size = 256   end_condition = "pinned"
+    [parameters.NAME]            # NAME: tension_n or any Cable field
+    distribution = "normal" (mean, std) | "lognormal" (median, sigma) | "uniform" (low, high)
+                 | "truncated_normal" (mean, std, low, high)
+
+Outputs in ``--out``: ``NAME.zarr`` (a Zarr group readable as an xarray Dataset: the parameters over
+``sample``, ``frequency_hz``, ``damping_ratio``, ``kind``, ``status`` over ``sample x mode``, ``ok``,
+``chunk_done`` over ``chunk``; attributes hold the study and the versions), ``NAME.json`` (summary:
+mean, std, quantiles, Pearson and Spearman correlations per mode), ``NAME.csv`` (one row per mode) and
+``NAME.png`` (histograms and correlation bars).
+
+Resumable: each chunk's results are written, then its ``chunk_done`` flag; a rerun computes only the
+chunks not flagged, so an interrupted run loses at most the chunks in flight and a chunk half written
+when the process died is computed again.  A store written by a different study (another fingerprint) is
+refused unless ``--overwrite``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import shutil
+import time
+from pathlib import Path
+
+import numpy as np
+
+from . import studyfile
+from .files import csv_text, json_ready
+from .studyfile import Table
+
+__all__ = ["load_monte_carlo", "run_monte_carlo", "open_monte_carlo_results"]
+
+_TOP = {"study", "name", "cable_file", "cable", "monte_carlo", "parameters"}
+_MC = {"samples", "seed", "sampling", "tension_n", "segment_count", "modes", "chunk_size", "end_condition"}
+_OUTPUTS = ("json", "csv", "png")
+
+
+def load_monte_carlo(raw: dict, path: Path | None) -> dict:
+    """The ``monte_carlo`` study of the table ``raw`` (see the module docstring), validated."""
+    from ..analyses.montecarlo import DISTRIBUTIONS, Distribution
+    from ..physics.cable import Cable
+    from .cablefile import study_cable
+
+    path = Path("monte_carlo.toml") if path is None else path
+    top = Table(raw, "", _TOP)
+    cable_file, _ = study_cable(top, path)
+    study = {"study": "monte_carlo", "name": studyfile.check_name(raw.get("name"), path.stem),
+             "cable_file": cable_file, "top": top, "study_file": {k: v for k, v in raw.items()}}
+    table = top.table("monte_carlo", _MC)
+    if "samples" not in table:
+        raise ValueError("monte_carlo.samples is missing: give the number of samples")
+    study["samples"] = table.integer("samples", None, 1)
+    study["seed"] = table.integer("seed", 0, 0)
+    study["sampling"] = table.string("sampling", "random", ("random", "sobol"))
+    study["tension_n"] = table.number("tension_n", 350.0)
+    study["segment_count"] = table.integer("segment_count", 30, 2)
+    study["modes"] = table.integer("modes", 4, 1)
+    study["chunk_size"] = table.integer("chunk_size", 256, 1)
+    study["end_condition"] = table.string("end_condition", "pinned", ("pinned", "clamped"))
+    if study["modes"] > study["segment_count"] - 1:
+        raise ValueError(f"monte_carlo.modes={study['modes']!r} is invalid: a {study['segment_count']}-segment chain "
+                         f"resolves at most {study['segment_count'] - 1} modes")
+    allowed = {"tension_n"} | set(Cable.__dataclass_fields__)
+    parameters = top.table("parameters", allowed)
+    if not parameters.raw:
+        raise ValueError("parameters is missing: give at least one [parameters.NAME] distribution")
+    distributions = []
+    for name in parameters.raw:
+        spec = parameters.table(name, {"distribution"} | {k for ks in DISTRIBUTIONS.values() for k in ks})
+        kind = spec.string("distribution", None, tuple(DISTRIBUTIONS))
+        unknown = set(spec.raw) - {"distribution", *DISTRIBUTIONS[kind]}
+        if unknown:
+            raise ValueError(f"parameters.{name}.{sorted(unknown)[0]} is an unknown key for a {kind} distribution "
+                             f"(it takes {', '.join(DISTRIBUTIONS[kind])})")
+        arguments = tuple(spec.number(k, None, positive=False) for k in DISTRIBUTIONS[kind])
+        distribution = Distribution(f"parameters.{name}", kind, arguments)
+        positive = name in ("tension_n", "span_m", "density_kg_m3", "youngs_modulus_pa", "area_m2", "diameter_m",
+                            "axial_stiffness_n", "shear_stiffness_n")
+        if distribution.lowest < 0 or (positive and distribution.lowest <= 0):
+            raise ValueError(f"parameters.{name} is invalid: a {kind} distribution with {dict(spec.raw)} gives values "
+                             f"<= 0 (lowest {distribution.lowest:g}); use a lognormal or truncated_normal")
+        distributions.append(distribution)
+    study["distributions"] = tuple(distributions)
+    study["parameter_names"] = [d.name.split(".", 1)[1] for d in distributions]
+    study["fingerprint"] = _fingerprint(study)
+    return study
+
+
+def _fingerprint(study: dict) -> str:
+    from .cablefile import cable_record
+
+    record = {k: study[k] for k in ("samples", "seed", "sampling", "tension_n", "segment_count", "modes",
+                                    "chunk_size", "end_condition")}
+    record["distributions"] = [(d.name, d.kind, d.arguments) for d in study["distributions"]]
+    record["cable"] = cable_record(study["cable_file"])["cable"]
+    record["load_cell"] = cable_record(study["cable_file"])["load_cell"]
+    return hashlib.sha256(json.dumps(record, sort_keys=True).encode()).hexdigest()
+
+
+def _open_store(path: Path, study: dict, overwrite: bool):
+    import zarr
+
+    from ..runtime import jaxcable_version
+
+    if path.exists():
+        if overwrite:
+            shutil.rmtree(path)
+        else:
+            group = zarr.open_group(str(path), mode="r+")
+            found = group.attrs.get("fingerprint")
+            if found != study["fingerprint"]:
+                raise ValueError(f"out={str(path)!r} is invalid: the store holds another study (fingerprint "
+                                 f"{str(found)[:12]}, this one {study['fingerprint'][:12]}); use --overwrite or "
+                                 "another name")
+            return group
+    group = zarr.open_group(str(path), mode="w")
+    samples, modes = study["samples"], study["modes"]
+    chunk = min(study["chunk_size"], samples)
+    chunks = -(-samples // study["chunk_size"])
+    for name in study["parameter_names"]:
+        group.create_array(name, shape=(samples,), chunks=(chunk,), dtype="float64", fill_value=np.nan,
+                           dimension_names=["sample"])
+    for name, dtype, fill in (("frequency_hz", "float64", np.nan), ("damping_ratio", "float64", np.nan),
+                              ("kind", "int8", -1), ("status", "int8", -1)):
+        group.create_array(name, shape=(samples, modes), chunks=(chunk, modes), dtype=dtype, fill_value=fill,
+                           dimension_names=["sample", "mode"])
+    group.create_array("ok", shape=(samples,), chunks=(chunk,), dtype="bool", fill_value=False,
+                       dimension_names=["sample"])
+    group.create_array("chunk_done", shape=(chunks,), chunks=(chunks,), dtype="bool", fill_value=False,
+                       dimension_names=["chunk"])
+    import jax
+
+    group.attrs.update({"fingerprint": study["fingerprint"], "study": "monte_carlo", "name": study["name"],
+                        "chunk_size": study["chunk_size"], "jaxcable": jaxcable_version(), "jax": jax.__version__,
+                        "study_file": json_ready(study["study_file"]),
+                        "cable": json_ready(_cable(study))})
+    return group
+
+
+def _cable(study):
+    from .cablefile import cable_record
+
+    return cable_record(study["cable_file"])
+
+
+def open_monte_carlo_results(path: str | Path):
+    """The per-sample results of a Monte Carlo store as an xarray Dataset (dimensions sample x mode)."""
+    import xarray
+
+    return xarray.open_zarr(str(path), consolidated=False)
+
+
+def run_monte_carlo(study: dict, out_dir, progress=None) -> dict:
+    """Run (or resume) a loaded Monte Carlo study into ``OUT/NAME.zarr`` and write its summaries;
+    ``study["overwrite"]`` (``--overwrite``) replaces a store of another study."""
+    from ..analyses.montecarlo import chunk_bounds, run_samples, sample_parameters, summary_statistics
+    from ..solvers.statics import check_tension
+
+    start_time = time.perf_counter()
+    studyfile.check_outputs(out_dir, study["name"], _OUTPUTS)
+    store_path = Path(out_dir) / f"{study['name']}.zarr"
+    group = _open_store(store_path, study, bool(study.get("overwrite")))
+    cable_file = study["cable_file"]
+    bounds = chunk_bounds(study["samples"], study["chunk_size"])
+    done = np.asarray(group["chunk_done"][:])
+    todo = [k for k in range(len(bounds)) if not done[k]]
+    completed = int(sum(b - a for k, (a, b) in enumerate(bounds) if done[k]))
+    if progress:
+        progress(completed, study["samples"])
+    for k in todo:
+        a, b = bounds[k]
+        values = sample_parameters(study["distributions"], study["seed"], a, b, study["sampling"])
+        values = {name: values[f"parameters.{name}"] for name in study["parameter_names"]}
+        readings = values.get("tension_n", np.full(b - a, study["tension_n"]))
+        tension = np.asarray(cable_file.cable_tension_n(readings), dtype=float)
+        check_tension(cable_file.cable, tension)
+        fields = {name: v for name, v in values.items() if name != "tension_n"}
+        result = run_samples(cable_file.cable, tension, fields, study["segment_count"], study["modes"],
+                             study["chunk_size"])
+        for name, v in values.items():
+            group[name][a:b] = v
+        for name in ("frequency_hz", "damping_ratio", "kind", "status", "ok"):
+            group[name][a:b] = result[name]
+        group["chunk_done"][k] = True  # after the chunk's data: a chunk half written is not counted
+        completed += b - a
+        if progress:
+            progress(completed, study["samples"])
+    parameters = {name: np.asarray(group[name][:]) for name in study["parameter_names"]}
+    f, ok = np.asarray(group["frequency_hz"][:]), np.asarray(group["ok"][:])
+    summary = summary_statistics(parameters, f, ok)
+    summary.update(study="monte_carlo", name=study["name"], store=str(store_path), computed_chunks=len(todo),
+                   chunks=len(bounds), wall_time_s=time.perf_counter() - start_time,
+                   failed=int((~ok).sum()))
+    files = studyfile.output_paths(out_dir, study["name"], _OUTPUTS)
+    summary["files"] = {**files, "zarr": str(store_path)}
+    header = ["mode", "mean_hz", "std_hz"] + [f"q{int(100 * q)}_hz" for q in summary["quantiles"]]
+    header += [f"pearson_{p}" for p in parameters] + [f"spearman_{p}" for p in parameters]
+    rows = [[m["mode"], m["mean_hz"], m["std_hz"], *(m["quantiles_hz"] or [None] * len(summary["quantiles"])),
+             *m["pearson"].values(), *m["spearman"].values()] for m in summary["modes"]]
+    from .plot import monte_carlo_png
+
+    studyfile.write_outputs(out_dir, study["name"], {
+        "json": json.dumps(json_ready({"summary": summary, "cable": _cable(study)}), indent=1),
+        "csv": csv_text(header, rows),
+        "png": monte_carlo_png(parameters, f, ok, summary, f"Monte Carlo '{study['name']}': {study['samples']} "
+                               f"samples, n = {study['segment_count']}, cable '{cable_file.name}'")})
+    return json_ready(summary)
