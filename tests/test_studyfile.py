@@ -16,7 +16,7 @@ def write(tmp_path, text, name="study.toml", encoding="utf-8"):
 
 
 def test_every_registered_kind_has_a_loader_and_a_runner():
-    assert set(STUDY_KINDS) == {"tension_sweep", "convergence", "calibration"}
+    assert set(STUDY_KINDS) == {"tension_sweep", "convergence", "calibration", "monte_carlo"}
     for kind, entry in STUDY_KINDS.items():
         load, run = entry.functions(kind)
         assert callable(load) and callable(run)
