@@ -216,6 +216,15 @@ def _sweep_command(args) -> dict:
             raise CliError(f"--max-configurations={args.max_configurations!r} is invalid: it must be >= 1")
         study["max_configurations"] = args.max_configurations
     study["overwrite"] = args.overwrite
+    if args.workers is not None or args.scheduler is not None:
+        if study["study"] != "monte_carlo":
+            raise CliError(f"--workers / --scheduler are invalid for study = {study['study']!r}: they run a Monte "
+                           "Carlo study's chunks on Dask")
+        if args.workers is not None and args.workers < 1:
+            raise CliError(f"--workers={args.workers!r} is invalid: it must be >= 1")
+        if args.workers is not None and args.scheduler is not None:
+            raise CliError("give either --workers (a local cluster) or --scheduler (an existing one), not both")
+        study["workers"], study["scheduler"] = args.workers, args.scheduler
     quiet = args.json or args.quiet
     out_dir = _make_folder(args.out or ".")
     progress = None if quiet else progress_bar(f"{study['study']} {study['name']}")
@@ -482,6 +491,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--max-configurations", type=int, metavar="N",
                    help="refuse a tension sweep of more than N configurations (default: the study's "
                         "max_configurations, 100000)")
+    p.add_argument("--workers", type=int, metavar="N",
+                   help="a Monte Carlo study: run its chunks on a Dask LocalCluster of N worker processes")
+    p.add_argument("--scheduler", metavar="ADDRESS",
+                   help="a Monte Carlo study: run its chunks on the Dask cluster at ADDRESS (tcp://host:8786)")
     p.add_argument("--overwrite", action="store_true",
                    help="a Monte Carlo study: replace a store that holds another study (default: refuse)")
     p.add_argument("--json", action="store_true", help="print one JSON object (files and key numbers)")

@@ -98,6 +98,11 @@ CASES = [
      {"m.toml": _MC + b'[parameters.colour]\ndistribution = "uniform"\nlow = 0.0\nhigh = 1.0\n'},
      "parameters.colour is an unknown key"),
     ("mc no parameters", ["sweep", "{in}/m.toml"], {"m.toml": _MC}, "parameters is missing"),
+    ("mc workers zero", ["sweep", "{in}/m.toml", "--workers", "0"], {"m.toml": _MC + _TENSION}, "--workers=0"),
+    ("mc workers and scheduler", ["sweep", "{in}/m.toml", "--workers", "2", "--scheduler", "tcp://x:1"],
+     {"m.toml": _MC + _TENSION}, "not both"),
+    ("workers for a tension sweep", ["sweep", "{in}/s.toml", "--workers", "2"],
+     {"s.toml": b'study = "tension_sweep"\n'}, "--workers / --scheduler are invalid for study = 'tension_sweep'"),
     # values the parser already refuses (kept closed)
     ("negative tension", ["modes", "--tension", "-5"], {}, "--tension=-5.0"),
     ("tension not a number", ["modes", "--tension", "abc"], {}, "--tension"),

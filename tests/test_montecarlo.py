@@ -127,3 +127,36 @@ def test_summary_statistics_of_known_values():
     kept = np.delete(np.arange(10.0), 3)
     assert s["ok"] == 9 and s["modes"][0]["mean_hz"] == pytest.approx(2.0 * kept.mean() + 1.0)
     assert s["modes"][0]["pearson"]["x"] == pytest.approx(1.0) and s["modes"][1]["spearman"]["x"] == pytest.approx(-1.0)
+
+
+def test_on_a_dask_cluster_with_a_worker_killed_mid_study_every_sample_is_there_once(tmp_path):
+    """The chunks on a 2-worker Dask LocalCluster (``scheduler`` = its address); one worker process is
+    killed (SIGKILL, by its pid) as soon as the first chunk is back.  Dask reruns what it held on the
+    other worker; the store ends complete, each chunk flagged once, bit for bit the in-process result."""
+    import os
+    import signal
+
+    from distributed import Client, LocalCluster
+
+    study = _study(tmp_path, TAUT)
+    here, there = tmp_path / "here", tmp_path / "there"
+    here.mkdir()
+    there.mkdir()
+    run_study(study, here)
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, \
+            Client(cluster) as client:
+        pids = list(client.run(os.getpid).values())
+        killed = []
+
+        def kill_one(done, total):
+            if done and not killed:
+                os.kill(pids[0], signal.SIGKILL)
+                killed.append(pids[0])
+
+        study["scheduler"] = cluster.scheduler_address
+        summary = run_study(study, there, progress=kill_one)
+    assert killed and summary["computed_chunks"] == 4 and summary["ok"] == 48
+    a, b = open_monte_carlo_results(here / "mc.zarr"), open_monte_carlo_results(there / "mc.zarr")
+    assert np.asarray(b["chunk_done"]).all()
+    for name in ("tension_n", "frequency_hz", "damping_ratio", "kind", "status", "ok"):
+        assert np.array_equal(np.asarray(a[name]), np.asarray(b[name])), name

@@ -161,33 +161,75 @@ def open_monte_carlo_results(path: str | Path):
     return xarray.open_zarr(str(path), consolidated=False)
 
 
+#: What a chunk's computation needs of a study (a small picklable dict, sent to Dask workers).
+_CORE = ("distributions", "seed", "sampling", "tension_n", "segment_count", "modes", "chunk_size", "cable_file",
+         "parameter_names")
+
+
+def compute_chunk(core: dict, bounds: tuple[int, int]):
+    """One chunk of a Monte Carlo study, ``bounds = (start, stop)``: its samples and results, a pure
+    function of the study and the bounds (what a Dask worker runs)."""
+    from ..analyses.montecarlo import run_samples, sample_parameters
+    from ..solvers.statics import check_tension
+
+    a, b = bounds
+    cable_file = core["cable_file"]
+    values = sample_parameters(core["distributions"], core["seed"], a, b, core["sampling"])
+    values = {name: values[f"parameters.{name}"] for name in core["parameter_names"]}
+    readings = values.get("tension_n", np.full(b - a, core["tension_n"]))
+    tension = np.asarray(cable_file.cable_tension_n(readings), dtype=float)
+    check_tension(cable_file.cable, tension)
+    fields = {name: v for name, v in values.items() if name != "tension_n"}
+    return values, run_samples(cable_file.cable, tension, fields, core["segment_count"], core["modes"],
+                               core["chunk_size"])
+
+
+def _chunk_results(core: dict, bounds, todo, workers: int | None, scheduler: str | None):
+    """``(chunk index, (values, results))`` for every chunk in ``todo``: in this process (the default), on
+    a Dask ``LocalCluster`` of ``workers`` processes, or on the Dask scheduler at ``scheduler``.  Dask
+    reruns the chunk of a worker that dies elsewhere; results come back to this process, which alone
+    writes the store."""
+    if workers is None and scheduler is None:
+        for k in todo:
+            yield k, compute_chunk(core, bounds[k])
+        return
+    from distributed import Client, LocalCluster, as_completed
+
+    cluster = None
+    if scheduler is None:
+        cluster = LocalCluster(n_workers=int(workers), threads_per_worker=1, processes=True,
+                               dashboard_address=None)
+    client = Client(cluster if cluster is not None else scheduler)
+    try:
+        futures = {client.submit(compute_chunk, core, bounds[k], pure=False, retries=2): k for k in todo}
+        for future in as_completed(futures):
+            yield futures[future], future.result()
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
 def run_monte_carlo(study: dict, out_dir, progress=None) -> dict:
     """Run (or resume) a loaded Monte Carlo study into ``OUT/NAME.zarr`` and write its summaries;
-    ``study["overwrite"]`` (``--overwrite``) replaces a store of another study."""
-    from ..analyses.montecarlo import chunk_bounds, run_samples, sample_parameters, summary_statistics
-    from ..solvers.statics import check_tension
+    ``study["overwrite"]`` (``--overwrite``) replaces a store of another study; ``study["workers"]``
+    (``--workers N``: a Dask LocalCluster) or ``study["scheduler"]`` (``--scheduler ADDRESS``) run the
+    chunks on Dask workers."""
+    from ..analyses.montecarlo import chunk_bounds, summary_statistics
 
     start_time = time.perf_counter()
     studyfile.check_outputs(out_dir, study["name"], _OUTPUTS)
     store_path = Path(out_dir) / f"{study['name']}.zarr"
     group = _open_store(store_path, study, bool(study.get("overwrite")))
-    cable_file = study["cable_file"]
     bounds = chunk_bounds(study["samples"], study["chunk_size"])
     done = np.asarray(group["chunk_done"][:])
     todo = [k for k in range(len(bounds)) if not done[k]]
     completed = int(sum(b - a for k, (a, b) in enumerate(bounds) if done[k]))
     if progress:
         progress(completed, study["samples"])
-    for k in todo:
+    core = {key: study[key] for key in _CORE}
+    for k, (values, result) in _chunk_results(core, bounds, todo, study.get("workers"), study.get("scheduler")):
         a, b = bounds[k]
-        values = sample_parameters(study["distributions"], study["seed"], a, b, study["sampling"])
-        values = {name: values[f"parameters.{name}"] for name in study["parameter_names"]}
-        readings = values.get("tension_n", np.full(b - a, study["tension_n"]))
-        tension = np.asarray(cable_file.cable_tension_n(readings), dtype=float)
-        check_tension(cable_file.cable, tension)
-        fields = {name: v for name, v in values.items() if name != "tension_n"}
-        result = run_samples(cable_file.cable, tension, fields, study["segment_count"], study["modes"],
-                             study["chunk_size"])
         for name, v in values.items():
             group[name][a:b] = v
         for name in ("frequency_hz", "damping_ratio", "kind", "status", "ok"):
@@ -214,5 +256,5 @@ def run_monte_carlo(study: dict, out_dir, progress=None) -> dict:
         "json": json.dumps(json_ready({"summary": summary, "cable": _cable(study)}), indent=1),
         "csv": csv_text(header, rows),
         "png": monte_carlo_png(parameters, f, ok, summary, f"Monte Carlo '{study['name']}': {study['samples']} "
-                               f"samples, n = {study['segment_count']}, cable '{cable_file.name}'")})
+                               f"samples, n = {study['segment_count']}, cable '{study['cable_file'].name}'")})
     return json_ready(summary)
