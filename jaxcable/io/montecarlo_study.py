@@ -37,7 +37,6 @@ import numpy as np
 
 from . import studyfile
 from .files import csv_text, json_ready
-from .studyfile import Table
 
 __all__ = ["load_monte_carlo", "run_monte_carlo", "open_monte_carlo_results"]
 
@@ -49,14 +48,11 @@ _OUTPUTS = ("json", "csv", "png")
 def load_monte_carlo(raw: dict, path: Path | None) -> dict:
     """The ``monte_carlo`` study of the table ``raw`` (see the module docstring), validated."""
     from ..analyses.montecarlo import DISTRIBUTIONS, Distribution
-    from ..physics.cable import Cable
-    from .cablefile import study_cable
+    from ..physics.cable import POSITIVE_FIELDS, Cable
 
     path = Path("monte_carlo.toml") if path is None else path
-    top = Table(raw, "", _TOP)
-    cable_file, _ = study_cable(top, path)
-    study = {"study": "monte_carlo", "name": studyfile.check_name(raw.get("name"), path.stem),
-             "cable_file": cable_file, "top": top, "study_file": {k: v for k, v in raw.items()}}
+    top, study = studyfile.study_header(raw, path, "monte_carlo", _TOP)
+    study["study_file"] = dict(raw)
     table = top.table("monte_carlo", _MC)
     if "samples" not in table:
         raise ValueError("monte_carlo.samples is missing: give the number of samples")
@@ -85,26 +81,22 @@ def load_monte_carlo(raw: dict, path: Path | None) -> dict:
                              f"(it takes {', '.join(DISTRIBUTIONS[kind])})")
         arguments = tuple(spec.number(k, None, positive=False) for k in DISTRIBUTIONS[kind])
         distribution = Distribution(f"parameters.{name}", kind, arguments)
-        positive = name in ("tension_n", "span_m", "density_kg_m3", "youngs_modulus_pa", "area_m2", "diameter_m",
-                            "axial_stiffness_n", "shear_stiffness_n")
+        positive = name == "tension_n" or name in POSITIVE_FIELDS
         if distribution.lowest < 0 or (positive and distribution.lowest <= 0):
             raise ValueError(f"parameters.{name} is invalid: a {kind} distribution with {dict(spec.raw)} gives values "
                              f"<= 0 (lowest {distribution.lowest:g}); use a lognormal or truncated_normal")
         distributions.append(distribution)
     study["distributions"] = tuple(distributions)
     study["parameter_names"] = [d.name.split(".", 1)[1] for d in distributions]
-    study["fingerprint"] = _fingerprint(study)
     return study
 
 
 def _fingerprint(study: dict) -> str:
-    from .cablefile import cable_record
-
+    """A digest of everything the samples' results depend on (the cable as run, after any ``--cable``)."""
     record = {k: study[k] for k in ("samples", "seed", "sampling", "tension_n", "segment_count", "modes",
                                     "chunk_size", "end_condition")}
     record["distributions"] = [(d.name, d.kind, d.arguments) for d in study["distributions"]]
-    record["cable"] = cable_record(study["cable_file"])["cable"]
-    record["load_cell"] = cable_record(study["cable_file"])["load_cell"]
+    record["cable"], record["load_cell"] = study["cable"]["cable"], study["cable"]["load_cell"]
     return hashlib.sha256(json.dumps(record, sort_keys=True).encode()).hexdigest()
 
 
@@ -144,14 +136,8 @@ def _open_store(path: Path, study: dict, overwrite: bool):
     group.attrs.update({"fingerprint": study["fingerprint"], "study": "monte_carlo", "name": study["name"],
                         "chunk_size": study["chunk_size"], "jaxcable": jaxcable_version(), "jax": jax.__version__,
                         "study_file": json_ready(study["study_file"]),
-                        "cable": json_ready(_cable(study))})
+                        "cable": json_ready(study["cable"])})
     return group
-
-
-def _cable(study):
-    from .cablefile import cable_record
-
-    return cable_record(study["cable_file"])
 
 
 def open_monte_carlo_results(path: str | Path):
@@ -216,9 +202,12 @@ def run_monte_carlo(study: dict, out_dir, progress=None) -> dict:
     (``--workers N``: a Dask LocalCluster) or ``study["scheduler"]`` (``--scheduler ADDRESS``) run the
     chunks on Dask workers."""
     from ..analyses.montecarlo import chunk_bounds, summary_statistics
+    from .cablefile import cable_record
 
     start_time = time.perf_counter()
     studyfile.check_outputs(out_dir, study["name"], _OUTPUTS)
+    study = {**study, "cable": cable_record(study["cable_file"])}  # the cable as run (after any --cable)
+    study["fingerprint"] = _fingerprint(study)
     store_path = Path(out_dir) / f"{study['name']}.zarr"
     group = _open_store(store_path, study, bool(study.get("overwrite")))
     bounds = chunk_bounds(study["samples"], study["chunk_size"])
@@ -253,7 +242,7 @@ def run_monte_carlo(study: dict, out_dir, progress=None) -> dict:
     from .plot import monte_carlo_png
 
     studyfile.write_outputs(out_dir, study["name"], {
-        "json": json.dumps(json_ready({"summary": summary, "cable": _cable(study)}), indent=1),
+        "json": json.dumps(json_ready({"summary": summary, "cable": study["cable"]}), indent=1),
         "csv": csv_text(header, rows),
         "png": monte_carlo_png(parameters, f, ok, summary, f"Monte Carlo '{study['name']}': {study['samples']} "
                                f"samples, n = {study['segment_count']}, cable '{study['cable_file'].name}'")})

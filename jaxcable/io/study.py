@@ -63,18 +63,9 @@ def _tensions(table: Table, key: str, default) -> np.ndarray:
     return np.asarray([check_number(value, name)])
 
 
-def _common(raw: dict, path: Path, kind: str) -> tuple[Table, dict]:
-    from .cablefile import study_cable
-
-    top = Table(raw, "", _TOP)
-    cable_file, _ = study_cable(top, path)
-    name = studyfile.check_name(raw.get("name"), path.stem)
-    return top, {"study": kind, "name": name, "cable_file": cable_file, "top": top}
-
-
 def load_tension_sweep(raw: dict, path: Path) -> dict:
     """The ``tension_sweep`` study of the table ``raw`` read from ``path`` (see the module docstring)."""
-    top, study = _common(raw, path, "tension_sweep")
+    top, study = studyfile.study_header(raw, path, "tension_sweep", _TOP)
     table = top.table("sweep", _SWEEP)
     study["max_configurations"] = table.integer("max_configurations", MAX_CONFIGURATIONS, 1)
     study["tension_n"] = _tensions(table, "tension_n", {"start": 50.0, "stop": 500.0, "count": 200})
@@ -102,7 +93,7 @@ def check_size(study: dict) -> None:
 
 def load_convergence(raw: dict, path: Path) -> dict:
     """The ``convergence`` study of the table ``raw`` read from ``path`` (see the module docstring)."""
-    top, study = _common(raw, path, "convergence")
+    top, study = studyfile.study_header(raw, path, "convergence", _TOP)
     if "figure" in top:
         raise ValueError("figure is an unknown key for study = 'convergence'")
     table = top.table("convergence", _CONVERGENCE)

@@ -24,7 +24,7 @@ from pathlib import Path
 from .files import check_writable, write_atomically
 
 __all__ = ["StudyKind", "STUDY_KINDS", "read_study", "load_study", "run_study", "Table", "write_outputs",
-           "output_paths", "check_outputs", "check_number", "check_integer", "check_name"]
+           "output_paths", "check_outputs", "check_number", "check_integer", "check_name", "study_header"]
 
 
 @dataclass(frozen=True)
@@ -142,6 +142,18 @@ class Table:
         for name, value in fields.raw.items():
             check_number(value, fields.name(name), positive=False)
         return Cable(**fields.raw), dict(fields.raw)
+
+
+def study_header(raw: dict, path: Path, kind: str, known) -> tuple[Table, dict]:
+    """What every study kind reads first: the top-level `Table` (keys ``known``), the cable
+    (``cable_file`` and ``[cable]``, `cablefile.study_cable`) and the ``name``; returns ``(top, study)``
+    with ``study = {"study", "name", "cable_file", "top"}``."""
+    from .cablefile import study_cable
+
+    top = Table(raw, "", known)
+    cable_file, _ = study_cable(top, path)
+    name = check_name(raw.get("name"), path.stem)
+    return top, {"study": kind, "name": name, "cable_file": cable_file, "top": top}
 
 
 def check_name(value, default: str) -> str:

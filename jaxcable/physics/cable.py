@@ -23,6 +23,8 @@ __all__ = [
     "TABLE2_EI_N_M2",
     "DEFAULT_POISSON_RATIO",
     "DEFAULT_SHEAR_COEFFICIENT",
+    "POSITIVE_FIELDS",
+    "NON_NEGATIVE_FIELDS",
 ]
 
 #: Table 1 of the paper: span [m], density [kg/m^3], Young's modulus [Pa], area [m^2].
@@ -34,6 +36,11 @@ DEFAULT_POISSON_RATIO = 0.3
 DEFAULT_SHEAR_COEFFICIENT = 0.9
 
 _EI_DEFAULT = float(np.mean(TABLE2_EI_N_M2))
+#: `Cable` fields that must be positive, and those that may be zero (`Cable.validate`).
+POSITIVE_FIELDS = ("span_m", "density_kg_m3", "youngs_modulus_pa", "area_m2", "diameter_m", "axial_stiffness_n",
+                   "shear_stiffness_n")
+NON_NEGATIVE_FIELDS = ("bending_stiffness_n_m2", "gravity_m_s2", "axial_damping_n_s", "shear_damping_n_s",
+                       "bending_damping_n_m2_s", "mass_damping_1_s")
 
 
 def require_float64() -> None:
@@ -141,23 +148,7 @@ class Cable(eqx.Module):
         meaningless).  Skips fields that are tracers.  Returns self so calls can be chained.
 
         Construction already calls it; call it again on a Cable changed with ``eqx.tree_at``."""
-        positive = (
-            "span_m",
-            "density_kg_m3",
-            "youngs_modulus_pa",
-            "area_m2",
-            "diameter_m",
-            "axial_stiffness_n",
-            "shear_stiffness_n",
-        )
-        non_negative = (
-            "bending_stiffness_n_m2",
-            "gravity_m_s2",
-            "axial_damping_n_s",
-            "shear_damping_n_s",
-            "bending_damping_n_m2_s",
-            "mass_damping_1_s",
-        )
+        positive, non_negative = POSITIVE_FIELDS, NON_NEGATIVE_FIELDS
         for name in positive + non_negative:
             value = getattr(self, name)
             if isinstance(value, jax.core.Tracer):
