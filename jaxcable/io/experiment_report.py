@@ -174,7 +174,9 @@ def run_modaltest(cable: Cable, tension_n: float, segments: int, excitation, des
         progress(f"hammer test of {duration_s:g} s at {tension_n:g} N, then LSCF (the first call compiles)")
     test = modal_test(cable, tension_n, excitation, segments, rig, solver, linear, tuple(band_hz))
     if not bool(test.response.ok):
-        converged = bool(np.all(np.isfinite(np.asarray(test.model.undamped_frequency_hz))))
+        from ..solvers.modal import MODE_EQUILIBRIUM_FAILED
+
+        converged = not bool(np.any(np.asarray(test.model.status) == MODE_EQUILIBRIUM_FAILED))
         raise ValueError(simulation_failure(tension_n, converged, description, rig, linear, integrator))
     found, model, diagram = test.identified, test.model, test.diagram
     rows = []
