@@ -98,7 +98,7 @@ from .io.cablefile import (
     cable_file_text as cable_file_text,
     read_cable_file as read_cable_file,
 )
-from .io.montecarlo_study import open_monte_carlo_results as open_monte_carlo_results
+from .io.datasets import open_results as open_results
 from .physics.cable import (
     DEFAULT_POISSON_RATIO as DEFAULT_POISSON_RATIO,
     DEFAULT_SHEAR_COEFFICIENT as DEFAULT_SHEAR_COEFFICIENT,

@@ -140,3 +140,29 @@ def test_a_rerun_removes_the_temporaries_of_dead_processes(tmp_path):
         path.write_text("half")
     files.write_atomically({str(tmp_path / "result.json"): "{}"})
     assert sorted(os.listdir(tmp_path)) == sorted([alive.name, other.name, "result.json"])
+
+
+def test_a_folder_output_is_staged_renamed_into_place_and_replaces_the_previous_one(tmp_path):
+    """A Zarr store is a folder: written into a registered temporary folder, renamed with the set's files,
+    an earlier store of that name replaced whole; a writer that fails leaves neither files nor folders."""
+    def store(marker):
+        def write(path):
+            os.mkdir(path)
+            (tmp_path / path / "data").write_text(marker)
+        return write
+
+    target = tmp_path / "r.zarr"
+    files.write_atomically({str(target): store("one"), str(tmp_path / "r.json"): "{}"})
+    files.write_atomically({str(target): store("two"), str(tmp_path / "r.json"): "[]"})
+    assert (target / "data").read_text() == "two" and sorted(os.listdir(target)) == ["data"]
+    assert sorted(os.listdir(tmp_path)) == ["r.json", "r.zarr"]
+
+    def broken(path):
+        os.mkdir(path)
+        (tmp_path / path / "half").write_text("x")
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    with pytest.raises(OSError):
+        files.write_atomically({str(tmp_path / "s.json"): "{}", str(tmp_path / "s.zarr"): broken})
+    assert sorted(os.listdir(tmp_path)) == ["r.json", "r.zarr"]  # no s.*, no temporary file or folder
+    assert files.check_writable(str(target), "out", folder_output=True) == str(target)

@@ -10,7 +10,7 @@ from scipy import stats
 
 from jaxcable.analyses.montecarlo import Distribution, sample_parameters, summary_statistics
 from jaxcable.analyses.theory import beam_string_frequencies_hz
-from jaxcable.io.montecarlo_study import open_monte_carlo_results
+from jaxcable.io.datasets import open_results
 from jaxcable.io.study import load_study, run_study
 
 DISTRIBUTIONS = (Distribution("tension_n", "normal", (350.0, 7.0)),
@@ -69,10 +69,10 @@ def test_a_tension_distribution_through_the_beam_string_formula(tmp_path):
     the test allows 0.5 (k / n)^2."""
     out = tmp_path / "out"
     out.mkdir()
-    summary = run_study(_study(tmp_path, TAUT), out)
-    data = open_monte_carlo_results(out / "mc.zarr")
+    summary = run_study(_study(tmp_path, TAUT.replace("chunk_size = 12", "chunk_size = 12\ngradients = true")), out)
+    data = open_results(out / "mc.zarr")
     tension, f = np.asarray(data["tension_n"]), np.asarray(data["frequency_hz"])
-    assert np.all(np.asarray(data["ok"])) and dict(data.sizes) == {"sample": 48, "mode": 2, "chunk": 4}
+    assert np.all(np.asarray(data["ok"])) and dict(data.sizes) == {"sample": 48, "mode": 2, "chunk": 4, "parameter": 1}
     from jaxcable import Cable
 
     cable = Cable()
@@ -88,6 +88,20 @@ def test_a_tension_distribution_through_the_beam_string_formula(tmp_path):
                                                   float(cable.bending_stiffness_n_m2), 2)[:, j]
         np.testing.assert_allclose(mode["quantiles_hz"], at_quantiles, rtol=tolerance[j])
         assert mode["spearman"]["tension_n"] == pytest.approx(1.0, abs=1e-12)
+        # one input: its first-order and total Sobol indices are 1.  The given-data estimator at 48 samples
+        # in 7 bins counts the spread of f inside each bin as noise (the tail bins of a normal are wide):
+        # 0.969 here, so 0.05; the Poincare bound is >= 1, and ~1 for a near-linear map
+        assert mode["sobol_first_order"]["tension_n"] == pytest.approx(1.0, abs=0.05)
+        assert mode["total_index_bound"]["tension_n"] == pytest.approx(1.0, abs=0.02)
+    # per-sample gradients: d f / d T of the formula (central differences of it, step 1e-3 N: error ~1e-10),
+    # within the same discretisation tolerance
+    gradient = np.asarray(data["frequency_gradient"])
+    assert gradient.shape == (48, 2, 1) and list(np.asarray(data["parameter"])) == ["tension_n"]
+    slope = (beam_string_frequencies_hz(tension + 1e-3, 3.6, float(cable.mass_per_length_kg_m),
+                                        float(cable.bending_stiffness_n_m2), 2)
+             - beam_string_frequencies_hz(tension - 1e-3, 3.6, float(cable.mass_per_length_kg_m),
+                                          float(cable.bending_stiffness_n_m2), 2)) / 2e-3
+    assert np.all(np.abs(gradient[:, :, 0] / slope - 1) < tolerance)
     assert json.loads((out / "mc.json").read_text())["summary"]["ok"] == 48
 
 
@@ -104,11 +118,11 @@ def test_an_interrupted_study_resumes_with_the_same_bits_and_another_study_is_re
 
     with pytest.raises(KeyboardInterrupt):
         run_study(study, resumed, progress=stop_after_two_chunks)
-    done = np.asarray(open_monte_carlo_results(resumed / "mc.zarr")["chunk_done"])
+    done = np.asarray(open_results(resumed / "mc.zarr")["chunk_done"])
     assert done.tolist() == [True, True, False, False]
     summary = run_study(study, resumed)
     assert summary["computed_chunks"] == 2 and summary["chunks"] == 4
-    a, b = open_monte_carlo_results(whole / "mc.zarr"), open_monte_carlo_results(resumed / "mc.zarr")
+    a, b = open_results(whole / "mc.zarr"), open_results(resumed / "mc.zarr")
     for name in ("tension_n", "frequency_hz", "damping_ratio", "status", "ok"):
         assert np.array_equal(np.asarray(a[name]), np.asarray(b[name])), name
     changed = _study(tmp_path, TAUT.replace("seed = 3", "seed = 4"))
@@ -156,7 +170,47 @@ def test_on_a_dask_cluster_with_a_worker_killed_mid_study_every_sample_is_there_
         study["scheduler"] = cluster.scheduler_address
         summary = run_study(study, there, progress=kill_one)
     assert killed and summary["computed_chunks"] == 4 and summary["ok"] == 48
-    a, b = open_monte_carlo_results(here / "mc.zarr"), open_monte_carlo_results(there / "mc.zarr")
+    a, b = open_results(here / "mc.zarr"), open_results(there / "mc.zarr")
     assert np.asarray(b["chunk_done"]).all()
     for name in ("tension_n", "frequency_hz", "damping_ratio", "kind", "status", "ok"):
+        assert np.array_equal(np.asarray(a[name]), np.asarray(b[name])), name
+
+
+def test_a_study_killed_after_some_chunks_resumes_to_the_same_bits(tmp_path):
+    """``jaxcable sweep`` killed outright (SIGKILL: no clean-up runs) once its progress bar shows two of
+    eight chunks done; the rerun computes only the chunks not flagged done, and the store ends bit for bit
+    the uninterrupted run's at the same chunk size."""
+    import os
+    import signal
+    import subprocess
+    import sys
+
+    path = tmp_path / "mc.toml"
+    path.write_text(TAUT.replace("samples = 48", "samples = 96"))
+    whole, killed = tmp_path / "whole", tmp_path / "killed"
+    whole.mkdir()
+    killed.mkdir()
+    run_study(load_study(path), whole)
+    proc = subprocess.Popen([sys.executable, "-m", "jaxcable.cli", "sweep", str(path), "--out", str(killed)],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    frame = ""
+    while True:  # the progress frames ("monte_carlo mc [###...] DONE/96 ..."), one per line off a terminal
+        char = proc.stderr.read(1)
+        assert char, f"the study ended before it was killed: {frame!r}"
+        if char not in "\r\n":
+            frame += char
+            continue
+        fields = frame.split("] ")
+        if len(fields) > 1 and int(fields[1].split("/")[0]) >= 24:
+            os.kill(proc.pid, signal.SIGKILL)
+            break
+        frame = ""
+    proc.wait(timeout=60)
+    assert proc.returncode == -signal.SIGKILL
+    done = np.asarray(open_results(killed / "mc.zarr")["chunk_done"])
+    assert 2 <= done.sum() < 8, done
+    summary = run_study(load_study(path), killed)
+    assert summary["computed_chunks"] == 8 - done.sum() and summary["ok"] == 96
+    a, b = open_results(whole / "mc.zarr"), open_results(killed / "mc.zarr")
+    for name in ("tension_n", "frequency_hz", "damping_ratio", "kind", "status", "ok", "chunk_done"):
         assert np.array_equal(np.asarray(a[name]), np.asarray(b[name])), name

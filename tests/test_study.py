@@ -148,5 +148,5 @@ def test_the_progress_bar_estimates_the_time_left():
     show(100, 100)
     frames = stream.getvalue().split("\r")[1:]
     assert frames[0].endswith(" 0/100 0 s")  # started: no estimate yet
-    assert frames[1].endswith("10/100 10 s, ~90 s left") and frames[2].endswith("20/100 11 s, ~8 s left")
-    assert frames[3].endswith("100/100 12 s\n")
+    assert frames[1].endswith("10/100 10 s, 1/s, ~90 s left") and frames[2].endswith("20/100 11 s, 10/s, ~8 s left")
+    assert frames[3].endswith("100/100 12 s, 8.33/s\n")  # the whole run's throughput

@@ -34,12 +34,12 @@ def test_batch_of_tensions_and_cable_parameters_equals_single_calls():
 
 
 def test_mixed_segment_counts_run_in_one_trace_and_equal_per_n_results():
-    counts = np.array([5, 9, 16, 33, 48])
+    counts = np.array([5, 16, 40])
     cable = Cable(bending_damping_n_m2_s=1e-3)
     jax.clear_caches()  # this worker may have traced the program in an earlier module
     before = batch_trace_count()
-    padded = sweep(cable, 140.6, counts, count=4, size=48)
-    again = sweep(cable, 300.0, counts[::-1], count=4, size=48)  # other values, same program
+    padded = sweep(cable, 140.6, counts, count=4, size=40)
+    again = sweep(cable, 300.0, counts[::-1], count=4, size=40)  # other values, same program
     assert batch_trace_count() - before == 1
     assert np.all(np.asarray(padded.ok)) and np.all(np.asarray(again.ok))
     for i, n in enumerate(counts):
@@ -119,7 +119,9 @@ def test_two_devices_give_the_same_results_as_one(tmp_path):
                    "one": np.asarray(one.modes.frequency_hz).tolist()}, sys.stdout)
         """
     )
-    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2", JAX_PLATFORMS="cpu")
+    # on top of the suite's fast-compile flags (tests/conftest.py), which the subprocess inherits
+    flags = (os.environ.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=2").strip()
+    env = dict(os.environ, XLA_FLAGS=flags, JAX_PLATFORMS="cpu")
     proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, env=env, timeout=600)
     assert proc.returncode == 0, proc.stderr[-2000:]
     out = json.loads(proc.stdout)

@@ -10,23 +10,21 @@ on — carried as tangents of the same solve that gives the frequencies.
 from __future__ import annotations
 
 import equinox as eqx
-import jax
-import jax.numpy as jnp
 import numpy as np
 
 from ..physics.cable import Cable
-from ..physics.model import EndCondition, discretise
+from ..physics.model import EndCondition
 from .batching import plan_batch, run_batch
-from .solve import ModesProblem, equilibrium_and_modes
+from .solve import GradientProblem, ModesProblem
 from .sweeps import validate_sweep
 
-__all__ = ["ConvergenceStudy", "convergence_study", "richardson", "SENSITIVITY_PARAMETERS", "SensitivityProblem"]
+__all__ = ["ConvergenceStudy", "convergence_study", "richardson", "SENSITIVITY_PARAMETERS"]
 
-#: Parameters whose frequency sensitivities the study reports: (name, Cable field or None for tension, unit).
+#: Parameters whose frequency sensitivities the study reports: (``"tension_n"`` or a Cable field, unit).
 SENSITIVITY_PARAMETERS = (
-    ("tension_n", None, "Hz/N"),
-    ("bending_stiffness_n_m2", "bending_stiffness_n_m2", "Hz/(N m^2)"),
-    ("axial_stiffness_n", "axial_stiffness_n", "Hz/N"),
+    ("tension_n", "Hz/N"),
+    ("bending_stiffness_n_m2", "Hz/(N m^2)"),
+    ("axial_stiffness_n", "Hz/N"),
 )
 
 
@@ -91,29 +89,6 @@ def _richardson_limit(n: np.ndarray, values: np.ndarray, order) -> np.ndarray:
     return values[-1] - (values[-2] - values[-1]) * n3**-order / (n2**-order - n3**-order)
 
 
-class SensitivityProblem(eqx.Module):
-    """Equilibrium, modes and the frequency sensitivities ``(P, count)`` to `SENSITIVITY_PARAMETERS` of one
-    configuration, as a problem of the batching engine: forward mode (``jacfwd`` with the modal result as
-    auxiliary output), so the tangents ride on the primal solve instead of solving again."""
-
-    size: int = eqx.field(static=True)
-    count: int = eqx.field(static=True)
-    end_condition: EndCondition = eqx.field(static=True, default="pinned")
-
-    def __call__(self, cable: Cable, tension_n, segment_count):
-        fields = [field for _, field, _ in SENSITIVITY_PARAMETERS if field is not None]
-        disc = discretise(segment_count, size=self.size, end_condition=self.end_condition)
-
-        def frequencies(params):
-            cable_p = eqx.tree_at(lambda c: [getattr(c, f) for f in fields], cable, list(params[1:]))
-            result = equilibrium_and_modes(cable_p, params[0], disc, self.count)
-            return result.modes.frequency_hz, result
-
-        params = jnp.stack([jnp.asarray(tension_n, jnp.float64)] + [getattr(cable, f) for f in fields])
-        jacobian, result = jax.jacfwd(frequencies, has_aux=True)(params)
-        return result, jacobian.T  # (P, count)
-
-
 def convergence_study(
     cable: Cable,
     tension_n: float,
@@ -135,7 +110,11 @@ def convergence_study(
         raise ValueError(f"accuracy={accuracy!r} is invalid: a relative accuracy in (0, 1)")
     batch = plan_batch(cable, tension_n, n)
     validate_sweep(cable, batch.tension_n, batch.segment_count, count, int(n.max()))
-    problem = (SensitivityProblem if sensitivities else ModesProblem)(int(n.max()), int(count), end_condition)
+    if sensitivities:
+        names = tuple(name for name, _ in SENSITIVITY_PARAMETERS)
+        problem = GradientProblem(int(n.max()), int(count), names, end_condition)
+    else:
+        problem = ModesProblem(int(n.max()), int(count), end_condition)
     out = run_batch(problem, batch, progress=progress)
     result, jacobians = out if sensitivities else (out, None)
     ok = np.asarray(result.equilibrium.converged) & np.all(np.asarray(result.modes.valid), axis=-1)

@@ -63,6 +63,21 @@ class Distribution(eqx.Module):
                 "lognormal": lambda: v["median"] * math.exp(-8 * v["sigma"]),
                 "uniform": lambda: v["low"], "truncated_normal": lambda: v["low"]}[self.kind]()
 
+    def poincare_scale(self, x: np.ndarray) -> np.ndarray:
+        """Per sample ``x``, the factor ``s(x)`` with ``S_T <= E[(s(x) df/dx)^2] / Var(f)`` (the Poincare
+        bound of `jaxcable.analyses.sensitivity`): ``sqrt(C)`` for a distribution with Poincare constant
+        ``C`` (normal: ``std``; uniform: ``(high - low) / pi``; truncated normal: ``min(std, (high - low) /
+        pi)``, both bounds of a log-concave density on an interval), and for a log-normal, which has no
+        Poincare constant, ``dx/dz = sigma x`` of its standard-normal variable ``z`` (C = 1; a Sobol index
+        does not change under a one-to-one map of its input)."""
+        v = dict(zip(DISTRIBUTIONS[self.kind], self.arguments, strict=True))
+        x = np.asarray(x, dtype=float)
+        if self.kind == "lognormal":
+            return v["sigma"] * x
+        scale = {"normal": lambda: v["std"], "uniform": lambda: (v["high"] - v["low"]) / math.pi,
+                 "truncated_normal": lambda: min(v["std"], (v["high"] - v["low"]) / math.pi)}[self.kind]()
+        return np.full(x.shape, scale)
+
     def inverse_cdf(self, u: np.ndarray) -> np.ndarray:
         """Values at the probabilities ``u`` in (0, 1) (float64 numpy arrays)."""
         from scipy import special  # imported here: `import jaxcable` stays without scipy's import time
@@ -113,16 +128,20 @@ def sample_parameters(distributions: tuple[Distribution, ...], seed: int, start:
 
 
 def run_samples(cable: Cable, tension_n: np.ndarray, fields: dict[str, np.ndarray], segment_count: int, count: int,
-                chunk_size: int) -> dict[str, np.ndarray]:
+                chunk_size: int, gradients: tuple[str, ...] = ()) -> dict[str, np.ndarray]:
     """Equilibrium and ``count`` modes of each sample (tensions ``(B,)``, swept `Cable` fields ``(B,)``) in
-    programs of ``chunk_size`` configurations: frequency_hz, damping_ratio, kind, status ``(B, count)`` and
-    ok ``(B,)``."""
+    programs of ``chunk_size`` configurations: frequency_hz, damping_ratio, kind, status ``(B, count)``,
+    ok ``(B,)`` and, for ``gradients`` (``"tension_n"`` or Cable field names), frequency_gradient
+    ``(B, count, P)`` d f / d parameter [Hz per SI unit]."""
     swept = Cable(**{**{name: getattr(cable, name) for name in Cable.__dataclass_fields__}, **fields})
-    result = sweep(swept, tension_n, segment_count, count, chunk_size=chunk_size)
+    result = sweep(swept, tension_n, segment_count, count, chunk_size=chunk_size, gradients=tuple(gradients))
     md = result.modes
-    return {"frequency_hz": np.asarray(md.frequency_hz), "damping_ratio": np.asarray(md.damping_ratio),
-            "kind": np.asarray(md.kind).astype(np.int8), "status": np.asarray(md.status).astype(np.int8),
-            "ok": np.asarray(result.ok)}
+    out = {"frequency_hz": np.asarray(md.frequency_hz), "damping_ratio": np.asarray(md.damping_ratio),
+           "kind": np.asarray(md.kind).astype(np.int8), "status": np.asarray(md.status).astype(np.int8),
+           "ok": np.asarray(result.ok)}
+    if gradients:
+        out["frequency_gradient"] = np.swapaxes(np.asarray(result.frequency_gradient), 1, 2)
+    return out
 
 
 def _ranks(values: np.ndarray) -> np.ndarray:
@@ -132,22 +151,39 @@ def _ranks(values: np.ndarray) -> np.ndarray:
 
 
 def summary_statistics(parameters: dict[str, np.ndarray], frequency_hz: np.ndarray, ok: np.ndarray,
-                       quantiles=(0.05, 0.5, 0.95)) -> dict:
-    """Per mode, over the ``ok`` samples: mean, std (ddof 1), quantiles, and each parameter's Pearson and
-    Spearman (rank) correlation with the frequency (the correlation-based sensitivity measures)."""
+                       quantiles=(0.05, 0.5, 0.95), gradients: np.ndarray | None = None,
+                       distributions: dict[str, Distribution] | None = None) -> dict:
+    """Per mode, over the ``ok`` samples: mean, std (ddof 1), quantiles, and per parameter the sensitivity
+    measures of `jaxcable.analyses.sensitivity`: Pearson and Spearman (rank) correlation, the first-order
+    Sobol index (given data) and, with ``gradients (N, modes, P)`` (d f / d parameter, parameters in the
+    order of ``parameters``) and their ``distributions``, the mean derivative, the DGSM and the upper
+    bound on the total Sobol index."""
+    from .sensitivity import derivative_measures, first_order_indices
+
     f = frequency_hz[ok]
+    names = list(parameters)
+    first = {name: first_order_indices(parameters[name][ok], f) for name in names}
+    derivative = {}
+    if gradients is not None and f.shape[0] > 1:
+        for p, name in enumerate(names):
+            scale = distributions[name].poincare_scale(parameters[name][ok])
+            derivative[name] = derivative_measures(scale, gradients[ok][:, :, p], f)
     out = {"samples": int(ok.size), "ok": int(ok.sum()), "quantiles": list(quantiles), "modes": []}
+    finite = lambda v: float(v) if np.isfinite(v) else None  # noqa: E731
     for j in range(f.shape[1]):
         column = f[:, j]
         mode = {"mode": j + 1, "mean_hz": float(column.mean()) if column.size else None,
                 "std_hz": float(column.std(ddof=1)) if column.size > 1 else None,
                 "quantiles_hz": [float(q) for q in np.quantile(column, quantiles)] if column.size else None,
-                "pearson": {}, "spearman": {}}
-        for name, values in parameters.items():
-            x = values[ok]
+                "pearson": {}, "spearman": {}, "sobol_first_order": {}}
+        for name in names:
+            x = parameters[name][ok]
             varies = column.size > 2 and np.ptp(x) > 0 and np.ptp(column) > 0
             mode["pearson"][name] = float(np.corrcoef(x, column)[0, 1]) if varies else None
             mode["spearman"][name] = float(np.corrcoef(_ranks(x), _ranks(column))[0, 1]) if varies else None
+            mode["sobol_first_order"][name] = finite(first[name][j])
+        for measure in ("mean_gradient", "dgsm", "total_index_bound") if gradients is not None else ():
+            mode[measure] = {name: finite(derivative[name][measure][j]) if derivative else None for name in names}
         out["modes"].append(mode)
     return out
 

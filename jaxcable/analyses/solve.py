@@ -8,6 +8,8 @@ tension or any material value reuses the compiled program.
 from __future__ import annotations
 
 import equinox as eqx
+import jax
+import jax.numpy as jnp
 import numpy as np
 
 from ..physics.cable import Cable
@@ -18,7 +20,8 @@ from ..solvers.modal import Modes, modes
 from ..solvers.statics import Equilibrium, check_tension, equilibrium
 from .footprint import modes_bytes
 
-__all__ = ["ModalResult", "equilibrium_and_modes", "ModesProblem", "solve_equilibrium", "solve_modes"]
+__all__ = ["ModalResult", "equilibrium_and_modes", "ModesProblem", "GradientProblem", "solve_equilibrium",
+           "solve_modes"]
 
 
 class ModalResult(eqx.Module):
@@ -46,6 +49,41 @@ class ModesProblem(eqx.Module):
     def __call__(self, cable: Cable, tension_n, segment_count) -> ModalResult:
         disc = discretise(segment_count, size=self.size, end_condition=self.end_condition)
         return equilibrium_and_modes(cable, tension_n, disc, self.count)
+
+
+class GradientProblem(eqx.Module):
+    """`ModesProblem` plus the gradients of the ``count`` frequencies with respect to ``parameters``
+    (``"tension_n"`` or `Cable` field names; static): returns ``(ModalResult, (P, count))`` with entry
+    ``[p, j]`` = d f_j / d parameter_p [Hz per SI unit].  Forward mode (``jacfwd`` with the modal result as
+    auxiliary output), so the P tangents ride on the one primal solve; the equilibrium is differentiated
+    through its implicit adjoint.  A mode that is not resolved has a meaningless gradient (mask by
+    ``modes.valid``)."""
+
+    size: int = eqx.field(static=True)
+    count: int = eqx.field(static=True)
+    parameters: tuple = eqx.field(static=True)
+    end_condition: EndCondition = eqx.field(static=True, default="pinned")
+
+    def __check_init__(self):
+        unknown = [p for p in self.parameters if p != "tension_n" and p not in Cable.__dataclass_fields__]
+        if unknown or not self.parameters:
+            raise ValueError(f"parameters={self.parameters!r} is invalid: give 'tension_n' or Cable field names")
+
+    def __call__(self, cable: Cable, tension_n, segment_count):
+        disc = discretise(segment_count, size=self.size, end_condition=self.end_condition)
+        fields = [p for p in self.parameters if p != "tension_n"]
+
+        def frequencies(values):
+            named = dict(zip(self.parameters, values, strict=True))
+            cable_p = eqx.tree_at(lambda c: [getattr(c, f) for f in fields], cable, [named[f] for f in fields]) \
+                if fields else cable
+            result = equilibrium_and_modes(cable_p, named.get("tension_n", tension_n), disc, self.count)
+            return result.modes.frequency_hz, result
+
+        values = jnp.stack([jnp.asarray(tension_n if p == "tension_n" else getattr(cable, p), jnp.float64)
+                            for p in self.parameters])
+        jacobian, result = jax.jacfwd(frequencies, has_aux=True)(values)
+        return result, jacobian.T
 
 
 @stored_program

@@ -31,7 +31,7 @@ from ..solvers.statics import Equilibrium, check_tension, equilibrium
 from .batching import broadcast_cable, plan_batch, run_batch
 from .experiment import prepare_test, response_at
 from .footprint import modes_bytes
-from .solve import ModesProblem
+from .solve import GradientProblem, ModesProblem
 
 __all__ = ["Sweep", "sweep", "configuration_reasons", "equilibrium_failure", "memory_chunk_size",
            "broadcast_cable", "track_modes", "TrackedModes", "progress_bar", "response_sweep",
@@ -49,6 +49,8 @@ class Sweep(eqx.Module):
         equilibrium: batched `Equilibrium` (coordinates padded to ``size``).
         modes: batched `Modes` with ``(B, count)`` fields.
         ok: ``(B,)`` True where the equilibrium converged and all ``count`` modes are valid.
+        frequency_gradient: ``(B, P, count)`` d f / d parameter for the sweep's ``gradients`` [Hz per SI
+            unit], or None when none were asked for.
     """
 
     tension_n: jax.Array
@@ -57,12 +59,14 @@ class Sweep(eqx.Module):
     equilibrium: Equilibrium
     modes: Modes
     ok: jax.Array
+    frequency_gradient: jax.Array | None = None
 
 
 def progress_bar(label: str, stream=None, clock=time.perf_counter) -> Callable[[int, int], None]:
-    """A progress callback ``(done, total)`` drawing a one-line bar on stderr with the elapsed time and
-    an estimate of the time left: from the first chunk alone (compilation included, so an upper bound)
-    until a second chunk has run, then from the chunks after the first (the compiled program's pace)."""
+    """A progress callback ``(done, total)`` drawing a one-line bar on stderr with the elapsed time, the
+    throughput (configurations or samples per second) and an estimate of the time left: from the first
+    chunk alone (compilation included, so an upper bound) until a second chunk has run, then from the
+    chunks after the first (the compiled program's pace)."""
     stream = sys.stderr if stream is None else stream
     start = clock()
     first: list = []  # (time, done) when the first chunk finished
@@ -77,7 +81,9 @@ def progress_bar(label: str, stream=None, clock=time.perf_counter) -> Callable[[
                 first.append((now, done))
             t1, d1 = first[0]
             rate = (done - d1) / (now - t1) if done > d1 and now > t1 else done / max(now - start, 1e-9)
-            timing += f", ~{_duration((total - done) / max(rate, 1e-12))} left"
+            timing += f", {rate:.3g}/s, ~{_duration((total - done) / max(rate, 1e-12))} left"
+        elif done >= total and now > start:
+            timing += f", {done / (now - start):.3g}/s"
         end = "\n" if done >= total else ""
         stream.write(f"\r{label} [{'#' * filled}{'.' * (width - filled)}] {done}/{total}{timing}{end}")
         stream.flush()
@@ -122,6 +128,7 @@ def sweep(
     chunk_size: int = 1024,
     progress: Callable[[int, int], None] | None = None,
     devices=None,
+    gradients: tuple[str, ...] = (),
 ) -> Sweep:
     """Equilibrium and the ``count`` lowest transverse modes of ``B`` configurations.
 
@@ -135,6 +142,8 @@ def sweep(
             repeating its last element, so every chunk reuses one program.
         progress: ``(done, total)`` callback after each chunk (e.g. `progress_bar`).
         devices: devices to shard the batch axis over (default ``jax.devices()``).
+        gradients: ``"tension_n"`` and / or `Cable` field names: also return each frequency's gradient
+            with respect to them (`GradientProblem`: forward mode, the tangents ride on the one solve).
 
     Config errors raise ValueError before tracing.  Per-element failures appear in ``Sweep.ok``,
     ``equilibrium.converged`` and ``modes.valid`` (their numbers are not to be used).  The batching itself
@@ -144,13 +153,17 @@ def sweep(
     counts = batch.segment_count
     size = int(counts.max()) if size is None else int(size)
     validate_sweep(cable, batch.tension_n, counts, count, size)
-    chunk_size = memory_chunk_size(modes_bytes(size, int(count)), chunk_size, f"segment_count={size!r}")
-    result = run_batch(ModesProblem(size, int(count), end_condition), batch, chunk_size=chunk_size,
-                       progress=progress, devices=devices)
+    gradients = tuple(gradients)
+    per_configuration = modes_bytes(size, int(count)) * (1 + len(gradients))  # a tangent per parameter
+    chunk_size = memory_chunk_size(per_configuration, chunk_size, f"segment_count={size!r}")
+    problem = (GradientProblem(size, int(count), gradients, end_condition) if gradients
+               else ModesProblem(size, int(count), end_condition))
+    out = run_batch(problem, batch, chunk_size=chunk_size, progress=progress, devices=devices)
+    result, gradient = out if gradients else (out, None)
     eq, md = result.equilibrium, result.modes
     ok = np.asarray(eq.converged) & np.all(np.asarray(md.valid), axis=-1)
     return Sweep(jnp.asarray(batch.tension_n), jnp.asarray(counts.astype(np.int32)), batch.wide_cable(), eq, md,
-                 jnp.asarray(ok))
+                 jnp.asarray(ok), None if gradient is None else jnp.asarray(gradient))
 
 
 class TrackedModes(eqx.Module):

@@ -2,7 +2,8 @@
 anything is computed, that it will be able to; `json_ready` and `csv_text` turn results into the text
 that is written (and, for JSON, printed).
 
-Temporaries are named ``.jaxcable-PID-RANDOM.part`` in the folder of the file they become.  Each one is
+Temporaries are named ``.jaxcable-PID-RANDOM.part`` in the folder of the file (or, for a Zarr store, the
+folder) they become.  Each one is
 registered for removal before it exists, so an interrupt at any moment (`runtime.interrupts`) leaves
 none; a process killed outright (SIGKILL, power loss) can, and the next write into that folder removes
 the temporaries of processes that no longer run.
@@ -17,6 +18,8 @@ import math
 import os
 import re
 import secrets
+import shutil
+from collections.abc import Callable
 
 import numpy as np
 
@@ -28,10 +31,19 @@ _TEMPORARY = re.compile(r"\.jaxcable-(\d+)-[0-9a-f]{8}\.part")
 _LIVE: set[str] = set()  # this process's temporaries that still exist (or are about to)
 
 
+def _remove(path: str) -> None:
+    """Remove a temporary file or folder (a staged Zarr store)."""
+    if os.path.isdir(path) and not os.path.islink(path):
+        shutil.rmtree(path, ignore_errors=True)
+    else:
+        with contextlib.suppress(FileNotFoundError):
+            os.remove(path)
+
+
 def _remove_live() -> None:
     for path in list(_LIVE):
         with contextlib.suppress(OSError):
-            os.remove(path)
+            _remove(path)
         _LIVE.discard(path)
 
 
@@ -53,8 +65,7 @@ def _create_temporary(folder: str) -> tuple[int, str]:
 
 
 def _discard(path: str) -> None:
-    with contextlib.suppress(FileNotFoundError):
-        os.remove(path)
+    _remove(path)
     _LIVE.discard(path)
 
 
@@ -76,17 +87,18 @@ def remove_stale_temporaries(folder: str) -> list[str]:
             match = _TEMPORARY.fullmatch(entry.name)
             if match and int(match.group(1)) != os.getpid() and not _running(int(match.group(1))):
                 with contextlib.suppress(OSError):
-                    os.remove(entry.path)
+                    _remove(entry.path)
                     removed.append(entry.path)
     return removed
 
 
-def check_writable(path: str, parameter: str) -> str:
+def check_writable(path: str, parameter: str, folder_output: bool = False) -> str:
     """Before any computation: ``path`` can be written (its folder exists and accepts a new file, and it is
-    not a folder); ValueError naming ``parameter`` otherwise.  Returns ``path``."""
+    not a folder unless ``folder_output``: a Zarr store replaces the one there); ValueError naming
+    ``parameter`` otherwise.  Returns ``path``."""
     full = os.path.abspath(path)
     folder = os.path.dirname(full)
-    if os.path.isdir(full):
+    if os.path.isdir(full) and not folder_output:
         raise ValueError(f"{parameter}={path!r} is invalid: it is a folder, not a file name")
     if not os.path.isdir(folder):
         raise ValueError(f"{parameter}={path!r} is invalid: its folder {folder!r} does not exist")
@@ -100,24 +112,36 @@ def check_writable(path: str, parameter: str) -> str:
     return path
 
 
-def write_atomically(files: dict[str, bytes | str]) -> None:
+def write_atomically(files: dict[str, bytes | str | Callable[[str], None]]) -> None:
     """Write every file to a temporary in its folder, then rename them all (a signal during the renames
-    waits for them); on any failure remove the temporaries, so no file is ever half written."""
-    staged = []
+    waits for them); on any failure remove the temporaries, so no file is ever half written.  A callable
+    content writes a folder (a Zarr store) at the path it is given; it replaces a folder already there."""
+    staged, replaced = [], []
     try:
         for path, content in files.items():
             folder = os.path.dirname(os.path.abspath(path))
             remove_stale_temporaries(folder)
             descriptor, temporary = _create_temporary(folder)
             staged.append((temporary, path))
+            if callable(content):
+                os.close(descriptor)
+                os.remove(temporary)  # still registered: the writer makes a folder of that name
+                content(temporary)
+                continue
             with os.fdopen(descriptor, "wb") as handle:
                 handle.write(content.encode() if isinstance(content, str) else content)
         with interrupts.deferred():
             for temporary, path in staged:
+                if os.path.isdir(path) and not os.path.islink(path):  # an earlier run's store
+                    descriptor, old = _create_temporary(os.path.dirname(os.path.abspath(path)))
+                    os.close(descriptor)
+                    os.remove(old)  # the name stays registered: the old store moves there, then goes
+                    replaced.append(old)
+                    os.replace(path, old)
                 os.replace(temporary, path)
                 _LIVE.discard(temporary)
     finally:
-        for temporary, _ in staged:
+        for temporary in [t for t, _ in staged] + replaced:
             _discard(temporary)
 
 

@@ -9,15 +9,18 @@ Schema (unknown keys are errors naming the key)::
     samples = 2000 (required)   seed = 0   sampling = "random" | "sobol"
     tension_n = 350.0            # the load-cell reading when the tension is not a parameter
     segment_count = 30   modes = 4   chunk_size = 256   end_condition = "pinned"
+    gradients = false            # true: also d f / d parameter per sample (derivative-based measures)
     [parameters.NAME]            # NAME: tension_n or any Cable field
     distribution = "normal" (mean, std) | "lognormal" (median, sigma) | "uniform" (low, high)
                  | "truncated_normal" (mean, std, low, high)
 
 Outputs in ``--out``: ``NAME.zarr`` (a Zarr group readable as an xarray Dataset: the parameters over
 ``sample``, ``frequency_hz``, ``damping_ratio``, ``kind``, ``status`` over ``sample x mode``, ``ok``,
-``chunk_done`` over ``chunk``; attributes hold the study and the versions), ``NAME.json`` (summary:
-mean, std, quantiles, Pearson and Spearman correlations per mode), ``NAME.csv`` (one row per mode) and
-``NAME.png`` (histograms and correlation bars).
+``chunk_done`` over ``chunk`` and, with ``gradients = true``, ``frequency_gradient`` over ``sample x mode x
+parameter`` (the load-cell reading's derivative for ``tension_n``); attributes hold the study and the
+versions), ``NAME.json`` (summary: mean, std, quantiles and the sensitivity measures of
+`jaxcable.analyses.sensitivity` per mode and parameter), ``NAME.csv`` (one row per mode and parameter) and
+``NAME.png`` (histograms, scatter against the leading parameter, sensitivity bars).
 
 Resumable: each chunk's results are written, then its ``chunk_done`` flag; a rerun computes only the
 chunks not flagged, so an interrupted run loses at most the chunks in flight and a chunk half written
@@ -38,11 +41,14 @@ import numpy as np
 from . import studyfile
 from .files import csv_text, json_ready
 
-__all__ = ["load_monte_carlo", "run_monte_carlo", "open_monte_carlo_results"]
+__all__ = ["load_monte_carlo", "run_monte_carlo"]
 
 _TOP = {"study", "name", "cable_file", "cable", "monte_carlo", "parameters"}
-_MC = {"samples", "seed", "sampling", "tension_n", "segment_count", "modes", "chunk_size", "end_condition"}
+_MC = {"samples", "seed", "sampling", "tension_n", "segment_count", "modes", "chunk_size", "end_condition",
+       "gradients"}
 _OUTPUTS = ("json", "csv", "png")
+#: The per-mode, per-parameter measures of the summary (the last three only with ``gradients = true``).
+SENSITIVITY_MEASURES = ("pearson", "spearman", "sobol_first_order", "mean_gradient", "dgsm", "total_index_bound")
 
 
 def load_monte_carlo(raw: dict, path: Path | None) -> dict:
@@ -52,7 +58,6 @@ def load_monte_carlo(raw: dict, path: Path | None) -> dict:
 
     path = Path("monte_carlo.toml") if path is None else path
     top, study = studyfile.study_header(raw, path, "monte_carlo", _TOP)
-    study["study_file"] = dict(raw)
     table = top.table("monte_carlo", _MC)
     if "samples" not in table:
         raise ValueError("monte_carlo.samples is missing: give the number of samples")
@@ -64,6 +69,7 @@ def load_monte_carlo(raw: dict, path: Path | None) -> dict:
     study["modes"] = table.integer("modes", 4, 1)
     study["chunk_size"] = table.integer("chunk_size", 256, 1)
     study["end_condition"] = table.string("end_condition", "pinned", ("pinned", "clamped"))
+    study["gradients"] = table.boolean("gradients", False)
     if study["modes"] > study["segment_count"] - 1:
         raise ValueError(f"monte_carlo.modes={study['modes']!r} is invalid: a {study['segment_count']}-segment chain "
                          f"resolves at most {study['segment_count'] - 1} modes")
@@ -94,7 +100,7 @@ def load_monte_carlo(raw: dict, path: Path | None) -> dict:
 def _fingerprint(study: dict) -> str:
     """A digest of everything the samples' results depend on (the cable as run, after any ``--cable``)."""
     record = {k: study[k] for k in ("samples", "seed", "sampling", "tension_n", "segment_count", "modes",
-                                    "chunk_size", "end_condition")}
+                                    "chunk_size", "end_condition", "gradients")}
     record["distributions"] = [(d.name, d.kind, d.arguments) for d in study["distributions"]]
     record["cable"], record["load_cell"] = study["cable"]["cable"], study["cable"]["load_cell"]
     return hashlib.sha256(json.dumps(record, sort_keys=True).encode()).hexdigest()
@@ -129,6 +135,12 @@ def _open_store(path: Path, study: dict, overwrite: bool):
                            dimension_names=["sample", "mode"])
     group.create_array("ok", shape=(samples,), chunks=(chunk,), dtype="bool", fill_value=False,
                        dimension_names=["sample"])
+    if study["gradients"]:
+        names = study["parameter_names"]
+        group.create_array("parameter", shape=(len(names),), dtype=str, dimension_names=["parameter"])[:] = \
+            np.asarray(names)
+        group.create_array("frequency_gradient", shape=(samples, modes, len(names)), chunks=(chunk, modes, len(names)),
+                           dtype="float64", fill_value=np.nan, dimension_names=["sample", "mode", "parameter"])
     group.create_array("chunk_done", shape=(chunks,), chunks=(chunks,), dtype="bool", fill_value=False,
                        dimension_names=["chunk"])
     import jax
@@ -140,16 +152,9 @@ def _open_store(path: Path, study: dict, overwrite: bool):
     return group
 
 
-def open_monte_carlo_results(path: str | Path):
-    """The per-sample results of a Monte Carlo store as an xarray Dataset (dimensions sample x mode)."""
-    import xarray
-
-    return xarray.open_zarr(str(path), consolidated=False)
-
-
 #: What a chunk's computation needs of a study (a small picklable dict, sent to Dask workers).
 _CORE = ("distributions", "seed", "sampling", "tension_n", "segment_count", "modes", "chunk_size", "cable_file",
-         "parameter_names")
+         "parameter_names", "gradients")
 
 
 def compute_chunk(core: dict, bounds: tuple[int, int]):
@@ -166,8 +171,13 @@ def compute_chunk(core: dict, bounds: tuple[int, int]):
     tension = np.asarray(cable_file.cable_tension_n(readings), dtype=float)
     check_tension(cable_file.cable, tension)
     fields = {name: v for name, v in values.items() if name != "tension_n"}
-    return values, run_samples(cable_file.cable, tension, fields, core["segment_count"], core["modes"],
-                               core["chunk_size"])
+    names = tuple(core["parameter_names"]) if core["gradients"] else ()
+    result = run_samples(cable_file.cable, tension, fields, core["segment_count"], core["modes"], core["chunk_size"],
+                         names)
+    if "tension_n" in names:  # d f / d reading = d f / d T * d T / d reading (the load cell's scale)
+        scale = np.where(np.asarray(names) == "tension_n", float(cable_file.load_cell.scale), 1.0)
+        result["frequency_gradient"] = result["frequency_gradient"] * scale
+    return values, result
 
 
 def _chunk_results(core: dict, bounds, todo, workers: int | None, scheduler: str | None):
@@ -221,24 +231,28 @@ def run_monte_carlo(study: dict, out_dir, progress=None) -> dict:
         a, b = bounds[k]
         for name, v in values.items():
             group[name][a:b] = v
-        for name in ("frequency_hz", "damping_ratio", "kind", "status", "ok"):
-            group[name][a:b] = result[name]
+        for name in ("frequency_hz", "damping_ratio", "kind", "status", "ok", "frequency_gradient"):
+            if name in result:
+                group[name][a:b] = result[name]
         group["chunk_done"][k] = True  # after the chunk's data: a chunk half written is not counted
         completed += b - a
         if progress:
             progress(completed, study["samples"])
     parameters = {name: np.asarray(group[name][:]) for name in study["parameter_names"]}
     f, ok = np.asarray(group["frequency_hz"][:]), np.asarray(group["ok"][:])
-    summary = summary_statistics(parameters, f, ok)
+    gradients = np.asarray(group["frequency_gradient"][:]) if study["gradients"] else None
+    distributions = dict(zip(study["parameter_names"], study["distributions"], strict=True))
+    summary = summary_statistics(parameters, f, ok, gradients=gradients, distributions=distributions)
     summary.update(study="monte_carlo", name=study["name"], store=str(store_path), computed_chunks=len(todo),
                    chunks=len(bounds), wall_time_s=time.perf_counter() - start_time,
                    failed=int((~ok).sum()))
     files = studyfile.output_paths(out_dir, study["name"], _OUTPUTS)
     summary["files"] = {**files, "zarr": str(store_path)}
-    header = ["mode", "mean_hz", "std_hz"] + [f"q{int(100 * q)}_hz" for q in summary["quantiles"]]
-    header += [f"pearson_{p}" for p in parameters] + [f"spearman_{p}" for p in parameters]
-    rows = [[m["mode"], m["mean_hz"], m["std_hz"], *(m["quantiles_hz"] or [None] * len(summary["quantiles"])),
-             *m["pearson"].values(), *m["spearman"].values()] for m in summary["modes"]]
+    measures = [key for key in SENSITIVITY_MEASURES if key in summary["modes"][0]]
+    header = ["mode", "parameter", "mean_hz", "std_hz", *(f"q{int(100 * q)}_hz" for q in summary["quantiles"]),
+              *measures]
+    rows = [[m["mode"], name, m["mean_hz"], m["std_hz"], *(m["quantiles_hz"] or [None] * len(summary["quantiles"])),
+             *(m[key][name] for key in measures)] for m in summary["modes"] for name in parameters]
     from .plot import monte_carlo_png
 
     studyfile.write_outputs(out_dir, study["name"], {

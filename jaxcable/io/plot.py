@@ -319,34 +319,60 @@ def stabilisation_png(diagram, identified, model_rows: list[dict], tones=(), tit
 
 
 def monte_carlo_png(parameters: dict, frequency_hz, ok, summary: dict, title: str = "") -> bytes:
-    """A Monte Carlo study: a histogram of each mode's frequency over the ok samples (mean and 5-95 %
-    marked) and, per mode, the Spearman rank correlation of the frequency with each parameter."""
+    """A Monte Carlo study on four panels: a histogram of each mode's frequency over the ok samples (as
+    percent deviations from the mode's mean); each mode's frequency against the parameter that drives
+    mode 1 most (largest first-order Sobol index); per mode and parameter the Spearman rank correlation;
+    and the first-order Sobol index with, when the study recorded gradients, the derivative-based upper
+    bound on the total index (x)."""
     modes = frequency_hz.shape[1]
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
-    ax = axes[0]
+    fig, axes = plt.subplots(2, 2, figsize=(11, 7.6))
     f = frequency_hz[ok]
+    names = list(parameters)
+    ax = axes[0, 0]
+    for j in range(modes):  # as deviations from each mode's mean, so that the modes' spreads compare
+        if f.shape[0]:
+            mean = summary["modes"][j]["mean_hz"]
+            ax.hist(100 * (f[:, j] / mean - 1), bins=40, histtype="step", lw=1.4, color=f"C{j}",
+                    label=f"mode {j + 1} ({mean:.3g} Hz)")
+    if not f.shape[0]:
+        for panel in axes.flat:
+            panel.text(0.5, 0.5, "no sample was resolved", transform=panel.transAxes, ha="center", color="tab:red")
+    ax.set_xlabel("frequency - its mean [% of the mean]")
+    ax.set_ylabel("samples")
+    ax.set_title(f"{int(ok.sum())} of {ok.size} samples resolved", fontsize=9)
+    if f.shape[0]:
+        ax.legend(fontsize=7)
+    ax = axes[0, 1]
+    first = [summary["modes"][0]["sobol_first_order"][n] for n in names]
+    lead = names[int(np.nanargmax([np.nan if v is None else v for v in first]))] if any(
+        v is not None for v in first) else names[0]
+    x = np.asarray(parameters[lead])[ok]
+    shown = np.linspace(0, x.size - 1, min(x.size, 2000)).astype(int)  # at most 2000 points per mode
     for j in range(modes):
         if f.shape[0]:
-            ax.hist(f[:, j], bins=40, alpha=0.6, label=f"mode {j + 1}")
-            low, high = summary["modes"][j]["quantiles_hz"][0], summary["modes"][j]["quantiles_hz"][-1]
-            ax.axvspan(low, high, alpha=0.08, color=f"C{j}")
-    if not f.shape[0]:
-        ax.text(0.5, 0.5, "no sample was resolved", transform=ax.transAxes, ha="center", color="tab:red")
-    ax.set_xlabel("frequency [Hz]")
-    ax.set_ylabel("samples")
-    ax.set_title(f"{int(ok.sum())} of {ok.size} samples resolved (shaded: 5-95 %)", fontsize=9)
-    ax = axes[1]
-    names = list(parameters)
+            ax.scatter(x[shown], f[shown, j] / np.mean(f[:, j]), s=3, alpha=0.5, color=f"C{j}", label=f"mode {j + 1}")
+    ax.set_xlabel(lead)
+    ax.set_ylabel("frequency / its mean")
+    ax.set_title(f"against the leading parameter of mode 1 ({lead})", fontsize=9)
     width = 0.8 / max(modes, 1)
-    for j in range(modes):
-        rho = [summary["modes"][j]["spearman"][n] for n in names]
-        ax.bar(np.arange(len(names)) + j * width, [np.nan if r is None else r for r in rho], width,
-               label=f"mode {j + 1}")
-    ax.set_xticks(np.arange(len(names)) + 0.4 - width / 2, names, rotation=20, ha="right", fontsize=8)
-    ax.axhline(0.0, color="k", lw=0.6)
-    ax.set_ylim(-1, 1)
-    ax.set_ylabel("Spearman rank correlation with the frequency")
-    _legend_outside(ax)
+    positions = np.arange(len(names))
+    for panel, key, label in ((axes[1, 0], "spearman", "Spearman rank correlation"),
+                              (axes[1, 1], "sobol_first_order", "first-order Sobol index")):
+        for j in range(modes):
+            values = [summary["modes"][j][key][n] for n in names]
+            panel.bar(positions + j * width, [np.nan if v is None else v for v in values], width, color=f"C{j}",
+                      label=f"mode {j + 1}")
+            if key == "sobol_first_order" and "total_index_bound" in summary["modes"][j]:
+                bound = [summary["modes"][j]["total_index_bound"][n] for n in names]
+                panel.scatter(positions + j * width, [np.nan if v is None else min(v, 1.05) for v in bound],
+                              marker="x", color="k", s=18, zorder=3,
+                              label="total-index bound (DGSM)" if j == 0 else None)
+        panel.set_xticks(positions + 0.4 - width / 2, names, rotation=20, ha="right", fontsize=8)
+        panel.axhline(0.0, color="k", lw=0.6)
+        panel.set_ylim(*((-1, 1) if key == "spearman" else (-0.05, 1.1)))
+        panel.set_ylabel(label)
+    _legend_outside(axes[0, 1])
+    _legend_outside(axes[1, 1])
     if title:
         fig.suptitle(title, fontsize=9)
     fig.tight_layout()

@@ -1,11 +1,13 @@
 """Study files (TOML in ``sweeps/``): a tension sweep or a segment-count convergence study, run and
-written as CSV + JSON + PNG.
+written as CSV + JSON + PNG (+ a Zarr store on request).
 
 Schema (every key optional unless marked; unknown keys are errors naming the key)::
 
     study = "tension_sweep" | "convergence"        # required
     name = "..."                                   # output file stem, default the study file's stem
     cable_file = "nominal" | "paper" | "path/to/x.cable.toml"   # the cable (default nominal: Table 1/2)
+    dataset = false                                # true: also NAME.zarr, the results as an xarray
+                                                   # Dataset (`jaxcable.io.datasets.open_results`)
     [cable]                                        # single jaxcable.Cable fields over it, SI units
     [sweep]                                        # study = "tension_sweep"
     tension_n = {start = 50.0, stop = 500.0, count = 200} | [91.4, 350.0, ...]
@@ -38,7 +40,7 @@ __all__ = ["load_study", "run_study", "load_tension_sweep", "load_convergence", 
            "MAX_CONFIGURATIONS",
            "run_convergence"]
 
-_TOP = {"study", "name", "cable_file", "cable", "sweep", "convergence", "figure"}
+_TOP = {"study", "name", "cable_file", "cable", "sweep", "convergence", "figure", "dataset"}
 _SWEEP = {"tension_n", "segment_count", "modes", "end_condition", "chunk_size", "max_configurations"}
 #: The most configurations a tension sweep runs unless its study (or ``--max-configurations``) allows more.
 MAX_CONFIGURATIONS = 100_000
@@ -79,6 +81,7 @@ def load_tension_sweep(raw: dict, path: Path) -> dict:
         measured = str(path.parent / measured)
     study["measured"] = measured
     study["continuum"] = figure.boolean("continuum", True)
+    study["dataset"] = top.boolean("dataset", False)
     return study
 
 
@@ -103,6 +106,7 @@ def load_convergence(raw: dict, path: Path) -> dict:
     study["accuracy"] = table.number("accuracy", 1e-3)
     study["sensitivities"] = table.boolean("sensitivities", True)
     study["end_condition"] = table.string("end_condition", "pinned", _END_CONDITIONS)
+    study["dataset"] = top.boolean("dataset", False)
     return study
 
 
@@ -206,7 +210,7 @@ def _convergence(study: dict, progress):
     count = study["modes"]
     header = ["segment_count", "ok"] + [f"mode{j + 1}_{c}" for j in range(count) for c in ("hz", "rel_error")]
     if study["sensitivities"]:
-        header += [f"mode{j + 1}_d{name}" for name, _, _ in SENSITIVITY_PARAMETERS for j in range(count)]
+        header += [f"mode{j + 1}_d{name}" for name, _ in SENSITIVITY_PARAMETERS for j in range(count)]
     rows = []
     for i, n in enumerate(res.segment_count):
         row = [int(n), bool(res.ok[i])]
@@ -227,17 +231,28 @@ def _convergence(study: dict, progress):
     data.update({"frequency_hz": res.frequency_hz, "relative_error": res.relative_error,
                  "sensitivity": {name: {"unit": unit, "values": res.sensitivity[p],
                                         "extrapolated": res.extrapolated_sensitivity[p]}
-                                 for p, (name, _, unit) in enumerate(SENSITIVITY_PARAMETERS)}})
+                                 for p, (name, unit) in enumerate(SENSITIVITY_PARAMETERS)}})
     return summary, data, csv_text(header, rows), res
 
 
-def _write(study: dict, out_dir, start: float, summary: dict, data: dict, table: str, png: bytes) -> dict:
-    summary = {"study": study["study"], "name": study["name"], **summary, "wall_time_s": time.perf_counter() - start,
-               "files": studyfile.output_paths(out_dir, study["name"], _OUTPUTS)}
-    from .cablefile import cable_record
+def _outputs(study: dict) -> tuple[str, ...]:
+    return _OUTPUTS + (("zarr",) if study.get("dataset") else ())
 
-    document = {"summary": summary, "cable": cable_record(study["cable_file"]), "results": data}
+
+def _write(study: dict, out_dir, start: float, summary: dict, data: dict, table: str, png: bytes,
+           dataset=None) -> dict:
+    """Write the study's files; ``dataset(cable record) -> xarray.Dataset`` builds ``NAME.zarr`` when the
+    study asks for it (``dataset = true``)."""
+    from .cablefile import cable_record
+    from .datasets import zarr_writer
+
+    summary = {"study": study["study"], "name": study["name"], **summary, "wall_time_s": time.perf_counter() - start,
+               "files": studyfile.output_paths(out_dir, study["name"], _outputs(study))}
+    cable = cable_record(study["cable_file"])
+    document = {"summary": summary, "cable": cable, "results": data}
     contents = {"csv": table, "json": json.dumps(json_ready(document), indent=1), "png": png}
+    if study.get("dataset"):
+        contents["zarr"] = zarr_writer(dataset(cable))
     studyfile.write_outputs(out_dir, study["name"], contents)
     return json_ready(summary)
 
@@ -245,26 +260,31 @@ def _write(study: dict, out_dir, start: float, summary: dict, data: dict, table:
 def run_tension_sweep(study: dict, out_dir, progress=None) -> dict:
     """Run a loaded tension sweep and write ``NAME.csv``, ``NAME.json`` and ``NAME.png`` into ``out_dir``."""
     from . import plot
+    from .datasets import tension_sweep_dataset
 
     start = time.perf_counter()
     check_size(study)
-    studyfile.check_outputs(out_dir, study["name"], _OUTPUTS)
+    studyfile.check_outputs(out_dir, study["name"], _outputs(study))
     summary, data, table, figure = _tension_sweep(study, progress)
-    return _write(study, out_dir, start, summary, data, table, plot.tension_sweep_png(figure))
+    return _write(study, out_dir, start, summary, data, table, plot.tension_sweep_png(figure),
+                  lambda cable: tension_sweep_dataset(data, study, cable))
 
 
 def run_convergence(study: dict, out_dir, progress=None) -> dict:
     """Run a loaded convergence study and write ``NAME.csv``, ``NAME.json`` and ``NAME.png``."""
+    from ..analyses.convergence import SENSITIVITY_PARAMETERS
     from . import plot
+    from .cablefile import figure_title
+    from .datasets import convergence_dataset
 
     start = time.perf_counter()
-    studyfile.check_outputs(out_dir, study["name"], _OUTPUTS)
+    studyfile.check_outputs(out_dir, study["name"], _outputs(study))
     summary, data, table, result = _convergence(study, progress)
-    from .cablefile import figure_title
-
     title = (f"load-cell tension {study['tension_n']:g} N, "
              + figure_title(study["cable_file"], max(study["segment_counts"])).replace("n = ", "n up to "))
-    return _write(study, out_dir, start, summary, data, table, plot.convergence_png(result, title))
+    parameters = [name for name, _ in SENSITIVITY_PARAMETERS] if study["sensitivities"] else []
+    return _write(study, out_dir, start, summary, data, table, plot.convergence_png(result, title),
+                  lambda cable: convergence_dataset(result, parameters, study, cable))
 
 
 def run_study(study: dict, out_dir: str | Path, progress=None) -> dict:

@@ -147,13 +147,14 @@ class Table:
 def study_header(raw: dict, path: Path, kind: str, known) -> tuple[Table, dict]:
     """What every study kind reads first: the top-level `Table` (keys ``known``), the cable
     (``cable_file`` and ``[cable]``, `cablefile.study_cable`) and the ``name``; returns ``(top, study)``
-    with ``study = {"study", "name", "cable_file", "top"}``."""
+    with ``study = {"study", "name", "cable_file", "top", "study_file"}`` (the table as read, recorded with
+    the results)."""
     from .cablefile import study_cable
 
     top = Table(raw, "", known)
     cable_file, _ = study_cable(top, path)
     name = check_name(raw.get("name"), path.stem)
-    return top, {"study": kind, "name": name, "cable_file": cable_file, "top": top}
+    return top, {"study": kind, "name": name, "cable_file": cable_file, "top": top, "study_file": dict(raw)}
 
 
 def check_name(value, default: str) -> str:
@@ -191,8 +192,8 @@ def check_outputs(out_dir: str | Path, name: str, extensions) -> dict:
     if not Path(out_dir).is_dir():
         raise ValueError(f"out={str(out_dir)!r} is invalid: the folder does not exist")
     paths = output_paths(out_dir, name, extensions)
-    for path in paths.values():
-        check_writable(path, "out")
+    for ext, path in paths.items():
+        check_writable(path, "out", folder_output=ext == "zarr")  # a Zarr store is a folder
     return paths
 
 

@@ -39,10 +39,14 @@ __all__ = [
     "midspan_sag",
     "weighted_equilibrium",
     "TENSION_RTOL",
+    "BALANCE_RTOL",
 ]
 
 #: Relative accuracy to which the load cell must read the target tension.
 TENSION_RTOL = 1e-9
+#: Largest force imbalance [N] at any coordinate, relative to the tension, that accepts an equilibrium
+#: whose Newton iteration stalled at round-off.
+BALANCE_RTOL = 1e-9
 # Residuals are made dimensionless (forces / EA, tension error / T) so that one `atol` means "tension to
 # 1e-10 relative, forces to 1e-10 EA"; Newton itself is invariant to this scaling of the equations.
 # Every Newton step probes the block-tridiagonal Jacobian with ~11 products and solves it in O(n)
@@ -225,7 +229,14 @@ def equilibrium(cable: Cable, tension_n, disc: Discretisation) -> Equilibrium:
     (q, stretch), ok, steps = _root_find(_tension_residual, y0, (cable, disc, tension_n))
     eq = _finish(q, stretch, cable, disc, ok, steps)
     on_target = jnp.abs(eq.tension_n - tension_n) <= TENSION_RTOL * jnp.abs(tension_n)
-    return eqx.tree_at(lambda e: e.converged, eq, ok & on_target)
+    # Newton's step test cannot pass where round-off in forces of order EA moves the weakly held
+    # coordinates by more than its tolerance (tension ~1e-7 EA, a stiff rod; found by the property tests):
+    # the polished state is accepted when its forces balance to BALANCE_RTOL of the tension or to the
+    # round-off floor of the axial springs, (EA / l) * eps * L = n eps EA, whichever is larger.
+    imbalance = jnp.max(jnp.abs(_gradient(q, stretch, cable, disc)))
+    floor = 16.0 * disc.segment_count * jnp.finfo(jnp.float64).eps * cable.axial_stiffness_n
+    balanced = jnp.isfinite(imbalance) & (imbalance <= BALANCE_RTOL * jnp.abs(tension_n) + floor)
+    return eqx.tree_at(lambda e: e.converged, eq, (ok | balanced) & on_target)
 
 
 def _chord_error(log_h, args):
