@@ -152,6 +152,9 @@ def _open_store(path: Path, study: dict, overwrite: bool):
     return group
 
 
+#: glibc's trim threshold [bytes] for local Dask workers (see `_chunk_results`).
+_TRIM_THRESHOLD = 256 * 2**20
+
 #: What a chunk's computation needs of a study (a small picklable dict, sent to Dask workers).
 _CORE = ("distributions", "seed", "sampling", "tension_n", "segment_count", "modes", "chunk_size", "cable_file",
          "parameter_names", "gradients")
@@ -193,8 +196,11 @@ def _chunk_results(core: dict, bounds, todo, workers: int | None, scheduler: str
 
     cluster = None
     if scheduler is None:
+        # Dask starts its workers with MALLOC_TRIM_THRESHOLD_ = 64 kB, so glibc hands XLA's buffers back to
+        # the system after every chunk and maps them again for the next: one worker alone ran 25 % slower
+        # than this process (benchmarks/RESULTS.md).  256 MiB keeps a chunk's buffers mapped.
         cluster = LocalCluster(n_workers=int(workers), threads_per_worker=1, processes=True,
-                               dashboard_address=None)
+                               dashboard_address=None, env={"MALLOC_TRIM_THRESHOLD_": str(_TRIM_THRESHOLD)})
     client = Client(cluster if cluster is not None else scheduler)
     try:
         futures = {client.submit(compute_chunk, core, bounds[k], pure=False, retries=2): k for k in todo}
