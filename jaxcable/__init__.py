@@ -75,11 +75,18 @@ from .analyses.montecarlo import (
 )
 from .analyses.outliers import OutlierSet as OutlierSet, calibrate_with_outliers as calibrate_with_outliers
 from .analyses.solve import (
+    GradientProblem as GradientProblem,
     ModalResult as ModalResult,
     ModesProblem as ModesProblem,
     equilibrium_and_modes as equilibrium_and_modes,
     solve_equilibrium as solve_equilibrium,
     solve_modes as solve_modes,
+)
+from .analyses.spatial import (
+    MAX_SPATIAL_SEGMENTS as MAX_SPATIAL_SEGMENTS,
+    SpatialResult as SpatialResult,
+    solve_spatial_modes as solve_spatial_modes,
+    spatial_modes as spatial_modes,
 )
 from .analyses.sweeps import (
     ResponseProblem as ResponseProblem,
@@ -175,7 +182,14 @@ from .solvers.modal import (
     transverse_shapes as transverse_shapes,
     undamped_modes as undamped_modes,
 )
+from .solvers.spatial_modes import (
+    SPATIAL_KIND_NAMES as SPATIAL_KIND_NAMES,
+    SpatialModes as SpatialModes,
+    out_of_plane_linearisation as out_of_plane_linearisation,
+    out_of_plane_modes as out_of_plane_modes,
+)
 from .solvers.statics import (
+    BALANCE_RTOL as BALANCE_RTOL,
     TENSION_RTOL as TENSION_RTOL,
     Equilibrium as Equilibrium,
     catenary_guess as catenary_guess,

@@ -30,7 +30,7 @@ def test_defaults_are_table1_and_derived_quantities():
 def test_all_fields_are_float64_arrays_and_differentiable():
     c = Cable(span_m=3, gravity_m_s2=0)
     leaves = jax.tree_util.tree_leaves(c)
-    assert len(leaves) == len(Cable.__dataclass_fields__) == 13
+    assert len(leaves) == len(Cable.__dataclass_fields__) == 15
     assert all(leaf.dtype == jnp.float64 for leaf in leaves)
     g = jax.grad(lambda e: segment_constants(Cable(youngs_modulus_pa=e), 10).axial_n_m)(195e9)
     assert float(g) == pytest.approx(2.78e-5 / 0.36, rel=1e-12)

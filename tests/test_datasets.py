@@ -22,23 +22,24 @@ def test_a_tension_sweep_dataset_holds_the_json_results(tmp_path):
     summary, document, data = _run(tmp_path, """study = "tension_sweep"
 dataset = true
 [sweep]
-tension_n = [350.0, 100.0, 200.0]
-segment_count = 8
-modes = 2
-""", "sw")
+tension_n = [350.0, 100.0, 200.0, 120.0, 250.0, 300.0, 380.0, 150.0, 180.0]
+segment_count = 12
+modes = 3
+""", "sw")  # 9 tensions, n = 12, 3 modes: test_study's program
     results = document["results"]
-    assert summary["files"]["zarr"].endswith("sw.zarr") and dict(data.sizes) == {"tension_n": 3, "mode": 2}
-    assert list(data.tension_n.values) == [100.0, 200.0, 350.0] == results["tension_n"]  # ascending, as the CSV
+    assert summary["files"]["zarr"].endswith("sw.zarr") and dict(data.sizes) == {"tension_n": 9, "mode": 3}
+    assert list(data.tension_n.values) == sorted(data.tension_n.values) == results["tension_n"]  # as the CSV
     assert list(data.mode.values) == list(results["modes"])
     for j, name in enumerate(results["modes"]):
         for key in ("frequency_hz", "damping_ratio"):
             np.testing.assert_array_equal(data[key].values[:, j], results["modes"][name][key])
     np.testing.assert_array_equal(data.sag_m.values, results["sag_m"])
-    assert data.ok.values.all() and list(data.reason.values) == ["", "", ""]
+    assert data.ok.values.all() and list(data.reason.values) == [""] * 9
     assert data.attrs["study"] == "tension_sweep" and data.attrs["cable"]["name"] == document["cable"]["name"]
-    assert data.attrs["study_file"]["sweep"]["segment_count"] == 8
+    assert data.attrs["study_file"]["sweep"]["segment_count"] == 12
     first = next(iter(results["modes"]))
-    assert float(data.frequency_hz.sel(tension_n=200.0, mode=first)) == results["modes"][first]["frequency_hz"][1]
+    at = results["tension_n"].index(200.0)
+    assert float(data.frequency_hz.sel(tension_n=200.0, mode=first)) == results["modes"][first]["frequency_hz"][at]
 
 
 def test_a_convergence_dataset_holds_the_json_results(tmp_path):

@@ -21,7 +21,7 @@ from ..solvers.statics import Equilibrium, check_tension, equilibrium
 from .footprint import modes_bytes
 
 __all__ = ["ModalResult", "equilibrium_and_modes", "ModesProblem", "GradientProblem", "solve_equilibrium",
-           "solve_modes"]
+           "solve_modes", "prepare_configuration"]
 
 
 class ModalResult(eqx.Module):
@@ -96,11 +96,22 @@ def _modes(cable, tension_n, disc, count):
     return equilibrium_and_modes(cable, tension_n, disc, count)
 
 
-def _prepare(cable: Cable, tension_n, segment_count, end_condition, count: int = 1):
+def prepare_configuration(cable: Cable, tension_n, segment_count, end_condition, count: int | None = None,
+                          extra_bytes: float = 0.0):
+    """Validate one configuration before anything is traced (one-line ValueErrors naming the argument): the
+    cable, the tension, the segment count and, if given, the mode ``count``; the memory its program needs
+    (`footprint.modes_bytes` plus ``extra_bytes``).  Returns ``(Discretisation, float64 tension [N])``."""
     if not isinstance(cable, Cable):
         raise TypeError(f"cable must be a jaxcable.Cable, not {type(cable).__name__}")
+    if count is not None:
+        if int(count) != count or count < 1:
+            raise ValueError(f"count={count!r} is invalid: it must be an integer >= 1")
+        if count > segment_count - 1:
+            raise ValueError(f"count={count!r} is invalid: a {segment_count}-segment chain resolves at most "
+                             f"{segment_count - 1} transverse modes")
     disc = discretise(segment_count, end_condition=end_condition)
-    check_memory(modes_bytes(disc.size, count), f"segment_count={segment_count!r}")
+    check_memory(modes_bytes(disc.size, 1 if count is None else int(count)) + extra_bytes,
+                 f"segment_count={segment_count!r}")
     cable.validate()
     check_tension(cable, tension_n)
     return disc, np.float64(tension_n)
@@ -110,7 +121,7 @@ def solve_equilibrium(
     cable: Cable, tension_n: float, segment_count: int = 30, end_condition: EndCondition = "pinned"
 ) -> Equilibrium:
     """Sagged equilibrium at which the left load cell reads ``tension_n`` [N] (jitted)."""
-    disc, tension = _prepare(cable, tension_n, segment_count, end_condition)
+    disc, tension = prepare_configuration(cable, tension_n, segment_count, end_condition)
     return _equilibrium(cable, tension, disc)
 
 
@@ -122,12 +133,5 @@ def solve_modes(
     end_condition: EndCondition = "pinned",
 ) -> ModalResult:
     """Equilibrium at ``tension_n`` [N] and its ``count`` lowest transverse cable modes (jitted)."""
-    if int(count) != count or count < 1:
-        raise ValueError(f"count={count!r} is invalid: it must be an integer >= 1")
-    if count > segment_count - 1:
-        raise ValueError(
-            f"count={count!r} is invalid: a {segment_count}-segment chain resolves at most "
-            f"{segment_count - 1} transverse modes"
-        )
-    disc, tension = _prepare(cable, tension_n, segment_count, end_condition, int(count))
+    disc, tension = prepare_configuration(cable, tension_n, segment_count, end_condition, count)
     return _modes(cable, tension, disc, int(count))

@@ -38,9 +38,9 @@ DEFAULT_SHEAR_COEFFICIENT = 0.9
 _EI_DEFAULT = float(np.mean(TABLE2_EI_N_M2))
 #: `Cable` fields that must be positive, and those that may be zero (`Cable.validate`).
 POSITIVE_FIELDS = ("span_m", "density_kg_m3", "youngs_modulus_pa", "area_m2", "diameter_m", "axial_stiffness_n",
-                   "shear_stiffness_n")
+                   "shear_stiffness_n", "torsional_stiffness_n_m2")
 NON_NEGATIVE_FIELDS = ("bending_stiffness_n_m2", "gravity_m_s2", "axial_damping_n_s", "shear_damping_n_s",
-                       "bending_damping_n_m2_s", "mass_damping_1_s")
+                       "bending_damping_n_m2_s", "mass_damping_1_s", "torsional_damping_n_m2_s")
 
 
 def require_float64() -> None:
@@ -89,6 +89,10 @@ class Cable(eqx.Module):
         bending_damping_n_m2_s: likewise for the bending dampers, c_bend = value / l [N m^2 s].
         mass_damping_1_s: mass-proportional (aerodynamic / external) damping alpha: a force -alpha m v on
             each segment's centre of mass [1/s]; it gives a damping ratio alpha / (2 omega).
+        torsional_stiffness_n_m2: GJ [N m^2] of the torsion springs (3-D model only); default a solid
+            round section of diameter d, G pi d^4 / 32 with G = E / (2 (1 + nu)), nu = 0.3.  A stranded
+            cable's GJ is much lower: override it.
+        torsional_damping_n_m2_s: likewise for the torsion dampers, c_twist = value / l [N m^2 s].
 
     Damper constants scale like the springs they sit beside (a damper of "modulus" eta gives eta / l),
     so that the damping of the continuum limit does not depend on the segment count.
@@ -107,6 +111,8 @@ class Cable(eqx.Module):
     shear_damping_n_s: jax.Array = eqx.field(converter=_f64, default=0.0)
     bending_damping_n_m2_s: jax.Array = eqx.field(converter=_f64, default=0.0)
     mass_damping_1_s: jax.Array = eqx.field(converter=_f64, default=0.0)
+    torsional_stiffness_n_m2: jax.Array = eqx.field(converter=_f64_or_none, default=None)
+    torsional_damping_n_m2_s: jax.Array = eqx.field(converter=_f64, default=0.0)
 
     def __post_init__(self):
         # Defaults that depend on other fields are filled in here, so the PyTree always holds arrays.
@@ -119,6 +125,9 @@ class Cable(eqx.Module):
             object.__setattr__(
                 self, "shear_stiffness_n", DEFAULT_SHEAR_COEFFICIENT * shear_modulus * self.area_m2
             )
+        if self.torsional_stiffness_n_m2 is None:
+            shear_modulus = self.youngs_modulus_pa / (2.0 * (1.0 + DEFAULT_POISSON_RATIO))
+            object.__setattr__(self, "torsional_stiffness_n_m2", shear_modulus * math.pi * self.diameter_m**4 / 32.0)
 
     def __check_init__(self):
         # Validated once, at construction and before anything is traced; fields that are tracers (a Cable

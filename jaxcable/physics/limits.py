@@ -52,7 +52,10 @@ def check_plausible(cable: Cable) -> Cable:
               ("bending_stiffness_n_m2", second_moment, MAX_MODULUS_PA, "a bending modulus EI / (pi d^4 / 64)"),
               ("axial_damping_n_s", area, MAX_VISCOSITY_PA_S, "an axial viscosity c / A"),
               ("shear_damping_n_s", area, MAX_VISCOSITY_PA_S, "a shear viscosity c / A"),
-              ("bending_damping_n_m2_s", second_moment, MAX_VISCOSITY_PA_S, "a bending viscosity c / (pi d^4 / 64)"))
+              ("bending_damping_n_m2_s", second_moment, MAX_VISCOSITY_PA_S, "a bending viscosity c / (pi d^4 / 64)"),
+              ("torsional_stiffness_n_m2", 2 * second_moment, MAX_MODULUS_PA, "a shear modulus GJ / (pi d^4 / 32)"),
+              ("torsional_damping_n_m2_s", 2 * second_moment, MAX_VISCOSITY_PA_S,
+               "a torsion viscosity c / (pi d^4 / 32)"))
     for name, section, bound, what in bounds:
         value = _value(getattr(cable, name))
         if value is not None and value > bound * section:

@@ -54,6 +54,7 @@ __all__ = [
     "material_point",
     "point_force",
     "segment_mask",
+    "joint_weights",
     "INERT_EIGENVALUE",
 ]
 
@@ -114,7 +115,7 @@ def segment_mask(disc: Discretisation) -> jax.Array:
     return jnp.arange(disc.size) < disc.segment_count
 
 
-def _joint_weights(disc: Discretisation):
+def joint_weights(disc: Discretisation):
     """Per-joint multipliers ``(size + 1,)`` of the segment spring constants: (translational, torsional)."""
     j = jnp.arange(disc.size + 1)
     active = j <= disc.segment_count
@@ -168,7 +169,7 @@ def joint_deflections(q, stretch_m, cable: Cable, disc: Discretisation, supports
 
 
 def _joint_energy(defl: JointDeflections, k_axial, k_shear, k_bend, disc: Discretisation):
-    translational, torsional = _joint_weights(disc)
+    translational, torsional = joint_weights(disc)
     return 0.5 * jnp.sum(
         translational * (k_axial * defl.axial_m**2 + k_shear * defl.shear_m**2)
         + torsional * k_bend * defl.bend_rad**2
@@ -178,7 +179,7 @@ def _joint_energy(defl: JointDeflections, k_axial, k_shear, k_bend, disc: Discre
 def spring_energies(defl: JointDeflections, cable: Cable, disc: Discretisation) -> jax.Array:
     """Energy ``(3,)`` [J] stored in the axial, shear and torsional springs of all joints at ``defl``."""
     seg = segment_constants(cable, disc.segment_count)
-    translational, torsional = _joint_weights(disc)
+    translational, torsional = joint_weights(disc)
     return 0.5 * jnp.stack([
         jnp.sum(translational * seg.axial_n_m * defl.axial_m**2),
         jnp.sum(translational * seg.shear_n_m * defl.shear_m**2),

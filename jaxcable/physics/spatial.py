@@ -1,0 +1,156 @@
+"""The chain in three dimensions: the planar model's segments free to leave their plane and to twist.
+
+State.  Each segment has its centre ``(x, y, z)`` [m] (x along the span, y up, z across) and an
+orientation, the unit quaternion ``Q_i = Q_z(theta_i) (x) Q(phi_i)``: the planar model's in-plane angle
+``theta`` followed by a body-frame rotation vector ``phi = (phi_x, phi_y)`` -- a twist about the segment's
+own axis and a bending out of the plane -- with ``Q(phi) = normalise(1, phi_x / 2, phi_y / 2, 0)`` (the
+Gibbs / Cayley form).  Why this parametrisation: it is smooth and differentiable everywhere (no gimbal
+lock, none of the rotation logarithm's 0 / 0 at a straight cable), it is the planar model exactly at
+``z = phi = 0``, it agrees with the exponential map to second order, so the tangent stiffness at an
+equilibrium does not depend on the choice, and the mass matrix there is diagonal: ``m`` for x, y, z,
+``J_G`` (Eq. 3) for theta and phi_y, ``m d^2 / 8`` for the twist phi_x.  A motion far from the plane would
+re-base ``theta`` on the current orientation (as Lie-group integrators do); the linearisation about a
+planar equilibrium, which is what the 3-D modes need, never leaves the chart.
+
+Joints.  As in the plane (`model`): joint ``j`` links A of segment ``j - 1`` (or the left anchor) to B of
+segment ``j`` (or the right anchor); the relative displacement, in the frame of the segment to the right
+(the left one at the right wall), loads an axial spring (local x) and two shear springs (local y, z);
+the relative rotation ``Q_left^* Q_right``, as a rotation vector in the left frame, loads a torsion spring
+(GJ / l, about local x) and two bending springs (EI / l about local y and z), each with a parallel
+damper.  The wall joints' translational springs are doubled (the half segment to the anchor), as in the
+plane.  End conditions: *pinned* is a ball joint whose twist is restrained (2 GJ / l at the wall: a cable
+clamp or dead-end grip does not let the cable turn about its axis, and a free twist would add a
+zero-frequency rigid rotation); *clamped* also restrains both bendings (2 EI / l).
+
+Everything else (forces, the tangent stiffness, damping and mass matrices) is autodiff of
+`spatial_energy` and `spatial_dissipation`.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from .cable import Cable, segment_constants
+from .model import Discretisation, anchors, joint_weights, segment_mask
+
+__all__ = ["spatial_energy", "spatial_dissipation", "spatial_deflections", "out_of_plane_mass", "embed_planar",
+           "orientations", "rotation_vector"]
+
+#: Below this squared sine of half the relative angle, the rotation vector uses its series (smooth at 0).
+_SMALL = 1e-12
+
+
+def _multiply(a, b):
+    """Quaternion product ``a (x) b`` of ``(..., 4)`` arrays (w, x, y, z)."""
+    aw, ax, ay, az = jnp.moveaxis(a, -1, 0)
+    bw, bx, by, bz = jnp.moveaxis(b, -1, 0)
+    return jnp.stack([aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
+                      aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw], axis=-1)
+
+
+def _conjugate(a):
+    return a * jnp.array([1.0, -1.0, -1.0, -1.0])
+
+
+def _rotate(a, v):
+    """``R(a) v`` for unit quaternions ``a (..., 4)`` and vectors ``v (..., 3)``."""
+    pure = jnp.concatenate([jnp.zeros(v.shape[:-1] + (1,)), v], axis=-1)
+    return _multiply(_multiply(a, pure), _conjugate(a))[..., 1:]
+
+
+def orientations(theta, phi):
+    """Unit quaternions ``(size, 4)`` of in-plane angles ``theta (size,)`` [rad] and body rotations
+    ``phi (size, 2)`` = (twist, out-of-plane bending) [rad]."""
+    half = 0.5 * theta
+    zero = jnp.zeros_like(theta)
+    in_plane = jnp.stack([jnp.cos(half), zero, zero, jnp.sin(half)], axis=-1)
+    body = jnp.stack([jnp.ones_like(theta), 0.5 * phi[:, 0], 0.5 * phi[:, 1], zero], axis=-1)
+    body = body / jnp.linalg.norm(body, axis=-1, keepdims=True)
+    return _multiply(in_plane, body)
+
+
+def rotation_vector(a):
+    """The rotation vector ``(..., 3)`` [rad] of unit quaternions ``a (..., 4)``: ``2 atan2(|v|, w) v / |v|``,
+    through its series near the identity so that it is smooth (and twice differentiable) there."""
+    w, v = a[..., 0], a[..., 1:]
+    s2 = jnp.sum(v * v, axis=-1)
+    small = s2 < _SMALL
+    safe = jnp.where(small, 1.0, s2)
+    exact = jnp.arctan2(jnp.sqrt(safe), w) / jnp.sqrt(safe)
+    series = (1.0 - s2 / (3.0 * w**2) + s2**2 / (5.0 * w**4)) / w
+    return 2.0 * jnp.where(small, series, exact)[..., None] * v
+
+
+def embed_planar(q):
+    """The 3-D state ``(position (size, 3), theta (size,), phi (size, 2))`` of planar coordinates
+    ``q (size, 3)``: z = 0, no twist, no out-of-plane rotation."""
+    size = q.shape[0]
+    return jnp.concatenate([q[:, :2], jnp.zeros((size, 1))], axis=1), q[:, 2], jnp.zeros((size, 2))
+
+
+def spatial_deflections(state, stretch_m, cable: Cable, disc: Discretisation):
+    """Joint deflections of a 3-D state: ``(translation (size + 1, 3), rotation (size + 1, 3))`` -- the
+    relative displacement in the joint frame (axial, shear y, shear z) [m] and the relative rotation vector
+    (twist, bending y, bending z) [rad]."""
+    position, theta, phi = state
+    n = disc.segment_count
+    length = segment_constants(cable, n).length_m
+    quaternion = orientations(theta, phi)
+    axis = _rotate(quaternion, jnp.broadcast_to(jnp.array([1.0, 0.0, 0.0]), position.shape))
+    a, b = position + 0.5 * length * axis, position - 0.5 * length * axis
+    left_anchor, right_anchor = (jnp.concatenate([p, jnp.zeros(1)]) for p in anchors(cable, stretch_m))
+    j = jnp.arange(disc.size + 1)
+    at_right_wall = (j == n)[:, None]
+    left = jnp.concatenate([left_anchor[None], a], axis=0)
+    right = jnp.where(at_right_wall, right_anchor, jnp.concatenate([b, right_anchor[None]], axis=0))
+    identity = jnp.array([[1.0, 0.0, 0.0, 0.0]])
+    q_right = jnp.where(at_right_wall, identity, jnp.concatenate([quaternion, identity], axis=0))
+    q_left = jnp.concatenate([identity, quaternion], axis=0)
+    frame = jnp.where(at_right_wall, q_left, q_right)
+    translation = _rotate(_conjugate(frame), right - left)
+    rotation = rotation_vector(_multiply(_conjugate(q_left), q_right))
+    return translation, rotation
+
+
+def _joint_sum(translation, rotation, axial, shear, bending, twist, disc: Discretisation):
+    translational, bending_weight = joint_weights(disc)
+    j = jnp.arange(disc.size + 1)
+    twist_weight = jnp.where((j == 0) | (j == disc.segment_count), 2.0, 1.0) * (j <= disc.segment_count)
+    return 0.5 * jnp.sum(translational * (axial * translation[:, 0] ** 2 + shear * (translation[:, 1] ** 2
+                                                                                      + translation[:, 2] ** 2))
+                         + bending_weight * bending * (rotation[:, 1] ** 2 + rotation[:, 2] ** 2)
+                         + twist_weight * twist * rotation[:, 0] ** 2)
+
+
+def spatial_energy(state, stretch_m, cable: Cable, disc: Discretisation):
+    """Potential energy [J] of a 3-D state (springs, gravity in -y, inert padding at eigenvalue -1)."""
+    seg = segment_constants(cable, disc.segment_count)
+    translation, rotation = spatial_deflections(state, stretch_m, cable, disc)
+    springs = _joint_sum(translation, rotation, seg.axial_n_m, seg.shear_n_m, seg.bending_n_m,
+                         cable.torsional_stiffness_n_m2 / seg.length_m, disc)
+    position, theta, phi = state
+    real = segment_mask(disc)
+    gravity = seg.mass_kg * cable.gravity_m_s2 * jnp.sum(jnp.where(real, position[:, 1], 0.0))
+    padding = jnp.sum(jnp.where(real[:, None], 0.0, jnp.concatenate([position, theta[:, None], phi], axis=1) ** 2))
+    return springs + gravity - 0.5 * padding
+
+
+def spatial_dissipation(state, rates, stretch_m, cable: Cable, disc: Discretisation):
+    """Rayleigh dissipation [W] at the 3-D state with coordinate rates ``rates`` (same structure): the
+    joint dampers on the rates of their springs' deflections, and -alpha m v on each centre of mass."""
+    seg = segment_constants(cable, disc.segment_count)
+    _, (translation, rotation) = jax.jvp(lambda s: spatial_deflections(s, stretch_m, cable, disc), (state,),
+                                         (rates,))
+    joints = _joint_sum(translation, rotation, seg.axial_damping_n_s_m, seg.shear_damping_n_s_m,
+                        seg.bending_damping_n_m_s, cable.torsional_damping_n_m2_s / seg.length_m, disc)
+    velocity = jnp.where(segment_mask(disc)[:, None], rates[0], 0.0)
+    return joints + 0.5 * cable.mass_damping_1_s * seg.mass_kg * jnp.sum(velocity**2)
+
+
+def out_of_plane_mass(cable: Cable, disc: Discretisation):
+    """Diagonal ``(size, 3)`` of the mass matrix of the out-of-plane coordinates (z, twist phi_x, bending
+    phi_y) at a planar state: (m, m d^2 / 8, J_G) [kg, kg m^2, kg m^2]; 1 for inert padding."""
+    seg = segment_constants(cable, disc.segment_count)
+    per_segment = jnp.stack([seg.mass_kg, seg.mass_kg * cable.diameter_m**2 / 8.0, seg.inertia_kg_m2])
+    return jnp.where(segment_mask(disc)[:, None], per_segment[None, :], 1.0)
