@@ -48,7 +48,14 @@ SIMULATE_CASES = [case if case[0] != "--duration" else ("--duration", [], ["--du
     ("--release-position", ["--release-mass", "0.1"], ["--release-mass", "0.1", "--release-position", "1.0"]),
 ]
 MODALTEST = ["modaltest", "--tension", "300", "--segments", "8", "--duration", "0.5", "--mass-damping", "0.47"]
-MODALTEST_CASES = EXPERIMENT_CASES + [("--band", [], ["--band", "2", "20"])]
+# modaltest reads the cable, excitation and record options through the same parser helpers and functions as
+# simulate (cli._cable_arguments, _experiment_options, _rig), which SIMULATE_CASES test option by option; its
+# own cases take one option per argument of run_modaltest (cable, tension, segments, excitation, record,
+# sensors, end condition) and --band, so each argument is shown to reach the modal test.
+SHARED_WITH_SIMULATE = {option for option, _, _ in EXPERIMENT_CASES} - {
+    "--ea", "--tension", "--segments", "--peak", "--duration", "--sensor", "--clamped"}
+MODALTEST_CASES = [case for case in EXPERIMENT_CASES if case[0] not in SHARED_WITH_SIMULATE] + [
+    ("--band", [], ["--band", "2", "20"])]
 # options that choose the method: compared without --linear (nonlinear, generalised-alpha by default)
 METHOD_CASES = [("--linear", [], ["--linear"]), ("--integrator", [], ["--integrator", "exponential"])]
 OUTPUT_OPTIONS = {"--json", "--quiet", "--plot", "--csv", "--shapes"}  # test_output_options_take_effect
@@ -62,7 +69,9 @@ def _options(command: str) -> set[str]:
 @pytest.mark.parametrize("command, cases", [("modes", MODES_CASES), ("simulate", SIMULATE_CASES + METHOD_CASES),
                                             ("modaltest", MODALTEST_CASES + METHOD_CASES)])
 def test_every_option_has_a_case(command, cases):
-    assert _options(command) - OUTPUT_OPTIONS == {option for option, _, _ in cases}
+    shared = SHARED_WITH_SIMULATE if command == "modaltest" else set()
+    assert shared <= _options("simulate")  # tested there, option by option
+    assert _options(command) - OUTPUT_OPTIONS - shared == {option for option, _, _ in cases}
 
 
 def _result(cli, args):

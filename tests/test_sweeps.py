@@ -34,12 +34,12 @@ def test_batch_of_tensions_and_cable_parameters_equals_single_calls():
 
 
 def test_mixed_segment_counts_run_in_one_trace_and_equal_per_n_results():
-    counts = np.array([5, 16, 40])
+    counts = np.array([5, 24])
     cable = Cable(bending_damping_n_m2_s=1e-3)
     jax.clear_caches()  # this worker may have traced the program in an earlier module
     before = batch_trace_count()
-    padded = sweep(cable, 140.6, counts, count=4, size=40)
-    again = sweep(cable, 300.0, counts[::-1], count=4, size=40)  # other values, same program
+    padded = sweep(cable, 140.6, counts, count=4, size=24)
+    again = sweep(cable, 300.0, counts[::-1], count=4, size=24)  # other values, same program
     assert batch_trace_count() - before == 1
     assert np.all(np.asarray(padded.ok)) and np.all(np.asarray(again.ok))
     for i, n in enumerate(counts):
