@@ -48,3 +48,20 @@ def test_the_derivative_bound_equals_the_index_of_a_linear_function():
         assert m["total_index_bound"][0] == pytest.approx(exact[i] * sharpness, rel=0.02), d.name
         assert m["dgsm"][0] == pytest.approx(np.mean(gradients[i] ** 2), rel=1e-12)
         assert first_order_indices(x[i], f)[0] == pytest.approx(exact[i], abs=0.02), d.name
+
+
+def test_an_input_without_influence_is_within_the_resolution_of_zero():
+    """Random samples: an input that does not enter f scatters around 0 within a few resolutions;
+    stratified (scrambled Sobol) samples put it at about minus one resolution (the noise correction
+    assumes independent samples; jaxcable.analyses.sensitivity)."""
+    from scipy.stats import qmc
+
+    from jaxcable.analyses.sensitivity import first_order_resolution
+
+    n = 2000
+    resolution = first_order_resolution(n)
+    assert resolution == pytest.approx(44 / 1955)  # 45 bins
+    for u in (np.random.default_rng(3).uniform(size=(n, 2)), qmc.Sobol(2, scramble=True, seed=3).random_base2(11)[:n]):
+        f = np.sin(2 * np.pi * u[:, 0])[:, None]
+        assert abs(first_order_indices(u[:, 1], f)[0]) < 3 * resolution
+        assert first_order_indices(u[:, 0], f)[0] == pytest.approx(1.0, abs=0.01)

@@ -158,7 +158,7 @@ def summary_statistics(parameters: dict[str, np.ndarray], frequency_hz: np.ndarr
     Sobol index (given data) and, with ``gradients (N, modes, P)`` (d f / d parameter, parameters in the
     order of ``parameters``) and their ``distributions``, the mean derivative, the DGSM and the upper
     bound on the total Sobol index."""
-    from .sensitivity import derivative_measures, first_order_indices
+    from .sensitivity import derivative_measures, first_order_indices, first_order_resolution
 
     f = frequency_hz[ok]
     names = list(parameters)
@@ -168,7 +168,8 @@ def summary_statistics(parameters: dict[str, np.ndarray], frequency_hz: np.ndarr
         for p, name in enumerate(names):
             scale = distributions[name].poincare_scale(parameters[name][ok])
             derivative[name] = derivative_measures(scale, gradients[ok][:, :, p], f)
-    out = {"samples": int(ok.size), "ok": int(ok.sum()), "quantiles": list(quantiles), "modes": []}
+    out = {"samples": int(ok.size), "ok": int(ok.sum()), "quantiles": list(quantiles),
+           "first_order_resolution": first_order_resolution(int(ok.sum())), "modes": []}
     finite = lambda v: float(v) if np.isfinite(v) else None  # noqa: E731
     for j in range(f.shape[1]):
         column = f[:, j]

@@ -8,7 +8,10 @@ Three families, all from the study's one set of samples (no extra model runs):
   (binning) estimator, `first_order_indices`: the samples sorted by ``x_i`` and cut into ``M ~ sqrt(N)``
   bins of equal count, the variance of the bin means corrected for their sampling noise (one-way
   ANOVA: ``(SS_between - (M - 1) MS_within) / SS_total``).  Honest within the budget for first-order
-  indices only; total indices would need ``N (d + 2)`` runs of a Saltelli design;
+  indices only; total indices would need ``N (d + 2)`` runs of a Saltelli design.  The noise correction
+  assumes independent samples: scrambled Sobol points are stratified, so an input without influence has
+  nearly equal bin means and comes out at about ``-(M - 1) / (N - M)`` (-0.022 at N = 2000); values within
+  `first_order_resolution` of 0 are 0;
 * **derivative-based** (when the study records gradients): per parameter the mean derivative, the DGSM
   ``nu_i = E[(df/dx_i)^2]`` and the Poincare upper bound on the *total* Sobol index
   ``S_T,i <= C_i nu_i / Var(f)`` (Lamboni et al. 2013), with ``C_i`` the distribution's Poincare
@@ -19,7 +22,14 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["first_order_indices", "derivative_measures"]
+__all__ = ["first_order_indices", "first_order_resolution", "derivative_measures"]
+
+
+def first_order_resolution(samples: int) -> float:
+    """The first-order estimator's resolution at ``samples`` samples: ``(M - 1) / (N - M)`` with its
+    ``M = round(sqrt(N))`` bins, the size of its noise correction (see the module docstring)."""
+    m = int(np.clip(round(np.sqrt(samples)), 2, max(samples // 2, 2)))
+    return (m - 1) / max(samples - m, 1)
 
 
 def first_order_indices(x: np.ndarray, y: np.ndarray, bins: int | None = None) -> np.ndarray:
