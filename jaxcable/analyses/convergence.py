@@ -15,7 +15,7 @@ import numpy as np
 from ..physics.cable import Cable
 from ..physics.model import EndCondition
 from .batching import plan_batch, run_batch
-from .solve import GradientProblem, ModesProblem
+from .solve import modal_problem
 from .sweeps import validate_sweep
 
 __all__ = ["ConvergenceStudy", "convergence_study", "richardson", "SENSITIVITY_PARAMETERS"]
@@ -110,11 +110,8 @@ def convergence_study(
         raise ValueError(f"accuracy={accuracy!r} is invalid: a relative accuracy in (0, 1)")
     batch = plan_batch(cable, tension_n, n)
     validate_sweep(cable, batch.tension_n, batch.segment_count, count, int(n.max()))
-    if sensitivities:
-        names = tuple(name for name, _ in SENSITIVITY_PARAMETERS)
-        problem = GradientProblem(int(n.max()), int(count), names, end_condition)
-    else:
-        problem = ModesProblem(int(n.max()), int(count), end_condition)
+    names = tuple(name for name, _ in SENSITIVITY_PARAMETERS) if sensitivities else ()
+    problem = modal_problem(int(n.max()), count, end_condition, names)
     out = run_batch(problem, batch, progress=progress)
     result, jacobians = out if sensitivities else (out, None)
     ok = np.asarray(result.equilibrium.converged) & np.all(np.asarray(result.modes.valid), axis=-1)

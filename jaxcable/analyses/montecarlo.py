@@ -45,7 +45,7 @@ class Distribution(eqx.Module):
         keys = DISTRIBUTIONS[self.kind]
         if len(self.arguments) != len(keys) or not all(math.isfinite(a) for a in self.arguments):
             raise ValueError(f"{self.name} is invalid: a {self.kind} distribution takes finite {', '.join(keys)}")
-        values = dict(zip(keys, self.arguments, strict=True))
+        values = self.values
         for key in ("std", "sigma"):
             if key in values and values[key] <= 0:
                 raise ValueError(f"{self.name}.{key}={values[key]!r} is invalid: it must be positive")
@@ -56,9 +56,14 @@ class Distribution(eqx.Module):
             raise ValueError(f"{self.name}.median={values['median']!r} is invalid: it must be positive")
 
     @property
+    def values(self) -> dict[str, float]:
+        """``{argument name: value}``, e.g. ``{"mean": 350.0, "std": 7.0}``."""
+        return dict(zip(DISTRIBUTIONS[self.kind], self.arguments, strict=True))
+
+    @property
     def lowest(self) -> float:
         """The lowest value the distribution gives in practice (8 standard deviations below the centre)."""
-        v = dict(zip(DISTRIBUTIONS[self.kind], self.arguments, strict=True))
+        v = self.values
         return {"normal": lambda: v["mean"] - 8 * v["std"],
                 "lognormal": lambda: v["median"] * math.exp(-8 * v["sigma"]),
                 "uniform": lambda: v["low"], "truncated_normal": lambda: v["low"]}[self.kind]()
@@ -70,7 +75,7 @@ class Distribution(eqx.Module):
         pi)``, both bounds of a log-concave density on an interval), and for a log-normal, which has no
         Poincare constant, ``dx/dz = sigma x`` of its standard-normal variable ``z`` (C = 1; a Sobol index
         does not change under a one-to-one map of its input)."""
-        v = dict(zip(DISTRIBUTIONS[self.kind], self.arguments, strict=True))
+        v = self.values
         x = np.asarray(x, dtype=float)
         if self.kind == "lognormal":
             return v["sigma"] * x
@@ -82,7 +87,7 @@ class Distribution(eqx.Module):
         """Values at the probabilities ``u`` in (0, 1) (float64 numpy arrays)."""
         from scipy import special  # imported here: `import jaxcable` stays without scipy's import time
 
-        v = dict(zip(DISTRIBUTIONS[self.kind], self.arguments, strict=True))
+        v = self.values
         if self.kind == "normal":
             return v["mean"] + v["std"] * special.ndtri(u)
         if self.kind == "lognormal":

@@ -21,7 +21,7 @@ from ..solvers.statics import Equilibrium, check_tension, equilibrium
 from .footprint import modes_bytes
 
 __all__ = ["ModalResult", "equilibrium_and_modes", "ModesProblem", "GradientProblem", "solve_equilibrium",
-           "solve_modes", "prepare_configuration"]
+           "solve_modes", "prepare_configuration", "modal_problem"]
 
 
 class ModalResult(eqx.Module):
@@ -84,6 +84,14 @@ class GradientProblem(eqx.Module):
                             for p in self.parameters])
         jacobian, result = jax.jacfwd(frequencies, has_aux=True)(values)
         return result, jacobian.T
+
+
+def modal_problem(size: int, count: int, end_condition: EndCondition = "pinned", gradients: tuple[str, ...] = ()):
+    """The batching engine's problem for modes at padded ``size``: `ModesProblem`, or `GradientProblem` when
+    ``gradients`` names parameters (its output is then ``(ModalResult, (P, count))``)."""
+    if gradients:
+        return GradientProblem(int(size), int(count), tuple(gradients), end_condition)
+    return ModesProblem(int(size), int(count), end_condition)
 
 
 @stored_program

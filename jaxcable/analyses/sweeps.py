@@ -31,7 +31,7 @@ from ..solvers.statics import Equilibrium, check_tension, equilibrium
 from .batching import broadcast_cable, plan_batch, run_batch
 from .experiment import prepare_test, response_at
 from .footprint import modes_bytes
-from .solve import GradientProblem, ModesProblem
+from .solve import modal_problem
 
 __all__ = ["Sweep", "sweep", "configuration_reasons", "equilibrium_failure", "memory_chunk_size",
            "broadcast_cable", "track_modes", "TrackedModes", "progress_bar", "response_sweep",
@@ -156,9 +156,8 @@ def sweep(
     gradients = tuple(gradients)
     per_configuration = modes_bytes(size, int(count)) * (1 + len(gradients))  # a tangent per parameter
     chunk_size = memory_chunk_size(per_configuration, chunk_size, f"segment_count={size!r}")
-    problem = (GradientProblem(size, int(count), gradients, end_condition) if gradients
-               else ModesProblem(size, int(count), end_condition))
-    out = run_batch(problem, batch, chunk_size=chunk_size, progress=progress, devices=devices)
+    out = run_batch(modal_problem(size, count, end_condition, gradients), batch, chunk_size=chunk_size,
+                    progress=progress, devices=devices)
     result, gradient = out if gradients else (out, None)
     eq, md = result.equilibrium, result.modes
     ok = np.asarray(eq.converged) & np.all(np.asarray(md.valid), axis=-1)

@@ -22,7 +22,7 @@ import numpy as np
 
 from .files import json_ready
 
-__all__ = ["open_results", "tension_sweep_dataset", "convergence_dataset", "zarr_writer"]
+__all__ = ["open_results", "tension_sweep_dataset", "convergence_dataset", "zarr_writer", "result_attributes"]
 
 
 def open_results(path: str | Path):
@@ -38,7 +38,9 @@ def _strings(values) -> np.ndarray:
     return np.asarray(list(values), dtype=np.dtypes.StringDType())
 
 
-def _attributes(study: dict, cable: dict) -> dict:
+def result_attributes(study: dict, cable: dict) -> dict:
+    """The attributes every results store carries: study kind and name, the study file, the cable record
+    and the versions."""
     import jax
 
     from ..runtime import jaxcable_version
@@ -59,7 +61,7 @@ def tension_sweep_dataset(data: dict, study: dict, cable: dict):
     per_tension["reason"] = ("tension_n", _strings(data["reason"]))
     return xarray.Dataset({**per_mode, **per_tension},
                           coords={"tension_n": np.asarray(data["tension_n"]), "mode": _strings(names)},
-                          attrs=_attributes(study, cable))
+                          attrs=result_attributes(study, cable))
 
 
 def convergence_dataset(result, parameters, study: dict, cable: dict):
@@ -81,7 +83,7 @@ def convergence_dataset(result, parameters, study: dict, cable: dict):
         variables["sensitivity"] = (("parameter", "segment_count", "mode"), result.sensitivity)
         variables["extrapolated_sensitivity"] = (("parameter", "mode"), result.extrapolated_sensitivity)
         coords["parameter"] = _strings(parameters)
-    return xarray.Dataset(variables, coords=coords, attrs=_attributes(study, cable))
+    return xarray.Dataset(variables, coords=coords, attrs=result_attributes(study, cable))
 
 
 def zarr_writer(dataset):

@@ -109,7 +109,7 @@ def _fingerprint(study: dict) -> str:
 def _open_store(path: Path, study: dict, overwrite: bool):
     import zarr
 
-    from ..runtime import jaxcable_version
+    from .datasets import result_attributes
 
     if path.exists():
         if overwrite:
@@ -143,12 +143,8 @@ def _open_store(path: Path, study: dict, overwrite: bool):
                            dtype="float64", fill_value=np.nan, dimension_names=["sample", "mode", "parameter"])
     group.create_array("chunk_done", shape=(chunks,), chunks=(chunks,), dtype="bool", fill_value=False,
                        dimension_names=["chunk"])
-    import jax
-
-    group.attrs.update({"fingerprint": study["fingerprint"], "study": "monte_carlo", "name": study["name"],
-                        "chunk_size": study["chunk_size"], "jaxcable": jaxcable_version(), "jax": jax.__version__,
-                        "study_file": json_ready(study["study_file"]),
-                        "cable": json_ready(study["cable"])})
+    group.attrs.update({**result_attributes(study, study["cable"]), "fingerprint": study["fingerprint"],
+                        "chunk_size": study["chunk_size"]})
     return group
 
 
