@@ -83,7 +83,6 @@ from .analyses.solve import (
     solve_modes as solve_modes,
 )
 from .analyses.spatial import (
-    MAX_SPATIAL_SEGMENTS as MAX_SPATIAL_SEGMENTS,
     SpatialResult as SpatialResult,
     solve_spatial_modes as solve_spatial_modes,
     spatial_modes as spatial_modes,

@@ -143,6 +143,7 @@ def test_summary_statistics_of_known_values():
     assert s["modes"][0]["pearson"]["x"] == pytest.approx(1.0) and s["modes"][1]["spearman"]["x"] == pytest.approx(-1.0)
 
 
+@pytest.mark.slow
 def test_on_a_dask_cluster_with_a_worker_killed_mid_study_every_sample_is_there_once(tmp_path):
     """The chunks on a 2-worker Dask LocalCluster (``scheduler`` = its address); one worker process is
     killed (SIGKILL, by its pid) as soon as the first chunk is back.  Dask reruns what it held on the
@@ -157,9 +158,11 @@ def test_on_a_dask_cluster_with_a_worker_killed_mid_study_every_sample_is_there_
     here.mkdir()
     there.mkdir()
     run_study(study, here)
-    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, \
-            Client(cluster) as client:
-        pids = list(client.run(os.getpid).values())
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        # the pids through a client of our own, closed before the study opens its client: two clients of one
+        # scheduler in one process share Dask's event loop, and a rescheduled gather then fails on it
+        with Client(cluster) as client:
+            pids = list(client.run(os.getpid).values())
         killed = []
 
         def kill_one(done, total):
@@ -176,6 +179,7 @@ def test_on_a_dask_cluster_with_a_worker_killed_mid_study_every_sample_is_there_
         assert np.array_equal(np.asarray(a[name]), np.asarray(b[name])), name
 
 
+@pytest.mark.slow
 def test_a_study_killed_after_some_chunks_resumes_to_the_same_bits(tmp_path):
     """``jaxcable sweep`` killed outright (SIGKILL: no clean-up runs) once its progress bar shows two of
     eight chunks done; the rerun computes only the chunks not flagged done, and the store ends bit for bit

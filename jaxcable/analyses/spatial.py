@@ -1,27 +1,25 @@
 """3-D modes of one configuration: the planar equilibrium, its in-plane modes (the planar model's) and the
 out-of-plane transverse and torsional modes of the 3-D chain about it (`jaxcable.solvers.spatial_modes`).
 
-The eigenproblem splits at a planar equilibrium, so the 3-D modes cost the planar solve plus one dense
-symmetric eigenproblem of the out-of-plane block (3 n coordinates); the dense block limits the segment
-count to `MAX_SPATIAL_SEGMENTS` for now.
+The eigenproblem splits at a planar equilibrium, so the 3-D modes cost the planar solve plus the O(n)
+subspace iterations of the out-of-plane block (3 n coordinates, block tridiagonal like the planar one).
 """
 
 from __future__ import annotations
 
 import equinox as eqx
+import numpy as np
 
 from ..physics.cable import Cable
 from ..physics.model import Discretisation, EndCondition
 from ..runtime.programs import stored_program
 from ..solvers.modal import Modes, modes
-from ..solvers.spatial_modes import SpatialModes, out_of_plane_modes
+from ..solvers.spatial_modes import TORSION_SEARCH_COUNT, SpatialModes, out_of_plane_modes
 from ..solvers.statics import Equilibrium, equilibrium
+from .footprint import modes_bytes
 from .solve import prepare_configuration
 
-__all__ = ["SpatialResult", "spatial_modes", "solve_spatial_modes", "MAX_SPATIAL_SEGMENTS"]
-
-#: Largest segment count of the dense out-of-plane eigenproblem (O(n^3): 0.3 s at 400 on 2 cores).
-MAX_SPATIAL_SEGMENTS = 400
+__all__ = ["SpatialResult", "spatial_modes", "solve_spatial_modes"]
 
 
 class SpatialResult(eqx.Module):
@@ -53,9 +51,9 @@ def solve_spatial_modes(cable: Cable, tension_n: float, segment_count: int = 30,
     Configuration errors are one-line ValueErrors before anything is traced."""
     if int(torsion_count) != torsion_count or torsion_count < 0:
         raise ValueError(f"torsion_count={torsion_count!r} is invalid: it must be an integer >= 0")
-    if int(segment_count) == segment_count and segment_count > MAX_SPATIAL_SEGMENTS:
-        raise ValueError(f"segment_count={segment_count!r} is invalid for the 3-D modes: the out-of-plane block "
-                         f"is solved densely, at most {MAX_SPATIAL_SEGMENTS} segments")
-    dense = 8.0 * 8 * (3 * int(segment_count)) ** 2  # the out-of-plane block's Hessians and eigenvectors
-    disc, tension = prepare_configuration(cable, tension_n, segment_count, end_condition, count, dense)
+    # the out-of-plane searches: as the in-plane one, and one narrow shifted search per torsional mode
+    # (a bad segment count or count is named by prepare_configuration)
+    size, width = (max(int(v), 1) if isinstance(v, int | np.integer) else 1 for v in (segment_count, count))
+    extra = modes_bytes(size, width) + int(torsion_count) * modes_bytes(size, TORSION_SEARCH_COUNT)
+    disc, tension = prepare_configuration(cable, tension_n, segment_count, end_condition, count, extra)
     return _spatial(cable, tension, disc, int(count), int(torsion_count))

@@ -1,0 +1,79 @@
+"""3-D modes against the planar ones, side by side in one run: the cost of the out-of-plane block.
+
+Measures, steady state (compiled once, median of --reps calls), on the paper cable at 350 N:
+* planar `solve_modes` (``count`` in-plane modes) against `solve_spatial_modes` (the same in-plane modes
+  plus ``count`` out-of-plane transverse and ``torsion_count`` torsional ones), at several segment counts:
+  the ratio is the issue's "3-D <= 2x planar" target at n = 30;
+* the out-of-plane block alone, O(n) (shift-invert subspace iteration, `out_of_plane_modes`) against the
+  dense `eigh` of the same block (the first slice's method), where the dense one still fits;
+* n = 2,000 with the lowest 10 of each family (target <= 0.2 s).
+
+Run: .venv/bin/python benchmarks/spatial_bench.py [--segments 30 100 400 2000] [--reps 10]
+"""
+
+from __future__ import annotations
+
+import argparse
+import platform
+import statistics
+import time
+
+import jax
+import jax.numpy as jnp
+
+import jaxcable as jc
+from jaxcable.solvers.spatial_modes import out_of_plane_linearisation
+
+
+def steady(fn, reps):
+    jax.block_until_ready(fn())  # compile
+    times = []
+    for _ in range(reps):
+        start = time.perf_counter()
+        jax.block_until_ready(fn())
+        times.append(time.perf_counter() - start)
+    return statistics.median(times)
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--segments", type=int, nargs="+", default=[30, 100, 400, 1000, 2000])
+    parser.add_argument("--reps", type=int, default=10)
+    parser.add_argument("--dense-limit", type=int, default=400, help="largest n of the dense reference")
+    args = parser.parse_args()
+    cable = jc.read_cable_file("paper").cable
+    print(f"# {platform.processor() or platform.machine()}, {jax.device_count()} {jax.default_backend()} "
+          f"device(s), jax {jax.__version__}")
+    print("n, count, planar [s], 3-D [s], 3-D / planar, out-of-plane O(n) [s], dense eigh [s], dense / O(n), "
+          "max |f_O(n) / f_dense - 1|")
+    for n in args.segments:
+        count = 6 if n <= 100 else 10
+        torsion = 2 if n <= 100 else 10
+        planar = steady(lambda: jc.solve_modes(cable, 350.0, n, count=count).frequency_hz, args.reps)
+        spatial = steady(lambda: jc.solve_spatial_modes(cable, 350.0, n, count=count, torsion_count=torsion)
+                         .out_of_plane.frequency_hz, args.reps)
+        eq = jc.solve_equilibrium(cable, 350.0, n)
+        disc = jc.discretise(n)
+        fast = jax.jit(lambda c, e: jc.out_of_plane_modes(c, e, disc, count, torsion))
+        block = steady(lambda: fast(cable, eq)[0].frequency_hz, args.reps)
+        dense_text = ", , "
+        if n <= args.dense_limit:
+            @jax.jit
+            def dense(c, e):
+                lin = out_of_plane_linearisation(c, e, disc)
+                scale = 1.0 / jnp.sqrt(lin.mass)
+                return jnp.linalg.eigvalsh(scale[:, None] * lin.stiffness * scale[None, :])
+
+            dense_time = steady(lambda: dense(cable, eq), args.reps)
+            values = jnp.sqrt(jnp.maximum(dense(cable, eq), 0.0)) / (2 * jnp.pi)
+            transverse, torsional = fast(cable, eq)
+            found = jnp.concatenate([transverse.frequency_hz, torsional.frequency_hz])
+            nearest = values[jnp.argmin(jnp.abs(values[None, :] - found[:, None]), axis=1)]
+            error = float(jnp.max(jnp.abs(found / nearest - 1)))
+            dense_text = f"{dense_time:.4f}, {dense_time / block:.1f}, {error:.1e}"
+        print(f"{n}, {count}+{count}+{torsion}, {planar:.4f}, {spatial:.4f}, {spatial / planar:.2f}, {block:.4f}, "
+              f"{dense_text}", flush=True)
+
+
+if __name__ == "__main__":
+    main()
