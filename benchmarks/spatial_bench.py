@@ -4,8 +4,9 @@ Measures, steady state (compiled once, median of --reps calls), on the paper cab
 * planar `solve_modes` (``count`` in-plane modes) against `solve_spatial_modes` (the same in-plane modes
   plus ``count`` out-of-plane transverse and ``torsion_count`` torsional ones), at several segment counts:
   the ratio is the issue's "3-D <= 2x planar" target at n = 30;
-* the out-of-plane block alone, O(n) (shift-invert subspace iteration, `out_of_plane_modes`) against the
-  dense `eigh` of the same block (the first slice's method), where the dense one still fits;
+* the out-of-plane block alone, ``method="subspace"`` (O(n): shift-invert subspace iteration and shifted
+  torsional searches) against ``"dense"`` (``eigh`` of the whole block), which ``"auto"`` picks up to
+  `DENSE_MAX_SEGMENTS`: the crossover that sets it;
 * n = 2,000 with the lowest 10 of each family (target <= 0.2 s).
 
 Run: .venv/bin/python benchmarks/spatial_bench.py [--segments 30 100 400 2000] [--reps 10]
@@ -19,10 +20,9 @@ import statistics
 import time
 
 import jax
-import jax.numpy as jnp
+import numpy as np
 
 import jaxcable as jc
-from jaxcable.solvers.spatial_modes import out_of_plane_linearisation
 
 
 def steady(fn, reps):
@@ -44,35 +44,31 @@ def main():
     cable = jc.read_cable_file("paper").cable
     print(f"# {platform.processor() or platform.machine()}, {jax.device_count()} {jax.default_backend()} "
           f"device(s), jax {jax.__version__}")
-    print("n, count, planar [s], 3-D [s], 3-D / planar, out-of-plane O(n) [s], dense eigh [s], dense / O(n), "
-          "max |f_O(n) / f_dense - 1|")
+    print("n, count, planar [s], 3-D auto [s], 3-D / planar, out-of-plane subspace [s], dense [s], dense / subspace, "
+          "max |f_subspace / f_dense - 1|")
     for n in args.segments:
-        count = 6 if n <= 100 else 10
-        torsion = 2 if n <= 100 else 10
-        planar = steady(lambda: jc.solve_modes(cable, 350.0, n, count=count).frequency_hz, args.reps)
-        spatial = steady(lambda: jc.solve_spatial_modes(cable, 350.0, n, count=count, torsion_count=torsion)
-                         .out_of_plane.frequency_hz, args.reps)
-        eq = jc.solve_equilibrium(cable, 350.0, n)
-        disc = jc.discretise(n)
-        fast = jax.jit(lambda c, e: jc.out_of_plane_modes(c, e, disc, count, torsion))
-        block = steady(lambda: fast(cable, eq)[0].frequency_hz, args.reps)
-        dense_text = ", , "
-        if n <= args.dense_limit:
-            @jax.jit
-            def dense(c, e):
-                lin = out_of_plane_linearisation(c, e, disc)
-                scale = 1.0 / jnp.sqrt(lin.mass)
-                return jnp.linalg.eigvalsh(scale[:, None] * lin.stiffness * scale[None, :])
+        print(row(cable, n, args.reps, args.dense_limit), flush=True)
 
-            dense_time = steady(lambda: dense(cable, eq), args.reps)
-            values = jnp.sqrt(jnp.maximum(dense(cable, eq), 0.0)) / (2 * jnp.pi)
-            transverse, torsional = fast(cable, eq)
-            found = jnp.concatenate([transverse.frequency_hz, torsional.frequency_hz])
-            nearest = values[jnp.argmin(jnp.abs(values[None, :] - found[:, None]), axis=1)]
-            error = float(jnp.max(jnp.abs(found / nearest - 1)))
-            dense_text = f"{dense_time:.4f}, {dense_time / block:.1f}, {error:.1e}"
-        print(f"{n}, {count}+{count}+{torsion}, {planar:.4f}, {spatial:.4f}, {spatial / planar:.2f}, {block:.4f}, "
-              f"{dense_text}", flush=True)
+
+def row(cable, n, reps, dense_limit):
+    count = 6 if n <= 100 else 10
+    torsion = 2 if n <= 100 else 10
+    planar = steady(lambda: jc.solve_modes(cable, 350.0, n, count=count).modes.frequency_hz, reps)
+    spatial = steady(lambda: jc.solve_spatial_modes(cable, 350.0, n, count=count, torsion_count=torsion)
+                     .out_of_plane.frequency_hz, reps)
+    eq = jc.solve_equilibrium(cable, 350.0, n)
+    disc = jc.discretise(n)
+    fast = jax.jit(lambda c, e: jc.out_of_plane_modes(c, e, disc, count, torsion, "subspace"))
+    block = steady(lambda: fast(cable, eq)[0].frequency_hz, reps)
+    dense_text = ", , "
+    if n <= dense_limit:
+        dense = jax.jit(lambda c, e: jc.out_of_plane_modes(c, e, disc, count, torsion, "dense"))
+        dense_time = steady(lambda: dense(cable, eq)[0].frequency_hz, reps)
+        found = [np.concatenate([np.asarray(m.frequency_hz) for m in f(cable, eq)]) for f in (fast, dense)]
+        error = float(np.max(np.abs(found[0] / found[1] - 1)))
+        dense_text = f"{dense_time:.4f}, {dense_time / block:.2f}, {error:.1e}"
+    return (f"{n}, {count}+{count}+{torsion}, {planar:.4f}, {spatial:.4f}, {spatial / planar:.2f}, {block:.4f}, "
+            f"{dense_text}")
 
 
 if __name__ == "__main__":

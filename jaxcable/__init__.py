@@ -56,6 +56,11 @@ from .analyses.experiment import (
     run_test as run_test,
     time_response as time_response,
 )
+from .analyses.fixed_span import (
+    FixedSpanResult as FixedSpanResult,
+    fixed_span_modes as fixed_span_modes,
+    solve_fixed_span as solve_fixed_span,
+)
 from .analyses.identify import (
     FRF as FRF,
     IdentifiedModes as IdentifiedModes,
@@ -83,9 +88,12 @@ from .analyses.solve import (
     solve_modes as solve_modes,
 )
 from .analyses.spatial import (
+    SpatialProblem as SpatialProblem,
     SpatialResult as SpatialResult,
+    SpatialSweep as SpatialSweep,
     solve_spatial_modes as solve_spatial_modes,
     spatial_modes as spatial_modes,
+    spatial_sweep as spatial_sweep,
 )
 from .analyses.sweeps import (
     ResponseProblem as ResponseProblem,
@@ -134,6 +142,11 @@ from .physics.model import (
     support_reactions as support_reactions,
 )
 from .physics.rig import LoadCell as LoadCell, Rig as Rig, paper_sensors_m as paper_sensors_m
+from .physics.stringing import (
+    FIXED_SPAN_TARGETS as FIXED_SPAN_TARGETS,
+    FixedSpan as FixedSpan,
+    strung_cable as strung_cable,
+)
 from .solvers.blocks import (
     ChainSolver as ChainSolver,
     assemble_block_tridiagonal as assemble_block_tridiagonal,
@@ -194,6 +207,7 @@ from .solvers.statics import (
     catenary_guess as catenary_guess,
     equilibrium as equilibrium,
     equilibrium_at_stretch as equilibrium_at_stretch,
+    fixed_span_equilibrium as fixed_span_equilibrium,
     midspan_sag as midspan_sag,
     minimum_tension_n as minimum_tension_n,
     weighted_equilibrium as weighted_equilibrium,

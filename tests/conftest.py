@@ -16,8 +16,11 @@ import os
 # elemental emitters instead of the fusion emitters (the same HLO and IEEE arithmetic, slower machine
 # code).  Set before JAX starts its backend, inherited by the workers and the subprocess tests.  The
 # product keeps XLA's defaults; the benchmarks measure those.
+# A fourth compiles each program as one LLVM module instead of splitting it for a thread pool, which on 2
+# cores shared by 2 test workers only adds work (measured on a 2 s hammer response at n = 30: backend
+# compile 14.4-14.9 s -> 10.3-12.0 s).
 _FAST_COMPILE = ("--xla_backend_optimization_level=0", "--xla_llvm_disable_expensive_passes=true",
-                 "--xla_cpu_use_fusion_emitters=false")
+                 "--xla_cpu_use_fusion_emitters=false", "--xla_cpu_parallel_codegen_split_count=1")
 for _flag in _FAST_COMPILE:
     if _flag.split("=")[0] not in os.environ.get("XLA_FLAGS", ""):
         os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " " + _flag).strip()
@@ -106,7 +109,8 @@ def _release_compiled_programs():
 PROGRAMS = [("jaxcable.analyses.solve", "_equilibrium"), ("jaxcable.analyses.solve", "_modes"),
             ("jaxcable.analyses.experiment", "_test_program"), ("jaxcable.analyses.batching", "_run_chunk"),
             ("jaxcable.analyses.calibrate", "_model_modes"), ("jaxcable.analyses.calibrate", "_residual_and_jacobian"),
-            ("jaxcable.analyses.calibrate", "_least_squares")]
+            ("jaxcable.analyses.calibrate", "_least_squares"), ("jaxcable.analyses.fixed_span", "_fixed_span"),
+            ("jaxcable.analyses.spatial", "_spatial")]
 
 
 @pytest.fixture
@@ -147,3 +151,31 @@ def run_cli_subprocess(*args, timeout=600):
     proc = subprocess.run([sys.executable, "-m", "jaxcable.cli", *map(str, args)], capture_output=True, text=True,
                           timeout=timeout)
     return proc.returncode, proc.stdout, proc.stderr
+
+
+# JAXCABLE_COMPILE_PROFILE=FOLDER: each worker writes FOLDER/<worker>.tsv, one line per test with its XLA
+# compilations and their seconds -- where the suite's time goes (the suite is compile-bound).
+_PROFILE = os.environ.get("JAXCABLE_COMPILE_PROFILE")
+_COMPILES = [0, 0.0]
+
+
+def _count_compiles(event: str, duration_secs: float, **kwargs) -> None:
+    if event == "/jax/core/compile/backend_compile_duration":
+        _COMPILES[0] += 1
+        _COMPILES[1] += duration_secs
+
+
+if _PROFILE:
+    jax.monitoring.register_event_duration_secs_listener(_count_compiles)
+
+    @pytest.hookimpl(hookwrapper=True)
+    def pytest_runtest_protocol(item, nextitem):
+        import time
+
+        before, start = list(_COMPILES), time.perf_counter()
+        yield
+        worker = os.environ.get("PYTEST_XDIST_WORKER", "main")
+        os.makedirs(_PROFILE, exist_ok=True)
+        with open(os.path.join(_PROFILE, worker + ".tsv"), "a", encoding="utf-8") as out:
+            out.write(f"{item.nodeid}\t{time.perf_counter() - start:.2f}\t{_COMPILES[0] - before[0]}\t"
+                      f"{_COMPILES[1] - before[1]:.2f}\n")

@@ -117,6 +117,7 @@ def test_simulate_json_csv_and_plot(capsys, tmp_path):
     assert plot.stat().st_size > 10_000
 
 
+@pytest.mark.slow
 def test_modaltest_json_identifies_the_model_modes(tmp_path):
     """``modaltest --json`` (nonlinear, 1 N hit), end to end in a fresh process: every model mode in 1-25 Hz
     is identified within 0.5 % in frequency and 10 % in damping ratio; the stabilisation diagram is written."""

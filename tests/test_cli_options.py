@@ -84,9 +84,10 @@ def _result(cli, args):
 
 @pytest.mark.parametrize(
     "prefix, cases",
-    [(MODES, MODES_CASES), (SIMULATE + ["--linear"], SIMULATE_CASES), (MODALTEST + ["--linear"], MODALTEST_CASES),
-     (SIMULATE, METHOD_CASES)],
-    ids=["modes", "simulate", "modaltest", "simulate-method"],
+    [pytest.param(MODES, MODES_CASES, id="modes"), pytest.param(SIMULATE + ["--linear"], SIMULATE_CASES, id="simulate"),
+     # the modal test and the method options compile one long nonlinear record per case: slow tier
+     pytest.param(MODALTEST + ["--linear"], MODALTEST_CASES, id="modaltest", marks=pytest.mark.slow),
+     pytest.param(SIMULATE, METHOD_CASES, id="simulate-method", marks=pytest.mark.slow)],
 )
 def test_every_option_changes_the_result(cli, prefix, cases):
     results = {}
@@ -100,6 +101,7 @@ def test_every_option_changes_the_result(cli, prefix, cases):
     assert unchanged == []
 
 
+@pytest.mark.slow
 def test_modaltest_method_options_change_the_result(cli):
     base = _result(cli, MODALTEST)
     assert _result(cli, MODALTEST + ["--linear"]) != base

@@ -5,6 +5,7 @@ with the study and the cable as attributes."""
 import json
 
 import numpy as np
+import pytest
 
 from jaxcable.io.datasets import open_results
 from jaxcable.io.study import load_study, run_study
@@ -42,6 +43,7 @@ modes = 3
     assert float(data.frequency_hz.sel(tension_n=200.0, mode=first)) == results["modes"][first]["frequency_hz"][at]
 
 
+@pytest.mark.slow
 def test_a_convergence_dataset_holds_the_json_results(tmp_path):
     _, document, data = _run(tmp_path, """study = "convergence"
 dataset = true

@@ -252,7 +252,6 @@ def hammer_responses():
         out[name] = jc.time_response(DAMPED, TENSION, ham, N)
         out[name + "_linear"] = jc.time_response(DAMPED, TENSION, ham, N, linear=True)
     out["small_fine"] = jc.time_response(DAMPED, TENSION, small, N, substeps=8)
-    out["small_coarse"] = jc.time_response(DAMPED, TENSION, small, N, substeps=2)
     out["small_exponential"] = jc.time_response(DAMPED, TENSION, small, N, solver=jc.ExponentialRK2(), substeps=1)
     return out
 
@@ -273,11 +272,17 @@ def test_nonlinear_matches_linearised_at_small_amplitude(hammer_responses):
 
 
 def test_response_is_step_size_independent(hammer_responses):
-    """Substeps 2 -> 4 -> 8: second-order convergence of the displacement, and 4 substeps (the default)
-    within 0.5 % RMS of 8."""
-    coarse, mid, fine = (hammer_responses[k].displacement_m for k in ("small_coarse", "small", "small_fine"))
-    d1, d2 = rms_error(coarse, fine), rms_error(mid, fine)
-    assert d2 < 0.005
+    """4 substeps per sample (the default) within 0.5 % RMS of 8."""
+    assert rms_error(hammer_responses["small"].displacement_m, hammer_responses["small_fine"].displacement_m) < 0.005
+
+
+@pytest.mark.slow
+def test_the_chain_response_converges_at_second_order(hammer_responses):
+    """Substeps 2 -> 4 -> 8 on the chain: the displacement's error falls 2.5-6x per halving (second order;
+    the oscillator test above shows the order in closed form, this one on the full nonlinear chain)."""
+    coarse = jc.time_response(DAMPED, TENSION, jc.hammer(DAMPED, N, segment=7, peak_n=0.1), N, substeps=2)
+    mid, fine = hammer_responses["small"].displacement_m, hammer_responses["small_fine"].displacement_m
+    d1, d2 = rms_error(coarse.displacement_m, fine), rms_error(mid, fine)
     assert 2.5 < d1 / d2 < 6.0, (d1, d2)
 
 
@@ -377,7 +382,8 @@ def _loss(damping, target, linear):
     return jnp.mean((response.acceleration_m_s2 - target) ** 2)
 
 
-def test_response_loss_gradients_match_finite_differences():
+@pytest.mark.parametrize("linear", [True, pytest.param(False, marks=pytest.mark.slow)], ids=["linear", "nonlinear"])
+def test_response_loss_gradients_match_finite_differences(linear):
     """d(loss)/d(bending damping, mass damping) of a 0.3 s response loss: reverse mode through the
     linearised response against central differences with step sqrt(eps) times the value (rtol 1e-6), and
     forward mode through the nonlinear integration against steps of 1e-3 times the value (rtol 1e-3: the
@@ -385,12 +391,11 @@ def test_response_loss_gradients_match_finite_differences():
     base = jnp.array([2.8e-3, 0.47])
     target = jc.time_response(DAMPED, TENSION, jc.hammer(DAMPED, N, segment=7, peak_n=0.1), N, jc.Rig(duration_s=0.3),
                               linear=True).acceleration_m_s2 * 1.01
-    for linear, derivative, rel, rtol in ((True, jax.grad, np.sqrt(np.finfo(float).eps), 1e-6),
-                                          (False, jax.jacfwd, 1e-3, 1e-3)):
-        # one program per method gives the derivative and (as its aux output) the loss for the differences
-        with_loss = jax.jit(derivative(lambda d, lin=linear: (_loss(d, target, lin),) * 2, has_aux=True))
-        grad = np.asarray(with_loss(base)[0])
-        h = rel * np.asarray(base)
-        loss = lambda d, f=with_loss: f(d)[1]  # noqa: E731
-        fd = np.array([(loss(base.at[i].add(h[i])) - loss(base.at[i].add(-h[i]))) / (2 * h[i]) for i in range(2)])
-        assert np.allclose(grad, fd, rtol=rtol), (linear, grad, fd)
+    derivative, rel, rtol = (jax.grad, np.sqrt(np.finfo(float).eps), 1e-6) if linear else (jax.jacfwd, 1e-3, 1e-3)
+    # one program gives the derivative and (as its aux output) the loss for the differences
+    with_loss = jax.jit(derivative(lambda d: (_loss(d, target, linear),) * 2, has_aux=True))
+    grad = np.asarray(with_loss(base)[0])
+    h = rel * np.asarray(base)
+    loss = lambda d: with_loss(d)[1]  # noqa: E731
+    fd = np.array([(loss(base.at[i].add(h[i])) - loss(base.at[i].add(-h[i]))) / (2 * h[i]) for i in range(2)])
+    assert np.allclose(grad, fd, rtol=rtol), (linear, grad, fd)

@@ -37,9 +37,17 @@ def test_the_default_calibration_names_the_outlying_set_and_fits_the_rest(tmp_pa
     assert written.provenance["free"] == list(out["parameters"]) and written.provenance["loss"] == out["loss"]
     assert out["cable"]["cable"]["axial_stiffness_n"] == out["parameters"]["axial_stiffness_n"]["value"]
 
-    # consistent data are left alone: with 91.4 N held out by hand, the test finds nothing in the other five
-    study.write_text("segment_count = 12\nstarts = 1\nholdout_n = [91.4]\nname = 'held'\n", encoding="utf-8")
-    code, held, err = cli("calibrate", study, "--json", "--out", tmp_path)
-    assert code == 0, err[-2000:]
-    held = json.loads(held)
-    assert held["outliers"] == [] and held["loss"] == pytest.approx(out["loss"], rel=1e-9)
+
+@pytest.mark.slow
+def test_with_the_outlier_held_out_by_hand_the_rest_is_left_alone(tmp_path, cli):
+    """Consistent data are left alone: with 91.4 N held out by hand (n = 12, one start), the leave-one-set-out
+    test finds nothing in the other five sets, and the fit is the default calibration's to 1e-9."""
+    losses = {}
+    for name, extra in (("default", ""), ("held", "holdout_n = [91.4]\n")):
+        study = tmp_path / f"{name}.toml"
+        study.write_text(f"segment_count = 12\nstarts = 1\n{extra}", encoding="utf-8")
+        code, out, err = cli("calibrate", study, "--json", "--out", tmp_path)
+        assert code == 0, err[-2000:]
+        losses[name] = json.loads(out)
+    assert losses["held"]["outliers"] == []
+    assert losses["held"]["loss"] == pytest.approx(losses["default"]["loss"], rel=1e-9)

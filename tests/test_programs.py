@@ -37,6 +37,7 @@ def _run(tmp_path, name, **env):
     return json.loads(done.stdout.strip().splitlines()[-1]), np.load(out)
 
 
+@pytest.mark.slow
 def test_second_process_loads_the_program_and_gets_the_same_bits(tmp_path):
     first, values = _run(tmp_path, "first")
     assert first == {"exported": 1, "loaded": 0, "jit": 0}

@@ -89,11 +89,11 @@ def test_sag_raises_the_first_in_plane_symmetric_mode_but_not_the_out_of_plane_o
 
 def test_out_of_plane_and_torsional_frequency_gradients_match_finite_differences():
     """d f / d (T, EI, GJ, EA) of the first out-of-plane and the first torsional mode (n = 8, gravity on,
-    through the equilibrium's implicit adjoint and the dense eigen-decomposition) against central
+    through the equilibrium's implicit adjoint and the searches' Rayleigh quotients) against central
     differences with relative steps of 1e-4: agreement to 1e-5 relative.  The out-of-plane mode's
     dependence on GJ (twist coupled to bending through the sag's curvature) is below what differences can
-    see -- the dense eigenvalues carry ~1e-10 relative round-off (their spectrum spans 1e2 .. 1e10 rad^2/s^2)
-    -- so there the test asserts that autodiff finds it negligible (< 1e-8 normalised)."""
+    see -- the eigenvalues carry ~1e-10 relative round-off (the block's spectrum spans 1e2 .. 1e10
+    rad^2/s^2) -- so there the test asserts that autodiff finds it negligible (< 1e-8 normalised)."""
     disc = jc.discretise(8)
 
     def frequencies(p):
@@ -113,3 +113,47 @@ def test_out_of_plane_and_torsional_frequency_gradients_match_finite_differences
         fd = (float(derivatives(p.at[i].add(h))[1][mode]) - float(derivatives(p.at[i].add(-h))[1][mode])) / (2 * h)
         noise = 1e-9 * f[mode] / h  # the eigenvalues' round-off through the difference
         assert abs(jacobian[mode, i] - fd) <= 1e-5 * abs(fd) + noise, (mode, i, jacobian[mode, i], fd)
+
+
+@pytest.mark.parametrize("torsional_stiffness", [None, 0.01], ids=["solid", "stranded"])
+def test_the_o_n_searches_find_the_lowest_dense_eigenpairs_of_each_family(torsional_stiffness):
+    """The O(n) searches (subspace iteration for the transverse modes, one shifted search per torsional
+    mode) against the dense ``eigh`` of the same out-of-plane block, n = 30, 140.6 N, gravity on: the
+    frequencies found are the lowest 4 transverse and lowest 3 torsional of the dense spectrum (families
+    by where the kinetic energy lies), to 1e-8 relative -- for a solid section (torsion at ~390 Hz, far
+    above) and for a low GJ = 0.01 N m^2 (a stranded cable: torsion at ~13 Hz, among the transverse)."""
+    fields = {} if torsional_stiffness is None else {"torsional_stiffness_n_m2": torsional_stiffness}
+    cable = jc.Cable(**fields)
+    disc = jc.discretise(30)
+    res = jax.jit(jc.spatial_modes, static_argnums=(2, 3, 4, 5))(cable, 140.6, disc, 4, 3, "subspace")
+    block = jax.jit(lambda c, e: (lambda lin: (lin.mass, lin.stiffness))(jc.out_of_plane_linearisation(c, e, disc)))
+    mass, stiffness = (np.asarray(a) for a in block(cable, res.equilibrium))
+    omega2, vectors = np.linalg.eigh(stiffness / np.sqrt(mass[:, None] * mass[None, :]))
+    shapes = (vectors / np.sqrt(mass)[:, None]).T.reshape(-1, 30, 3)
+    shares = np.sum(mass.reshape(30, 3) * shapes**2, axis=1)  # kinetic share of (z, twist, bending)
+    frequency = np.sqrt(np.maximum(omega2, 0.0)) / (2 * np.pi)
+    transverse = frequency[(shares[:, 0] > 0.5) & (omega2 > 0)][:4]
+    torsional = frequency[(shares[:, 1] > 0.5) & (omega2 > 0)][:3]
+    np.testing.assert_allclose(res.out_of_plane.frequency_hz, transverse, rtol=1e-8)
+    np.testing.assert_allclose(res.torsional.frequency_hz, torsional, rtol=1e-8)
+    if torsional_stiffness is not None:  # the torsional modes do lie among the transverse ones
+        assert torsional[0] < transverse[-1]
+
+
+def test_a_3d_sweep_equals_single_calls_and_flags_a_failing_element():
+    """`spatial_sweep` over three tensions and two segment counts (one program, padded to 24 segments)
+    equals `solve_spatial_modes` at n = 12 (unpadded) to 1e-9 in every family; the same batch given to
+    the engine past validation with a NaN tension flags that element only and leaves the others' bits."""
+    cable = jc.Cable(mass_damping_1_s=0.47)
+    tensions, counts = np.array([91.4, 230.8, 350.0]), np.array([12, 24, 12])
+    result = jc.spatial_sweep(cable, tensions, counts, count=3, torsion_count=2)
+    assert np.all(np.asarray(result.ok))
+    for i in (0, 2):
+        single = jc.solve_spatial_modes(cable, tensions[i], 12, count=3, torsion_count=2)
+        for family in ("in_plane", "out_of_plane", "torsional"):
+            np.testing.assert_allclose(getattr(result, family).frequency_hz[i], getattr(single, family).frequency_hz,
+                                       rtol=1e-9, err_msg=f"{family} at {tensions[i]} N")
+    bad = jc.run_batch(jc.SpatialProblem(24, 3, 2), jc.plan_batch(cable, np.array([91.4, np.nan, 350.0]), counts))
+    assert list(np.asarray(bad.equilibrium.converged)) == [True, False, True]
+    for i in (0, 2):
+        assert np.array_equal(bad.out_of_plane.frequency_hz[i], result.out_of_plane.frequency_hz[i])

@@ -104,6 +104,7 @@ def test_tracking_keeps_mode_identity_through_the_sag_crossover():
     assert np.max(np.abs(np.diff(f, axis=0)) / f[:-1]) < 0.05  # continuous branches, no jumps
 
 
+@pytest.mark.slow
 def test_two_devices_give_the_same_results_as_one(tmp_path):
     script = textwrap.dedent(
         """

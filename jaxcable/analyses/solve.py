@@ -108,7 +108,8 @@ def prepare_configuration(cable: Cable, tension_n, segment_count, end_condition,
                           extra_bytes: float = 0.0):
     """Validate one configuration before anything is traced (one-line ValueErrors naming the argument): the
     cable, the tension, the segment count and, if given, the mode ``count``; the memory its program needs
-    (`footprint.modes_bytes` plus ``extra_bytes``).  Returns ``(Discretisation, float64 tension [N])``."""
+    (`footprint.modes_bytes` plus ``extra_bytes``).  Returns ``(Discretisation, float64 tension [N])``;
+    ``tension_n=None`` (a configuration tensioned otherwise, `FixedSpan`) skips the tension."""
     if not isinstance(cable, Cable):
         raise TypeError(f"cable must be a jaxcable.Cable, not {type(cable).__name__}")
     if count is not None:
@@ -121,6 +122,8 @@ def prepare_configuration(cable: Cable, tension_n, segment_count, end_condition,
     check_memory(modes_bytes(disc.size, 1 if count is None else int(count)) + extra_bytes,
                  f"segment_count={segment_count!r}")
     cable.validate()
+    if tension_n is None:
+        return disc, None
     check_tension(cable, tension_n)
     return disc, np.float64(tension_n)
 

@@ -8,18 +8,26 @@ subspace iterations of the out-of-plane block (3 n coordinates, block tridiagona
 from __future__ import annotations
 
 import equinox as eqx
+import jax
+import jax.numpy as jnp
 import numpy as np
 
 from ..physics.cable import Cable
-from ..physics.model import Discretisation, EndCondition
+from ..physics.model import Discretisation, EndCondition, discretise
 from ..runtime.programs import stored_program
 from ..solvers.modal import Modes, modes
-from ..solvers.spatial_modes import TORSION_SEARCH_COUNT, SpatialModes, out_of_plane_modes
+from ..solvers.spatial_modes import SpatialModes, out_of_plane_modes
 from ..solvers.statics import Equilibrium, equilibrium
+from .batching import plan_batch, run_batch
 from .footprint import modes_bytes
 from .solve import prepare_configuration
+from .sweeps import memory_chunk_size, validate_sweep
 
-__all__ = ["SpatialResult", "spatial_modes", "solve_spatial_modes"]
+__all__ = ["SpatialResult", "spatial_modes", "solve_spatial_modes", "SpatialProblem", "SpatialSweep", "spatial_sweep",
+           "METHODS"]
+
+#: The out-of-plane eigensolvers (`out_of_plane_modes`).
+METHODS = ("auto", "dense", "subspace")
 
 
 class SpatialResult(eqx.Module):
@@ -32,28 +40,101 @@ class SpatialResult(eqx.Module):
     torsional: SpatialModes
 
 
-def spatial_modes(cable: Cable, tension_n, disc: Discretisation, count: int, torsion_count: int) -> SpatialResult:
+def spatial_modes(cable: Cable, tension_n, disc: Discretisation, count: int, torsion_count: int,
+                  method: str = "auto") -> SpatialResult:
     """The load-cell equilibrium at ``tension_n`` [N], its ``count`` lowest in-plane and out-of-plane
-    transverse modes and its ``torsion_count`` lowest torsional modes (unbatched, un-jitted)."""
+    transverse modes and its ``torsion_count`` lowest torsional modes (unbatched, un-jitted; ``method``:
+    the out-of-plane eigensolver, see `out_of_plane_modes`)."""
     eq = equilibrium(cable, tension_n, disc)
-    out_of_plane, torsional = out_of_plane_modes(cable, eq, disc, count, torsion_count)
+    out_of_plane, torsional = out_of_plane_modes(cable, eq, disc, count, torsion_count, method)
     return SpatialResult(eq, modes(cable, eq, disc, count), out_of_plane, torsional)
 
 
 @stored_program
-def _spatial(cable, tension_n, disc, count, torsion_count):
-    return spatial_modes(cable, tension_n, disc, count, torsion_count)
+def _spatial(cable, tension_n, disc, count, torsion_count, method):
+    return spatial_modes(cable, tension_n, disc, count, torsion_count, method)
 
 
 def solve_spatial_modes(cable: Cable, tension_n: float, segment_count: int = 30, count: int = 6,
-                        torsion_count: int = 2, end_condition: EndCondition = "pinned") -> SpatialResult:
+                        torsion_count: int = 2, end_condition: EndCondition = "pinned",
+                        method: str = "auto") -> SpatialResult:
     """`spatial_modes` at ``tension_n`` [N], jitted once per (segment count, counts, end condition).
     Configuration errors are one-line ValueErrors before anything is traced."""
-    if int(torsion_count) != torsion_count or torsion_count < 0:
-        raise ValueError(f"torsion_count={torsion_count!r} is invalid: it must be an integer >= 0")
-    # the out-of-plane searches: as the in-plane one, and one narrow shifted search per torsional mode
+    _check_torsion_count(torsion_count)
+    _check_method(method)
     # (a bad segment count or count is named by prepare_configuration)
     size, width = (max(int(v), 1) if isinstance(v, int | np.integer) else 1 for v in (segment_count, count))
-    extra = modes_bytes(size, width) + int(torsion_count) * modes_bytes(size, TORSION_SEARCH_COUNT)
+    extra = _extra_bytes(size, width, int(torsion_count))
     disc, tension = prepare_configuration(cable, tension_n, segment_count, end_condition, count, extra)
-    return _spatial(cable, tension, disc, int(count), int(torsion_count))
+    return _spatial(cable, tension, disc, int(count), int(torsion_count), method)
+
+
+def _check_method(method) -> None:
+    if method not in METHODS:
+        raise ValueError(f"method={method!r} is invalid: use one of {', '.join(map(repr, METHODS))}")
+
+
+def _check_torsion_count(torsion_count) -> None:
+    if int(torsion_count) != torsion_count or torsion_count < 0:
+        raise ValueError(f"torsion_count={torsion_count!r} is invalid: it must be an integer >= 0")
+
+
+def _extra_bytes(size: int, count: int, torsion_count: int) -> float:
+    """The out-of-plane searches' memory beside the planar modes': as the in-plane one, and one
+    single-vector iteration per torsional mode."""
+    return modes_bytes(size, count) + torsion_count * modes_bytes(size, 1)
+
+
+class SpatialProblem(eqx.Module):
+    """`spatial_modes` as a problem of the batching engine: static padded ``size``, counts, end condition
+    and out-of-plane ``method``; called with one cable, tension [N] and segment count."""
+
+    size: int = eqx.field(static=True)
+    count: int = eqx.field(static=True)
+    torsion_count: int = eqx.field(static=True)
+    end_condition: EndCondition = eqx.field(static=True, default="pinned")
+    method: str = eqx.field(static=True, default="auto")
+
+    def __call__(self, cable: Cable, tension_n, segment_count) -> SpatialResult:
+        disc = discretise(segment_count, size=self.size, end_condition=self.end_condition)
+        return spatial_modes(cable, tension_n, disc, self.count, self.torsion_count, self.method)
+
+
+class SpatialSweep(eqx.Module):
+    """3-D modes of ``B`` configurations (every leaf has a leading axis ``B``): ``tension_n``,
+    ``segment_count``, the per-element ``cable``, the planar ``equilibrium``, the ``in_plane`` `Modes` and
+    the ``out_of_plane`` / ``torsional`` `SpatialModes` (fields ``(B, count)``); ``ok`` ``(B,)``: the
+    equilibrium converged and every mode of the three families is valid."""
+
+    tension_n: jax.Array
+    segment_count: jax.Array
+    cable: Cable
+    equilibrium: Equilibrium
+    in_plane: Modes
+    out_of_plane: SpatialModes
+    torsional: SpatialModes
+    ok: jax.Array
+
+
+def spatial_sweep(cable: Cable, tension_n, segment_count=30, count: int = 6, torsion_count: int = 2, *,
+                  size: int | None = None, end_condition: EndCondition = "pinned", method: str = "auto",
+                  chunk_size: int = 1024, progress=None, devices=None) -> SpatialSweep:
+    """`sweep` in 3-D: the in-plane, out-of-plane and torsional modes of ``B`` configurations (tensions,
+    segment counts and cable fields broadcast as in `sweep`) in one compiled program per chunk shape.
+    Configuration errors are one-line ValueErrors before anything is traced; per-element failures appear
+    in ``ok``, ``equilibrium.converged`` and each family's ``valid``."""
+    batch = plan_batch(cable, tension_n, segment_count)
+    counts = batch.segment_count
+    size = int(counts.max()) if size is None else int(size)
+    _check_torsion_count(torsion_count)
+    _check_method(method)
+    validate_sweep(cable, batch.tension_n, counts, count, size)
+    per_configuration = modes_bytes(size, int(count)) + _extra_bytes(size, int(count), int(torsion_count))
+    chunk_size = memory_chunk_size(per_configuration, chunk_size, f"segment_count={size!r}")
+    problem = SpatialProblem(size, int(count), int(torsion_count), end_condition, method)
+    result = run_batch(problem, batch, chunk_size=chunk_size, progress=progress, devices=devices)
+    ok = np.asarray(result.equilibrium.converged)
+    for family in (result.in_plane, result.out_of_plane, result.torsional):
+        ok = ok & np.all(np.asarray(family.valid), axis=-1)
+    return SpatialSweep(jnp.asarray(batch.tension_n), jnp.asarray(counts.astype(np.int32)), batch.wide_cable(),
+                        result.equilibrium, result.in_plane, result.out_of_plane, result.torsional, jnp.asarray(ok))

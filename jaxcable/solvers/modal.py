@@ -159,32 +159,24 @@ def _start_block(size: int, width: int, real_dofs) -> jax.Array:
     return jnp.where(k < real_dofs, jnp.where(real, noise, 0.0), unit.astype(jnp.float64))
 
 
-def lowest_modes(lin: Linearisation, disc: Discretisation, count: int, shift=None, sign_coordinate: int = 1):
+def lowest_modes(lin: Linearisation, disc: Discretisation, count: int, sign_coordinate: int = 1):
     """The lowest eigenpairs by shift-invert subspace iteration with block-tridiagonal solves, O(n).
 
     Returns ``omega^2 (width,)`` ascending, mass-normalised shapes ``(3 size, width)`` and a bool mask of
-    converged pairs, where ``width = subspace_width(count, size)``.  With ``shift`` (sigma, a scalar
-    omega^2 [rad^2/s^2]) it iterates with (K - sigma M)^-1 instead and returns the pairs nearest sigma,
-    nearest first (the block LU is not pivoted: sigma must not be an eigenvalue of a leading part of the
-    chain, which a shift between the pairs it aims at never is to round-off).  Each shape's sign makes
-    sum_i (i + 1) x_i > 0 for the coordinate ``sign_coordinate`` (of 3) of every segment.  The lowest ``count + 2`` real pairs
-    are iterated until their relative residual ||K phi - omega^2 M phi||_{M^-1} / omega^2 is below
-    1e-8 or 100 times its round-off floor eps ||M^-1 K|| / omega^2 (K spans ~1e10 times the lowest
-    omega^2), at most 200 iterations; a pair counts as converged below 1e-6 (or 1e4 times the floor),
-    where omega^2 is already exact to round-off (its error is quadratic in the residual).  Values carry
-    exact first derivatives through the Rayleigh quotient of the converged (gradient-stopped) vectors;
-    the shapes carry none.
+    converged pairs, where ``width = subspace_width(count, size)``.  The lowest ``count + 2`` real pairs
+    are iterated until their relative residual ||K phi - omega^2 M phi||_{M^-1} / omega^2 is below 1e-8
+    or 100 times its round-off floor eps ||M^-1 K|| / omega^2 (K spans ~1e10 times the lowest omega^2),
+    at most 200 iterations; a pair counts as converged below 1e-6 (or 1e4 times the floor), where
+    omega^2 is already exact to round-off (its error is quadratic in the residual).  Each shape's sign
+    makes sum_i (i + 1) x_i > 0 for the coordinate ``sign_coordinate`` (of 3) of every segment,
+    independent of padding.  Values carry exact first derivatives through the Rayleigh quotient
+    of the converged (gradient-stopped) vectors; the shapes carry none.
     """
     size = disc.size
     width = subspace_width(count, size)
     mass = jax.lax.stop_gradient(lin.mass).reshape(size, 3)
     k_blocks = jax.lax.stop_gradient(lin.stiffness_blocks)
-    if shift is None:
-        factors = factor_block_tridiagonal(k_blocks)
-    else:
-        sigma = jax.lax.stop_gradient(shift)
-        lower, diag, upper = k_blocks
-        factors = factor_block_tridiagonal((lower, diag - sigma * jax.vmap(jnp.diag)(mass), upper))
+    factors = factor_block_tridiagonal(k_blocks)
     real_dofs = 3 * disc.segment_count
     inert_columns = jnp.maximum(width - real_dofs, 0)
     tracked = jnp.arange(width) < jnp.minimum(count + 2 + inert_columns, width)
@@ -195,9 +187,6 @@ def lowest_modes(lin: Linearisation, disc: Discretisation, count: int, shift=Non
         x = basis.reshape(size, 3, width) / root_m
         kx = block_matvec(k_blocks, x)
         omega2, coeffs = jnp.linalg.eigh(jnp.einsum("ndk,ndl->kl", x, kx))
-        if shift is not None:  # nearest the shift first
-            nearest = jnp.argsort(jnp.abs(omega2 - sigma))
-            omega2, coeffs = omega2[nearest], coeffs[:, nearest]
         x, kx = x @ coeffs, kx @ coeffs
         residual = jnp.sqrt(jnp.sum((kx - omega2 * mass[..., None] * x) ** 2 / mass[..., None], axis=(0, 1)))
         return omega2, x, residual / jnp.maximum(jnp.abs(omega2), 1e-300)

@@ -5,14 +5,15 @@ the 3-D tangent stiffness, damping and mass split into the in-plane block -- exa
 (`modal`), tested to round-off -- and an out-of-plane block in the coordinates (z, twist phi_x, bending
 phi_y) of each segment (`jaxcable.physics.spatial`).  This module builds the out-of-plane block by
 autodiff of the 3-D energy and dissipation (Hessian-vector products at the planar state; the block is block
-tridiagonal, 3 x 3 blocks, like the planar one), solves its undamped eigenproblem in O(n) with the planar
-model's shift-invert subspace iteration (`modal.lowest_modes`) and sorts its modes into families by where
+tridiagonal, 3 x 3 blocks, like the planar one), solves its undamped eigenproblem -- densely up to
+`DENSE_MAX_SEGMENTS`, beyond in O(n) with the planar model's shift-invert subspace iteration
+(`modal.lowest_modes`) -- and sorts its modes into families by where
 their kinetic energy lies: *out-of-plane* transverse (z), *torsional* (the twist) and the kHz out-of-plane
 *shear* modes.  The transverse modes are the lowest of the block; the torsional ones lie far above them
-for a solid section (~390 Hz against ~17 Hz for the paper cable), so each is found by its own shifted
-iteration, vmapped over the shifts, aimed at the torsional wave equation's estimate k pi c / L,
-c = sqrt(GJ / (mu d^2 / 8)); a stranded cable's low GJ brings them among the transverse ones, which the
-shifted iteration handles alike.
+for a solid section (~390 Hz against ~5 Hz for the paper cable: dozens of transverse modes between), so
+each is found on its own by Rayleigh-quotient iteration from the torsional wave equation's shape, vmapped
+over the modes; a stranded cable's low GJ brings them among the transverse ones, which the iteration
+handles alike (tested against the dense spectrum).
 Damping ratios are the modal projections ``phi^T C phi / (2 omega phi^T M phi)`` (first order in the
 damping: exact for mass-proportional damping, and within ~zeta^2 otherwise).
 """
@@ -23,15 +24,15 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
-from ..physics.cable import Cable, segment_constants
+from ..physics.cable import Cable
 from ..physics.model import Discretisation
 from ..physics.spatial import embed_planar, out_of_plane_mass, spatial_dissipation, spatial_energy
-from .blocks import block_matvec, probe_block_tridiagonal
-from .modal import ANTISYMMETRIC, SYMMETRIC, Linearisation, lowest_modes
+from .blocks import block_matvec, factor_block_tridiagonal, probe_block_tridiagonal, solve_factored
+from .modal import ANTISYMMETRIC, SYMMETRIC, Linearisation, lowest_modes, undamped_modes
 from .statics import Equilibrium
 
-__all__ = ["SpatialModes", "out_of_plane_linearisation", "out_of_plane_modes", "torsional_estimates", "TORSIONAL",
-           "OUT_OF_PLANE_SHEAR", "SPATIAL_KIND_NAMES", "TORSION_SEARCH_COUNT"]
+__all__ = ["SpatialModes", "out_of_plane_linearisation", "out_of_plane_modes", "TORSIONAL",
+           "OUT_OF_PLANE_SHEAR", "SPATIAL_KIND_NAMES", "DENSE_MAX_SEGMENTS"]
 
 #: Family codes beyond the planar `modal.SYMMETRIC` / `ANTISYMMETRIC` (which label out-of-plane
 #: transverse modes by their symmetry about midspan).
@@ -112,37 +113,84 @@ def _pick(frequency, zeta, kinds, shapes, wanted, count):
     return SpatialModes(frequency[order] * nan, zeta[order] * nan, kinds[order], shapes[order], valid)
 
 
-def torsional_estimates(cable: Cable, disc: Discretisation, torsion_count: int):
-    """omega^2 [rad^2/s^2] ``(torsion_count,)`` of the torsional wave equation with both ends' twist held:
-    (k pi c / L)^2, c = sqrt(GJ / (mu d^2 / 8)) over the span L -- the shifts of the torsional search."""
-    seg = segment_constants(cable, disc.segment_count)
-    polar = seg.mass_kg * cable.diameter_m**2 / 8.0 / seg.length_m  # [kg m] per metre
-    k = jnp.arange(1, torsion_count + 1)
-    return (k * jnp.pi / cable.span_m) ** 2 * cable.torsional_stiffness_n_m2 / polar
+_RQI_STEPS = 12  # Rayleigh-quotient iterations at most (from the wave equation's shape: ~3 needed)
+_RQI_STOP_RTOL = 1e-8  # stop at this relative residual (or 100 times its round-off floor)
+_RQI_VALID_RTOL = 1e-6  # a pair counts as converged below this (or 1e4 times the floor)
 
 
-#: ``count`` of each shifted torsional search: 6 Ritz vectors, the 4 pairs nearest the shift converged.
-TORSION_SEARCH_COUNT = 2
+def _torsional_pair(lin: Linearisation, disc: Discretisation, k):
+    """The ``k``-th torsional pair by Rayleigh-quotient iteration from the wave equation's twist shape
+    sin(k pi (i + 1/2) / n): ``(omega^2, shape (3 size,), converged)``.  Each step solves
+    (K - rho M) w = M v by the block LU (O(n)), rho the current quotient; it converges cubically to the
+    pair the start is made of, so a twist shape lands on its torsional mode even where transverse modes lie
+    close by (they share almost none of its kinetic energy).  omega^2 is the Rayleigh quotient of the
+    converged (gradient-stopped) shape with the differentiable K: exact first derivatives."""
+    size = disc.size
+    mass = jax.lax.stop_gradient(lin.mass).reshape(size, 3)
+    lower, diag, upper = k_blocks = jax.lax.stop_gradient(lin.stiffness_blocks)
+    i = jnp.arange(size)
+    twist = jnp.where(i < disc.segment_count, jnp.sin(k * jnp.pi * (i + 0.5) / disc.segment_count), 0.0)
+    start = jnp.zeros((size, 3)).at[:, 1].set(twist)
+    start = start / jnp.sqrt(jnp.sum(mass * start**2))
+    floor = jnp.finfo(jnp.float64).eps * jnp.max(jnp.diagonal(diag, axis1=-2, axis2=-1) / mass)
+
+    def quotient_and_residual(v):
+        kv = block_matvec(k_blocks, v)
+        rho = jnp.sum(v * kv)  # v is M-normalised
+        residual = jnp.sqrt(jnp.sum((kv - rho * mass * v) ** 2 / mass)) / jnp.maximum(jnp.abs(rho), 1e-300)
+        return rho, residual, jnp.maximum(floor / jnp.maximum(jnp.abs(rho), 1e-300), 0.0)
+
+    def cond(carry):
+        v, it = carry
+        _, residual, relative_floor = quotient_and_residual(v)
+        return (residual > jnp.maximum(_RQI_STOP_RTOL, 100.0 * relative_floor)) & (it < _RQI_STEPS)
+
+    def body(carry):
+        v, it = carry
+        rho, _, _ = quotient_and_residual(v)
+        factors = factor_block_tridiagonal((lower, diag - rho * jax.vmap(jnp.diag)(mass), upper))
+        w = solve_factored(factors, mass * v)
+        w = w / jnp.sqrt(jnp.sum(mass * w**2))
+        return jnp.where(jnp.all(jnp.isfinite(w)), w, v), it + 1
+
+    v, _ = jax.lax.while_loop(cond, body, (start, 0))
+    _, residual, relative_floor = quotient_and_residual(v)
+    converged = residual <= jnp.maximum(_RQI_VALID_RTOL, 1e4 * relative_floor)
+    v = jax.lax.stop_gradient(v)
+    rayleigh = jnp.sum(v * block_matvec(lin.stiffness_blocks, v)) / jnp.sum(lin.mass.reshape(size, 3) * v**2)
+    return rayleigh, v.reshape(-1), converged
 
 
-def out_of_plane_modes(cable: Cable, eq: Equilibrium, disc: Discretisation, count: int, torsion_count: int = 0):
+#: Up to this segment count `out_of_plane_modes` diagonalises the block densely (``eigh`` of 3 n
+#: coordinates), which is faster there than the O(n) searches' sequential block solves (benchmarks/RESULTS.md).
+DENSE_MAX_SEGMENTS = 50
+
+
+def out_of_plane_modes(cable: Cable, eq: Equilibrium, disc: Discretisation, count: int, torsion_count: int = 0,
+                       method: str = "auto"):
     """The ``count`` lowest out-of-plane transverse modes and the ``torsion_count`` lowest torsional modes
-    at the planar equilibrium ``eq`` (unbatched, un-jitted, O(n)): ``(transverse, torsional)``
-    `SpatialModes`.  A mode the searches did not find (too few among the converged pairs) is NaN with
-    ``valid`` False."""
+    at the planar equilibrium ``eq`` (unbatched, un-jitted): ``(transverse, torsional)`` `SpatialModes`.
+    A mode the searches did not find (too few among the converged pairs) is NaN with ``valid`` False.
+
+    ``method``: ``"dense"`` diagonalises the whole block (``eigh``, O(n^3)); ``"subspace"`` runs the O(n)
+    searches (the transverse modes by `lowest_modes`, each torsional one by Rayleigh-quotient iteration);
+    ``"auto"`` (default) takes the dense one up to `DENSE_MAX_SEGMENTS` padded
+    segments.  Both give the same modes to ~1e-10 (tests/test_spatial.py)."""
+    if method not in ("auto", "dense", "subspace"):
+        raise ValueError(f"method={method!r} is invalid: use 'auto', 'dense' or 'subspace'")
     lin = out_of_plane_linearisation(cable, eq, disc)
+    if method == "dense" or (method == "auto" and disc.size <= DENSE_MAX_SEGMENTS):
+        omega2, shapes = undamped_modes(lin)
+        data = _modal_data(lin, omega2, shapes, jnp.ones(omega2.shape, dtype=bool), disc)
+        frequency, zeta, kinds, per_mode, usable = data
+        return (_pick(frequency, zeta, kinds, per_mode, usable & (kinds <= ANTISYMMETRIC), count),
+                _pick(frequency, zeta, kinds, per_mode, usable & (kinds == TORSIONAL), torsion_count))
     omega2, shapes, converged = lowest_modes(lin, disc, count, sign_coordinate=0)
     frequency, zeta, kinds, per_mode, usable = _modal_data(lin, omega2, shapes, converged, disc)
     transverse = _pick(frequency, zeta, kinds, per_mode, usable & (kinds <= ANTISYMMETRIC), count)
     if torsion_count == 0:
         return transverse, _pick(frequency, zeta, kinds, per_mode, jnp.zeros_like(usable), 0)
 
-    def near(shift):  # the torsional pair nearest one shift
-        omega2, shapes, converged = lowest_modes(lin, disc, TORSION_SEARCH_COUNT, shift=shift, sign_coordinate=1)
-        frequency, zeta, kinds, per_mode, usable = _modal_data(lin, omega2, shapes, converged, disc)
-        wanted = usable & (kinds == TORSIONAL)
-        first = jnp.argmax(wanted)  # the pairs come nearest the shift first
-        return frequency[first], zeta[first], kinds[first], per_mode[first], wanted[first]
-
-    found = jax.vmap(near)(torsional_estimates(cable, disc, torsion_count))
-    return transverse, _pick(*found, torsion_count)
+    omega2, shapes, converged = jax.vmap(lambda k: _torsional_pair(lin, disc, k))(jnp.arange(1, torsion_count + 1))
+    frequency, zeta, kinds, per_mode, usable = _modal_data(lin, omega2, shapes.T, converged, disc)
+    return transverse, _pick(frequency, zeta, kinds, per_mode, usable & (kinds == TORSIONAL), torsion_count)

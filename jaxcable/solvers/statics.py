@@ -26,12 +26,14 @@ from ..physics.model import (
     segment_mask,
     support_reaction,
 )
+from ..physics.stringing import FixedSpan, strung_cable
 from .blocks import ChainSolver
 
 __all__ = [
     "Equilibrium",
     "equilibrium",
     "equilibrium_at_stretch",
+    "fixed_span_equilibrium",
     "catenary_guess",
     "minimum_tension_n",
     "check_tension",
@@ -229,14 +231,68 @@ def equilibrium(cable: Cable, tension_n, disc: Discretisation) -> Equilibrium:
     (q, stretch), ok, steps = _root_find(_tension_residual, y0, (cable, disc, tension_n))
     eq = _finish(q, stretch, cable, disc, ok, steps)
     on_target = jnp.abs(eq.tension_n - tension_n) <= TENSION_RTOL * jnp.abs(tension_n)
-    # Newton's step test cannot pass where round-off in forces of order EA moves the weakly held
-    # coordinates by more than its tolerance (tension ~1e-7 EA, a stiff rod; found by the property tests):
-    # the polished state is accepted when its forces balance to BALANCE_RTOL of the tension or to the
-    # round-off floor of the axial springs, (EA / l) * eps * L = n eps EA, whichever is larger.
-    imbalance = jnp.max(jnp.abs(_gradient(q, stretch, cable, disc)))
+    return eqx.tree_at(lambda e: e.converged, eq, _accepted(eq, cable, disc, ok, tension_n) & on_target)
+
+
+def _accepted(eq: Equilibrium, cable: Cable, disc: Discretisation, ok, tension_n):
+    """Newton converged, or its polished state balances.  Newton's step test cannot pass where round-off
+    in forces of order EA moves the weakly held coordinates by more than its tolerance (tension ~1e-7 EA,
+    a stiff rod; found by the property tests): the state is accepted when its forces balance to
+    BALANCE_RTOL of the tension or to the round-off floor of the axial springs, (EA / l) * eps * L =
+    n eps EA, whichever is larger."""
+    imbalance = jnp.max(jnp.abs(_gradient(eq.coordinates, eq.stretch_m, cable, disc)))
     floor = 16.0 * disc.segment_count * jnp.finfo(jnp.float64).eps * cable.axial_stiffness_n
-    balanced = jnp.isfinite(imbalance) & (imbalance <= BALANCE_RTOL * jnp.abs(tension_n) + floor)
-    return eqx.tree_at(lambda e: e.converged, eq, (ok | balanced) & on_target)
+    return ok | (jnp.isfinite(imbalance) & (imbalance <= BALANCE_RTOL * jnp.abs(tension_n) + floor))
+
+
+def _measured(target: str, q, stretch_m, cable: Cable, disc: Discretisation):
+    """The quantity a `FixedSpan` target names, at a state."""
+    if target == "tension_n":
+        return load_cell_force(q, stretch_m, cable, disc)
+    if target == "horizontal_tension_n":
+        return support_reaction(q, stretch_m, cable, disc)[0]
+    return midspan_sag(q, stretch_m, cable, disc)
+
+
+def _fixed_span_residual(y, args):
+    cable, disc, spec = args
+    q, length = y
+    strung = strung_cable(cable, length)
+    stretch = spec.support_distance_m - length
+    force = _gradient(q, stretch, strung, disc) / cable.axial_stiffness_n
+    return force, _measured(spec.target, q, stretch, strung, disc) / spec.value - 1.0
+
+
+def fixed_span_equilibrium(cable: Cable, spec: FixedSpan, disc: Discretisation) -> tuple[Cable, Equilibrium]:
+    """Fixed-span tensioning: the unstretched length between supports ``spec.support_distance_m`` apart at
+    which ``spec.target`` equals ``spec.value``; returns the strung cable (``span_m`` = that length [m]) and
+    its equilibrium (``stretch_m`` = distance - length), which every solver above takes as they are.
+
+    Newton on (coordinates, length) with the same bordered O(n) solves and implicit adjoint as
+    `equilibrium`, from the catenary of the target's horizontal tension H0 through both supports (for a
+    tension, H0 as in `equilibrium`; for a sag s, the parabola's w D^2 / (8 s)), whose length is
+    2 a sinh(D / 2a) / (1 + H0 / EA), a = H0 / w.  ``converged`` also requires the target to be met to
+    `TENSION_RTOL`.  Unbatched and un-jitted."""
+    distance = spec.support_distance_m
+    w = cable.weight_per_length_n_m
+    at_distance = strung_cable(cable, distance)
+    if spec.target == "tension_n":
+        h0 = _horizontal_from_tension(at_distance, spec.value)
+    elif spec.target == "horizontal_tension_n":
+        h0 = spec.value
+    else:
+        h0 = w * distance**2 / (8.0 * spec.value)
+    sagged = w > 0
+    a = h0 / jnp.where(sagged, w, 1.0)
+    hanging = jnp.where(sagged, 2.0 * a * jnp.sinh(0.5 * distance / a), distance)
+    length0 = jax.lax.stop_gradient(hanging / (1.0 + h0 / cable.axial_stiffness_n))
+    q0, _ = catenary_guess(strung_cable(cable, length0), h0, disc)
+    (q, length), ok, steps = _root_find(_fixed_span_residual, (q0, length0), (cable, disc, spec))
+    strung = strung_cable(cable, length)
+    eq = _finish(q, distance - length, strung, disc, ok, steps)
+    reached = _measured(spec.target, q, eq.stretch_m, strung, disc)
+    on_target = jnp.abs(reached - spec.value) <= TENSION_RTOL * jnp.abs(spec.value)
+    return strung, eqx.tree_at(lambda e: e.converged, eq, _accepted(eq, strung, disc, ok, eq.tension_n) & on_target)
 
 
 def _chord_error(log_h, args):
