@@ -7,7 +7,9 @@ Measures, steady state (compiled once, median of --reps calls), on the paper cab
 * the out-of-plane block alone, ``method="subspace"`` (O(n): shift-invert subspace iteration and shifted
   torsional searches) against ``"dense"`` (``eigh`` of the whole block), which ``"auto"`` picks up to
   `DENSE_MAX_SEGMENTS`: the crossover that sets it;
-* n = 2,000 with the lowest 10 of each family (target <= 0.2 s).
+* n = 2,000 with the lowest 10 of each family (target <= 0.2 s);
+* with ``--sweep-tensions B``: a B-tension sweep at n = 30, 6 modes per family, `jaxcable.sweep` against
+  `jaxcable.spatial_sweep` (target <= 2x), steady state (median of 3).
 
 Run: .venv/bin/python benchmarks/spatial_bench.py [--segments 30 100 400 2000] [--reps 10]
 """
@@ -16,23 +18,12 @@ from __future__ import annotations
 
 import argparse
 import platform
-import statistics
-import time
 
 import jax
 import numpy as np
+from dynamics_bench import timed  # the benchmarks' one timing helper (run from this folder's script)
 
 import jaxcable as jc
-
-
-def steady(fn, reps):
-    jax.block_until_ready(fn())  # compile
-    times = []
-    for _ in range(reps):
-        start = time.perf_counter()
-        jax.block_until_ready(fn())
-        times.append(time.perf_counter() - start)
-    return statistics.median(times)
 
 
 def main():
@@ -40,6 +31,7 @@ def main():
     parser.add_argument("--segments", type=int, nargs="+", default=[30, 100, 400, 1000, 2000])
     parser.add_argument("--reps", type=int, default=10)
     parser.add_argument("--dense-limit", type=int, default=400, help="largest n of the dense reference")
+    parser.add_argument("--sweep-tensions", type=int, default=0, help="also time a sweep of this many tensions")
     args = parser.parse_args()
     cable = jc.read_cable_file("paper").cable
     print(f"# {platform.processor() or platform.machine()}, {jax.device_count()} {jax.default_backend()} "
@@ -48,22 +40,30 @@ def main():
           "max |f_subspace / f_dense - 1|")
     for n in args.segments:
         print(row(cable, n, args.reps, args.dense_limit), flush=True)
+    if args.sweep_tensions:
+        tensions = np.linspace(50.0, 500.0, args.sweep_tensions)
+        planar = timed(lambda: jc.sweep(cable, tensions, 30, count=6).modes.frequency_hz, 3)
+        spatial = timed(lambda: jc.spatial_sweep(cable, tensions, 30, count=6, torsion_count=6).out_of_plane
+                       .frequency_hz, 3)
+        print(f"sweep of {args.sweep_tensions} tensions, n = 30, 6 modes per family: planar {planar:.3f} s, "
+              f"3-D {spatial:.3f} s, 3-D / planar {spatial / planar:.2f}")
+
 
 
 def row(cable, n, reps, dense_limit):
     count = 6 if n <= 100 else 10
     torsion = 2 if n <= 100 else 10
-    planar = steady(lambda: jc.solve_modes(cable, 350.0, n, count=count).modes.frequency_hz, reps)
-    spatial = steady(lambda: jc.solve_spatial_modes(cable, 350.0, n, count=count, torsion_count=torsion)
+    planar = timed(lambda: jc.solve_modes(cable, 350.0, n, count=count).modes.frequency_hz, reps)
+    spatial = timed(lambda: jc.solve_spatial_modes(cable, 350.0, n, count=count, torsion_count=torsion)
                      .out_of_plane.frequency_hz, reps)
     eq = jc.solve_equilibrium(cable, 350.0, n)
     disc = jc.discretise(n)
     fast = jax.jit(lambda c, e: jc.out_of_plane_modes(c, e, disc, count, torsion, "subspace"))
-    block = steady(lambda: fast(cable, eq)[0].frequency_hz, reps)
+    block = timed(lambda: fast(cable, eq)[0].frequency_hz, reps)
     dense_text = ", , "
     if n <= dense_limit:
         dense = jax.jit(lambda c, e: jc.out_of_plane_modes(c, e, disc, count, torsion, "dense"))
-        dense_time = steady(lambda: dense(cable, eq)[0].frequency_hz, reps)
+        dense_time = timed(lambda: dense(cable, eq)[0].frequency_hz, reps)
         found = [np.concatenate([np.asarray(m.frequency_hz) for m in f(cable, eq)]) for f in (fast, dense)]
         error = float(np.max(np.abs(found[0] / found[1] - 1)))
         dense_text = f"{dense_time:.4f}, {dense_time / block:.2f}, {error:.1e}"

@@ -7,13 +7,20 @@ JSON schema of ``jaxcable modes --json`` (one object on stdout)::
                   "horizontal_tension_n": float, "converged": bool,
                   "modes": [{"frequency_hz": float, "damped_frequency_hz": float,
                              "undamped_frequency_hz": float, "damping_ratio": float,
-                             "kind": "symmetric" | "antisymmetric"}
+                             "family": "in_plane", "kind": "symmetric" | "antisymmetric"}
                             | {"frequency_hz": null, "status": "overdamped" | "not_found" | "not_converged",
-                               "reason": str}, ...]}, ...],
-     "failed": int, "unresolved_modes": int, "warnings": [str, ...]}
+                               "reason": str}, ...],
+                  "out_of_plane_modes": [{"frequency_hz": float, "damping_ratio": float,
+                                          "family": "out_of_plane",
+                                          "kind": "out_of_plane_symmetric" | "out_of_plane_antisymmetric"}
+                                         | {"frequency_hz": null, "status": "not_found", "reason": str}, ...],
+                  "torsional_modes": [{..., "family": "torsional", "kind": "torsional"}, ...]}, ...],
+     "model": "planar" | "3d", "failed": int, "unresolved_modes": int, "warnings": [str, ...]}
 
-``modes`` holds the ``--count`` lowest transverse cable modes in ascending frequency; a mode without
-values says why.  Exit codes: 0 done, 1 some tension or mode failed, 2 bad input (one line on stderr,
+``modes`` holds the ``--count`` lowest transverse cable modes in the plane, in ascending frequency; a
+mode without values says why.  With ``--model 3d`` each result also holds the ``--count`` lowest
+out-of-plane transverse modes and the ``--torsion-count`` lowest torsional modes (their damping ratios
+are first-order modal projections).  Exit codes: 0 done, 1 some tension or mode failed, 2 bad input (one line on stderr,
 nothing computed or written), 130 / 143 interrupted by SIGINT / SIGTERM (`runtime.interrupts`).
 
 JSON of ``jaxcable sweep FILE --json``: ``{"study", "name", "files": {"csv", "json", "png"},
@@ -125,6 +132,7 @@ def _modes_command(args) -> dict:
     import numpy as np
 
     from .analyses.solve import solve_modes
+    from .analyses.spatial import solve_spatial_modes
     from .analyses.sweeps import equilibrium_failure
     from .analyses.theory import continuum_curves
     from .io.cablefile import cable_record, figure_title
@@ -140,13 +148,21 @@ def _modes_command(args) -> dict:
     if args.count < 1 or args.count > args.segments - 1:
         raise CliError(f"--count={args.count!r} is invalid: a {args.segments}-segment chain has 1 to "
                        f"{args.segments - 1} transverse modes")
+    spatial = args.model == "3d"
+    if args.torsion_count is not None and (not spatial or args.torsion_count < 0):
+        raise CliError(f"--torsion-count={args.torsion_count!r} is invalid: it needs --model 3d and must be >= 0")
     out = {"segments": args.segments, "gravity": bool(float(cable.gravity_m_s2) > 0), "end_condition": end,
-           "cable": cable_record(cable_file), "results": [], "warnings": []}
+           "model": args.model, "cable": cable_record(cable_file), "results": [], "warnings": []}
     figures = []
     span = float(cable.span_m)
     for reading, tension in zip(readings, tensions, strict=True):
-        res = solve_modes(cable, tension, args.segments, args.count, end)
-        eq, md = res.equilibrium, res.modes
+        if spatial:
+            res = solve_spatial_modes(cable, tension, args.segments, args.count,
+                                      2 if args.torsion_count is None else args.torsion_count, end)
+            eq, md = res.equilibrium, res.in_plane
+        else:
+            res = solve_modes(cable, tension, args.segments, args.count, end)
+            eq, md = res.equilibrium, res.modes
         result = {"tension_n": float(reading), "cable_tension_n": tension, "converged": bool(eq.converged)}
         if not result["converged"]:
             result["reason"] = equilibrium_failure(eq.steps)
@@ -159,13 +175,16 @@ def _modes_command(args) -> dict:
             {"mode": i + 1, "frequency_hz": _float(md.frequency_hz[i]),
              "damped_frequency_hz": _float(md.damped_frequency_hz[i]),
              "undamped_frequency_hz": _float(md.undamped_frequency_hz[i]),
-             "damping_ratio": _float(md.damping_ratio[i]), "kind": kinds[i]}
+             "damping_ratio": _float(md.damping_ratio[i]), "family": "in_plane", "kind": kinds[i]}
             if bool(md.valid[i]) else
-            {"mode": i + 1, "frequency_hz": None, "kind": None, "status": MODE_STATUS_NAMES[int(md.status[i])],
-             "reason": MODE_STATUS[int(md.status[i])]}
+            {"mode": i + 1, "frequency_hz": None, "family": "in_plane", "kind": None,
+             "status": MODE_STATUS_NAMES[int(md.status[i])], "reason": MODE_STATUS[int(md.status[i])]}
             for i in range(args.count)
         ]
-        unresolved = sum(m["frequency_hz"] is None for m in result["modes"])
+        if spatial:
+            result["out_of_plane_modes"] = _spatial_mode_list(res.out_of_plane, "out_of_plane")
+            result["torsional_modes"] = _spatial_mode_list(res.torsional, "torsional")
+        unresolved = sum(m["frequency_hz"] is None for key in _FAMILY_KEYS for m in result.get(key, []))
         if unresolved:
             out["warnings"].append(f"at --tension={reading:g} N {unresolved} of the {args.count} modes asked for "
                                    "have no values (see each mode's reason)")
@@ -185,13 +204,31 @@ def _modes_command(args) -> dict:
                                 cable, float(eq.horizontal_tension_n), n_sym, max(args.count - n_sym, 1))})
         out["results"].append(result)
     out["failed"] = sum(not r["converged"] for r in out["results"])
-    out["unresolved_modes"] = sum(m["frequency_hz"] is None for r in out["results"] for m in r.get("modes", []))
+    out["unresolved_modes"] = sum(m["frequency_hz"] is None for r in out["results"] for key in _FAMILY_KEYS
+                                  for m in r.get(key, []))
     if args.plot and figures:
         from .io.plot import plot_mode_shapes
 
         plot_mode_shapes(figures, args.plot, figure_title(cable_file, args.segments), _measured_modes(cable_file))
         out["plot"] = args.plot
     return out
+
+
+#: The mode lists of a `modes` result, one per family.
+_FAMILY_KEYS = ("modes", "out_of_plane_modes", "torsional_modes")
+
+
+def _spatial_mode_list(family, name: str) -> list[dict]:
+    """JSON entries of a `SpatialModes` family: values, or why a mode has none."""
+    from .solvers.spatial_modes import SPATIAL_KIND_NAMES
+
+    return [{"mode": i + 1, "frequency_hz": _float(family.frequency_hz[i]),
+             "damping_ratio": _float(family.damping_ratio[i]), "family": name,
+             "kind": SPATIAL_KIND_NAMES[int(family.kind[i])]}
+            if bool(family.valid[i]) else
+            {"mode": i + 1, "frequency_hz": None, "family": name, "kind": None, "status": "not_found",
+             "reason": f"no such mode: fewer {name.replace('_', '-')} modes than asked for among the computed pairs"}
+            for i in range(len(family.valid))]
 
 
 def _measured_modes(cable_file):
@@ -453,6 +490,15 @@ def _print_modes(out: dict) -> None:
                 continue
             print(f"  {mode['mode']:>4}  {mode['frequency_hz']:>10.4f}  {mode['damping_ratio']:>13.3e}  "
                   f"{mode['kind']}")
+        for key, title in (("out_of_plane_modes", "out of the plane"), ("torsional_modes", "torsional")):
+            for mode in res.get(key, []):
+                if mode["mode"] == 1:
+                    print(f"  {title}:")
+                if mode["frequency_hz"] is None:
+                    print(f"  {mode['mode']:>4}  {'-':>10}  {'-':>13}  {mode['reason']}")
+                    continue
+                print(f"  {mode['mode']:>4}  {mode['frequency_hz']:>10.4f}  {mode['damping_ratio']:>13.3e}  "
+                      f"{mode['kind']}")
     for line in out["warnings"]:
         print(f"warning: {line}")
     if out["failed"]:
@@ -477,6 +523,11 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("modes", help="equilibrium and lowest transverse modes at given tensions")
     p.add_argument("--tension", type=float, action="append", help="load-cell tension [N]; repeatable")
     p.add_argument("--count", type=int, default=6, help="number of transverse modes (default 6)")
+    p.add_argument("--model", choices=("planar", "3d"), default="planar",
+                   help="planar: the modes in the cable's plane (default; exact for them); 3d: also the "
+                        "out-of-plane transverse and torsional modes of the 3-D chain")
+    p.add_argument("--torsion-count", type=int, metavar="N",
+                   help="with --model 3d: number of torsional modes (default 2)")
     _cable_arguments(p)
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--plot", metavar="FILE.png",

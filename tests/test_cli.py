@@ -44,6 +44,32 @@ def test_modes_json_schema_and_values(capsys, tmp_path):
     assert plot.stat().st_size > 10_000
 
 
+def test_modes_3d_json_reports_every_family_as_the_api_computes_it(cli):
+    """``modes --model 3d``: each result holds the in-plane modes as the planar model gives them, and the
+    out-of-plane and torsional families with their kinds, equal to `solve_spatial_modes` (the program the
+    option test compiles: n = 8, 2 modes, 2 torsional); ``--torsion-count`` without ``--model 3d`` is refused
+    in one line, exit 2."""
+    import jaxcable as jc
+
+    code, out, err = cli("modes", "--tension", "200", "--segments", "8", "--count", "2", "--model", "3d", "--json")
+    assert code == 0, err
+    out = json.loads(out)
+    res = out["results"][0]
+    assert out["model"] == "3d" and {m["family"] for m in res["modes"]} == {"in_plane"}
+    cable_file = jc.read_cable_file("paper")
+    api = jc.solve_spatial_modes(cable_file.cable, res["cable_tension_n"], 8, count=2, torsion_count=2)
+    for key, family, name in (("modes", api.in_plane, "in_plane"), ("out_of_plane_modes", api.out_of_plane,
+                                                                      "out_of_plane"),
+                              ("torsional_modes", api.torsional, "torsional")):
+        assert [m["family"] for m in res[key]] == [name] * 2
+        np.testing.assert_allclose([m["frequency_hz"] for m in res[key]], family.frequency_hz, rtol=1e-12)
+    assert {m["kind"] for m in res["out_of_plane_modes"]} <= {"out_of_plane_symmetric", "out_of_plane_antisymmetric"}
+    assert {m["kind"] for m in res["torsional_modes"]} == {"torsional"}
+    code, _, err = cli("modes", "--torsion-count", "3")
+    assert code == 2 and err.count("\n") == 1 and "--torsion-count=3 is invalid: it needs --model 3d" in err
+
+
+@pytest.mark.slow
 def test_no_gravity_table_matches_beam_string(capsys):
     assert main(["modes", "--cable", "nominal", "--tension", "350", "--segments", "40", "--no-gravity", "--count",
                  "2", "--json"]) == 0
@@ -187,7 +213,7 @@ def test_version_is_the_installed_distribution(cli):
     assert code == 0 and out.strip() == f"jaxcable {version('jaxcable')}"
 
 
-@pytest.mark.parametrize("segments, duration", [(8, "0.1"), (30, "0.5")])  # the programs of other tests
+@pytest.mark.parametrize("segments, duration", [pytest.param(8, "0.1", marks=pytest.mark.slow), (30, "0.5")])
 def test_the_default_hammer_sits_at_the_papers_arclength_for_every_n(segments, duration, cli):
     code, out, err = cli("simulate", "--tension", "300", "--segments", segments, "--duration", duration, "--linear",
                          "--json")

@@ -29,6 +29,8 @@ MODES = ["modes", "--tension", "200", "--segments", "8", "--count", "2"]
 MODES_CASES = CABLE_CASES + [
     ("--tension", [], ["--tension", "300"]),
     ("--count", [], ["--count", "3"]),
+    ("--model", [], ["--model", "3d"]),
+    ("--torsion-count", ["--model", "3d"], ["--model", "3d", "--torsion-count", "1"]),
 ]
 EXPERIMENT_CASES = CABLE_CASES + [
     ("--tension", [], ["--tension", "350"]),
@@ -84,8 +86,9 @@ def _result(cli, args):
 
 @pytest.mark.parametrize(
     "prefix, cases",
-    [pytest.param(MODES, MODES_CASES, id="modes"), pytest.param(SIMULATE + ["--linear"], SIMULATE_CASES, id="simulate"),
-     # the modal test and the method options compile one long nonlinear record per case: slow tier
+    # simulate and the modal test compile one record program per case (~45 s each): slow tier
+    [pytest.param(MODES, MODES_CASES, id="modes"),
+     pytest.param(SIMULATE + ["--linear"], SIMULATE_CASES, id="simulate", marks=pytest.mark.slow),
      pytest.param(MODALTEST + ["--linear"], MODALTEST_CASES, id="modaltest", marks=pytest.mark.slow),
      pytest.param(SIMULATE, METHOD_CASES, id="simulate-method", marks=pytest.mark.slow)],
 )
@@ -108,8 +111,9 @@ def test_modaltest_method_options_change_the_result(cli):
     assert _result(cli, MODALTEST + ["--integrator", "exponential"]) != base
 
 
-@pytest.mark.parametrize("prefix", [MODES, SIMULATE + ["--linear"], MODALTEST + ["--linear"]],
-                         ids=["modes", "simulate", "modaltest"])
+@pytest.mark.parametrize("prefix", [pytest.param(MODES, id="modes"),
+                                    pytest.param(SIMULATE + ["--linear"], id="simulate"),
+                                    pytest.param(MODALTEST + ["--linear"], id="modaltest", marks=pytest.mark.slow)])
 def test_output_options_take_effect(cli, prefix, tmp_path):
     code, text, _ = cli(*prefix)
     assert code == 0 and not text.lstrip().startswith("{")  # without --json: a table, not JSON

@@ -338,6 +338,7 @@ def test_release_starts_from_the_loaded_equilibrium():
     assert abs(float(response.velocity_m_s[0, 0])) < 1e-12
 
 
+@pytest.mark.slow
 def test_batched_response_equals_single_calls_and_masks_failures():
     """response_sweep over 3 tensions equals three time_response calls, vmapped at once or 2 at a time
     (lax.map); a NaN tension (past validation) flags only its own element."""

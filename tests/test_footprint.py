@@ -23,7 +23,7 @@ def test_the_modes_estimate_bounds_the_compiled_program(segments):
     assert measured <= modes_bytes(segments, 3) <= 3 * measured
 
 
-@pytest.mark.parametrize("linear", [True, False])
+@pytest.mark.parametrize("linear", [True, pytest.param(False, marks=pytest.mark.slow)], ids=["linear", "nonlinear"])
 def test_the_response_estimate_bounds_the_compiled_program(linear):
     cable = jc.Cable(mass_damping_1_s=0.47)
     hammer, _ = excitation_from(cable, 8)

@@ -103,6 +103,7 @@ def test_damped_tends_to_undamped_and_light_damping_matches_first_order():
     assert 0.8e-2 < errors[2] / errors[0] < 1.2e-2 and 0.08 < errors[1] / errors[0] < 0.12
 
 
+@pytest.mark.slow
 def test_damping_ratio_gradient_matches_finite_differences():
     disc = discretise(16)
 

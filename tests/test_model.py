@@ -1,5 +1,6 @@
 """The energy, its derivatives and the kinematics, against finite differences and exact invariances."""
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -26,10 +27,16 @@ def state():
     return cable, disc, eq
 
 
+@eqx.filter_jit
+def _matrices(cable, eq, disc):
+    """K and C of `linearise` as dense matrices, in one compiled program (not op by op)."""
+    lin = linearise(cable, eq, disc)
+    return lin.stiffness, lin.damping
+
+
 def test_stiffness_is_symmetric_and_matches_finite_differences_of_forces(state):
     cable, disc, eq = state
-    lin = linearise(cable, eq, disc)
-    k = np.asarray(lin.stiffness)
+    k = np.asarray(_matrices(cable, eq, disc)[0])
     assert np.max(np.abs(k - k.T)) <= 1e-12 * np.max(np.abs(k))
     force = jax.jit(lambda q: -jax.grad(potential_energy)(q, eq.stretch_m, cable, disc).reshape(-1))
     q0 = eq.coordinates
@@ -43,8 +50,7 @@ def test_stiffness_is_symmetric_and_matches_finite_differences_of_forces(state):
 
 def test_damping_matrix_is_hessian_of_dissipation_and_gives_damper_power(state):
     cable, disc, eq = state
-    lin = linearise(cable, eq, disc)
-    c = np.asarray(lin.damping)
+    c = np.asarray(_matrices(cable, eq, disc)[1])
     v = np.random.default_rng(1).normal(size=eq.coordinates.size)
     two_d = 2 * dissipation(eq.coordinates, v.reshape(-1, 3), eq.stretch_m, cable, disc)
     assert float(two_d) == pytest.approx(v @ c @ v, rel=1e-12)

@@ -95,6 +95,7 @@ def test_experiment_figures(figures, tmp_path, cli):
                for m in out["identified"])
 
 
+@pytest.mark.slow
 def test_study_and_calibration_figures(figures, tmp_path):
     study = tmp_path / "sweep.toml"
     study.write_text('study = "tension_sweep"\ncable_file = "paper"\n[sweep]\n'

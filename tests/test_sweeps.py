@@ -33,6 +33,7 @@ def test_batch_of_tensions_and_cable_parameters_equals_single_calls():
         np.testing.assert_array_equal(result.modes.kind[b], single.modes.kind)
 
 
+@pytest.mark.slow
 def test_mixed_segment_counts_run_in_one_trace_and_equal_per_n_results():
     counts = np.array([5, 24])
     cable = Cable(bending_damping_n_m2_s=1e-3)
@@ -49,6 +50,7 @@ def test_mixed_segment_counts_run_in_one_trace_and_equal_per_n_results():
         np.testing.assert_allclose(padded.equilibrium.sag_m[i], single.equilibrium.sag_m, rtol=RTOL)
 
 
+@pytest.mark.slow
 def test_chunks_reuse_one_program_and_match_an_unchunked_run():
     tension = np.linspace(80.0, 420.0, 10)
     jax.clear_caches()
