@@ -120,6 +120,7 @@ def test_bad_input_is_one_line_exit_2_without_traceback(args, message, tmp_path,
     assert not plot.exists() and os.listdir(tmp_path) == []
 
 
+@pytest.mark.slow
 def test_simulate_json_csv_and_plot(capsys, tmp_path):
     """``simulate --json``: one object with time_s and per-sensor channels whose midspan displacement
     equals the library call's; the CSV has the same numbers; the figure is written."""

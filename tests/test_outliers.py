@@ -10,6 +10,7 @@ import pytest
 from jaxcable.io.cablefile import read_cable_file
 
 
+@pytest.mark.slow
 def test_the_default_calibration_names_the_outlying_set_and_fits_the_rest(tmp_path, cli):
     """`jaxcable calibrate` on all 18 Table 3 modes (here at n = 12, one start): the leave-one-set-out test
     names the 91.4 N set as the outlier, and the rest fits as the hand-made study does: at least 13 of 18

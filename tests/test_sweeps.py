@@ -67,6 +67,7 @@ def test_chunks_reuse_one_program_and_match_an_unchunked_run():
     np.testing.assert_allclose(chunked.modes.frequency_hz, whole.modes.frequency_hz, rtol=1e-10)
 
 
+@pytest.mark.slow
 def test_a_failing_element_is_flagged_and_does_not_disturb_the_others():
     tension = jnp.array([91.4, jnp.nan, 350.0])  # NaN bypasses validation on purpose: the solver must flag it
     counts = jnp.full(3, 12, dtype=jnp.int32)
