@@ -120,13 +120,12 @@ class Cable(eqx.Module):
             object.__setattr__(self, "diameter_m", jnp.sqrt(4.0 * self.area_m2 / math.pi))
         if self.axial_stiffness_n is None:
             object.__setattr__(self, "axial_stiffness_n", self.youngs_modulus_pa * self.area_m2)
+        shear_modulus = self.youngs_modulus_pa / (2.0 * (1.0 + DEFAULT_POISSON_RATIO))
         if self.shear_stiffness_n is None:
-            shear_modulus = self.youngs_modulus_pa / (2.0 * (1.0 + DEFAULT_POISSON_RATIO))
             object.__setattr__(
                 self, "shear_stiffness_n", DEFAULT_SHEAR_COEFFICIENT * shear_modulus * self.area_m2
             )
         if self.torsional_stiffness_n_m2 is None:
-            shear_modulus = self.youngs_modulus_pa / (2.0 * (1.0 + DEFAULT_POISSON_RATIO))
             object.__setattr__(self, "torsional_stiffness_n_m2", shear_modulus * math.pi * self.diameter_m**4 / 32.0)
 
     def __check_init__(self):

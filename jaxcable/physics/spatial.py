@@ -114,13 +114,12 @@ def spatial_deflections(state, stretch_m, cable: Cable, disc: Discretisation):
 
 
 def _joint_sum(translation, rotation, axial, shear, bending, twist, disc: Discretisation):
+    # the twist is held at the walls for either end condition, as the translations are: doubled there
     translational, bending_weight = joint_weights(disc)
-    j = jnp.arange(disc.size + 1)
-    twist_weight = jnp.where((j == 0) | (j == disc.segment_count), 2.0, 1.0) * (j <= disc.segment_count)
     return 0.5 * jnp.sum(translational * (axial * translation[:, 0] ** 2 + shear * (translation[:, 1] ** 2
                                                                                       + translation[:, 2] ** 2))
                          + bending_weight * bending * (rotation[:, 1] ** 2 + rotation[:, 2] ** 2)
-                         + twist_weight * twist * rotation[:, 0] ** 2)
+                         + translational * twist * rotation[:, 0] ** 2)
 
 
 def spatial_energy(state, stretch_m, cable: Cable, disc: Discretisation):
