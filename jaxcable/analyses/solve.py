@@ -105,11 +105,12 @@ def _modes(cable, tension_n, disc, count):
 
 
 def prepare_configuration(cable: Cable, tension_n, segment_count, end_condition, count: int | None = None,
-                          extra_bytes: float = 0.0):
+                          footprint=modes_bytes):
     """Validate one configuration before anything is traced (one-line ValueErrors naming the argument): the
-    cable, the tension, the segment count and, if given, the mode ``count``; the memory its program needs
-    (`footprint.modes_bytes` plus ``extra_bytes``).  Returns ``(Discretisation, float64 tension [N])``;
-    ``tension_n=None`` (a configuration tensioned otherwise, `FixedSpan`) skips the tension."""
+    cable, the tension, the segment count and, if given, the mode ``count``; the memory its program needs,
+    ``footprint(padded size, count)`` bytes (default `footprint.modes_bytes`).  Returns
+    ``(Discretisation, float64 tension [N])``; ``tension_n=None`` (a configuration tensioned otherwise,
+    `FixedSpan`) skips the tension."""
     if not isinstance(cable, Cable):
         raise TypeError(f"cable must be a jaxcable.Cable, not {type(cable).__name__}")
     if count is not None:
@@ -119,8 +120,7 @@ def prepare_configuration(cable: Cable, tension_n, segment_count, end_condition,
             raise ValueError(f"count={count!r} is invalid: a {segment_count}-segment chain resolves at most "
                              f"{segment_count - 1} transverse modes")
     disc = discretise(segment_count, end_condition=end_condition)
-    check_memory(modes_bytes(disc.size, 1 if count is None else int(count)) + extra_bytes,
-                 f"segment_count={segment_count!r}")
+    check_memory(footprint(disc.size, 1 if count is None else int(count)), f"segment_count={segment_count!r}")
     cable.validate()
     if tension_n is None:
         return disc, None

@@ -16,7 +16,7 @@ from ..physics.cable import Cable
 from ..physics.model import Discretisation, EndCondition, discretise
 from ..runtime.programs import stored_program
 from ..solvers.modal import Modes, modes
-from ..solvers.spatial_modes import SpatialModes, out_of_plane_modes
+from ..solvers.spatial_modes import METHODS, SpatialModes, check_method, out_of_plane_modes
 from ..solvers.statics import Equilibrium, equilibrium
 from .batching import plan_batch, run_batch
 from .footprint import modes_bytes
@@ -25,9 +25,6 @@ from .sweeps import memory_chunk_size, validate_sweep
 
 __all__ = ["SpatialResult", "spatial_modes", "solve_spatial_modes", "SpatialProblem", "SpatialSweep", "spatial_sweep",
            "METHODS"]
-
-#: The out-of-plane eigensolvers (`out_of_plane_modes`).
-METHODS = ("auto", "dense", "subspace")
 
 
 class SpatialResult(eqx.Module):
@@ -61,17 +58,10 @@ def solve_spatial_modes(cable: Cable, tension_n: float, segment_count: int = 30,
     """`spatial_modes` at ``tension_n`` [N], jitted once per (segment count, counts, end condition).
     Configuration errors are one-line ValueErrors before anything is traced."""
     _check_torsion_count(torsion_count)
-    _check_method(method)
-    # (a bad segment count or count is named by prepare_configuration)
-    size, width = (max(int(v), 1) if isinstance(v, int | np.integer) else 1 for v in (segment_count, count))
-    extra = _extra_bytes(size, width, int(torsion_count))
-    disc, tension = prepare_configuration(cable, tension_n, segment_count, end_condition, count, extra)
+    check_method(method)
+    disc, tension = prepare_configuration(cable, tension_n, segment_count, end_condition, count,
+                                          _footprint(int(torsion_count)))
     return _spatial(cable, tension, disc, int(count), int(torsion_count), method)
-
-
-def _check_method(method) -> None:
-    if method not in METHODS:
-        raise ValueError(f"method={method!r} is invalid: use one of {', '.join(map(repr, METHODS))}")
 
 
 def _check_torsion_count(torsion_count) -> None:
@@ -79,10 +69,10 @@ def _check_torsion_count(torsion_count) -> None:
         raise ValueError(f"torsion_count={torsion_count!r} is invalid: it must be an integer >= 0")
 
 
-def _extra_bytes(size: int, count: int, torsion_count: int) -> float:
-    """The out-of-plane searches' memory beside the planar modes': as the in-plane one, and one
-    single-vector iteration per torsional mode."""
-    return modes_bytes(size, count) + torsion_count * modes_bytes(size, 1)
+def _footprint(torsion_count: int):
+    """Bytes of one 3-D configuration as a function of (padded size, count): the planar modes', the
+    out-of-plane search as much again, and one single-vector iteration per torsional mode."""
+    return lambda size, count: 2 * modes_bytes(size, count) + torsion_count * modes_bytes(size, 1)
 
 
 class SpatialProblem(eqx.Module):
@@ -127,9 +117,9 @@ def spatial_sweep(cable: Cable, tension_n, segment_count=30, count: int = 6, tor
     counts = batch.segment_count
     size = int(counts.max()) if size is None else int(size)
     _check_torsion_count(torsion_count)
-    _check_method(method)
+    check_method(method)
     validate_sweep(cable, batch.tension_n, counts, count, size)
-    per_configuration = modes_bytes(size, int(count)) + _extra_bytes(size, int(count), int(torsion_count))
+    per_configuration = _footprint(int(torsion_count))(size, int(count))
     chunk_size = memory_chunk_size(per_configuration, chunk_size, f"segment_count={size!r}")
     problem = SpatialProblem(size, int(count), int(torsion_count), end_condition, method)
     result = run_batch(problem, batch, chunk_size=chunk_size, progress=progress, devices=devices)

@@ -32,7 +32,7 @@ from .modal import ANTISYMMETRIC, SYMMETRIC, Linearisation, lowest_modes, undamp
 from .statics import Equilibrium
 
 __all__ = ["SpatialModes", "out_of_plane_linearisation", "out_of_plane_modes", "TORSIONAL",
-           "OUT_OF_PLANE_SHEAR", "SPATIAL_KIND_NAMES", "DENSE_MAX_SEGMENTS"]
+           "OUT_OF_PLANE_SHEAR", "SPATIAL_KIND_NAMES", "DENSE_MAX_SEGMENTS", "METHODS", "check_method"]
 
 #: Family codes beyond the planar `modal.SYMMETRIC` / `ANTISYMMETRIC` (which label out-of-plane
 #: transverse modes by their symmetry about midspan).
@@ -134,36 +134,43 @@ def _torsional_pair(lin: Linearisation, disc: Discretisation, k):
     start = start / jnp.sqrt(jnp.sum(mass * start**2))
     floor = jnp.finfo(jnp.float64).eps * jnp.max(jnp.diagonal(diag, axis1=-2, axis2=-1) / mass)
 
-    def quotient_and_residual(v):
+    def quotient(v):
+        """``(rho, relative residual, relative round-off floor)`` of an M-normalised ``v``."""
         kv = block_matvec(k_blocks, v)
-        rho = jnp.sum(v * kv)  # v is M-normalised
-        residual = jnp.sqrt(jnp.sum((kv - rho * mass * v) ** 2 / mass)) / jnp.maximum(jnp.abs(rho), 1e-300)
-        return rho, residual, jnp.maximum(floor / jnp.maximum(jnp.abs(rho), 1e-300), 0.0)
+        rho = jnp.sum(v * kv)
+        scale = jnp.maximum(jnp.abs(rho), 1e-300)
+        return rho, jnp.sqrt(jnp.sum((kv - rho * mass * v) ** 2 / mass)) / scale, floor / scale
 
     def cond(carry):
-        v, it = carry
-        _, residual, relative_floor = quotient_and_residual(v)
+        _, (_, residual, relative_floor), it = carry
         return (residual > jnp.maximum(_RQI_STOP_RTOL, 100.0 * relative_floor)) & (it < _RQI_STEPS)
 
     def body(carry):
-        v, it = carry
-        rho, _, _ = quotient_and_residual(v)
+        v, (rho, _, _), it = carry
         factors = factor_block_tridiagonal((lower, diag - rho * jax.vmap(jnp.diag)(mass), upper))
         w = solve_factored(factors, mass * v)
         w = w / jnp.sqrt(jnp.sum(mass * w**2))
-        return jnp.where(jnp.all(jnp.isfinite(w)), w, v), it + 1
+        v = jnp.where(jnp.all(jnp.isfinite(w)), w, v)
+        return v, quotient(v), it + 1
 
-    v, _ = jax.lax.while_loop(cond, body, (start, 0))
-    _, residual, relative_floor = quotient_and_residual(v)
+    v, (_, residual, relative_floor), _ = jax.lax.while_loop(cond, body, (start, quotient(start), 0))
     converged = residual <= jnp.maximum(_RQI_VALID_RTOL, 1e4 * relative_floor)
     v = jax.lax.stop_gradient(v)
     rayleigh = jnp.sum(v * block_matvec(lin.stiffness_blocks, v)) / jnp.sum(lin.mass.reshape(size, 3) * v**2)
     return rayleigh, v.reshape(-1), converged
 
 
+#: The out-of-plane eigensolvers of `out_of_plane_modes`.
+METHODS = ("auto", "dense", "subspace")
 #: Up to this segment count `out_of_plane_modes` diagonalises the block densely (``eigh`` of 3 n
 #: coordinates), which is faster there than the O(n) searches' sequential block solves (benchmarks/RESULTS.md).
 DENSE_MAX_SEGMENTS = 50
+
+
+def check_method(method) -> None:
+    """Raise ValueError (before tracing) unless ``method`` is one of `METHODS`."""
+    if method not in METHODS:
+        raise ValueError(f"method={method!r} is invalid: use one of {', '.join(map(repr, METHODS))}")
 
 
 def out_of_plane_modes(cable: Cable, eq: Equilibrium, disc: Discretisation, count: int, torsion_count: int = 0,
@@ -172,25 +179,21 @@ def out_of_plane_modes(cable: Cable, eq: Equilibrium, disc: Discretisation, coun
     at the planar equilibrium ``eq`` (unbatched, un-jitted): ``(transverse, torsional)`` `SpatialModes`.
     A mode the searches did not find (too few among the converged pairs) is NaN with ``valid`` False.
 
-    ``method``: ``"dense"`` diagonalises the whole block (``eigh``, O(n^3)); ``"subspace"`` runs the O(n)
-    searches (the transverse modes by `lowest_modes`, each torsional one by Rayleigh-quotient iteration);
-    ``"auto"`` (default) takes the dense one up to `DENSE_MAX_SEGMENTS` padded
-    segments.  Both give the same modes to ~1e-10 (tests/test_spatial.py)."""
-    if method not in ("auto", "dense", "subspace"):
-        raise ValueError(f"method={method!r} is invalid: use 'auto', 'dense' or 'subspace'")
+    ``method`` (one of `METHODS`): ``"dense"`` diagonalises the whole block (``eigh``, O(n^3)) and takes
+    both families from it; ``"subspace"`` runs the O(n) searches (the transverse modes by `lowest_modes`,
+    each torsional one by Rayleigh-quotient iteration); ``"auto"`` (default) takes the dense one up to
+    `DENSE_MAX_SEGMENTS` padded segments.  Both give the same modes to ~1e-10 (tests/test_spatial.py)."""
+    check_method(method)
     lin = out_of_plane_linearisation(cable, eq, disc)
-    if method == "dense" or (method == "auto" and disc.size <= DENSE_MAX_SEGMENTS):
+    dense = method == "dense" or (method == "auto" and disc.size <= DENSE_MAX_SEGMENTS)
+    if dense:
         omega2, shapes = undamped_modes(lin)
-        data = _modal_data(lin, omega2, shapes, jnp.ones(omega2.shape, dtype=bool), disc)
-        frequency, zeta, kinds, per_mode, usable = data
-        return (_pick(frequency, zeta, kinds, per_mode, usable & (kinds <= ANTISYMMETRIC), count),
-                _pick(frequency, zeta, kinds, per_mode, usable & (kinds == TORSIONAL), torsion_count))
-    omega2, shapes, converged = lowest_modes(lin, disc, count, sign_coordinate=0)
+        converged = jnp.ones(omega2.shape, dtype=bool)
+    else:
+        omega2, shapes, converged = lowest_modes(lin, disc, count, sign_coordinate=0)
     frequency, zeta, kinds, per_mode, usable = _modal_data(lin, omega2, shapes, converged, disc)
     transverse = _pick(frequency, zeta, kinds, per_mode, usable & (kinds <= ANTISYMMETRIC), count)
-    if torsion_count == 0:
-        return transverse, _pick(frequency, zeta, kinds, per_mode, jnp.zeros_like(usable), 0)
-
-    omega2, shapes, converged = jax.vmap(lambda k: _torsional_pair(lin, disc, k))(jnp.arange(1, torsion_count + 1))
-    frequency, zeta, kinds, per_mode, usable = _modal_data(lin, omega2, shapes.T, converged, disc)
+    if not dense and torsion_count > 0:  # the subspace holds the lowest pairs only: search each torsional one
+        omega2, shapes, converged = jax.vmap(lambda k: _torsional_pair(lin, disc, k))(jnp.arange(1, torsion_count + 1))
+        frequency, zeta, kinds, per_mode, usable = _modal_data(lin, omega2, shapes.T, converged, disc)
     return transverse, _pick(frequency, zeta, kinds, per_mode, usable & (kinds == TORSIONAL), torsion_count)
