@@ -36,10 +36,14 @@ from .analyses.batching import (
     vmap_configurations as vmap_configurations,
 )
 from .analyses.calibrate import (
+    CALIBRATION_MODELS as CALIBRATION_MODELS,
+    FAMILY_NAMES as FAMILY_NAMES,
     PARAMETERS as CALIBRATION_PARAMETERS,  # noqa: F401 (the calibration's parameter table)
     Calibration as Calibration,
+    PerTestTension as PerTestTension,
     calibrate as calibrate,
     match_modes as match_modes,
+    match_pooled as match_pooled,
     predict as predict,
 )
 from .analyses.convergence import (

@@ -291,6 +291,16 @@ def _calibrate_command(args) -> dict:
         study["start"] = {k: v for k, v in study["start"].items() if k in study["free"]}
     if args.holdout:
         study["holdout_n"] = list(args.holdout)
+    if args.model:
+        study["model"] = args.model
+    if args.per_test_tension is not None:
+        from .analyses.calibrate import PerTestTension
+
+        try:
+            study["per_test_tension"] = PerTestTension(args.per_test_tension)
+        except ValueError:
+            raise CliError(f"--per-test-tension={args.per_test_tension!r} is invalid: give the prior's relative "
+                           "width, a positive number (e.g. 0.05)") from None
     if args.cable or args.free:
         try:
             set_study_cable(study, args.cable)
@@ -310,14 +320,22 @@ def _print_calibration(out: dict) -> None:
         print(f"  {name:<24} {p['value']:>12.5g} +- {error:<12} {p['unit']}")
     for line in out["warnings"]:
         print(f"  warning: {line}")
-    print(f"  {'T [N]':>6} {'meas Hz':>8} {'model Hz':>8} {'err %':>6} {'meas zeta':>9} {'model zeta':>10}")
+    for test in out.get("tests", []):
+        if test["log_factor"] != 0.0:
+            error = "" if test["standard_error_n"] is None else f" +- {test['standard_error_n']:.3g}"
+            print(f"  test at {test['tension_n']:g} N (load cell): cable tension "
+                  f"{test['cable_tension_n']:.4g}{error} N")
+    three_d = out.get("model") == "3d"
+    print(f"  {'T [N]':>6} {'meas Hz':>8} {'model Hz':>8} {'err %':>6} {'meas zeta':>9} {'model zeta':>10}"
+          + (f"  {'family':<12}" if three_d else ""))
     for m in out["modes"]:
         model = m["model_hz"] if m["model_hz"] is not None else float("nan")
         zeta = m["model_damping_ratio"] if m["model_damping_ratio"] is not None else float("nan")
         measured_zeta = m["measured_damping_ratio"] if m["measured_damping_ratio"] is not None else float("nan")
         print(f"  {m['tension_n']:>6g} {m['measured_hz']:>8.3f} {model:>8.3f} "
               f"{100 * (model / m['measured_hz'] - 1):>6.2f} {measured_zeta:>9.4f} {zeta:>10.4f}"
-              f"{'  hold-out' if m['holdout'] else ''}{'  outlier' if m.get('outlier') else ''}")
+              + (f"  {m['family']:<12}" if three_d else "")
+              + f"{'  hold-out' if m['holdout'] else ''}{'  outlier' if m.get('outlier') else ''}")
     for part, c in out["agreement"].items():
         print(f"  {part.replace('_', ' ')} ({c['modes']} modes, {c['modelled']} modelled): frequency within 3 % "
               f"{c['frequency_within_3pct']}, within 5 % {c['frequency_within_5pct']}; damping ratio within x1.5 "
@@ -556,6 +574,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--data", metavar="FILE", help="measured modes, CSV or JSON (default: the paper's Table 3)")
     p.add_argument("--free", metavar="NAME", nargs="+", help="free parameters (see jaxcable.calibrate)")
     p.add_argument("--holdout", metavar="TENSION", type=float, nargs="+", help="tensions to predict, not fit")
+    p.add_argument("--model", choices=("planar", "3d"),
+                   help="planar: in-plane modes (the study's default); 3d: in-plane and out-of-plane modes, each "
+                        "measured mode matched to either family")
+    p.add_argument("--per-test-tension", metavar="WIDTH", type=float,
+                   help="free one cable tension per test set, with a Gaussian prior of this relative width about "
+                        "the load cell's reading (e.g. 0.05)")
     p.add_argument("--out", metavar="DIR",
                    help="write NAME.json, .csv, .png and NAME.cable.toml (the calibrated cable) into DIR (default .)")
     p.add_argument("--cable", metavar="NAME|FILE",

@@ -7,6 +7,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+import jaxcable as jc
 from jaxcable import Cable
 from jaxcable.analyses.calibrate import (
     _informed,
@@ -15,6 +16,7 @@ from jaxcable.analyses.calibrate import (
     _uncertainty,
     calibrate,
     match_modes,
+    match_pooled,
     predict,
 )
 from jaxcable.analyses.measurements import ModalData, load_modal_data, table3
@@ -51,7 +53,7 @@ def test_loss_gradient_matches_finite_differences():
     rows = tuple(jnp.asarray(np.flatnonzero(data.tension_n == t)) for t in tensions)
     problem = _Problem(Cable(), FREE, jnp.asarray(tensions), rows, jnp.asarray(data.measured_hz) * 1.03,
                        jnp.asarray(data.measured_damping_ratio) * 1.5, jnp.ones(len(data)), jnp.asarray([1.0, 0.1]),
-                       jnp.asarray(True), N, 5)
+                       jnp.asarray(True), jnp.asarray(0.0), N, 5)
     assignment = tuple(jnp.arange(3) for _ in tensions)
     u = jnp.asarray([0.3, -0.2, 0.4, -0.5])
     r, jac, _ = _residual_and_jacobian(problem, u, assignment)
@@ -167,9 +169,103 @@ def test_parameters_the_data_cannot_inform_are_not_freed_or_get_no_standard_erro
     values = np.array([6e5, 1.02])
     rng = np.random.default_rng(0)
     jac = np.stack([rng.standard_normal(6), np.zeros(6)], axis=1)  # nothing depends on the second one
-    errors, _, notes = _uncertainty(("axial_stiffness_n", "tension_scale"), u, values, rng.standard_normal(6), jac)
+    errors, _, notes, _ = _uncertainty(("axial_stiffness_n", "tension_scale"), u, values, rng.standard_normal(6), jac)
     assert np.isfinite(errors[0]) and np.isnan(errors[1])
     assert any("tension_scale is not identified" in n for n in notes)
-    errors, _, notes = _uncertainty(("axial_stiffness_n", "tension_scale"), u, values, rng.standard_normal(1),
+    errors, _, notes, _ = _uncertainty(("axial_stiffness_n", "tension_scale"), u, values, rng.standard_normal(1),
                                     rng.standard_normal((1, 2)))  # one residual, two parameters
     assert np.all(np.isnan(errors)) and any("no standard errors" in n for n in notes)
+
+
+def test_pooled_matching_is_the_minimum_cost_assignment_across_families():
+    """Two families' modes pooled in any order: the assignment equals the brute-force minimum of the summed
+    squared log-frequency distances over every injective assignment."""
+    import itertools
+
+    rng = np.random.default_rng(3)
+    for _ in range(40):
+        model = rng.uniform(1.0, 20.0, size=7)  # e.g. 4 in-plane then 3 out-of-plane, each family sorted
+        model[:4].sort()
+        model[4:].sort()
+        measured = np.sort(rng.uniform(1.0, 20.0, size=3))
+        got = match_pooled(model, measured)
+        best = min(itertools.permutations(range(7), 3),
+                   key=lambda idx: np.sum(np.log(model[list(idx)] / measured) ** 2))
+        cost = np.sum(np.log(model[got] / measured) ** 2)
+        assert cost == pytest.approx(np.sum(np.log(model[list(best)] / measured) ** 2), rel=1e-12)
+        assert len(set(got.tolist())) == 3
+
+
+def test_per_test_tension_prior_is_validated_and_bad_study_keys_are_named(tmp_path, no_computation):
+    from jaxcable.io.calibration_report import load_calibration_study
+
+    for field, value in (("prior_width", 0.0), ("frequency_sigma", float("nan"))):
+        with pytest.raises(ValueError, match=f"per_test_tension.{field}="):
+            jc.PerTestTension(**{field: value})
+    for text, message in (('model = "4d"', "model='4d' is invalid"),
+                          ("[per_test_tension]\nprior_width = -0.1", "per_test_tension.prior_width=-0.1"),
+                          ("[per_test_tension]\nwidth = 0.1", "per_test_tension.width is an unknown key"),
+                          ("per_test_tension = 0.05", "per_test_tension=0.05 is invalid: it must be a table")):
+        path = tmp_path / "study.toml"
+        path.write_text(f'study = "calibration"\n{text}\n')
+        with pytest.raises(ValueError, match=message.replace("(", r"\(")):
+            load_calibration_study(path)
+    with pytest.raises(ValueError, match="model='4d'"):
+        calibrate(Cable(), synthetic_placeholders(), FREE, model="4d")
+
+
+def synthetic_placeholders():
+    return ModalData([{"tension_n": 100.0, "measured_hz": 1.0 + i} for i in range(3)], "synthetic")
+
+
+#: A 3-D synthetic test series: load-cell readings, each test's true tension factor exp(tau) and the modes
+#: it "measured": (family, index) -- the lowest in-plane (raised by sag) and out-of-plane ones.
+READINGS = (100.0, 180.0, 300.0)
+LOG_FACTORS = (-0.06, 0.04, 0.02)
+PICKED = (("in_plane", 0), ("out_of_plane", 0), ("out_of_plane", 1))
+N3 = 8
+
+
+def synthetic_3d():
+    cable = Cable(axial_stiffness_n=6e5, mass_damping_1_s=0.4)
+    truth = np.asarray(READINGS) * np.exp(LOG_FACTORS)
+    sw = jc.spatial_sweep(cable, truth, segment_count=N3, count=4, torsion_count=0)
+    families = {"in_plane": sw.in_plane, "out_of_plane": sw.out_of_plane}
+    records = [{"tension_n": reading, "measured_hz": float(families[f].frequency_hz[k, i]),
+                "measured_damping_ratio": float(families[f].damping_ratio[k, i])}
+               for k, reading in enumerate(READINGS) for f, i in PICKED]
+    return ModalData(records, "synthetic 3-D"), truth
+
+
+@pytest.mark.slow
+def test_3d_calibration_recovers_per_test_tensions_and_reports_families(tmp_path):
+    """Synthetic 3-D data (in-plane and out-of-plane modes, each test at its own true tension): the 3-D
+    fit with per-test tensions under a weak prior recovers EA, the damping and every test's tension, and
+    says which family each measured mode matched; the planar fit cannot explain the same data."""
+    from jaxcable.io.calibration_report import load_calibration_study, run_calibration
+
+    data, truth = synthetic_3d()
+    path = tmp_path / "modes.json"
+    path.write_text(json.dumps({"modes": data.records()}))
+    study = tmp_path / "study3d.toml"
+    study.write_text(f'study = "calibration"\ndata = "{path}"\nsegment_count = {N3}\nstarts = 1\n'
+                     'free = ["axial_stiffness_n", "mass_damping_1_s"]\nmodel = "3d"\noutlier_sets = 0\n'
+                     "[per_test_tension]\nprior_width = 1.0\nfrequency_sigma = 1e-4\n[weights]\ndamping = 0.05\n")
+    (tmp_path / "results").mkdir()
+    out = run_calibration(load_calibration_study(study), tmp_path / "results")
+    values = {name: p["value"] for name, p in out["parameters"].items()}
+    assert values["axial_stiffness_n"] == pytest.approx(6e5, rel=1e-3)
+    assert values["mass_damping_1_s"] == pytest.approx(0.4, rel=1e-3)
+    fitted = np.array([t["cable_tension_n"] for t in out["tests"]])
+    np.testing.assert_allclose(fitted, truth, rtol=1e-4)
+    assert all(t["standard_error_n"] is not None for t in out["tests"])
+    assert out["model"] == "3d" and out["per_test_tension"]["prior_width"] == 1.0
+    for m, (family, _) in zip(out["modes"], PICKED * len(READINGS), strict=True):
+        assert m["family"] == family
+        assert m["model_hz"] == pytest.approx(m["measured_hz"], rel=1e-5)
+    assert out["agreement"]["all"]["frequency_within_3pct"] == len(data)
+    assert {p.suffix for p in (tmp_path / "results").iterdir()} == {".json", ".csv", ".png", ".toml"}
+    planar = calibrate(Cable(), data, ("axial_stiffness_n", "mass_damping_1_s"), segment_count=N3, starts=1,
+                       per_test_tension=jc.PerTestTension(1.0, 1e-4))
+    worst = np.nanmax(np.abs(planar.fit["model_hz"] / data.measured_hz - 1.0))
+    assert worst > 0.05, worst  # the out-of-plane fundamental lies below every in-plane mode

@@ -13,14 +13,24 @@ paper's 91.4 N set) then cannot drag the whole fit.  ``robust=False`` gives plai
 At each tension the measured modes are matched to the model's lowest modes by an order-preserving
 assignment that minimises the squared log-frequency distance (dynamic programming), recomputed after every
 least-squares solve: it survives mode crossings (frequencies, not ranks or labels, are matched) and modes
-the test missed.  Gradients flow through the equilibrium (optimistix implicit
-adjoint) and the eigen-analysis (Rayleigh-quotient / implicit-function derivatives) — no finite
-differences: one compiled function returns the residual vector and its forward-mode Jacobian in u
-(p <= 8 tangents), which gives the matching, the progress lines and, at the end, the
-Gauss-Newton covariance.  The loss is a sum of squares, so the optimiser is optimistix's
-Levenberg-Marquardt (its own trust-region control, no hand line search), alternated with the mode matching:
-solve with the matching fixed, match again at the solution, until the matching holds; from several starts,
-the best kept.
+the test missed.  With ``model="3d"`` the model's modes are those of both transverse families of the 3-D
+chain (in-plane and out-of-plane, `jaxcable.analyses.spatial`), pooled and sorted: for a cost convex in the
+log-frequency distance the order-preserving assignment over the pooled list is the minimum-cost assignment
+across families, and each measured mode reports the family it matched.
+
+Per-test tensions (`PerTestTension`): each test set k may carry its own cable tension
+``T_k = (scale * reading_k + offset) * exp(tau_k)``, a nuisance parameter with the Gaussian prior
+``tau_k ~ N(0, prior_width^2)`` (the load cell's accuracy and the drift of a tension over a test).  Against
+frequency errors of standard deviation ``frequency_sigma`` that prior is the residual
+``sqrt(w_f) * frequency_sigma * tau_k / prior_width`` (a maximum a posteriori fit).
+
+Gradients flow through the equilibrium (optimistix implicit adjoint) and the eigen-analysis (Rayleigh-
+quotient / implicit-function derivatives) — no finite differences: one compiled function returns the
+residual vector and its forward-mode Jacobian in u (one tangent per free parameter and per-test factor),
+which gives the matching, the progress lines and, at the end, the Gauss-Newton covariance. The loss is a sum
+of squares, so the optimiser is optimistix's Levenberg-Marquardt (its own trust-region control, no hand line
+search), alternated with the mode matching: solve with the matching fixed, match again at the solution,
+until the matching holds; from several starts, the best kept.
 
 Uncertainty: Gauss-Newton covariance s^2 (J^T J)^-1 of the physical parameters from the residual
 Jacobian (forward-mode autodiff), s^2 = RSS / (m - p); correlations; warnings for parameters whose
@@ -47,8 +57,10 @@ from .batching import vmap_configurations
 from .footprint import modes_bytes
 from .measurements import ModalData
 from .solve import ModesProblem
+from .spatial import SpatialProblem
 
-__all__ = ["PARAMETERS", "Calibration", "calibrate", "predict", "match_modes", "check_free", "DEFAULT_FREE"]
+__all__ = ["PARAMETERS", "Calibration", "calibrate", "predict", "match_modes", "check_free", "DEFAULT_FREE",
+           "PerTestTension", "CALIBRATION_MODELS", "FAMILY_NAMES"]
 
 #: name -> (kind, lower, upper, default start, unit).  Cable fields keep their Cable names.
 PARAMETERS = {
@@ -65,6 +77,45 @@ DEFAULT_FREE = ("axial_stiffness_n", "tension_scale", "axial_damping_n_s", "bend
                 "mass_damping_1_s")
 _CABLE_FREE = ("axial_stiffness_n", "bending_stiffness_n_m2", "axial_damping_n_s", "shear_damping_n_s",
                "bending_damping_n_m2_s", "mass_damping_1_s")
+
+
+#: The models a calibration can fit: the planar chain's in-plane modes, or both transverse families of the 3-D one.
+CALIBRATION_MODELS = ("planar", "3d")
+#: Family of each model mode a measured mode can match (codes in ``Calibration.fit["family"]``).
+FAMILY_NAMES = ("in_plane", "out_of_plane")
+
+
+class PerTestTension(eqx.Module):
+    """Per-test tension nuisance parameters of a calibration (see the module docstring).
+
+    Attributes:
+        prior_width: relative standard deviation of each test's true tension about the load cell's calibrated
+            reading (default 0.05: a load cell of a few tenths of a percent plus the creep and thermal drift of
+            a tension held over a test series, and its seating after re-tensioning).
+        frequency_sigma: relative standard deviation of a measured frequency the prior is weighed against
+            (default 0.02: a peak read off the FFT of a short hammer record).
+    Validated at construction (one-line ValueError naming the field): both positive and finite."""
+
+    prior_width: float = eqx.field(static=True, default=0.05, converter=float)
+    frequency_sigma: float = eqx.field(static=True, default=0.02, converter=float)
+
+    def __check_init__(self):
+        for name in ("prior_width", "frequency_sigma"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"per_test_tension.{name}={value!r} is invalid: it must be a positive number")
+
+    @property
+    def prior_scale(self) -> float:
+        """Multiplier of ``sqrt(w_f) tau_k`` in the prior residual."""
+        return self.frequency_sigma / self.prior_width
+
+
+def check_model(model) -> str:
+    """The calibration model's name; ValueError naming it unless it is one of `CALIBRATION_MODELS`."""
+    if model not in CALIBRATION_MODELS:
+        raise ValueError(f"model={model!r} is invalid: choose from {', '.join(CALIBRATION_MODELS)}")
+    return model
 
 
 def check_free(free, label: str = "free") -> tuple:
@@ -84,13 +135,14 @@ def _mode_count(rows, segment_count: int) -> int:
     return min(max(len(r) for r in rows) + 2, segment_count - 1)
 
 
-def _per_mode(rows, f, z, assignment, size: int):
-    """Model frequency and damping ratio ``(size,)`` for each measured mode from the assigned model modes."""
-    model_hz, model_zeta = np.full(size, np.nan), np.full(size, np.nan)
+def _per_mode(rows, f, z, assignment, size: int, count: int):
+    """Model frequency, damping ratio and family code ``(size,)`` for each measured mode from the assigned
+    model modes (model mode ``j`` of a tension belongs to family ``j // count``)."""
+    model_hz, model_zeta, family = np.full(size, np.nan), np.full(size, np.nan), np.zeros(size, dtype=int)
     for t, r in enumerate(rows):
         idx = np.asarray(assignment[t])
-        model_hz[r], model_zeta[r] = f[t, idx], z[t, idx]
-    return model_hz, model_zeta
+        model_hz[r], model_zeta[r], family[r] = f[t, idx], z[t, idx], idx // count
+    return model_hz, model_zeta, family
 
 
 def _to_physical(name, u):
@@ -115,14 +167,28 @@ def _configure(cable: Cable, params: dict) -> tuple[Cable, jax.Array, jax.Array]
 
 
 @stored_program
-def _model_modes(cable, params, tensions, segment_count, count):
-    """Frequencies, damping ratios and validity ``(T, count)`` at the measured tensions ``(T,)``."""
+def _model_modes(cable, params, tensions, log_factors, segment_count, count, model="planar"):
+    """Frequencies, damping ratios and validity ``(T, F count)`` at the measured tensions ``(T,)``, each
+    scaled by its per-test factor ``exp(log_factors)`` ``(T,)``: the ``count`` lowest modes of each of the
+    model's ``F`` families (planar: in-plane; 3-D: in-plane, then out-of-plane)."""
     cable, scale, offset = _configure(cable, params)
     counts = jnp.full(tensions.shape, segment_count, dtype=jnp.int32)
     shared = (None,) * len(jax.tree_util.tree_leaves(cable))  # one cable for every tension
-    md = vmap_configurations(ModesProblem(segment_count, count), cable, scale * tensions + offset, counts,
-                             shared).modes
-    return md.frequency_hz, md.damping_ratio, md.valid
+    cable_tensions = (scale * tensions + offset) * jnp.exp(log_factors)
+    if model == "planar":
+        md = vmap_configurations(ModesProblem(segment_count, count), cable, cable_tensions, counts, shared).modes
+        return md.frequency_hz, md.damping_ratio, md.valid
+    res = vmap_configurations(SpatialProblem(segment_count, count, 0), cable, cable_tensions, counts, shared)
+    families = (res.in_plane, res.out_of_plane)
+    return tuple(jnp.concatenate([getattr(m, name) for m in families], axis=1)
+                 for name in ("frequency_hz", "damping_ratio", "valid"))
+
+
+def match_pooled(model_hz: np.ndarray, measured_hz: np.ndarray) -> np.ndarray:
+    """`match_modes` for model modes ``(m,)`` in any order (several families pooled): the assignment of the
+    sorted list, as indices into ``model_hz``."""
+    order = np.argsort(np.where(np.isfinite(model_hz), model_hz, np.inf), kind="stable")
+    return order[match_modes(model_hz[order], measured_hz)]
 
 
 def match_modes(model_hz: np.ndarray, measured_hz: np.ndarray) -> np.ndarray:
@@ -156,7 +222,10 @@ class Calibration(eqx.Module):
     Attributes: free (names); values, standard_errors ``(p,)`` physical units; correlation ``(p, p)``;
     warnings (strings); loss; iterations (Levenberg-Marquardt steps over all starts); starts (final loss
     of each start); cable (calibrated Cable); tension_scale, tension_offset_n; fit (dict of arrays per
-    measured mode: model_hz, model_damping_ratio, holdout); wall_time_s.
+    measured mode: model_hz, model_damping_ratio, holdout, family (codes into `FAMILY_NAMES`)); wall_time_s;
+    model (`CALIBRATION_MODELS`); tests (dict of arrays per test set, ascending load-cell reading:
+    tension_n (the reading), cable_tension_n (the fitted true tension), cable_tension_error_n (its standard
+    error; NaN where it has none), log_factor (tau_k, 0 without per-test tensions)).
     """
 
     free: tuple
@@ -172,6 +241,8 @@ class Calibration(eqx.Module):
     tension_offset_n: float
     fit: dict
     wall_time_s: float
+    model: str = "planar"
+    tests: dict | None = None
 
 
 def _layout(data: ModalData):
@@ -197,12 +268,18 @@ class _Problem(eqx.Module):
     fitted: jax.Array
     sqrt_weights: jax.Array  # (2,): frequency, damping; values, not shapes: traced
     robust: jax.Array  # bool: soft-L1 or plain least squares, traced (both are cheap)
+    prior_scale: jax.Array  # sqrt(w_f) frequency_sigma / prior_width of the per-test tensions (unused without)
     segment_count: int = eqx.field(static=True)
     count: int = eqx.field(static=True)
+    model: str = eqx.field(static=True, default="planar")
+    per_test: bool = eqx.field(static=True, default=False)
 
     def residual(self, u, assignment):
+        p = len(self.free)
         params = {name: _to_physical(name, u[i]) for i, name in enumerate(self.free)}
-        f, z, valid = _model_modes(self.cable, params, self.tensions, self.segment_count, self.count)
+        log_factors = u[p:] if self.per_test else jnp.zeros_like(self.tensions)
+        f, z, valid = _model_modes(self.cable, params, self.tensions, log_factors, self.segment_count, self.count,
+                                   self.model)
         fm = jnp.concatenate([f[t, idx] for t, idx in enumerate(assignment)])
         zm = jnp.concatenate([z[t, idx] for t, idx in enumerate(assignment)])
         rf = self.sqrt_weights[0] * (fm - self.f_meas) / self.f_meas
@@ -212,6 +289,8 @@ class _Problem(eqx.Module):
         rf = jnp.where(self.robust, _robust(rf, 0.05), rf)
         rz = jnp.where(self.robust, _robust(rz, 0.5), rz)
         r = jnp.concatenate([rf, rz]) * jnp.concatenate([self.fitted, self.fitted])
+        if self.per_test:  # the Gaussian prior of each test's tension factor
+            r = jnp.concatenate([r, self.prior_scale * log_factors])
         return r, (f, z, valid)
 
 
@@ -259,6 +338,8 @@ def calibrate(
     seed: int = 0,
     progress: Callable[[str], None] | None = None,
     start_values: dict | None = None,
+    model: str = "planar",
+    per_test_tension: PerTestTension | None = None,
 ) -> Calibration:
     """Fit the ``free`` parameters (names from `PARAMETERS`) to ``data`` at the tensions not held out.
 
@@ -267,10 +348,15 @@ def calibrate(
     parameter box.  Each alternates, for at most ``max_rounds`` rounds, a least-squares solve with the
     mode matching held fixed (optimistix Levenberg-Marquardt, at most ``max_steps`` steps, rtol 1e-10 on
     the loss) and a new matching at its solution, until the matching no longer changes.  ``progress``
-    receives one line per round.
+    receives one line per round.  ``model``: ``"planar"`` (the in-plane modes) or ``"3d"`` (the in-plane
+    and out-of-plane families, matched across both); ``per_test_tension``: a `PerTestTension` frees one
+    tension factor per test set with its prior (None: every test at the load cell's calibrated reading).
     """
     t0 = time.perf_counter()
     free = check_free(free)
+    check_model(model)
+    if per_test_tension is not None and not isinstance(per_test_tension, PerTestTension):
+        raise ValueError(f"per_test_tension={per_test_tension!r} is invalid: give a PerTestTension or None")
     held = np.zeros(len(data), dtype=bool)
     for t in holdout_tensions:
         match = np.isclose(data.tension_n, float(t), rtol=0, atol=1e-6)
@@ -285,20 +371,24 @@ def calibrate(
     tensions, rows = _layout(data)
     order = np.concatenate(rows)
     count = _mode_count(rows, segment_count)
+    nuisance = len(tensions) if per_test_tension is not None else 0
+    families = 1 if model == "planar" else 2
     # the residual's Jacobian: every tension at once, one forward-mode tangent per free parameter
-    check_memory(modes_bytes(int(segment_count), int(count), len(tensions), len(free)),
-                 f"segment_count={segment_count!r} with {len(tensions)} tensions and {len(free)} free parameters")
+    check_memory(families * modes_bytes(int(segment_count), int(count), len(tensions), len(free) + nuisance),
+                 f"segment_count={segment_count!r} with {len(tensions)} tensions and {len(free) + nuisance} free "
+                 "parameters")
+    prior_scale = 0.0 if per_test_tension is None else math.sqrt(weights[0]) * per_test_tension.prior_scale
     problem = _Problem(
         cable, free, jnp.asarray(tensions), tuple(jnp.asarray(r) for r in rows),
         jnp.asarray(data.measured_hz[order]), jnp.asarray(data.measured_damping_ratio[order]),
         jnp.asarray((~held[order]).astype(float)), jnp.sqrt(jnp.asarray(weights, dtype=jnp.float64)),
-        jnp.asarray(bool(robust)),
-        int(segment_count), int(count),
+        jnp.asarray(bool(robust)), jnp.asarray(prior_scale, dtype=jnp.float64),
+        int(segment_count), int(count), model, per_test_tension is not None,
     )
 
     def assign(f):
         f = np.where(np.isfinite(f), f, np.nan)
-        return tuple(jnp.asarray(match_modes(f[t], data.measured_hz[r])) for t, r in enumerate(rows))
+        return tuple(jnp.asarray(match_pooled(f[t], data.measured_hz[r])) for t, r in enumerate(rows))
 
     def evaluate(u, assignment):
         r, jac, (f, z, valid) = _residual_and_jacobian(problem, jnp.asarray(u), assignment)
@@ -308,12 +398,13 @@ def calibrate(
     rng = np.random.default_rng(seed)
     defaults = {name: PARAMETERS[name][3] for name in free}
     defaults.update({k: v for k, v in (start_values or {}).items() if k in defaults})
-    u_default = np.asarray([_to_unconstrained(n, defaults[n]) for n in free])
+    u_default = np.asarray([_to_unconstrained(n, defaults[n]) for n in free] + [0.0] * nuisance)
     say = progress or (lambda line: None)
     results, total_iterations = [], 0
     for start in range(starts):
-        u = u_default if start == 0 else rng.uniform(-2.5, 2.5, size=len(free))
-        _, _, (_, _, f, _) = evaluate(u, assign(np.full((len(rows), count), 1.0)))
+        # every start puts each test at its reading: the prior's centre
+        u = u_default if start == 0 else np.concatenate([rng.uniform(-2.5, 2.5, size=len(free)), np.zeros(nuisance)])
+        _, _, (_, _, f, _) = evaluate(u, assign(np.full((len(rows), families * count), 1.0)))
         assignment = assign(f)
         at_solution = None  # evaluate(u, assignment) once both are final, kept to avoid a second call
         for round_ in range(1, max_rounds + 1):
@@ -337,15 +428,40 @@ def calibrate(
     )
     if not np.isfinite(best_loss):
         raise ValueError("calibration failed: the loss is not finite at any start (check the data and bounds)")
+    p = len(free)
     values = np.asarray([float(_to_physical(n, u_best[i])) for i, n in enumerate(free)])
-    errors, correlation, warnings = _uncertainty(free, u_best, values, r, jac_u)
+    errors, correlation, warnings, covariance = _uncertainty(free, u_best, values, r, jac_u, nuisance)
     warnings = unfreed + warnings
-    model_hz, model_zeta = _per_mode(rows, f, z, assignment, len(data))
+    model_hz, model_zeta, family = _per_mode(rows, f, z, assignment, len(data), count)
     fitted, scale, offset = _configure(cable, {n: jnp.asarray(values[i]) for i, n in enumerate(free)})
-    fit = {"model_hz": model_hz, "model_damping_ratio": model_zeta, "holdout": held}
-    return Calibration(free, values, errors, correlation, tuple(warnings), best_loss, total_iterations,
+    fit = {"model_hz": model_hz, "model_damping_ratio": model_zeta, "holdout": held, "family": family}
+    tests = _test_tensions(free, tensions, values, u_best[p:], covariance, float(scale), float(offset))
+    return Calibration(free, values, errors[:p], correlation[:p, :p], tuple(warnings), best_loss, total_iterations,
                        tuple(item[0] for item in results), fitted, float(scale), float(offset), fit,
-                       time.perf_counter() - t0)
+                       time.perf_counter() - t0, model, tests)
+
+
+def _test_tensions(free, readings, values, log_factors, covariance, scale, offset) -> dict:
+    """Each test's fitted cable tension ``T_k = (scale R_k + offset) exp(tau_k)`` and its standard error
+    (delta method over the free scale, offset and tau_k; NaN where the covariance has none)."""
+    p, nuisance = len(free), len(log_factors)
+    log_factors = np.asarray(log_factors, dtype=float) if nuisance else np.zeros(len(readings))
+    tension = (scale * readings + offset) * np.exp(log_factors)
+    gradient = np.zeros((len(readings), p + nuisance))
+    for i, name in enumerate(free):
+        if name == "tension_scale":
+            gradient[:, i] = readings * np.exp(log_factors)
+        elif name == "tension_offset_n":
+            gradient[:, i] = np.exp(log_factors)
+    if nuisance:
+        gradient[:, p:] = np.diag(tension)
+    variance = np.einsum("ti,ij,tj->t", gradient, np.nan_to_num(covariance), gradient)
+    # a standard error where the tension was fitted at all and every covariance entry it needs exists
+    used = gradient != 0.0
+    defined = np.array([u.any() and np.all(np.isfinite(covariance[np.ix_(u, u)])) for u in used])
+    error = np.where(defined, np.sqrt(np.maximum(variance, 0.0)), np.nan)
+    return {"tension_n": np.asarray(readings, dtype=float), "cable_tension_n": tension,
+            "cable_tension_error_n": error, "log_factor": log_factors}
 
 
 _DAMPING_PARAMETERS = ("axial_damping_n_s", "shear_damping_n_s", "bending_damping_n_m2_s", "mass_damping_1_s")
@@ -365,13 +481,16 @@ def _informed(free, data: ModalData, held) -> tuple[tuple, list[str]]:
                   for name in dropped]
 
 
-def _uncertainty(free, u, values, r, jac_u):
+def _uncertainty(free, u, values, r, jac_u, nuisance: int = 0):
     """Gauss-Newton covariance s^2 (J^T J)^-1 of the physical parameters (J by the chain rule from the
-    Jacobian in u), their correlation, and warnings for what the data do not constrain."""
+    Jacobian in u) followed by the ``nuisance`` per-test log tension factors (their own physical values),
+    their correlation, warnings for what the data do not constrain, and the covariance itself."""
     d_theta_d_u = np.asarray([float(jax.grad(lambda v, n=n: _to_physical(n, v))(float(u[i])))
-                              for i, n in enumerate(free)])
+                              for i, n in enumerate(free)] + [1.0] * nuisance)
+    values = np.concatenate([values, np.asarray(u[len(free):], dtype=float)])
     jac = jac_u / d_theta_d_u[None, :]
     keep = np.any(jac != 0.0, axis=1) | (r != 0.0)  # drop the zeroed rows of held-out modes
+    keep[len(keep) - nuisance:] = True  # a prior row counts even where its factor sits at the prior's centre
     r, jac = r[keep], jac[keep]
     m, p = jac.shape
     s2 = float(r @ r) / max(m - p, 1)
@@ -399,22 +518,27 @@ def _uncertainty(free, u, values, r, jac_u):
                             "no standard error")
         elif rel > 0.5:
             warnings.append(f"{name} is poorly constrained by the data (standard error {100 * rel:.0f} %)")
-        if abs(float(u[i])) > 8.0:
+        if abs(float(u[i])) > 6.0:  # within ~0.25 % of the box (in the transformed scale) of a bound
             warnings.append(f"{name}={values[i]:.4g} sits at a bound of [{lo:g}, {hi:g}]")
     if eig[0] <= 1e-10 * eig[-1]:
         warnings.append("the data do not separate all free parameters (J^T J is near-singular)")
     if m <= p:
         warnings.append(f"{m} informative residuals for {p} parameters: no standard errors")
-    return errors, correlation, warnings
+    return errors, correlation, warnings, np.where(np.isnan(errors)[:, None] | np.isnan(errors)[None, :], np.nan, cov)
 
 
-def predict(cable: Cable, data: ModalData, segment_count: int = 30, tension_scale=1.0, tension_offset_n=0.0) -> dict:
-    """Model frequencies and damping ratios matched to every measured mode of ``data`` (numpy arrays)."""
+def predict(cable: Cable, data: ModalData, segment_count: int = 30, tension_scale=1.0, tension_offset_n=0.0,
+            model: str = "planar") -> dict:
+    """Model frequencies, damping ratios and families (codes into `FAMILY_NAMES`) matched to every measured
+    mode of ``data`` (numpy arrays); ``model`` as in `calibrate`."""
+    check_model(model)
     tensions, rows = _layout(data)
     count = _mode_count(rows, segment_count)
     params = {"tension_scale": jnp.asarray(tension_scale), "tension_offset_n": jnp.asarray(tension_offset_n)}
-    f, z, valid = (np.asarray(a) for a in _model_modes(cable, params, jnp.asarray(tensions), segment_count, count))
+    tensions = jnp.asarray(tensions)
+    f, z, valid = (np.asarray(a) for a in _model_modes(cable, params, tensions, jnp.zeros_like(tensions),
+                                                       segment_count, count, model))
     f = np.where(valid, f, np.nan)
-    assignment = [match_modes(f[t], data.measured_hz[r]) for t, r in enumerate(rows)]
-    model_hz, model_zeta = _per_mode(rows, f, z, assignment, len(data))
-    return {"model_hz": model_hz, "model_damping_ratio": model_zeta}
+    assignment = [match_pooled(f[t], data.measured_hz[r]) for t, r in enumerate(rows)]
+    model_hz, model_zeta, family = _per_mode(rows, f, z, assignment, len(data), count)
+    return {"model_hz": model_hz, "model_damping_ratio": model_zeta, "family": family}

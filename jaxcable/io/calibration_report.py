@@ -10,6 +10,8 @@ Study file (TOML; every key optional; unknown keys are errors naming the key)::
     outlier_sets = 1                          # tension sets the outlier test may set aside (0: no test)
     segment_count = 30
     starts = 3
+    model = "planar" | "3d"                   # 3d: in-plane and out-of-plane modes, matched across both
+    [per_test_tension]  prior_width = 0.05  frequency_sigma = 0.02   # present: one tension per test set
     [weights]   frequency = 1.0   damping = 0.02
     cable_file = "nominal" | "paper" | "path/to/x.cable.toml"   # the starting cable (default nominal)
     [cable]     single jaxcable.Cable fields over it (SI units); the fields not freed stay fixed
@@ -36,7 +38,7 @@ __all__ = ["load_calibration_study", "run_calibration", "run_calibration_fit", "
 
 _OUTPUTS = ("json", "csv", "png", "cable.toml")
 _TOP = {"study", "name", "data", "free", "holdout_n", "outlier_sets", "segment_count", "starts", "weights",
-        "cable_file", "cable", "start"}
+        "cable_file", "cable", "start", "model", "per_test_tension"}
 
 
 def _fail(key, value, why):
@@ -46,7 +48,7 @@ def _fail(key, value, why):
 def load_calibration(raw: dict, path: Path | None) -> dict:
     """The ``calibration`` study of the table ``raw`` read from ``path`` (None: all defaults, the shipped
     Table 3); see the module docstring."""
-    from ..analyses.calibrate import DEFAULT_FREE, PARAMETERS, check_free
+    from ..analyses.calibrate import CALIBRATION_MODELS, DEFAULT_FREE, PARAMETERS, PerTestTension, check_free
 
     top = Table(raw, "", _TOP)
     base = Path(".") if path is None else path.parent
@@ -61,6 +63,12 @@ def load_calibration(raw: dict, path: Path | None) -> dict:
     study["outlier_sets"] = top.integer("outlier_sets", 1, 0)
     study["segment_count"] = top.integer("segment_count", 30, 2)
     study["starts"] = top.integer("starts", 3, 1)
+    study["model"] = top.string("model", "planar", CALIBRATION_MODELS)
+    study["per_test_tension"] = None
+    if "per_test_tension" in top:
+        prior = top.table("per_test_tension", {"prior_width", "frequency_sigma"})
+        study["per_test_tension"] = PerTestTension(prior.number("prior_width", 0.05),
+                                                   prior.number("frequency_sigma", 0.02))
     weights = top.table("weights", {"frequency", "damping"})
     study["weights"] = (weights.number("frequency", 1.0, positive=False, minimum=0.0),
                         weights.number("damping", 0.02, positive=False, minimum=0.0))
@@ -137,7 +145,7 @@ def run_calibration(study: dict, out_dir: str | Path | None, progress=None) -> d
 def run_calibration_fit(study: dict, progress=None):
     """The fit of a loaded calibration study, nothing written: ``(report, Calibration, ModalData,
     CableFile)`` — the report (JSON-ready), the fit, the measured data and the calibrated cable."""
-    from ..analyses.calibrate import PARAMETERS
+    from ..analyses.calibrate import FAMILY_NAMES, PARAMETERS
     from ..analyses.measurements import load_modal_data, table3
     from ..analyses.outliers import calibrate_with_outliers
 
@@ -146,15 +154,24 @@ def run_calibration_fit(study: dict, progress=None):
     cal, outliers = calibrate_with_outliers(
         study["cable"], data, study["free"], holdout_tensions=study["holdout_n"],
         max_outlier_sets=study["outlier_sets"], segment_count=study["segment_count"], weights=study["weights"],
-        starts=study["starts"], progress=progress, start_values={**study["cable_start"], **study["start"]})
+        starts=study["starts"], progress=progress, start_values={**study["cable_start"], **study["start"]},
+        model=study["model"], per_test_tension=study["per_test_tension"])
     fit = cal.fit
     outlier = np.zeros(len(data), dtype=bool)
     for found in outliers:
         outlier |= np.isclose(data.tension_n, found.tension_n)
     held = fit["holdout"] & ~outlier
+    prior = study["per_test_tension"]
+    tests = cal.tests
     report = {
         "name": study["name"],
         "data": data.source,
+        "model": cal.model,
+        "per_test_tension": None if prior is None else {"prior_width": prior.prior_width,
+                                                        "frequency_sigma": prior.frequency_sigma},
+        "tests": [{"tension_n": tests["tension_n"][k], "cable_tension_n": tests["cable_tension_n"][k],
+                   "standard_error_n": tests["cable_tension_error_n"][k], "log_factor": tests["log_factor"][k]}
+                  for k in range(len(tests["tension_n"]))],
         "parameters": {name: {"value": cal.values[i], "standard_error": cal.standard_errors[i],
                               "unit": PARAMETERS[name][4]} for i, name in enumerate(cal.free)},
         "correlation": np.round(cal.correlation, 4),
@@ -168,7 +185,8 @@ def run_calibration_fit(study: dict, progress=None):
         "modes": [
             {"tension_n": data.tension_n[i], "measured_hz": data.measured_hz[i],
              "model_hz": fit["model_hz"][i], "measured_damping_ratio": data.measured_damping_ratio[i],
-             "model_damping_ratio": fit["model_damping_ratio"][i], "holdout": bool(held[i]),
+             "model_damping_ratio": fit["model_damping_ratio"][i], "family": FAMILY_NAMES[fit["family"][i]],
+             "holdout": bool(held[i]),
              "outlier": bool(outlier[i]),
              "paper_hz": data.paper_hz[i], "paper_damping_ratio": data.paper_damping_ratio[i]}
             for i in range(len(data))

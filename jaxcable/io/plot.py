@@ -212,9 +212,14 @@ def calibration_png(data, fit: dict, outlier=None, title: str = "") -> bytes:
     fig, axes = plt.subplots(1, 2, figsize=(12, 4.6))
     held = np.asarray(fit["holdout"])
     outlier = np.zeros_like(held) if outlier is None else np.asarray(outlier)
+    family = np.asarray(fit.get("family", np.zeros(held.shape, dtype=int)))
+    # a 3-D fit marks the family each fitted mode matched: in-plane crosses, out-of-plane pluses
+    fitted = (((~held) & (family == 0), "bx", "calibrated model (fitted, in-plane)"),
+              ((~held) & (family == 1), "g+", "calibrated model (fitted, out-of-plane)")) if (family == 1).any() \
+        else ((~held, "bx", "calibrated model (fitted)"),)
     series = (
         ("measured_hz", "measured_damping_ratio", data, "ko", "measured", None),
-        ("model_hz", "model_damping_ratio", fit, "bx", "calibrated model (fitted)", ~held),
+        *(("model_hz", "model_damping_ratio", fit, style, label, mask) for mask, style, label in fitted),
         ("model_hz", "model_damping_ratio", fit, "D", "calibrated model (hold-out)", held & ~outlier),
         ("model_hz", "model_damping_ratio", fit, "s", "calibrated model (outlier set)", outlier),
         ("paper_hz", "paper_damping_ratio", data, "r^", "paper's simulation", None),
@@ -224,7 +229,7 @@ def calibration_png(data, fit: dict, outlier=None, title: str = "") -> bytes:
         z = np.asarray(source[z_key] if isinstance(source, dict) else getattr(source, z_key), dtype=float)
         t = data.tension_n
         keep = np.ones_like(t, dtype=bool) if mask is None else mask
-        kwargs = {"mfc": "none", "ms": 7} if style in ("ko", "D", "s") else {"ms": 6}
+        kwargs = {"mfc": "none", "ms": 7} if style in ("ko", "D", "s") else {"ms": 8 if style == "g+" else 6}
         if style in ("D", "s"):
             kwargs["color"] = "tab:orange" if style == "D" else "tab:purple"
         for ax, values, log in ((axes[0], f, False), (axes[1], z, True)):
