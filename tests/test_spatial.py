@@ -88,27 +88,32 @@ def test_sag_raises_the_first_in_plane_symmetric_mode_but_not_the_out_of_plane_o
 
 
 def test_out_of_plane_and_torsional_frequency_gradients_match_finite_differences():
-    """d f / d (T, EI, GJ, EA) of the first out-of-plane and the first torsional mode (n = 8, gravity on,
-    through the equilibrium's implicit adjoint and the searches' Rayleigh quotients) against central
-    differences with relative steps of 1e-4: agreement to 1e-5 relative.  The out-of-plane mode's
-    dependence on GJ (twist coupled to bending through the sag's curvature) is below what differences can
-    see -- the eigenvalues carry ~1e-10 relative round-off (the block's spectrum spans 1e2 .. 1e10
-    rad^2/s^2) -- so there the test asserts that autodiff finds it negligible (< 1e-8 normalised)."""
+    """d f / d (T, EI, GJ, EA, support stiffness) of the first out-of-plane, torsional and in-plane mode
+    (n = 8, gravity on, elastic left support in x (along the span), z (across) and rx (twist), through
+    the equilibrium's implicit adjoint and the searches' Rayleigh quotients) against central differences
+    with relative steps of 1e-4: agreement to 1e-5 relative.  The out-of-plane mode's dependence on GJ
+    (twist coupled to bending through the sag's curvature) is below what differences can see -- the
+    eigenvalues carry ~1e-10 relative round-off (the block's spectrum spans 1e2 .. 1e10 rad^2/s^2) -- so
+    there the test asserts that autodiff finds it negligible (< 1e-8 normalised)."""
     disc = jc.discretise(8)
 
     def frequencies(p):
-        cable = jc.Cable(bending_stiffness_n_m2=p[1], torsional_stiffness_n_m2=p[2], axial_stiffness_n=p[3])
+        cable = jc.Cable(bending_stiffness_n_m2=p[1], torsional_stiffness_n_m2=p[2], axial_stiffness_n=p[3],
+                         left_support_x_stiffness_n_m=p[4], left_support_z_stiffness_n_m=p[5],
+                         left_support_rx_stiffness_n_m_rad=p[6])
         res = jc.spatial_modes(cable, p[0], disc, 1, 1)
-        f = jnp.stack([res.out_of_plane.frequency_hz[0], res.torsional.frequency_hz[0]])
+        f = jnp.stack([res.out_of_plane.frequency_hz[0], res.torsional.frequency_hz[0], res.in_plane.frequency_hz[0]])
         return f, f
 
     derivatives = jax.jit(jax.jacfwd(frequencies, has_aux=True))  # one program for the values too
-    p = jnp.array([230.8, 0.5153, 0.3, 4.4e5])
+    p = jnp.array([230.8, 0.5153, 0.3, 4.4e5, 2e5, 500.0, 1.0])
     jacobian, f = (np.asarray(a) for a in derivatives(p))
     normalised = jacobian * np.asarray(p)[None, :] / f[:, None]  # d log f / d log p
     assert abs(normalised[0, 2]) < 1e-8
-    assert normalised[1, 2] == pytest.approx(0.5, rel=1e-4)  # torsion: f ~ sqrt(GJ) (less 1.4e-6: the bending)
-    for mode, i in ((0, 0), (0, 1), (0, 3), (1, 0), (1, 1), (1, 2), (1, 3)):
+    # each support spring is felt by the family it holds: x by the sagged in-plane mode, z by the
+    # out-of-plane one, rx by the torsion
+    assert normalised[2, 4] > 1e-3 and normalised[0, 5] > 1e-3 and normalised[1, 6] > 1e-3
+    for mode, i in ((0, 0), (0, 1), (0, 3), (1, 0), (1, 1), (1, 2), (1, 3), (0, 5), (1, 6), (2, 0), (2, 3), (2, 4)):
         h = 1e-4 * float(p[i])
         fd = (float(derivatives(p.at[i].add(h))[1][mode]) - float(derivatives(p.at[i].add(-h))[1][mode])) / (2 * h)
         noise = 1e-9 * f[mode] / h  # the eigenvalues' round-off through the difference

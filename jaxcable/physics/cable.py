@@ -14,6 +14,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .supports import SUPPORT_DAMPING_FIELDS, SUPPORT_STIFFNESS_FIELDS
+
 __all__ = [
     "require_float64",
     "Cable",
@@ -25,6 +27,7 @@ __all__ = [
     "DEFAULT_SHEAR_COEFFICIENT",
     "POSITIVE_FIELDS",
     "NON_NEGATIVE_FIELDS",
+    "POSITIVE_OR_INFINITE_FIELDS",
 ]
 
 #: Table 1 of the paper: span [m], density [kg/m^3], Young's modulus [Pa], area [m^2].
@@ -40,7 +43,10 @@ _EI_DEFAULT = float(np.mean(TABLE2_EI_N_M2))
 POSITIVE_FIELDS = ("span_m", "density_kg_m3", "youngs_modulus_pa", "area_m2", "diameter_m", "axial_stiffness_n",
                    "shear_stiffness_n", "torsional_stiffness_n_m2")
 NON_NEGATIVE_FIELDS = ("bending_stiffness_n_m2", "gravity_m_s2", "axial_damping_n_s", "shear_damping_n_s",
-                       "bending_damping_n_m2_s", "mass_damping_1_s", "torsional_damping_n_m2_s")
+                       "bending_damping_n_m2_s", "mass_damping_1_s", "torsional_damping_n_m2_s",
+                       *SUPPORT_DAMPING_FIELDS)
+#: Fields that must be positive and may be infinite (a rigid support).
+POSITIVE_OR_INFINITE_FIELDS = SUPPORT_STIFFNESS_FIELDS
 
 
 def require_float64() -> None:
@@ -93,6 +99,10 @@ class Cable(eqx.Module):
             round section of diameter d, G pi d^4 / 32 with G = E / (2 (1 + nu)), nu = 0.3.  A stranded
             cable's GJ is much lower: override it.
         torsional_damping_n_m2_s: likewise for the torsion dampers, c_twist = value / l [N m^2 s].
+        left_support_x_stiffness_n_m, ... (`SUPPORT_FIELDS`): the elastic supports of
+            `jaxcable.physics.supports`, at each end (left, right) a stiffness for x (along the span), y
+            (up), z (across) [N/m] and rx, ry, rz (rotations about them) [N m/rad], ``inf`` (the default)
+            for a rigid support, and a parallel damper for each [N s/m, N m s/rad], default 0.
 
     Damper constants scale like the springs they sit beside (a damper of "modulus" eta gives eta / l),
     so that the damping of the continuum limit does not depend on the segment count.
@@ -113,6 +123,30 @@ class Cable(eqx.Module):
     mass_damping_1_s: jax.Array = eqx.field(converter=_f64, default=0.0)
     torsional_stiffness_n_m2: jax.Array = eqx.field(converter=_f64_or_none, default=None)
     torsional_damping_n_m2_s: jax.Array = eqx.field(converter=_f64, default=0.0)
+    left_support_x_stiffness_n_m: jax.Array = eqx.field(converter=_f64, default=math.inf)
+    left_support_y_stiffness_n_m: jax.Array = eqx.field(converter=_f64, default=math.inf)
+    left_support_z_stiffness_n_m: jax.Array = eqx.field(converter=_f64, default=math.inf)
+    left_support_rx_stiffness_n_m_rad: jax.Array = eqx.field(converter=_f64, default=math.inf)
+    left_support_ry_stiffness_n_m_rad: jax.Array = eqx.field(converter=_f64, default=math.inf)
+    left_support_rz_stiffness_n_m_rad: jax.Array = eqx.field(converter=_f64, default=math.inf)
+    right_support_x_stiffness_n_m: jax.Array = eqx.field(converter=_f64, default=math.inf)
+    right_support_y_stiffness_n_m: jax.Array = eqx.field(converter=_f64, default=math.inf)
+    right_support_z_stiffness_n_m: jax.Array = eqx.field(converter=_f64, default=math.inf)
+    right_support_rx_stiffness_n_m_rad: jax.Array = eqx.field(converter=_f64, default=math.inf)
+    right_support_ry_stiffness_n_m_rad: jax.Array = eqx.field(converter=_f64, default=math.inf)
+    right_support_rz_stiffness_n_m_rad: jax.Array = eqx.field(converter=_f64, default=math.inf)
+    left_support_x_damping_n_s_m: jax.Array = eqx.field(converter=_f64, default=0.0)
+    left_support_y_damping_n_s_m: jax.Array = eqx.field(converter=_f64, default=0.0)
+    left_support_z_damping_n_s_m: jax.Array = eqx.field(converter=_f64, default=0.0)
+    left_support_rx_damping_n_m_s_rad: jax.Array = eqx.field(converter=_f64, default=0.0)
+    left_support_ry_damping_n_m_s_rad: jax.Array = eqx.field(converter=_f64, default=0.0)
+    left_support_rz_damping_n_m_s_rad: jax.Array = eqx.field(converter=_f64, default=0.0)
+    right_support_x_damping_n_s_m: jax.Array = eqx.field(converter=_f64, default=0.0)
+    right_support_y_damping_n_s_m: jax.Array = eqx.field(converter=_f64, default=0.0)
+    right_support_z_damping_n_s_m: jax.Array = eqx.field(converter=_f64, default=0.0)
+    right_support_rx_damping_n_m_s_rad: jax.Array = eqx.field(converter=_f64, default=0.0)
+    right_support_ry_damping_n_m_s_rad: jax.Array = eqx.field(converter=_f64, default=0.0)
+    right_support_rz_damping_n_m_s_rad: jax.Array = eqx.field(converter=_f64, default=0.0)
 
     def __post_init__(self):
         # Defaults that depend on other fields are filled in here, so the PyTree always holds arrays.
@@ -156,16 +190,20 @@ class Cable(eqx.Module):
         meaningless).  Skips fields that are tracers.  Returns self so calls can be chained.
 
         Construction already calls it; call it again on a Cable changed with ``eqx.tree_at``."""
-        positive, non_negative = POSITIVE_FIELDS, NON_NEGATIVE_FIELDS
-        for name in positive + non_negative:
+        positive, non_negative, rigid = POSITIVE_FIELDS, NON_NEGATIVE_FIELDS, POSITIVE_OR_INFINITE_FIELDS
+        for name in positive + non_negative + rigid:
             value = getattr(self, name)
             if isinstance(value, jax.core.Tracer):
                 continue
             arr = np.asarray(value)
-            bad = ~np.isfinite(arr) | ((arr <= 0) if name in positive else (arr < 0))
+            if name in rigid:
+                bad = np.isnan(arr) | (arr <= 0)
+            else:
+                bad = ~np.isfinite(arr) | ((arr <= 0) if name in positive else (arr < 0))
             if np.any(bad):
                 shown = float(arr[bad].flat[0])
-                need = "a positive finite number" if name in positive else "a finite number >= 0"
+                need = ("a positive number of N/m or N m/rad (inf: rigid)" if name in rigid
+                        else "a positive finite number" if name in positive else "a finite number >= 0")
                 raise ValueError(f"{name}={shown!r} is invalid: it must be {need}")
         return self
 

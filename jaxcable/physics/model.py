@@ -20,8 +20,10 @@ others are inert: decoupled from the chain, unit mass, stiffness -1, so their ei
 -1 rad^2/s^2, below every real mode, and their equilibrium is q = 0.  One compiled program then serves
 every segment count up to ``size``.
 
-Supports.  The left anchor is at (0, 0), the right one at (span + stretch, 0).  An elastic support adds
-energy terms and makes the anchor a function of extra coordinates; nothing here needs rewriting.
+Supports.  The left anchor is at (0, 0), the right one at (span + stretch, 0).  Elastic supports
+(`jaxcable.physics.supports`, `Cable`'s ``*_support_*`` fields) put springs and dampers between an anchor and
+its wall joint; their massless node is eliminated exactly inside `joint_deflections`, so the coordinates
+and every solver stay as they are.
 """
 
 from __future__ import annotations
@@ -34,6 +36,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .cable import Cable, SegmentConstants, require_float64, segment_constants
+from .supports import ENDS, series_deflection, support_compliance, support_damping
 
 __all__ = [
     "Discretisation",
@@ -102,12 +105,18 @@ class JointDeflections(eqx.Module):
     """Spring deflections of the ``size + 1`` joints, shape ``(size + 1,)`` each.
 
     axial_m, shear_m: relative displacement of the right point from the left point in the joint frame
-    [m] (axial > 0 is extension); bend_rad: relative rotation right minus left [rad].
+    [m] (axial > 0 is extension); bend_rad: relative rotation right minus left [rad].  At the two wall
+    joints these are the joint's own share when the support is elastic (`jaxcable.physics.supports`);
+    support_m ``(2, 2)``: the left and right support nodes' displacement (x, y) [m] and support_rad ``(2,)``
+    their rotation [rad] (zero for rigid supports); support_energy_j: the support springs' energy [J].
     """
 
     axial_m: jax.Array
     shear_m: jax.Array
     bend_rad: jax.Array
+    support_m: jax.Array
+    support_rad: jax.Array
+    support_energy_j: jax.Array
 
 
 def segment_mask(disc: Discretisation) -> jax.Array:
@@ -165,7 +174,28 @@ def joint_deflections(q, stretch_m, cable: Cable, disc: Discretisation, supports
     c, s = jnp.cos(frame), jnp.sin(frame)
     axial = c * delta[:, 0] + s * delta[:, 1]
     shear = -s * delta[:, 0] + c * delta[:, 1]
-    return JointDeflections(axial, shear, theta_right - theta_left)
+    bend = theta_right - theta_left
+    # the wall joints in series with the elastic supports (exact: the massless support node eliminated)
+    seg = segment_constants(cable, n)
+    translational, torsional = joint_weights(disc)
+    nodes, turns, energy = [], [], 0.0
+    for end, j_wall in zip(ENDS, (0, n), strict=True):
+        cw, sw = c[j_wall], s[j_wall]
+        frame_axes = jnp.stack([jnp.stack([cw, -sw]), jnp.stack([sw, cw])])
+        stiffness = translational[j_wall] * jnp.stack([seg.axial_n_m, seg.shear_n_m])
+        joint, node, e_t = series_deflection(jnp.stack([axial[j_wall], shear[j_wall]]), stiffness,
+                                             support_compliance(cable, end, ("x", "y")), frame_axes)
+        k_bend = (torsional[j_wall] * seg.bending_n_m)[None]
+        turn, node_turn, e_r = series_deflection(bend[j_wall][None], k_bend,
+                                                 support_compliance(cable, end, ("rz",)), jnp.eye(1))
+        axial, shear = axial.at[j_wall].set(joint[0]), shear.at[j_wall].set(joint[1])
+        bend = bend.at[j_wall].set(turn[0])
+        # the right support node moves opposite to the joint's right-minus-left convention
+        sign = 1.0 if end == "left" else -1.0
+        nodes.append(sign * node)
+        turns.append(sign * node_turn[0])
+        energy = energy + e_t + e_r
+    return JointDeflections(axial, shear, bend, jnp.stack(nodes), jnp.stack(turns), energy)
 
 
 def _joint_energy(defl: JointDeflections, k_axial, k_shear, k_bend, disc: Discretisation):
@@ -174,6 +204,13 @@ def _joint_energy(defl: JointDeflections, k_axial, k_shear, k_bend, disc: Discre
         translational * (k_axial * defl.axial_m**2 + k_shear * defl.shear_m**2)
         + torsional * k_bend * defl.bend_rad**2
     )
+
+
+def _support_damping(rates: JointDeflections, cable: Cable):
+    """Dissipation [W] of the support dampers at the support nodes' rates (`JointDeflections` of rates)."""
+    return 0.5 * sum(jnp.sum(support_damping(cable, end, ("x", "y")) * rates.support_m[i] ** 2)
+                     + support_damping(cable, end, ("rz",))[0] * rates.support_rad[i] ** 2
+                     for i, end in enumerate(ENDS))
 
 
 def spring_energies(defl: JointDeflections, cable: Cable, disc: Discretisation) -> jax.Array:
@@ -194,7 +231,7 @@ def potential_energy(q, stretch_m, cable: Cable, disc: Discretisation, supports=
     ``stretch_m``; the support reactions are the energy's derivatives with respect to them."""
     seg: SegmentConstants = segment_constants(cable, disc.segment_count)
     defl = joint_deflections(q, stretch_m, cable, disc, supports)
-    springs = _joint_energy(defl, seg.axial_n_m, seg.shear_n_m, seg.bending_n_m, disc)
+    springs = _joint_energy(defl, seg.axial_n_m, seg.shear_n_m, seg.bending_n_m, disc) + defl.support_energy_j
     real = segment_mask(disc)
     gravity = seg.mass_kg * cable.gravity_m_s2 * jnp.sum(jnp.where(real, q[:, 1], 0.0))
     inert = 0.5 * INERT_EIGENVALUE * jnp.sum(jnp.where(real[:, None], 0.0, q**2))
@@ -215,6 +252,7 @@ def dissipation(q, q_dot, stretch_m, cable: Cable, disc: Discretisation, stretch
         (q_dot, jnp.asarray(stretch_rate_m_s, dtype=q.dtype)),
     )
     joints = _joint_energy(rates, seg.axial_damping_n_s_m, seg.shear_damping_n_s_m, seg.bending_damping_n_m_s, disc)
+    joints = joints + _support_damping(rates, cable)
     translation = jnp.sum(jnp.where(segment_mask(disc)[:, None], q_dot[:, :2] ** 2, 0.0))
     return joints + 0.5 * cable.mass_damping_1_s * seg.mass_kg * translation
 

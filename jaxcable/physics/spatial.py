@@ -20,7 +20,8 @@ the relative rotation ``Q_left^* Q_right``, as a rotation vector in the left fra
 damper.  The wall joints' translational springs are doubled (the half segment to the anchor), as in the
 plane.  End conditions: *pinned* is a ball joint whose twist is restrained (2 GJ / l at the wall: a cable
 clamp or dead-end grip does not let the cable turn about its axis, and a free twist would add a
-zero-frequency rigid rotation); *clamped* also restrains both bendings (2 EI / l).
+zero-frequency rigid rotation); *clamped* also restrains both bendings (2 EI / l).  Elastic supports put
+the `jaxcable.physics.supports` springs and dampers in series with the wall joints.
 
 Everything else (forces, the tangent stiffness, damping and mass matrices) is autodiff of
 `spatial_energy` and `spatial_dissipation`.
@@ -33,6 +34,7 @@ import jax.numpy as jnp
 
 from .cable import Cable, segment_constants
 from .model import Discretisation, anchors, joint_weights, segment_mask
+from .supports import ENDS, ROTATIONS, TRANSLATIONS, series_deflection, support_compliance, support_damping
 
 __all__ = ["spatial_energy", "spatial_dissipation", "spatial_deflections", "out_of_plane_mass", "embed_planar",
            "orientations", "rotation_vector"]
@@ -90,9 +92,12 @@ def embed_planar(q):
 
 
 def spatial_deflections(state, stretch_m, cable: Cable, disc: Discretisation):
-    """Joint deflections of a 3-D state: ``(translation (size + 1, 3), rotation (size + 1, 3))`` -- the
-    relative displacement in the joint frame (axial, shear y, shear z) [m] and the relative rotation vector
-    (twist, bending y, bending z) [rad]."""
+    """Joint deflections of a 3-D state: ``(translation (size + 1, 3), rotation (size + 1, 3), supports)``
+    -- the relative displacement in the joint frame (axial, shear y, shear z) [m] and the relative rotation
+    vector (twist, bending y, bending z) [rad], at the walls the joint's share when the support is elastic;
+    ``supports = (node (2, 3) [m], node rotation (2, 3) [rad], energy [J])``: the left and right support
+    nodes' displacement and rotation in the inertial frame and the support springs' energy
+    (`jaxcable.physics.supports`)."""
     position, theta, phi = state
     n = disc.segment_count
     length = segment_constants(cable, n).length_m
@@ -110,7 +115,27 @@ def spatial_deflections(state, stretch_m, cable: Cable, disc: Discretisation):
     frame = jnp.where(at_right_wall, q_left, q_right)
     translation = _rotate(_conjugate(frame), right - left)
     rotation = rotation_vector(_multiply(_conjugate(q_left), q_right))
-    return translation, rotation
+    # the wall joints in series with the elastic supports (the massless support node eliminated exactly)
+    seg = segment_constants(cable, n)
+    translational, bending_weight = joint_weights(disc)
+    eye = jnp.eye(3)
+    nodes, turns, energy = [], [], 0.0
+    for end, j_wall in zip(ENDS, (0, n), strict=True):
+        axes = _rotate(jnp.broadcast_to(frame[j_wall], (3, 4)), eye).T  # joint frame axes as columns
+        rotation_axes = _rotate(jnp.broadcast_to(q_left[j_wall], (3, 4)), eye).T
+        k_translation = translational[j_wall] * jnp.stack([seg.axial_n_m, seg.shear_n_m, seg.shear_n_m])
+        k_rotation = jnp.stack([translational[j_wall] * cable.torsional_stiffness_n_m2 / seg.length_m,
+                                bending_weight[j_wall] * seg.bending_n_m, bending_weight[j_wall] * seg.bending_n_m])
+        joint, node, e_t = series_deflection(translation[j_wall], k_translation,
+                                             support_compliance(cable, end, TRANSLATIONS), axes)
+        turn, node_turn, e_r = series_deflection(rotation[j_wall], k_rotation,
+                                                 support_compliance(cable, end, ROTATIONS), rotation_axes)
+        translation, rotation = translation.at[j_wall].set(joint), rotation.at[j_wall].set(turn)
+        sign = 1.0 if end == "left" else -1.0  # the right node moves opposite to right-minus-left
+        nodes.append(sign * node)
+        turns.append(sign * node_turn)
+        energy = energy + e_t + e_r
+    return translation, rotation, (jnp.stack(nodes), jnp.stack(turns), energy)
 
 
 def _joint_sum(translation, rotation, axial, shear, bending, twist, disc: Discretisation):
@@ -125,9 +150,9 @@ def _joint_sum(translation, rotation, axial, shear, bending, twist, disc: Discre
 def spatial_energy(state, stretch_m, cable: Cable, disc: Discretisation):
     """Potential energy [J] of a 3-D state (springs, gravity in -y, inert padding at eigenvalue -1)."""
     seg = segment_constants(cable, disc.segment_count)
-    translation, rotation = spatial_deflections(state, stretch_m, cable, disc)
+    translation, rotation, (_, _, support_energy) = spatial_deflections(state, stretch_m, cable, disc)
     springs = _joint_sum(translation, rotation, seg.axial_n_m, seg.shear_n_m, seg.bending_n_m,
-                         cable.torsional_stiffness_n_m2 / seg.length_m, disc)
+                         cable.torsional_stiffness_n_m2 / seg.length_m, disc) + support_energy
     position, theta, phi = state
     real = segment_mask(disc)
     gravity = seg.mass_kg * cable.gravity_m_s2 * jnp.sum(jnp.where(real, position[:, 1], 0.0))
@@ -139,10 +164,13 @@ def spatial_dissipation(state, rates, stretch_m, cable: Cable, disc: Discretisat
     """Rayleigh dissipation [W] at the 3-D state with coordinate rates ``rates`` (same structure): the
     joint dampers on the rates of their springs' deflections, and -alpha m v on each centre of mass."""
     seg = segment_constants(cable, disc.segment_count)
-    _, (translation, rotation) = jax.jvp(lambda s: spatial_deflections(s, stretch_m, cable, disc), (state,),
-                                         (rates,))
+    _, (translation, rotation, (node, turn, _)) = jax.jvp(lambda s: spatial_deflections(s, stretch_m, cable, disc),
+                                                         (state,), (rates,))
     joints = _joint_sum(translation, rotation, seg.axial_damping_n_s_m, seg.shear_damping_n_s_m,
                         seg.bending_damping_n_m_s, cable.torsional_damping_n_m2_s / seg.length_m, disc)
+    joints = joints + 0.5 * sum(jnp.sum(support_damping(cable, end, TRANSLATIONS) * node[i] ** 2)
+                                + jnp.sum(support_damping(cable, end, ROTATIONS) * turn[i] ** 2)
+                                for i, end in enumerate(ENDS))
     velocity = jnp.where(segment_mask(disc)[:, None], rates[0], 0.0)
     return joints + 0.5 * cable.mass_damping_1_s * seg.mass_kg * jnp.sum(velocity**2)
 

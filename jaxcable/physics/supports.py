@@ -1,0 +1,75 @@
+"""Elastic supports: the anchors held by springs and dampers instead of rigidly, condensed exactly.
+
+Each end of the cable is held by a support with three translational springs (x along the span, y up, z
+across; stiffness [N/m]) and three rotational ones (rx about the span axis -- the twist --, ry about the
+vertical, rz about the lateral axis -- in-plane bending; [N m/rad]), each with a parallel damper
+([N s/m], [N m s/rad]).  They are `Cable` fields (`SUPPORT_FIELDS`: ``left_support_x_stiffness_n_m``, ...),
+traced like every other parameter, so they can be swept, sampled and calibrated.  Their default is
+``inf``: a rigid support, which reproduces the rigid model exactly.
+
+The support node is massless, so it sits where the springs on its two sides balance: the wall joint's
+springs (stiffness ``K``, diagonal in the joint frame) in series with the support's (compliance ``C``,
+diagonal in the inertial frame, rotated into the joint frame).  Both sets are linear in the node's
+position, so the node is eliminated exactly: for a total deflection ``d`` of anchor to cable end, the joint
+keeps ``d_j = (I + C K)^-1 d`` and the support takes ``u = C K d_j``; the energy is the joint's
+``d_j^T K d_j / 2`` plus the support's ``f^T C f / 2`` with ``f = K d_j`` the force through both.
+In compliance form a rigid support (``C = 0``) is the wall joint unchanged, and every derivative (forces,
+reactions, the load cell, the tangent stiffness) stays autodiff of one energy.  A rotational spring acts in
+series with the wall joint's rotational spring, so it matters where that joint carries a moment: the twist
+(restrained at every end) and, at a clamped end, the bendings; at a pinned end the bending springs of the
+support carry nothing.
+
+The dampers see the rate of the node's motion ``u`` in the inertial frame (the node follows the springs:
+exact to first order in the damping, the order of the modal damping ratios).  A support *mass* needs the
+node as a degree of freedom of its own; it is not modelled yet.
+"""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+
+__all__ = ["SUPPORT_FIELDS", "SUPPORT_STIFFNESS_FIELDS", "SUPPORT_DAMPING_FIELDS", "ENDS", "TRANSLATIONS",
+           "ROTATIONS", "support_compliance", "support_damping", "series_deflection"]
+
+ENDS = ("left", "right")
+TRANSLATIONS = ("x", "y", "z")
+ROTATIONS = ("rx", "ry", "rz")
+
+
+def _stiffness_name(end: str, dof: str) -> str:
+    return f"{end}_support_{dof}_stiffness_" + ("n_m" if dof in TRANSLATIONS else "n_m_rad")
+
+
+def _damping_name(end: str, dof: str) -> str:
+    return f"{end}_support_{dof}_damping_" + ("n_s_m" if dof in TRANSLATIONS else "n_m_s_rad")
+
+
+#: The `Cable` fields of the supports: stiffnesses (positive, ``inf`` = rigid, the default) and dampers (>= 0).
+SUPPORT_STIFFNESS_FIELDS = tuple(_stiffness_name(e, d) for e in ENDS for d in TRANSLATIONS + ROTATIONS)
+SUPPORT_DAMPING_FIELDS = tuple(_damping_name(e, d) for e in ENDS for d in TRANSLATIONS + ROTATIONS)
+SUPPORT_FIELDS = SUPPORT_STIFFNESS_FIELDS + SUPPORT_DAMPING_FIELDS
+
+
+def support_compliance(cable, end: str, dofs) -> jnp.ndarray:
+    """Compliances ``(len(dofs),)`` [m/N or rad/(N m)] of the ``end`` support in ``dofs``: 1 / stiffness,
+    0 for a rigid (infinite) one."""
+    return jnp.stack([1.0 / getattr(cable, _stiffness_name(end, d)) for d in dofs])
+
+
+def support_damping(cable, end: str, dofs) -> jnp.ndarray:
+    """Damper constants ``(len(dofs),)`` [N s/m or N m s/rad] of the ``end`` support in ``dofs``."""
+    return jnp.stack([getattr(cable, _damping_name(end, d)) for d in dofs])
+
+
+def series_deflection(total, stiffness, compliance, frame):
+    """The wall joint's share of a deflection with a support in series.
+
+    ``total (k,)``: deflection of the cable end from the anchor in the joint frame; ``stiffness (k,)``: the
+    wall joint's springs there; ``compliance (k,)``: the support's, in the inertial frame; ``frame (k, k)``:
+    the joint frame's axes as columns in the inertial frame.  Returns ``(joint (k,), support (k,),
+    support_energy)``: the joint's deflection, the support node's displacement in the inertial frame and
+    the support springs' energy [J]."""
+    local = frame.T @ (compliance[:, None] * frame)  # C in the joint frame
+    joint = jnp.linalg.solve(jnp.eye(total.shape[0]) + local * stiffness[None, :], total)
+    force = stiffness * joint
+    return joint, compliance * (frame @ force), 0.5 * force @ (local @ force)

@@ -1,0 +1,99 @@
+"""Elastic supports (jaxcable.physics.supports): very stiff supports reproduce rigid ones, a soft axial
+support lowers the sag raise as a series spring in L / EA predicts, spring-supported strings against the
+continuum frequency equation (in and out of the plane) with the first-order damping of end dashpots, and
+bad support values refused before anything is computed.  Gradients with respect to support stiffness are
+checked with the other 3-D gradients (test_spatial)."""
+
+import numpy as np
+import pytest
+from scipy.optimize import brentq
+
+import jaxcable as jc
+from jaxcable.physics.supports import SUPPORT_STIFFNESS_FIELDS
+
+
+def test_very_stiff_supports_reproduce_rigid_ones():
+    """Every support spring at 1e12 N/m or N m/rad (both ends): every family's frequencies and damping
+    ratios within 1e-6 of the rigid supports' (the springs' compliance against the wall joints')."""
+    cable = jc.Cable(axial_stiffness_n=4.4e5, mass_damping_1_s=0.4, bending_damping_n_m2_s=3e-3)
+    stiff = jc.Cable(axial_stiffness_n=4.4e5, mass_damping_1_s=0.4, bending_damping_n_m2_s=3e-3,
+                     **{name: 1e12 for name in SUPPORT_STIFFNESS_FIELDS})
+    rigid, held = (jc.solve_spatial_modes(c, 200.0, 20, count=3, torsion_count=1) for c in (cable, stiff))
+    for family in ("in_plane", "out_of_plane", "torsional"):
+        a, b = getattr(rigid, family), getattr(held, family)
+        np.testing.assert_allclose(np.asarray(b.frequency_hz), np.asarray(a.frequency_hz), rtol=1e-6, err_msg=family)
+        np.testing.assert_allclose(np.asarray(b.damping_ratio), np.asarray(a.damping_ratio), rtol=1e-5, err_msg=family)
+
+
+def test_soft_axial_supports_lower_the_sag_raise_as_a_series_spring():
+    """Irvine's lambda^2 holds the chord's axial compliance L / EA; an axial support spring k at each end
+    adds 1 / k twice.  A cable between two such springs has the first in-plane symmetric frequency of a
+    cable with 1 / EA' = 1 / EA + 2 / (k L) between rigid supports, to 1e-3 (the springs sit along the chord,
+    the wall joints along the sagged cable), while the rigid cable with the original EA lies 10 % higher."""
+    ea, k, span = 4.4e5, 2e5, 3.6
+    soft = jc.Cable(axial_stiffness_n=ea, left_support_x_stiffness_n_m=k, right_support_x_stiffness_n_m=k)
+    series = jc.Cable(axial_stiffness_n=1.0 / (1.0 / ea + 2.0 / (k * span)))
+    f = {name: float(jc.solve_spatial_modes(c, 140.0, 20, count=3, torsion_count=1).in_plane.frequency_hz[0])
+         for name, c in (("soft", soft), ("series", series), ("rigid", jc.Cable(axial_stiffness_n=ea)))}
+    assert f["soft"] == pytest.approx(f["series"], rel=1e-3)
+    assert f["rigid"] > 1.08 * f["soft"]
+
+
+def _string_roots(spring_n_m, tension_n, span_m, count):
+    """Wavenumbers beta [1/m] of a taut string on two end springs k: symmetric modes tan(beta L / 2) =
+    k / (H beta), antisymmetric ones cot(beta L / 2) = -k / (H beta), the lowest ``count``."""
+    def symmetric(b):
+        return np.sin(b * span_m / 2) * tension_n * b - spring_n_m * np.cos(b * span_m / 2)
+
+    def antisymmetric(b):
+        return np.cos(b * span_m / 2) * tension_n * b + spring_n_m * np.sin(b * span_m / 2)
+
+    grid = np.linspace(1e-6, (count + 1) * np.pi / span_m, 4000)
+    roots = []
+    for g in (symmetric, antisymmetric):
+        values = g(grid)
+        roots += [brentq(g, a, b) for a, b, va, vb in zip(grid[:-1], grid[1:], values[:-1], values[1:], strict=True)
+                  if va * vb < 0]
+    return np.sort(roots)[:count]
+
+
+def test_a_spring_supported_string_follows_the_continuum_frequency_equation():
+    """Gravity off, EI ~ 0, n = 80: vertical and lateral end springs of k = 2 H / L make the string's ends
+    move (the lowest mode drops by a third).  In-plane and out-of-plane modes both follow the string-on-
+    springs frequency equation within 2e-3 (the chain's discretisation).  Lateral dashpots c at both
+    ends damp the out-of-plane modes by zeta = c (u(0)^2 + u(L)^2) / (2 omega mu int u^2) to first order
+    (10 % here, the projection's own first-order error), and leave the in-plane ones undamped."""
+    tension, span, n = 140.0, 3.6, 80
+    k, c = 2.0 * tension / span, 0.05
+    cable = jc.Cable(gravity_m_s2=0.0, bending_stiffness_n_m2=1e-6,
+                     left_support_y_stiffness_n_m=k, right_support_y_stiffness_n_m=k,
+                     left_support_z_stiffness_n_m=k, right_support_z_stiffness_n_m=k,
+                     left_support_z_damping_n_s_m=c, right_support_z_damping_n_s_m=c)
+    res = jc.solve_spatial_modes(cable, tension, n, count=3, torsion_count=3)
+    mu = float(cable.mass_per_length_kg_m)
+    beta = _string_roots(k, tension, span, 3)
+    theory = beta * np.sqrt(tension / mu) / (2 * np.pi)
+    np.testing.assert_allclose(np.asarray(res.out_of_plane.frequency_hz), theory, rtol=2e-3)
+    np.testing.assert_allclose(np.asarray(res.in_plane.frequency_hz), theory, rtol=2e-3)
+    assert theory[0] < 0.7 * np.sqrt(tension / mu) / (2 * span)  # the rigid string's fundamental
+    x = np.linspace(0.0, span, 20001)
+    zeta = []
+    for i, b in enumerate(beta):
+        u = np.cos(b * (x - span / 2)) if i % 2 == 0 else np.sin(b * (x - span / 2))
+        omega = b * np.sqrt(tension / mu)
+        zeta.append(c * (u[0] ** 2 + u[-1] ** 2) / (2 * omega * mu * np.trapezoid(u**2, x)))
+    np.testing.assert_allclose(np.asarray(res.out_of_plane.damping_ratio), zeta, rtol=0.1)
+    assert np.all(np.asarray(res.in_plane.damping_ratio) < 1e-9)
+
+
+@pytest.mark.parametrize("field, value", [("left_support_x_stiffness_n_m", -5.0),
+                                          ("right_support_rz_stiffness_n_m_rad", 0.0),
+                                          ("left_support_z_stiffness_n_m", float("nan")),
+                                          ("right_support_y_damping_n_s_m", -1.0)])
+def test_bad_support_values_are_refused_before_computing(tmp_path, cli, no_computation, field, value):
+    with pytest.raises(ValueError, match=f"^{field}="):
+        jc.Cable(**{field: value})
+    path = tmp_path / "bad.cable.toml"
+    path.write_text(f"[cable]\n{field} = {value!r}\n".replace("nan", "nan"))
+    code, _, err = cli("modes", "--tension", "200", "--cable", path, "--model", "3d")
+    assert code == 2 and err.count("\n") == 1 and field in err, err
