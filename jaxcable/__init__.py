@@ -151,6 +151,7 @@ from .physics.stringing import (
     FixedSpan as FixedSpan,
     strung_cable as strung_cable,
 )
+from .physics.supports import SUPPORT_FIELDS as SUPPORT_FIELDS
 from .solvers.blocks import (
     ChainSolver as ChainSolver,
     assemble_block_tridiagonal as assemble_block_tridiagonal,

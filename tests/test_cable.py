@@ -6,6 +6,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+import jaxcable as jc
 from jaxcable import Cable, segment_constants
 
 
@@ -30,7 +31,9 @@ def test_defaults_are_table1_and_derived_quantities():
 def test_all_fields_are_float64_arrays_and_differentiable():
     c = Cable(span_m=3, gravity_m_s2=0)
     leaves = jax.tree_util.tree_leaves(c)
-    assert len(leaves) == len(Cable.__dataclass_fields__) == 15
+    # the support fields left unset (None: rigid, undamped) are not leaves, so they trace nothing
+    assert len(leaves) == len(Cable.__dataclass_fields__) - len(jc.SUPPORT_FIELDS) == 15
+    assert len(jax.tree_util.tree_leaves(Cable(left_support_x_stiffness_n_m=1e5))) == 16
     assert all(leaf.dtype == jnp.float64 for leaf in leaves)
     g = jax.grad(lambda e: segment_constants(Cable(youngs_modulus_pa=e), 10).axial_n_m)(195e9)
     assert float(g) == pytest.approx(2.78e-5 / 0.36, rel=1e-12)

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from conftest import run_cli_subprocess
 
-from jaxcable import Cable
+from jaxcable import SUPPORT_FIELDS, Cable
 from jaxcable.analyses.theory import beam_string_frequencies_hz
 from jaxcable.cli import main
 
@@ -23,7 +23,8 @@ def test_modes_json_schema_and_values(capsys, tmp_path):
     out = json.loads(capsys.readouterr().out)
     assert out["segments"] == 20 and out["gravity"] is True and out["failed"] == 0 and out["warnings"] == []
     record = out["cable"]
-    assert record["name"] == "paper" and set(record["cable"]) == set(Cable.__dataclass_fields__)
+    stated = set(Cable.__dataclass_fields__) - set(SUPPORT_FIELDS)  # rigid supports are left unstated
+    assert record["name"] == "paper" and set(record["cable"]) == stated
     scale = record["load_cell"]["scale"]
     assert 0.9 < scale < 1.1 and record["provenance"]["data"] == "table3 (paper, Table 3)"
     assert [r["tension_n"] for r in out["results"]] == [350.0, 91.4]

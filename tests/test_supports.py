@@ -9,16 +9,35 @@ import pytest
 from scipy.optimize import brentq
 
 import jaxcable as jc
-from jaxcable.physics.supports import SUPPORT_STIFFNESS_FIELDS
+from jaxcable.physics.supports import SUPPORT_DAMPING_FIELDS, SUPPORT_STIFFNESS_FIELDS
+
+N = 40  # every test here: one elastic-support program (all 24 fields given) and one rigid one at this n
+
+
+def supported(**fields):
+    """A Cable with every support field given (rigid: inf, undamped: 0, unless in ``fields``): the same
+    PyTree, so the same compiled program, for every support configuration of this module."""
+    supports = {**{name: np.inf for name in SUPPORT_STIFFNESS_FIELDS}, **{name: 0.0 for name in SUPPORT_DAMPING_FIELDS}}
+    cable = {k: v for k, v in fields.items() if k not in supports}
+    supports.update({k: v for k, v in fields.items() if k in supports})
+    return jc.Cable(**cable, **supports)
+
+
+def modes(cable, tension_n):
+    return jc.solve_spatial_modes(cable, tension_n, N, count=3, torsion_count=1)
 
 
 def test_very_stiff_supports_reproduce_rigid_ones():
     """Every support spring at 1e12 N/m or N m/rad (both ends): every family's frequencies and damping
     ratios within 1e-6 of the rigid supports' (the springs' compliance against the wall joints')."""
     cable = jc.Cable(axial_stiffness_n=4.4e5, mass_damping_1_s=0.4, bending_damping_n_m2_s=3e-3)
-    stiff = jc.Cable(axial_stiffness_n=4.4e5, mass_damping_1_s=0.4, bending_damping_n_m2_s=3e-3,
-                     **{name: 1e12 for name in SUPPORT_STIFFNESS_FIELDS})
-    rigid, held = (jc.solve_spatial_modes(c, 200.0, 20, count=3, torsion_count=1) for c in (cable, stiff))
+    stiff = supported(axial_stiffness_n=4.4e5, mass_damping_1_s=0.4, bending_damping_n_m2_s=3e-3,
+                      **{name: 1e12 for name in SUPPORT_STIFFNESS_FIELDS})
+    rigid, held = modes(cable, 200.0), modes(stiff, 200.0)
+    # inf is rigid too: the elastic program with every support rigid is the rigid model
+    np.testing.assert_allclose(np.asarray(modes(supported(axial_stiffness_n=4.4e5, mass_damping_1_s=0.4,
+                                                          bending_damping_n_m2_s=3e-3), 200.0).in_plane.frequency_hz),
+                               np.asarray(rigid.in_plane.frequency_hz), rtol=1e-12)
     for family in ("in_plane", "out_of_plane", "torsional"):
         a, b = getattr(rigid, family), getattr(held, family)
         np.testing.assert_allclose(np.asarray(b.frequency_hz), np.asarray(a.frequency_hz), rtol=1e-6, err_msg=family)
@@ -31,9 +50,9 @@ def test_soft_axial_supports_lower_the_sag_raise_as_a_series_spring():
     cable with 1 / EA' = 1 / EA + 2 / (k L) between rigid supports, to 1e-3 (the springs sit along the chord,
     the wall joints along the sagged cable), while the rigid cable with the original EA lies 10 % higher."""
     ea, k, span = 4.4e5, 2e5, 3.6
-    soft = jc.Cable(axial_stiffness_n=ea, left_support_x_stiffness_n_m=k, right_support_x_stiffness_n_m=k)
+    soft = supported(axial_stiffness_n=ea, left_support_x_stiffness_n_m=k, right_support_x_stiffness_n_m=k)
     series = jc.Cable(axial_stiffness_n=1.0 / (1.0 / ea + 2.0 / (k * span)))
-    f = {name: float(jc.solve_spatial_modes(c, 140.0, 20, count=3, torsion_count=1).in_plane.frequency_hz[0])
+    f = {name: float(modes(c, 140.0).in_plane.frequency_hz[0])
          for name, c in (("soft", soft), ("series", series), ("rigid", jc.Cable(axial_stiffness_n=ea)))}
     assert f["soft"] == pytest.approx(f["series"], rel=1e-3)
     assert f["rigid"] > 1.08 * f["soft"]
@@ -58,23 +77,24 @@ def _string_roots(spring_n_m, tension_n, span_m, count):
 
 
 def test_a_spring_supported_string_follows_the_continuum_frequency_equation():
-    """Gravity off, EI ~ 0, n = 80: vertical and lateral end springs of k = 2 H / L make the string's ends
+    """Gravity off, EI ~ 0, n = 40: vertical and lateral end springs of k = 2 H / L make the string's ends
     move (the lowest mode drops by a third).  In-plane and out-of-plane modes both follow the string-on-
-    springs frequency equation within 2e-3 (the chain's discretisation).  Lateral dashpots c at both
-    ends damp the out-of-plane modes by zeta = c (u(0)^2 + u(L)^2) / (2 omega mu int u^2) to first order
-    (10 % here, the projection's own first-order error), and leave the in-plane ones undamped."""
-    tension, span, n = 140.0, 3.6, 80
+    springs frequency equation within 3e-3 (the chain's discretisation, ~(k pi)^2 / (24 n^2) for mode k).
+    Lateral dashpots c at both ends damp the out-of-plane modes by zeta = c (u(0)^2 + u(L)^2) /
+    (2 omega mu int u^2) to first order (10 % here, the projection's own first-order error), and leave the
+    in-plane ones undamped."""
+    tension, span = 140.0, 3.6
     k, c = 2.0 * tension / span, 0.05
-    cable = jc.Cable(gravity_m_s2=0.0, bending_stiffness_n_m2=1e-6,
-                     left_support_y_stiffness_n_m=k, right_support_y_stiffness_n_m=k,
-                     left_support_z_stiffness_n_m=k, right_support_z_stiffness_n_m=k,
-                     left_support_z_damping_n_s_m=c, right_support_z_damping_n_s_m=c)
-    res = jc.solve_spatial_modes(cable, tension, n, count=3, torsion_count=3)
+    cable = supported(gravity_m_s2=0.0, bending_stiffness_n_m2=1e-6,
+                      left_support_y_stiffness_n_m=k, right_support_y_stiffness_n_m=k,
+                      left_support_z_stiffness_n_m=k, right_support_z_stiffness_n_m=k,
+                      left_support_z_damping_n_s_m=c, right_support_z_damping_n_s_m=c)
+    res = modes(cable, tension)
     mu = float(cable.mass_per_length_kg_m)
     beta = _string_roots(k, tension, span, 3)
     theory = beta * np.sqrt(tension / mu) / (2 * np.pi)
-    np.testing.assert_allclose(np.asarray(res.out_of_plane.frequency_hz), theory, rtol=2e-3)
-    np.testing.assert_allclose(np.asarray(res.in_plane.frequency_hz), theory, rtol=2e-3)
+    np.testing.assert_allclose(np.asarray(res.out_of_plane.frequency_hz), theory, rtol=3e-3)
+    np.testing.assert_allclose(np.asarray(res.in_plane.frequency_hz), theory, rtol=3e-3)
     assert theory[0] < 0.7 * np.sqrt(tension / mu) / (2 * span)  # the rigid string's fundamental
     x = np.linspace(0.0, span, 20001)
     zeta = []

@@ -93,7 +93,7 @@ def broadcast_cable(cable: Cable, batch: int) -> Cable:
             )
         return value
 
-    names = [f.name for f in cable.__dataclass_fields__.values()]
+    names = [f.name for f in cable.__dataclass_fields__.values() if getattr(cable, f.name) is not None]
     return eqx.tree_at(lambda c: [getattr(c, n) for n in names], cable, [widen(n, getattr(cable, n)) for n in names])
 
 

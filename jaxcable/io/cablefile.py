@@ -30,7 +30,6 @@ import numpy as np
 from ..physics.cable import Cable
 from ..physics.limits import check_plausible
 from ..physics.rig import LoadCell
-from ..physics.supports import SUPPORT_FIELDS
 from .studyfile import Table, check_number
 
 __all__ = ["CableFile", "NAMED_CABLES", "read_cable_file", "cable_file_text", "cable_record", "with_overrides",
@@ -61,15 +60,9 @@ class CableFile:
 
 
 def _cable_fields(cable: Cable) -> dict[str, float]:
-    return {name: float(np.asarray(getattr(cable, name))) for name in Cable.__dataclass_fields__}
-
-
-def _stated_fields(cable: Cable) -> dict[str, float]:
-    """The fields a cable file and the JSON echo state: every cable field, and the support fields that are
-    not at their default (rigid, undamped), so a cable on rigid supports reads as it did before them."""
-    fields = _cable_fields(cable)
-    return {k: v for k, v in fields.items()
-            if k not in SUPPORT_FIELDS or v != Cable.__dataclass_fields__[k].default}
+    """Every set field of ``cable`` (support fields left at None, rigid and undamped, are not stated)."""
+    return {name: float(np.asarray(getattr(cable, name))) for name in Cable.__dataclass_fields__
+            if getattr(cable, name) is not None}
 
 
 def read_cable_file(name_or_path: str | Path) -> CableFile:
@@ -154,7 +147,7 @@ def study_cable(top: Table, study_path: Path | None, replace: str | None = None)
 def cable_record(cable_file: CableFile) -> dict:
     """The JSON form every command echoes: name, source, every cable field, the load cell, provenance."""
     return {"name": cable_file.name, "source": cable_file.source, "description": cable_file.description,
-            "cable": _stated_fields(cable_file.cable),
+            "cable": _cable_fields(cable_file.cable),
             "load_cell": {"scale": float(np.asarray(cable_file.load_cell.scale)),
                           "offset_n": float(np.asarray(cable_file.load_cell.offset_n))},
             "provenance": cable_file.provenance}
@@ -192,7 +185,7 @@ def cable_file_text(cable_file: CableFile) -> str:
              f"format = {_toml_value(FORMAT)}", f"name = {_toml_value(cable_file.name)}"]
     if cable_file.description:
         lines.append(f"description = {_toml_value(cable_file.description)}")
-    lines += ["", "[cable]"] + [f"{k} = {_toml_value(v)}" for k, v in _stated_fields(cable_file.cable).items()]
+    lines += ["", "[cable]"] + [f"{k} = {_toml_value(v)}" for k, v in _cable_fields(cable_file.cable).items()]
     cell = cable_record(cable_file)["load_cell"]
     lines += ["", "[load_cell]"] + [f"{k} = {_toml_value(v)}" for k, v in cell.items()]
     provenance = {k: v for k, v in cable_file.provenance.items() if k in _PROVENANCE and not isinstance(v, dict)}

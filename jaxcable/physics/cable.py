@@ -101,8 +101,9 @@ class Cable(eqx.Module):
         torsional_damping_n_m2_s: likewise for the torsion dampers, c_twist = value / l [N m^2 s].
         left_support_x_stiffness_n_m, ... (`SUPPORT_FIELDS`): the elastic supports of
             `jaxcable.physics.supports`, at each end (left, right) a stiffness for x (along the span), y
-            (up), z (across) [N/m] and rx, ry, rz (rotations about them) [N m/rad], ``inf`` (the default)
-            for a rigid support, and a parallel damper for each [N s/m, N m s/rad], default 0.
+            (up), z (across) [N/m] and rx, ry, rz (rotations about them) [N m/rad] (``inf``: rigid), and a
+            parallel damper for each [N s/m, N m s/rad].  Their default None is a rigid, undamped support
+            and adds nothing to the traced program (the PyTree has no leaf there); a given value is traced.
 
     Damper constants scale like the springs they sit beside (a damper of "modulus" eta gives eta / l),
     so that the damping of the continuum limit does not depend on the segment count.
@@ -123,30 +124,30 @@ class Cable(eqx.Module):
     mass_damping_1_s: jax.Array = eqx.field(converter=_f64, default=0.0)
     torsional_stiffness_n_m2: jax.Array = eqx.field(converter=_f64_or_none, default=None)
     torsional_damping_n_m2_s: jax.Array = eqx.field(converter=_f64, default=0.0)
-    left_support_x_stiffness_n_m: jax.Array = eqx.field(converter=_f64, default=math.inf)
-    left_support_y_stiffness_n_m: jax.Array = eqx.field(converter=_f64, default=math.inf)
-    left_support_z_stiffness_n_m: jax.Array = eqx.field(converter=_f64, default=math.inf)
-    left_support_rx_stiffness_n_m_rad: jax.Array = eqx.field(converter=_f64, default=math.inf)
-    left_support_ry_stiffness_n_m_rad: jax.Array = eqx.field(converter=_f64, default=math.inf)
-    left_support_rz_stiffness_n_m_rad: jax.Array = eqx.field(converter=_f64, default=math.inf)
-    right_support_x_stiffness_n_m: jax.Array = eqx.field(converter=_f64, default=math.inf)
-    right_support_y_stiffness_n_m: jax.Array = eqx.field(converter=_f64, default=math.inf)
-    right_support_z_stiffness_n_m: jax.Array = eqx.field(converter=_f64, default=math.inf)
-    right_support_rx_stiffness_n_m_rad: jax.Array = eqx.field(converter=_f64, default=math.inf)
-    right_support_ry_stiffness_n_m_rad: jax.Array = eqx.field(converter=_f64, default=math.inf)
-    right_support_rz_stiffness_n_m_rad: jax.Array = eqx.field(converter=_f64, default=math.inf)
-    left_support_x_damping_n_s_m: jax.Array = eqx.field(converter=_f64, default=0.0)
-    left_support_y_damping_n_s_m: jax.Array = eqx.field(converter=_f64, default=0.0)
-    left_support_z_damping_n_s_m: jax.Array = eqx.field(converter=_f64, default=0.0)
-    left_support_rx_damping_n_m_s_rad: jax.Array = eqx.field(converter=_f64, default=0.0)
-    left_support_ry_damping_n_m_s_rad: jax.Array = eqx.field(converter=_f64, default=0.0)
-    left_support_rz_damping_n_m_s_rad: jax.Array = eqx.field(converter=_f64, default=0.0)
-    right_support_x_damping_n_s_m: jax.Array = eqx.field(converter=_f64, default=0.0)
-    right_support_y_damping_n_s_m: jax.Array = eqx.field(converter=_f64, default=0.0)
-    right_support_z_damping_n_s_m: jax.Array = eqx.field(converter=_f64, default=0.0)
-    right_support_rx_damping_n_m_s_rad: jax.Array = eqx.field(converter=_f64, default=0.0)
-    right_support_ry_damping_n_m_s_rad: jax.Array = eqx.field(converter=_f64, default=0.0)
-    right_support_rz_damping_n_m_s_rad: jax.Array = eqx.field(converter=_f64, default=0.0)
+    left_support_x_stiffness_n_m: jax.Array = eqx.field(converter=_f64_or_none, default=None)
+    left_support_y_stiffness_n_m: jax.Array = eqx.field(converter=_f64_or_none, default=None)
+    left_support_z_stiffness_n_m: jax.Array = eqx.field(converter=_f64_or_none, default=None)
+    left_support_rx_stiffness_n_m_rad: jax.Array = eqx.field(converter=_f64_or_none, default=None)
+    left_support_ry_stiffness_n_m_rad: jax.Array = eqx.field(converter=_f64_or_none, default=None)
+    left_support_rz_stiffness_n_m_rad: jax.Array = eqx.field(converter=_f64_or_none, default=None)
+    right_support_x_stiffness_n_m: jax.Array = eqx.field(converter=_f64_or_none, default=None)
+    right_support_y_stiffness_n_m: jax.Array = eqx.field(converter=_f64_or_none, default=None)
+    right_support_z_stiffness_n_m: jax.Array = eqx.field(converter=_f64_or_none, default=None)
+    right_support_rx_stiffness_n_m_rad: jax.Array = eqx.field(converter=_f64_or_none, default=None)
+    right_support_ry_stiffness_n_m_rad: jax.Array = eqx.field(converter=_f64_or_none, default=None)
+    right_support_rz_stiffness_n_m_rad: jax.Array = eqx.field(converter=_f64_or_none, default=None)
+    left_support_x_damping_n_s_m: jax.Array = eqx.field(converter=_f64_or_none, default=None)
+    left_support_y_damping_n_s_m: jax.Array = eqx.field(converter=_f64_or_none, default=None)
+    left_support_z_damping_n_s_m: jax.Array = eqx.field(converter=_f64_or_none, default=None)
+    left_support_rx_damping_n_m_s_rad: jax.Array = eqx.field(converter=_f64_or_none, default=None)
+    left_support_ry_damping_n_m_s_rad: jax.Array = eqx.field(converter=_f64_or_none, default=None)
+    left_support_rz_damping_n_m_s_rad: jax.Array = eqx.field(converter=_f64_or_none, default=None)
+    right_support_x_damping_n_s_m: jax.Array = eqx.field(converter=_f64_or_none, default=None)
+    right_support_y_damping_n_s_m: jax.Array = eqx.field(converter=_f64_or_none, default=None)
+    right_support_z_damping_n_s_m: jax.Array = eqx.field(converter=_f64_or_none, default=None)
+    right_support_rx_damping_n_m_s_rad: jax.Array = eqx.field(converter=_f64_or_none, default=None)
+    right_support_ry_damping_n_m_s_rad: jax.Array = eqx.field(converter=_f64_or_none, default=None)
+    right_support_rz_damping_n_m_s_rad: jax.Array = eqx.field(converter=_f64_or_none, default=None)
 
     def __post_init__(self):
         # Defaults that depend on other fields are filled in here, so the PyTree always holds arrays.
@@ -193,7 +194,7 @@ class Cable(eqx.Module):
         positive, non_negative, rigid = POSITIVE_FIELDS, NON_NEGATIVE_FIELDS, POSITIVE_OR_INFINITE_FIELDS
         for name in positive + non_negative + rigid:
             value = getattr(self, name)
-            if isinstance(value, jax.core.Tracer):
+            if value is None or isinstance(value, jax.core.Tracer):  # None: a support left rigid
                 continue
             arr = np.asarray(value)
             if name in rigid:

@@ -175,27 +175,30 @@ def joint_deflections(q, stretch_m, cable: Cable, disc: Discretisation, supports
     axial = c * delta[:, 0] + s * delta[:, 1]
     shear = -s * delta[:, 0] + c * delta[:, 1]
     bend = theta_right - theta_left
-    # the wall joints in series with the elastic supports (exact: the massless support node eliminated)
+    # the wall joints in series with the elastic supports (exact: the massless support node eliminated);
+    # a support left unset (None) traces nothing here
     seg = segment_constants(cable, n)
     translational, torsional = joint_weights(disc)
-    nodes, turns, energy = [], [], 0.0
-    for end, j_wall in zip(ENDS, (0, n), strict=True):
-        cw, sw = c[j_wall], s[j_wall]
-        frame_axes = jnp.stack([jnp.stack([cw, -sw]), jnp.stack([sw, cw])])
-        stiffness = translational[j_wall] * jnp.stack([seg.axial_n_m, seg.shear_n_m])
-        joint, node, e_t = series_deflection(jnp.stack([axial[j_wall], shear[j_wall]]), stiffness,
-                                             support_compliance(cable, end, ("x", "y")), frame_axes)
-        k_bend = (torsional[j_wall] * seg.bending_n_m)[None]
-        turn, node_turn, e_r = series_deflection(bend[j_wall][None], k_bend,
-                                                 support_compliance(cable, end, ("rz",)), jnp.eye(1))
-        axial, shear = axial.at[j_wall].set(joint[0]), shear.at[j_wall].set(joint[1])
-        bend = bend.at[j_wall].set(turn[0])
-        # the right support node moves opposite to the joint's right-minus-left convention
-        sign = 1.0 if end == "left" else -1.0
-        nodes.append(sign * node)
-        turns.append(sign * node_turn[0])
-        energy = energy + e_t + e_r
-    return JointDeflections(axial, shear, bend, jnp.stack(nodes), jnp.stack(turns), energy)
+    nodes, turns, energy = jnp.zeros((2, 2)), jnp.zeros(2), 0.0
+    for side, (end, j_wall) in enumerate(zip(ENDS, (0, n), strict=True)):
+        at_wall = j == j_wall
+        sign = 1.0 if end == "left" else -1.0  # the right node moves opposite to right-minus-left
+        compliance = support_compliance(cable, end, ("x", "y"))
+        if compliance is not None:
+            cw, sw = c[j_wall], s[j_wall]
+            frame_axes = jnp.stack([jnp.stack([cw, -sw]), jnp.stack([sw, cw])])
+            stiffness = translational[j_wall] * jnp.stack([seg.axial_n_m, seg.shear_n_m])
+            joint, node, e_t = series_deflection(jnp.stack([axial[j_wall], shear[j_wall]]), stiffness, compliance,
+                                                 frame_axes)
+            axial, shear = jnp.where(at_wall, joint[0], axial), jnp.where(at_wall, joint[1], shear)
+            nodes, energy = nodes.at[side].set(sign * node), energy + e_t
+        compliance = support_compliance(cable, end, ("rz",))
+        if compliance is not None:
+            k_bend = (torsional[j_wall] * seg.bending_n_m)[None]
+            turn, node_turn, e_r = series_deflection(bend[j_wall][None], k_bend, compliance, jnp.eye(1))
+            bend = jnp.where(at_wall, turn[0], bend)
+            turns, energy = turns.at[side].set(sign * node_turn[0]), energy + e_r
+    return JointDeflections(axial, shear, bend, nodes, turns, energy)
 
 
 def _joint_energy(defl: JointDeflections, k_axial, k_shear, k_bend, disc: Discretisation):
@@ -208,9 +211,13 @@ def _joint_energy(defl: JointDeflections, k_axial, k_shear, k_bend, disc: Discre
 
 def _support_damping(rates: JointDeflections, cable: Cable):
     """Dissipation [W] of the support dampers at the support nodes' rates (`JointDeflections` of rates)."""
-    return 0.5 * sum(jnp.sum(support_damping(cable, end, ("x", "y")) * rates.support_m[i] ** 2)
-                     + support_damping(cable, end, ("rz",))[0] * rates.support_rad[i] ** 2
-                     for i, end in enumerate(ENDS))
+    total = 0.0
+    for i, end in enumerate(ENDS):
+        for damping, rate in ((support_damping(cable, end, ("x", "y")), rates.support_m[i]),
+                              (support_damping(cable, end, ("rz",)), rates.support_rad[i][None])):
+            if damping is not None:
+                total = total + 0.5 * jnp.sum(damping * rate**2)
+    return total
 
 
 def spring_energies(defl: JointDeflections, cable: Cable, disc: Discretisation) -> jax.Array:

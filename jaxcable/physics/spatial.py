@@ -115,27 +115,31 @@ def spatial_deflections(state, stretch_m, cable: Cable, disc: Discretisation):
     frame = jnp.where(at_right_wall, q_left, q_right)
     translation = _rotate(_conjugate(frame), right - left)
     rotation = rotation_vector(_multiply(_conjugate(q_left), q_right))
-    # the wall joints in series with the elastic supports (the massless support node eliminated exactly)
+    # the wall joints in series with the elastic supports (the massless support node eliminated exactly);
+    # a support left unset (None) traces nothing here
     seg = segment_constants(cable, n)
     translational, bending_weight = joint_weights(disc)
     eye = jnp.eye(3)
-    nodes, turns, energy = [], [], 0.0
-    for end, j_wall in zip(ENDS, (0, n), strict=True):
-        axes = _rotate(jnp.broadcast_to(frame[j_wall], (3, 4)), eye).T  # joint frame axes as columns
-        rotation_axes = _rotate(jnp.broadcast_to(q_left[j_wall], (3, 4)), eye).T
-        k_translation = translational[j_wall] * jnp.stack([seg.axial_n_m, seg.shear_n_m, seg.shear_n_m])
-        k_rotation = jnp.stack([translational[j_wall] * cable.torsional_stiffness_n_m2 / seg.length_m,
-                                bending_weight[j_wall] * seg.bending_n_m, bending_weight[j_wall] * seg.bending_n_m])
-        joint, node, e_t = series_deflection(translation[j_wall], k_translation,
-                                             support_compliance(cable, end, TRANSLATIONS), axes)
-        turn, node_turn, e_r = series_deflection(rotation[j_wall], k_rotation,
-                                                 support_compliance(cable, end, ROTATIONS), rotation_axes)
-        translation, rotation = translation.at[j_wall].set(joint), rotation.at[j_wall].set(turn)
+    nodes, turns, energy = jnp.zeros((2, 3)), jnp.zeros((2, 3)), 0.0
+    for side, (end, j_wall) in enumerate(zip(ENDS, (0, n), strict=True)):
+        at_wall = (j == j_wall)[:, None]
         sign = 1.0 if end == "left" else -1.0  # the right node moves opposite to right-minus-left
-        nodes.append(sign * node)
-        turns.append(sign * node_turn)
-        energy = energy + e_t + e_r
-    return translation, rotation, (jnp.stack(nodes), jnp.stack(turns), energy)
+        compliance = support_compliance(cable, end, TRANSLATIONS)
+        if compliance is not None:
+            axes = _rotate(jnp.broadcast_to(frame[j_wall], (3, 4)), eye).T  # joint frame axes as columns
+            k_translation = translational[j_wall] * jnp.stack([seg.axial_n_m, seg.shear_n_m, seg.shear_n_m])
+            joint, node, e_t = series_deflection(translation[j_wall], k_translation, compliance, axes)
+            translation = jnp.where(at_wall, joint[None], translation)
+            nodes, energy = nodes.at[side].set(sign * node), energy + e_t
+        compliance = support_compliance(cable, end, ROTATIONS)
+        if compliance is not None:
+            axes = _rotate(jnp.broadcast_to(q_left[j_wall], (3, 4)), eye).T
+            k_rotation = jnp.stack([translational[j_wall] * cable.torsional_stiffness_n_m2 / seg.length_m,
+                                    bending_weight[j_wall] * seg.bending_n_m, bending_weight[j_wall] * seg.bending_n_m])
+            turn, node_turn, e_r = series_deflection(rotation[j_wall], k_rotation, compliance, axes)
+            rotation = jnp.where(at_wall, turn[None], rotation)
+            turns, energy = turns.at[side].set(sign * node_turn), energy + e_r
+    return translation, rotation, (nodes, turns, energy)
 
 
 def _joint_sum(translation, rotation, axial, shear, bending, twist, disc: Discretisation):
@@ -168,9 +172,11 @@ def spatial_dissipation(state, rates, stretch_m, cable: Cable, disc: Discretisat
                                                          (state,), (rates,))
     joints = _joint_sum(translation, rotation, seg.axial_damping_n_s_m, seg.shear_damping_n_s_m,
                         seg.bending_damping_n_m_s, cable.torsional_damping_n_m2_s / seg.length_m, disc)
-    joints = joints + 0.5 * sum(jnp.sum(support_damping(cable, end, TRANSLATIONS) * node[i] ** 2)
-                                + jnp.sum(support_damping(cable, end, ROTATIONS) * turn[i] ** 2)
-                                for i, end in enumerate(ENDS))
+    for i, end in enumerate(ENDS):
+        for damping, rate in ((support_damping(cable, end, TRANSLATIONS), node[i]),
+                              (support_damping(cable, end, ROTATIONS), turn[i])):
+            if damping is not None:
+                joints = joints + 0.5 * jnp.sum(damping * rate**2)
     velocity = jnp.where(segment_mask(disc)[:, None], rates[0], 0.0)
     return joints + 0.5 * cable.mass_damping_1_s * seg.mass_kg * jnp.sum(velocity**2)
 

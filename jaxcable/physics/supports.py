@@ -4,8 +4,8 @@ Each end of the cable is held by a support with three translational springs (x a
 across; stiffness [N/m]) and three rotational ones (rx about the span axis -- the twist --, ry about the
 vertical, rz about the lateral axis -- in-plane bending; [N m/rad]), each with a parallel damper
 ([N s/m], [N m s/rad]).  They are `Cable` fields (`SUPPORT_FIELDS`: ``left_support_x_stiffness_n_m``, ...),
-traced like every other parameter, so they can be swept, sampled and calibrated.  Their default is
-``inf``: a rigid support, which reproduces the rigid model exactly.
+traced like every other parameter, so they can be swept, sampled and calibrated.  Their default, None, is
+a rigid, undamped support that adds nothing to the traced program; ``inf`` is rigid too, traced.
 
 The support node is massless, so it sits where the springs on its two sides balance: the wall joint's
 springs (stiffness ``K``, diagonal in the joint frame) in series with the support's (compliance ``C``,
@@ -50,15 +50,23 @@ SUPPORT_DAMPING_FIELDS = tuple(_damping_name(e, d) for e in ENDS for d in TRANSL
 SUPPORT_FIELDS = SUPPORT_STIFFNESS_FIELDS + SUPPORT_DAMPING_FIELDS
 
 
-def support_compliance(cable, end: str, dofs) -> jnp.ndarray:
+def support_compliance(cable, end: str, dofs):
     """Compliances ``(len(dofs),)`` [m/N or rad/(N m)] of the ``end`` support in ``dofs``: 1 / stiffness,
-    0 for a rigid (infinite) one."""
-    return jnp.stack([1.0 / getattr(cable, _stiffness_name(end, d)) for d in dofs])
+    0 for a rigid (infinite or unset) one; None when every one of them is unset (nothing to condense: the
+    traced program is the rigid one)."""
+    values = [getattr(cable, _stiffness_name(end, d)) for d in dofs]
+    if all(v is None for v in values):
+        return None
+    return jnp.stack([jnp.zeros(()) if v is None else 1.0 / v for v in values])
 
 
-def support_damping(cable, end: str, dofs) -> jnp.ndarray:
-    """Damper constants ``(len(dofs),)`` [N s/m or N m s/rad] of the ``end`` support in ``dofs``."""
-    return jnp.stack([getattr(cable, _damping_name(end, d)) for d in dofs])
+def support_damping(cable, end: str, dofs):
+    """Damper constants ``(len(dofs),)`` [N s/m or N m s/rad] of the ``end`` support in ``dofs`` (0 where
+    unset); None when none is set."""
+    values = [getattr(cable, _damping_name(end, d)) for d in dofs]
+    if all(v is None for v in values):
+        return None
+    return jnp.stack([jnp.zeros(()) if v is None else v for v in values])
 
 
 def series_deflection(total, stiffness, compliance, frame):
@@ -68,8 +76,28 @@ def series_deflection(total, stiffness, compliance, frame):
     wall joint's springs there; ``compliance (k,)``: the support's, in the inertial frame; ``frame (k, k)``:
     the joint frame's axes as columns in the inertial frame.  Returns ``(joint (k,), support (k,),
     support_energy)``: the joint's deflection, the support node's displacement in the inertial frame and
-    the support springs' energy [J]."""
+    the support springs' energy [J].  ``compliance=None`` (no support spring set): the rigid wall joint,
+    ``(total, 0, 0)``, with nothing traced."""
+    if compliance is None:
+        return total, jnp.zeros_like(total), 0.0
     local = frame.T @ (compliance[:, None] * frame)  # C in the joint frame
-    joint = jnp.linalg.solve(jnp.eye(total.shape[0]) + local * stiffness[None, :], total)
+    joint = _solve_small(jnp.eye(total.shape[0]) + local * stiffness[None, :], total)
     force = stiffness * joint
     return joint, compliance * (frame @ force), 0.5 * force @ (local @ force)
+
+
+def _solve_small(matrix, rhs):
+    """``matrix^-1 rhs`` for a 1 x 1, 2 x 2 or 3 x 3 system by Cramer's rule: elementwise arithmetic,
+    which compiles and differentiates (inside Hessians, vmap and forward-mode Jacobians) far more cheaply
+    than a LAPACK call; these systems are ``I + C K`` with ``C K`` >= 0, well conditioned."""
+    size = rhs.shape[0]
+    if size == 1:
+        return rhs / matrix[0, 0]
+    if size == 2:
+        (a, b), (c, d) = matrix[0], matrix[1]
+        return jnp.stack([d * rhs[0] - b * rhs[1], a * rhs[1] - c * rhs[0]]) / (a * d - b * c)
+    columns = [matrix[:, i] for i in range(3)]
+    det = jnp.dot(columns[0], jnp.cross(columns[1], columns[2]))
+    replaced = [jnp.dot(rhs, jnp.cross(columns[1], columns[2])), jnp.dot(columns[0], jnp.cross(rhs, columns[2])),
+                jnp.dot(columns[0], jnp.cross(columns[1], rhs))]
+    return jnp.stack(replaced) / det
