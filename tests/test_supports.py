@@ -117,3 +117,9 @@ def test_bad_support_values_are_refused_before_computing(tmp_path, cli, no_compu
     path.write_text(f"[cable]\n{field} = {value!r}\n".replace("nan", "nan"))
     code, _, err = cli("modes", "--tension", "200", "--cable", path, "--model", "3d")
     assert code == 2 and err.count("\n") == 1 and field in err, err
+
+
+def test_a_gradient_with_respect_to_an_unset_support_field_says_so():
+    with pytest.raises(ValueError, match="gradients='left_support_x_stiffness_n_m' is invalid: the cable leaves it"):
+        jc.sweep(jc.Cable(), 300.0, 8, count=2, gradients=("left_support_x_stiffness_n_m",))
+    # (with a value given, the gradient is what test_spatial checks against finite differences)

@@ -72,6 +72,10 @@ class GradientProblem(eqx.Module):
     def __call__(self, cable: Cable, tension_n, segment_count):
         disc = discretise(segment_count, size=self.size, end_condition=self.end_condition)
         fields = [p for p in self.parameters if p != "tension_n"]
+        unset = [f for f in fields if getattr(cable, f) is None]
+        if unset:  # a support field left at None (rigid) is no parameter of the program
+            raise ValueError(f"gradients={unset[0]!r} is invalid: the cable leaves it unset (a rigid support); "
+                             "give it a value (inf is rigid) to differentiate with respect to it")
 
         def frequencies(values):
             named = dict(zip(self.parameters, values, strict=True))
