@@ -145,6 +145,7 @@ def test_the_o_n_searches_find_the_lowest_dense_eigenpairs_of_each_family(torsio
         assert torsional[0] < transverse[-1]
 
 
+@pytest.mark.slow  # 41 s of compiling; the 3-D calibration and the batching engine's tests share its paths
 def test_a_3d_sweep_equals_single_calls_and_flags_a_failing_element():
     """`spatial_sweep` over three tensions and two segment counts (one program, padded to 24 segments)
     equals `solve_spatial_modes` at n = 12 (unpadded) to 1e-9 in every family; the same batch given to
