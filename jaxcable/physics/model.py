@@ -36,7 +36,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .cable import Cable, SegmentConstants, require_float64, segment_constants
-from .supports import ENDS, series_deflection, support_compliance, support_damping
+from .supports import condense_walls, support_dissipation
 
 __all__ = [
     "Discretisation",
@@ -179,25 +179,18 @@ def joint_deflections(q, stretch_m, cable: Cable, disc: Discretisation, supports
     # a support left unset (None) traces nothing here
     seg = segment_constants(cable, n)
     translational, torsional = joint_weights(disc)
-    nodes, turns, energy = jnp.zeros((2, 2)), jnp.zeros(2), 0.0
-    for side, (end, j_wall) in enumerate(zip(ENDS, (0, n), strict=True)):
-        at_wall = j == j_wall
-        sign = 1.0 if end == "left" else -1.0  # the right node moves opposite to right-minus-left
-        compliance = support_compliance(cable, end, ("x", "y"))
-        if compliance is not None:
-            cw, sw = c[j_wall], s[j_wall]
-            frame_axes = jnp.stack([jnp.stack([cw, -sw]), jnp.stack([sw, cw])])
-            stiffness = translational[j_wall] * jnp.stack([seg.axial_n_m, seg.shear_n_m])
-            joint, node, e_t = series_deflection(jnp.stack([axial[j_wall], shear[j_wall]]), stiffness, compliance,
-                                                 frame_axes)
-            axial, shear = jnp.where(at_wall, joint[0], axial), jnp.where(at_wall, joint[1], shear)
-            nodes, energy = nodes.at[side].set(sign * node), energy + e_t
-        compliance = support_compliance(cable, end, ("rz",))
-        if compliance is not None:
-            k_bend = (torsional[j_wall] * seg.bending_n_m)[None]
-            turn, node_turn, e_r = series_deflection(bend[j_wall][None], k_bend, compliance, jnp.eye(1))
-            bend = jnp.where(at_wall, turn[0], bend)
-            turns, energy = turns.at[side].set(sign * node_turn[0]), energy + e_r
+    walls = (0, n)
+
+    def rotation_2d(j_wall):
+        return jnp.stack([jnp.stack([c[j_wall], -s[j_wall]]), jnp.stack([s[j_wall], c[j_wall]])])
+
+    translation, nodes, e_t = condense_walls(
+        cable, ("x", "y"), jnp.stack([axial, shear], axis=1), walls,
+        lambda j_wall: translational[j_wall] * jnp.stack([seg.axial_n_m, seg.shear_n_m]), rotation_2d)
+    turned, turns, e_r = condense_walls(cable, ("rz",), bend[:, None], walls,
+                                        lambda j_wall: (torsional[j_wall] * seg.bending_n_m)[None],
+                                        lambda j_wall: jnp.eye(1))
+    axial, shear, bend, turns, energy = translation[:, 0], translation[:, 1], turned[:, 0], turns[:, 0], e_t + e_r
     return JointDeflections(axial, shear, bend, nodes, turns, energy)
 
 
@@ -211,13 +204,8 @@ def _joint_energy(defl: JointDeflections, k_axial, k_shear, k_bend, disc: Discre
 
 def _support_damping(rates: JointDeflections, cable: Cable):
     """Dissipation [W] of the support dampers at the support nodes' rates (`JointDeflections` of rates)."""
-    total = 0.0
-    for i, end in enumerate(ENDS):
-        for damping, rate in ((support_damping(cable, end, ("x", "y")), rates.support_m[i]),
-                              (support_damping(cable, end, ("rz",)), rates.support_rad[i][None])):
-            if damping is not None:
-                total = total + 0.5 * jnp.sum(damping * rate**2)
-    return total
+    return support_dissipation(cable, ("x", "y"), rates.support_m) + support_dissipation(cable, ("rz",),
+                                                                                         rates.support_rad[:, None])
 
 
 def spring_energies(defl: JointDeflections, cable: Cable, disc: Discretisation) -> jax.Array:

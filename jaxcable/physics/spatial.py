@@ -34,7 +34,7 @@ import jax.numpy as jnp
 
 from .cable import Cable, segment_constants
 from .model import Discretisation, anchors, joint_weights, segment_mask
-from .supports import ENDS, ROTATIONS, TRANSLATIONS, series_deflection, support_compliance, support_damping
+from .supports import ROTATIONS, TRANSLATIONS, condense_walls, support_dissipation
 
 __all__ = ["spatial_energy", "spatial_dissipation", "spatial_deflections", "out_of_plane_mass", "embed_planar",
            "orientations", "rotation_vector"]
@@ -119,26 +119,21 @@ def spatial_deflections(state, stretch_m, cable: Cable, disc: Discretisation):
     # a support left unset (None) traces nothing here
     seg = segment_constants(cable, n)
     translational, bending_weight = joint_weights(disc)
-    eye = jnp.eye(3)
-    nodes, turns, energy = jnp.zeros((2, 3)), jnp.zeros((2, 3)), 0.0
-    for side, (end, j_wall) in enumerate(zip(ENDS, (0, n), strict=True)):
-        at_wall = (j == j_wall)[:, None]
-        sign = 1.0 if end == "left" else -1.0  # the right node moves opposite to right-minus-left
-        compliance = support_compliance(cable, end, TRANSLATIONS)
-        if compliance is not None:
-            axes = _rotate(jnp.broadcast_to(frame[j_wall], (3, 4)), eye).T  # joint frame axes as columns
-            k_translation = translational[j_wall] * jnp.stack([seg.axial_n_m, seg.shear_n_m, seg.shear_n_m])
-            joint, node, e_t = series_deflection(translation[j_wall], k_translation, compliance, axes)
-            translation = jnp.where(at_wall, joint[None], translation)
-            nodes, energy = nodes.at[side].set(sign * node), energy + e_t
-        compliance = support_compliance(cable, end, ROTATIONS)
-        if compliance is not None:
-            axes = _rotate(jnp.broadcast_to(q_left[j_wall], (3, 4)), eye).T
-            k_rotation = jnp.stack([translational[j_wall] * cable.torsional_stiffness_n_m2 / seg.length_m,
-                                    bending_weight[j_wall] * seg.bending_n_m, bending_weight[j_wall] * seg.bending_n_m])
-            turn, node_turn, e_r = series_deflection(rotation[j_wall], k_rotation, compliance, axes)
-            rotation = jnp.where(at_wall, turn[None], rotation)
-            turns, energy = turns.at[side].set(sign * node_turn), energy + e_r
+    walls, eye = (0, n), jnp.eye(3)
+
+    def axes(quaternion):  # a frame's axes as columns in the inertial frame
+        return _rotate(jnp.broadcast_to(quaternion, (3, 4)), eye).T
+
+    translation, nodes, e_t = condense_walls(
+        cable, TRANSLATIONS, translation, walls,
+        lambda j_wall: translational[j_wall] * jnp.stack([seg.axial_n_m, seg.shear_n_m, seg.shear_n_m]),
+        lambda j_wall: axes(frame[j_wall]))
+    rotation, turns, e_r = condense_walls(
+        cable, ROTATIONS, rotation, walls,
+        lambda j_wall: jnp.stack([translational[j_wall] * cable.torsional_stiffness_n_m2 / seg.length_m,
+                                  bending_weight[j_wall] * seg.bending_n_m, bending_weight[j_wall] * seg.bending_n_m]),
+        lambda j_wall: axes(q_left[j_wall]))
+    energy = e_t + e_r
     return translation, rotation, (nodes, turns, energy)
 
 
@@ -172,11 +167,7 @@ def spatial_dissipation(state, rates, stretch_m, cable: Cable, disc: Discretisat
                                                          (state,), (rates,))
     joints = _joint_sum(translation, rotation, seg.axial_damping_n_s_m, seg.shear_damping_n_s_m,
                         seg.bending_damping_n_m_s, cable.torsional_damping_n_m2_s / seg.length_m, disc)
-    for i, end in enumerate(ENDS):
-        for damping, rate in ((support_damping(cable, end, TRANSLATIONS), node[i]),
-                              (support_damping(cable, end, ROTATIONS), turn[i])):
-            if damping is not None:
-                joints = joints + 0.5 * jnp.sum(damping * rate**2)
+    joints = joints + support_dissipation(cable, TRANSLATIONS, node) + support_dissipation(cable, ROTATIONS, turn)
     velocity = jnp.where(segment_mask(disc)[:, None], rates[0], 0.0)
     return joints + 0.5 * cable.mass_damping_1_s * seg.mass_kg * jnp.sum(velocity**2)
 

@@ -29,7 +29,8 @@ from __future__ import annotations
 import jax.numpy as jnp
 
 __all__ = ["SUPPORT_FIELDS", "SUPPORT_STIFFNESS_FIELDS", "SUPPORT_DAMPING_FIELDS", "ENDS", "TRANSLATIONS",
-           "ROTATIONS", "support_compliance", "support_damping", "series_deflection"]
+           "ROTATIONS", "support_compliance", "support_damping", "series_deflection", "condense_walls",
+           "support_dissipation"]
 
 ENDS = ("left", "right")
 TRANSLATIONS = ("x", "y", "z")
@@ -44,7 +45,8 @@ def _damping_name(end: str, dof: str) -> str:
     return f"{end}_support_{dof}_damping_" + ("n_s_m" if dof in TRANSLATIONS else "n_m_s_rad")
 
 
-#: The `Cable` fields of the supports: stiffnesses (positive, ``inf`` = rigid, the default) and dampers (>= 0).
+#: The `Cable` fields of the supports: stiffnesses (positive, ``inf`` = rigid) and dampers (>= 0); None
+#: (the default) leaves one rigid and undamped.
 SUPPORT_STIFFNESS_FIELDS = tuple(_stiffness_name(e, d) for e in ENDS for d in TRANSLATIONS + ROTATIONS)
 SUPPORT_DAMPING_FIELDS = tuple(_damping_name(e, d) for e in ENDS for d in TRANSLATIONS + ROTATIONS)
 SUPPORT_FIELDS = SUPPORT_STIFFNESS_FIELDS + SUPPORT_DAMPING_FIELDS
@@ -84,6 +86,40 @@ def series_deflection(total, stiffness, compliance, frame):
     joint = _solve_small(jnp.eye(total.shape[0]) + local * stiffness[None, :], total)
     force = stiffness * joint
     return joint, compliance * (frame @ force), 0.5 * force @ (local @ force)
+
+
+def condense_walls(cable, dofs, deflection, walls, wall_stiffness, wall_frame):
+    """The two wall joints of ``deflection (size + 1, k)`` (the joints' deflections in components ``dofs``)
+    in series with the supports' springs in ``dofs``, by `series_deflection`.
+
+    ``walls = (0, n)``: the wall joints' indices; ``wall_stiffness(j) (k,)`` and ``wall_frame(j) (k, k)``:
+    the wall joint's springs and its frame's axes (see `series_deflection`), called only for an end whose
+    support sets a spring in ``dofs`` (an unset end traces nothing).  Returns ``(deflection, nodes (2, k),
+    energy)``: the deflections with the walls' shares, the left and right support nodes' displacement in
+    the inertial frame and the support springs' energy [J]."""
+    j = jnp.arange(deflection.shape[0])
+    nodes, energy = jnp.zeros((2, len(dofs))), 0.0
+    for side, (end, j_wall) in enumerate(zip(ENDS, walls, strict=True)):
+        compliance = support_compliance(cable, end, dofs)
+        if compliance is None:
+            continue
+        joint, node, e = series_deflection(deflection[j_wall], wall_stiffness(j_wall), compliance,
+                                           wall_frame(j_wall))
+        deflection = jnp.where((j == j_wall)[:, None], joint[None], deflection)
+        sign = 1.0 if end == "left" else -1.0  # the right node moves opposite to right-minus-left
+        nodes, energy = nodes.at[side].set(sign * node), energy + e
+    return deflection, nodes, energy
+
+
+def support_dissipation(cable, dofs, node_rates):
+    """Dissipation [W] of the supports' dampers in ``dofs`` at the left and right nodes' rates
+    ``node_rates (2, k)`` (0 where no damper is set)."""
+    total = 0.0
+    for side, end in enumerate(ENDS):
+        damping = support_damping(cable, end, dofs)
+        if damping is not None:
+            total = total + 0.5 * jnp.sum(damping * node_rates[side] ** 2)
+    return total
 
 
 def _solve_small(matrix, rhs):
