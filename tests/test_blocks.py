@@ -10,18 +10,18 @@ import pytest
 import jaxcable as jc
 
 
-def _random_blocks(n, rng, dtype=float, symmetric=False):
-    """A diagonally dominant block-tridiagonal matrix of n blocks of 3 (dense numpy)."""
-    dense = np.zeros((3 * n, 3 * n), dtype)
+def _random_blocks(n, rng, dtype=float, symmetric=False, b=3):
+    """A diagonally dominant block-tridiagonal matrix of n blocks of b (dense numpy)."""
+    dense = np.zeros((b * n, b * n), dtype)
     for i in range(n):
         for j in range(max(0, i - 1), min(n, i + 2)):
-            block = rng.normal(size=(3, 3))
+            block = rng.normal(size=(b, b))
             if np.issubdtype(dtype, np.complexfloating):
-                block = block + 1j * rng.normal(size=(3, 3))
-            dense[3 * i : 3 * i + 3, 3 * j : 3 * j + 3] = block
+                block = block + 1j * rng.normal(size=(b, b))
+            dense[b * i : b * i + b, b * j : b * j + b] = block
     if symmetric:
         dense = dense + dense.T
-    return dense + 8.0 * np.eye(3 * n)
+    return dense + 4.0 * b * np.eye(b * n)
 
 
 @pytest.mark.parametrize("dtype", [float, complex])
@@ -52,6 +52,22 @@ def test_probing_recovers_every_block():
     x = rng.normal(size=(n, 3))
     assert np.allclose(np.asarray(jc.block_matvec(probed, jnp.asarray(x))).reshape(-1),
                        np.asarray(dense) @ x.reshape(-1), rtol=1e-14, atol=1e-13)
+
+
+def test_six_wide_blocks_probe_and_solve():
+    """The 3-D chain's blocks of 6: 18 products recover every block exactly, and `ChainSolver` (pivoted LU
+    of each 6 x 6 pivot) solves a non-symmetric system to 1e-12 of the dense solve."""
+    rng = np.random.default_rng(3)
+    n, b = 7, 6
+    dense = jnp.asarray(_random_blocks(n, rng, b=b))
+    matvec = lambda v: (dense @ v.reshape(-1)).reshape(n, b)  # noqa: E731
+    probed = jc.probe_block_tridiagonal(matvec, n, block=b)
+    assert np.array_equal(np.asarray(jc.assemble_block_tridiagonal(probed)), np.asarray(dense))
+    rhs = jnp.asarray(rng.normal(size=(n, b)))
+    operator = lx.FunctionLinearOperator(matvec, jax.ShapeDtypeStruct((n, b), jnp.float64))
+    x = np.asarray(lx.linear_solve(operator, rhs, jc.ChainSolver()).value).reshape(-1)
+    exact = np.linalg.solve(np.asarray(dense), np.asarray(rhs).reshape(-1))
+    assert np.max(np.abs(x - exact)) < 1e-12 * np.max(np.abs(exact))
 
 
 @pytest.mark.parametrize("bordered", [False, True])

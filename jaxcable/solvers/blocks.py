@@ -1,10 +1,11 @@
-"""Block-tridiagonal linear algebra for the segment chain (blocks of 3 coordinates per segment).
+"""Block-tridiagonal linear algebra for the segment chain (blocks of b coordinates per segment: 3 in the
+plane, 6 for the 3-D chain's time integration).
 
 Joint j couples only segments j-1 and j, so M, C, K and every Q(lambda) = lambda^2 M + lambda C + K are
 block tridiagonal.  This module exploits that once, for everything:
 
-* `probe_block_tridiagonal` recovers all blocks of such a linear map from 9 products (3 colours x 3
-  coordinates) instead of the 3 size products a dense Jacobian or Hessian needs;
+* `probe_block_tridiagonal` recovers all blocks of such a linear map from 3 b products (3 colours x b
+  coordinates) instead of the b size products a dense Jacobian or Hessian needs;
 * `factor_block_tridiagonal` / `solve_factored` are the block Thomas algorithm, O(n) instead of O(n^3);
 * `ChainSolver` is a lineax solver built from both, for the Newton steps of the equilibrium (optionally
   bordered by one extra unknown, the end stretch, and one extra equation, the load-cell reading).
@@ -31,7 +32,7 @@ __all__ = [
 ]
 
 BlockTridiagonal = tuple[jax.Array, jax.Array, jax.Array]  # lower (n-1,b,b), diag (n,b,b), upper (n-1,b,b)
-_B = 3  # coordinates per segment
+_B = 3  # coordinates per segment of the planar chain
 
 
 def block_tridiagonal(matrix: jax.Array, block: int = _B) -> BlockTridiagonal:
@@ -57,16 +58,17 @@ def assemble_block_tridiagonal(blocks: BlockTridiagonal) -> jax.Array:
     return m4.reshape(n * b, n * b)
 
 
-def probe_block_tridiagonal(matvec, size: int, dtype=jnp.float64) -> BlockTridiagonal:
-    """Blocks of a linear map ``matvec: (size, 3) -> (size, 3)`` that is block tridiagonal.
+def probe_block_tridiagonal(matvec, size: int, dtype=jnp.float64, block: int = _B) -> BlockTridiagonal:
+    """Blocks of a linear map ``matvec: (size, b) -> (size, b)`` that is block tridiagonal (``b = block``).
 
-    Seed c*3 + d is 1 at coordinate d of every segment i with i mod 3 == c: the columns of one colour are
-    three blocks apart, so no row block sees two of them and 9 products give every block exactly.
+    Seed c*b + d is 1 at coordinate d of every segment i with i mod 3 == c: the columns of one colour are
+    three blocks apart, so no row block sees two of them and 3 b products give every block exactly.
     """
+    b = int(block)
     i = jnp.arange(size)
     colour = (i[None, :] % 3 == jnp.arange(3)[:, None]).astype(dtype)  # (3, size)
-    seeds = colour[:, None, :, None] * jnp.eye(_B, dtype=dtype)[None, :, None, :]  # (3, 3, size, 3)
-    products = jax.vmap(matvec)(seeds.reshape(3 * _B, size, _B)).reshape(3, _B, size, _B)
+    seeds = colour[:, None, :, None] * jnp.eye(b, dtype=dtype)[None, :, None, :]  # (3, b, size, b)
+    products = jax.vmap(matvec)(seeds.reshape(3 * b, size, b)).reshape(3, b, size, b)
 
     def blocks(row, col):  # entry [r, c] of block (row, col) is products[col % 3, c, row, r]
         return jnp.swapaxes(products[col % 3, :, row, :], -1, -2)
@@ -114,24 +116,38 @@ def _lu3_solve(factor, rhs: jax.Array) -> jax.Array:
     return jnp.stack([x0, x1, x2], axis=-2)
 
 
+def _pivot_factor(matrix: jax.Array):
+    """Factors of one pivot block: the closed-form `_lu3` for 3 x 3 blocks, LAPACK's partially pivoted LU
+    (``jax.scipy.linalg.lu_factor``) for any other width."""
+    if matrix.shape[-1] == 3:
+        return _lu3(matrix)
+    return jax.scipy.linalg.lu_factor(matrix)
+
+
+def _pivot_solve(factor, rhs: jax.Array) -> jax.Array:
+    """Solve with `_pivot_factor`'s factors for ``rhs (b, k)``."""
+    if len(factor) == 4:
+        return _lu3_solve(factor, rhs)
+    return jax.scipy.linalg.lu_solve(factor, rhs)
+
+
 def factor_block_tridiagonal(blocks: BlockTridiagonal):
-    """Block LU without pivoting, for blocks of 3: returns (lower padded, pivot factors, pivot^-1 upper).
+    """Block LU without pivoting between blocks: returns (lower padded, pivot factors, pivot^-1 upper).
     Exact for any block-tridiagonal matrix with nonsingular pivots; stable for the positive definite K of
     a tensioned chain, for Q(lambda) = lambda^2 M + lambda C + K near its low poles, which K dominates,
-    and for the Newton matrices of `GeneralisedAlpha`, which M dominates.
+    and for the Newton matrices of `GeneralisedAlpha`, which M dominates.  Blocks of 3 use the closed-form
+    `_lu3`, other widths (the 3-D chain's 6) a pivoted LU of each pivot block.
     """
     lower, diag, upper = blocks
     n, b, _ = diag.shape
-    if b != 3:
-        raise ValueError(f"block={b} is invalid: the chain has 3 coordinates per segment")
     zeros = jnp.zeros((1, b, b), dtype=diag.dtype)
     low_pad = jnp.concatenate([zeros, lower], axis=0)
     up_pad = jnp.concatenate([upper, zeros], axis=0)
 
     def forward(prev_gain, inputs):
         low, d, up = inputs
-        pivot = _lu3(d - low @ prev_gain)
-        gain = _lu3_solve(pivot, up)
+        pivot = _pivot_factor(d - low @ prev_gain)
+        gain = _pivot_solve(pivot, up)
         return gain, (pivot, gain)
 
     _, (pivots, gains) = jax.lax.scan(forward, zeros[0], (low_pad, diag, up_pad))
@@ -146,7 +162,7 @@ def solve_factored(factors, rhs: jax.Array) -> jax.Array:
 
     def forward(prev_y, inputs):
         low, pivot, ri = inputs
-        y = _lu3_solve(pivot, ri - low @ prev_y)
+        y = _pivot_solve(pivot, ri - low @ prev_y)
         return y, y
 
     _, y = jax.lax.scan(forward, jnp.zeros_like(r[0]), (low_pad, pivots, r))
@@ -175,9 +191,9 @@ def _transpose_blocks(blocks: BlockTridiagonal) -> BlockTridiagonal:
 class ChainSolver(lx.AbstractLinearSolver):
     """lineax solver for the Jacobian of the chain's equilibrium equations, in O(n).
 
-    The operator acts either on ``q (size, 3)`` (block tridiagonal) or on ``(q, s)`` with one extra scalar
+    The operator acts either on ``q (size, b)`` (block tridiagonal, b coordinates per segment) or on ``(q, s)`` with one extra scalar
     unknown s: ``[[K, col], [row^T, corner]]`` with K block tridiagonal and full border vectors.  `init`
-    probes K with 9 operator products, takes ``col`` and ``corner`` from one more and ``row`` from one
+    probes K with 3 b operator products, takes ``col`` and ``corner`` from one more and ``row`` from one
     transposed product, and factors K; `compute` solves by the Schur complement of the border.
     """
 
@@ -186,15 +202,15 @@ class ChainSolver(lx.AbstractLinearSolver):
         structure = operator.in_structure()
         bordered = isinstance(structure, tuple)
         q_struct = structure[0] if bordered else structure
-        size, dtype = q_struct.shape[0], q_struct.dtype
+        size, dtype, width = q_struct.shape[0], q_struct.dtype, q_struct.shape[1]
         if bordered:
             zero_q, zero_s = jnp.zeros(q_struct.shape, dtype), jnp.zeros((), dtype)
-            blocks = probe_block_tridiagonal(lambda v: operator.mv((v, zero_s))[0], size, dtype)
+            blocks = probe_block_tridiagonal(lambda v: operator.mv((v, zero_s))[0], size, dtype, width)
             col, corner = operator.mv((zero_q, jnp.ones((), dtype)))
             row = operator.transpose().mv((zero_q, jnp.ones((), dtype)))[0]
             border = (col, row, corner)
         else:
-            blocks = probe_block_tridiagonal(operator.mv, size, dtype)
+            blocks = probe_block_tridiagonal(operator.mv, size, dtype, width)
             border = None
         return blocks, factor_block_tridiagonal(blocks), border
 
