@@ -351,7 +351,8 @@ def _experiment_options(args):
     (tension,) = _check_tensions(cable_file, [args.tension])
     excitation, description = excitation_from(
         cable_file.cable, args.segments, args.hammer_segment, args.hammer_position, args.peak, args.impulse,
-        args.pulse_duration, args.release_mass, args.release_position)
+        args.pulse_duration, args.release_mass, args.release_position,
+        _direction_option(args.hammer_direction, "--hammer-direction"))
     return cable_file, tension, excitation, description
 
 
@@ -369,10 +370,27 @@ def _with_cable(out: dict, cable_file, reading: float, tension: float) -> dict:
             **{k: v for k, v in out.items() if k != "tension_n"}}
 
 
+def _direction_option(text: str, flag: str):
+    """A direction option's value: a name (checked where it is used) or ``x,y,z`` as three floats."""
+    if "," not in text:
+        return text
+    try:
+        return tuple(float(c) for c in text.split(","))
+    except ValueError:
+        raise CliError(f"{flag}={text!r} is invalid: give a name (vertical, horizontal, oblique, axial) or three "
+                       "numbers x,y,z") from None
+
+
 def _rig(args):
     from .physics.rig import Rig
 
-    return Rig(args.duration, args.sample_rate, args.sensor, _end_condition(args))
+    if args.sensor_direction:
+        directions = [_direction_option(d, "--sensor-direction") for d in args.sensor_direction]
+    elif args.command == "modaltest" and args.model == "3d":
+        directions = ["vertical", "horizontal"]
+    else:
+        directions = ["vertical"]
+    return Rig(args.duration, args.sample_rate, args.sensor, _end_condition(args), directions)
 
 
 def _progress(args):
@@ -386,7 +404,7 @@ def _simulate_command(args) -> dict:
     cable_file, tension, excitation, description = _experiment_options(args)
     out = run_simulate(cable_file.cable, tension, args.segments, excitation, description, _rig(args), args.linear,
                        args.integrator, args.plot, args.csv, _progress(args),
-                       _experiment_title(cable_file, args, tension))
+                       _experiment_title(cable_file, args, tension), args.model)
     return _with_cable(out, cable_file, args.tension, tension)
 
 
@@ -396,7 +414,7 @@ def _modaltest_command(args) -> dict:
     cable_file, tension, excitation, description = _experiment_options(args)
     out = run_modaltest(cable_file.cable, tension, args.segments, excitation, description, _rig(args), args.linear,
                         (args.band[0], args.band[1]), args.integrator, args.plot, _progress(args),
-                        _experiment_title(cable_file, args, tension))
+                        _experiment_title(cable_file, args, tension), args.model)
     return _with_cable(out, cable_file, args.tension, tension)
 
 
@@ -406,7 +424,8 @@ def _print_simulate(out: dict) -> None:
     for s in out["sensors"]:
         acc = [abs(v) for v in s["acceleration_m_s2"] if v is not None]
         disp = [abs(v) for v in s["displacement_m"] if v is not None]
-        print(f"  sensor at {s['position_m']:.3f} m ({s['from_right_m']:.3f} m from right): "
+        direction = "" if s["direction_name"] == "vertical" else f", {s['direction_name']}"
+        print(f"  sensor at {s['position_m']:.3f} m ({s['from_right_m']:.3f} m from right{direction}): "
               f"peak |a| = {max(acc):.4g} m/s^2, peak |w| = {max(disp) * 1e3:.4g} mm")
     cell = [v for v in out["load_cell_n"] if v is not None]
     print(f"  load cell: {min(cell):.4f} .. {max(cell):.4f} N")
@@ -418,8 +437,21 @@ def _print_simulate(out: dict) -> None:
 def _print_modaltest(out: dict) -> None:
     print(f"modal test at T = {out['tension_n']:g} N ({out['method']}), band {out['band_hz']} Hz, "
           f"{out['wall_time_s']:.1f} s")
+    families = [("", out)]
+    if out.get("out_of_plane"):
+        families = [("in-plane family (vertical channels)", out),
+                    ("out-of-plane family (horizontal channels)", out["out_of_plane"])]
+    for heading, family in families:
+        if heading:
+            print(f"  {heading}:")
+        _print_family(family)
+    if "plot" in out:
+        print(f"  wrote plot: {out['plot']}")
+
+
+def _print_family(family: dict) -> None:
     print(f"  {'model Hz':>9} {'model zeta':>10} {'ident Hz':>9} {'ident zeta':>10} {'df %':>7} {'dzeta %':>8}  kind")
-    for m in out["model"]:
+    for m in family["model"]:
         if m["identified_hz"] is None:
             print(f"  {m['frequency_hz']:>9.4f} {m['damping_ratio']:>10.5f} {'-':>9} {'-':>10} {'':>7} {'':>8}  "
                   f"{m['kind']}")
@@ -428,15 +460,13 @@ def _print_modaltest(out: dict) -> None:
         print(f"  {m['frequency_hz']:>9.4f} {m['damping_ratio']:>10.5f} {m['identified_hz']:>9.4f} "
               f"{m['identified_damping_ratio']:>10.5f} {100 * m['frequency_error']:>7.3f} "
               f"{'' if dz is None else f'{100 * dz:.2f}':>8}  {m['kind']}")
-    matched = {m["identified_hz"] for m in out["model"] if m["identified_hz"] is not None}
-    for mode in out["identified"]:
+    matched = {m["identified_hz"] for m in family["model"] if m["identified_hz"] is not None}
+    for mode in family["identified"]:
         if mode["frequency_hz"] not in matched:
             what = (f"a combination tone ({mode['combination']}), not a mode" if mode["combination"]
                     else "no model mode within 2 %")
             print(f"  also identified: {mode['frequency_hz']:.4f} Hz, damping ratio {mode['damping_ratio']:.5f}: "
                   f"{what}")
-    if "plot" in out:
-        print(f"  wrote plot: {out['plot']}")
 
 
 def _cell(value, spec: str) -> str:
@@ -599,12 +629,23 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--peak", type=float, help="hammer peak force [N] (default 1)")
         p.add_argument("--impulse", type=float, help="hammer impulse [N s] instead of --peak")
         p.add_argument("--pulse-duration", type=float, default=0.003, help="half-sine length [s] (default 0.003)")
+        p.add_argument("--model", choices=("planar", "3d"), default="planar",
+                       help="planar: the cable's plane (default; exact for a vertical hit); 3d: the 3-D chain, "
+                            "for a hammer or sensors with a horizontal component")
+        p.add_argument("--hammer-direction", metavar="DIR", default="vertical",
+                       help="the hammer's push: vertical (default), horizontal (across the line), oblique (45 "
+                            "degrees between them), axial, or x,y,z (y up, z across); needs --model 3d when it "
+                            "has a z component")
         if name == "simulate":
             p.add_argument("--release-mass", type=float, help="experiment B: weight hung and released [kg]")
             p.add_argument("--release-position", type=float, help="where the weight hangs [m] (default midspan)")
         p.add_argument("--sensor", type=float, action="append",
                        help="sensor arclength from the left support [m]; repeatable (default: midspan and 0.3 m "
                             "from the right end)")
+        p.add_argument("--sensor-direction", metavar="DIR", action="append",
+                       help="what every sensor reads: vertical, horizontal, oblique, axial or x,y,z; repeatable "
+                            "(one channel per sensor and direction; default vertical, with --model 3d for "
+                            "modaltest vertical and horizontal)")
         p.add_argument("--duration", type=float, default=2.0 if name == "simulate" else 4.0,
                        help=f"record length [s] (default {2 if name == 'simulate' else 4})")
         p.add_argument("--sample-rate", type=float, default=1000.0, help="sampling rate [Hz] (default 1000)")

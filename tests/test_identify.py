@@ -70,3 +70,53 @@ def test_stable_columns_at_combination_frequencies_are_labelled():
     tones = jc.combination_columns(diagram, [7.0, 10.2])
     assert [t["combination"] for t in tones] == ["f2 - f1"]
     assert tones[0]["frequency_hz"] == pytest.approx(3.2, rel=1e-3) and tones[0]["stable_orders"] >= 3
+
+
+def _spectral_peak(signal, sample_interval_s, f_k):
+    """The frequency [Hz] of the largest peak within 10 % of ``f_k`` of the zero-padded, Hann-windowed
+    spectrum of ``signal``."""
+    spectrum = np.abs(np.fft.rfft(signal * np.hanning(signal.size), 64 * signal.size))
+    freq = np.fft.rfftfreq(64 * signal.size, sample_interval_s)
+    near = (freq > 0.9 * f_k) & (freq < 1.1 * f_k)
+    return freq[near][np.argmax(spectrum[near])]
+
+
+def test_a_3d_modal_test_identifies_both_families_from_an_oblique_hit(hammer_test):
+    """The 3-D chain hit at 45 degrees between vertical and horizontal (linearised, 4 s at 350 N), read by
+    vertical and horizontal channels at both sensors:
+
+    * its vertical channels are the planar test's response times cos 45 (the in-plane block is the
+      planar model's; linearity), to 1e-8 relative;
+    * the horizontal channels' spectral peaks lie within 0.5 % of the out-of-plane eigenfrequencies
+      (symmetric modes at midspan, antisymmetric at 3.3 m);
+    * the identification finds the four in-plane and the four out-of-plane modes in 1-25 Hz, each within
+      0.5 % in frequency and 10 % in damping ratio of its family's eigenvalues -- although the
+      antisymmetric modes of the two families lie within 0.2 % of each other."""
+    cable = jc.Cable(bending_damping_n_m2_s=2.8e-3, mass_damping_1_s=0.47)
+    test = jc.modal_test(cable, 350.0, jc.hammer(cable, 30, segment=7, peak_n=1.0, direction="oblique"), 30,
+                         linear=True, model="3d")
+    response, planar = test.response, hammer_test.response
+    directions = np.asarray(response.directions)
+    vertical, horizontal = directions[:, 1] == 1.0, directions[:, 2] == 1.0
+    assert np.count_nonzero(vertical) == np.count_nonzero(horizontal) == 2
+    scaled = np.asarray(response.acceleration_m_s2)[:, vertical] * np.sqrt(2.0)
+    reference = np.asarray(planar.acceleration_m_s2)
+    assert np.max(np.abs(scaled - reference)) < 1e-8 * np.max(np.abs(reference))
+    out_of_plane = test.out_of_plane
+    model_f = np.asarray(out_of_plane.model.frequency_hz)
+    kinds = np.asarray(out_of_plane.model.kind)
+    signals = np.asarray(response.displacement_m)[:, horizontal]
+    for k in range(4):
+        peak = _spectral_peak(signals[:, 0 if kinds[k] == 0 else 1], 1e-3, model_f[k])
+        assert abs(peak / model_f[k] - 1) < 0.005, (k, peak, model_f[k])
+    antisymmetric = [float(test.model.frequency_hz[1]), float(model_f[1])]
+    assert abs(antisymmetric[0] / antisymmetric[1] - 1) < 0.002, antisymmetric
+    for model, found, matched in ((test.model, test.identified, test.matched),
+                                  (out_of_plane.model, out_of_plane.identified, out_of_plane.matched)):
+        in_band = np.asarray(model.frequency_hz) < 25.0
+        assert found.frequency_hz.size == np.count_nonzero(in_band) == 4
+        for i in np.nonzero(in_band)[0]:
+            j = matched[i]
+            assert j >= 0
+            assert abs(found.frequency_hz[j] / float(model.frequency_hz[i]) - 1) < 0.005
+            assert abs(found.damping_ratio[j] / float(model.damping_ratio[i]) - 1) < 0.10

@@ -14,7 +14,7 @@ the hammer pulse, excitation kind).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import equinox as eqx
 import jax
@@ -22,6 +22,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..physics.cable import Cable
+from ..physics.chains import Chain, PlanarChain, chain_for
 from ..physics.model import Discretisation, discretise
 from ..physics.rig import Rig
 from ..runtime.memory import check_memory
@@ -30,6 +31,7 @@ from ..solvers.dynamics import Response, linear_response, pulse_sample_count, re
 from ..solvers.integrators import GeneralisedAlpha
 from ..solvers.loads import as_excitation
 from ..solvers.modal import Modes, modes
+from ..solvers.spatial_modes import SpatialModes, out_of_plane_modes
 from ..solvers.statics import Equilibrium, check_tension, equilibrium
 from .footprint import response_bytes
 from .identify import IdentifiedModes, Stabilisation, frf_h1, identify_modes, stabilisation
@@ -40,10 +42,12 @@ __all__ = [
     "PreparedTest",
     "prepare_test",
     "run_test",
+    "run_spatial_test",
     "check_band",
     "check_identifiable",
     "MIN_PULSE_SAMPLES",
     "ModalTest",
+    "FamilyTest",
     "modal_test",
 ]
 
@@ -60,25 +64,31 @@ def response_at(
     solver=None,
     substeps: int | None = None,
     pulse_samples: int | None = None,
+    directions=None,
+    chain: Chain | None = None,
 ) -> Response:
     """The response to ``excitation`` of the cable pre-tensioned to ``eq`` (unbatched, un-jitted; the
-    arguments after ``linear`` are those of `dynamics.simulate`)."""
+    arguments after ``linear`` are those of `dynamics.simulate`: the channels' ``directions (k, 3)``,
+    default vertical, and the `Chain` that moves, default the planar model)."""
     excitation = as_excitation(excitation)
+    chain = PlanarChain() if chain is None else chain
     hammer = excitation.pulse
-    y0, start_ok = excitation.initial_state(cable, eq, disc)
+    y0, start_ok = excitation.initial_state(cable, eq, disc, chain)
     if linear:
-        response = linear_response(cable, eq, disc, y0, sensors_m, sample_interval_s, sample_count, hammer)
+        response = linear_response(cable, eq, disc, y0, sensors_m, sample_interval_s, sample_count, hammer,
+                                   directions=directions, chain=chain)
     else:
         response, _ = simulate(cable, eq, disc, y0, sensors_m, sample_interval_s, sample_count, hammer, solver,
-                               substeps, pulse_samples)
+                               substeps, pulse_samples, directions, chain)
     return eqx.tree_at(lambda r: r.ok, response, response.ok & start_ok)
 
 
 @dataclass(frozen=True)
 class PreparedTest:
-    """A validated virtual test: the discretisation, the rig, the sensor arclengths ``(k,)`` [m], the
-    integrator instance, its steps per sample and the samples covering the hammer pulse (all static; for
-    the linearised response the integrator settings are fixed, since none of them enters it)."""
+    """A validated virtual test: the discretisation, the rig, the channels' sensor arclengths ``(k,)`` [m],
+    the integrator instance, its steps per sample, the samples covering the hammer pulse, the channels'
+    unit directions ``(k, 3)`` and the `Chain` that moves (all static; for the linearised response the
+    integrator settings are fixed, since none of them enters it)."""
 
     disc: Discretisation
     rig: Rig
@@ -87,12 +97,16 @@ class PreparedTest:
     solver: object
     substeps: int
     pulse_samples: int
+    directions: np.ndarray = None
+    chain: Chain = PlanarChain()
 
 
 def prepare_test(cable: Cable, tension_n, excitation, segment_count: int, rig: Rig | None = None,
-                 solver=None, substeps: int | None = None, linear: bool = False) -> PreparedTest:
+                 solver=None, substeps: int | None = None, linear: bool = False,
+                 model: str = "planar") -> PreparedTest:
     """Validate a virtual test before anything is traced (``tension_n=None``: the tensions are checked
-    elsewhere, as for a batch)."""
+    elsewhere, as for a batch).  ``model``: ``"planar"`` or ``"3d"`` (`jaxcable.physics.chains`)."""
+    chain = chain_for(model)
     if not isinstance(cable, Cable):
         raise TypeError(f"cable must be a jaxcable.Cable, not {type(cable).__name__}")
     rig = Rig() if rig is None else rig
@@ -104,40 +118,57 @@ def prepare_test(cable: Cable, tension_n, excitation, segment_count: int, rig: R
         check_tension(cable, tension_n)
     solver = GeneralisedAlpha() if solver is None else solver
     substeps = resolve_substeps(solver, substeps)
-    sensors = rig.sensors(cable)
+    sensors, directions = rig.channels(cable)
+    if chain.width == 3 and rig.out_of_plane:
+        raise ValueError(f"sensor_directions={rig.sensor_directions!r} is invalid for the planar model: a "
+                         "direction across the line (z) reads nothing in the plane; use the 3-D model "
+                         "(model='3d', --model 3d)")
     excitation = as_excitation(excitation)
-    excitation.check(cable, disc)
+    excitation.check(cable, disc, chain)
     if excitation.pulse is not None and not isinstance(excitation.pulse.duration_s, jax.core.Tracer):
         pulse_s = float(np.max(np.asarray(excitation.pulse.duration_s)))
         if pulse_s >= rig.duration_s:
             raise ValueError(f"pulse_duration={pulse_s!r} s is invalid: the hammer pulse must end inside the "
                              f"{rig.duration_s:g} s record (give a shorter pulse or a longer duration)")
     pulse = pulse_sample_count(excitation.pulse, rig.sample_interval_s)
-    check_memory(response_bytes(disc.size, rig.sample_count, linear),
+    check_memory(response_bytes(disc.size * chain.width // 3, rig.sample_count, linear),
                  f"duration_s={rig.duration_s!r} at sample_rate_hz={rig.sample_rate_hz!r} ({rig.sample_count:,} "
                  f"samples at n = {disc.size})")
     if linear:  # no integrator setting enters the linearised response: one program serves them all
         solver, substeps, pulse = GeneralisedAlpha(), 1, 0
-    return PreparedTest(disc, rig, sensors, bool(linear), solver, substeps, pulse)
+    return PreparedTest(disc, rig, sensors, bool(linear), solver, substeps, pulse, directions, chain)
 
 
 @stored_program
 def _test_program(cable, tension_n, disc, excitation, sensors_m, sample_interval_s, sample_count, linear, solver,
-                  substeps, pulse_samples, model_count):
+                  substeps, pulse_samples, model_count, directions, chain):
     """The response of one virtual test and, when ``model_count`` (static) > 0, the model's lowest
-    ``model_count`` modes, both from one equilibrium."""
+    ``model_count`` in-plane modes (and, in 3-D, out-of-plane transverse modes), all from one equilibrium."""
     eq = equilibrium(cable, tension_n, disc)
     response = response_at(cable, eq, disc, excitation, sensors_m, sample_interval_s, sample_count, linear, solver,
-                           substeps, pulse_samples)
-    return response, (modes(cable, eq, disc, model_count) if model_count else None)
+                           substeps, pulse_samples, directions, chain)
+    if not model_count:
+        return response, None, None
+    out_of_plane = out_of_plane_modes(cable, eq, disc, model_count)[0] if chain.width == 6 else None
+    return response, modes(cable, eq, disc, model_count), out_of_plane
 
 
 def run_test(test: PreparedTest, cable: Cable, tension_n, excitation, model_count: int = 0):
     """Run a `prepare_test`-validated test (jitted): ``(Response, Modes or None)``; the modes (the lowest
-    ``model_count``) come from the same equilibrium as the response."""
+    ``model_count`` in-plane ones) come from the same equilibrium as the response (`run_spatial_test` also
+    gives the out-of-plane ones)."""
+    response, in_plane, _ = run_spatial_test(test, cable, tension_n, excitation, model_count)
+    return response, in_plane
+
+
+def run_spatial_test(test: PreparedTest, cable: Cable, tension_n, excitation, model_count: int = 0):
+    """`run_test` with the out-of-plane modes: ``(Response, Modes or None, SpatialModes or None)`` (the
+    last only for the 3-D model and ``model_count > 0``)."""
+    directions = test.directions if test.directions is not None else np.tile([0.0, 1.0, 0.0],
+                                                                             (len(test.sensors_m), 1))
     return _test_program(cable, jnp.float64(tension_n), test.disc, excitation, jnp.asarray(test.sensors_m),
                          jnp.float64(test.rig.sample_interval_s), test.rig.sample_count, test.linear, test.solver,
-                         test.substeps, test.pulse_samples, int(model_count))
+                         test.substeps, test.pulse_samples, int(model_count), jnp.asarray(directions), test.chain)
 
 
 #: The sampled hammer force must hold at least this many samples inside the pulse.
@@ -177,31 +208,72 @@ def time_response(
     solver=None,
     substeps: int | None = None,
     linear: bool = False,
+    model: str = "planar",
 ) -> Response:
     """Sensor signals of the cable tensioned to ``tension_n`` [N] and excited by ``excitation`` (an
     `Excitation`: `Hammer` from `jaxcable.hammer`, `Release`, `InitialFields`, or None for `Rest`),
-    recorded as ``rig`` says (default `Rig()`: 2 s at 1 kHz at the paper's sensors, pinned ends).
+    recorded as ``rig`` says (default `Rig()`: 2 s at 1 kHz at the paper's sensors, vertical, pinned ends).
+
+    ``model``: ``"planar"`` (default: exact for the in-plane motion a vertical hit excites, and half the
+    coordinates) or ``"3d"`` (the 3-D chain: a hammer or sensors with a horizontal component, out-of-plane
+    and torsional motion; at a vertical hit it equals the planar response).
 
     ``solver`` is the nonlinear integrator instance: ``GeneralisedAlpha(rho_inf=0.8)`` (the robust
     default) or ``ExponentialRK2()`` (faster and more accurate at the small amplitudes of a hammer test;
     see `dynamics.simulate`), with ``substeps`` steps per sample (default the solver's: 4 and 1).
     ``linear=True`` gives the modal-superposition response of the linearised system instead.
     """
-    test = prepare_test(cable, tension_n, excitation, segment_count, rig, solver, substeps, linear)
+    test = prepare_test(cable, tension_n, excitation, segment_count, rig, solver, substeps, linear, model)
     return run_test(test, cable, tension_n, excitation)[0]
+
+
+@dataclass(frozen=True)
+class FamilyTest:
+    """One family's identification in a 3-D modal test: the channels it used (indices into the
+    response's), the stabilisation diagram, the identified modes, the model's modes of the family and, for
+    each, the nearest identified one (``matched`` index, -1 where none lies within 2 %)."""
+
+    channels: np.ndarray
+    diagram: Stabilisation | None
+    identified: IdentifiedModes | None
+    model: SpatialModes
+    matched: np.ndarray
 
 
 @dataclass(frozen=True)
 class ModalTest:
     """A virtual hammer modal test: the `Response`, the stabilisation diagram (with its FRFs), the
     identified modes, the model's modes at the same equilibrium, and for each model mode in the band the
-    nearest identified one (``matched (m,)`` index, -1 where none lies within 2 %)."""
+    nearest identified one (``matched (m,)`` index, -1 where none lies within 2 %).  In 3-D these are the
+    in-plane family's, from the in-plane channels (vertical, axial), and ``out_of_plane`` is the
+    `FamilyTest` of the out-of-plane transverse family, from the horizontal channels (None in the plane)."""
 
     response: Response
     diagram: Stabilisation
     identified: IdentifiedModes
     model: Modes
     matched: np.ndarray
+    out_of_plane: FamilyTest | None = None
+
+
+def _identify(frf, channels, band_hz, orders):
+    """Stabilisation diagram and identified modes of the FRF columns ``channels`` (None when empty)."""
+    if len(channels) == 0:
+        return None, None
+    part = replace(frf, h=frf.h[:, channels], coherence=frf.coherence[:, channels])
+    diagram = stabilisation(part, band_hz, orders)
+    return diagram, identify_modes(diagram)
+
+
+def _match(model_f, found: IdentifiedModes | None, lo: float, hi: float) -> np.ndarray:
+    """For each model frequency in ``[lo, hi]`` the index of the nearest identified mode within 2 %, else -1."""
+    matched = np.full(len(model_f), -1)
+    for i, f in enumerate(model_f):
+        if found is not None and found.frequency_hz.size and lo <= f <= hi:
+            j = int(np.argmin(np.abs(found.frequency_hz - f)))
+            if abs(found.frequency_hz[j] - f) <= 0.02 * f:
+                matched[i] = j
+    return matched
 
 
 def modal_test(
@@ -216,21 +288,31 @@ def modal_test(
     orders=range(4, 41, 2),
     window_decay_1_s: float | None = None,
     model_count: int = 8,
+    model: str = "planar",
 ) -> ModalTest:
     """Hammer test -> H1 FRFs of the accelerations -> LSCF stabilisation diagram -> modes, compared with
     the eigen-analysis at the same equilibrium (solved once for both).  ``rig`` defaults to
-    ``Rig(duration_s=4.0)``; the exponential window defaults to a decay to 1 % at the end of the record
-    (its damping is removed from the identified poles)."""
+    ``Rig(duration_s=4.0)`` (in 3-D with vertical and horizontal channels); the exponential window
+    defaults to a decay to 1 % at the end of the record (its damping is removed from the identified poles).
+
+    ``model="3d"``: the 3-D chain, hit along the hammer's direction (an oblique hit excites both
+    families).  Each family is identified from the channels that see only it -- in-plane from the
+    vertical / axial channels, out-of-plane from the horizontal ones -- since at a planar equilibrium the
+    families decouple and their antisymmetric modes lie within a fraction of a percent of each other,
+    which one common-denominator fit over all channels would merge.  Oblique channels are recorded but
+    not used."""
     from ..solvers.loads import Hammer
 
     if not isinstance(excitation, Hammer):
         raise TypeError(f"excitation must be a Hammer for a modal test, not {type(excitation).__name__}")
-    rig = Rig(duration_s=4.0) if rig is None else rig
-    test = prepare_test(cable, tension_n, excitation, segment_count, rig, solver, None, linear)
+    chain = chain_for(model)
+    if rig is None:
+        rig = Rig(duration_s=4.0, sensor_directions=("vertical", "horizontal") if chain.width == 6 else "vertical")
+    test = prepare_test(cable, tension_n, excitation, segment_count, rig, solver, None, linear, model)
     lo, hi = check_band(band_hz, rig.sample_rate_hz)
     check_identifiable(cable, excitation, rig)
     count = min(model_count, segment_count - 1)
-    response, model = run_test(test, cable, tension_n, excitation, count)
+    response, in_plane, out_of_plane = run_spatial_test(test, cable, tension_n, excitation, count)
     if not bool(response.ok):
         raise ValueError(f"the {'linear' if linear else 'nonlinear'} simulation of the hammer test failed at "
                          f"tension_n={float(tension_n):g} with a {float(np.asarray(excitation.peak_n)):g} N peak "
@@ -238,13 +320,19 @@ def modal_test(
                          "peak or more substeps may help")
     decay = np.log(100.0) / rig.duration_s if window_decay_1_s is None else float(window_decay_1_s)
     frf = frf_h1(np.asarray(response.force_n), np.asarray(response.acceleration_m_s2), rig.sample_interval_s, decay)
-    diagram = stabilisation(frf, band_hz, orders)
-    found = identify_modes(diagram)
-    model_f = np.asarray(model.frequency_hz)
-    matched = np.full(count, -1)
-    for i, f in enumerate(model_f):
-        if found.frequency_hz.size and lo <= f <= hi:
-            j = int(np.argmin(np.abs(found.frequency_hz - f)))
-            if abs(found.frequency_hz[j] - f) <= 0.02 * f:
-                matched[i] = j
-    return ModalTest(response, diagram, found, model, matched)
+    directions = np.asarray(test.directions)
+    across = np.abs(directions[:, 2]) > 0.0
+    in_line = np.linalg.norm(directions[:, :2], axis=1) > 0.0
+    planar_channels = np.flatnonzero(~across) if chain.width == 6 else np.arange(directions.shape[0])
+    diagram, found = _identify(frf, planar_channels, band_hz, orders)
+    if diagram is None:
+        raise ValueError(f"sensor_directions={rig.sensor_directions!r} is invalid for a modal test: no channel "
+                         "reads in the cable's plane (give 'vertical' among them)")
+    family = None
+    if chain.width == 6:
+        channels = np.flatnonzero(across & ~in_line)
+        oop_diagram, oop_found = _identify(frf, channels, band_hz, orders)
+        family = FamilyTest(channels, oop_diagram, oop_found, out_of_plane,
+                            _match(np.asarray(out_of_plane.frequency_hz), oop_found, lo, hi))
+    return ModalTest(response, diagram, found, in_plane, _match(np.asarray(in_plane.frequency_hz), found, lo, hi),
+                     family)

@@ -266,12 +266,18 @@ def response_png(out: dict, title: str = "") -> bytes:
     freq = np.fft.rfftfreq(t.size, t[1] - t[0])
     for s in sensors:
         label = f"sensor at {s['position_m']:.3g} m ({s['from_right_m']:.3g} m from the right end)"
+        if s.get("direction_name", "vertical") != "vertical":
+            label += f", {s['direction_name']}"
         axes[1].plot(t, 1e3 * np.asarray(s["displacement_m"], dtype=float), lw=0.7, label=label)
         axes[2].plot(t, s["acceleration_m_s2"], lw=0.7, label=label)
         amplitude = 2.0 * np.abs(np.fft.rfft(np.asarray(s["acceleration_m_s2"], dtype=float))) / t.size
         axes[3].semilogy(freq, amplitude + 1e-300, lw=0.7, label=label)
+    three_d = "model_out_of_plane_frequency_hz" in out
     for f in out.get("model_frequency_hz", []):
-        axes[3].axvline(f, color="tab:red", lw=0.6, ls=":", label="model frequencies")
+        axes[3].axvline(f, color="tab:red", lw=0.6, ls=":",
+                        label="model frequencies, in-plane" if three_d else "model frequencies")
+    for f in out.get("model_out_of_plane_frequency_hz", []):
+        axes[3].axvline(f, color="tab:green", lw=0.6, ls="--", label="model frequencies, out-of-plane")
     axes[1].set_ylabel("displacement [mm]")
     axes[2].set_ylabel("acceleration [m/s²]")
     for ax in axes[:3]:
@@ -286,12 +292,25 @@ def response_png(out: dict, title: str = "") -> bytes:
     return figure_bytes(fig)
 
 
-def stabilisation_png(diagram, identified, model_rows: list[dict], tones=(), title: str = "") -> bytes:
+def stabilisation_png(diagram, identified, model_rows: list[dict], tones=(), title: str = "", families=()) -> bytes:
     """Stabilisation diagram like the paper's Fig. 9: poles per model order (stable in frequency and
     damping: filled, frequency only: open, new: dots) over the summed FRF magnitude, with the model
     frequencies and the identified ones marked, and the stable columns at combination tones of a nonlinear
-    test (``tones``, see `identify.combination_columns`) labelled as such."""
-    fig, ax = plt.subplots(figsize=(10, 5.2))
+    test (``tones``, see `identify.combination_columns`) labelled as such.  ``families``: further panels
+    below, ``(heading, diagram, identified, model_rows, tones)`` each (a 3-D test's out-of-plane family)."""
+    panels = [("in-plane family: " if families else "", diagram, identified, model_rows, tones), *families]
+    fig, axes = plt.subplots(len(panels), 1, figsize=(10, 5.2 * len(panels)), squeeze=False)
+    for ax, (heading, *panel) in zip(axes[:, 0], panels, strict=True):
+        _stabilisation_panel(ax, *panel, (f"{title}\n" if title and ax is axes[0, 0] else "") + heading)
+    fig.tight_layout()
+    return figure_bytes(fig)
+
+
+def _stabilisation_panel(ax, diagram, identified, model_rows, tones, heading: str) -> None:
+    if diagram is None:
+        ax.text(0.5, 0.5, "no channel reads this family", transform=ax.transAxes, ha="center", color="tab:red")
+        ax.set_title(heading, fontsize=8)
+        return
     styles = {0: dict(marker=".", color="0.6", ms=3, ls=""), 1: dict(marker="o", mfc="none", color="tab:orange",
               ms=4, ls=""), 2: dict(marker="o", color="tab:blue", ms=4, ls="")}
     labels = {0: "new pole", 1: "stable frequency", 2: "stable frequency and damping"}
@@ -316,11 +335,8 @@ def stabilisation_png(diagram, identified, model_rows: list[dict], tones=(), tit
     twin = ax.twinx()
     twin.semilogy(frf.frequency_hz[keep], np.sum(np.abs(frf.h[keep]), axis=1), color="k", lw=0.8)
     twin.set_ylabel("sum of |H1| (accelerance) [m/s²/N]")
-    ax.set_title((f"{title}\n" if title else "") + "identified: "
-                 + ", ".join(f"{f:.3f} Hz" for f in identified.frequency_hz), fontsize=8)
+    ax.set_title(heading + "identified: " + ", ".join(f"{f:.3f} Hz" for f in identified.frequency_hz), fontsize=8)
     _legend_outside(ax, x=1.1)
-    fig.tight_layout()
-    return figure_bytes(fig)
 
 
 def monte_carlo_png(parameters: dict, frequency_hz, ok, summary: dict, title: str = "") -> bytes:

@@ -54,6 +54,7 @@ __all__ = [
     "load_cell_force",
     "support_reaction",
     "support_reactions",
+    "material_segment",
     "material_point",
     "point_force",
     "segment_mask",
@@ -291,6 +292,15 @@ def load_cell_force(q, stretch_m, cable: Cable, disc: Discretisation) -> jax.Arr
     return jnp.dot(support_reaction(q, stretch_m, cable, disc), jnp.stack([jnp.cos(theta0), jnp.sin(theta0)]))
 
 
+def material_segment(arclength_m, cable: Cable, disc: Discretisation) -> tuple[jax.Array, jax.Array]:
+    """The segment ``i = floor(s / l)`` (int32) that holds the material point at arclength ``s`` [m] and the
+    point's distance ``s - (i + 1/2) l`` [m] from that segment's centre along its axis (see
+    `material_point` for the tie rule at a joint)."""
+    length = segment_constants(cable, disc.segment_count).length_m
+    index = jnp.clip(jnp.floor(arclength_m / length + 1e-9), 0, disc.segment_count - 1).astype(jnp.int32)
+    return index, arclength_m - (index + 0.5) * length
+
+
 def material_point(q, arclength_m, cable: Cable, disc: Discretisation) -> jax.Array:
     """Position ``(2,)`` [m] of the material point at arclength ``arclength_m`` [m] (along the unstretched
     cable from the left support) for coordinates ``q``: on segment ``i = floor(s / l)``, at ``s - (i + 1/2) l``
@@ -301,9 +311,7 @@ def material_point(q, arclength_m, cable: Cable, disc: Discretisation) -> jax.Ar
     round-off would pick either end depending on how the division was compiled (their accelerations differ
     by the kHz spring modes).
     """
-    length = segment_constants(cable, disc.segment_count).length_m
-    index = jnp.clip(jnp.floor(arclength_m / length + 1e-9), 0, disc.segment_count - 1).astype(jnp.int32)
-    offset = arclength_m - (index + 0.5) * length
+    index, offset = material_segment(arclength_m, cable, disc)
     x, y, theta = q[index, 0], q[index, 1], q[index, 2]
     return jnp.stack([x + offset * jnp.cos(theta), y + offset * jnp.sin(theta)])
 

@@ -16,9 +16,29 @@ import numpy as np
 
 from .cable import Cable
 
-__all__ = ["Rig", "LoadCell", "paper_sensors_m", "check_position", "MIN_SAMPLES"]
+__all__ = ["Rig", "LoadCell", "paper_sensors_m", "check_position", "MIN_SAMPLES", "DIRECTIONS", "direction_vector"]
 
 MIN_SAMPLES = 8  # fewest samples a record may hold
+
+#: Named directions (x along the span, y up, z across the line): a hammer's push, a sensor's axis.
+DIRECTIONS = {"vertical": (0.0, 1.0, 0.0), "horizontal": (0.0, 0.0, 1.0), "axial": (1.0, 0.0, 0.0),
+              "oblique": (0.0, 2.0**-0.5, 2.0**-0.5)}
+
+
+def direction_vector(name: str, value) -> tuple[float, float, float]:
+    """The unit vector of ``value``: a name of `DIRECTIONS` or three numbers (x, y, z), normalised; a
+    one-line ValueError naming ``name`` for an unknown name, a wrong length, a non-finite or a zero-length
+    vector."""
+    if isinstance(value, str):
+        if value not in DIRECTIONS:
+            raise ValueError(f"{name}={value!r} is invalid: use {', '.join(DIRECTIONS)} or three numbers x,y,z")
+        return DIRECTIONS[value]
+    vector = np.asarray(value, dtype=float).reshape(-1)
+    norm = float(np.linalg.norm(vector)) if vector.size == 3 and np.all(np.isfinite(vector)) else 0.0
+    if vector.size != 3 or not np.isfinite(norm) or norm == 0.0:
+        raise ValueError(f"{name}={tuple(np.asarray(value, dtype=float).reshape(-1).tolist())!r} is invalid: "
+                         "give a finite direction (x, y, z) of nonzero length")
+    return tuple(float(c) for c in vector / norm)
 
 
 def _finite(x) -> jax.Array:
@@ -76,6 +96,16 @@ def _sensors(value):
     return None if value is None else tuple(float(s) for s in np.atleast_1d(np.asarray(value, dtype=float)))
 
 
+def _directions(value):
+    """A tuple of unit 3-tuples from one name / vector or a sequence of them (validated here: one-line
+    ValueError naming ``sensor_directions``)."""
+    if isinstance(value, str) or (np.ndim(value) == 1 and len(value) == 3 and not isinstance(value[0], str)):
+        value = (value,)
+    if len(value) == 0:
+        raise ValueError("sensor_directions=() is invalid: give one or more directions")
+    return tuple(direction_vector("sensor direction", v) for v in value)
+
+
 class Rig(eqx.Module):
     """A virtual test set-up.
 
@@ -84,12 +114,17 @@ class Rig(eqx.Module):
         sample_rate_hz: sampling rate [Hz].
         sensors_m: sensor positions as arclengths from the left support [m]; None: `paper_sensors_m`.
         end_condition: ``"pinned"`` or ``"clamped"`` ends.
+        sensor_directions: what each sensor reads, one or more names of `DIRECTIONS` (``"vertical"``,
+            ``"horizontal"`` across the line, ``"oblique"``, ``"axial"``) or vectors (x, y, z); default
+            vertical.  Every sensor reads every direction: the channels are (sensor, direction) pairs,
+            sensor by sensor (`channels`).
     """
 
     duration_s: float = eqx.field(static=True, default=2.0, converter=float)
     sample_rate_hz: float = eqx.field(static=True, default=1000.0, converter=float)
     sensors_m: tuple | None = eqx.field(static=True, default=None, converter=_sensors)
     end_condition: str = eqx.field(static=True, default="pinned")
+    sensor_directions: tuple = eqx.field(static=True, default="vertical", converter=_directions)
 
     def __check_init__(self):
         if not (math.isfinite(self.sample_rate_hz) and self.sample_rate_hz > 0):
@@ -117,3 +152,15 @@ class Rig(eqx.Module):
         sensors = paper_sensors_m(cable) if self.sensors_m is None else np.asarray(self.sensors_m)
         check_position("sensor position_m", sensors, cable)
         return sensors
+
+    def channels(self, cable: Cable) -> tuple[np.ndarray, np.ndarray]:
+        """The recorded channels: arclengths ``(c,)`` [m] and unit directions ``(c, 3)``, each sensor with
+        each of ``sensor_directions`` in turn (``c = sensors x directions``)."""
+        sensors = self.sensors(cable)
+        directions = np.asarray(self.sensor_directions, dtype=float)
+        return np.repeat(sensors, len(directions)), np.tile(directions, (len(sensors), 1))
+
+    @property
+    def out_of_plane(self) -> bool:
+        """True when a sensor direction has a component across the line (z): only the 3-D model reads it."""
+        return any(abs(d[2]) > 0.0 for d in self.sensor_directions)

@@ -33,11 +33,11 @@ import jax
 import jax.numpy as jnp
 
 from .cable import Cable, segment_constants
-from .model import Discretisation, anchors, joint_weights, segment_mask
+from .model import Discretisation, anchors, joint_weights, material_segment, segment_mask
 from .supports import ROTATIONS, TRANSLATIONS, condense_walls, support_dissipation
 
 __all__ = ["spatial_energy", "spatial_dissipation", "spatial_deflections", "out_of_plane_mass", "embed_planar",
-           "orientations", "rotation_vector"]
+           "orientations", "rotation_vector", "spatial_material_point", "spatial_load_cell_force"]
 
 #: Below this squared sine of half the relative angle, the rotation vector uses its series (smooth at 0).
 _SMALL = 1e-12
@@ -178,3 +178,20 @@ def out_of_plane_mass(cable: Cable, disc: Discretisation):
     seg = segment_constants(cable, disc.segment_count)
     per_segment = jnp.stack([seg.mass_kg, seg.mass_kg * cable.diameter_m**2 / 8.0, seg.inertia_kg_m2])
     return jnp.where(segment_mask(disc)[:, None], per_segment[None, :], 1.0)
+
+
+def spatial_material_point(state, arclength_m, cable: Cable, disc: Discretisation) -> jax.Array:
+    """Position ``(3,)`` [m] of the material point at arclength ``arclength_m`` [m] from the left support:
+    on segment ``i``, at its offset from the centre along the segment's axis (`model.material_segment`)."""
+    position, theta, phi = state
+    index, offset = material_segment(arclength_m, cable, disc)
+    quaternion = orientations(theta[index][None], phi[index][None])[0]
+    return position[index] + offset * _rotate(quaternion, jnp.array([1.0, 0.0, 0.0]))
+
+
+def spatial_load_cell_force(state, stretch_m, cable: Cable, disc: Discretisation) -> jax.Array:
+    """What the in-line load cell at the left end reads [N]: the axial force of the left wall joint's
+    spring, in the frame of the first segment (with an elastic support, the force through the series)."""
+    translation, _, _ = spatial_deflections(state, stretch_m, cable, disc)
+    translational, _ = joint_weights(disc)
+    return translational[0] * segment_constants(cable, disc.segment_count).axial_n_m * translation[0, 0]

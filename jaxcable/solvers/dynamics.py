@@ -1,9 +1,10 @@
 """Time response of the chain: equations of motion from the energy and dissipation of `model`, sensors,
 and two solutions of them.
 
-Equations of motion.  With the constant diagonal mass M of `model`,
+Equations of motion.  For the `Chain` that moves -- the planar model or the 3-D chain
+(`jaxcable.physics.chains`) -- with its constant diagonal mass M,
 ``M dv/dt = -dV/dq - dD/dv + Q_hammer(t, q)`` and ``dq/dt = v`` (`vector_field`, a diffrax vector field):
-the forces are autodiff gradients of `potential_energy` and `dissipation`, the hammer's generalised force
+the forces are autodiff gradients of the chain's energy and dissipation, the hammer's generalised force
 is the gradient of its virtual work (`loads`).  The right support stays where pre-tensioning put it.
 
 Solutions.  `simulate` integrates the nonlinear equations with diffrax and one of two solvers of
@@ -14,11 +15,14 @@ See benchmarks/RESULTS.md for the measurements behind these choices.  `linear_re
 response of the equations linearised at the equilibrium (M, C, K of `modal.linearise`): the state is
 propagated between samples by one matrix exponential, the half-sine pulse is carried exactly by two
 extra oscillator states, so there is no discretisation error at all — the reference for small
-amplitudes, and 10-100x cheaper.
+amplitudes, and 10-100x cheaper.  In 3-D the linearisation at the planar equilibrium splits into the
+in-plane block (the planar model's) and the out-of-plane block (`spatial_modes`); each is superposed on
+its own and the two responses add.
 
-Sensors.  Each reads, at a material point (arclength from the left support), the displacement, velocity
-and acceleration normal to the span (+y) from the point's rest position, by forward-mode autodiff of its
-position; the load cell reads the left wall joint's axial force (`model.load_cell_force`).
+Sensors.  Each channel reads, at a material point (arclength from the left support) and along a unit
+direction (vertical +y by default; horizontal +z across the line in 3-D), the displacement, velocity and
+acceleration of the point from its rest position, by forward-mode autodiff of its position; the load
+cell reads the left wall joint's axial force.
 """
 
 from __future__ import annotations
@@ -30,20 +34,12 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..physics.cable import Cable
-from ..physics.model import (
-    Discretisation,
-    dissipation,
-    kinetic_energy,
-    load_cell_force,
-    mass_diagonal,
-    material_point,
-    point_force,
-    potential_energy,
-    segment_mask,
-)
+from ..physics.chains import Chain, PlanarChain
+from ..physics.model import Discretisation, segment_mask
 from .integrators import INTEGRATORS, ExponentialRK2, GeneralisedAlpha, exponential_propagator
 from .loads import Hammer
-from .modal import linearise, undamped_modes
+from .modal import Linearisation, linearise, undamped_modes
+from .spatial_modes import out_of_plane_linearisation
 from .statics import Equilibrium
 
 __all__ = [
@@ -56,52 +52,56 @@ __all__ = [
     "sample_times",
     "pulse_sample_count",
     "resolve_substeps",
+    "channel_directions",
+    "linear_blocks",
 ]
 
 
 class Motion(eqx.Module):
-    """The arguments of `vector_field`: the cable, its discretisation, the fixed end stretch [m] and an
-    optional hammer."""
+    """The arguments of `vector_field`: the cable, its discretisation, the fixed end stretch [m], an
+    optional hammer and the `Chain` that moves (static; default the planar model)."""
 
     cable: Cable
     disc: Discretisation
     stretch_m: jax.Array
     hammer: Hammer | None = None
+    chain: Chain = eqx.field(static=True, default=PlanarChain())
 
 
 def vector_field(t, y, motion: Motion):
-    """``dy/dt`` for ``y = (q, v)``, each ``(size, 3)`` [m, m, rad] and [m/s, m/s, rad/s]; inert padding
-    segments stay at rest."""
+    """``dy/dt`` for ``y = (q, v)``, each ``(size, width)`` in the chain's coordinates and their rates
+    (planar: [m, m, rad]; 3-D: [m, m, rad, m, rad, rad]); inert padding segments stay at rest."""
     q, v = y
-    cable, disc = motion.cable, motion.disc
-    force = -jax.grad(potential_energy)(q, motion.stretch_m, cable, disc)
-    force = force - jax.grad(dissipation, argnums=1)(q, v, motion.stretch_m, cable, disc)
+    cable, disc, chain = motion.cable, motion.disc, motion.chain
+    force = -jax.grad(chain.potential_energy)(q, motion.stretch_m, cable, disc)
+    force = force - jax.grad(chain.dissipation, argnums=1)(q, v, motion.stretch_m, cable, disc)
     if motion.hammer is not None:
-        pulse = jnp.stack([jnp.zeros_like(t), motion.hammer.force_n(t)])
-        force = force + point_force(q, pulse, motion.hammer.arclength_m, cable, disc)
+        force = force + chain.point_force(q, motion.hammer.force_vector_n(t), motion.hammer.arclength_m, cable, disc)
     real = segment_mask(disc)[:, None]
-    return v, jnp.where(real, force / mass_diagonal(cable, disc), 0.0)
+    return v, jnp.where(real, force / chain.mass_diagonal(cable, disc), 0.0)
 
 
 def mechanical_energy(y, motion: Motion) -> jax.Array:
     """Kinetic plus potential energy [J] of the state ``y = (q, v)`` (inert padding segments stay at 0 and
     contribute nothing)."""
     q, v = y
-    return kinetic_energy(v, motion.cable, motion.disc) + potential_energy(q, motion.stretch_m, motion.cable,
-                                                                           motion.disc)
+    chain = motion.chain
+    return chain.kinetic_energy(v, motion.cable, motion.disc) + chain.potential_energy(q, motion.stretch_m,
+                                                                                       motion.cable, motion.disc)
 
 
 class Response(eqx.Module):
-    """Sampled sensor signals of one simulation (``T`` samples, ``k`` sensors).
+    """Sampled sensor signals of one simulation (``T`` samples, ``k`` channels).
 
     Attributes:
         time_s: ``(T,)`` sample times [s], from 0.
-        positions_m: ``(k,)`` sensor arclengths from the left support [m].
-        displacement_m, velocity_m_s, acceleration_m_s2: ``(T, k)`` motion normal to the span (+y up) of
-            each sensor's material point, displacement from its rest position.
+        positions_m: ``(k,)`` each channel's sensor arclength from the left support [m].
+        displacement_m, velocity_m_s, acceleration_m_s2: ``(T, k)`` motion of each channel's material point
+            along its direction, displacement from its rest position.
         load_cell_n: ``(T,)`` left load-cell force [N].
         force_n: ``(T,)`` hammer force [N] (zero without a hammer).
         ok: bool; False when the integration failed (Newton did not converge, non-finite state).
+        directions: ``(k, 3)`` each channel's unit direction (x along the span, y up, z across).
     """
 
     time_s: jax.Array
@@ -112,6 +112,7 @@ class Response(eqx.Module):
     load_cell_n: jax.Array
     force_n: jax.Array
     ok: jax.Array
+    directions: jax.Array
 
 
 def sample_times(sample_interval_s, sample_count: int) -> jax.Array:
@@ -123,25 +124,34 @@ def _hammer_history(hammer: Hammer | None, times):
     return jnp.zeros_like(times) if hammer is None else jax.vmap(hammer.force_n)(times)
 
 
-def _sensor_heights(q, positions_m, cable: Cable, disc: Discretisation) -> jax.Array:
-    """Height y [m] ``(k,)`` of the material points at ``positions_m`` for coordinates ``q``."""
-    return jax.vmap(lambda s: material_point(q, s, cable, disc)[1])(positions_m)
+def channel_directions(positions_m, directions=None) -> jax.Array:
+    """``(k, 3)`` unit directions of ``k`` channels: ``directions`` (``(k, 3)``) or vertical (+y) for each."""
+    if directions is None:
+        return jnp.tile(jnp.array([0.0, 1.0, 0.0]), (jnp.shape(positions_m)[0], 1))
+    return jnp.asarray(directions, dtype=jnp.float64)
 
 
-def _read_sensors(times, states, rates, motion: Motion, eq: Equilibrium, positions_m):
+def _sensor_readings(q, positions_m, directions, chain: Chain, cable: Cable, disc: Discretisation) -> jax.Array:
+    """``(k,)`` positions [m] of the material points at ``positions_m`` along ``directions (k, 3)``."""
+    return jax.vmap(lambda s, d: jnp.dot(d, chain.material_point(q, s, cable, disc)))(positions_m, directions)
+
+
+def _read_sensors(times, states, rates, motion: Motion, eq: Equilibrium, positions_m, directions=None):
     """Sensor signals of states ``(q, v)`` and rates ``(v, a)`` sampled at ``times``."""
-    cable, disc = motion.cable, motion.disc
+    cable, disc, chain = motion.cable, motion.disc, motion.chain
+    directions = channel_directions(positions_m, directions)
 
     def one(q, v, a):
         def point_and_rate(qq, vv):
-            return jax.jvp(lambda x: _sensor_heights(x, positions_m, cable, disc), (qq,), (vv,))
+            return jax.jvp(lambda x: _sensor_readings(x, positions_m, directions, chain, cable, disc), (qq,), (vv,))
 
         (y, y_dot), (_, y_ddot) = jax.jvp(point_and_rate, (q, v), (v, a))
-        return y, y_dot, y_ddot, load_cell_force(q, motion.stretch_m, cable, disc)
+        return y, y_dot, y_ddot, chain.load_cell_force(q, motion.stretch_m, cable, disc)
 
     y, y_dot, y_ddot, load = jax.vmap(one)(states[0], states[1], rates[1])
-    rest = _sensor_heights(eq.coordinates, positions_m, cable, disc)
-    return Response(times, positions_m, y - rest, y_dot, y_ddot, load, _hammer_history(motion.hammer, times), True)
+    rest = _sensor_readings(chain.embed(eq.coordinates), positions_m, directions, chain, cable, disc)
+    return Response(times, positions_m, y - rest, y_dot, y_ddot, load, _hammer_history(motion.hammer, times), True,
+                    directions)
 
 
 PULSE_STEPS = 48  # fewest integration steps across the hammer pulse
@@ -212,8 +222,12 @@ def simulate(
     solver: GeneralisedAlpha | ExponentialRK2 | None = None,
     substeps: int | None = None,
     pulse_samples: int | None = None,
+    directions=None,
+    chain: Chain | None = None,
 ) -> tuple[Response, tuple[jax.Array, jax.Array]]:
-    """Nonlinear response from the state ``y0 = (q, v)`` at the supports of ``eq``.
+    """Nonlinear response of the `Chain` ``chain`` (default the planar model) from the state
+    ``y0 = (q, v)`` (each ``(size, chain.width)``) at the supports of ``eq``; the sensors at
+    ``positions_m (k,)`` read along ``directions (k, 3)`` (default vertical).
 
     ``sample_count`` samples every ``sample_interval_s`` [s], ``substeps`` fixed steps per sample (static;
     default the solver's ``default_substeps``: 4 for generalised-alpha, 1 for exponential) of the
@@ -226,14 +240,15 @@ def simulate(
     (then zero) force; with a traced hammer and no ``pulse_samples``, generalised-alpha integrates the
     whole record with the hammer at ``substeps``.  Unbatched and un-jitted.
 
-    Returns the sensor `Response` and the states ``(q, v)``, each ``(T, size, 3)``, at the samples.
+    Returns the sensor `Response` and the states ``(q, v)``, each ``(T, size, width)``, at the samples.
     Differentiable in forward mode (``jax.jvp``, ``jax.jacfwd``) with respect to every cable parameter and
     the load.
     """
     solver = GeneralisedAlpha() if solver is None else solver
+    chain = PlanarChain() if chain is None else chain
     substeps = resolve_substeps(solver, substeps)
     exponential = isinstance(solver, ExponentialRK2)
-    motion = Motion(cable, disc, eq.stretch_m, hammer)
+    motion = Motion(cable, disc, eq.stretch_m, hammer, chain)
     pulse = pulse_sample_count(hammer, sample_interval_s) if pulse_samples is None else int(pulse_samples)
     if pulse is None and exponential:
         raise ValueError("pulse_samples is needed by the exponential integrator when the hammer is traced")
@@ -241,7 +256,8 @@ def simulate(
     # steps per sample over the pulse: at least PULSE_STEPS across it, and a multiple of `substeps`
     fine = substeps * max(1, _ceil_div(_ceil_div(PULSE_STEPS, pulse), substeps)) if pulse else substeps
     if exponential and solver.propagator is None:  # one linearisation, about the equilibrium of the motion
-        at_rest = (eq.coordinates, jnp.zeros_like(eq.coordinates))
+        q_rest = chain.embed(eq.coordinates)
+        at_rest = (q_rest, jnp.zeros_like(q_rest))
         exact = exponential_propagator(diffrax.ODETerm(vector_field), 0.0, at_rest, motion, sample_interval_s / fine)
 
     def solver_for(steps_per_sample):
@@ -265,55 +281,50 @@ def simulate(
         states = first
         if pulse < sample_count - 1:
             end = jax.tree_util.tree_map(lambda x: x[-1], first)
-            free = Motion(cable, disc, eq.stretch_m)
+            free = Motion(cable, disc, eq.stretch_m, None, chain)
             rest, ok_rest = _integrate(solver_for(substeps), end, free, times[pulse:], substeps)
             states = jax.tree_util.tree_map(lambda a, b: jnp.concatenate([a, b[1:]]), first, rest)
             ok = ok & ok_rest
     rates = jax.vmap(lambda t, q, v: vector_field(t, (q, v), motion))(times, *states)
-    response = _read_sensors(times, states, rates, motion, eq, positions_m)
+    response = _read_sensors(times, states, rates, motion, eq, positions_m, directions)
     finite = jnp.all(jnp.isfinite(states[0])) & jnp.all(jnp.isfinite(states[1]))
     return eqx.tree_at(lambda r: r.ok, response, ok & finite & eq.converged & covered), states
 
 
-def linear_response(
-    cable: Cable,
-    eq: Equilibrium,
-    disc: Discretisation,
-    y0,
-    positions_m,
-    sample_interval_s,
-    sample_count: int,
-    hammer: Hammer | None = None,
-    cutoff_hz=None,
-) -> Response:
-    """Response of the equations linearised at ``eq`` from ``y0 = (q, v)``, by modal superposition.
+def linear_blocks(chain: Chain, cable: Cable, eq: Equilibrium, disc: Discretisation):
+    """The decoupled blocks of the chain's linearisation at the planar equilibrium ``eq``: pairs of a
+    `modal.Linearisation` (3 coordinates per segment) and the chain's columns it acts on -- the in-plane
+    block (the planar model's, columns 0-2) and, in 3-D, the out-of-plane block (z, phi_x, phi_y: columns
+    3-5), which the reflection z -> -z decouples from it."""
+    blocks = [(linearise(cable, eq, disc), (0, 1, 2))]
+    if chain.width == 6:
+        blocks.append((out_of_plane_linearisation(cable, eq, disc), (3, 4, 5)))
+    return blocks
 
-    The undamped modes (K phi = omega^2 M phi, mass-normalised) below ``cutoff_hz`` are kept — by default
-    0.45 / sample_interval_s, the ideal anti-aliasing filter of a delta-sigma acquisition; ``inf`` keeps
-    all 3n modes, which makes the result the exact response of the linearised system.  The modal
-    damping matrix Phi^T C Phi of the kept modes is kept whole (C is not proportional).  The modal state
-    ``z = (omega eta, d eta / dt, s, c)`` (balanced for the matrix exponential) with an oscillator
-    ``(sin, cos)(pi t / tau)`` driving the hammer is propagated sample to sample by ``expm(A dt)``, and the
-    pulse is switched off at t = tau exactly by superposing a second sine started at tau
-    (``sin(pi (t - tau) / tau) = -sin(pi t / tau)``): no time-discretisation error at all.  Sensors and
-    load cell are the linearisations of their nonlinear readings.
-    """
-    lin = linearise(cable, eq, disc)
-    q_eq = eq.coordinates
-    size = disc.size
-    nd = 3 * size
+
+def _superpose(lin: Linearisation, columns, embed, reading, cell_reading, y0, q_eq, hammer: Hammer | None,
+               sample_interval_s, sample_count: int, cutoff_hz):
+    """The exact linear response of one block: sensor readings ``(T, k)`` (displacement, velocity,
+    acceleration), the load-cell change ``(T,)``, whether it is finite, and the pulse's unit sine ``(T,)``
+    (see `linear_response`)."""
+    nd = lin.mass.shape[0]
+    size = nd // 3
     omega2, shapes = undamped_modes(lin)  # (nd,), (nd, nd) with shapes^T M shapes = I
     cutoff = 0.45 / sample_interval_s if cutoff_hz is None else cutoff_hz
     kept = (omega2 > 0.0) & (omega2 <= (2.0 * jnp.pi * cutoff) ** 2)
     shapes = jnp.where(kept[None, :], shapes, 0.0)
     omega = jnp.sqrt(jnp.where(kept, omega2, 0.0))
     modal_damping = shapes.T @ lin.damping @ shapes
+    cols = jnp.asarray(columns)
+
+    def block(x):  # the block's coordinates (nd,) of a chain array (size, width)
+        return x[:, cols].reshape(-1)
+
     if hammer is None:
         drive = jnp.zeros(nd)
         omega_p, tau = jnp.asarray(jnp.pi), jnp.asarray(jnp.inf)
     else:
-        unit = point_force(q_eq, jnp.array([0.0, 1.0]), hammer.arclength_m, cable, disc).reshape(-1)
-        drive = hammer.peak_n * (shapes.T @ unit)
+        drive = hammer.peak_n * (shapes.T @ block(embed(hammer.arclength_m)))
         tau = hammer.duration_s
         omega_p = jnp.pi / tau
     diag = jnp.diag(omega)
@@ -323,8 +334,8 @@ def linear_response(
     system = jnp.concatenate([top, middle, oscillator], axis=0)
 
     weight = lin.mass[:, None] * shapes  # eta = Phi^T M dq
-    eta0 = weight.T @ (y0[0] - q_eq).reshape(-1)
-    eta_dot0 = weight.T @ y0[1].reshape(-1)
+    eta0 = weight.T @ block(y0[0] - q_eq)
+    eta_dot0 = weight.T @ block(y0[1])
     on = 0.0 if hammer is None else 1.0
     z0 = jnp.concatenate([omega * eta0, eta_dot0, jnp.array([0.0, on])])
     dt = sample_interval_s
@@ -342,24 +353,65 @@ def linear_response(
     _, rest = jax.lax.scan(advance, z0, jnp.arange(sample_count - 1))
     states = jnp.concatenate([z0[None], rest], axis=0)  # (T, 2 nd + 2)
 
-    sensing = jax.jacfwd(lambda d: _sensor_heights(q_eq + d.reshape(size, 3), positions_m, cable, disc))(
-        jnp.zeros(nd)
-    ) @ shapes  # (k, nd)
-    cell = jax.grad(lambda d: load_cell_force(q_eq + d.reshape(size, 3), eq.stretch_m, cable, disc))(
-        jnp.zeros(nd)
-    ) @ shapes
+    def displaced(d):  # the chain's coordinates displaced by d (nd,) in this block
+        return q_eq.at[:, cols].add(d.reshape(size, 3))
+
+    sensing = jax.jacfwd(lambda d: reading(displaced(d)))(jnp.zeros(nd)) @ shapes  # (k, nd)
+    cell = jax.grad(lambda d: cell_reading(displaced(d)))(jnp.zeros(nd)) @ shapes
     eta = states[:, :nd] / jnp.where(kept, omega, 1.0)
     eta_dot = states[:, nd : 2 * nd]
     eta_ddot = states @ system[nd : 2 * nd].T
-    force = hammer.peak_n * states[:, -2] if hammer is not None else jnp.zeros(sample_count)
-    ok = eq.converged & jnp.all(jnp.isfinite(states))
-    return Response(
-        sample_times(dt, sample_count),
-        positions_m,
-        eta @ sensing.T,
-        eta_dot @ sensing.T,
-        eta_ddot @ sensing.T,
-        eq.tension_n + eta @ cell,
-        force,
-        ok,
-    )
+    signals = (eta @ sensing.T, eta_dot @ sensing.T, eta_ddot @ sensing.T)
+    return signals, eta @ cell, jnp.all(jnp.isfinite(states)), states[:, -2]
+
+
+def linear_response(
+    cable: Cable,
+    eq: Equilibrium,
+    disc: Discretisation,
+    y0,
+    positions_m,
+    sample_interval_s,
+    sample_count: int,
+    hammer: Hammer | None = None,
+    cutoff_hz=None,
+    directions=None,
+    chain: Chain | None = None,
+) -> Response:
+    """Response of the equations linearised at ``eq`` from ``y0 = (q, v)``, by modal superposition.
+
+    The undamped modes (K phi = omega^2 M phi, mass-normalised) below ``cutoff_hz`` are kept — by default
+    0.45 / sample_interval_s, the ideal anti-aliasing filter of a delta-sigma acquisition; ``inf`` keeps
+    all modes, which makes the result the exact response of the linearised system.  The modal
+    damping matrix Phi^T C Phi of the kept modes is kept whole (C is not proportional).  The modal state
+    ``z = (omega eta, d eta / dt, s, c)`` (balanced for the matrix exponential) with an oscillator
+    ``(sin, cos)(pi t / tau)`` driving the hammer is propagated sample to sample by ``expm(A dt)``, and the
+    pulse is switched off at t = tau exactly by superposing a second sine started at tau
+    (``sin(pi (t - tau) / tau) = -sin(pi t / tau)``): no time-discretisation error at all.  Sensors (at
+    ``positions_m`` along ``directions``, default vertical) and load cell are the linearisations of their
+    nonlinear readings.  In 3-D (``chain`` a `SpatialChain`) each decoupled block (`linear_blocks`) is
+    superposed on its own and the responses add.
+    """
+    chain = PlanarChain() if chain is None else chain
+    q_eq = chain.embed(eq.coordinates)
+    directions = channel_directions(positions_m, directions)
+
+    def embed(arclength_m):  # the generalised force of a unit force along the hammer at the point
+        return chain.point_force(q_eq, hammer.unit_direction, arclength_m, cable, disc)
+
+    def reading(q):
+        return _sensor_readings(q, positions_m, directions, chain, cable, disc)
+
+    def cell_reading(q):
+        return chain.load_cell_force(q, eq.stretch_m, cable, disc)
+
+    parts = [_superpose(lin, columns, embed, reading, cell_reading, y0, q_eq, hammer, sample_interval_s,
+                        sample_count, cutoff_hz) for lin, columns in linear_blocks(chain, cable, eq, disc)]
+    signals = [sum(part[0][i] for part in parts) for i in range(3)]
+    cell = sum(part[1] for part in parts)
+    ok = eq.converged
+    for part in parts:
+        ok = ok & part[2]
+    times = sample_times(sample_interval_s, sample_count)
+    force = jnp.zeros(sample_count) if hammer is None else hammer.peak_n * parts[0][3]  # the oscillator's sine
+    return Response(times, positions_m, *signals, eq.tension_n + cell, force, ok, directions)

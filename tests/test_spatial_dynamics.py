@@ -1,0 +1,130 @@
+"""Time responses of the 3-D chain: energy conservation, the planar response as its in-plane part, the
+nonlinear response against the linearised one, and bad directions named before anything runs.
+
+The 3-D oblique modal test (both families identified, spectral peaks at both families' eigenfrequencies)
+is in test_identify, beside the planar one it is compared with.  The nonlinear 3-D programs take about a
+minute each to compile, so these tests are in the slow tier (``pytest -m slow``) except the bad-input ones.
+"""
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jaxcable as jc
+from jaxcable.physics.chains import SpatialChain
+from jaxcable.solvers.dynamics import Motion, mechanical_energy, simulate
+from jaxcable.solvers.loads import InitialFields, initial_state
+from jaxcable.solvers.statics import equilibrium
+
+N = 30
+TENSION = 350.0
+DAMPED = jc.Cable(bending_damping_n_m2_s=2.8e-3, mass_damping_1_s=0.47)
+UNDAMPED = jc.Cable()
+BOTH = ("vertical", "horizontal")
+
+
+def rms_error(a, b):
+    return float(np.sqrt(np.mean((np.asarray(a) - np.asarray(b)) ** 2) / np.mean(np.asarray(b) ** 2)))
+
+
+@eqx.filter_jit
+def _free_vibration_3d(cable, tension, fields, sample_count):
+    disc = jc.discretise(N)
+    chain = SpatialChain()
+    eq = equilibrium(cable, tension, disc)
+    y0 = initial_state(eq, fields.displacement, fields.velocity, chain)
+    _, states = simulate(cable, eq, disc, y0, jnp.asarray([1.8]), 1e-3, sample_count,
+                         solver=jc.GeneralisedAlpha(rho_inf=1.0), chain=chain)
+    motion = Motion(cable, disc, eq.stretch_m, chain=chain)
+    return jax.vmap(lambda q, v: mechanical_energy((q, v), motion))(*states)
+
+
+@pytest.mark.slow
+def test_the_undamped_3d_chain_conserves_energy():
+    """Undamped, non-dissipative scheme (rho_inf = 1), free vibration from the lowest in-plane and the
+    lowest out-of-plane mode shapes (~0.5 mm each, so both families and their nonlinear coupling move)
+    for 1 s: the mechanical energy changes by less than 5e-6 of the energy given."""
+    spatial = jc.solve_spatial_modes(UNDAMPED, TENSION, N, 2, 0)
+    in_plane = np.asarray(spatial.in_plane.shape[0])
+    out_of_plane = np.asarray(spatial.out_of_plane.shape[0])
+    field = np.concatenate([in_plane, out_of_plane], axis=1)
+    field = 5e-4 * field / np.max(np.abs(field[:, [1, 3]]))
+    zero = np.zeros_like(field)
+    energy = np.asarray(_free_vibration_3d(UNDAMPED, TENSION, InitialFields(jnp.asarray(field), jnp.asarray(zero)),
+                                           1001))
+    rest = float(_free_vibration_3d(UNDAMPED, TENSION, InitialFields(jnp.asarray(zero), jnp.asarray(zero)), 1001)[0])
+    given = energy[0] - rest
+    assert given > 0
+    assert np.max(np.abs(energy - energy[0])) < 5e-6 * given, np.max(np.abs(energy - energy[0])) / given
+
+
+@pytest.fixture(scope="module")
+def hits():
+    """1 s, vertical and horizontal channels: a 0.1 N vertical hit, planar and 3-D (both integrators),
+    and a 0.1 N oblique hit, nonlinear (exponential) and linearised."""
+    rig3, rig2 = jc.Rig(duration_s=1.0, sensor_directions=BOTH), jc.Rig(duration_s=1.0)
+    vertical = jc.hammer(DAMPED, N, segment=7, peak_n=0.1)
+    oblique = jc.hammer(DAMPED, N, segment=7, peak_n=0.1, direction="oblique")
+    out = {}
+    for name, solver in (("alpha", jc.GeneralisedAlpha()), ("exponential", jc.ExponentialRK2())):
+        out["planar_" + name] = jc.time_response(DAMPED, TENSION, vertical, N, rig2, solver=solver)
+        out["3d_" + name] = jc.time_response(DAMPED, TENSION, vertical, N, rig3, solver=solver, model="3d")
+    out["oblique"] = jc.time_response(DAMPED, TENSION, oblique, N, rig3, solver=jc.ExponentialRK2(), model="3d")
+    out["oblique_linear"] = jc.time_response(DAMPED, TENSION, oblique, N, rig3, linear=True, model="3d")
+    return out
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("integrator", ["alpha", "exponential"])
+def test_a_vertical_hit_moves_the_3d_chain_as_the_planar_one(hits, integrator):
+    """Nothing pushes the chain out of its plane: the 3-D response's vertical channels and load cell equal
+    the planar model's to 1e-6 relative (the two programs round differently, and Newton stops at its
+    tolerance), and the horizontal channels stay exactly at zero."""
+    planar, spatial = hits["planar_" + integrator], hits["3d_" + integrator]
+    assert bool(planar.ok) and bool(spatial.ok)
+    directions = np.asarray(spatial.directions)
+    vertical, horizontal = directions[:, 1] == 1.0, directions[:, 2] == 1.0
+    for channel in ("displacement_m", "acceleration_m_s2"):
+        reference = np.asarray(getattr(planar, channel))
+        got = np.asarray(getattr(spatial, channel))
+        assert np.max(np.abs(got[:, vertical] - reference)) < 1e-6 * np.max(np.abs(reference)), channel
+        assert np.max(np.abs(got[:, horizontal])) == 0.0, channel
+    change = np.asarray(planar.load_cell_n) - TENSION
+    assert np.max(np.abs(np.asarray(spatial.load_cell_n) - np.asarray(planar.load_cell_n))) < 1e-6 * np.max(
+        np.abs(change))
+
+
+@pytest.mark.slow
+def test_an_oblique_hit_matches_the_linearised_3d_response_at_small_amplitude(hits):
+    """0.1 N at 45 degrees: the nonlinear (exponential) and the linearised 3-D responses agree within 1 %
+    RMS on the displacement of every channel, vertical and horizontal."""
+    nonlinear, linear = hits["oblique"], hits["oblique_linear"]
+    assert bool(nonlinear.ok) and bool(linear.ok)
+    for c in range(np.asarray(linear.displacement_m).shape[1]):
+        assert rms_error(nonlinear.displacement_m[:, c], linear.displacement_m[:, c]) < 0.01, c
+
+
+def test_bad_directions_are_named_before_anything_runs():
+    """A zero-length or unknown direction, and an out-of-plane hammer or sensor on the planar model, each
+    raise one ValueError naming it (no program is compiled: these return at once)."""
+    cable = jc.Cable()
+    with pytest.raises(ValueError, match=r"hammer direction=\(0.0, 0.0, 0.0\) is invalid"):
+        jc.hammer(cable, N, segment=7, direction=(0.0, 0.0, 0.0))
+    with pytest.raises(ValueError, match="hammer direction='sideways' is invalid"):
+        jc.hammer(cable, N, segment=7, direction="sideways")
+    with pytest.raises(ValueError, match="sensor direction=.* is invalid"):
+        jc.Rig(sensor_directions=[(0.0, 0.0, 0.0)])
+    with pytest.raises(ValueError, match="sensor direction=.* is invalid"):
+        jc.Rig(sensor_directions=[(1.0, np.nan, 0.0)])
+    horizontal = jc.hammer(cable, N, segment=7, direction="horizontal")
+    with pytest.raises(ValueError, match="hammer direction=.* is invalid for the planar model"):
+        jc.time_response(cable, TENSION, horizontal, N)
+    with pytest.raises(ValueError, match="sensor_directions=.* is invalid for the planar model"):
+        jc.time_response(cable, TENSION, None, N, jc.Rig(sensor_directions="horizontal"))
+    with pytest.raises(ValueError, match="model='2d' is invalid"):
+        jc.time_response(cable, TENSION, None, N, model="2d")
+    with pytest.raises(ValueError, match="InitialFields must have shape"):
+        fields = InitialFields(jnp.zeros((N, 3)), jnp.zeros((N, 3)))
+        jc.time_response(cable, TENSION, fields, N, model="3d")
