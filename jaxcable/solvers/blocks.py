@@ -191,10 +191,11 @@ def _transpose_blocks(blocks: BlockTridiagonal) -> BlockTridiagonal:
 class ChainSolver(lx.AbstractLinearSolver):
     """lineax solver for the Jacobian of the chain's equilibrium equations, in O(n).
 
-    The operator acts either on ``q (size, b)`` (block tridiagonal, b coordinates per segment) or on ``(q, s)`` with one extra scalar
-    unknown s: ``[[K, col], [row^T, corner]]`` with K block tridiagonal and full border vectors.  `init`
-    probes K with 3 b operator products, takes ``col`` and ``corner`` from one more and ``row`` from one
-    transposed product, and factors K; `compute` solves by the Schur complement of the border.
+    The operator acts either on ``q (size, b)`` (block tridiagonal, b coordinates per segment) or on
+    ``(q, s)`` with one extra scalar unknown s: ``[[K, col], [row^T, corner]]`` with K block tridiagonal
+    and full border vectors.  `init` probes K with 3 b operator products, takes ``col`` and ``corner``
+    from one more and ``row`` from one transposed product, and factors K; `compute` solves by the Schur
+    complement of the border.
     """
 
     def init(self, operator, options: dict[str, Any]):
