@@ -38,6 +38,18 @@ CASES = [
     ("max configurations zero", ["sweep", "{in}/s.toml", "--max-configurations", "0"],
      {"s.toml": b'study = "tension_sweep"\n'}, "--max-configurations=0"),
     ("pulse longer than the record", ["simulate", "--pulse-duration", "1e3"], {}, "pulse"),
+    # directions (issue 12): zero length, unknown, malformed, out of the plane of the planar model
+    ("hammer direction zero", ["simulate", "--model", "3d", "--hammer-direction", "0,0,0"], {},
+     "hammer direction=(0.0, 0.0, 0.0) is invalid"),
+    ("hammer direction unknown", ["simulate", "--hammer-direction", "sideways"], {},
+     "hammer direction='sideways' is invalid"),
+    ("hammer direction malformed", ["simulate", "--hammer-direction", "1,x,0"], {}, "--hammer-direction='1,x,0'"),
+    ("sensor direction zero", ["modaltest", "--model", "3d", "--sensor-direction", "0,0,0"], {},
+     "sensor direction=(0.0, 0.0, 0.0) is invalid"),
+    ("horizontal hammer on the planar model", ["simulate", "--hammer-direction", "horizontal"], {},
+     "is invalid for the planar model"),
+    ("horizontal sensor on the planar model", ["simulate", "--sensor-direction", "horizontal"], {},
+     "sensor_directions=((0.0, 0.0, 1.0),) is invalid for the planar model"),
     ("one segment", ["simulate", "--segments", "1"], {}, "segment_count=1"),
     # files that are not UTF-8, or malformed
     ("study not UTF-8", ["sweep", "{in}/s.toml"], {"s.toml": b"\xff\xfe"}, "must be UTF-8"),

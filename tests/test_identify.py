@@ -120,3 +120,30 @@ def test_a_3d_modal_test_identifies_both_families_from_an_oblique_hit(hammer_tes
             assert j >= 0
             assert abs(found.frequency_hz[j] / float(model.frequency_hz[i]) - 1) < 0.005
             assert abs(found.damping_ratio[j] / float(model.damping_ratio[i]) - 1) < 0.10
+
+
+def test_modaltest_3d_command_reports_both_families(capsys, tmp_path):
+    """``jaxcable modaltest --model 3d --hammer-direction oblique --linear --json`` (the configuration of
+    the test above, so it reuses its compiled program): the JSON names the model, the channels each family
+    was identified from and the family of every model mode, every mode in 1-25 Hz of both families is
+    identified within 0.5 %, and the figure (a stabilisation diagram per family) is written."""
+    import json
+
+    from jaxcable.cli import main
+
+    plot = tmp_path / "stab3d.png"
+    code = main(["modaltest", "--cable", "nominal", "--tension", "350", "--bending-damping", "2.8e-3",
+                 "--mass-damping", "0.47", "--hammer-segment", "7", "--model", "3d", "--hammer-direction", "oblique",
+                 "--linear", "--json", "--plot", str(plot)])
+    assert code == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["chain_model"] == "3d" and out["excitation"]["direction_name"] == "oblique"
+    assert [c["direction_name"] for c in out["channels"]] == ["vertical", "vertical"]
+    family = out["out_of_plane"]
+    assert [c["direction_name"] for c in family["channels"]] == ["horizontal", "horizontal"]
+    assert {m["kind"] for m in out["model"]} == {"symmetric", "antisymmetric"}
+    assert {m["kind"] for m in family["model"]} == {"out_of_plane_symmetric", "out_of_plane_antisymmetric"}
+    for mode in out["model"] + family["model"]:
+        assert abs(mode["frequency_error"]) < 0.005, mode
+    assert len(out["model"]) == len(family["model"]) == 4
+    assert plot.stat().st_size > 10_000
