@@ -9,7 +9,10 @@ Measures, steady state (compiled once, median of --reps calls), on the paper cab
   `DENSE_MAX_SEGMENTS`: the crossover that sets it;
 * n = 2,000 with the lowest 10 of each family (target <= 0.2 s);
 * with ``--sweep-tensions B``: a B-tension sweep at n = 30, 6 modes per family, `jaxcable.sweep` against
-  `jaxcable.spatial_sweep` (target <= 2x), steady state (median of 3).
+  `jaxcable.spatial_sweep` (target <= 2x), steady state (median of 3);
+* with ``--hammer``: a 2 s hammer response at n = 30 (1 kHz, the paper's two sensors), planar (vertical
+  hit, vertical channels) against 3-D (oblique hit, vertical and horizontal channels) for each integrator
+  and the linearised response (target <= 2x), steady state (median of 3), and the first call (compile).
 
 Run: .venv/bin/python benchmarks/spatial_bench.py [--segments 30 100 400 2000] [--reps 10]
 """
@@ -32,6 +35,7 @@ def main():
     parser.add_argument("--reps", type=int, default=10)
     parser.add_argument("--dense-limit", type=int, default=400, help="largest n of the dense reference")
     parser.add_argument("--sweep-tensions", type=int, default=0, help="also time a sweep of this many tensions")
+    parser.add_argument("--hammer", action="store_true", help="also time 2 s hammer responses, planar and 3-D")
     args = parser.parse_args()
     cable = jc.read_cable_file("paper").cable
     print(f"# {platform.processor() or platform.machine()}, {jax.device_count()} {jax.default_backend()} "
@@ -47,6 +51,34 @@ def main():
                        .frequency_hz, 3)
         print(f"sweep of {args.sweep_tensions} tensions, n = 30, 6 modes per family: planar {planar:.3f} s, "
               f"3-D {spatial:.3f} s, 3-D / planar {spatial / planar:.2f}")
+    if args.hammer:
+        hammer_rows(cable)
+
+
+def hammer_rows(cable):
+    """2 s hammer responses at n = 30: planar against 3-D, per integrator, steady state and first call."""
+    import time
+
+    n = 30
+    vertical = jc.hammer(cable, n, segment=7, peak_n=1.0)
+    oblique = jc.hammer(cable, n, segment=7, peak_n=1.0, direction="oblique")
+    rig2, rig3 = jc.Rig(), jc.Rig(sensor_directions=("vertical", "horizontal"))
+    print("2 s hammer response, n = 30: integrator, planar first call [s], 3-D first call [s], planar [s], "
+          "3-D [s], 3-D / planar")
+    for name, solver, linear in (("generalised-alpha", jc.GeneralisedAlpha(), False),
+                                 ("exponential", jc.ExponentialRK2(), False), ("linear", None, True)):
+        times = []
+        for ham, rig, model in ((vertical, rig2, "planar"), (oblique, rig3, "3d")):
+            def call(ham=ham, rig=rig, model=model, solver=solver, linear=linear):
+                return jc.time_response(cable, 350.0, ham, n, rig, solver=solver, linear=linear,
+                                        model=model).acceleration_m_s2
+
+            start = time.perf_counter()
+            jax.block_until_ready(call())
+            times.append(time.perf_counter() - start)
+            times.append(timed(call, 3))
+        print(f"{name}, {times[0]:.1f}, {times[2]:.1f}, {times[1]:.3f}, {times[3]:.3f}, {times[3] / times[1]:.2f}",
+              flush=True)
 
 
 

@@ -42,6 +42,9 @@ EXPERIMENT_CASES = CABLE_CASES + [
     ("--sensor", [], ["--sensor", "1.0", "--sensor", "2.0"]),  # two sensors, as the default: same program
     ("--duration", [], ["--duration", "0.4"]),  # 400 samples, as 0.5 s at 800 Hz: one program for both
     ("--sample-rate", [], ["--sample-rate", "800"]),
+    ("--model", [], ["--model", "3d"]),
+    ("--hammer-direction", ["--model", "3d"], ["--model", "3d", "--hammer-direction", "oblique"]),
+    ("--sensor-direction", ["--model", "3d"], ["--model", "3d", "--sensor-direction", "horizontal"]),
 ]
 SIMULATE = ["simulate", "--tension", "300", "--segments", "8", "--duration", "0.1", "--mass-damping", "0.47"]
 SIMULATE_CASES = [case if case[0] != "--duration" else ("--duration", [], ["--duration", "0.08"])
@@ -55,7 +58,7 @@ MODALTEST = ["modaltest", "--tension", "300", "--segments", "8", "--duration", "
 # own cases take one option per argument of run_modaltest (cable, tension, segments, excitation, record,
 # sensors, end condition) and --band, so each argument is shown to reach the modal test.
 SHARED_WITH_SIMULATE = {option for option, _, _ in EXPERIMENT_CASES} - {
-    "--ea", "--tension", "--segments", "--peak", "--duration", "--sensor", "--clamped"}
+    "--ea", "--tension", "--segments", "--peak", "--duration", "--sensor", "--clamped", "--model"}
 MODALTEST_CASES = [case for case in EXPERIMENT_CASES if case[0] not in SHARED_WITH_SIMULATE] + [
     ("--band", [], ["--band", "2", "20"])]
 # options that choose the method: compared without --linear (nonlinear, generalised-alpha by default)

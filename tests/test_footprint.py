@@ -23,13 +23,18 @@ def test_the_modes_estimate_bounds_the_compiled_program(segments):
     assert measured <= modes_bytes(segments, 3) <= 3 * measured
 
 
-@pytest.mark.parametrize("linear", [True, pytest.param(False, marks=pytest.mark.slow)], ids=["linear", "nonlinear"])
-def test_the_response_estimate_bounds_the_compiled_program(linear):
+@pytest.mark.parametrize(("linear", "model"), [(True, "planar"), pytest.param(False, "planar", marks=pytest.mark.slow),
+                                               pytest.param(True, "3d", marks=pytest.mark.slow),
+                                               pytest.param(False, "3d", marks=pytest.mark.slow)],
+                         ids=["linear", "nonlinear", "linear-3d", "nonlinear-3d"])
+def test_the_response_estimate_bounds_the_compiled_program(linear, model):
     cable = jc.Cable(mass_damping_1_s=0.47)
     hammer, _ = excitation_from(cable, 8)
     rig = jc.Rig(0.1, 1000.0)
-    test = jc.prepare_test(cable, 300.0, hammer, 8, rig, linear=linear)
+    test = jc.prepare_test(cable, 300.0, hammer, 8, rig, linear=linear, model=model)
     measured = _xla_bytes(experiment._test_program.__wrapped__, cable, jnp.float64(300.0), test.disc, hammer,
                           jnp.asarray(test.sensors_m), jnp.float64(rig.sample_interval_s), rig.sample_count,
-                          test.linear, test.solver, test.substeps, test.pulse_samples, 0)
-    assert measured <= response_bytes(8, rig.sample_count, linear) <= 3 * measured + 1000 * rig.sample_count
+                          test.linear, test.solver, test.substeps, test.pulse_samples, 0, jnp.asarray(test.directions),
+                          test.chain)
+    width = test.chain.width // 3  # the estimate counts the 3-D chain as twice the segments
+    assert measured <= response_bytes(8 * width, rig.sample_count, linear) <= 3 * measured + 1000 * rig.sample_count
