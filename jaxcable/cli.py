@@ -198,10 +198,13 @@ def _modes_command(args) -> dict:
                 result["shapes"] = {"x_m": x[joints].tolist(), "y_m": y[joints].tolist(),
                                     "normal_displacement": shapes[:, joints].tolist()}
             n_sym = max(kinds.count("symmetric"), 1)
-            figures.append({"tension_n": float(reading), "x_m": x[joints], "y_m": y[joints],
-                            "shapes": shapes[:, joints], "frequency_hz": np.asarray(md.frequency_hz),
-                            "kind": kinds, "continuum": continuum_curves(
-                                cable, float(eq.horizontal_tension_n), n_sym, max(args.count - n_sym, 1))})
+            figure = {"tension_n": float(reading), "x_m": x[joints], "y_m": y[joints],
+                      "shapes": shapes[:, joints], "frequency_hz": np.asarray(md.frequency_hz),
+                      "kind": kinds, "continuum": continuum_curves(
+                          cable, float(eq.horizontal_tension_n), n_sym, max(args.count - n_sym, 1))}
+            if spatial:
+                figure["out_of_plane"] = _lateral_shapes(res.out_of_plane, eq, span, args.segments)
+            figures.append(figure)
         out["results"].append(result)
     out["failed"] = sum(not r["converged"] for r in out["results"])
     out["unresolved_modes"] = sum(m["frequency_hz"] is None for r in out["results"] for key in _FAMILY_KEYS
@@ -212,6 +215,23 @@ def _modes_command(args) -> dict:
         plot_mode_shapes(figures, args.plot, figure_title(cable_file, args.segments), _measured_modes(cable_file))
         out["plot"] = args.plot
     return out
+
+
+def _lateral_shapes(family, eq, span: float, segments: int) -> dict:
+    """The out-of-plane modes for the figure: lateral displacement z at the supports (0, pinned or clamped)
+    and the segment centres, each shape scaled to a unit peak, with frequencies and kind names."""
+    import numpy as np
+
+    from .solvers.spatial_modes import SPATIAL_KIND_NAMES
+
+    valid = np.asarray(family.valid)
+    centres = np.asarray(eq.coordinates)[:segments, 0]
+    x = np.concatenate([[0.0], centres, [span + float(eq.stretch_m)]])
+    z = np.asarray(family.shape)[valid, :segments, 0]
+    z = z / np.max(np.abs(z), axis=1, keepdims=True)
+    z = np.concatenate([np.zeros((z.shape[0], 1)), z, np.zeros((z.shape[0], 1))], axis=1)
+    return {"x_m": x, "shapes": z, "frequency_hz": np.asarray(family.frequency_hz)[valid],
+            "kind": [SPATIAL_KIND_NAMES[int(k)] for k in np.asarray(family.kind)[valid]]}
 
 
 #: The mode lists of a `modes` result, one per family.

@@ -74,6 +74,33 @@ def test_mode_figures(figures, tmp_path, cli):
         _check(figure, r"cable 'paper': n = 20, EA = .* N, EI = .* N m², g = 9.81")
 
 
+def _three_d_result(tension):
+    x = np.linspace(0.0, 3.6, 21)
+    shapes = np.stack([np.sin((k + 1) * np.pi * x / 3.6) for k in range(3)])
+    return {"tension_n": tension, "x_m": x, "y_m": -0.01 * np.sin(np.pi * x / 3.6), "shapes": shapes,
+            "frequency_hz": np.array([5.3, 10.2, 15.4]) * tension / 350.0,
+            "kind": ["symmetric", "antisymmetric", "symmetric"],
+            "out_of_plane": {"x_m": x, "shapes": shapes, "frequency_hz": np.array([5.1, 10.2, 15.4]) * tension / 350,
+                             "kind": ["out_of_plane_symmetric", "out_of_plane_antisymmetric",
+                                      "out_of_plane_symmetric"]}}
+
+
+def test_3d_mode_figures(figures, tmp_path):
+    """``modes --model 3d --plot``: for a few tensions two views per tension (in-plane from the side with
+    the sag, out-of-plane from above), for many frequency against tension with the out-of-plane curves."""
+    plot.plot_mode_shapes([_three_d_result(t) for t in (91.4, 350.0)], str(tmp_path / "few.png"), "cable 'x'")
+    plot.plot_mode_shapes([_three_d_result(t) for t in range(100, 400, 50)], str(tmp_path / "many.png"), "cable 'x'")
+    few, many = figures
+    titles = [a["title"] for a in few["axes"]]
+    assert sum("out-of-plane modes (seen from above)" in t for t in titles) == 2
+    assert sum("in-plane modes (side view)" in t for t in titles) == 2
+    assert any(a["ylabel"].startswith("lateral displacement z") for a in few["axes"])
+    assert "model, out-of-plane (not raised by sag)" in many["axes"][0]["legend"]
+    assert "model, in-plane symmetric" in many["axes"][0]["legend"]
+    for figure in figures:
+        _check(figure, r"cable 'x'")
+
+
 def test_experiment_figures(figures, tmp_path, cli):
     base = ["--tension", "300", "--segments", "8", "--linear", "--quiet"]  # the programs of test_cli_options
     assert cli("simulate", *base, "--duration", "0.1", "--plot", tmp_path / "hit.png")[0] == 0

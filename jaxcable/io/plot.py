@@ -57,24 +57,32 @@ def _legend_outside(ax, x: float = 1.01) -> None:
 
 
 def plot_mode_shapes(results: list[dict], path: str, title: str = "", measured=None) -> None:
-    """The modes of `jaxcable modes`: for up to `MAX_SHAPE_PANELS` tensions one panel each with the mode
-    shapes from support to support and the sag profile; for more, frequency against load-cell tension
-    (`frequency_tension_png`).
+    """The modes of `jaxcable modes`: for up to `MAX_SHAPE_PANELS` tensions one row each with the mode
+    shapes from support to support and the sag profile -- in 3-D two views, the in-plane family seen from
+    the side (normal displacement) and the out-of-plane family seen from above (lateral displacement z);
+    for more tensions, frequency against load-cell tension (`frequency_tension_png`).
 
     ``results``: dicts with ``tension_n``, joint ``x_m`` and ``y_m`` ``(n + 1,)``, ``shapes``
     ``(count, n + 1)``, ``frequency_hz`` and ``kind`` ``(count,)``, optionally ``continuum`` (see
-    `theory.continuum_curves`, one row per result); ``measured``: `ModalData` to overlay, or None.
+    `theory.continuum_curves`, one row per result) and, in 3-D, ``out_of_plane``: a dict with ``x_m``,
+    ``shapes`` (lateral displacement, unit peak), ``frequency_hz`` and ``kind``; ``measured``: `ModalData`
+    to overlay, or None.
     """
     if len(results) > MAX_SHAPE_PANELS:
         write_atomically({path: frequency_tension_png(results, title, measured)})
         return
-    fig, axes = plt.subplots(len(results), 1, figsize=(8.5, 2.5 * len(results) + 0.9), squeeze=False)
-    for ax, res in zip(axes[:, 0], results, strict=True):
+    three_d = any("out_of_plane" in r for r in results)
+    columns = 2 if three_d else 1
+    fig, axes = plt.subplots(len(results), columns, figsize=(8.5 * columns, 2.5 * len(results) + 0.9),
+                             squeeze=False)
+    for row, res in zip(axes, results, strict=True):
+        ax = row[0]
         x = np.asarray(res["x_m"])
         for j, (shape, freq, kind) in enumerate(zip(res["shapes"], res["frequency_hz"], res["kind"], strict=True)):
             ax.plot(x, shape, marker=".", ms=3, lw=1.2, label=f"mode {j + 1}: {freq:.3f} Hz, {kind}")
         ax.axhline(0.0, color="0.6", lw=0.5)
-        ax.set_title(f"load-cell tension {res['tension_n']:g} N", fontsize=9)
+        ax.set_title(f"load-cell tension {res['tension_n']:g} N" + (", in-plane modes (side view)" if three_d else ""),
+                     fontsize=9)
         ax.set_ylabel("normal displacement [-]\n(unit peak)", fontsize=8)
         ax.set_xlim(x[0], x[-1])
         sag = ax.twinx()
@@ -84,11 +92,32 @@ def plot_mode_shapes(results: list[dict], path: str, title: str = "", measured=N
         more_handles, more_labels = sag.get_legend_handles_labels()
         ax.legend(handles + more_handles, labels + more_labels, fontsize=7, loc="upper left",
                   bbox_to_anchor=(1.12, 1.0), borderaxespad=0.0)
-    axes[-1, 0].set_xlabel("x along the span [m] (supports at the ends)")
+        if three_d:
+            _out_of_plane_panel(row[1], res)
+    for ax in axes[-1]:
+        ax.set_xlabel("x along the span [m] (supports at the ends)")
     if title:
         fig.suptitle(title, fontsize=9)
     fig.tight_layout()
     save_figure(fig, path)
+
+
+def _out_of_plane_panel(ax, res: dict) -> None:
+    """The out-of-plane modes of one tension seen from above: lateral displacement z against x."""
+    family = res.get("out_of_plane")
+    if family is None:
+        ax.set_axis_off()
+        return
+    x = np.asarray(family["x_m"])
+    for j, (shape, freq, kind) in enumerate(zip(family["shapes"], family["frequency_hz"], family["kind"],
+                                                strict=True)):
+        ax.plot(x, shape, marker="+", ms=4, lw=1.2, ls="--",
+                label=f"mode {j + 1}: {freq:.3f} Hz, {kind.replace('out_of_plane_', '')}")
+    ax.axhline(0.0, color="0.6", lw=0.5)
+    ax.set_title(f"load-cell tension {res['tension_n']:g} N, out-of-plane modes (seen from above)", fontsize=9)
+    ax.set_ylabel("lateral displacement z [-]\n(unit peak)", fontsize=8)
+    ax.set_xlim(x[0], x[-1])
+    _legend_outside(ax)
 
 
 def frequency_tension_png(results: list[dict], title: str = "", measured=None) -> bytes:
@@ -102,11 +131,12 @@ def frequency_tension_png(results: list[dict], title: str = "", measured=None) -
     tension = tension[order]
     for j in range(frequency.shape[1]):
         ax.plot(tension, frequency[:, j], color="0.75", lw=0.8, zorder=1)
+    in_plane = "in-plane " if all("out_of_plane" in r for r in results) else ""
     for kind, colour in (("symmetric", "tab:blue"), ("antisymmetric", "tab:red")):
         mask = kinds == kind
         if mask.any():
             ax.plot(np.broadcast_to(tension[:, None], mask.shape)[mask], frequency[mask], "o", ms=4, color=colour,
-                    label=f"model, {kind}", zorder=3)
+                    label=f"model, {in_plane}{kind}", zorder=3)
     if all("continuum" in r for r in results):
         curves = [results[i]["continuum"] for i in order]
         for key, colour, label in (("symmetric_hz", "tab:blue", "Irvine (symmetric)"),
@@ -114,6 +144,13 @@ def frequency_tension_png(results: list[dict], title: str = "", measured=None) -
             values = np.asarray([c[key] for c in curves])
             for j in range(values.shape[1]):
                 ax.plot(tension, values[:, j], color=colour, ls=":", lw=1.0, label=label)
+    if all("out_of_plane" in r for r in results):
+        lateral = np.asarray([results[i]["out_of_plane"]["frequency_hz"] for i in order], dtype=float)
+        for j in range(lateral.shape[1]):
+            ax.plot(tension, lateral[:, j], color="tab:green", lw=0.8, ls="--", zorder=2,
+                    label="model, out-of-plane (not raised by sag)")
+        ax.plot(np.broadcast_to(tension[:, None], lateral.shape), lateral, "+", ms=5, color="tab:green", zorder=3)
+        frequency = np.concatenate([frequency, lateral], axis=1)
     if measured is not None:
         ax.plot(measured.tension_n, measured.measured_hz, "ks", ms=5, mfc="none", label="measured")
     ax.set_xlabel("load-cell tension [N]")
