@@ -464,6 +464,9 @@ def _print_modaltest(out: dict) -> None:
     for heading, family in families:
         if heading:
             print(f"  {heading}:")
+        if family.get("stabilisation") is None:
+            print("  not identified: no channel reads this family, or the hammer does not excite it (a vertical "
+                  "hit leaves the out-of-plane family at rest; try --hammer-direction oblique)")
         _print_family(family)
     if "plot" in out:
         print(f"  wrote plot: {out['plot']}")

@@ -269,3 +269,44 @@ def test_3d_calibration_recovers_per_test_tensions_and_reports_families(tmp_path
                        per_test_tension=jc.PerTestTension(1.0, 1e-4))
     worst = np.nanmax(np.abs(planar.fit["model_hz"] / data.measured_hz - 1.0))
     assert worst > 0.05, worst  # the out-of-plane fundamental lies below every in-plane mode
+
+
+def test_support_fields_can_be_freed_and_their_start_is_checked(tmp_path, no_computation):
+    """Every elastic-support spring and damper is a calibration parameter (log-bounded, its unit stated);
+    a start value outside its bounds is named before anything is computed."""
+    from jaxcable.analyses.calibrate import PARAMETERS, check_free
+    from jaxcable.io.calibration_report import load_calibration_study
+
+    assert set(jc.SUPPORT_FIELDS) <= set(PARAMETERS)
+    assert check_free(["left_support_z_stiffness_n_m"]) == ("left_support_z_stiffness_n_m",)
+    assert PARAMETERS["right_support_rx_stiffness_n_m_rad"][4] == "N m/rad"
+    path = tmp_path / "study.toml"
+    path.write_text('study = "calibration"\nfree = ["right_support_x_stiffness_n_m"]\n'
+                    "[start]\nright_support_x_stiffness_n_m = 1e12\n")
+    with pytest.raises(ValueError, match=r"start.right_support_x_stiffness_n_m=1000000000000.0 is invalid"):
+        load_calibration_study(path)
+
+
+@pytest.mark.slow
+def test_a_support_stiffness_is_recovered_from_synthetic_modes(tmp_path):
+    """Synthetic in-plane modes of a cable whose right support gives axially (3e5 N/m, a series spring
+    that lowers the sag raise): freeing that support's stiffness in a study file recovers it to 1e-6
+    from a rigid (unset) start, and the calibrated cable file states it."""
+    from jaxcable.io.calibration_report import load_calibration_study, run_calibration
+
+    true = Cable(right_support_x_stiffness_n_m=3e5)
+    records = []
+    for tension in (150.0, 250.0, 350.0):
+        md = jc.solve_modes(true, tension, N3, 3).modes
+        records += [{"tension_n": tension, "measured_hz": float(md.frequency_hz[k])} for k in range(3)]
+    path = tmp_path / "modes.json"
+    path.write_text(json.dumps({"modes": records}))
+    study = tmp_path / "support.toml"
+    study.write_text(f'study = "calibration"\ndata = "{path}"\nsegment_count = {N3}\nstarts = 1\n'
+                     'cable_file = "nominal"\nfree = ["right_support_x_stiffness_n_m"]\noutlier_sets = 0\n')
+    (tmp_path / "results").mkdir()
+    out = run_calibration(load_calibration_study(study), tmp_path / "results")
+    fitted = out["parameters"]["right_support_x_stiffness_n_m"]
+    assert fitted["value"] == pytest.approx(3e5, rel=1e-6) and fitted["unit"] == "N/m"
+    cable_file = next((tmp_path / "results").glob("*.cable.toml"))
+    assert jc.read_cable_file(str(cable_file)).cable.right_support_x_stiffness_n_m == pytest.approx(3e5, rel=1e-6)

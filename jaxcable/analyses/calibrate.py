@@ -1,8 +1,9 @@
 """Gradient-based calibration of physical parameters to measured modal data (e.g. the paper's Table 3).
 
-One parameter set is shared by all test tensions.  Free parameters (`PARAMETERS`) are mapped to an
-unconstrained vector u by a log-sigmoid (positive, bounded) or sigmoid (signed, bounded) transform, so
-positivity and bounds hold by construction.  The loss is
+One parameter set is shared by all test tensions.  Free parameters (`PARAMETERS`: the cable's stiffness
+and damping, the load cell's scale and offset, and any elastic-support spring or damper of
+`jaxcable.physics.supports`) are mapped to an unconstrained vector u by a log-sigmoid (positive,
+bounded) or sigmoid (signed, bounded) transform, so positivity and bounds hold by construction.  The loss is
 
     L = sum_i rho(sqrt(w_f) (f_i - f_i^meas) / f_i^meas; 0.05) + rho(sqrt(w_z) log(zeta_i / zeta_i^meas); 0.5)
 
@@ -50,6 +51,7 @@ import numpy as np
 import optimistix as optx
 
 from ..physics.cable import Cable
+from ..physics.supports import SUPPORT_DAMPING_FIELDS, SUPPORT_FIELDS, SUPPORT_STIFFNESS_FIELDS
 from ..runtime.memory import check_memory
 from ..runtime.programs import stored_program
 from ..solvers.statics import check_tension
@@ -75,8 +77,20 @@ PARAMETERS = {
 }
 DEFAULT_FREE = ("axial_stiffness_n", "tension_scale", "axial_damping_n_s", "bending_damping_n_m2_s",
                 "mass_damping_1_s")
+
+
+def _support_parameter(name: str) -> tuple:
+    """Bounds, start and unit of an elastic-support field freed in a calibration (log transform): springs
+    from soft to all but rigid, dampers over eight decades."""
+    translational = name.endswith(("_n_m", "_n_s_m"))
+    if name in SUPPORT_STIFFNESS_FIELDS:
+        return ("log", 1e2, 1e10, 1e7, "N/m") if translational else ("log", 1e-2, 1e6, 1e3, "N m/rad")
+    return ("log", 1e-4, 1e4, 1.0, "N s/m") if translational else ("log", 1e-6, 1e2, 1e-2, "N m s/rad")
+
+
+PARAMETERS.update({name: _support_parameter(name) for name in SUPPORT_FIELDS})
 _CABLE_FREE = ("axial_stiffness_n", "bending_stiffness_n_m2", "axial_damping_n_s", "shear_damping_n_s",
-               "bending_damping_n_m2_s", "mass_damping_1_s")
+               "bending_damping_n_m2_s", "mass_damping_1_s", *SUPPORT_FIELDS)
 
 
 #: The models a calibration can fit: the planar chain's in-plane modes, or both transverse families of the 3-D one.
@@ -162,7 +176,9 @@ def _to_unconstrained(name, value):
 
 def _configure(cable: Cable, params: dict) -> tuple[Cable, jax.Array, jax.Array]:
     fields = [k for k in params if k in _CABLE_FREE]
-    cable = eqx.tree_at(lambda c: [getattr(c, f) for f in fields], cable, [params[f] for f in fields])
+    # a support field the cable leaves unset (None: rigid) is given its value here
+    cable = eqx.tree_at(lambda c: [getattr(c, f) for f in fields], cable, [params[f] for f in fields],
+                        is_leaf=lambda x: x is None)
     return cable, params.get("tension_scale", 1.0), params.get("tension_offset_n", 0.0)
 
 
@@ -464,7 +480,8 @@ def _test_tensions(free, readings, values, log_factors, covariance, scale, offse
             "cable_tension_error_n": error, "log_factor": log_factors}
 
 
-_DAMPING_PARAMETERS = ("axial_damping_n_s", "shear_damping_n_s", "bending_damping_n_m2_s", "mass_damping_1_s")
+_DAMPING_PARAMETERS = ("axial_damping_n_s", "shear_damping_n_s", "bending_damping_n_m2_s", "mass_damping_1_s",
+                       *SUPPORT_DAMPING_FIELDS)
 
 
 def _informed(free, data: ModalData, held) -> tuple[tuple, list[str]]:

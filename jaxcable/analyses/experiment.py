@@ -231,7 +231,9 @@ def time_response(
 class FamilyTest:
     """One family's identification in a 3-D modal test: the channels it used (indices into the
     response's), the stabilisation diagram, the identified modes, the model's modes of the family and, for
-    each, the nearest identified one (``matched`` index, -1 where none lies within 2 %)."""
+    each, the nearest identified one (``matched`` index, -1 where none lies within 2 %).  ``diagram`` and
+    ``identified`` are None when no channel reads the family or the hit does not excite it (a vertical
+    hammer leaves the out-of-plane family at rest)."""
 
     channels: np.ndarray
     diagram: Stabilisation | None
@@ -257,8 +259,12 @@ class ModalTest:
 
 
 def _identify(frf, channels, band_hz, orders):
-    """Stabilisation diagram and identified modes of the FRF columns ``channels`` (None when empty)."""
+    """Stabilisation diagram and identified modes of the FRF columns ``channels``; (None, None) when there
+    are none, or when they read nothing: the hit does not excite what they see (a vertical hammer and the
+    horizontal channels of the 3-D chain, whose FRFs are then zero to round-off)."""
     if len(channels) == 0:
+        return None, None
+    if np.max(np.abs(frf.h[:, channels])) <= 1e-9 * np.max(np.abs(frf.h)):
         return None, None
     part = replace(frf, h=frf.h[:, channels], coherence=frf.coherence[:, channels])
     diagram = stabilisation(part, band_hz, orders)

@@ -94,7 +94,7 @@ def set_study_cable(study: dict, replace: str | None = None) -> None:
     cable_file, _ = study_cable(study["top"], study["path"], replace)
     study["cable_file"], study["cable"] = cable_file, cable_file.cable
     own = {name: float(np.asarray(getattr(cable_file.cable, name))) for name in study["free"]
-           if hasattr(cable_file.cable, name)}
+           if getattr(cable_file.cable, name, None) is not None}  # an unset support field starts at the default
     own["tension_scale"] = float(np.asarray(cable_file.load_cell.scale))
     own["tension_offset_n"] = float(np.asarray(cable_file.load_cell.offset_n))
     explicit = replace is not None or "cable_file" in study["top"]
