@@ -120,6 +120,36 @@ def _check_tensions(cable_file, readings, flag: str = "--tension"):
     return tensions
 
 
+def _fixed_span_specs(args, cable_file):
+    """The `FixedSpan` targets of ``modes --support-distance D`` (one per --tension, --horizontal-tension and
+    --sag, in that order), or None for the paper's moved-end tensioning; one-line errors before computing."""
+    from .physics.stringing import FixedSpan
+
+    other = [(flag, getattr(args, name)) for flag, name in (("--horizontal-tension", "horizontal_tension"),
+                                                             ("--sag", "sag")) if getattr(args, name)]
+    if args.support_distance is None:
+        if other:
+            raise CliError(f"{other[0][0]} is invalid without --support-distance: give the fixed span's support "
+                           "distance [m] (the paper's moved end takes --tension only)")
+        return None
+    targets = [("tension_n", t, "--tension") for t in args.tension or []]
+    targets += [("horizontal_tension_n", h, "--horizontal-tension") for h in args.horizontal_tension or []]
+    targets += [("sag_m", v, "--sag") for v in args.sag or []]
+    if not targets:
+        raise CliError("--support-distance needs a target: --tension (load cell), --horizontal-tension or --sag")
+    specs = []
+    for target, value, flag in targets:
+        if target == "tension_n":
+            (value,) = _check_tensions(cable_file, [value])  # the reading through the load-cell calibration
+        try:
+            specs.append(FixedSpan(args.support_distance, value, target))
+        except ValueError as exc:
+            name = "--support-distance" if str(exc).startswith("support_distance_m") else flag
+            raise CliError(f"{name}={args.support_distance if name == '--support-distance' else value!r} is "
+                           f"invalid: {str(exc).split(' is invalid: ', 1)[-1]}") from None
+    return specs
+
+
 def _stretch_warning(stretch_m: float, span_m: float, reading: float) -> str | None:
     if abs(stretch_m) <= _STRETCH_WARNING * span_m:
         return None
@@ -141,22 +171,42 @@ def _modes_command(args) -> dict:
 
     cable_file = _cable_file_from(args)
     cable = cable_file.cable
-    readings = args.tension or [350.0]
-    tensions = _check_tensions(cable_file, readings)
+    spatial = args.model == "3d"
+    specs = _fixed_span_specs(args, cable_file)
+    if specs is None:
+        readings = args.tension or [350.0]
+        tensions = _check_tensions(cable_file, readings)
+    else:
+        if spatial:
+            raise CliError("--support-distance is invalid with --model 3d: fixed-span tensioning gives the planar "
+                           "modes only so far (jaxcable.solve_fixed_span)")
+        readings, tensions = [None] * len(specs), [None] * len(specs)
     end = _end_condition(args)
     disc = discretise(args.segments, end_condition=end)
     if args.count < 1 or args.count > args.segments - 1:
         raise CliError(f"--count={args.count!r} is invalid: a {args.segments}-segment chain has 1 to "
                        f"{args.segments - 1} transverse modes")
-    spatial = args.model == "3d"
     if args.torsion_count is not None and (not spatial or args.torsion_count < 0):
         raise CliError(f"--torsion-count={args.torsion_count!r} is invalid: it needs --model 3d and must be >= 0")
+    if specs is not None:
+        for spec in specs:  # every target checked before anything is computed
+            spec.check(cable)
     out = {"segments": args.segments, "gravity": bool(float(cable.gravity_m_s2) > 0), "end_condition": end,
-           "model": args.model, "cable": cable_record(cable_file), "results": [], "warnings": []}
+           "model": args.model, "tensioning": "moved_end" if specs is None else "fixed_span",
+           "cable": cable_record(cable_file), "results": [], "warnings": []}
     figures = []
     span = float(cable.span_m)
-    for reading, tension in zip(readings, tensions, strict=True):
-        if spatial:
+    for index, (reading, tension) in enumerate(zip(readings, tensions, strict=True)):
+        fixed = None
+        if specs is not None:
+            from .analyses.fixed_span import solve_fixed_span
+
+            res = solve_fixed_span(cable, specs[index], args.segments, args.count, end)
+            eq, md, fixed = res.equilibrium, res.modes, res
+            tension = float(eq.tension_n)
+            scale, offset = (float(np.asarray(v)) for v in (cable_file.load_cell.scale, cable_file.load_cell.offset_n))
+            reading = (tension - offset) / scale  # what the load cell reads at the solved state
+        elif spatial:
             res = solve_spatial_modes(cable, tension, args.segments, args.count,
                                       2 if args.torsion_count is None else args.torsion_count, end)
             eq, md = res.equilibrium, res.in_plane
@@ -164,6 +214,10 @@ def _modes_command(args) -> dict:
             res = solve_modes(cable, tension, args.segments, args.count, end)
             eq, md = res.equilibrium, res.modes
         result = {"tension_n": float(reading), "cable_tension_n": tension, "converged": bool(eq.converged)}
+        if fixed is not None:
+            spec = specs[index]
+            result["fixed_span"] = {"support_distance_m": float(spec.support_distance_m), "target": spec.target,
+                                    "value": float(spec.value), "unstretched_length_m": float(fixed.cable.span_m)}
         if not result["converged"]:
             result["reason"] = equilibrium_failure(eq.steps)
             out["results"].append(result)
@@ -188,11 +242,11 @@ def _modes_command(args) -> dict:
         if unresolved:
             out["warnings"].append(f"at --tension={reading:g} N {unresolved} of the {args.count} modes asked for "
                                    "have no values (see each mode's reason)")
-        warning = _stretch_warning(result["stretch_m"], span, reading)
+        warning = None if fixed is not None else _stretch_warning(result["stretch_m"], span, reading)
         if warning:
             out["warnings"].append(warning)
         if args.plot or args.shapes:
-            x, y, shapes = (np.asarray(a) for a in joint_shapes(md, eq, cable, disc))
+            x, y, shapes = (np.asarray(a) for a in joint_shapes(md, eq, cable if fixed is None else fixed.cable, disc))
             joints = slice(0, args.segments + 1)
             if args.shapes:
                 result["shapes"] = {"x_m": x[joints].tolist(), "y_m": y[joints].tolist(),
@@ -552,6 +606,10 @@ def _print_modes(out: dict) -> None:
         if not res["converged"]:
             print(f"{head}   FAILED: {res['reason']}")
             continue
+        if "fixed_span" in res:
+            fs = res["fixed_span"]
+            print(f"{head}   fixed span {fs['support_distance_m']:g} m, {fs['target']} = {fs['value']:g}: unstretched "
+                  f"length {fs['unstretched_length_m']:.6f} m")
         print(f"{head}   stretch = {res['stretch_m'] * 1e3:.4f} mm   sag = {res['sag_m'] * 1e3:.3f} mm   "
               f"H = {res['horizontal_tension_n']:.3f} N")
         print(f"  {'mode':>4}  {'freq [Hz]':>10}  {'damping ratio':>13}  kind")
@@ -599,6 +657,13 @@ def build_parser() -> argparse.ArgumentParser:
                         "out-of-plane transverse and torsional modes of the 3-D chain")
     p.add_argument("--torsion-count", type=int, metavar="N",
                    help="with --model 3d: number of torsional modes (default 2)")
+    p.add_argument("--support-distance", type=float, metavar="M",
+                   help="fixed span: the supports stay this far apart [m] and the unstretched length is solved "
+                        "for each target: --tension (load cell), --horizontal-tension or --sag")
+    p.add_argument("--horizontal-tension", type=float, action="append", metavar="N",
+                   help="with --support-distance: a target horizontal tension H [N]; repeatable")
+    p.add_argument("--sag", type=float, action="append", metavar="M",
+                   help="with --support-distance: a target midspan sag below the chord [m]; repeatable")
     _cable_arguments(p)
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--plot", metavar="FILE.png",

@@ -31,6 +31,10 @@ MODES_CASES = CABLE_CASES + [
     ("--count", [], ["--count", "3"]),
     ("--model", [], ["--model", "3d"]),
     ("--torsion-count", ["--model", "3d"], ["--model", "3d", "--torsion-count", "1"]),
+    ("--support-distance", ["--support-distance", "3.6"], ["--support-distance", "3.5"]),  # --tension: a target
+    ("--horizontal-tension", ["--support-distance", "3.6"],
+     ["--support-distance", "3.6", "--horizontal-tension", "250"]),
+    ("--sag", ["--support-distance", "3.6"], ["--support-distance", "3.6", "--sag", "0.02"]),
 ]
 EXPERIMENT_CASES = CABLE_CASES + [
     ("--tension", [], ["--tension", "350"]),

@@ -102,3 +102,27 @@ def test_bad_specifications_are_named_at_construction(build, message):
 def test_unreachable_targets_are_refused_before_computing(cable, spec, message, no_computation):
     with pytest.raises(ValueError, match=message):
         jc.solve_fixed_span(cable, spec, N, 4)
+
+
+def test_modes_command_strings_a_fixed_span(cli):
+    """``jaxcable modes --support-distance D --sag S --json``: the result states the target and the solved
+    unstretched length, and its frequencies and sag are the library's `solve_fixed_span` at the same
+    target (the same program); a target flag without --support-distance, or --model 3d with it, is one
+    line before anything runs."""
+    import json
+
+    code, out, err = cli("modes", "--cable", "nominal", "--segments", "8", "--count", "2", "--support-distance",
+                         "3.6", "--sag", "0.012", "--json")
+    assert code == 0, err
+    (result,) = json.loads(out)["results"]
+    assert result["fixed_span"]["target"] == "sag_m" and result["sag_m"] == pytest.approx(0.012, rel=1e-9)
+    ref = jc.solve_fixed_span(jc.Cable(), jc.FixedSpan(3.6, 0.012, "sag_m"), 8, 2)
+    assert result["fixed_span"]["unstretched_length_m"] == pytest.approx(float(ref.unstretched_length_m), rel=1e-12)
+    expected = np.asarray(ref.modes.frequency_hz)
+    assert [m["frequency_hz"] for m in result["modes"]] == pytest.approx(expected, rel=1e-12)
+    for args, message in ((["--horizontal-tension", "300"], "--horizontal-tension is invalid without"),
+                          (["--support-distance", "3.6", "--sag", "0.01", "--model", "3d"],
+                           "--support-distance is invalid with"),
+                          (["--support-distance", "3.6", "--sag", "1.9"], "--sag=1.9 is invalid")):
+        code, out, err = cli("modes", *args)
+        assert code == 2 and out == "" and message in err and len(err.strip().splitlines()) == 1, err

@@ -36,5 +36,5 @@ def test_the_response_estimate_bounds_the_compiled_program(linear, model):
                           jnp.asarray(test.sensors_m), jnp.float64(rig.sample_interval_s), rig.sample_count,
                           test.linear, test.solver, test.substeps, test.pulse_samples, 0, jnp.asarray(test.directions),
                           test.chain)
-    width = test.chain.width // 3  # the estimate counts the 3-D chain as twice the segments
-    assert measured <= response_bytes(8 * width, rig.sample_count, linear) <= 3 * measured + 1000 * rig.sample_count
+    estimate = response_bytes(8, rig.sample_count, linear, test.chain.width)
+    assert measured <= estimate <= 3 * measured + 1000 * rig.sample_count

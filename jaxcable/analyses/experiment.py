@@ -131,7 +131,7 @@ def prepare_test(cable: Cable, tension_n, excitation, segment_count: int, rig: R
             raise ValueError(f"pulse_duration={pulse_s!r} s is invalid: the hammer pulse must end inside the "
                              f"{rig.duration_s:g} s record (give a shorter pulse or a longer duration)")
     pulse = pulse_sample_count(excitation.pulse, rig.sample_interval_s)
-    check_memory(response_bytes(disc.size * chain.width // 3, rig.sample_count, linear),
+    check_memory(response_bytes(disc.size, rig.sample_count, linear, chain.width),
                  f"duration_s={rig.duration_s!r} at sample_rate_hz={rig.sample_rate_hz!r} ({rig.sample_count:,} "
                  f"samples at n = {disc.size})")
     if linear:  # no integrator setting enters the linearised response: one program serves them all

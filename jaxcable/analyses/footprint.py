@@ -10,7 +10,8 @@ float64), rounded up, plus the host copies the commands make of the outputs:
 * `response_bytes`: one time response, per sample and segment ~137 B (linear) and ~400 B (nonlinear,
   generalised-alpha), plus the dense work on the (6 size)^2 state matrix (the linear response's
   eigen-decomposition and matrix exponential); the signals' host copies (numpy arrays, JSON or CSV text)
-  add ~1 kB per sample.
+  add ~1 kB per sample.  The 3-D chain: ~150 B (linear) and ~2.75 kB (nonlinear) per sample and
+  segment, and the dense work on its (12 size)^2 state matrix.
 
 tests/test_footprint.py checks each estimate against ``memory_analysis`` of the real program: never
 below it, and within a factor 3.
@@ -24,9 +25,12 @@ __all__ = ["modes_bytes", "response_bytes"]
 
 _MODES_PER_SEGMENT_PER_VECTOR = 700.0  # bytes per segment per Ritz vector (~9.0 kB / 14 vectors at 6 modes)
 _MODES_PER_SEGMENT = 1000.0
-_RESPONSE_PER_SAMPLE_SEGMENT = {True: 160.0, False: 450.0}  # linear, nonlinear
+#: bytes per sample and segment by (linear, coordinates per segment): the planar chain and the 3-D one, whose
+#: nonlinear record keeps six coordinates per segment and reads its sensors and load cell through the 3-D
+#: joint kinematics at every sample (measured 2.75 kB per sample and segment at n = 8)
+_RESPONSE_PER_SAMPLE_SEGMENT = {(True, 3): 160.0, (False, 3): 450.0, (True, 6): 320.0, (False, 6): 3000.0}
 _RESPONSE_HOST_PER_SAMPLE = 1000.0
-_RESPONSE_PER_STATE_SQUARED = 40.0  # the linear response's dense eigen / expm work on the (6 size)^2 system
+_RESPONSE_PER_STATE_SQUARED = 40.0  # the dense eigen / expm work on the (2 width size)^2 system
 
 
 def modes_bytes(segment_count: int, count: int, configurations: int = 1, tangents: int = 0) -> float:
@@ -37,9 +41,9 @@ def modes_bytes(segment_count: int, count: int, configurations: int = 1, tangent
     return float(per) * configurations * (1 + tangents)
 
 
-def response_bytes(segment_count: int, sample_count: int, linear: bool) -> float:
-    """Bytes of one time response of ``sample_count`` samples on ``segment_count`` segments, host copies
-    of the signals included."""
-    device = _RESPONSE_PER_SAMPLE_SEGMENT[bool(linear)] * segment_count
-    fixed = _RESPONSE_PER_STATE_SQUARED * (6 * segment_count) ** 2
+def response_bytes(segment_count: int, sample_count: int, linear: bool, width: int = 3) -> float:
+    """Bytes of one time response of ``sample_count`` samples on ``segment_count`` segments of a chain with
+    ``width`` coordinates per segment (3 planar, 6 in 3-D), host copies of the signals included."""
+    device = _RESPONSE_PER_SAMPLE_SEGMENT[bool(linear), int(width)] * segment_count
+    fixed = _RESPONSE_PER_STATE_SQUARED * (2 * width * segment_count) ** 2
     return float(sample_count) * (device + _RESPONSE_HOST_PER_SAMPLE) + fixed
