@@ -5,6 +5,11 @@ All segment counts run in one padded, compiled program (the batching engine).  S
 forward-mode autodiff derivatives of each frequency with respect to the tension, EI and EA, through the
 equilibrium (implicit adjoint) and the eigen-analysis — the derivatives a gradient-based calibration relies
 on — carried as tangents of the same solve that gives the frequencies.
+
+``model="3d"`` also follows the out-of-plane transverse family of the 3-D chain (`jaxcable.analyses.spatial`)
+over the same counts, in one more padded program; its study is ``out_of_plane`` (frequencies, Richardson
+limits, orders and required counts; its sensitivities are not computed).  The in-plane study is the
+planar one: the in-plane block of the 3-D chain is the planar model.
 """
 
 from __future__ import annotations
@@ -16,6 +21,7 @@ from ..physics.cable import Cable
 from ..physics.model import EndCondition
 from .batching import plan_batch, run_batch
 from .solve import modal_problem
+from .spatial import SpatialProblem
 from .sweeps import validate_sweep
 
 __all__ = ["ConvergenceStudy", "convergence_study", "richardson", "SENSITIVITY_PARAMETERS"]
@@ -42,6 +48,8 @@ class ConvergenceStudy(eqx.Module):
         sensitivity: ``(P, N, k)`` d f / d parameter for `SENSITIVITY_PARAMETERS` (NaN when not computed).
         extrapolated_sensitivity: ``(P, k)`` Richardson limits of the sensitivities (same order p).
         kind: ``(N, k)`` mode kinds; ok: ``(N,)`` per-count convergence flags.
+        out_of_plane: with ``model="3d"``, the `ConvergenceStudy` of the out-of-plane transverse modes
+            (kinds from `SPATIAL_KIND_NAMES`, sensitivities NaN); None for the planar model.
     """
 
     segment_count: np.ndarray
@@ -55,6 +63,7 @@ class ConvergenceStudy(eqx.Module):
     extrapolated_sensitivity: np.ndarray
     kind: np.ndarray
     ok: np.ndarray
+    out_of_plane: ConvergenceStudy | None = None
 
 
 def richardson(n: np.ndarray, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -99,10 +108,14 @@ def convergence_study(
     end_condition: EndCondition = "pinned",
     sensitivities: bool = True,
     progress=None,
+    model: str = "planar",
 ) -> ConvergenceStudy:
     """Frequencies of the ``count`` lowest modes for each of ``segment_counts`` (>= 3 counts, ascending),
     with the Richardson limit, the observed order, the counts needed for ``accuracy`` and, optionally,
-    the frequency sensitivities to tension, EI and EA against n.  Config errors raise ValueError."""
+    the frequency sensitivities to tension, EI and EA against n; ``model="3d"`` adds the out-of-plane
+    family's study (``out_of_plane``).  Config errors raise ValueError."""
+    if model not in ("planar", "3d"):
+        raise ValueError(f"model={model!r} is invalid: use 'planar' or '3d'")
     n = np.asarray(segment_counts)
     if n.ndim != 1 or n.size < 3 or np.any(np.diff(n) <= 0):
         raise ValueError(f"segment_counts={list(n)!r} is invalid: give at least three ascending counts")
@@ -115,7 +128,21 @@ def convergence_study(
     out = run_batch(problem, batch, progress=progress)
     result, jacobians = out if sensitivities else (out, None)
     ok = np.asarray(result.equilibrium.converged) & np.all(np.asarray(result.modes.valid), axis=-1)
-    f = np.asarray(result.modes.frequency_hz)
+    study = _study(n, np.asarray(result.modes.frequency_hz), np.asarray(result.modes.kind), ok, accuracy,
+                   jacobians)
+    if model == "planar":
+        return study
+    spatial = run_batch(SpatialProblem(int(n.max()), count, 0, end_condition), batch, progress=progress)
+    family = spatial.out_of_plane
+    ok = np.asarray(spatial.equilibrium.converged) & np.all(np.asarray(family.valid), axis=-1)
+    lateral = _study(n, np.asarray(family.frequency_hz), np.asarray(family.kind), ok, accuracy, None)
+    return eqx.tree_at(lambda s: s.out_of_plane, study, lateral, is_leaf=lambda x: x is None)
+
+
+def _study(n, f, kind, ok, accuracy: float, jacobians) -> ConvergenceStudy:
+    """The `ConvergenceStudy` of frequencies ``f (N, k)`` over counts ``n``, with the sensitivities of the
+    Jacobians ``(N, P, k)`` (None: not computed)."""
+    count = f.shape[1]
     limit, order = richardson(n, f)
     error = np.abs(f - limit) / np.abs(limit)
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -123,7 +150,7 @@ def convergence_study(
     needed = np.where(np.isfinite(needed), np.ceil(np.maximum(needed, 2)), np.nan)
     sens = np.full((len(SENSITIVITY_PARAMETERS), n.size, count), np.nan)
     sens_limit = np.full((len(SENSITIVITY_PARAMETERS), count), np.nan)
-    if sensitivities:
+    if jacobians is not None:
         sens = np.moveaxis(jacobians, 1, 0)  # (P, N, k)
         p = np.where(np.isfinite(order), order, 2.0)  # the frequencies' observed order
         sens_limit = np.stack([_richardson_limit(n, values, p) for values in sens])
@@ -137,6 +164,6 @@ def convergence_study(
         accuracy=float(accuracy),
         sensitivity=sens,
         extrapolated_sensitivity=sens_limit,
-        kind=np.asarray(result.modes.kind),
+        kind=kind,
         ok=ok,
     )
