@@ -6,6 +6,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import jaxcable as jc
 from jaxcable.cli import main
 from jaxcable.io.study import load_study, run_study
 
@@ -150,3 +151,28 @@ def test_the_progress_bar_estimates_the_time_left():
     assert frames[0].endswith(" 0/100 0 s")  # started: no estimate yet
     assert frames[1].endswith("10/100 10 s, 1/s, ~90 s left") and frames[2].endswith("20/100 11 s, 10/s, ~8 s left")
     assert frames[3].endswith("100/100 12 s, 8.33/s\n")  # the whole run's throughput
+
+
+@pytest.mark.slow
+def test_a_3d_convergence_study_file_writes_both_families(tmp_path):
+    """``model = "3d"`` in a convergence study: the CSV gains the out-of-plane columns, the JSON its
+    ``out_of_plane`` limits and orders (order 2, the first mode below the sag-raised in-plane one), the
+    Zarr store its variables, and they equal `convergence_study` called directly."""
+    import xarray
+
+    from jaxcable.analyses.convergence import convergence_study
+
+    path = tmp_path / "conv3d.toml"
+    path.write_text('study = "convergence"\nname = "c"\ndataset = true\n[convergence]\nsegment_counts = [6, 12, 24]\n'
+                    'modes = 2\nsensitivities = false\nmodel = "3d"\n', encoding="utf-8")
+    out = run_study(load_study(path), tmp_path)
+    lateral = out["out_of_plane"]
+    assert out["model"] == "3d" and out["failed"] == 0
+    np.testing.assert_allclose(lateral["observed_order"], 2.0, atol=0.1)
+    assert lateral["extrapolated_hz"][0] < out["extrapolated_hz"][0]
+    direct = convergence_study(jc.Cable(), 350.0, [6, 12, 24], 2, sensitivities=False, model="3d").out_of_plane
+    np.testing.assert_allclose(lateral["extrapolated_hz"], direct.extrapolated_hz, rtol=1e-12)
+    header = (tmp_path / "c.csv").read_text().splitlines()[0].split(",")
+    assert header[-5:] == ["oop_ok", "oop_mode1_hz", "oop_mode1_rel_error", "oop_mode2_hz", "oop_mode2_rel_error"]
+    ds = xarray.open_zarr(tmp_path / "c.zarr")
+    np.testing.assert_allclose(ds["out_of_plane_frequency_hz"].values, direct.frequency_hz, rtol=1e-12)

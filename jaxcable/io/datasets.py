@@ -83,6 +83,15 @@ def convergence_dataset(result, parameters, study: dict, cable: dict):
         variables["sensitivity"] = (("parameter", "segment_count", "mode"), result.sensitivity)
         variables["extrapolated_sensitivity"] = (("parameter", "mode"), result.extrapolated_sensitivity)
         coords["parameter"] = _strings(parameters)
+    lateral = getattr(result, "out_of_plane", None)
+    if lateral is not None:  # a 3-D study: the out-of-plane family's variables, prefixed
+        variables.update({
+            "out_of_plane_frequency_hz": (("segment_count", "mode"), lateral.frequency_hz),
+            "out_of_plane_relative_error": (("segment_count", "mode"), lateral.relative_error),
+            "out_of_plane_ok": ("segment_count", np.asarray(lateral.ok)),
+            "out_of_plane_extrapolated_hz": ("mode", lateral.extrapolated_hz),
+            "out_of_plane_observed_order": ("mode", lateral.order),
+        })
     return xarray.Dataset(variables, coords=coords, attrs=result_attributes(study, cable))
 
 

@@ -221,6 +221,12 @@ def convergence_png(study, title: str = "") -> bytes:
     for j in range(study.frequency_hz.shape[1]):
         ax.loglog(n, study.relative_error[:, j], "o-", ms=4,
                   label=f"mode {j + 1} ({study.extrapolated_hz[j]:.4g} Hz, p = {study.order[j]:.2f})")
+    lateral = getattr(study, "out_of_plane", None)
+    if lateral is not None:  # a 3-D study: the out-of-plane family dashed, in the same colours
+        for j in range(lateral.frequency_hz.shape[1]):
+            ax.loglog(n, lateral.relative_error[:, j], "+--", ms=6, color=f"C{j}",
+                      label=f"out-of-plane mode {j + 1} ({lateral.extrapolated_hz[j]:.4g} Hz, "
+                            f"p = {lateral.order[j]:.2f})")
     ax.axhline(study.accuracy, color="0.5", ls="--", lw=0.8, label=f"accuracy {study.accuracy:g}")
     ax.set_xlabel("segments n")
     ax.set_ylabel("|f_n - f_inf| / f_inf")
@@ -236,8 +242,8 @@ def convergence_png(study, title: str = "") -> bytes:
         ax.set_ylabel("relative sensitivity error")
         ax.legend(fontsize=7)
         ax.grid(alpha=0.3, which="both")
-    if title:
-        fig.suptitle(title, fontsize=9)
+    if title:  # wrapped: one panel is narrower than the parameters' line
+        fig.suptitle(title, fontsize=9, wrap=True)
     fig.tight_layout()
     return figure_bytes(fig)
 

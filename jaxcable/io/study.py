@@ -16,6 +16,7 @@ Schema (every key optional unless marked; unknown keys are errors naming the key
     [convergence]                                  # study = "convergence"
     tension_n = 350.0         segment_counts = [5, 10, 20, 40, 80, 160]      modes = 4
     accuracy = 1e-4           sensitivities = true      end_condition = "pinned"
+    model = "planar" | "3d"   # 3d: also the out-of-plane family (CSV oop_mode<j>_*, JSON out_of_plane)
     [figure]
     measured = "table3" | "path/to/modes.csv" | ""  # measured points on the sweep figure
     continuum = true                                # Irvine / taut-string curves on the sweep figure
@@ -44,7 +45,7 @@ _TOP = {"study", "name", "cable_file", "cable", "sweep", "convergence", "figure"
 _SWEEP = {"tension_n", "segment_count", "modes", "end_condition", "chunk_size", "max_configurations"}
 #: The most configurations a tension sweep runs unless its study (or ``--max-configurations``) allows more.
 MAX_CONFIGURATIONS = 100_000
-_CONVERGENCE = {"tension_n", "segment_counts", "modes", "accuracy", "sensitivities", "end_condition"}
+_CONVERGENCE = {"tension_n", "segment_counts", "modes", "accuracy", "sensitivities", "end_condition", "model"}
 _FIGURE = {"measured", "continuum"}
 _RANGE = {"start", "stop", "count"}
 _END_CONDITIONS = ("pinned", "clamped")
@@ -106,6 +107,7 @@ def load_convergence(raw: dict, path: Path) -> dict:
     study["accuracy"] = table.number("accuracy", 1e-3)
     study["sensitivities"] = table.boolean("sensitivities", True)
     study["end_condition"] = table.string("end_condition", "pinned", _END_CONDITIONS)
+    study["model"] = table.string("model", "planar", ("planar", "3d"))
     study["dataset"] = top.boolean("dataset", False)
     return study
 
@@ -206,11 +208,14 @@ def _convergence(study: dict, progress):
     res = convergence_study(cable_file.cable, float(cable_file.cable_tension_n(study["tension_n"])),
                             study["segment_counts"], study["modes"], accuracy=study["accuracy"],
                             end_condition=study["end_condition"],
-                            sensitivities=study["sensitivities"], progress=progress)
+                            sensitivities=study["sensitivities"], progress=progress, model=study["model"])
     count = study["modes"]
+    lateral = res.out_of_plane
     header = ["segment_count", "ok"] + [f"mode{j + 1}_{c}" for j in range(count) for c in ("hz", "rel_error")]
     if study["sensitivities"]:
         header += [f"mode{j + 1}_d{name}" for name, _ in SENSITIVITY_PARAMETERS for j in range(count)]
+    if lateral is not None:
+        header += ["oop_ok"] + [f"oop_mode{j + 1}_{c}" for j in range(count) for c in ("hz", "rel_error")]
     rows = []
     for i, n in enumerate(res.segment_count):
         row = [int(n), bool(res.ok[i])]
@@ -218,6 +223,10 @@ def _convergence(study: dict, progress):
             row += [res.frequency_hz[i, j], res.relative_error[i, j]]
         if study["sensitivities"]:
             row += list(res.sensitivity[:, i, :].reshape(-1))
+        if lateral is not None:
+            row.append(bool(lateral.ok[i]))
+            for j in range(count):
+                row += [lateral.frequency_hz[i, j], lateral.relative_error[i, j]]
         rows.append(row)
     summary = {
         "segment_counts": [int(n) for n in res.segment_count],
@@ -225,13 +234,21 @@ def _convergence(study: dict, progress):
         "observed_order": res.order,
         "accuracy": res.accuracy,
         "required_segments": [int(n) if np.isfinite(n) else None for n in res.required_segments],
-        "failed": int((~res.ok).sum()),
+        "failed": int((~res.ok).sum()) + (0 if lateral is None else int((~lateral.ok).sum())),
+        "model": study["model"],
     }
+    if lateral is not None:
+        summary["out_of_plane"] = {
+            "extrapolated_hz": lateral.extrapolated_hz, "observed_order": lateral.order,
+            "required_segments": [int(n) if np.isfinite(n) else None for n in lateral.required_segments]}
     data = dict(summary)
     data.update({"frequency_hz": res.frequency_hz, "relative_error": res.relative_error,
                  "sensitivity": {name: {"unit": unit, "values": res.sensitivity[p],
                                         "extrapolated": res.extrapolated_sensitivity[p]}
                                  for p, (name, unit) in enumerate(SENSITIVITY_PARAMETERS)}})
+    if lateral is not None:
+        data["out_of_plane"] = dict(summary["out_of_plane"], frequency_hz=lateral.frequency_hz,
+                                    relative_error=lateral.relative_error)
     return summary, data, csv_text(header, rows), res
 
 
