@@ -131,3 +131,18 @@ def test_bad_directions_are_named_before_anything_runs():
     with pytest.raises(ValueError, match="InitialFields must have shape"):
         fields = InitialFields(jnp.zeros((N, 3)), jnp.zeros((N, 3)))
         jc.time_response(cable, TENSION, fields, N, model="3d")
+
+
+@pytest.mark.slow
+def test_a_3d_response_sweep_equals_single_calls():
+    """`response_sweep(..., model="3d")`: an oblique hit at 3 tensions, linearised, in one vmapped program
+    equals three `time_response` calls on every channel (vertical and horizontal) to 1e-9."""
+    ham = jc.hammer(DAMPED, N, segment=7, peak_n=0.1, direction="oblique")
+    rig = jc.Rig(duration_s=1.0, sensor_directions=BOTH)
+    tensions = np.array([200.0, 300.0, 400.0])
+    batch = jc.response_sweep(DAMPED, tensions, ham, N, rig, linear=True, model="3d")
+    assert np.all(batch.ok) and np.asarray(batch.directions).shape == (3, 4, 3)
+    for i, t in enumerate(tensions):
+        single = jc.time_response(DAMPED, t, ham, N, rig, linear=True, model="3d")
+        scale = np.max(np.abs(single.acceleration_m_s2))
+        assert np.allclose(batch.acceleration_m_s2[i], single.acceleration_m_s2, rtol=1e-9, atol=1e-9 * scale)

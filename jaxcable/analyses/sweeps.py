@@ -22,6 +22,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..physics.cable import Cable
+from ..physics.chains import Chain, PlanarChain
 from ..physics.model import EndCondition, discretise, mass_diagonal
 from ..physics.rig import Rig
 from ..runtime.memory import available_memory_bytes, check_memory
@@ -294,14 +295,18 @@ class ResponseProblem(eqx.Module):
     solver: object = eqx.field(static=True)
     substeps: int = eqx.field(static=True)
     pulse_samples: int | None = eqx.field(static=True)
+    directions: tuple = eqx.field(static=True, default=((0.0, 1.0, 0.0),))
+    chain: Chain = eqx.field(static=True, default=PlanarChain())
 
     def __call__(self, cable: Cable, tension_n, segment_count) -> Response:
         disc = discretise(segment_count, size=self.size, end_condition=self.rig.end_condition)
         excitation = jax.tree_util.tree_unflatten(self.excitation_def,
                                                   [np.asarray(x) for x in self.excitation_leaves])
         eq = equilibrium(cable, tension_n, disc)
+        directions = np.broadcast_to(np.asarray(self.directions), (len(self.sensors_m), 3))
         return response_at(cable, eq, disc, excitation, np.asarray(self.sensors_m), self.rig.sample_interval_s,
-                           self.rig.sample_count, self.linear, self.solver, self.substeps, self.pulse_samples)
+                           self.rig.sample_count, self.linear, self.solver, self.substeps, self.pulse_samples,
+                           directions, self.chain)
 
 
 def response_sweep(
@@ -315,10 +320,12 @@ def response_sweep(
     linear: bool = False,
     devices=None,
     batch_size: int | None = None,
+    model: str = "planar",
 ) -> Response:
     """`experiment.time_response` for ``B`` tensions (and any ``(B,)`` cable fields) in one vmapped program,
-    sharded over ``devices`` along the batch axis.  Every leaf of the returned `Response` has a leading
-    axis ``B``; ``ok (B,)`` flags each element's own failure (its signals are then not to be used).
+    sharded over ``devices`` along the batch axis; ``model``: ``"planar"`` or ``"3d"`` (as `time_response`).
+    Every leaf of the returned `Response` has a leading axis ``B``; ``ok (B,)`` flags each element's own
+    failure (its signals are then not to be used).
 
     ``batch_size`` (static): vmap that many elements at a time and loop over the groups inside the
     program (`jax.lax.map`); None vmaps all at once.  On a CPU the per-element dense matrices of the
@@ -326,15 +333,16 @@ def response_sweep(
     ``batch_size=1`` than vmapped 64 wide (benchmarks/RESULTS.md)."""
     batch = plan_batch(cable, tension_n, segment_count)
     check_tension(cable, batch.tension_n)
-    problem = response_problem(cable, excitation, segment_count, rig, solver, substeps, linear)
+    problem = response_problem(cable, excitation, segment_count, rig, solver, substeps, linear, model)
     return run_batch(problem, batch, devices=devices, batch_size=batch_size)
 
 
 def response_problem(cable: Cable, excitation=None, segment_count: int = 30, rig: Rig | None = None, solver=None,
-                     substeps: int | None = None, linear: bool = False) -> ResponseProblem:
+                     substeps: int | None = None, linear: bool = False, model: str = "planar") -> ResponseProblem:
     """The validated `ResponseProblem` of a virtual test (arguments as `response_sweep`), for
     `batching.run_batch` over any batch of tensions and cables (which it does not check)."""
-    test = prepare_test(cable, None, excitation, segment_count, rig, solver, substeps, linear)
+    test = prepare_test(cable, None, excitation, segment_count, rig, solver, substeps, linear, model)
     leaves, treedef = jax.tree_util.tree_flatten(excitation)
     return ResponseProblem(test.disc.size, test.rig, tuple(_frozen(x) for x in leaves), treedef,
-                           _frozen(test.sensors_m), test.linear, test.solver, test.substeps, test.pulse_samples)
+                           _frozen(test.sensors_m), test.linear, test.solver, test.substeps, test.pulse_samples,
+                           _frozen(test.directions), test.chain)
