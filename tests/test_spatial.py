@@ -39,6 +39,37 @@ def test_the_planar_model_is_the_in_plane_restriction_of_the_3d_energy():
     np.testing.assert_allclose(k3, k2, rtol=1e-10, atol=1e-10 * float(jnp.max(jnp.abs(k2))))
 
 
+def test_the_shared_kinematics_forces_are_the_gradients_of_energy_and_dissipation():
+    """`spatial_forces` (one linearisation of the joint kinematics, transposed once) equals
+    ``-(dV/dq + dD/dv)`` by two gradients, to 1e-13 relative, at a random 3-D state and rates with every
+    damper and an elastic, damped support active."""
+    from jaxcable.physics.spatial import spatial_dissipation, spatial_forces
+
+    cable = jc.Cable(axial_damping_n_s=2.0, shear_damping_n_s=1.0, bending_damping_n_m2_s=1e-3,
+                     torsional_damping_n_m2_s=1e-4, mass_damping_1_s=0.5, right_support_z_stiffness_n_m=1e4,
+                     right_support_z_damping_n_s_m=3.0)
+    disc = jc.discretise(5, size=6, end_condition="clamped")
+    sagged, chord = jc.catenary_guess(cable, 200.0, disc)
+    keys = jax.random.split(jax.random.key(1), 6)
+    position, theta, phi = embed_planar(sagged)
+    state = (position + 1e-3 * jax.random.normal(keys[0], position.shape),
+             theta + 1e-2 * jax.random.normal(keys[1], theta.shape), 1e-2 * jax.random.normal(keys[2], phi.shape))
+    rates = (jax.random.normal(keys[3], position.shape), jax.random.normal(keys[4], theta.shape),
+             jax.random.normal(keys[5], phi.shape))
+    stretch = chord - cable.span_m
+
+    @jax.jit
+    def both(state, rates):
+        shared = spatial_forces(state, rates, stretch, cable, disc)
+        dv = jax.grad(spatial_energy)(state, stretch, cable, disc)
+        dd = jax.grad(spatial_dissipation, argnums=1)(state, rates, stretch, cable, disc)
+        return shared, jax.tree_util.tree_map(lambda a, b: -(a + b), dv, dd)
+
+    shared, reference = both(state, rates)
+    for a, b in zip(jax.tree_util.tree_leaves(shared), jax.tree_util.tree_leaves(reference), strict=True):
+        np.testing.assert_allclose(a, b, rtol=1e-13, atol=1e-13 * float(jnp.max(jnp.abs(b))))
+
+
 def test_without_gravity_out_of_plane_modes_are_the_in_plane_ones_and_the_beam_string():
     """A straight cable is symmetric about its axis: at g = 0 the out-of-plane transverse modes equal the
     in-plane ones (to round-off) and the pinned beam-string formula at n = 80 within 1e-3; the torsional

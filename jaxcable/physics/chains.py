@@ -38,6 +38,7 @@ from .spatial import (
     out_of_plane_mass,
     spatial_dissipation,
     spatial_energy,
+    spatial_forces,
     spatial_load_cell_force,
     spatial_material_point,
 )
@@ -74,6 +75,11 @@ class Chain(eqx.Module):
 
     def load_cell_force(self, q, stretch_m, cable: Cable, disc: Discretisation):
         raise NotImplementedError
+
+    def forces(self, q, v, stretch_m, cable: Cable, disc: Discretisation):
+        """The generalised force ``-(dV/dq + dD/dv)`` ``(size, width)`` of the energy and the dissipation."""
+        return -(jax.grad(self.potential_energy)(q, stretch_m, cable, disc)
+                 + jax.grad(self.dissipation, argnums=1)(q, v, stretch_m, cable, disc))
 
     def kinetic_energy(self, v, cable: Cable, disc: Discretisation):
         """Kinetic energy [J] of the velocities ``v (size, width)`` over the real segments."""
@@ -140,6 +146,10 @@ class SpatialChain(Chain):
 
     def load_cell_force(self, q, stretch_m, cable, disc):
         return spatial_load_cell_force(_state(q), stretch_m, cable, disc)
+
+    def forces(self, q, v, stretch_m, cable, disc):  # the joint kinematics shared (`spatial_forces`)
+        position, theta, phi = spatial_forces(_state(q), _state(v), stretch_m, cable, disc)
+        return jnp.stack([position[:, 0], position[:, 1], theta, position[:, 2], phi[:, 0], phi[:, 1]], axis=1)
 
 
 #: The chain models by their names (the ``model`` argument of the time responses and the CLI).

@@ -36,8 +36,8 @@ from .cable import Cable, segment_constants
 from .model import Discretisation, anchors, joint_weights, material_segment, segment_mask
 from .supports import ROTATIONS, TRANSLATIONS, condense_walls, support_dissipation
 
-__all__ = ["spatial_energy", "spatial_dissipation", "spatial_deflections", "out_of_plane_mass", "embed_planar",
-           "orientations", "rotation_vector", "spatial_material_point", "spatial_load_cell_force"]
+__all__ = ["spatial_energy", "spatial_dissipation", "spatial_forces", "spatial_deflections", "out_of_plane_mass",
+           "embed_planar", "orientations", "rotation_vector", "spatial_material_point", "spatial_load_cell_force"]
 
 #: Below this squared sine of half the relative angle, the rotation vector uses its series (smooth at 0).
 _SMALL = 1e-12
@@ -146,30 +146,68 @@ def _joint_sum(translation, rotation, axial, shear, bending, twist, disc: Discre
                          + translational * twist * rotation[:, 0] ** 2)
 
 
-def spatial_energy(state, stretch_m, cable: Cable, disc: Discretisation):
-    """Potential energy [J] of a 3-D state (springs, gravity in -y, inert padding at eigenvalue -1)."""
+def _spring_energy(deflections, cable: Cable, disc: Discretisation):
+    """The springs' energy [J] as a function of the joint deflections (`spatial_deflections`' output)."""
     seg = segment_constants(cable, disc.segment_count)
-    translation, rotation, (_, _, support_energy) = spatial_deflections(state, stretch_m, cable, disc)
-    springs = _joint_sum(translation, rotation, seg.axial_n_m, seg.shear_n_m, seg.bending_n_m,
-                         cable.torsional_stiffness_n_m2 / seg.length_m, disc) + support_energy
+    translation, rotation, (_, _, support_energy) = deflections
+    return _joint_sum(translation, rotation, seg.axial_n_m, seg.shear_n_m, seg.bending_n_m,
+                      cable.torsional_stiffness_n_m2 / seg.length_m, disc) + support_energy
+
+
+def _damper_dissipation(deflection_rates, cable: Cable, disc: Discretisation):
+    """The joint and support dampers' dissipation [W] as a function of the deflections' rates."""
+    seg = segment_constants(cable, disc.segment_count)
+    translation, rotation, (node, turn, _) = deflection_rates
+    joints = _joint_sum(translation, rotation, seg.axial_damping_n_s_m, seg.shear_damping_n_s_m,
+                        seg.bending_damping_n_m_s, cable.torsional_damping_n_m2_s / seg.length_m, disc)
+    return joints + support_dissipation(cable, TRANSLATIONS, node) + support_dissipation(cable, ROTATIONS, turn)
+
+
+def _body_energy(state, cable: Cable, disc: Discretisation):
+    """Gravity in -y on the real segments and the inert padding's -q^2 / 2 [J]: the energy that does not
+    pass through the joints."""
+    seg = segment_constants(cable, disc.segment_count)
     position, theta, phi = state
     real = segment_mask(disc)
     gravity = seg.mass_kg * cable.gravity_m_s2 * jnp.sum(jnp.where(real, position[:, 1], 0.0))
     padding = jnp.sum(jnp.where(real[:, None], 0.0, jnp.concatenate([position, theta[:, None], phi], axis=1) ** 2))
-    return springs + gravity - 0.5 * padding
+    return gravity - 0.5 * padding
+
+
+def _air_dissipation(rates, cable: Cable, disc: Discretisation):
+    """-alpha m v on each centre of mass, as a dissipation [W]."""
+    seg = segment_constants(cable, disc.segment_count)
+    velocity = jnp.where(segment_mask(disc)[:, None], rates[0], 0.0)
+    return 0.5 * cable.mass_damping_1_s * seg.mass_kg * jnp.sum(velocity**2)
+
+
+def spatial_energy(state, stretch_m, cable: Cable, disc: Discretisation):
+    """Potential energy [J] of a 3-D state (springs, gravity in -y, inert padding at eigenvalue -1)."""
+    return _spring_energy(spatial_deflections(state, stretch_m, cable, disc), cable, disc) + _body_energy(
+        state, cable, disc)
 
 
 def spatial_dissipation(state, rates, stretch_m, cable: Cable, disc: Discretisation):
     """Rayleigh dissipation [W] at the 3-D state with coordinate rates ``rates`` (same structure): the
     joint dampers on the rates of their springs' deflections, and -alpha m v on each centre of mass."""
-    seg = segment_constants(cable, disc.segment_count)
-    _, (translation, rotation, (node, turn, _)) = jax.jvp(lambda s: spatial_deflections(s, stretch_m, cable, disc),
-                                                         (state,), (rates,))
-    joints = _joint_sum(translation, rotation, seg.axial_damping_n_s_m, seg.shear_damping_n_s_m,
-                        seg.bending_damping_n_m_s, cable.torsional_damping_n_m2_s / seg.length_m, disc)
-    joints = joints + support_dissipation(cable, TRANSLATIONS, node) + support_dissipation(cable, ROTATIONS, turn)
-    velocity = jnp.where(segment_mask(disc)[:, None], rates[0], 0.0)
-    return joints + 0.5 * cable.mass_damping_1_s * seg.mass_kg * jnp.sum(velocity**2)
+    _, deflection_rates = jax.jvp(lambda s: spatial_deflections(s, stretch_m, cable, disc), (state,), (rates,))
+    return _damper_dissipation(deflection_rates, cable, disc) + _air_dissipation(rates, cable, disc)
+
+
+def spatial_forces(state, rates, stretch_m, cable: Cable, disc: Discretisation):
+    """The generalised force ``-(dV/dq + dD/dv)`` (structure of ``state``) of `spatial_energy` and
+    `spatial_dissipation`, by autodiff with the joint kinematics shared: the deflections d(q) are
+    linearised once, J(q) v gives their rates, and both the springs' and the dampers' forces are
+    ``J(q)^T`` applied to one vector, ``dE/dd + dE_damp/dd'`` (one linearisation and one transpose instead
+    of a gradient of each function; equal to them to round-off, tested)."""
+    deflections, tangent = jax.linearize(lambda s: spatial_deflections(s, stretch_m, cable, disc), state)
+    through_joints = jax.tree_util.tree_map(
+        jnp.add, jax.grad(_spring_energy)(deflections, cable, disc),
+        jax.grad(_damper_dissipation)(tangent(rates), cable, disc))
+    (joint_force,) = jax.linear_transpose(tangent, state)(through_joints)
+    body = jax.grad(_body_energy)(state, cable, disc)
+    air = jax.grad(_air_dissipation)(rates, cable, disc)
+    return jax.tree_util.tree_map(lambda a, b, c: -(a + b + c), joint_force, body, air)
 
 
 def out_of_plane_mass(cable: Cable, disc: Discretisation):

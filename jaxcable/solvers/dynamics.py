@@ -73,8 +73,7 @@ def vector_field(t, y, motion: Motion):
     (planar: [m, m, rad]; 3-D: [m, m, rad, m, rad, rad]); inert padding segments stay at rest."""
     q, v = y
     cable, disc, chain = motion.cable, motion.disc, motion.chain
-    force = -jax.grad(chain.potential_energy)(q, motion.stretch_m, cable, disc)
-    force = force - jax.grad(chain.dissipation, argnums=1)(q, v, motion.stretch_m, cable, disc)
+    force = chain.forces(q, v, motion.stretch_m, cable, disc)
     if motion.hammer is not None:
         force = force + chain.point_force(q, motion.hammer.force_vector_n(t), motion.hammer.arclength_m, cable, disc)
     real = segment_mask(disc)[:, None]
