@@ -77,14 +77,16 @@ def hits():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize(("integrator", "tolerance"), [("alpha", 1e-6), ("exponential", 1e-5)])
-def test_a_vertical_hit_moves_the_3d_chain_as_the_planar_one(hits, integrator, tolerance):
+@pytest.mark.parametrize(("integrator", "tolerance", "cell_tolerance"),
+                         [("alpha", 1e-6, 1e-6), ("exponential", 1e-5, 3e-5)])
+def test_a_vertical_hit_moves_the_3d_chain_as_the_planar_one(hits, integrator, tolerance, cell_tolerance):
     """Nothing pushes the chain out of its plane: the 3-D response's vertical channels and load cell equal
     the planar model's, and the horizontal channels stay exactly at zero.  Not to round-off: the two
     programs differ in their arithmetic -- generalised-alpha's Newton stops at its tolerance (agreement to
     1e-6 relative), and the exponential integrator's matrix exponential of the 3-D system (twice the
     size, the torsional modes far higher) takes more squarings than the planar one (4e-6 measured on the
-    acceleration, 1e-5 asserted)."""
+    acceleration, 1e-5 asserted; 1.1e-5 of the load cell's change, which carries the kHz axial mode,
+    3e-5 asserted)."""
     planar, spatial = hits["planar_" + integrator], hits["3d_" + integrator]
     assert bool(planar.ok) and bool(spatial.ok)
     directions = np.asarray(spatial.directions)
@@ -95,7 +97,7 @@ def test_a_vertical_hit_moves_the_3d_chain_as_the_planar_one(hits, integrator, t
         assert np.max(np.abs(got[:, vertical] - reference)) < tolerance * np.max(np.abs(reference)), channel
         assert np.max(np.abs(got[:, horizontal])) == 0.0, channel
     change = np.asarray(planar.load_cell_n) - TENSION
-    assert np.max(np.abs(np.asarray(spatial.load_cell_n) - np.asarray(planar.load_cell_n))) < tolerance * np.max(
+    assert np.max(np.abs(np.asarray(spatial.load_cell_n) - np.asarray(planar.load_cell_n))) < cell_tolerance * np.max(
         np.abs(change))
 
 
