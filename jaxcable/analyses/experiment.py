@@ -97,8 +97,8 @@ class PreparedTest:
     solver: object
     substeps: int
     pulse_samples: int
-    directions: np.ndarray = None
-    chain: Chain = PlanarChain()
+    directions: np.ndarray
+    chain: Chain
 
 
 def prepare_test(cable: Cable, tension_n, excitation, segment_count: int, rig: Rig | None = None,
@@ -164,11 +164,9 @@ def run_test(test: PreparedTest, cable: Cable, tension_n, excitation, model_coun
 def run_spatial_test(test: PreparedTest, cable: Cable, tension_n, excitation, model_count: int = 0):
     """`run_test` with the out-of-plane modes: ``(Response, Modes or None, SpatialModes or None)`` (the
     last only for the 3-D model and ``model_count > 0``)."""
-    directions = test.directions if test.directions is not None else np.tile([0.0, 1.0, 0.0],
-                                                                             (len(test.sensors_m), 1))
     return _test_program(cable, jnp.float64(tension_n), test.disc, excitation, jnp.asarray(test.sensors_m),
                          jnp.float64(test.rig.sample_interval_s), test.rig.sample_count, test.linear, test.solver,
-                         test.substeps, test.pulse_samples, int(model_count), jnp.asarray(directions), test.chain)
+                         test.substeps, test.pulse_samples, int(model_count), jnp.asarray(test.directions), test.chain)
 
 
 #: The sampled hammer force must hold at least this many samples inside the pulse.
@@ -256,6 +254,7 @@ class ModalTest:
     model: Modes
     matched: np.ndarray
     out_of_plane: FamilyTest | None = None
+    channels: np.ndarray | None = None  # the response channels the in-plane family was identified from
 
 
 def _identify(frf, channels, band_hz, orders):
@@ -341,4 +340,4 @@ def modal_test(
         family = FamilyTest(channels, oop_diagram, oop_found, out_of_plane,
                             _match(np.asarray(out_of_plane.frequency_hz), oop_found, lo, hi))
     return ModalTest(response, diagram, found, in_plane, _match(np.asarray(in_plane.frequency_hz), found, lo, hi),
-                     family)
+                     family, planar_channels)

@@ -267,8 +267,7 @@ def run_modaltest(cable: Cable, tension_n: float, segments: int, excitation, des
     in_plane, rows, tones = _family_json(test.diagram, test.identified, test.model, test.matched, KIND_NAMES, band_hz)
     frf = test.diagram.frf
     in_band = (frf.frequency_hz >= band_hz[0]) & (frf.frequency_hz <= band_hz[1])
-    directions = np.asarray(test.response.directions)
-    planar_channels = np.flatnonzero(np.abs(directions[:, 2]) == 0.0) if model == "3d" else np.arange(len(directions))
+    planar_channels = test.channels
     out = {
         "tension_n": float(tension_n), "segments": segments, "end_condition": end_condition,
         "method": "linear" if linear else "nonlinear", "chain_model": model,
