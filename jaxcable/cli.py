@@ -177,9 +177,6 @@ def _modes_command(args) -> dict:
         readings = args.tension or [350.0]
         tensions = _check_tensions(cable_file, readings)
     else:
-        if spatial:
-            raise CliError("--support-distance is invalid with --model 3d: fixed-span tensioning gives the planar "
-                           "modes only so far (jaxcable.solve_fixed_span)")
         readings, tensions = [None] * len(specs), [None] * len(specs)
     end = _end_condition(args)
     disc = discretise(args.segments, end_condition=end)
@@ -201,7 +198,8 @@ def _modes_command(args) -> dict:
         if specs is not None:
             from .analyses.fixed_span import solve_fixed_span
 
-            res = solve_fixed_span(cable, specs[index], args.segments, args.count, end)
+            res = solve_fixed_span(cable, specs[index], args.segments, args.count, end, args.model,
+                                   2 if args.torsion_count is None else args.torsion_count)
             eq, md, fixed = res.equilibrium, res.modes, res
             tension = float(eq.tension_n)
             scale, offset = (float(np.asarray(v)) for v in (cable_file.load_cell.scale, cable_file.load_cell.offset_n))
@@ -257,7 +255,8 @@ def _modes_command(args) -> dict:
                       "kind": kinds, "continuum": continuum_curves(
                           cable, float(eq.horizontal_tension_n), n_sym, max(args.count - n_sym, 1))}
             if spatial:
-                figure["out_of_plane"] = _lateral_shapes(res.out_of_plane, eq, span, args.segments)
+                length = span if fixed is None else float(fixed.cable.span_m)
+                figure["out_of_plane"] = _lateral_shapes(res.out_of_plane, eq, length, args.segments)
             figures.append(figure)
         out["results"].append(result)
     out["failed"] = sum(not r["converged"] for r in out["results"])

@@ -52,6 +52,23 @@ def test_the_modes_of_the_fixed_span_are_those_of_the_same_moved_end_state(moved
     assert float(res.unstretched_length_m) == pytest.approx(3.6, rel=1e-12)
 
 
+def test_the_3d_modes_of_the_fixed_span_are_those_of_the_same_moved_end_state():
+    """``model="3d"``: the in-plane, out-of-plane and torsional frequencies and damping ratios of the fixed
+    span at the moved-end state's support distance and tension equal `solve_spatial_modes` at that tension
+    to 1e-9 relative (the same equilibrium, the same 3-D eigenproblems)."""
+    moved3 = jc.solve_spatial_modes(CABLE, 230.8, N, 4, torsion_count=2)
+    spec = jc.FixedSpan(3.6 + moved3.equilibrium.stretch_m, 230.8)
+    res = jc.solve_fixed_span(CABLE, spec, N, 4, model="3d", torsion_count=2)
+    for got, want in ((res.modes, moved3.in_plane), (res.out_of_plane, moved3.out_of_plane),
+                      (res.torsional, moved3.torsional)):
+        assert bool(np.all(got.valid))
+        np.testing.assert_allclose(got.frequency_hz, want.frequency_hz, rtol=1e-9)
+        np.testing.assert_allclose(got.damping_ratio, want.damping_ratio, rtol=1e-9, atol=1e-15)
+    assert jc.solve_fixed_span(CABLE, spec, N, 4).out_of_plane is None  # the planar model has no such family
+    with pytest.raises(ValueError, match="^model='2d' is invalid"):
+        jc.solve_fixed_span(CABLE, spec, N, 4, model="2d")
+
+
 def test_without_gravity_the_length_is_the_span_shortened_by_the_strain():
     """A straight cable: the unstretched length that carries T between supports D apart is D / (1 + T / EA)
     exactly (to round-off), for any D."""
@@ -107,8 +124,8 @@ def test_unreachable_targets_are_refused_before_computing(cable, spec, message, 
 def test_modes_command_strings_a_fixed_span(cli):
     """``jaxcable modes --support-distance D --sag S --json``: the result states the target and the solved
     unstretched length, and its frequencies and sag are the library's `solve_fixed_span` at the same
-    target (the same program); a target flag without --support-distance, or --model 3d with it, is one
-    line before anything runs."""
+    target (the same program), with ``--model 3d`` for all three families; a target flag without
+    --support-distance, a bad torsion count or an unreachable sag is one line before anything runs."""
     import json
 
     code, out, err = cli("modes", "--cable", "nominal", "--segments", "8", "--count", "2", "--support-distance",
@@ -120,9 +137,19 @@ def test_modes_command_strings_a_fixed_span(cli):
     assert result["fixed_span"]["unstretched_length_m"] == pytest.approx(float(ref.unstretched_length_m), rel=1e-12)
     expected = np.asarray(ref.modes.frequency_hz)
     assert [m["frequency_hz"] for m in result["modes"]] == pytest.approx(expected, rel=1e-12)
+    code, out, err = cli("modes", "--cable", "nominal", "--segments", "8", "--count", "2", "--support-distance",
+                         "3.6", "--sag", "0.012", "--model", "3d", "--torsion-count", "1", "--json")
+    assert code == 0, err
+    (result,) = json.loads(out)["results"]
+    ref = jc.solve_fixed_span(jc.Cable(), jc.FixedSpan(3.6, 0.012, "sag_m"), 8, 2, model="3d", torsion_count=1)
+    assert result["fixed_span"]["target"] == "sag_m" and result["sag_m"] == pytest.approx(0.012, rel=1e-9)
+    for key, family in (("modes", ref.modes), ("out_of_plane_modes", ref.out_of_plane),
+                        ("torsional_modes", ref.torsional)):
+        assert [m["frequency_hz"] for m in result[key]] == pytest.approx(np.asarray(family.frequency_hz), rel=1e-12)
+    assert {m["family"] for m in result["out_of_plane_modes"]} == {"out_of_plane"}
     for args, message in ((["--horizontal-tension", "300"], "--horizontal-tension is invalid without"),
-                          (["--support-distance", "3.6", "--sag", "0.01", "--model", "3d"],
-                           "--support-distance is invalid with"),
+                          (["--support-distance", "3.6", "--sag", "0.01", "--model", "3d", "--torsion-count", "-1"],
+                           "--torsion-count=-1 is invalid"),
                           (["--support-distance", "3.6", "--sag", "1.9"], "--sag=1.9 is invalid")):
         code, out, err = cli("modes", *args)
         assert code == 2 and out == "" and message in err and len(err.strip().splitlines()) == 1, err

@@ -16,7 +16,7 @@ from ..physics.cable import Cable
 from ..physics.model import Discretisation, EndCondition, discretise
 from ..runtime.programs import stored_program
 from ..solvers.modal import Modes, modes
-from ..solvers.spatial_modes import METHODS, SpatialModes, check_method, out_of_plane_modes
+from ..solvers.spatial_modes import METHODS, SpatialModes, check_method, check_torsion_count, out_of_plane_modes
 from ..solvers.statics import Equilibrium, equilibrium
 from .batching import plan_batch, run_batch
 from .footprint import modes_bytes
@@ -57,16 +57,11 @@ def solve_spatial_modes(cable: Cable, tension_n: float, segment_count: int = 30,
                         method: str = "auto") -> SpatialResult:
     """`spatial_modes` at ``tension_n`` [N], jitted once per (segment count, counts, end condition).
     Configuration errors are one-line ValueErrors before anything is traced."""
-    _check_torsion_count(torsion_count)
+    check_torsion_count(torsion_count)
     check_method(method)
     disc, tension = prepare_configuration(cable, tension_n, segment_count, end_condition, count,
                                           _footprint(int(torsion_count)))
     return _spatial(cable, tension, disc, int(count), int(torsion_count), method)
-
-
-def _check_torsion_count(torsion_count) -> None:
-    if int(torsion_count) != torsion_count or torsion_count < 0:
-        raise ValueError(f"torsion_count={torsion_count!r} is invalid: it must be an integer >= 0")
 
 
 def _footprint(torsion_count: int):
@@ -116,7 +111,7 @@ def spatial_sweep(cable: Cable, tension_n, segment_count=30, count: int = 6, tor
     batch = plan_batch(cable, tension_n, segment_count)
     counts = batch.segment_count
     size = int(counts.max()) if size is None else int(size)
-    _check_torsion_count(torsion_count)
+    check_torsion_count(torsion_count)
     check_method(method)
     validate_sweep(cable, batch.tension_n, counts, count, size)
     per_configuration = _footprint(int(torsion_count))(size, int(count))

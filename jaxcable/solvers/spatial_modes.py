@@ -32,7 +32,8 @@ from .modal import ANTISYMMETRIC, SYMMETRIC, Linearisation, lowest_modes, undamp
 from .statics import Equilibrium
 
 __all__ = ["SpatialModes", "out_of_plane_linearisation", "out_of_plane_modes", "TORSIONAL",
-           "OUT_OF_PLANE_SHEAR", "SPATIAL_KIND_NAMES", "DENSE_MAX_SEGMENTS", "METHODS", "check_method"]
+           "OUT_OF_PLANE_SHEAR", "SPATIAL_KIND_NAMES", "DENSE_MAX_SEGMENTS", "METHODS", "check_method",
+           "check_torsion_count"]
 
 #: Family codes beyond the planar `modal.SYMMETRIC` / `ANTISYMMETRIC` (which label out-of-plane
 #: transverse modes by their symmetry about midspan).
@@ -171,6 +172,12 @@ def check_method(method) -> None:
     """Raise ValueError (before tracing) unless ``method`` is one of `METHODS`."""
     if method not in METHODS:
         raise ValueError(f"method={method!r} is invalid: use one of {', '.join(map(repr, METHODS))}")
+
+
+def check_torsion_count(torsion_count) -> None:
+    """Raise ValueError (before tracing) unless ``torsion_count`` is an integer >= 0."""
+    if int(torsion_count) != torsion_count or torsion_count < 0:
+        raise ValueError(f"torsion_count={torsion_count!r} is invalid: it must be an integer >= 0")
 
 
 def out_of_plane_modes(cable: Cable, eq: Equilibrium, disc: Discretisation, count: int, torsion_count: int = 0,
