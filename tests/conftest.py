@@ -68,7 +68,7 @@ def pytest_configure(config):
 #: Measured on 2 cores (an earlier suite): 9 min 06 s in alphabetical order, 8 min 19 s slow first.
 _SLOW_FIRST = ("test_dynamics.py", "test_spatial.py", "test_modal.py", "test_cli_options.py",
                "test_cli.py", "test_statics.py", "test_calibrate.py", "test_sweeps.py", "test_montecarlo.py",
-               "test_footprint.py", "test_fixed_span.py")
+               "test_support_masses.py", "test_footprint.py", "test_fixed_span.py")
 
 
 def pytest_collection_modifyitems(session, config, items):

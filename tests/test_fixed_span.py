@@ -56,17 +56,17 @@ def test_the_3d_modes_of_the_fixed_span_are_those_of_the_same_moved_end_state():
     """``model="3d"``: the in-plane, out-of-plane and torsional frequencies and damping ratios of the fixed
     span at the moved-end state's support distance and tension equal `solve_spatial_modes` at that tension
     to 1e-9 relative (the same equilibrium, the same 3-D eigenproblems)."""
-    moved3 = jc.solve_spatial_modes(CABLE, 230.8, N, 4, torsion_count=2)
+    moved3 = jc.solve_spatial_modes(CABLE, 230.8, 8, 2, torsion_count=1)  # the CLI test's program sizes
     spec = jc.FixedSpan(3.6 + moved3.equilibrium.stretch_m, 230.8)
-    res = jc.solve_fixed_span(CABLE, spec, N, 4, model="3d", torsion_count=2)
+    res = jc.solve_fixed_span(CABLE, spec, 8, 2, model="3d", torsion_count=1)
     for got, want in ((res.modes, moved3.in_plane), (res.out_of_plane, moved3.out_of_plane),
                       (res.torsional, moved3.torsional)):
         assert bool(np.all(got.valid))
         np.testing.assert_allclose(got.frequency_hz, want.frequency_hz, rtol=1e-9)
         np.testing.assert_allclose(got.damping_ratio, want.damping_ratio, rtol=1e-9, atol=1e-15)
-    assert jc.solve_fixed_span(CABLE, spec, N, 4).out_of_plane is None  # the planar model has no such family
+    assert jc.solve_fixed_span(CABLE, spec, 8, 2).out_of_plane is None  # the planar model has no such family
     with pytest.raises(ValueError, match="^model='2d' is invalid"):
-        jc.solve_fixed_span(CABLE, spec, N, 4, model="2d")
+        jc.solve_fixed_span(CABLE, spec, 8, 2, model="2d")
 
 
 def test_without_gravity_the_length_is_the_span_shortened_by_the_strain():

@@ -51,7 +51,7 @@ import numpy as np
 import optimistix as optx
 
 from ..physics.cable import Cable
-from ..physics.supports import SUPPORT_DAMPING_FIELDS, SUPPORT_FIELDS, SUPPORT_STIFFNESS_FIELDS
+from ..physics.supports import SUPPORT_DAMPING_FIELDS, SUPPORT_FIELDS, SUPPORT_MASS_FIELDS, SUPPORT_STIFFNESS_FIELDS
 from ..runtime.memory import check_memory
 from ..runtime.programs import stored_program
 from ..solvers.statics import check_tension
@@ -81,7 +81,9 @@ DEFAULT_FREE = ("axial_stiffness_n", "tension_scale", "axial_damping_n_s", "bend
 
 def _support_parameter(name: str) -> tuple:
     """Bounds, start and unit of an elastic-support field freed in a calibration (log transform): springs
-    from soft to all but rigid, dampers over eight decades."""
+    from soft to all but rigid, dampers over eight decades, masses from a fitting's to a pole's."""
+    if name in SUPPORT_MASS_FIELDS:
+        return ("log", 1e-3, 1e4, 1.0, "kg")
     translational = name.endswith(("_n_m", "_n_s_m"))
     if name in SUPPORT_STIFFNESS_FIELDS:
         return ("log", 1e2, 1e10, 1e7, "N/m") if translational else ("log", 1e-2, 1e6, 1e3, "N m/rad")

@@ -25,6 +25,7 @@ from ..physics.cable import Cable
 from ..physics.chains import Chain, PlanarChain, chain_for
 from ..physics.model import Discretisation, discretise
 from ..physics.rig import Rig
+from ..physics.supports import check_support_masses
 from ..runtime.memory import check_memory
 from ..runtime.programs import stored_program
 from ..solvers.dynamics import Response, linear_response, pulse_sample_count, resolve_substeps, simulate
@@ -114,6 +115,7 @@ def prepare_test(cable: Cable, tension_n, excitation, segment_count: int, rig: R
         raise TypeError(f"rig must be a jaxcable.Rig, not {type(rig).__name__}")
     disc = discretise(segment_count, end_condition=rig.end_condition)
     cable.validate()
+    check_support_masses(cable, disc.size, "a time response")
     if tension_n is not None:
         check_tension(cable, tension_n)
     solver = GeneralisedAlpha() if solver is None else solver

@@ -14,6 +14,7 @@ import numpy as np
 
 from ..physics.cable import Cable
 from ..physics.model import Discretisation, EndCondition, discretise
+from ..physics.supports import check_support_masses
 from ..runtime.memory import check_memory
 from ..runtime.programs import stored_program
 from ..solvers.modal import Modes, modes
@@ -126,6 +127,7 @@ def prepare_configuration(cable: Cable, tension_n, segment_count, end_condition,
     disc = discretise(segment_count, end_condition=end_condition)
     check_memory(footprint(disc.size, 1 if count is None else int(count)), f"segment_count={segment_count!r}")
     cable.validate()
+    check_support_masses(cable, disc.size)
     if tension_n is None:
         return disc, None
     check_tension(cable, tension_n)

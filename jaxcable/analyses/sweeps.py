@@ -25,6 +25,7 @@ from ..physics.cable import Cable
 from ..physics.chains import Chain, PlanarChain
 from ..physics.model import EndCondition, discretise, mass_diagonal
 from ..physics.rig import Rig
+from ..physics.supports import check_support_masses
 from ..runtime.memory import available_memory_bytes, check_memory
 from ..solvers.dynamics import Response
 from ..solvers.modal import MODE_RESOLVED, MODE_STATUS, Modes
@@ -115,6 +116,7 @@ def validate_sweep(cable: Cable, tension_n: np.ndarray, counts: np.ndarray, coun
         raise ValueError(f"count={count!r} is invalid: it must be an integer in [1, {int(counts.min()) - 1}] "
                          f"(a {int(counts.min())}-segment chain resolves {int(counts.min()) - 1} transverse modes)")
     cable.validate()
+    check_support_masses(cable, size)
     check_tension(cable, tension_n)
 
 

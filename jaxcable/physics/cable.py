@@ -14,7 +14,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .supports import SUPPORT_DAMPING_FIELDS, SUPPORT_STIFFNESS_FIELDS
+from .supports import ENDS, SUPPORT_DAMPING_FIELDS, SUPPORT_MASS_FIELDS, SUPPORT_STIFFNESS_FIELDS, stiffness_name
 
 __all__ = [
     "require_float64",
@@ -41,7 +41,7 @@ DEFAULT_SHEAR_COEFFICIENT = 0.9
 _EI_DEFAULT = float(np.mean(TABLE2_EI_N_M2))
 #: `Cable` fields that must be positive, and those that may be zero (`Cable.validate`).
 POSITIVE_FIELDS = ("span_m", "density_kg_m3", "youngs_modulus_pa", "area_m2", "diameter_m", "axial_stiffness_n",
-                   "shear_stiffness_n", "torsional_stiffness_n_m2")
+                   "shear_stiffness_n", "torsional_stiffness_n_m2", *SUPPORT_MASS_FIELDS)
 NON_NEGATIVE_FIELDS = ("bending_stiffness_n_m2", "gravity_m_s2", "axial_damping_n_s", "shear_damping_n_s",
                        "bending_damping_n_m2_s", "mass_damping_1_s", "torsional_damping_n_m2_s",
                        *SUPPORT_DAMPING_FIELDS)
@@ -102,8 +102,10 @@ class Cable(eqx.Module):
         left_support_x_stiffness_n_m, ... (`SUPPORT_FIELDS`): the elastic supports of
             `jaxcable.physics.supports`, at each end (left, right) a stiffness for x (along the span), y
             (up), z (across) [N/m] and rx, ry, rz (rotations about them) [N m/rad] (``inf``: rigid), and a
-            parallel damper for each [N s/m, N m s/rad].  Their default None is a rigid, undamped support
-            and adds nothing to the traced program (the PyTree has no leaf there); a given value is traced.
+            parallel damper for each [N s/m, N m s/rad], and a point mass at each support node
+            (``left_support_mass_kg``, ``right_support_mass_kg`` [kg]; its translations with a set spring
+            must then have a finite one).  Their default None is a rigid, undamped, massless support and
+            adds nothing to the traced program (the PyTree has no leaf there); a given value is traced.
 
     Damper constants scale like the springs they sit beside (a damper of "modulus" eta gives eta / l),
     so that the damping of the continuum limit does not depend on the segment count.
@@ -148,6 +150,8 @@ class Cable(eqx.Module):
     right_support_rx_damping_n_m_s_rad: jax.Array = eqx.field(converter=_f64_or_none, default=None)
     right_support_ry_damping_n_m_s_rad: jax.Array = eqx.field(converter=_f64_or_none, default=None)
     right_support_rz_damping_n_m_s_rad: jax.Array = eqx.field(converter=_f64_or_none, default=None)
+    left_support_mass_kg: jax.Array = eqx.field(converter=_f64_or_none, default=None)
+    right_support_mass_kg: jax.Array = eqx.field(converter=_f64_or_none, default=None)
 
     def __post_init__(self):
         # Defaults that depend on other fields are filled in here, so the PyTree always holds arrays.
@@ -175,10 +179,12 @@ class Cable(eqx.Module):
 
     @property
     def damping_coefficients(self) -> jax.Array:
-        """``(4,)``: every damping input (axial, shear, bending dampers, mass-proportional); all zero means
-        C = 0 exactly."""
+        """``(k,)``: every damping input (axial, shear, bending dampers, mass-proportional, then each set
+        support damper); all zero means C = 0 exactly."""
+        supports = [value for name in SUPPORT_DAMPING_FIELDS if (value := getattr(self, name)) is not None]
         return jnp.stack(
-            [self.axial_damping_n_s, self.shear_damping_n_s, self.bending_damping_n_m2_s, self.mass_damping_1_s]
+            [self.axial_damping_n_s, self.shear_damping_n_s, self.bending_damping_n_m2_s, self.mass_damping_1_s,
+             *supports]
         )
 
     @property
@@ -206,6 +212,14 @@ class Cable(eqx.Module):
                 need = ("a positive number of N/m or N m/rad (inf: rigid)" if name in rigid
                         else "a positive finite number" if name in positive else "a finite number >= 0")
                 raise ValueError(f"{name}={shown!r} is invalid: it must be {need}")
+        for end, mass in zip(ENDS, SUPPORT_MASS_FIELDS, strict=True):  # a moving node needs finite springs
+            if getattr(self, mass) is None:
+                continue
+            for dof in ("x", "y", "z"):
+                value = getattr(self, stiffness_name(end, dof))
+                if value is not None and not isinstance(value, jax.core.Tracer) and np.any(np.isinf(value)):
+                    raise ValueError(f"{stiffness_name(end, dof)}=inf is invalid with {mass} set: a support node "
+                                     "with a mass needs a finite spring (None leaves that direction rigid)")
         return self
 
 

@@ -36,7 +36,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .cable import Cable, SegmentConstants, require_float64, segment_constants
-from .supports import condense_walls, support_dissipation
+from .supports import ENDS, condense_walls, damping_name, stiffness_name, support_dissipation
 
 __all__ = [
     "Discretisation",
@@ -60,6 +60,12 @@ __all__ = [
     "segment_mask",
     "joint_weights",
     "INERT_EIGENVALUE",
+    "node_mask",
+    "moving_node_cable",
+    "node_springs",
+    "node_energy",
+    "node_dissipation",
+    "node_mass",
 ]
 
 EndCondition = Literal["pinned", "clamped"]
@@ -241,16 +247,92 @@ def dissipation(q, q_dot, stretch_m, cable: Cable, disc: Discretisation, stretch
     Each damper sees the rate of change of its spring's deflection, obtained by forward-mode autodiff of
     `joint_deflections`; generalised damping forces are ``-d dissipation / d q_dot``.
     """
-    seg = segment_constants(cable, disc.segment_count)
     _, rates = jax.jvp(
         lambda qq, ss: joint_deflections(qq, ss, cable, disc),
         (q, jnp.asarray(stretch_m, dtype=q.dtype)),
         (q_dot, jnp.asarray(stretch_rate_m_s, dtype=q.dtype)),
     )
+    return _damper_dissipation(rates, q_dot, cable, disc)
+
+
+def _damper_dissipation(rates: JointDeflections, q_dot, cable: Cable, disc: Discretisation):
+    """The joint and support dampers' dissipation at the deflections' ``rates`` and the air damping's at
+    the segments' velocities ``q_dot`` [W]."""
+    seg = segment_constants(cable, disc.segment_count)
     joints = _joint_energy(rates, seg.axial_damping_n_s_m, seg.shear_damping_n_s_m, seg.bending_damping_n_m_s, disc)
     joints = joints + _support_damping(rates, cable)
     translation = jnp.sum(jnp.where(segment_mask(disc)[:, None], q_dot[:, :2] ** 2, 0.0))
     return joints + 0.5 * cable.mass_damping_1_s * seg.mass_kg * translation
+
+
+def node_mask(cable: Cable, dofs=("x", "y")) -> np.ndarray:
+    """Static bool ``(2, len(dofs))``: which translations of the left and right support node are
+    coordinates of their own -- at an end with a support mass, each translation with a set (finite) spring;
+    the rest (no mass, or a rigid direction) stay where `joint_deflections` puts them."""
+    return np.array([[getattr(cable, f"{end}_support_mass_kg") is not None
+                      and getattr(cable, stiffness_name(end, dof)) is not None for dof in dofs] for end in ENDS])
+
+
+def moving_node_cable(cable: Cable, dofs=("x", "y")) -> Cable:
+    """``cable`` with the springs and dampers of the moving node translations (`node_mask`) unset: the
+    wall joint then ends at the node itself, whose springs `node_energy` adds."""
+    mask = node_mask(cable, dofs)
+    names = [name for (side, end) in enumerate(ENDS) for (i, dof) in enumerate(dofs) if mask[side, i]
+             for name in (stiffness_name(end, dof), damping_name(end, dof))]
+    return eqx.tree_at(lambda c: [getattr(c, name) for name in names], cable, [None] * len(names),
+                       is_leaf=lambda x: x is None)
+
+
+def node_springs(cable: Cable, nodes, dofs=("x", "y"), kind: str = "stiffness"):
+    """Half the sum of the moving node translations' springs (``kind="stiffness"``) or dampers
+    (``"damping"``) times ``nodes (2, len(dofs))`` squared: their energy [J] or dissipation [W]; the
+    inert entries (not moving) carry ``-nodes^2 / 2`` (eigenvalue -1, like padding) for the stiffness."""
+    mask = node_mask(cable, dofs)
+    total = 0.0
+    for side, end in enumerate(ENDS):
+        for i, dof in enumerate(dofs):
+            if mask[side, i]:
+                value = getattr(cable, (stiffness_name if kind == "stiffness" else damping_name)(end, dof))
+                total = total + (0.0 if value is None else 0.5 * value * nodes[side, i] ** 2)
+            elif kind == "stiffness":
+                total = total + 0.5 * INERT_EIGENVALUE * nodes[side, i] ** 2
+    return total
+
+
+def node_energy(q, nodes, stretch_m, cable: Cable, disc: Discretisation) -> jax.Array:
+    """`potential_energy` [J] with the moving support-node translations as coordinates: ``nodes (2, 2)``
+    [m], the left and right node's (x, y) displacement from its anchor (entries that do not move, see
+    `node_mask`, are inert).  At the condensed nodes (`JointDeflections.support_m`) it equals
+    `potential_energy`, and its gradient in ``nodes`` vanishes (tested).  The node mass's weight is the
+    support's (`jaxcable.physics.supports`): it does not enter."""
+    left, right = anchors(cable, jnp.asarray(stretch_m, dtype=q.dtype))
+    moved = jnp.where(node_mask(cable), nodes, 0.0)
+    chain = potential_energy(q, stretch_m, moving_node_cable(cable), disc, (left + moved[0], right + moved[1]))
+    return chain + node_springs(cable, nodes)
+
+
+def node_dissipation(q, nodes, q_dot, node_rates, stretch_m, cable: Cable, disc: Discretisation) -> jax.Array:
+    """`dissipation` [W] with the moving support-node translations as coordinates (``nodes``, their rates
+    ``node_rates``, each ``(2, 2)`` [m, m/s]; see `node_energy`): the wall joints' dampers see the node's
+    motion, the node's own dampers its rate."""
+    free = moving_node_cable(cable)
+    mask = node_mask(cable)
+    left, right = anchors(cable, jnp.asarray(stretch_m, dtype=q.dtype))
+
+    def deflections(qq, uu):
+        moved = jnp.where(mask, uu, 0.0)
+        return joint_deflections(qq, stretch_m, free, disc, (left + moved[0], right + moved[1]))
+
+    _, rates = jax.jvp(deflections, (q, nodes), (q_dot, node_rates))
+    return _damper_dissipation(rates, q_dot, free, disc) + node_springs(cable, node_rates, kind="damping")
+
+
+def node_mass(cable: Cable, dofs=("x", "y")) -> jax.Array:
+    """Mass ``(2, len(dofs))`` [kg] of the node coordinates: the support mass where the node moves, 1 for
+    the inert entries."""
+    mask = node_mask(cable, dofs)
+    masses = [getattr(cable, f"{end}_support_mass_kg") for end in ENDS]
+    return jnp.stack([jnp.where(mask[side], 1.0 if m is None else m, 1.0) for side, m in enumerate(masses)])
 
 
 def mass_diagonal(cable: Cable, disc: Discretisation) -> jax.Array:

@@ -33,11 +33,21 @@ import jax
 import jax.numpy as jnp
 
 from .cable import Cable, segment_constants
-from .model import Discretisation, anchors, joint_weights, material_segment, segment_mask
+from .model import (
+    Discretisation,
+    anchors,
+    joint_weights,
+    material_segment,
+    moving_node_cable,
+    node_mask,
+    node_springs,
+    segment_mask,
+)
 from .supports import ROTATIONS, TRANSLATIONS, condense_walls, support_dissipation
 
-__all__ = ["spatial_energy", "spatial_dissipation", "spatial_forces", "spatial_deflections", "out_of_plane_mass",
-           "embed_planar", "orientations", "rotation_vector", "spatial_material_point", "spatial_load_cell_force"]
+__all__ = ["spatial_energy", "spatial_dissipation", "spatial_node_energy", "spatial_node_dissipation", "spatial_forces",
+           "spatial_deflections", "out_of_plane_mass", "embed_planar", "orientations", "rotation_vector",
+           "spatial_material_point", "spatial_load_cell_force"]
 
 #: Below this squared sine of half the relative angle, the rotation vector uses its series (smooth at 0).
 _SMALL = 1e-12
@@ -91,20 +101,22 @@ def embed_planar(q):
     return jnp.concatenate([q[:, :2], jnp.zeros((size, 1))], axis=1), q[:, 2], jnp.zeros((size, 2))
 
 
-def spatial_deflections(state, stretch_m, cable: Cable, disc: Discretisation):
+def spatial_deflections(state, stretch_m, cable: Cable, disc: Discretisation, anchor_points=None):
     """Joint deflections of a 3-D state: ``(translation (size + 1, 3), rotation (size + 1, 3), supports)``
     -- the relative displacement in the joint frame (axial, shear y, shear z) [m] and the relative rotation
     vector (twist, bending y, bending z) [rad], at the walls the joint's share when the support is elastic;
     ``supports = (node (2, 3) [m], node rotation (2, 3) [rad], energy [J])``: the left and right support
     nodes' displacement and rotation in the inertial frame and the support springs' energy
-    (`jaxcable.physics.supports`)."""
+    (`jaxcable.physics.supports`).  ``anchor_points`` (optional): the left and right anchors ``(3,)`` [m]
+    instead of those of ``stretch_m``."""
     position, theta, phi = state
     n = disc.segment_count
     length = segment_constants(cable, n).length_m
     quaternion = orientations(theta, phi)
     axis = _rotate(quaternion, jnp.broadcast_to(jnp.array([1.0, 0.0, 0.0]), position.shape))
     a, b = position + 0.5 * length * axis, position - 0.5 * length * axis
-    left_anchor, right_anchor = (jnp.concatenate([p, jnp.zeros(1)]) for p in anchors(cable, stretch_m))
+    left_anchor, right_anchor = (anchor_points if anchor_points is not None else
+                                 (jnp.concatenate([p, jnp.zeros(1)]) for p in anchors(cable, stretch_m)))
     j = jnp.arange(disc.size + 1)
     at_right_wall = (j == n)[:, None]
     left = jnp.concatenate([left_anchor[None], a], axis=0)
@@ -192,6 +204,33 @@ def spatial_dissipation(state, rates, stretch_m, cable: Cable, disc: Discretisat
     joint dampers on the rates of their springs' deflections, and -alpha m v on each centre of mass."""
     _, deflection_rates = jax.jvp(lambda s: spatial_deflections(s, stretch_m, cable, disc), (state,), (rates,))
     return _damper_dissipation(deflection_rates, cable, disc) + _air_dissipation(rates, cable, disc)
+
+
+def _node_anchors(nodes, stretch_m, cable: Cable):
+    """The anchors ``(left (3,), right (3,))`` [m] moved by the moving node translations of ``nodes (2, 3)``."""
+    moved = jnp.where(node_mask(cable, TRANSLATIONS), nodes, 0.0)
+    left, right = (jnp.concatenate([p, jnp.zeros(1)]) for p in anchors(cable, stretch_m))
+    return left + moved[0], right + moved[1]
+
+
+def spatial_node_energy(state, nodes, stretch_m, cable: Cable, disc: Discretisation):
+    """`spatial_energy` [J] with the moving support-node translations as coordinates ``nodes (2, 3)`` [m]
+    (the left and right node's x, y, z displacement from its anchor; `model.node_energy` in 3-D)."""
+    free = moving_node_cable(cable, TRANSLATIONS)
+    deflections = spatial_deflections(state, stretch_m, free, disc, _node_anchors(nodes, stretch_m, cable))
+    return (_spring_energy(deflections, free, disc) + _body_energy(state, cable, disc)
+            + node_springs(cable, nodes, TRANSLATIONS))
+
+
+def spatial_node_dissipation(state, nodes, rates, node_rates, stretch_m, cable: Cable, disc: Discretisation):
+    """`spatial_dissipation` [W] with the moving support-node translations as coordinates (``nodes`` and
+    their rates ``node_rates``, each ``(2, 3)``)."""
+    free = moving_node_cable(cable, TRANSLATIONS)
+    _, deflection_rates = jax.jvp(
+        lambda s, u: spatial_deflections(s, stretch_m, free, disc, _node_anchors(u, stretch_m, cable)),
+        (state, nodes), (rates, node_rates))
+    return (_damper_dissipation(deflection_rates, free, disc) + _air_dissipation(rates, cable, disc)
+            + node_springs(cable, node_rates, TRANSLATIONS, kind="damping"))
 
 
 def spatial_forces(state, rates, stretch_m, cable: Cable, disc: Discretisation):

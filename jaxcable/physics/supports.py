@@ -20,43 +20,82 @@ series with the wall joint's rotational spring, so it matters where that joint c
 support carry nothing.
 
 The dampers see the rate of the node's motion ``u`` in the inertial frame (the node follows the springs:
-exact to first order in the damping, the order of the modal damping ratios).  A support *mass* needs the
-node as a degree of freedom of its own; it is not modelled yet.
+exact to first order in the damping, the order of the modal damping ratios).
+
+A support *mass* (``left_support_mass_kg``, ``right_support_mass_kg``: a point mass at the node, the same
+in x, y and z; a pole's modal mass, a fitting, a load cell on a sledge) makes the node a degree of freedom
+of its own: it can no longer sit where the springs balance.  The statics do not change (at rest the node
+sits where it balances, the condensed state above; the anchor is where the node sits under its own
+weight, so the mass's weight is the support's and does not load the cable), and the modes (planar and
+3-D, `jaxcable.solvers.support_modes`) take the node's translations as coordinates beside the segments'
+-- each translation with a finite spring; one left rigid (None) stays at the anchor.  The node's
+rotations stay condensed (a support's rotary inertia is not modelled).  Time responses do not model the
+mass yet: they refuse it (`check_support_masses`).
 """
 
 from __future__ import annotations
 
 import jax.numpy as jnp
 
-__all__ = ["SUPPORT_FIELDS", "SUPPORT_STIFFNESS_FIELDS", "SUPPORT_DAMPING_FIELDS", "ENDS", "TRANSLATIONS",
-           "ROTATIONS", "support_compliance", "support_damping", "series_deflection", "condense_walls",
-           "support_dissipation"]
+__all__ = ["SUPPORT_FIELDS", "SUPPORT_STIFFNESS_FIELDS", "SUPPORT_DAMPING_FIELDS", "SUPPORT_MASS_FIELDS", "ENDS",
+           "TRANSLATIONS", "ROTATIONS", "support_compliance", "support_damping", "series_deflection", "condense_walls",
+           "support_dissipation", "support_masses", "check_support_masses", "SUPPORT_MASS_MAX_SEGMENTS",
+           "stiffness_name", "damping_name"]
 
 ENDS = ("left", "right")
 TRANSLATIONS = ("x", "y", "z")
 ROTATIONS = ("rx", "ry", "rz")
 
 
-def _stiffness_name(end: str, dof: str) -> str:
+def stiffness_name(end: str, dof: str) -> str:
     return f"{end}_support_{dof}_stiffness_" + ("n_m" if dof in TRANSLATIONS else "n_m_rad")
 
 
-def _damping_name(end: str, dof: str) -> str:
+def damping_name(end: str, dof: str) -> str:
     return f"{end}_support_{dof}_damping_" + ("n_s_m" if dof in TRANSLATIONS else "n_m_s_rad")
 
 
 #: The `Cable` fields of the supports: stiffnesses (positive, ``inf`` = rigid) and dampers (>= 0); None
 #: (the default) leaves one rigid and undamped.
-SUPPORT_STIFFNESS_FIELDS = tuple(_stiffness_name(e, d) for e in ENDS for d in TRANSLATIONS + ROTATIONS)
-SUPPORT_DAMPING_FIELDS = tuple(_damping_name(e, d) for e in ENDS for d in TRANSLATIONS + ROTATIONS)
-SUPPORT_FIELDS = SUPPORT_STIFFNESS_FIELDS + SUPPORT_DAMPING_FIELDS
+SUPPORT_STIFFNESS_FIELDS = tuple(stiffness_name(e, d) for e in ENDS for d in TRANSLATIONS + ROTATIONS)
+SUPPORT_DAMPING_FIELDS = tuple(damping_name(e, d) for e in ENDS for d in TRANSLATIONS + ROTATIONS)
+#: The support nodes' point masses [kg] (positive; None, the default: a massless node, condensed).
+SUPPORT_MASS_FIELDS = tuple(f"{e}_support_mass_kg" for e in ENDS)
+SUPPORT_FIELDS = SUPPORT_STIFFNESS_FIELDS + SUPPORT_DAMPING_FIELDS + SUPPORT_MASS_FIELDS
+
+
+def support_masses(cable) -> tuple:
+    """The ends (of `ENDS`) whose support node has a mass, in order (static: decided by which fields are
+    set, so the set of coordinates is a shape)."""
+    return tuple(end for end, name in zip(ENDS, SUPPORT_MASS_FIELDS, strict=True) if getattr(cable, name) is not None)
+
+
+#: Support masses make the modal problem dense (`jaxcable.solvers.support_modes`, O(n^3)): at most this
+#: many (padded) segments.
+SUPPORT_MASS_MAX_SEGMENTS = 200
+
+
+def check_support_masses(cable, size: int, unsupported: str | None = None) -> None:
+    """One-line ValueError (before tracing) for a support mass where it is not modelled: ``unsupported``
+    names the computation that would treat the node as massless (a time response, the 3-D modes), or the
+    padded ``size`` exceeds `SUPPORT_MASS_MAX_SEGMENTS`.  Nothing when no support mass is set."""
+    ends = support_masses(cable)
+    if not ends:
+        return
+    name = f"{ends[0]}_support_mass_kg"
+    if unsupported is not None:
+        raise ValueError(f"{name} is invalid for {unsupported}: support masses are modelled in the modes (planar "
+                         "and 3-D) so far, and here the node would be massless; leave it unset")
+    if size > SUPPORT_MASS_MAX_SEGMENTS:
+        raise ValueError(f"{name} is invalid with segment_count={size!r}: the modes with support masses are "
+                         f"solved densely, for at most {SUPPORT_MASS_MAX_SEGMENTS} segments")
 
 
 def support_compliance(cable, end: str, dofs):
     """Compliances ``(len(dofs),)`` [m/N or rad/(N m)] of the ``end`` support in ``dofs``: 1 / stiffness,
     0 for a rigid (infinite or unset) one; None when every one of them is unset (nothing to condense: the
     traced program is the rigid one)."""
-    values = [getattr(cable, _stiffness_name(end, d)) for d in dofs]
+    values = [getattr(cable, stiffness_name(end, d)) for d in dofs]
     if all(v is None for v in values):
         return None
     return jnp.stack([jnp.zeros(()) if v is None else 1.0 / v for v in values])
@@ -65,7 +104,7 @@ def support_compliance(cable, end: str, dofs):
 def support_damping(cable, end: str, dofs):
     """Damper constants ``(len(dofs),)`` [N s/m or N m s/rad] of the ``end`` support in ``dofs`` (0 where
     unset); None when none is set."""
-    values = [getattr(cable, _damping_name(end, d)) for d in dofs]
+    values = [getattr(cable, damping_name(end, d)) for d in dofs]
     if all(v is None for v in values):
         return None
     return jnp.stack([jnp.zeros(()) if v is None else v for v in values])

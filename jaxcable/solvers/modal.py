@@ -31,6 +31,7 @@ from ..physics.model import (
     segment_mask,
     spring_energies,
 )
+from ..physics.supports import support_masses
 from .blocks import (
     BlockTridiagonal,
     assemble_block_tridiagonal,
@@ -41,6 +42,7 @@ from .blocks import (
     solve_factored,
 )
 from .statics import Equilibrium, joint_positions
+from .support_modes import NodeLinearisation, dense_pairs, node_linearisation
 
 __all__ = [
     "joint_shapes",
@@ -302,26 +304,44 @@ def _separate_near_doubles(lin: Linearisation, omega2, shapes, disc: Discretisat
     return rayleigh, shapes
 
 
-def _refine_damped(lin: Linearisation, omega2, shape):
-    """Root lambda (complex) of Q(lambda) v = 0 near the undamped pair (omega^2, shape)."""
+class _Operators(eqx.Module):
+    """What the damped refinement needs of a linearisation: the mass diagonal ``(N,)``, products with C
+    and K, and solves with Q(lambda) = lambda^2 M + lambda C + K (complex)."""
+
+    mass: jax.Array
+    damping_times: object
+    stiffness_times: object
+    solve: object
+
+
+def _block_operators(lin: Linearisation) -> _Operators:
     m = lin.mass
     k_blocks, c_blocks = lin.stiffness_blocks, lin.damping_blocks
     size = m.shape[0] // 3
-
-    def damping_times(v):
-        return block_matvec(c_blocks, v.reshape(size, 3)).reshape(-1)
-
-    def stiffness_times(v):
-        return block_matvec(k_blocks, v.reshape(size, 3)).reshape(-1)
-
     mass_blocks = jax.vmap(jnp.diag)(m.reshape(-1, 3))
 
-    def q_blocks(lam):
+    def times(blocks):
+        return lambda v: block_matvec(blocks, v.reshape(size, 3)).reshape(-1)
+
+    def solve(lam, rhs):
         lower = lam * c_blocks[0] + k_blocks[0]
         upper = lam * c_blocks[2] + k_blocks[2]
         diag = lam**2 * mass_blocks + lam * c_blocks[1] + k_blocks[1]
-        return lower, diag, upper
+        return solve_block_tridiagonal((lower, diag, upper), rhs)
 
+    return _Operators(m, times(c_blocks), times(k_blocks), solve)
+
+
+def _dense_operators(lin: NodeLinearisation) -> _Operators:
+    def solve(lam, rhs):
+        return jnp.linalg.solve(lam**2 * jnp.diag(lin.mass) + lam * lin.damping + lin.stiffness, rhs)
+
+    return _Operators(lin.mass, lambda v: lin.damping @ v, lambda v: lin.stiffness @ v, solve)
+
+
+def _refine_damped(ops: _Operators, omega2, shape):
+    """Root lambda (complex) of Q(lambda) v = 0 near the undamped pair (omega^2, shape)."""
+    m, damping_times, stiffness_times = ops.mass, ops.damping_times, ops.stiffness_times
     omega = jnp.sqrt(jnp.abs(omega2))
     zeta1 = shape @ damping_times(shape) / (2.0 * jnp.maximum(omega, 1e-300))
     lam0 = omega * (-zeta1 + 1j * jnp.sqrt(jnp.clip(1.0 - zeta1**2, 0.0, None)))
@@ -330,7 +350,7 @@ def _refine_damped(lin: Linearisation, omega2, shape):
     def body(carry):
         lam, v, rel, _, it = carry
         dq_v = 2.0 * lam * (m * v) + damping_times(v)
-        a = solve_block_tridiagonal(q_blocks(lam), dq_v)
+        a = ops.solve(lam, dq_v)
         step = 1.0 / (normal @ a)
         return lam - step, a * step, jnp.abs(step) / jnp.abs(lam), rel, it + 1
 
@@ -349,6 +369,13 @@ def _refine_damped(lin: Linearisation, omega2, shape):
     quad = lam**2 * (v @ (m * v)) + lam * (v @ damping_times(v)) + v @ stiffness_times(v)
     slope = 2.0 * lam * (v @ (m * v)) + v @ damping_times(v)
     return lam - quad / slope, rel <= _DAMPED_STALL_RTOL, zeta1
+
+
+def _node_pairs(cable: Cable, eq: Equilibrium, disc: Discretisation):
+    """All undamped pairs with the support nodes as coordinates (`support_modes.dense_pairs`) and the
+    refinement's operators."""
+    lin = node_linearisation(cable, eq, disc)
+    return (*dense_pairs(lin, 3 * disc.size), _dense_operators(lin))
 
 
 class Modes(eqx.Module):
@@ -390,24 +417,31 @@ def modes(
     ``method="subspace"`` (default) finds the lowest pairs by `lowest_modes`, O(n) per iteration;
     ``"dense"`` diagonalises the whole ``(3 size)^2`` problem with ``eigh`` (the reference).
     """
-    lin = linearise(cable, eq, disc)
-    if method == "subspace":
-        omega2, shapes, converged = lowest_modes(lin, disc, count)
-    elif method == "dense":
-        omega2, shapes = undamped_modes(lin)
-        converged = jnp.ones(omega2.shape, dtype=bool)
-    else:
+    if method not in ("subspace", "dense"):
         raise ValueError(f"method={method!r} is invalid: use 'subspace' or 'dense'")
-    omega2, shapes = _separate_near_doubles(lin, omega2, shapes, disc)
+    chain = 3 * disc.size
+    if support_masses(cable):  # the nodes are coordinates: the dense system of `support_modes`
+        omega2, full, node_share, ops = _node_pairs(cable, eq, disc)
+        converged, moving = jnp.ones(omega2.shape, dtype=bool), node_share > 0.5
+    else:
+        lin = linearise(cable, eq, disc)
+        if method == "subspace":
+            omega2, full, converged = lowest_modes(lin, disc, count)
+        else:
+            omega2, full = undamped_modes(lin)
+            converged = jnp.ones(omega2.shape, dtype=bool)
+        omega2, full = _separate_near_doubles(lin, omega2, full, disc)
+        ops, moving = _block_operators(lin), jnp.zeros(omega2.shape, dtype=bool)
+    shapes = full[:chain]
     kind, symmetry = _classify(shapes, omega2, eq, cable, disc)
-    is_cable = (kind <= ANTISYMMETRIC) & converged
+    is_cable = (kind <= ANTISYMMETRIC) & converged & ~moving  # a mode of the support masses is not a cable mode
     (index,) = jnp.nonzero(is_cable, size=count, fill_value=0)
     found = jnp.arange(count) < jnp.sum(is_cable)
     sel_omega2 = omega2[index]
-    sel_shapes = shapes[:, index]
+    sel_shapes = full[:, index]
 
     def damped(_):
-        return jax.vmap(lambda w2, s: _refine_damped(lin, w2, s), in_axes=(0, 1))(sel_omega2, sel_shapes)
+        return jax.vmap(lambda w2, s: _refine_damped(ops, w2, s), in_axes=(0, 1))(sel_omega2, sel_shapes)
 
     def undamped(_):  # C == 0 exactly: the poles are +-i omega, no refinement needed
         omega = jnp.sqrt(jnp.abs(sel_omega2))

@@ -27,9 +27,11 @@ import jax.numpy as jnp
 from ..physics.cable import Cable
 from ..physics.model import Discretisation
 from ..physics.spatial import embed_planar, out_of_plane_mass, spatial_dissipation, spatial_energy
+from ..physics.supports import support_masses
 from .blocks import block_matvec, factor_block_tridiagonal, probe_block_tridiagonal, solve_factored
 from .modal import ANTISYMMETRIC, SYMMETRIC, Linearisation, lowest_modes, undamped_modes
 from .statics import Equilibrium
+from .support_modes import dense_pairs, out_of_plane_node_linearisation
 
 __all__ = ["SpatialModes", "out_of_plane_linearisation", "out_of_plane_modes", "TORSIONAL",
            "OUT_OF_PLANE_SHEAR", "SPATIAL_KIND_NAMES", "DENSE_MAX_SEGMENTS", "METHODS", "check_method",
@@ -94,17 +96,26 @@ def _family(shape, mass, disc: Discretisation):
     return jnp.where(jnp.sum(shares) < 0.5, _INERT, kind)
 
 
-def _modal_data(lin: Linearisation, omega2, shapes, converged, disc: Discretisation):
+def _block_damping(lin: Linearisation):
+    """C times shapes ``(3 size, k)`` for the block-tridiagonal ``lin``."""
+    size = lin.mass.shape[0] // 3
+    return lambda x: block_matvec(lin.damping_blocks, x.reshape(size, 3, -1)).reshape(3 * size, -1)
+
+
+def _modal_data(mass, damping_times, omega2, shapes, converged, disc: Discretisation, node_share=None):
     """Frequencies [Hz], first-order damping ratios and family codes of pairs ``omega^2 (k,)``, shapes
-    ``(3 size, k)``; a pair is usable where it converged and omega^2 > 0."""
+    ``(N, k)`` (the segments' ``3 size`` coordinates first, then any support nodes'), with the segments'
+    mass ``(size, 3)`` and ``damping_times`` (C times shapes); a pair is usable where it converged,
+    omega^2 > 0 and, with support masses, less than half its kinetic energy ``node_share`` is the nodes'."""
     size = disc.size
-    mass = lin.mass.reshape(size, 3)
     omega = jnp.sqrt(jnp.maximum(omega2, 0.0))
-    damped = block_matvec(lin.damping_blocks, shapes.reshape(size, 3, -1)).reshape(3 * size, -1)
-    zeta = jnp.sum(shapes * damped, axis=0) / (2.0 * jnp.where(omega > 0, omega, 1.0))
-    per_mode = shapes.T.reshape(-1, size, 3)
+    zeta = jnp.sum(shapes * damping_times(shapes), axis=0) / (2.0 * jnp.where(omega > 0, omega, 1.0))
+    per_mode = shapes[:3 * size].T.reshape(-1, size, 3)
     kinds = jax.vmap(lambda s: _family(s, mass, disc))(jax.lax.stop_gradient(per_mode))
-    return omega / (2.0 * jnp.pi), zeta, kinds, per_mode, converged & (omega2 > 0)
+    usable = converged & (omega2 > 0)
+    if node_share is not None:
+        usable = usable & (node_share <= 0.5)
+    return omega / (2.0 * jnp.pi), zeta, kinds, per_mode, usable
 
 
 def _pick(frequency, zeta, kinds, shapes, wanted, count):
@@ -191,16 +202,26 @@ def out_of_plane_modes(cable: Cable, eq: Equilibrium, disc: Discretisation, coun
     each torsional one by Rayleigh-quotient iteration); ``"auto"`` (default) takes the dense one up to
     `DENSE_MAX_SEGMENTS` padded segments.  Both give the same modes to ~1e-10 (tests/test_spatial.py)."""
     check_method(method)
-    lin = out_of_plane_linearisation(cable, eq, disc)
-    dense = method == "dense" or (method == "auto" and disc.size <= DENSE_MAX_SEGMENTS)
-    if dense:
-        omega2, shapes = undamped_modes(lin)
-        converged = jnp.ones(omega2.shape, dtype=bool)
+    mass = out_of_plane_mass(cable, disc)
+    if support_masses(cable):  # the nodes' z are coordinates: the dense system of `support_modes`
+        node_lin = out_of_plane_node_linearisation(cable, eq, disc)
+        omega2, shapes, node_share = dense_pairs(node_lin, 3 * disc.size)
+        data = _modal_data(mass, lambda x: node_lin.damping @ x, omega2, shapes, jnp.ones(omega2.shape, dtype=bool),
+                           disc, node_share)
+        dense = True
     else:
-        omega2, shapes, converged = lowest_modes(lin, disc, count, sign_coordinate=0)
-    frequency, zeta, kinds, per_mode, usable = _modal_data(lin, omega2, shapes, converged, disc)
+        lin = out_of_plane_linearisation(cable, eq, disc)
+        dense = method == "dense" or (method == "auto" and disc.size <= DENSE_MAX_SEGMENTS)
+        if dense:
+            omega2, shapes = undamped_modes(lin)
+            converged = jnp.ones(omega2.shape, dtype=bool)
+        else:
+            omega2, shapes, converged = lowest_modes(lin, disc, count, sign_coordinate=0)
+        data = _modal_data(mass, _block_damping(lin), omega2, shapes, converged, disc)
+    frequency, zeta, kinds, per_mode, usable = data
     transverse = _pick(frequency, zeta, kinds, per_mode, usable & (kinds <= ANTISYMMETRIC), count)
     if not dense and torsion_count > 0:  # the subspace holds the lowest pairs only: search each torsional one
         omega2, shapes, converged = jax.vmap(lambda k: _torsional_pair(lin, disc, k))(jnp.arange(1, torsion_count + 1))
-        frequency, zeta, kinds, per_mode, usable = _modal_data(lin, omega2, shapes.T, converged, disc)
+        frequency, zeta, kinds, per_mode, usable = _modal_data(mass, _block_damping(lin), omega2, shapes.T, converged,
+                                                               disc)
     return transverse, _pick(frequency, zeta, kinds, per_mode, usable & (kinds == TORSIONAL), torsion_count)
