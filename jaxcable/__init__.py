@@ -152,6 +152,12 @@ from .physics.stringing import (
     strung_cable as strung_cable,
 )
 from .physics.supports import SUPPORT_FIELDS as SUPPORT_FIELDS
+from .physics.wind import (
+    blowout_angle_rad as blowout_angle_rad,
+    check_wind as check_wind,
+    swung_cable as swung_cable,
+    swung_state as swung_state,
+)
 from .solvers.blocks import (
     ChainSolver as ChainSolver,
     assemble_block_tridiagonal as assemble_block_tridiagonal,

@@ -167,11 +167,19 @@ def _modes_command(args) -> dict:
     from .analyses.theory import continuum_curves
     from .io.cablefile import cable_record, figure_title
     from .physics.model import discretise
+    from .physics.wind import blowout_angle_rad, check_wind, swung_cable
     from .solvers.modal import KIND_NAMES, MODE_STATUS, MODE_STATUS_NAMES, joint_shapes
 
     cable_file = _cable_file_from(args)
     cable = cable_file.cable
     spatial = args.model == "3d"
+    wind = 0.0 if args.wind is None else args.wind
+    try:
+        check_wind(cable, wind)
+    except ValueError as exc:
+        raise CliError(str(exc).replace(f"wind_load_n_m={wind!r}", f"--wind={wind!r}", 1)) from None
+    blowout = float(blowout_angle_rad(cable, wind))
+    cable = swung_cable(cable, wind) if wind > 0 else cable
     specs = _fixed_span_specs(args, cable_file)
     if specs is None:
         readings = args.tension or [350.0]
@@ -190,6 +198,7 @@ def _modes_command(args) -> dict:
             spec.check(cable)
     out = {"segments": args.segments, "gravity": bool(float(cable.gravity_m_s2) > 0), "end_condition": end,
            "model": args.model, "tensioning": "moved_end" if specs is None else "fixed_span",
+           "wind_load_n_m": wind, "blowout_deg": math.degrees(blowout),
            "cable": cable_record(cable_file), "results": [], "warnings": []}
     figures = []
     span = float(cable.span_m)
@@ -223,6 +232,9 @@ def _modes_command(args) -> dict:
         kinds = [KIND_NAMES[int(k)] for k in np.asarray(md.kind)]
         result.update(stretch_m=float(eq.stretch_m), sag_m=float(eq.sag_m),
                       horizontal_tension_n=float(eq.horizontal_tension_n))
+        if wind > 0:  # the sag lies in the swung plane: its vertical and lateral parts
+            result.update(vertical_sag_m=result["sag_m"] * math.cos(blowout),
+                          lateral_deflection_m=result["sag_m"] * math.sin(blowout))
         result["modes"] = [
             {"mode": i + 1, "frequency_hz": _float(md.frequency_hz[i]),
              "damped_frequency_hz": _float(md.damped_frequency_hz[i]),
@@ -611,6 +623,10 @@ def _print_modes(out: dict) -> None:
                   f"length {fs['unstretched_length_m']:.6f} m")
         print(f"{head}   stretch = {res['stretch_m'] * 1e3:.4f} mm   sag = {res['sag_m'] * 1e3:.3f} mm   "
               f"H = {res['horizontal_tension_n']:.3f} N")
+        if "lateral_deflection_m" in res:
+            print(f"{head}   wind {out['wind_load_n_m']:g} N/m: swung {out['blowout_deg']:.2f} deg from the vertical, "
+                  f"midspan {res['vertical_sag_m'] * 1e3:.3f} mm down and {res['lateral_deflection_m'] * 1e3:.3f} mm "
+                  "downwind; modes in and out of the swung plane")
         print(f"  {'mode':>4}  {'freq [Hz]':>10}  {'damping ratio':>13}  kind")
         for mode in res["modes"]:
             if mode["frequency_hz"] is None:
@@ -656,6 +672,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "out-of-plane transverse and torsional modes of the 3-D chain")
     p.add_argument("--torsion-count", type=int, metavar="N",
                    help="with --model 3d: number of torsional modes (default 2)")
+    p.add_argument("--wind", type=float, metavar="N_PER_M",
+                   help="a steady wind load across the span [N/m]: the cable swings out by the blowout angle and "
+                        "the modes are those in and out of the swung plane (default 0)")
     p.add_argument("--support-distance", type=float, metavar="M",
                    help="fixed span: the supports stay this far apart [m] and the unstretched length is solved "
                         "for each target: --tension (load cell), --horizontal-tension or --sag")
