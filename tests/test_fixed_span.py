@@ -54,10 +54,11 @@ def test_the_modes_of_the_fixed_span_are_those_of_the_same_moved_end_state(moved
 
 def test_the_3d_modes_of_the_fixed_span_are_those_of_the_same_moved_end_state():
     """``model="3d"``: the in-plane, out-of-plane and torsional frequencies and damping ratios of the fixed
-    span at the moved-end state's support distance and tension equal `solve_spatial_modes` at that tension
-    to 1e-9 relative (the same equilibrium, the same 3-D eigenproblems)."""
-    moved3 = jc.solve_spatial_modes(CABLE, 230.8, 8, 2, torsion_count=1)  # the CLI test's program sizes
-    spec = jc.FixedSpan(3.6 + moved3.equilibrium.stretch_m, 230.8)
+    span at the moved-end state's support distance and sag equal `solve_spatial_modes` at its tension to
+    1e-9 relative (the same equilibrium, the same 3-D eigenproblems)."""
+    moved3 = jc.solve_spatial_modes(CABLE, 230.8, 8, 2, torsion_count=1)
+    # the moved-end state's sag as the target: the CLI test's programs (target, sizes), compiled once
+    spec = jc.FixedSpan(3.6 + moved3.equilibrium.stretch_m, moved3.equilibrium.sag_m, "sag_m")
     res = jc.solve_fixed_span(CABLE, spec, 8, 2, model="3d", torsion_count=1)
     for got, want in ((res.modes, moved3.in_plane), (res.out_of_plane, moved3.out_of_plane),
                       (res.torsional, moved3.torsional)):

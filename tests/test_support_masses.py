@@ -135,6 +135,7 @@ def test_a_string_between_mass_spring_supports_follows_the_continuum_equation():
     assert np.all(massless > 1.1 * theory)
 
 
+@pytest.mark.slow  # its own program for the massless supports: ~15 s
 def test_a_light_support_mass_leaves_the_massless_supports_modes():
     """1e-6 kg on the nodes of damped elastic supports, gravity on: the in-plane frequencies and damping
     ratios equal the massless (condensed) supports' within 1e-6 (the node's own mode is ~10^5 Hz)."""
