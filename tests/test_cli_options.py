@@ -35,6 +35,7 @@ MODES_CASES = CABLE_CASES + [
     ("--horizontal-tension", ["--support-distance", "3.6"],
      ["--support-distance", "3.6", "--horizontal-tension", "250"]),
     ("--sag", ["--support-distance", "3.6"], ["--support-distance", "3.6", "--sag", "0.02"]),
+    ("--wind", [], ["--wind", "2"]),  # the planar program with the resultant gravity: the base's program
 ]
 EXPERIMENT_CASES = CABLE_CASES + [
     ("--tension", [], ["--tension", "350"]),

@@ -52,6 +52,7 @@ def test_the_modes_of_the_fixed_span_are_those_of_the_same_moved_end_state(moved
     assert float(res.unstretched_length_m) == pytest.approx(3.6, rel=1e-12)
 
 
+@pytest.mark.slow  # two 3-D programs (~30 s); the default tier runs the 3-D fixed span through the CLI test
 def test_the_3d_modes_of_the_fixed_span_are_those_of_the_same_moved_end_state():
     """``model="3d"``: the in-plane, out-of-plane and torsional frequencies and damping ratios of the fixed
     span at the moved-end state's support distance and sag equal `solve_spatial_modes` at its tension to
