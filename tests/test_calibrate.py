@@ -47,6 +47,7 @@ def synthetic(noise_f=0.0, noise_z=0.0, seed=1):
     return ModalData(records, "synthetic")
 
 
+@pytest.mark.slow  # its own residual-and-Jacobian program (~50 s); the recovery tests check the fit itself
 def test_loss_gradient_matches_finite_differences():
     data = synthetic()
     tensions = np.unique(data.tension_n)

@@ -118,6 +118,7 @@ def test_sag_raises_the_first_in_plane_symmetric_mode_but_not_the_out_of_plane_o
         assert first_symmetric > 1.2 * string[0], f"T={tension}: no sag raise in the plane"
 
 
+@pytest.mark.slow  # six gradient directions through 3-D programs (~50 s): run with -m slow
 def test_out_of_plane_and_torsional_frequency_gradients_match_finite_differences():
     """d f / d (T, EI, GJ, EA, support stiffness) of the first out-of-plane, torsional and in-plane mode
     (n = 8, gravity on, elastic left support in x (along the span), z (across) and rx (twist), through
