@@ -11,9 +11,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 import scipy.linalg
-from scipy.optimize import brentq
 
 import jaxcable as jc
+from jaxcable.analyses.theory import elastic_string_frequencies_hz
 from jaxcable.physics.model import joint_deflections, node_energy
 from jaxcable.physics.spatial import embed_planar, spatial_energy, spatial_node_energy
 from jaxcable.solvers.support_modes import node_linearisation
@@ -92,33 +92,11 @@ def test_two_heavy_support_masses_on_axial_springs_are_the_two_dof_system():
     assert np.all(np.min(np.abs(reported[:, None] / node_modes[None, :] - 1), axis=0) > 1e-3)
 
 
-def _string_roots(spring_n_m, mass_kg, tension_n, span_m, mu_kg_m, count):
-    """Wavenumbers beta [1/m] of a taut string between two supports of a spring k and a mass M: at each end
-    T u' = (k - M omega^2) u with omega = beta sqrt(T / mu), so symmetric modes solve
-    T beta tan(beta L / 2) = k_eff and antisymmetric ones T beta cot(beta L / 2) = -k_eff."""
-    def k_eff(b):
-        return spring_n_m - mass_kg * b * b * tension_n / mu_kg_m
-
-    def symmetric(b):
-        return np.sin(b * span_m / 2) * tension_n * b - k_eff(b) * np.cos(b * span_m / 2)
-
-    def antisymmetric(b):
-        return np.cos(b * span_m / 2) * tension_n * b + k_eff(b) * np.sin(b * span_m / 2)
-
-    grid = np.linspace(1e-6, (count + 2) * np.pi / span_m, 8000)
-    roots = []
-    for g in (symmetric, antisymmetric):
-        values = g(grid)
-        roots += [brentq(g, a, b) for a, b, va, vb in zip(grid[:-1], grid[1:], values[:-1], values[1:], strict=True)
-                  if va * vb < 0]
-    return np.sort(roots)[:count]
-
-
 def test_a_string_between_mass_spring_supports_follows_the_continuum_equation():
     """Gravity off, EI ~ 0, n = 40: at each end a 0.2 kg support mass on vertical and lateral springs
     k = 2 T / L.  In-plane and out-of-plane modes follow the string's frequency equation with the ends'
-    dynamic stiffness k - M omega^2 within 1e-3 (the chain's discretisation: 4e-4 measured), while the
-    massless supports' equation is 10-25 % higher."""
+    dynamic stiffness k - M omega^2 (`theory.elastic_string_frequencies_hz`) within 1e-3 (the chain's
+    discretisation: 4e-4 measured), while the massless supports' equation is 10-25 % higher."""
     tension, span, mass = 140.0, 3.6, 0.2
     spring = 2.0 * tension / span
     cable = jc.Cable(gravity_m_s2=0.0, bending_stiffness_n_m2=1e-6,
@@ -127,8 +105,8 @@ def test_a_string_between_mass_spring_supports_follows_the_continuum_equation():
                      left_support_mass_kg=mass, right_support_mass_kg=mass)
     res = jc.solve_spatial_modes(cable, tension, 40, count=3, torsion_count=1)
     mu = float(cable.mass_per_length_kg_m)
-    theory = _string_roots(spring, mass, tension, span, mu, 3) * np.sqrt(tension / mu) / (2 * np.pi)
-    massless = _string_roots(spring, 0.0, tension, span, mu, 3) * np.sqrt(tension / mu) / (2 * np.pi)
+    theory = elastic_string_frequencies_hz(tension, span, mu, spring, 3, support_mass_kg=mass)
+    massless = elastic_string_frequencies_hz(tension, span, mu, spring, 3)
     for family in (res.in_plane, res.out_of_plane):
         assert bool(np.all(family.valid))
         np.testing.assert_allclose(np.asarray(family.frequency_hz), theory, rtol=1e-3)

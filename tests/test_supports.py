@@ -6,9 +6,9 @@ checked with the other 3-D gradients (test_spatial)."""
 
 import numpy as np
 import pytest
-from scipy.optimize import brentq
 
 import jaxcable as jc
+from jaxcable.analyses.theory import elastic_string_frequencies_hz
 from jaxcable.physics.supports import SUPPORT_DAMPING_FIELDS, SUPPORT_STIFFNESS_FIELDS
 
 N = 40  # every test here: one elastic-support program (all 24 fields given) and one rigid one at this n
@@ -58,24 +58,6 @@ def test_soft_axial_supports_lower_the_sag_raise_as_a_series_spring():
     assert f["rigid"] > 1.08 * f["soft"]
 
 
-def _string_roots(spring_n_m, tension_n, span_m, count):
-    """Wavenumbers beta [1/m] of a taut string on two end springs k: symmetric modes tan(beta L / 2) =
-    k / (H beta), antisymmetric ones cot(beta L / 2) = -k / (H beta), the lowest ``count``."""
-    def symmetric(b):
-        return np.sin(b * span_m / 2) * tension_n * b - spring_n_m * np.cos(b * span_m / 2)
-
-    def antisymmetric(b):
-        return np.cos(b * span_m / 2) * tension_n * b + spring_n_m * np.sin(b * span_m / 2)
-
-    grid = np.linspace(1e-6, (count + 1) * np.pi / span_m, 4000)
-    roots = []
-    for g in (symmetric, antisymmetric):
-        values = g(grid)
-        roots += [brentq(g, a, b) for a, b, va, vb in zip(grid[:-1], grid[1:], values[:-1], values[1:], strict=True)
-                  if va * vb < 0]
-    return np.sort(roots)[:count]
-
-
 def test_a_spring_supported_string_follows_the_continuum_frequency_equation():
     """Gravity off, EI ~ 0, n = 40: vertical and lateral end springs of k = 2 H / L make the string's ends
     move (the lowest mode drops by a third).  In-plane and out-of-plane modes both follow the string-on-
@@ -91,8 +73,8 @@ def test_a_spring_supported_string_follows_the_continuum_frequency_equation():
                       left_support_z_damping_n_s_m=c, right_support_z_damping_n_s_m=c)
     res = modes(cable, tension)
     mu = float(cable.mass_per_length_kg_m)
-    beta = _string_roots(k, tension, span, 3)
-    theory = beta * np.sqrt(tension / mu) / (2 * np.pi)
+    theory = elastic_string_frequencies_hz(tension, span, mu, k, 3)
+    beta = 2 * np.pi * theory / np.sqrt(tension / mu)
     np.testing.assert_allclose(np.asarray(res.out_of_plane.frequency_hz), theory, rtol=3e-3)
     np.testing.assert_allclose(np.asarray(res.in_plane.frequency_hz), theory, rtol=3e-3)
     assert theory[0] < 0.7 * np.sqrt(tension / mu) / (2 * span)  # the rigid string's fundamental

@@ -1,5 +1,6 @@
 """Continuum theory for validation and plots (numpy, float64): the pinned beam-string, the linear theory
-of a suspended elastic cable (Irvine & Caughey), and the catenary / parabola sag.
+of a suspended elastic cable (Irvine & Caughey), the catenary / parabola sag, and the taut string between
+elastic supports (springs and masses).
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ __all__ = [
     "taut_string_antisymmetric_frequencies_hz",
     "parabolic_sag_m",
     "catenary_sag_m",
+    "elastic_string_frequencies_hz",
     "continuum_curves",
 ]
 
@@ -80,6 +82,34 @@ def taut_string_antisymmetric_frequencies_hz(horizontal_tension_n, span_m, mass_
     """Antisymmetric in-plane modes, unaffected by sag: f_k = (k / L) sqrt(H / mu) [Hz]."""
     k = np.arange(1, count + 1)
     return k / span_m * np.sqrt(float(horizontal_tension_n) / mass_per_length_kg_m)
+
+
+def elastic_string_frequencies_hz(tension_n, span_m, mass_per_length_kg_m, spring_n_m, count, support_mass_kg=0.0):
+    """The ``count`` lowest frequencies [Hz] of a taut string (no bending) between two equal elastic
+    supports: a spring ``spring_n_m`` k [N/m] and a mass ``support_mass_kg`` M [kg] at each end, moving
+    across the string.  At an end T u' = +-(k - M omega^2) u with omega = beta sqrt(T / mu), so with
+    k_eff = k - M beta^2 T / mu symmetric modes solve T beta tan(beta L / 2) = k_eff and antisymmetric ones
+    T beta cot(beta L / 2) = -k_eff (written without poles, roots bracketed on a fine grid)."""
+    from scipy.optimize import brentq
+
+    t, span, mu = float(tension_n), float(span_m), float(mass_per_length_kg_m)
+
+    def k_eff(b):
+        return spring_n_m - support_mass_kg * b * b * t / mu
+
+    def symmetric(b):
+        return np.sin(b * span / 2) * t * b - k_eff(b) * np.cos(b * span / 2)
+
+    def antisymmetric(b):
+        return np.cos(b * span / 2) * t * b + k_eff(b) * np.sin(b * span / 2)
+
+    grid = np.linspace(1e-6, (count + 2) * np.pi / span, 400 * (count + 2))
+    roots = []
+    for g in (symmetric, antisymmetric):
+        values = g(grid)
+        roots += [brentq(g, a, b) for a, b, va, vb in zip(grid[:-1], grid[1:], values[:-1], values[1:], strict=True)
+                  if va * vb < 0]
+    return np.sort(roots)[:count] * np.sqrt(t / mu) / (2.0 * np.pi)
 
 
 def continuum_curves(cable, horizontal_tension_n, symmetric_count: int, antisymmetric_count: int) -> dict:
