@@ -2,8 +2,9 @@
 coordinate of its own.  The condensed (massless) node is where a massive node balances; two heavy nodes on
 axial springs joined by the cable are the two-degree-of-freedom system; a string between mass-spring
 supports follows the continuum frequency equation in and out of the plane; a light mass leaves the
-massless supports' modes; the refined damped poles are eigenvalues of the dense state space; and what
-does not model the mass (time responses) refuses it before computing."""
+massless supports' modes; the refined damped poles are eigenvalues of the dense state space; the
+linearised time response is the node linearisation's, integrated independently, and rings at the modes;
+and what does not model the mass (the nonlinear time response) refuses it before computing."""
 
 import equinox as eqx
 import jax
@@ -14,7 +15,7 @@ import scipy.linalg
 
 import jaxcable as jc
 from jaxcable.analyses.theory import elastic_string_frequencies_hz
-from jaxcable.physics.model import joint_deflections, node_energy
+from jaxcable.physics.model import joint_deflections, node_energy, node_load_cell_force
 from jaxcable.physics.spatial import embed_planar, spatial_energy, spatial_node_energy
 from jaxcable.solvers.support_modes import node_linearisation
 
@@ -43,7 +44,8 @@ _spatial_gradients = eqx.filter_jit(lambda state, nodes, stretch, cable, disc: (
 def test_the_condensed_node_is_where_a_massive_node_balances():
     """At the (condensed) equilibrium with support masses, `node_energy` at the condensed nodes equals the
     potential energy to 1e-12 relative and its gradient in the segments and the nodes is the equilibrium's
-    residual (below 1e-7 N against a 350 N tension); the 3-D node energy likewise at the planar state."""
+    residual (below 1e-7 N against a 350 N tension), and the load cell read at the node's joint is the
+    condensed model's to 1e-12; the 3-D node energy likewise at the planar state."""
     cable = _node_cable()
     disc = jc.discretise(N)
     eq = jc.solve_modes(cable, 350.0, N, 4).equilibrium
@@ -53,6 +55,8 @@ def test_the_condensed_node_is_where_a_massive_node_balances():
     value, (grad_q, grad_nodes) = _node_gradients(eq.coordinates, nodes, eq.stretch_m, cable, disc)
     assert float(value) == pytest.approx(energy, rel=1e-12)
     assert float(jnp.max(jnp.abs(grad_q))) < 1e-7 and float(jnp.max(jnp.abs(grad_nodes))) < 1e-7
+    cell = float(node_load_cell_force(eq.coordinates, nodes, eq.stretch_m, cable, disc))  # the node's joint pulls
+    assert cell == pytest.approx(float(jc.load_cell_force(eq.coordinates, eq.stretch_m, cable, disc)), rel=1e-12)
     nodes3 = jnp.concatenate([nodes, jnp.zeros((2, 1))], axis=1)
     value3, energy3, grad3 = _spatial_gradients(embed_planar(eq.coordinates), nodes3, eq.stretch_m, cable, disc)
     assert float(value3) == pytest.approx(float(energy3), rel=1e-12)
@@ -147,6 +151,102 @@ def test_damped_poles_with_support_masses_are_eigenvalues_of_the_state_space():
     assert np.all(np.asarray(res.modes.damping_ratio) > 1e-3)
 
 
+def test_the_linearised_response_with_support_masses_is_the_dense_systems():
+    """A 1 N hammer at segment 7 of the cable on mass-spring supports (3 and 2 kg), gravity on: the exact
+    linearised response (`linear_response`, every mode kept: modal superposition, the nodes' start by
+    condensation) against the node linearisation M x'' + C x' + K x = f(t) propagated in its physical
+    coordinates (matrix exponentials of the first-order system, the half-sine carried by two oscillator
+    states and dropped at its end) over 0.3 s.  The two sensors' vertical displacement agree within 1e-8
+    of its peak, and the load cell within 1e-7 of its swing, where the reference's load cell is Newton's
+    law for the left node: the joint force on it is m u'' + k u + c u' (node mass, its springs, its
+    dampers), read along the first segment's axis, which turns with it."""
+    from jaxcable.physics.model import material_point
+
+    cable = _node_cable()
+    disc = jc.discretise(N)
+    eq = jc.solve_modes(cable, 350.0, N, 4).equilibrium  # the module's program
+    ham = jc.hammer(cable, N, segment=7, peak_n=1.0)
+    sensors = jnp.asarray(jc.paper_sensors_m(cable))
+    dt, samples = 1e-3, 301
+    y0 = (eq.coordinates, jnp.zeros_like(eq.coordinates))
+    response = eqx.filter_jit(jc.linear_response)(cable, eq, disc, y0, sensors, dt, samples, ham, jnp.inf)
+    assert bool(response.ok)
+
+    lin = _linearise(cable, eq, disc)
+    m, c_mat, k_mat = (np.asarray(a) for a in (lin.mass, lin.damping, lin.stiffness))
+    chain, dofs = 3 * N, m.size
+    force = np.concatenate([np.asarray(jc.point_force(eq.coordinates, jnp.array([0.0, 1.0]), ham.arclength_m, cable,
+                                                      disc)).reshape(-1), np.zeros(dofs - chain)])
+    tau = float(ham.duration_s)
+    omega_p = np.pi / tau
+    system = np.zeros((2 * dofs + 2, 2 * dofs + 2))  # z = (x, v, sin, cos) of the pulse
+    system[:dofs, dofs:2 * dofs] = np.eye(dofs)
+    system[dofs:2 * dofs, :dofs] = -k_mat / m[:, None]
+    system[dofs:2 * dofs, dofs:2 * dofs] = -c_mat / m[:, None]
+    system[dofs:2 * dofs, -2] = force / m
+    system[-2, -1], system[-1, -2] = omega_p, -omega_p
+    times = np.arange(samples) * dt
+    start = np.zeros(2 * dofs + 2)
+    start[-1] = 1.0
+    at_tau = scipy.linalg.expm(system * tau) @ start
+    at_tau[-2:] = 0.0  # the pulse ends
+    after = times > tau
+    first = int(np.argmax(after))
+    z = [scipy.linalg.expm(system * t) @ start for t in times[~after]]
+    z.append(scipy.linalg.expm(system * (times[first] - tau)) @ at_tau)
+    step = scipy.linalg.expm(system * dt)
+    while len(z) < samples:
+        z.append(step @ z[-1])
+    states = np.stack(z, axis=1)  # (2 dofs + 2, T)
+
+    sensing = np.stack([np.asarray(jax.jacfwd(lambda q, s=s: material_point(q, s, cable, disc)[1])(eq.coordinates))
+                        .reshape(-1) for s in np.asarray(sensors)])
+    displacement = (sensing @ states[:chain]).T
+    peak = np.max(np.abs(displacement))
+    assert np.max(np.abs(np.asarray(response.displacement_m) - displacement)) < 1e-8 * peak
+
+    node = slice(chain, chain + 2)  # the left node's (x, y)
+    accel = (system @ states)[dofs:2 * dofs][node]
+    stiff = np.array([cable.left_support_x_stiffness_n_m, cable.left_support_y_stiffness_n_m])[:, None]
+    damp = np.array([cable.left_support_x_damping_n_s_m, cable.left_support_y_damping_n_s_m])[:, None]
+    joint_change = float(cable.left_support_mass_kg) * accel + stiff * states[node] + damp * states[dofs:2 * dofs][node]
+    rest_nodes = np.asarray(joint_deflections(eq.coordinates, eq.stretch_m, cable, disc).support_m)
+    theta0 = float(eq.coordinates[0, 2])
+    axis, normal = np.array([np.cos(theta0), np.sin(theta0)]), np.array([-np.sin(theta0), np.cos(theta0)])
+    cell_change = axis @ joint_change + (stiff[:, 0] * rest_nodes[0]) @ normal * states[2]
+    measured = np.asarray(response.load_cell_n) - float(eq.tension_n)
+    assert np.max(np.abs(measured - cell_change)) < 1e-7 * np.ptp(cell_change)
+
+
+@pytest.mark.slow  # the 3-D linearised response at n = 40: ~45 s (the CLI test runs the 3-D path at n = 8)
+def test_a_hammer_on_support_masses_rings_at_the_modes_in_and_out_of_the_plane():
+    """The linearised 3-D response (4 s) of the cable on mass-spring supports, undamped, hit obliquely at
+    segment 14 of 40:
+    the vertical channels' spectral peaks lie within 0.5 % of the in-plane modes with the masses, the
+    horizontal channels' within 0.5 % of the out-of-plane ones (symmetric modes at midspan, antisymmetric
+    at 3.3 m) for the first three of each, and the nonlinear response refuses the masses before computing.
+    (The spectra also ring at the node-dominated modes, which `modes` leaves out: ~18 Hz here.)"""
+    fields = {f"{end}_support_{dof}_stiffness_n_m": 2e4 for end in ("left", "right") for dof in ("y", "z")}
+    cable = jc.Cable(**fields, left_support_mass_kg=1.5, right_support_mass_kg=0.7)  # the CLI test's PyTree
+    n = 40
+    rig = jc.Rig(duration_s=4.0, sensor_directions=("vertical", "horizontal"))
+    ham = jc.hammer(cable, n, segment=14, peak_n=1.0, direction="oblique")
+    response = jc.time_response(cable, 300.0, ham, n, rig, linear=True, model="3d")
+    modes = jc.solve_spatial_modes(cable, 300.0, n, 3, torsion_count=1)  # the CLI test's program
+    directions = np.asarray(response.directions)
+    for family, column in ((modes.in_plane, 1), (modes.out_of_plane, 2)):
+        channels = np.flatnonzero(directions[:, column] == 1.0)  # the sensor at midspan first, then 3.3 m
+        for k in range(3):
+            f_k = float(family.frequency_hz[k])
+            signal = np.asarray(response.displacement_m[:, channels[0 if int(family.kind[k]) == 0 else 1]])
+            spectrum = np.abs(np.fft.rfft(signal * np.hanning(signal.size), 64 * signal.size))
+            freq = np.fft.rfftfreq(64 * signal.size, 1e-3)
+            near = (freq > 0.9 * f_k) & (freq < 1.1 * f_k)
+            assert abs(freq[near][np.argmax(spectrum[near])] / f_k - 1) < 0.005, (column, k, f_k)
+    with pytest.raises(ValueError, match="^left_support_mass_kg is invalid for a nonlinear time response"):
+        jc.time_response(cable, 300.0, ham, N, rig, model="3d")
+
+
 @pytest.mark.slow  # two sweep programs (with and without gradients): ~50 s
 def test_frequency_gradients_with_respect_to_support_mass_and_spring_match_finite_differences():
     """d f / d (left support mass, left vertical spring) of the first two in-plane modes by the sweep's
@@ -173,7 +273,7 @@ def test_frequency_gradients_with_respect_to_support_mass_and_spring_match_finit
      "^left_support_z_stiffness_n_m=inf is invalid with left_support_mass_kg set"),
     (lambda: jc.time_response(jc.Cable(left_support_y_stiffness_n_m=1e4, left_support_mass_kg=1.0), 300.0,
                               segment_count=8),
-     "^left_support_mass_kg is invalid for a time response"),
+     "^left_support_mass_kg is invalid for a nonlinear time response"),
     (lambda: jc.solve_modes(jc.Cable(right_support_y_stiffness_n_m=1e4, right_support_mass_kg=1.0), 300.0, 250, 2),
      "^right_support_mass_kg is invalid with segment_count=250"),
 ])
@@ -184,7 +284,8 @@ def test_support_masses_where_they_are_not_modelled_are_refused_before_computing
 
 def test_the_cli_reads_support_masses_from_a_cable_file(tmp_path, cli):
     """A cable file with a support mass: ``modes --json`` gives the library's frequencies; ``simulate``
-    refuses it in one line before computing."""
+    refuses it in one line before computing, ``simulate --linear`` computes the 3-D response of an oblique
+    hit (both node blocks)."""
     import json
 
     fields = {f"{end}_support_{dof}_stiffness_n_m": 2e4 for end in ("left", "right") for dof in ("y", "z")}
@@ -200,5 +301,11 @@ def test_the_cli_reads_support_masses_from_a_cable_file(tmp_path, cli):
     assert [m["frequency_hz"] for m in result["out_of_plane_modes"]] == pytest.approx(
         np.asarray(ref.out_of_plane.frequency_hz), rel=1e-12)
     code, out, err = cli("simulate", "--cable", path, "--tension", "300", "--segments", "8", "--json")
-    assert code == 2 and out == "" and "left_support_mass_kg is invalid for a time response" in err
+    assert code == 2 and out == "" and "left_support_mass_kg is invalid for a nonlinear time response" in err
     assert len(err.strip().splitlines()) == 1, err
+    code, out, err = cli("simulate", "--cable", path, "--tension", "300", "--segments", "8", "--duration", "0.2",
+                         "--linear", "--model", "3d", "--hammer-direction", "oblique", "--sensor-direction", "vertical",
+                         "--sensor-direction", "horizontal", "--json")
+    assert code == 0, err
+    for sensor in json.loads(out)["sensors"]:  # both families ring
+        assert None not in sensor["displacement_m"] and max(map(abs, sensor["displacement_m"])) > 0.0, sensor

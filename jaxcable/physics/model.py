@@ -52,6 +52,7 @@ __all__ = [
     "spring_energies",
     "kinetic_energy",
     "load_cell_force",
+    "node_load_cell_force",
     "support_reaction",
     "support_reactions",
     "material_segment",
@@ -372,6 +373,18 @@ def load_cell_force(q, stretch_m, cable: Cable, disc: Discretisation) -> jax.Arr
     the first segment (the axial force of the wall joint)."""
     theta0 = q[0, 2]
     return jnp.dot(support_reaction(q, stretch_m, cable, disc), jnp.stack([jnp.cos(theta0), jnp.sin(theta0)]))
+
+
+def node_load_cell_force(q, nodes, stretch_m, cable: Cable, disc: Discretisation) -> jax.Array:
+    """`load_cell_force` [N] with the moving support-node translations as coordinates (``nodes (2, 2)``
+    [m], see `node_energy`): the left wall joint, which ends at the moved node, pulls on it along the
+    axis of the first segment.  At the condensed nodes it equals `load_cell_force` (tested)."""
+    left, right = anchors(cable, jnp.asarray(stretch_m, dtype=q.dtype))
+    moved = jnp.where(node_mask(cable), nodes, 0.0)
+    free = moving_node_cable(cable)
+    pull = -jax.grad(lambda s: potential_energy(q, stretch_m, free, disc, (s, right + moved[1])))(left + moved[0])
+    theta0 = q[0, 2]
+    return jnp.dot(pull, jnp.stack([jnp.cos(theta0), jnp.sin(theta0)]))
 
 
 def material_segment(arclength_m, cable: Cable, disc: Discretisation) -> tuple[jax.Array, jax.Array]:

@@ -29,8 +29,9 @@ sits where it balances, the condensed state above; the anchor is where the node 
 weight, so the mass's weight is the support's and does not load the cable), and the modes (planar and
 3-D, `jaxcable.solvers.support_modes`) take the node's translations as coordinates beside the segments'
 -- each translation with a finite spring; one left rigid (None) stays at the anchor.  The node's
-rotations stay condensed (a support's rotary inertia is not modelled).  Time responses do not model the
-mass yet: they refuse it (`check_support_masses`).
+rotations stay condensed (a support's rotary inertia is not modelled).  So does the linearised time
+response (`dynamics.linear_response`, the same node linearisations); the nonlinear one does not model the
+mass yet and refuses it (`check_support_masses`).
 """
 
 from __future__ import annotations
@@ -84,8 +85,8 @@ def check_support_masses(cable, size: int, unsupported: str | None = None) -> No
         return
     name = f"{ends[0]}_support_mass_kg"
     if unsupported is not None:
-        raise ValueError(f"{name} is invalid for {unsupported}: support masses are modelled in the modes (planar "
-                         "and 3-D) so far, and here the node would be massless; leave it unset")
+        raise ValueError(f"{name} is invalid for {unsupported}: support masses are modelled in the modes and the "
+                         "linearised response (linear=True, --linear) so far, and here the node would be massless")
     if size > SUPPORT_MASS_MAX_SEGMENTS:
         raise ValueError(f"{name} is invalid with segment_count={size!r}: the modes with support masses are "
                          f"solved densely, for at most {SUPPORT_MASS_MAX_SEGMENTS} segments")

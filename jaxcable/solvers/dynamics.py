@@ -35,12 +35,14 @@ import numpy as np
 
 from ..physics.cable import Cable
 from ..physics.chains import Chain, PlanarChain
-from ..physics.model import Discretisation, segment_mask
+from ..physics.model import Discretisation, joint_deflections, node_load_cell_force, segment_mask
+from ..physics.supports import check_support_masses, support_masses
 from .integrators import INTEGRATORS, ExponentialRK2, GeneralisedAlpha, exponential_propagator
 from .loads import Hammer
 from .modal import Linearisation, linearise, undamped_modes
 from .spatial_modes import out_of_plane_linearisation
 from .statics import Equilibrium
+from .support_modes import NodeLinearisation, node_linearisation, out_of_plane_node_linearisation
 
 __all__ = [
     "Motion",
@@ -243,6 +245,7 @@ def simulate(
     Differentiable in forward mode (``jax.jvp``, ``jax.jacfwd``) with respect to every cable parameter and
     the load.
     """
+    check_support_masses(cable, disc.size, "a nonlinear time response")  # static: which fields are set
     solver = GeneralisedAlpha() if solver is None else solver
     chain = PlanarChain() if chain is None else chain
     substeps = resolve_substeps(solver, substeps)
@@ -294,20 +297,28 @@ def linear_blocks(chain: Chain, cable: Cable, eq: Equilibrium, disc: Discretisat
     """The decoupled blocks of the chain's linearisation at the planar equilibrium ``eq``: pairs of a
     `modal.Linearisation` (3 coordinates per segment) and the chain's columns it acts on -- the in-plane
     block (the planar model's, columns 0-2) and, in 3-D, the out-of-plane block (z, phi_x, phi_y: columns
-    3-5), which the reflection z -> -z decouples from it."""
-    blocks = [(linearise(cable, eq, disc), (0, 1, 2))]
+    3-5), which the reflection z -> -z decouples from it.  With support masses each block is the
+    `support_modes.NodeLinearisation`: the moving support nodes' translations follow the segments'
+    coordinates (in the plane 4: left x, y, right x, y; out of it 2: left z, right z)."""
+    masses = bool(support_masses(cable))
+    blocks = [((node_linearisation if masses else linearise)(cable, eq, disc), (0, 1, 2))]
     if chain.width == 6:
-        blocks.append((out_of_plane_linearisation(cable, eq, disc), (3, 4, 5)))
+        blocks.append(((out_of_plane_node_linearisation if masses else out_of_plane_linearisation)(cable, eq, disc),
+                       (3, 4, 5)))
     return blocks
 
 
-def _superpose(lin: Linearisation, columns, embed, reading, cell_reading, y0, q_eq, hammer: Hammer | None,
-               sample_interval_s, sample_count: int, cutoff_hz):
+def _superpose(lin: Linearisation | NodeLinearisation, columns, embed, reading, cell_reading, y0, q_eq,
+               hammer: Hammer | None, sample_interval_s, sample_count: int, cutoff_hz):
     """The exact linear response of one block: sensor readings ``(T, k)`` (displacement, velocity,
     acceleration), the load-cell change ``(T,)``, whether it is finite, and the pulse's unit sine ``(T,)``
-    (see `linear_response`)."""
+    (see `linear_response`).  The block's coordinates are the segments' ``3 size`` and, for a
+    `NodeLinearisation`, the support nodes' after them: ``cell_reading(q, nodes)`` is given their
+    displacement, and they start where they balance the starting state (static condensation
+    ``-K_nn^-1 K_nc`` of its displacement and velocity: every excitation starts at rest)."""
     nd = lin.mass.shape[0]
-    size = nd // 3
+    size = q_eq.shape[0]
+    chain_dofs = 3 * size
     omega2, shapes = undamped_modes(lin)  # (nd,), (nd, nd) with shapes^T M shapes = I
     cutoff = 0.45 / sample_interval_s if cutoff_hz is None else cutoff_hz
     kept = (omega2 > 0.0) & (omega2 <= (2.0 * jnp.pi * cutoff) ** 2)
@@ -316,14 +327,23 @@ def _superpose(lin: Linearisation, columns, embed, reading, cell_reading, y0, q_
     modal_damping = shapes.T @ lin.damping @ shapes
     cols = jnp.asarray(columns)
 
+    nodes = nd - chain_dofs  # static: the support nodes' coordinates of the block (0 without masses)
+    if nodes:
+        k_nodes = lin.stiffness[chain_dofs:]
+        condensation = -jnp.linalg.solve(k_nodes[:, chain_dofs:], k_nodes[:, :chain_dofs])  # (nodes, 3 size)
+
     def block(x):  # the block's coordinates (nd,) of a chain array (size, width)
-        return x[:, cols].reshape(-1)
+        segments = x[:, cols].reshape(-1)
+        return jnp.concatenate([segments, condensation @ segments]) if nodes else segments
+
+    def chain_force(f):  # a generalised force on the segments (size, width) in the block's coordinates
+        return jnp.concatenate([f[:, cols].reshape(-1), jnp.zeros(nodes)])
 
     if hammer is None:
         drive = jnp.zeros(nd)
         omega_p, tau = jnp.asarray(jnp.pi), jnp.asarray(jnp.inf)
     else:
-        drive = hammer.peak_n * (shapes.T @ block(embed(hammer.arclength_m)))
+        drive = hammer.peak_n * (shapes.T @ chain_force(embed(hammer.arclength_m)))
         tau = hammer.duration_s
         omega_p = jnp.pi / tau
     diag = jnp.diag(omega)
@@ -352,11 +372,11 @@ def _superpose(lin: Linearisation, columns, embed, reading, cell_reading, y0, q_
     _, rest = jax.lax.scan(advance, z0, jnp.arange(sample_count - 1))
     states = jnp.concatenate([z0[None], rest], axis=0)  # (T, 2 nd + 2)
 
-    def displaced(d):  # the chain's coordinates displaced by d (nd,) in this block
-        return q_eq.at[:, cols].add(d.reshape(size, 3))
+    def displaced(d):  # the chain's coordinates displaced by the segments' part of d (nd,) in this block
+        return q_eq.at[:, cols].add(d[:chain_dofs].reshape(size, 3))
 
     sensing = jax.jacfwd(lambda d: reading(displaced(d)))(jnp.zeros(nd)) @ shapes  # (k, nd)
-    cell = jax.grad(lambda d: cell_reading(displaced(d)))(jnp.zeros(nd)) @ shapes
+    cell = jax.grad(lambda d: cell_reading(displaced(d), d[chain_dofs:]))(jnp.zeros(nd)) @ shapes
     eta = states[:, :nd] / jnp.where(kept, omega, 1.0)
     eta_dot = states[:, nd : 2 * nd]
     eta_ddot = states @ system[nd : 2 * nd].T
@@ -389,10 +409,12 @@ def linear_response(
     (``sin(pi (t - tau) / tau) = -sin(pi t / tau)``): no time-discretisation error at all.  Sensors (at
     ``positions_m`` along ``directions``, default vertical) and load cell are the linearisations of their
     nonlinear readings.  In 3-D (``chain`` a `SpatialChain`) each decoupled block (`linear_blocks`) is
-    superposed on its own and the responses add.
+    superposed on its own and the responses add.  With support masses the blocks carry the support nodes
+    (`linear_blocks`); the load cell then ends at the moving left node (`model.node_load_cell_force`).
     """
     chain = PlanarChain() if chain is None else chain
     q_eq = chain.embed(eq.coordinates)
+    rest_nodes = joint_deflections(eq.coordinates, eq.stretch_m, cable, disc).support_m  # (2, 2) [m]
     directions = channel_directions(positions_m, directions)
 
     def embed(arclength_m):  # the generalised force of a unit force along the hammer at the point
@@ -401,8 +423,11 @@ def linear_response(
     def reading(q):
         return _sensor_readings(q, positions_m, directions, chain, cable, disc)
 
-    def cell_reading(q):
-        return chain.load_cell_force(q, eq.stretch_m, cable, disc)
+    def cell_reading(q, nodes):  # nodes: the block's node displacements, (4,) in the plane, (2,) or (0,) else
+        if nodes.shape[0] == 4:  # in the plane, the left node moves the load cell's joint (to first order
+            # the in-plane block's reading is the planar model's: its out-of-plane columns stay zero)
+            return node_load_cell_force(q[:, :3], rest_nodes + nodes.reshape(2, 2), eq.stretch_m, cable, disc)
+        return chain.load_cell_force(q, eq.stretch_m, cable, disc)  # even in z: no first-order change
 
     parts = [_superpose(lin, columns, embed, reading, cell_reading, y0, q_eq, hammer, sample_interval_s,
                         sample_count, cutoff_hz) for lin, columns in linear_blocks(chain, cable, eq, disc)]
