@@ -218,7 +218,7 @@ def test_the_linearised_response_with_support_masses_is_the_dense_systems():
     assert np.max(np.abs(measured - cell_change)) < 1e-7 * np.ptp(cell_change)
 
 
-@pytest.mark.slow  # the 3-D linearised response at n = 40: ~45 s (the CLI test runs the 3-D path at n = 8)
+@pytest.mark.slow  # the 3-D linearised response at n = 40: ~45 s (the default tier's check is planar)
 def test_a_hammer_on_support_masses_rings_at_the_modes_in_and_out_of_the_plane():
     """The linearised 3-D response (4 s) of the cable on mass-spring supports, undamped, hit obliquely at
     segment 14 of 40:
@@ -284,8 +284,7 @@ def test_support_masses_where_they_are_not_modelled_are_refused_before_computing
 
 def test_the_cli_reads_support_masses_from_a_cable_file(tmp_path, cli):
     """A cable file with a support mass: ``modes --json`` gives the library's frequencies; ``simulate``
-    refuses it in one line before computing, ``simulate --linear`` computes the 3-D response of an oblique
-    hit (both node blocks)."""
+    refuses it in one line before computing (``simulate --linear``: the slow tier's next test)."""
     import json
 
     fields = {f"{end}_support_{dof}_stiffness_n_m": 2e4 for end in ("left", "right") for dof in ("y", "z")}
@@ -303,9 +302,24 @@ def test_the_cli_reads_support_masses_from_a_cable_file(tmp_path, cli):
     code, out, err = cli("simulate", "--cable", path, "--tension", "300", "--segments", "8", "--json")
     assert code == 2 and out == "" and "left_support_mass_kg is invalid for a nonlinear time response" in err
     assert len(err.strip().splitlines()) == 1, err
+
+
+@pytest.mark.slow  # ~50 s of compiling (the equilibrium on elastic supports, the response, the dense modes)
+def test_the_cli_simulates_support_masses_linearly(tmp_path, cli):
+    """``simulate --linear --model 3d`` with a cable file holding support masses: an oblique hit moves
+    every channel, vertical and horizontal (both node blocks), and the load cell swings."""
+    import json
+
+    fields = {f"{end}_support_{dof}_stiffness_n_m": 2e4 for end in ("left", "right") for dof in ("y", "z")}
+    fields.update(left_support_mass_kg=1.5, right_support_mass_kg=0.7)
+    path = tmp_path / "pole.cable.toml"
+    path.write_text("[cable]\n" + "".join(f"{k} = {v!r}\n" for k, v in fields.items()))
     code, out, err = cli("simulate", "--cable", path, "--tension", "300", "--segments", "8", "--duration", "0.2",
                          "--linear", "--model", "3d", "--hammer-direction", "oblique", "--sensor-direction", "vertical",
                          "--sensor-direction", "horizontal", "--json")
     assert code == 0, err
-    for sensor in json.loads(out)["sensors"]:  # both families ring
+    result = json.loads(out)
+    assert {s["direction_name"] for s in result["sensors"]} == {"vertical", "horizontal"}
+    for sensor in result["sensors"]:
         assert None not in sensor["displacement_m"] and max(map(abs, sensor["displacement_m"])) > 0.0, sensor
+    assert max(result["load_cell_n"]) > min(result["load_cell_n"])
