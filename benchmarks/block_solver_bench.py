@@ -16,8 +16,11 @@ Run (no persistent compilation cache or stored programs, so each variant compile
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import platform
+import subprocess
+import sys
 import time
 
 os.environ.setdefault("JAXCABLE_NO_CACHE", "1")  # the two variants must not share stored programs
@@ -145,18 +148,29 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--segments", type=int, nargs="+", default=[30, 400, 2000])
     parser.add_argument("--reps", type=int, default=5)
+    parser.add_argument("--variant", choices=("thomas", "cyclic"), help="(internal) time the modes in this process")
     args = parser.parse_args()
+    if args.variant:  # one variant per process: a jitted entry point keeps the solver it was traced with
+        if args.variant == "cyclic":
+            use_cyclic_reduction()
+        rows = model_rows(args.segments, args.reps)
+        print(json.dumps([[n, cp, p, cs, sp, f.tolist(), g.tolist()] for n, cp, p, cs, sp, f, g in rows]))
+        return
     print(f"# {platform.machine()} {os.cpu_count()} cores, jax {jax.__version__}, {time.strftime('%Y-%m-%d')}")
     print("factor + solve, 3 x 3 blocks, 14 right-hand sides (median ms): n | Thomas | cyclic | ratio | agree")
     for n, t, c, agree in kernel_rows(args.segments, args.reps):
         print(f"  {n:5d} | {t:8.3f} | {c:8.3f} | {c / t:5.2f} | {agree:.1e}")
-    thomas = model_rows(args.segments, args.reps)
-    use_cyclic_reduction()
-    cyclic = model_rows(args.segments, args.reps)
-    print("solve_modes / solve_spatial_modes: n | first call [s] Thomas, cyclic | steady [ms] Thomas, cyclic, ratio "
-          "(planar; 3-D) | max rel. frequency difference")
+
+    def variant(name):
+        command = [sys.executable, __file__, "--variant", name, "--reps", str(args.reps), "--segments",
+                   *map(str, args.segments)]
+        return json.loads(subprocess.run(command, check=True, capture_output=True, text=True).stdout.splitlines()[-1])
+
+    thomas, cyclic = variant("thomas"), variant("cyclic")
+    print("solve_modes / solve_spatial_modes (fresh process each): n | first call [s] Thomas, cyclic | steady [ms] "
+          "Thomas, cyclic, ratio (planar; 3-D) | max rel. frequency difference")
     for t, c in zip(thomas, cyclic, strict=True):
-        diff = max(float(np.max(np.abs(c[5] / t[5] - 1))), float(np.max(np.abs(c[6] / t[6] - 1))))
+        diff = max(float(np.max(np.abs(np.divide(c[5], t[5]) - 1))), float(np.max(np.abs(np.divide(c[6], t[6]) - 1))))
         print(f"  {t[0]:5d} | planar {t[1]:5.1f}, {c[1]:5.1f}; 3-D {t[3]:5.1f}, {c[3]:5.1f} | planar {t[2]:7.1f}, "
               f"{c[2]:7.1f}, {c[2] / t[2]:4.2f}; 3-D {t[4]:7.1f}, {c[4]:7.1f}, {c[4] / t[4]:4.2f} | {diff:.1e}")
 
