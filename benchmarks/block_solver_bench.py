@@ -10,7 +10,8 @@ identity blocks.  The question it answers: is the scan's per-step latency (a few
 n steps per solve) the bottleneck of the large-n modes, as benchmarks/RESULTS.md supposed?
 
 Run (no persistent compilation cache or stored programs, so each variant compiles its own programs):
-    cd benchmarks && JAXCABLE_NO_CACHE=1 ../.venv/bin/python block_solver_bench.py [--segments 30 400 2000]
+    cd benchmarks && ../.venv/bin/python block_solver_bench.py [--segments 30 400 2000]
+    cd benchmarks && ../.venv/bin/python block_solver_bench.py --breakdown 2000   # the stages, Thomas only
 """
 
 from __future__ import annotations
@@ -144,12 +145,35 @@ def model_rows(segments, reps):
     return rows
 
 
+def breakdown(n: int, reps: int) -> dict:
+    """Where `solve_modes` (10 modes) and the out-of-plane block spend their time at ``n`` segments: each
+    stage jitted alone on the same equilibrium (median ms)."""
+    cable = jc.read_cable_file("paper").cable
+    disc = jc.discretise(n)
+    eq = jax.jit(lambda c: jc.equilibrium(c, 350.0, disc))(cable)
+    lin = jax.jit(lambda c, e: jc.linearise(c, e, disc))(cable, eq)
+    stages = {
+        "equilibrium": (jax.jit(lambda c: jc.equilibrium(c, 350.0, disc)), (cable,)),
+        "linearise": (jax.jit(lambda c, e: jc.linearise(c, e, disc)), (cable, eq)),
+        "lowest_modes (undamped subspace iteration)": (jax.jit(lambda li: jc.lowest_modes(li, disc, 10)), (lin,)),
+        "modes (the above + damped refinement)": (jax.jit(lambda c, e: jc.modes(c, e, disc, 10)), (cable, eq)),
+        "out_of_plane_modes (10 + 10 torsional)": (
+            jax.jit(lambda c, e: jc.out_of_plane_modes(c, e, disc, 10, 10, "subspace")), (cable, eq)),
+    }
+    return {name: median_ms(lambda f=f, a=a: f(*a), reps) for name, (f, a) in stages.items()}
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--segments", type=int, nargs="+", default=[30, 400, 2000])
     parser.add_argument("--reps", type=int, default=5)
     parser.add_argument("--variant", choices=("thomas", "cyclic"), help="(internal) time the modes in this process")
+    parser.add_argument("--breakdown", type=int, metavar="N", help="only time the stages of the modes at N segments")
     args = parser.parse_args()
+    if args.breakdown:
+        for name, ms in breakdown(args.breakdown, args.reps).items():
+            print(f"  n = {args.breakdown}: {name}: {ms:.1f} ms")
+        return
     if args.variant:  # one variant per process: a jitted entry point keeps the solver it was traced with
         if args.variant == "cyclic":
             use_cyclic_reduction()
