@@ -323,3 +323,19 @@ def test_the_cli_simulates_support_masses_linearly(tmp_path, cli):
     for sensor in result["sensors"]:
         assert None not in sensor["displacement_m"] and max(map(abs, sensor["displacement_m"])) > 0.0, sensor
     assert max(result["load_cell_n"]) > min(result["load_cell_n"])
+
+
+@pytest.mark.slow  # two response programs (batched and single): ~40 s
+def test_a_response_sweep_over_support_masses_equals_single_linearised_responses():
+    """`response_sweep(linear=True)` over two tensions on mass-spring supports: each element equals its
+    own `time_response` within 1e-9 of the peak; the nonlinear sweep refuses the masses before computing."""
+    cable = jc.Cable(left_support_y_stiffness_n_m=2e4, right_support_y_stiffness_n_m=2e4, left_support_mass_kg=1.5,
+                     right_support_mass_kg=0.7)
+    ham, rig = jc.hammer(cable, 8, segment=3), jc.Rig(duration_s=0.2)
+    swept = jc.response_sweep(cable, np.array([250.0, 300.0]), ham, 8, rig, linear=True)
+    assert np.all(np.asarray(swept.ok))
+    for i, tension in enumerate((250.0, 300.0)):
+        one = np.asarray(jc.time_response(cable, tension, ham, 8, rig, linear=True).displacement_m)
+        assert np.max(np.abs(np.asarray(swept.displacement_m[i]) - one)) < 1e-9 * np.max(np.abs(one))
+    with pytest.raises(ValueError, match="^left_support_mass_kg is invalid for a nonlinear time response"):
+        jc.response_sweep(cable, np.array([250.0, 300.0]), ham, 8, rig)
