@@ -64,6 +64,7 @@ __all__ = [
     "node_mask",
     "moving_node_cable",
     "node_springs",
+    "node_anchors",
     "node_energy",
     "node_dissipation",
     "node_mass",
@@ -300,15 +301,22 @@ def node_springs(cable: Cable, nodes, dofs=("x", "y"), kind: str = "stiffness"):
     return total
 
 
+def node_anchors(cable: Cable, stretch_m, nodes) -> tuple[jax.Array, jax.Array]:
+    """Where the wall joints end with the support nodes moved: the anchors (`anchors`) displaced by the
+    moving entries (`node_mask`) of ``nodes (2, 2)`` [m], as ``(left (2,), right (2,))`` [m] for the
+    ``supports`` argument of `potential_energy`, `joint_deflections` and `load_cell_force`."""
+    left, right = anchors(cable, jnp.asarray(stretch_m, dtype=nodes.dtype))
+    moved = jnp.where(node_mask(cable), nodes, 0.0)
+    return left + moved[0], right + moved[1]
+
+
 def node_energy(q, nodes, stretch_m, cable: Cable, disc: Discretisation) -> jax.Array:
     """`potential_energy` [J] with the moving support-node translations as coordinates: ``nodes (2, 2)``
     [m], the left and right node's (x, y) displacement from its anchor (entries that do not move, see
     `node_mask`, are inert).  At the condensed nodes (`JointDeflections.support_m`) it equals
     `potential_energy`, and its gradient in ``nodes`` vanishes (tested).  The node mass's weight is the
     support's (`jaxcable.physics.supports`): it does not enter."""
-    left, right = anchors(cable, jnp.asarray(stretch_m, dtype=q.dtype))
-    moved = jnp.where(node_mask(cable), nodes, 0.0)
-    chain = potential_energy(q, stretch_m, moving_node_cable(cable), disc, (left + moved[0], right + moved[1]))
+    chain = potential_energy(q, stretch_m, moving_node_cable(cable), disc, node_anchors(cable, stretch_m, nodes))
     return chain + node_springs(cable, nodes)
 
 
@@ -317,12 +325,9 @@ def node_dissipation(q, nodes, q_dot, node_rates, stretch_m, cable: Cable, disc:
     ``node_rates``, each ``(2, 2)`` [m, m/s]; see `node_energy`): the wall joints' dampers see the node's
     motion, the node's own dampers its rate."""
     free = moving_node_cable(cable)
-    mask = node_mask(cable)
-    left, right = anchors(cable, jnp.asarray(stretch_m, dtype=q.dtype))
 
     def deflections(qq, uu):
-        moved = jnp.where(mask, uu, 0.0)
-        return joint_deflections(qq, stretch_m, free, disc, (left + moved[0], right + moved[1]))
+        return joint_deflections(qq, stretch_m, free, disc, node_anchors(cable, stretch_m, uu))
 
     _, rates = jax.jvp(deflections, (q, nodes), (q_dot, node_rates))
     return _damper_dissipation(rates, q_dot, free, disc) + node_springs(cable, node_rates, kind="damping")
@@ -351,10 +356,11 @@ def kinetic_energy(v, cable: Cable, disc: Discretisation) -> jax.Array:
     return 0.5 * jnp.sum(jnp.where(real, mass_diagonal(cable, disc) * v**2, 0.0))
 
 
-def support_reactions(q, stretch_m, cable: Cable, disc: Discretisation) -> tuple[jax.Array, jax.Array]:
+def support_reactions(q, stretch_m, cable: Cable, disc: Discretisation, supports=None) -> tuple[jax.Array, jax.Array]:
     """Forces ``(2,)`` [N] that the cable pulls on the left and on the right anchor with, in the inertial
-    frame: minus the derivative of `potential_energy` with respect to each anchor's position."""
-    supports = anchors(cable, jnp.asarray(stretch_m, dtype=q.dtype))
+    frame: minus the derivative of `potential_energy` with respect to each anchor's position
+    (``supports``: the anchor positions, default `anchors`; see `potential_energy`)."""
+    supports = anchors(cable, jnp.asarray(stretch_m, dtype=q.dtype)) if supports is None else supports
     left, right = jax.grad(lambda s: potential_energy(q, stretch_m, cable, disc, s))(supports)
     return -left, -right
 
@@ -368,23 +374,19 @@ def support_reaction(q, stretch_m, cable: Cable, disc: Discretisation) -> jax.Ar
     return support_reactions(q, stretch_m, cable, disc)[0]
 
 
-def load_cell_force(q, stretch_m, cable: Cable, disc: Discretisation) -> jax.Array:
+def load_cell_force(q, stretch_m, cable: Cable, disc: Discretisation, supports=None) -> jax.Array:
     """What the in-line load cell at the left end reads [N]: the left support reaction along the axis of
-    the first segment (the axial force of the wall joint)."""
+    the first segment (the axial force of the wall joint); ``supports`` as in `support_reactions`."""
     theta0 = q[0, 2]
-    return jnp.dot(support_reaction(q, stretch_m, cable, disc), jnp.stack([jnp.cos(theta0), jnp.sin(theta0)]))
+    pull = support_reactions(q, stretch_m, cable, disc, supports)[0]
+    return jnp.dot(pull, jnp.stack([jnp.cos(theta0), jnp.sin(theta0)]))
 
 
 def node_load_cell_force(q, nodes, stretch_m, cable: Cable, disc: Discretisation) -> jax.Array:
     """`load_cell_force` [N] with the moving support-node translations as coordinates (``nodes (2, 2)``
     [m], see `node_energy`): the left wall joint, which ends at the moved node, pulls on it along the
     axis of the first segment.  At the condensed nodes it equals `load_cell_force` (tested)."""
-    left, right = anchors(cable, jnp.asarray(stretch_m, dtype=q.dtype))
-    moved = jnp.where(node_mask(cable), nodes, 0.0)
-    free = moving_node_cable(cable)
-    pull = -jax.grad(lambda s: potential_energy(q, stretch_m, free, disc, (s, right + moved[1])))(left + moved[0])
-    theta0 = q[0, 2]
-    return jnp.dot(pull, jnp.stack([jnp.cos(theta0), jnp.sin(theta0)]))
+    return load_cell_force(q, stretch_m, moving_node_cable(cable), disc, node_anchors(cable, stretch_m, nodes))
 
 
 def material_segment(arclength_m, cable: Cable, disc: Discretisation) -> tuple[jax.Array, jax.Array]:

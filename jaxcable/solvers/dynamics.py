@@ -414,7 +414,6 @@ def linear_response(
     """
     chain = PlanarChain() if chain is None else chain
     q_eq = chain.embed(eq.coordinates)
-    rest_nodes = joint_deflections(eq.coordinates, eq.stretch_m, cable, disc).support_m  # (2, 2) [m]
     directions = channel_directions(positions_m, directions)
 
     def embed(arclength_m):  # the generalised force of a unit force along the hammer at the point
@@ -426,7 +425,8 @@ def linear_response(
     def cell_reading(q, nodes):  # nodes: the block's node displacements, (4,) in the plane, (2,) or (0,) else
         if nodes.shape[0] == 4:  # in the plane, the left node moves the load cell's joint (to first order
             # the in-plane block's reading is the planar model's: its out-of-plane columns stay zero)
-            return node_load_cell_force(q[:, :3], rest_nodes + nodes.reshape(2, 2), eq.stretch_m, cable, disc)
+            rest = joint_deflections(eq.coordinates, eq.stretch_m, cable, disc).support_m  # (2, 2) [m]
+            return node_load_cell_force(q[:, :3], rest + nodes.reshape(2, 2), eq.stretch_m, cable, disc)
         return chain.load_cell_force(q, eq.stretch_m, cable, disc)  # even in z: no first-order change
 
     parts = [_superpose(lin, columns, embed, reading, cell_reading, y0, q_eq, hammer, sample_interval_s,
