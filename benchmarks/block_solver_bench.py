@@ -29,6 +29,7 @@ os.environ.setdefault("JAXCABLE_NO_CACHE", "1")  # the two variants must not sha
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
+from dynamics_bench import timed  # noqa: E402  (the benchmarks' one timing helper: run from this folder)
 
 import jaxcable as jc  # noqa: E402
 from jaxcable.solvers import blocks, modal, spatial_modes  # noqa: E402
@@ -99,12 +100,8 @@ def use_cyclic_reduction():
 
 
 def median_ms(call, reps):
-    times = []
-    for _ in range(reps):
-        start = time.perf_counter()
-        jax.block_until_ready(call())
-        times.append(time.perf_counter() - start)
-    return 1e3 * float(np.median(times))
+    """Median [ms] of ``reps`` steady calls (the benchmarks' one timing helper, after a warm-up call)."""
+    return 1e3 * timed(call, reps)
 
 
 def first_s(call):
