@@ -6,6 +6,8 @@ massless supports' modes; the refined damped poles are eigenvalues of the dense 
 linearised time response is the node linearisation's, integrated independently, and rings at the modes;
 and what does not model the mass (the nonlinear time response) refuses it before computing."""
 
+import json
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -31,6 +33,19 @@ def _node_cable(**change):
                   left_support_mass_kg=3.0, right_support_mass_kg=2.0, mass_damping_1_s=0.3)
     fields.update(change)
     return jc.Cable(**{k: v for k, v in fields.items() if v is not None})
+
+
+#: A pole-like pair of supports: vertical and lateral springs and a support mass at each end (the 3-D tests'
+#: and the CLI tests' cable, so they share programs).
+_POLE = {**{f"{end}_support_{dof}_stiffness_n_m": 2e4 for end in ("left", "right") for dof in ("y", "z")},
+         "left_support_mass_kg": 1.5, "right_support_mass_kg": 0.7}
+
+
+def _pole_file(tmp_path):
+    """A cable file of `_POLE`."""
+    path = tmp_path / "pole.cable.toml"
+    path.write_text("[cable]\n" + "".join(f"{k} = {v!r}\n" for k, v in _POLE.items()))
+    return path
 
 
 _linearise = eqx.filter_jit(node_linearisation)
@@ -226,8 +241,7 @@ def test_a_hammer_on_support_masses_rings_at_the_modes_in_and_out_of_the_plane()
     horizontal channels' within 0.5 % of the out-of-plane ones (symmetric modes at midspan, antisymmetric
     at 3.3 m) for the first three of each, and the nonlinear response refuses the masses before computing.
     (The spectra also ring at the node-dominated modes, which `modes` leaves out: ~18 Hz here.)"""
-    fields = {f"{end}_support_{dof}_stiffness_n_m": 2e4 for end in ("left", "right") for dof in ("y", "z")}
-    cable = jc.Cable(**fields, left_support_mass_kg=1.5, right_support_mass_kg=0.7)  # the CLI test's PyTree
+    cable = jc.Cable(**_POLE)  # the CLI test's PyTree
     n = 40
     rig = jc.Rig(duration_s=4.0, sensor_directions=("vertical", "horizontal"))
     ham = jc.hammer(cable, n, segment=14, peak_n=1.0, direction="oblique")
@@ -285,18 +299,13 @@ def test_support_masses_where_they_are_not_modelled_are_refused_before_computing
 def test_the_cli_reads_support_masses_from_a_cable_file(tmp_path, cli):
     """A cable file with a support mass: ``modes --json`` gives the library's frequencies; ``simulate``
     refuses it in one line before computing (``simulate --linear``: the slow tier's next test)."""
-    import json
-
-    fields = {f"{end}_support_{dof}_stiffness_n_m": 2e4 for end in ("left", "right") for dof in ("y", "z")}
-    fields.update(left_support_mass_kg=1.5, right_support_mass_kg=0.7)
-    path = tmp_path / "pole.cable.toml"
-    path.write_text("[cable]\n" + "".join(f"{k} = {v!r}\n" for k, v in fields.items()))
+    path = _pole_file(tmp_path)
     # the continuum test's program (the same fields set, n, counts)
     code, out, err = cli("modes", "--cable", path, "--tension", "300", "--segments", 40, "--count", 3, "--model", "3d",
                          "--torsion-count", 1, "--json")
     assert code == 0, err
     (result,) = json.loads(out)["results"]
-    ref = jc.solve_spatial_modes(jc.Cable(**fields), 300.0, 40, 3, torsion_count=1)
+    ref = jc.solve_spatial_modes(jc.Cable(**_POLE), 300.0, 40, 3, torsion_count=1)
     assert [m["frequency_hz"] for m in result["out_of_plane_modes"]] == pytest.approx(
         np.asarray(ref.out_of_plane.frequency_hz), rel=1e-12)
     code, out, err = cli("simulate", "--cable", path, "--tension", "300", "--segments", "8", "--json")
@@ -308,12 +317,7 @@ def test_the_cli_reads_support_masses_from_a_cable_file(tmp_path, cli):
 def test_the_cli_simulates_support_masses_linearly(tmp_path, cli):
     """``simulate --linear --model 3d`` with a cable file holding support masses: an oblique hit moves
     every channel, vertical and horizontal (both node blocks), and the load cell swings."""
-    import json
-
-    fields = {f"{end}_support_{dof}_stiffness_n_m": 2e4 for end in ("left", "right") for dof in ("y", "z")}
-    fields.update(left_support_mass_kg=1.5, right_support_mass_kg=0.7)
-    path = tmp_path / "pole.cable.toml"
-    path.write_text("[cable]\n" + "".join(f"{k} = {v!r}\n" for k, v in fields.items()))
+    path = _pole_file(tmp_path)
     code, out, err = cli("simulate", "--cable", path, "--tension", "300", "--segments", "8", "--duration", "0.2",
                          "--linear", "--model", "3d", "--hammer-direction", "oblique", "--sensor-direction", "vertical",
                          "--sensor-direction", "horizontal", "--json")
