@@ -79,11 +79,13 @@ MODE_STATUS = (
     "the equilibrium did not converge",
 )
 _DAMPED_ITERATIONS = 30
-# Stop the (v, lambda) Newton iteration at this relative step.  lambda itself carries ~1e-12 relative
-# round-off, so a tighter stop would never be met; the closing Rayleigh-quotient correction squares the
-# remaining eigenvector error, so the value still ends at round-off.
-_DAMPED_STEP_RTOL = 1e-10
-_DAMPED_STALL_RTOL = 1e-7  # a refinement stalled above this is reported as not converged
+# Stop the (v, lambda) Newton iteration when the estimated relative error of lambda is below this.  The
+# estimate of an iterate reached by a relative step s is s min(1, s / g), g the pole's relative distance
+# to its nearest neighbour: Newton's error after a step well inside the basin (s << g) is ~ s^2 / g.
+# lambda itself carries ~1e-12 (n = 30) to ~1e-9 (n = 2,000) relative round-off, where the steps stall;
+# the closing Rayleigh-quotient correction squares the remaining eigenvector error.
+_DAMPED_STOP_RTOL = 1e-12
+_DAMPED_STALL_RTOL = 1e-7  # a refinement that ends with a larger error estimate is reported as not converged
 _OVERDAMPED_RTOL = 1e-9  # a converged pole with |Im| below this fraction of |lambda| is real: overdamped
 _SUBSPACE_ITERATIONS = 200
 _SUBSPACE_STOP_RTOL = 1e-8
@@ -339,26 +341,39 @@ def _dense_operators(lin: NodeLinearisation) -> _Operators:
     return _Operators(lin.mass, lambda v: lin.damping @ v, lambda v: lin.stiffness @ v, solve)
 
 
-def _refine_damped(ops: _Operators, omega2, shape):
-    """Root lambda (complex) of Q(lambda) v = 0 near the undamped pair (omega^2, shape)."""
+def _relative_gaps(omega2, index):
+    """Relative distance ``min_j |omega_j - omega_i| / omega_i`` of the pairs ``index (k,)`` to their
+    nearest neighbour among all computed pairs ``omega2 (N,)`` [rad^2/s^2] (1 where there is none)."""
+    omega = jnp.sqrt(jnp.abs(jax.lax.stop_gradient(omega2)))
+    distance = jnp.abs(omega[None, :] - omega[index][:, None])
+    distance = jnp.where(jnp.arange(omega.shape[0])[None, :] == index[:, None], jnp.inf, distance)
+    gap = jnp.min(distance, axis=1) / jnp.maximum(omega[index], 1e-300)
+    return jnp.where(jnp.isfinite(gap), gap, 1.0)
+
+
+def _refine_damped(ops: _Operators, omega2, shape, gap):
+    """Root lambda (complex) of Q(lambda) v = 0 near the undamped pair (omega^2, shape), whose relative
+    distance to the nearest other pair is ``gap`` (`_relative_gaps`)."""
     m, damping_times, stiffness_times = ops.mass, ops.damping_times, ops.stiffness_times
     omega = jnp.sqrt(jnp.abs(omega2))
     zeta1 = shape @ damping_times(shape) / (2.0 * jnp.maximum(omega, 1e-300))
     lam0 = omega * (-zeta1 + 1j * jnp.sqrt(jnp.clip(1.0 - zeta1**2, 0.0, None)))
     normal = (m * shape).astype(jnp.complex128)
+    gap = jax.lax.stop_gradient(gap)
 
     def body(carry):
-        lam, v, rel, _, it = carry
+        lam, v, error, _, it = carry
         dq_v = 2.0 * lam * (m * v) + damping_times(v)
         a = ops.solve(lam, dq_v)
         step = 1.0 / (normal @ a)
-        return lam - step, a * step, jnp.abs(step) / jnp.abs(lam), rel, it + 1
+        rel = jnp.abs(step) / jnp.abs(lam)
+        return lam - step, a * step, rel * jnp.minimum(1.0, rel / gap), error, it + 1
 
     def cond(carry):
-        _, _, rel, rel_prev, it = carry
+        _, _, error, error_prev, it = carry
         # stop when converged, or when round-off stalls the quadratic convergence
-        stalled = (it >= 3) & (rel > 0.5 * rel_prev)
-        return (rel > _DAMPED_STEP_RTOL) & (it < _DAMPED_ITERATIONS) & ~stalled
+        stalled = (it >= 3) & (error > 0.5 * error_prev)
+        return (error > _DAMPED_STOP_RTOL) & (it < _DAMPED_ITERATIONS) & ~stalled
 
     inf = jnp.asarray(jnp.inf)
     init = (lam0.astype(jnp.complex128), shape.astype(jnp.complex128), inf, inf, 0)
@@ -441,7 +456,8 @@ def modes(
     sel_shapes = full[:, index]
 
     def damped(_):
-        return jax.vmap(lambda w2, s: _refine_damped(ops, w2, s), in_axes=(0, 1))(sel_omega2, sel_shapes)
+        return jax.vmap(lambda w2, s, g: _refine_damped(ops, w2, s, g), in_axes=(0, 1, 0))(
+            sel_omega2, sel_shapes, _relative_gaps(omega2, index))
 
     def undamped(_):  # C == 0 exactly: the poles are +-i omega, no refinement needed
         omega = jnp.sqrt(jnp.abs(sel_omega2))
