@@ -196,7 +196,8 @@ def _model_modes(cable, params, tensions, log_factors, segment_count, count, mod
     if model == "planar":
         md = vmap_configurations(ModesProblem(segment_count, count), cable, cable_tensions, counts, shared).modes
         return md.frequency_hz, md.damping_ratio, md.valid
-    res = vmap_configurations(SpatialProblem(segment_count, count, 0), cable, cable_tensions, counts, shared)
+    res = vmap_configurations(SpatialProblem(segment_count, count, 0, uniform_count=segment_count), cable,
+                              cable_tensions, counts, shared)
     families = (res.in_plane, res.out_of_plane)
     return tuple(jnp.concatenate([getattr(m, name) for m in families], axis=1)
                  for name in ("frequency_hz", "damping_ratio", "valid"))
