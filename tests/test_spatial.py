@@ -3,6 +3,10 @@ in-plane restriction, out-of-plane modes against the taut string with bending (g
 the unraised string at the horizontal tension (a sagged cable), torsional modes against the torsional wave
 equation, and gradients of the out-of-plane and torsional frequencies against finite differences."""
 
+import os
+import subprocess
+import sys
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -195,3 +199,28 @@ def test_a_3d_sweep_equals_single_calls_and_flags_a_failing_element():
     assert list(np.asarray(bad.equilibrium.converged)) == [True, False, True]
     for i in (0, 2):
         assert np.array_equal(bad.out_of_plane.frequency_hz[i], result.out_of_plane.frequency_hz[i])
+
+
+_DEADLOCK_CHECK = r"""
+import numpy as np, jaxcable as jc
+cable = jc.read_cable_file("paper").cable
+tensions = np.linspace(50.0, 500.0, 64)
+runs = [jc.spatial_sweep(cable, tensions, 30, count=6, torsion_count=6, method="subspace") for _ in range(4)]
+dense = jc.spatial_sweep(cable, tensions, 30, count=6, torsion_count=6, method="dense")
+for family in ("in_plane", "out_of_plane", "torsional"):
+    first = np.asarray(getattr(runs[0], family).frequency_hz)
+    assert all(np.array_equal(first, np.asarray(getattr(r, family).frequency_hz)) for r in runs), family
+    error = np.max(np.abs(first / np.asarray(getattr(dense, family).frequency_hz) - 1))
+    assert error <= 1e-8, (family, error)
+assert all(bool(np.all(r.ok)) for r in runs)
+"""
+
+
+@pytest.mark.slow  # ~90 s: two programs compiled in a fresh process
+def test_a_uniform_3d_sweep_with_the_subspace_searches_completes():
+    """Regression guard for `SpatialProblem.uniform_count`: 64 tensions at n = 30 with the O(n)
+    out-of-plane searches, four calls in a fresh process (with the segment count traced, XLA:CPU deadlocked
+    within two calls in 5 of 5 runs), each equal bit for bit to the first, and to the dense eigensolver's
+    frequencies within 1e-8 in every family.  A deadlock fails the test through the timeout."""
+    env = {**os.environ, "JAXCABLE_NO_CACHE": "1"}
+    subprocess.run([sys.executable, "-c", _DEADLOCK_CHECK], check=True, timeout=600, env=env)
