@@ -77,8 +77,8 @@ class SpatialProblem(eqx.Module):
     ``uniform_count``: the one segment count of a batch that has only one, compiled in as a constant (the
     traced count is then ignored).  Workaround: on the CPU backend (jax 0.10.2) the vmapped program with
     the O(n) out-of-plane searches and a *traced* segment count deadlocks in execution (0 % CPU, every
-    XLA worker idle), in 5 of 5 runs of 64 tensions at n = 30 within two calls; with the count a constant
-    it ran 24 of 24 calls (benchmarks/RESULTS.md).  `spatial_sweep` sets it whenever the counts agree."""
+    XLA worker idle), in 5 of 5 runs at n = 30 (64 and 1,000 tensions), each within two calls; with the count a
+    constant it ran 24 of 24 calls (benchmarks/RESULTS.md).  `spatial_sweep` sets it whenever the counts agree."""
 
     size: int = eqx.field(static=True)
     count: int = eqx.field(static=True)
