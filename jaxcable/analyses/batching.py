@@ -100,24 +100,31 @@ def broadcast_cable(cable: Cable, batch: int) -> Cable:
 def vmap_configurations(problem: Callable, cable: Cable, tension_n, segment_count, cable_axes=None,
                         batch_size: int | None = None):
     """``problem`` over a batch, traced: ``cable`` leaves batched along axis 0 where ``cable_axes`` says 0
-    (None: shared; default all batched), ``tension_n (B,)``, ``segment_count (B,)``.
+    (None: shared; default all batched), ``tension_n (B,)``, ``segment_count (B,)`` or one Python int
+    for the whole batch, compiled in as a constant.
+
+    A batch's one segment count should be given as that int: on the CPU backend (jax 0.10.2) the vmapped
+    3-D program with the O(n) out-of-plane searches and a *traced* count deadlocks in execution (0 % CPU,
+    every XLA worker idle) in 5 of 5 runs at n = 30 (64 and 1,000 tensions), each within two calls; with
+    the count a constant it ran 24 of 24 calls (benchmarks/RESULTS.md).  `run_batch` does so.
 
     ``batch_size`` (static): vmap that many configurations at a time and loop over the groups inside the
     program (`jax.lax.map`; 1 runs them one by one, unbatched); None vmaps all at once."""
     leaves, treedef = jax.tree_util.tree_flatten(cable)
     axes = [0] * len(leaves) if cable_axes is None else list(cable_axes)
     swept = [leaf for leaf, axis in zip(leaves, axes, strict=True) if axis == 0]
+    uniform = isinstance(segment_count, int | np.integer)
 
-    def one(swept_i, tension_i, count_i):
+    def one(swept_i, tension_i, count_i=None):
         values = iter(swept_i)
         cable_i = jax.tree_util.tree_unflatten(
             treedef, [next(values) if axis == 0 else leaf for leaf, axis in zip(leaves, axes, strict=True)])
-        return problem(cable_i, tension_i, count_i)
+        return problem(cable_i, tension_i, int(segment_count) if uniform else count_i)
 
+    batched = (swept, tension_n) if uniform else (swept, tension_n, segment_count)
     if batch_size is None:
-        return jax.vmap(one)(swept, tension_n, segment_count)
-    return jax.lax.map(lambda args: one(*args), (swept, tension_n, segment_count),
-                       batch_size=None if batch_size == 1 else batch_size)
+        return jax.vmap(one)(*batched)
+    return jax.lax.map(lambda args: one(*args), batched, batch_size=None if batch_size == 1 else batch_size)
 
 
 @eqx.debug.assert_max_traces(max_traces=None)  # counts traces: `batch_trace_count`
@@ -155,13 +162,15 @@ def run_batch(problem, batch: Batch, *, chunk_size: int | None = None, progress=
     leaves, treedef = jax.tree_util.tree_flatten(batch.cable)
     host = batch.cable_leaves()
     counts = batch.segment_count.astype(np.int32)
+    uniform = int(counts[0]) if np.all(counts == counts[0]) else None  # see vmap_configurations
     pieces = []
     if progress is not None:
         progress(0, total)  # started: a bar (or a line) before the first chunk compiles and runs
     for start in range(0, total, chunk):
         take = np.minimum(np.arange(start, start + chunk), total - 1)  # pad the tail with its last element
         swept = [h[take] if axis == 0 else None for h, axis in zip(host, batch.cable_axes, strict=True)]
-        swept, tension, count = jax.device_put((swept, batch.tension_n[take], counts[take]), sharding)
+        swept, tension = jax.device_put((swept, batch.tension_n[take]), sharding)
+        count = jax.device_put(counts[take], sharding) if uniform is None else uniform
         cable = jax.tree_util.tree_unflatten(
             treedef, [s if axis == 0 else leaf for s, leaf, axis in zip(swept, leaves, batch.cable_axes, strict=True)])
         out = _run_chunk(problem, cable, tension, count, batch.cable_axes,

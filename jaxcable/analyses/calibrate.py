@@ -190,14 +190,14 @@ def _model_modes(cable, params, tensions, log_factors, segment_count, count, mod
     scaled by its per-test factor ``exp(log_factors)`` ``(T,)``: the ``count`` lowest modes of each of the
     model's ``F`` families (planar: in-plane; 3-D: in-plane, then out-of-plane)."""
     cable, scale, offset = _configure(cable, params)
-    counts = jnp.full(tensions.shape, segment_count, dtype=jnp.int32)
     shared = (None,) * len(jax.tree_util.tree_leaves(cable))  # one cable for every tension
     cable_tensions = (scale * tensions + offset) * jnp.exp(log_factors)
     if model == "planar":
-        md = vmap_configurations(ModesProblem(segment_count, count), cable, cable_tensions, counts, shared).modes
+        md = vmap_configurations(ModesProblem(segment_count, count), cable, cable_tensions, segment_count,
+                                 shared).modes
         return md.frequency_hz, md.damping_ratio, md.valid
-    res = vmap_configurations(SpatialProblem(segment_count, count, 0, uniform_count=segment_count), cable,
-                              cable_tensions, counts, shared)
+    res = vmap_configurations(SpatialProblem(segment_count, count, 0), cable, cable_tensions, segment_count,
+                              shared)
     families = (res.in_plane, res.out_of_plane)
     return tuple(jnp.concatenate([getattr(m, name) for m in families], axis=1)
                  for name in ("frequency_hz", "damping_ratio", "valid"))

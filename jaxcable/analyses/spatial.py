@@ -72,24 +72,15 @@ def _footprint(torsion_count: int):
 
 class SpatialProblem(eqx.Module):
     """`spatial_modes` as a problem of the batching engine: static padded ``size``, counts, end condition
-    and out-of-plane ``method``; called with one cable, tension [N] and segment count.
-
-    ``uniform_count``: the one segment count of a batch that has only one, compiled in as a constant (the
-    traced count is then ignored).  Workaround: on the CPU backend (jax 0.10.2) the vmapped program with
-    the O(n) out-of-plane searches and a *traced* segment count deadlocks in execution (0 % CPU, every
-    XLA worker idle), in 5 of 5 runs at n = 30 (64 and 1,000 tensions), each within two calls; with the count a
-    constant it ran 24 of 24 calls (benchmarks/RESULTS.md).  `spatial_sweep` sets it whenever the counts agree."""
+    and out-of-plane ``method``; called with one cable, tension [N] and segment count."""
 
     size: int = eqx.field(static=True)
     count: int = eqx.field(static=True)
     torsion_count: int = eqx.field(static=True)
     end_condition: EndCondition = eqx.field(static=True, default="pinned")
     method: str = eqx.field(static=True, default="auto")
-    uniform_count: int | None = eqx.field(static=True, default=None)
 
     def __call__(self, cable: Cable, tension_n, segment_count) -> SpatialResult:
-        if self.uniform_count is not None:
-            segment_count = self.uniform_count
         disc = discretise(segment_count, size=self.size, end_condition=self.end_condition)
         return spatial_modes(cable, tension_n, disc, self.count, self.torsion_count, self.method)
 
@@ -125,8 +116,7 @@ def spatial_sweep(cable: Cable, tension_n, segment_count=30, count: int = 6, tor
     validate_sweep(cable, batch.tension_n, counts, count, size)
     per_configuration = _footprint(int(torsion_count))(size, int(count))
     chunk_size = memory_chunk_size(per_configuration, chunk_size, f"segment_count={size!r}")
-    uniform = int(counts[0]) if np.all(counts == counts[0]) else None  # see SpatialProblem.uniform_count
-    problem = SpatialProblem(size, int(count), int(torsion_count), end_condition, method, uniform)
+    problem = SpatialProblem(size, int(count), int(torsion_count), end_condition, method)
     result = run_batch(problem, batch, chunk_size=chunk_size, progress=progress, devices=devices)
     ok = np.asarray(result.equilibrium.converged)
     for family in (result.in_plane, result.out_of_plane, result.torsional):
