@@ -359,7 +359,6 @@ def _refine_damped(ops: _Operators, omega2, shape, gap):
     zeta1 = shape @ damping_times(shape) / (2.0 * jnp.maximum(omega, 1e-300))
     lam0 = omega * (-zeta1 + 1j * jnp.sqrt(jnp.clip(1.0 - zeta1**2, 0.0, None)))
     normal = (m * shape).astype(jnp.complex128)
-    gap = jax.lax.stop_gradient(gap)
 
     def body(carry):
         lam, v, error, _, it = carry
@@ -377,13 +376,13 @@ def _refine_damped(ops: _Operators, omega2, shape, gap):
 
     inf = jnp.asarray(jnp.inf)
     init = (lam0.astype(jnp.complex128), shape.astype(jnp.complex128), inf, inf, 0)
-    lam, v, rel, _, _ = jax.lax.while_loop(cond, body, jax.lax.stop_gradient(init))
+    lam, v, error, _, _ = jax.lax.while_loop(cond, body, jax.lax.stop_gradient(init))
     lam, v = jax.lax.stop_gradient((lam, v))
     # One differentiable Newton correction in lambda: value unchanged at convergence, derivative equal
     # to -(v^T dQ v) / (v^T Q'(lambda) v), the implicit-function formula for complex-symmetric Q.
     quad = lam**2 * (v @ (m * v)) + lam * (v @ damping_times(v)) + v @ stiffness_times(v)
     slope = 2.0 * lam * (v @ (m * v)) + v @ damping_times(v)
-    return lam - quad / slope, rel <= _DAMPED_STALL_RTOL, zeta1
+    return lam - quad / slope, error <= _DAMPED_STALL_RTOL, zeta1
 
 
 def _node_pairs(cable: Cable, eq: Equilibrium, disc: Discretisation):
