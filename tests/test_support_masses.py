@@ -4,7 +4,8 @@ axial springs joined by the cable are the two-degree-of-freedom system; a string
 supports follows the continuum frequency equation in and out of the plane; a light mass leaves the
 massless supports' modes; the refined damped poles are eigenvalues of the dense state space; the
 linearised time response is the node linearisation's, integrated independently, and rings at the modes;
-and what does not model the mass (the nonlinear time response) refuses it before computing."""
+the nonlinear one meets it at small amplitude, conserves energy undamped and moves the nodes by Newton's
+law; bad support masses are refused before computing."""
 
 import json
 
@@ -19,6 +20,7 @@ import jaxcable as jc
 from jaxcable.analyses.theory import elastic_string_frequencies_hz
 from jaxcable.physics.model import joint_deflections, node_energy, node_load_cell_force
 from jaxcable.physics.spatial import embed_planar, spatial_energy, spatial_node_energy
+from jaxcable.solvers.dynamics import Motion, mechanical_energy, pulse_sample_count, vector_field
 from jaxcable.solvers.support_modes import node_linearisation
 
 N = 20
@@ -233,13 +235,82 @@ def test_the_linearised_response_with_support_masses_is_the_dense_systems():
     assert np.max(np.abs(measured - cell_change)) < 1e-7 * np.ptp(cell_change)
 
 
+_simulate = eqx.filter_jit(jc.simulate)
+_energy = eqx.filter_jit(jax.vmap(mechanical_energy, in_axes=(0, None)))
+_rates = eqx.filter_jit(jax.vmap(vector_field, in_axes=(0, 0, None)))
+
+
+def _hit(cable, peak_n, solver, samples=301):
+    """The nonlinear response of ``cable`` (the `_node_cable` PyTree) at 350 N to a hammer of ``peak_n`` at
+    segment 7, sampled every 1 ms, and its equilibrium: one program per solver for the whole module."""
+    disc = jc.discretise(N)
+    eq = jc.solve_modes(cable, 350.0, N, 4).equilibrium
+    ham = jc.hammer(cable, N, segment=7, peak_n=peak_n)
+    y0 = (eq.coordinates, jnp.zeros_like(eq.coordinates))
+    response, states = _simulate(cable, eq, disc, y0, jnp.asarray(jc.paper_sensors_m(cable)), 1e-3, samples, ham,
+                                 solver, None, pulse_sample_count(ham, 1e-3))
+    return response, states, eq
+
+
+def test_the_nonlinear_response_on_support_masses_is_the_linearised_one_at_small_amplitude():
+    """A 0.01 N hammer on the 3 and 2 kg mass-spring supports, 0.3 s: the nonlinear response (exponential
+    integrator; the nodes' translations are coordinates) agrees with the exact linearised one (every mode
+    kept, itself checked against the node system above) within 1e-3 of the peak at the sensors and 1e-2 of
+    the swing at the load cell (3.6e-4 and 5.0e-3 measured).  The load cell's difference is the quadratic
+    term: ~50 % at 1 N, 100 times the 0.01 N one, where massless supports leave ~3.5 % at 1 N."""
+    cable = _node_cable()
+    response, states, eq = _hit(cable, 0.01, jc.ExponentialRK2())
+    assert bool(response.ok)
+    disc = jc.discretise(N)
+    ham = jc.hammer(cable, N, segment=7, peak_n=0.01)
+    y0 = (eq.coordinates, jnp.zeros_like(eq.coordinates))
+    linear = eqx.filter_jit(jc.linear_response)(cable, eq, disc, y0, jnp.asarray(jc.paper_sensors_m(cable)), 1e-3,
+                                                301, ham, jnp.inf)
+    reference = np.asarray(linear.displacement_m)
+    assert np.max(np.abs(np.asarray(response.displacement_m) - reference)) < 1e-3 * np.max(np.abs(reference))
+    cell = np.asarray(linear.load_cell_n)
+    assert np.max(np.abs(np.asarray(response.load_cell_n) - cell)) < 1e-2 * np.ptp(cell)
+    (_, nodes), _ = states
+    assert np.ptp(np.asarray(nodes)[:, 0, 1]) > 1e-9  # the left node moves vertically
+
+
+def test_the_nonlinear_response_on_undamped_support_masses_conserves_energy_and_newtons_law():
+    """The same supports, every damper at 0, a 1 N hit, the non-dissipative generalised-alpha (rho_inf = 1):
+    after the pulse the mechanical energy (the nodes' kinetic energy included) stays within 2e-5 of the
+    energy the hit gave (6.5e-6 measured); and the load cell (the joint's pull on the anchor, read along
+    the first segment's axis) is the force that moves the left node by Newton's law, m u'' + k u with u''
+    the node's acceleration in the equations of motion, within 1e-9 of its swing.  (Central differences of
+    the sampled node motion miss ~1.6 % of the swing: the undamped kHz wall-joint modes, aliased at 1 ms.)"""
+    undamped = _node_cable(left_support_x_damping_n_s_m=0.0, left_support_y_damping_n_s_m=0.0,
+                           right_support_y_damping_n_s_m=0.0, mass_damping_1_s=0.0)
+    response, states, eq = _hit(undamped, 1.0, jc.GeneralisedAlpha(rho_inf=1.0), samples=501)
+    assert bool(response.ok)
+    motion = Motion(undamped, jc.discretise(N), eq.stretch_m)
+    energy = np.asarray(_energy(states, motion))
+    pulse = pulse_sample_count(jc.hammer(undamped, N, segment=7, peak_n=1.0), 1e-3)
+    given = energy[pulse + 1] - energy[0]
+    assert given > 0
+    assert np.max(np.abs(energy[pulse + 1:] - energy[pulse + 1])) < 2e-5 * given
+
+    q, nodes = (np.asarray(x) for x in states[0])
+    left = nodes[:, 0, :]  # (T, 2): the left node's (x, y) displacement from its anchor
+    times = np.arange(left.shape[0]) * 1e-3
+    accel = np.asarray(_rates(times, states, motion)[1][1])[:, 0, :]  # the left node's, from the forces on it
+    spring = np.array([undamped.left_support_x_stiffness_n_m, undamped.left_support_y_stiffness_n_m])
+    pull = float(undamped.left_support_mass_kg) * accel + spring * left
+    newton = pull[:, 0] * np.cos(q[:, 0, 2]) + pull[:, 1] * np.sin(q[:, 0, 2])
+    cell = np.asarray(response.load_cell_n)
+    assert np.max(np.abs(newton - cell)[pulse + 1:]) < 1e-9 * np.ptp(cell)
+    assert np.ptp(accel[:, 1]) > 0.0
+
+
 @pytest.mark.slow  # the 3-D linearised response at n = 40: ~45 s (the default tier's check is planar)
 def test_a_hammer_on_support_masses_rings_at_the_modes_in_and_out_of_the_plane():
     """The linearised 3-D response (4 s) of the cable on mass-spring supports, undamped, hit obliquely at
     segment 14 of 40:
     the vertical channels' spectral peaks lie within 0.5 % of the in-plane modes with the masses, the
     horizontal channels' within 0.5 % of the out-of-plane ones (symmetric modes at midspan, antisymmetric
-    at 3.3 m) for the first three of each, and the nonlinear response refuses the masses before computing.
+    at 3.3 m) for the first three of each.
     (The spectra also ring at the node-dominated modes, which `modes` leaves out: ~18 Hz here.)"""
     cable = jc.Cable(**_POLE)  # the CLI test's PyTree
     n = 40
@@ -257,8 +328,24 @@ def test_a_hammer_on_support_masses_rings_at_the_modes_in_and_out_of_the_plane()
             freq = np.fft.rfftfreq(64 * signal.size, 1e-3)
             near = (freq > 0.9 * f_k) & (freq < 1.1 * f_k)
             assert abs(freq[near][np.argmax(spectrum[near])] / f_k - 1) < 0.005, (column, k, f_k)
-    with pytest.raises(ValueError, match="^left_support_mass_kg is invalid for a nonlinear time response"):
-        jc.time_response(cable, 300.0, ham, N, rig, model="3d")
+
+
+@pytest.mark.slow  # the nonlinear 3-D program with support nodes: ~100 s of compiling
+def test_the_nonlinear_3d_response_on_support_masses_is_the_linearised_one_at_small_amplitude():
+    """A 0.01 N oblique hit on the pole-like supports (vertical and lateral springs, 1.5 and 0.7 kg), n = 20,
+    0.3 s: the nonlinear 3-D response (exponential integrator; the nodes' x, y, z are coordinates) agrees
+    with the linearised one (both node blocks) within 2e-3 of each channel's peak, vertical and
+    horizontal, and the horizontal channels move (the out-of-plane family rings)."""
+    cable = jc.Cable(**_POLE)
+    rig = jc.Rig(duration_s=0.3, sensor_directions=("vertical", "horizontal"))
+    ham = jc.hammer(cable, N, segment=7, peak_n=0.01, direction="oblique")
+    nonlinear = jc.time_response(cable, 300.0, ham, N, rig, solver=jc.ExponentialRK2(), model="3d")
+    linear = jc.time_response(cable, 300.0, ham, N, rig, linear=True, model="3d")
+    assert bool(nonlinear.ok) and bool(linear.ok)
+    reference = np.asarray(linear.displacement_m)
+    peaks = np.max(np.abs(reference), axis=0)
+    assert np.all(peaks > 0.0)
+    assert np.all(np.max(np.abs(np.asarray(nonlinear.displacement_m) - reference), axis=0) < 2e-3 * peaks)
 
 
 @pytest.mark.slow  # two sweep programs (with and without gradients): ~50 s
@@ -285,20 +372,17 @@ def test_frequency_gradients_with_respect_to_support_mass_and_spring_match_finit
     (lambda: jc.Cable(right_support_mass_kg=0.0), "^right_support_mass_kg=0.0 is invalid"),
     (lambda: jc.Cable(left_support_mass_kg=1.0, left_support_z_stiffness_n_m=np.inf),
      "^left_support_z_stiffness_n_m=inf is invalid with left_support_mass_kg set"),
-    (lambda: jc.time_response(jc.Cable(left_support_y_stiffness_n_m=1e4, left_support_mass_kg=1.0), 300.0,
-                              segment_count=8),
-     "^left_support_mass_kg is invalid for a nonlinear time response"),
     (lambda: jc.solve_modes(jc.Cable(right_support_y_stiffness_n_m=1e4, right_support_mass_kg=1.0), 300.0, 250, 2),
      "^right_support_mass_kg is invalid with segment_count=250"),
 ])
-def test_support_masses_where_they_are_not_modelled_are_refused_before_computing(make, message, no_computation):
+def test_bad_support_masses_are_refused_before_computing(make, message, no_computation):
     with pytest.raises(ValueError, match=message):
         make()
 
 
 def test_the_cli_reads_support_masses_from_a_cable_file(tmp_path, cli):
-    """A cable file with a support mass: ``modes --json`` gives the library's frequencies; ``simulate``
-    refuses it in one line before computing (``simulate --linear``: the slow tier's next test)."""
+    """A cable file with a support mass: ``modes --json`` gives the library's frequencies (``simulate``
+    with it: the slow tier's next test)."""
     path = _pole_file(tmp_path)
     # the continuum test's program (the same fields set, n, counts)
     code, out, err = cli("modes", "--cable", path, "--tension", "300", "--segments", 40, "--count", 3, "--model", "3d",
@@ -308,15 +392,13 @@ def test_the_cli_reads_support_masses_from_a_cable_file(tmp_path, cli):
     ref = jc.solve_spatial_modes(jc.Cable(**_POLE), 300.0, 40, 3, torsion_count=1)
     assert [m["frequency_hz"] for m in result["out_of_plane_modes"]] == pytest.approx(
         np.asarray(ref.out_of_plane.frequency_hz), rel=1e-12)
-    code, out, err = cli("simulate", "--cable", path, "--tension", "300", "--segments", "8", "--json")
-    assert code == 2 and out == "" and "left_support_mass_kg is invalid for a nonlinear time response" in err
-    assert len(err.strip().splitlines()) == 1, err
 
 
 @pytest.mark.slow  # ~50 s of compiling (the equilibrium on elastic supports, the response, the dense modes)
-def test_the_cli_simulates_support_masses_linearly(tmp_path, cli):
+def test_the_cli_simulates_support_masses(tmp_path, cli):
     """``simulate --linear --model 3d`` with a cable file holding support masses: an oblique hit moves
-    every channel, vertical and horizontal (both node blocks), and the load cell swings."""
+    every channel, vertical and horizontal (both node blocks), and the load cell swings; ``simulate``
+    (nonlinear, planar) reads what ``simulate --linear`` reads within 5 % of the peak (the default hit)."""
     path = _pole_file(tmp_path)
     code, out, err = cli("simulate", "--cable", path, "--tension", "300", "--segments", "8", "--duration", "0.2",
                          "--linear", "--model", "3d", "--hammer-direction", "oblique", "--sensor-direction", "vertical",
@@ -327,12 +409,23 @@ def test_the_cli_simulates_support_masses_linearly(tmp_path, cli):
     for sensor in result["sensors"]:
         assert None not in sensor["displacement_m"] and max(map(abs, sensor["displacement_m"])) > 0.0, sensor
     assert max(result["load_cell_n"]) > min(result["load_cell_n"])
+    # nonlinear (planar, the default): the same vertical channels within 5 % of their peak (2.3 % measured;
+    # generalised-alpha at its default 4 steps per 1 ms sample leaves ~2.6 % on massless supports too)
+    code, out, err = cli("simulate", "--cable", path, "--tension", "300", "--segments", "8", "--duration", "0.2",
+                         "--json")
+    assert code == 0, err
+    code_l, out_l, err_l = cli("simulate", "--cable", path, "--tension", "300", "--segments", "8", "--duration", "0.2",
+                               "--linear", "--json")
+    assert code_l == 0, err_l
+    for sensor, reference in zip(json.loads(out)["sensors"], json.loads(out_l)["sensors"], strict=True):
+        signal, expected = np.array(sensor["displacement_m"]), np.array(reference["displacement_m"])
+        assert np.max(np.abs(signal - expected)) < 5e-2 * np.max(np.abs(expected)), sensor["position_m"]
 
 
-@pytest.mark.slow  # two response programs (batched and single): ~40 s
+@pytest.mark.slow  # four response programs (batched and single, linearised and nonlinear): ~80 s
 def test_a_response_sweep_over_support_masses_equals_single_linearised_responses():
     """`response_sweep(linear=True)` over two tensions on mass-spring supports: each element equals its
-    own `time_response` within 1e-9 of the peak; the nonlinear sweep refuses the masses before computing."""
+    own `time_response` within 1e-9 of the peak; so does the nonlinear sweep (generalised-alpha)."""
     cable = jc.Cable(left_support_y_stiffness_n_m=2e4, right_support_y_stiffness_n_m=2e4, left_support_mass_kg=1.5,
                      right_support_mass_kg=0.7)
     ham, rig = jc.hammer(cable, 8, segment=3), jc.Rig(duration_s=0.2)
@@ -341,5 +434,8 @@ def test_a_response_sweep_over_support_masses_equals_single_linearised_responses
     for i, tension in enumerate((250.0, 300.0)):
         one = np.asarray(jc.time_response(cable, tension, ham, 8, rig, linear=True).displacement_m)
         assert np.max(np.abs(np.asarray(swept.displacement_m[i]) - one)) < 1e-9 * np.max(np.abs(one))
-    with pytest.raises(ValueError, match="^left_support_mass_kg is invalid for a nonlinear time response"):
-        jc.response_sweep(cable, np.array([250.0, 300.0]), ham, 8, rig)
+    swept = jc.response_sweep(cable, np.array([250.0, 300.0]), ham, 8, rig)
+    assert np.all(np.asarray(swept.ok))
+    for i, tension in enumerate((250.0, 300.0)):
+        one = np.asarray(jc.time_response(cable, tension, ham, 8, rig).displacement_m)
+        assert np.max(np.abs(np.asarray(swept.displacement_m[i]) - one)) < 1e-9 * np.max(np.abs(one))

@@ -115,7 +115,7 @@ def prepare_test(cable: Cable, tension_n, excitation, segment_count: int, rig: R
         raise TypeError(f"rig must be a jaxcable.Rig, not {type(rig).__name__}")
     disc = discretise(segment_count, end_condition=rig.end_condition)
     cable.validate()
-    check_support_masses(cable, disc.size, None if linear else "a nonlinear time response")
+    check_support_masses(cable, disc.size)
     if tension_n is not None:
         check_tension(cable, tension_n)
     solver = GeneralisedAlpha() if solver is None else solver

@@ -14,6 +14,12 @@ energy it leaves out is a fraction ~|phi| of the rotational one -- ~1e-4 at the 
 test, whose rotational energy is itself a small part of the kinetic energy.  The equations of motion
 keep a conserved energy (kinetic with this mass plus potential) and are exact to first order in the
 amplitude, which is what the modal tests need.
+
+Support masses (`jaxcable.physics.supports`) make the moving support-node translations coordinates of their
+own: ``nodes (2, k)`` [m], the left and right node's displacement from its anchor in ``node_dofs`` (x, y in
+the plane; x, y, z in 3-D; entries that do not move, `model.node_mask`, are inert).  A chain gives their
+energy, dissipation, load cell and rest position (where they balance, the condensed node) beside the
+segments'; `node_forces` is autodiff of the first two.
 """
 
 from __future__ import annotations
@@ -28,20 +34,31 @@ from .cable import Cable
 from .model import (
     Discretisation,
     dissipation,
+    joint_deflections,
     load_cell_force,
     mass_diagonal,
     material_point,
+    node_dissipation,
+    node_energy,
+    node_load_cell_force,
+    node_mask,
+    node_mass,
     potential_energy,
     segment_mask,
 )
 from .spatial import (
     out_of_plane_mass,
+    spatial_deflections,
     spatial_dissipation,
     spatial_energy,
     spatial_forces,
     spatial_load_cell_force,
     spatial_material_point,
+    spatial_node_dissipation,
+    spatial_node_energy,
+    spatial_node_load_cell_force,
 )
+from .supports import TRANSLATIONS
 
 __all__ = ["Chain", "PlanarChain", "SpatialChain", "CHAINS", "chain_for"]
 
@@ -53,6 +70,8 @@ class Chain(eqx.Module):
     width: ClassVar[int]
     #: the name of the model (`CHAINS`)
     name: ClassVar[str]
+    #: the support-node translations a support mass moves (the columns of ``nodes``)
+    node_dofs: ClassVar[tuple[str, ...]]
 
     def embed(self, q_planar):
         """This chain's coordinates ``(size, width)`` of planar coordinates ``(size, 3)``."""
@@ -91,12 +110,49 @@ class Chain(eqx.Module):
         material point ``arclength_m``: the gradient of its virtual work."""
         return jax.grad(lambda qq: jnp.dot(force_n, self.material_point(qq, arclength_m, cable, disc)))(q)
 
+    # -- support masses: the moving node translations ``nodes (2, len(node_dofs))`` beside ``q`` --
+
+    def node_energy(self, q, nodes, stretch_m, cable: Cable, disc: Discretisation):
+        """Potential energy [J] with the support nodes at ``nodes``; at `rest_nodes` it is `potential_energy`."""
+        raise NotImplementedError
+
+    def node_dissipation(self, q, nodes, v, node_v, stretch_m, cable: Cable, disc: Discretisation):
+        """Dissipation [W] at the rates ``v`` and ``node_v`` (the nodes' own dampers on ``node_v``)."""
+        raise NotImplementedError
+
+    def node_load_cell_force(self, q, nodes, stretch_m, cable: Cable, disc: Discretisation):
+        """The load cell [N] of the left wall joint, which ends at the moved left node."""
+        raise NotImplementedError
+
+    def condensed_nodes(self, q, stretch_m, cable: Cable, disc: Discretisation):
+        """``(2, len(node_dofs))`` [m]: where massless nodes would sit for the segments at ``q`` (the
+        condensed supports' displacement)."""
+        raise NotImplementedError
+
+    def rest_nodes(self, q, stretch_m, cable: Cable, disc: Discretisation):
+        """The node coordinates ``(2, len(node_dofs))`` [m] that balance the segments at ``q``: the
+        condensed displacement where a node moves (`model.node_mask`), 0 in the inert entries."""
+        moving = node_mask(cable, self.node_dofs)
+        return jnp.where(moving, self.condensed_nodes(q, stretch_m, cable, disc), 0.0)
+
+    def node_mass(self, cable: Cable):
+        """``(2, len(node_dofs))`` [kg]: the support masses of the moving entries, 1 for the inert ones."""
+        return node_mass(cable, self.node_dofs)
+
+    def node_forces(self, q, nodes, v, node_v, stretch_m, cable: Cable, disc: Discretisation):
+        """The generalised forces ``(on q (size, width), on nodes (2, k))`` of `node_energy` and
+        `node_dissipation`, by autodiff."""
+        energy = jax.grad(self.node_energy, argnums=(0, 1))(q, nodes, stretch_m, cable, disc)
+        damping = jax.grad(self.node_dissipation, argnums=(2, 3))(q, nodes, v, node_v, stretch_m, cable, disc)
+        return tuple(-(a + b) for a, b in zip(energy, damping, strict=True))
+
 
 class PlanarChain(Chain):
     """The planar model (`jaxcable.physics.model`): coordinates (x, y, theta) per segment."""
 
     width: ClassVar[int] = 3
     name: ClassVar[str] = "planar"
+    node_dofs: ClassVar[tuple[str, ...]] = ("x", "y")
 
     def embed(self, q_planar):
         return q_planar
@@ -116,6 +172,18 @@ class PlanarChain(Chain):
     def load_cell_force(self, q, stretch_m, cable, disc):
         return load_cell_force(q, stretch_m, cable, disc)
 
+    def node_energy(self, q, nodes, stretch_m, cable, disc):
+        return node_energy(q, nodes, stretch_m, cable, disc)
+
+    def node_dissipation(self, q, nodes, v, node_v, stretch_m, cable, disc):
+        return node_dissipation(q, nodes, v, node_v, stretch_m, cable, disc)
+
+    def node_load_cell_force(self, q, nodes, stretch_m, cable, disc):
+        return node_load_cell_force(q, nodes, stretch_m, cable, disc)
+
+    def condensed_nodes(self, q, stretch_m, cable, disc):
+        return joint_deflections(q, stretch_m, cable, disc).support_m
+
 
 def _state(q):
     """The `spatial` state ``(position (size, 3), theta (size,), phi (size, 2))`` of ``q (size, 6)``."""
@@ -128,6 +196,7 @@ class SpatialChain(Chain):
 
     width: ClassVar[int] = 6
     name: ClassVar[str] = "3d"
+    node_dofs: ClassVar[tuple[str, ...]] = TRANSLATIONS
 
     def embed(self, q_planar):
         return jnp.concatenate([q_planar, jnp.zeros_like(q_planar)], axis=1)
@@ -146,6 +215,18 @@ class SpatialChain(Chain):
 
     def load_cell_force(self, q, stretch_m, cable, disc):
         return spatial_load_cell_force(_state(q), stretch_m, cable, disc)
+
+    def node_energy(self, q, nodes, stretch_m, cable, disc):
+        return spatial_node_energy(_state(q), nodes, stretch_m, cable, disc)
+
+    def node_dissipation(self, q, nodes, v, node_v, stretch_m, cable, disc):
+        return spatial_node_dissipation(_state(q), nodes, _state(v), node_v, stretch_m, cable, disc)
+
+    def node_load_cell_force(self, q, nodes, stretch_m, cable, disc):
+        return spatial_node_load_cell_force(_state(q), nodes, stretch_m, cable, disc)
+
+    def condensed_nodes(self, q, stretch_m, cable, disc):
+        return spatial_deflections(_state(q), stretch_m, cable, disc)[2][0]
 
     def forces(self, q, v, stretch_m, cable, disc):  # the joint kinematics shared (`spatial_forces`)
         position, theta, phi = spatial_forces(_state(q), _state(v), stretch_m, cable, disc)

@@ -47,7 +47,7 @@ from .supports import ROTATIONS, TRANSLATIONS, condense_walls, support_dissipati
 
 __all__ = ["spatial_energy", "spatial_dissipation", "spatial_node_energy", "spatial_node_dissipation", "spatial_forces",
            "spatial_deflections", "out_of_plane_mass", "embed_planar", "orientations", "rotation_vector",
-           "spatial_material_point", "spatial_load_cell_force"]
+           "spatial_material_point", "spatial_load_cell_force", "spatial_node_load_cell_force"]
 
 #: Below this squared sine of half the relative angle, the rotation vector uses its series (smooth at 0).
 _SMALL = 1e-12
@@ -266,9 +266,17 @@ def spatial_material_point(state, arclength_m, cable: Cable, disc: Discretisatio
     return position[index] + offset * _rotate(quaternion, jnp.array([1.0, 0.0, 0.0]))
 
 
-def spatial_load_cell_force(state, stretch_m, cable: Cable, disc: Discretisation) -> jax.Array:
+def spatial_load_cell_force(state, stretch_m, cable: Cable, disc: Discretisation, anchor_points=None) -> jax.Array:
     """What the in-line load cell at the left end reads [N]: the axial force of the left wall joint's
-    spring, in the frame of the first segment (with an elastic support, the force through the series)."""
-    translation, _, _ = spatial_deflections(state, stretch_m, cable, disc)
+    spring, in the frame of the first segment (with an elastic support, the force through the series);
+    ``anchor_points`` as in `spatial_deflections`."""
+    translation, _, _ = spatial_deflections(state, stretch_m, cable, disc, anchor_points)
     translational, _ = joint_weights(disc)
     return translational[0] * segment_constants(cable, disc.segment_count).axial_n_m * translation[0, 0]
+
+
+def spatial_node_load_cell_force(state, nodes, stretch_m, cable: Cable, disc: Discretisation) -> jax.Array:
+    """`spatial_load_cell_force` [N] with the moving support-node translations as coordinates ``nodes
+    (2, 3)`` [m] (`model.node_load_cell_force` in 3-D): the left wall joint ends at the moved node."""
+    free = moving_node_cable(cable, TRANSLATIONS)
+    return spatial_load_cell_force(state, stretch_m, free, disc, _node_anchors(nodes, stretch_m, cable))

@@ -29,9 +29,10 @@ sits where it balances, the condensed state above; the anchor is where the node 
 weight, so the mass's weight is the support's and does not load the cable), and the modes (planar and
 3-D, `jaxcable.solvers.support_modes`) take the node's translations as coordinates beside the segments'
 -- each translation with a finite spring; one left rigid (None) stays at the anchor.  The node's
-rotations stay condensed (a support's rotary inertia is not modelled).  So does the linearised time
-response (`dynamics.linear_response`, the same node linearisations); the nonlinear one does not model the
-mass yet and refuses it (`check_support_masses`).
+rotations stay condensed (a support's rotary inertia is not modelled).  So do the time responses: the
+linearised one (`dynamics.linear_response`, the same node linearisations) and the nonlinear one
+(`dynamics.simulate`: the nodes' translations beside the segments' coordinates, forces by autodiff of
+the same node energy and dissipation, `jaxcable.physics.chains`).
 """
 
 from __future__ import annotations
@@ -76,20 +77,13 @@ def support_masses(cable) -> tuple:
 SUPPORT_MASS_MAX_SEGMENTS = 200
 
 
-def check_support_masses(cable, size: int, unsupported: str | None = None) -> None:
-    """One-line ValueError (before tracing) for a support mass where it is not modelled: ``unsupported``
-    names the computation that would treat the node as massless (a time response, the 3-D modes), or the
-    padded ``size`` exceeds `SUPPORT_MASS_MAX_SEGMENTS`.  Nothing when no support mass is set."""
+def check_support_masses(cable, size: int) -> None:
+    """One-line ValueError (before tracing) for support masses on a chain whose padded ``size`` exceeds
+    `SUPPORT_MASS_MAX_SEGMENTS` (their modes are solved densely).  Nothing when no support mass is set."""
     ends = support_masses(cable)
-    if not ends:
-        return
-    name = f"{ends[0]}_support_mass_kg"
-    if unsupported is not None:
-        raise ValueError(f"{name} is invalid for {unsupported}: support masses are modelled in the modes and the "
-                         "linearised response (linear=True, --linear) so far, and here the node would be massless")
-    if size > SUPPORT_MASS_MAX_SEGMENTS:
-        raise ValueError(f"{name} is invalid with segment_count={size!r}: the modes with support masses are "
-                         f"solved densely, for at most {SUPPORT_MASS_MAX_SEGMENTS} segments")
+    if ends and size > SUPPORT_MASS_MAX_SEGMENTS:
+        raise ValueError(f"{ends[0]}_support_mass_kg is invalid with segment_count={size!r}: the modes with support "
+                         f"masses are solved densely, for at most {SUPPORT_MASS_MAX_SEGMENTS} segments")
 
 
 def support_compliance(cable, end: str, dofs):

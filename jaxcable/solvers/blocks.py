@@ -8,11 +8,13 @@ block tridiagonal.  This module exploits that once, for everything:
   coordinates) instead of the b size products a dense Jacobian or Hessian needs;
 * `factor_block_tridiagonal` / `solve_factored` are the block Thomas algorithm, O(n) instead of O(n^3);
 * `ChainSolver` is a lineax solver built from both, for the Newton steps of the equilibrium (optionally
-  bordered by one extra unknown, the end stretch, and one extra equation, the load-cell reading).
+  bordered by one extra unknown, the end stretch, and one extra equation, the load-cell reading) and of
+  the implicit integrator (bordered by the support nodes' translations when support masses move).
 """
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import jax
@@ -192,10 +194,12 @@ class ChainSolver(lx.AbstractLinearSolver):
     """lineax solver for the Jacobian of the chain's equilibrium equations, in O(n).
 
     The operator acts either on ``q (size, b)`` (block tridiagonal, b coordinates per segment) or on
-    ``(q, s)`` with one extra scalar unknown s: ``[[K, col], [row^T, corner]]`` with K block tridiagonal
-    and full border vectors.  `init` probes K with 3 b operator products, takes ``col`` and ``corner``
-    from one more and ``row`` from one transposed product, and factors K; `compute` solves by the Schur
-    complement of the border.
+    ``(q, s)`` with a few extra unknowns ``s`` (any small shape, ``m`` entries: the end stretch of the
+    equilibrium, a scalar; the support nodes' translations of a time response, ``(2, k)``):
+    ``[[K, col], [row^T, corner]]`` with K block tridiagonal and full border columns ``col (size, b, m)``
+    and rows ``row (size, b, m)``.  `init` probes K with 3 b operator products, takes ``col`` and
+    ``corner (m, m)`` from m more and ``row`` from m transposed products, and factors K; `compute` solves
+    by the Schur complement of the border (an ``m x m`` system).
     """
 
     def init(self, operator, options: dict[str, Any]):
@@ -205,11 +209,15 @@ class ChainSolver(lx.AbstractLinearSolver):
         q_struct = structure[0] if bordered else structure
         size, dtype, width = q_struct.shape[0], q_struct.dtype, q_struct.shape[1]
         if bordered:
-            zero_q, zero_s = jnp.zeros(q_struct.shape, dtype), jnp.zeros((), dtype)
-            blocks = probe_block_tridiagonal(lambda v: operator.mv((v, zero_s))[0], size, dtype, width)
-            col, corner = operator.mv((zero_q, jnp.ones((), dtype)))
-            row = operator.transpose().mv((zero_q, jnp.ones((), dtype)))[0]
-            border = (col, row, corner)
+            s_shape = structure[1].shape
+            m = math.prod(s_shape)
+            zero_q = jnp.zeros(q_struct.shape, dtype)
+            blocks = probe_block_tridiagonal(lambda v: operator.mv((v, jnp.zeros(s_shape, dtype)))[0], size, dtype,
+                                             width)
+            units = jnp.eye(m, dtype=dtype).reshape((m, *s_shape))
+            col, corner = jax.vmap(lambda e: operator.mv((zero_q, e)))(units)  # (m, size, b), (m, *s_shape)
+            row = jax.vmap(lambda e: operator.transpose().mv((zero_q, e))[0])(units)
+            border = (jnp.moveaxis(col, 0, -1), jnp.moveaxis(row, 0, -1), corner.reshape(m, m).T)
         else:
             blocks = probe_block_tridiagonal(operator.mv, size, dtype, width)
             border = None
@@ -220,17 +228,20 @@ class ChainSolver(lx.AbstractLinearSolver):
         _, factors, border = state
         if border is None:
             return solve_factored(factors, vector), lx.RESULTS.successful, {}
-        col, row, corner = border
+        col, row, corner = border  # (size, b, m), (size, b, m), (m, m)
         r_q, r_s = vector
-        both = solve_factored(factors, jnp.stack([r_q, col], axis=-1))
-        x_r, x_col = both[..., 0], both[..., 1]
-        s = (r_s - jnp.sum(row * x_r)) / (corner - jnp.sum(row * x_col))
-        return (x_r - x_col * s, s), lx.RESULTS.successful, {}
+        both = solve_factored(factors, jnp.concatenate([r_q[..., None], col], axis=-1))
+        x_r, x_col = both[..., 0], both[..., 1:]
+        schur = corner - jnp.einsum("nbi,nbj->ij", row, x_col)
+        rhs = jnp.ravel(r_s) - jnp.einsum("nbi,nb->i", row, x_r)
+        # one border unknown (the equilibrium's stretch): a division, not a LAPACK call inside a batch
+        s = rhs / schur[0, 0] if schur.shape == (1, 1) else jnp.linalg.solve(schur, rhs)
+        return (x_r - x_col @ s, s.reshape(jnp.shape(r_s))), lx.RESULTS.successful, {}
 
     def transpose(self, state, options: dict[str, Any]):
         blocks, _, border = state
         blocks_t = _transpose_blocks(blocks)
-        border_t = None if border is None else (border[1], border[0], border[2])
+        border_t = None if border is None else (border[1], border[0], border[2].T)
         return (blocks_t, factor_block_tridiagonal(blocks_t), border_t), options
 
     def conj(self, state, options: dict[str, Any]):

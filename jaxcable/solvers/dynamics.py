@@ -6,6 +6,7 @@ Equations of motion.  For the `Chain` that moves -- the planar model or the 3-D 
 ``M dv/dt = -dV/dq - dD/dv + Q_hammer(t, q)`` and ``dq/dt = v`` (`vector_field`, a diffrax vector field):
 the forces are autodiff gradients of the chain's energy and dissipation, the hammer's generalised force
 is the gradient of its virtual work (`loads`).  The right support stays where pre-tensioning put it.
+Support masses add the moving support-node translations to the state (`Chain.node_energy`).
 
 Solutions.  `simulate` integrates the nonlinear equations with diffrax and one of two solvers of
 `integrators`, both with fixed steps sized for the modes of interest: `GeneralisedAlpha` (implicit, kHz
@@ -35,8 +36,8 @@ import numpy as np
 
 from ..physics.cable import Cable
 from ..physics.chains import Chain, PlanarChain
-from ..physics.model import Discretisation, joint_deflections, node_load_cell_force, segment_mask
-from ..physics.supports import check_support_masses, support_masses
+from ..physics.model import Discretisation, joint_deflections, node_load_cell_force, node_mask, segment_mask
+from ..physics.supports import support_masses
 from .integrators import INTEGRATORS, ExponentialRK2, GeneralisedAlpha, exponential_propagator
 from .loads import Hammer
 from .modal import Linearisation, linearise, undamped_modes
@@ -49,6 +50,7 @@ __all__ = [
     "Response",
     "vector_field",
     "mechanical_energy",
+    "with_support_nodes",
     "simulate",
     "linear_response",
     "sample_times",
@@ -72,23 +74,51 @@ class Motion(eqx.Module):
 
 def vector_field(t, y, motion: Motion):
     """``dy/dt`` for ``y = (q, v)``, each ``(size, width)`` in the chain's coordinates and their rates
-    (planar: [m, m, rad]; 3-D: [m, m, rad, m, rad, rad]); inert padding segments stay at rest."""
+    (planar: [m, m, rad]; 3-D: [m, m, rad, m, rad, rad]); inert padding segments stay at rest.  With
+    support masses (static: which `Cable` fields are set) ``y = ((q, nodes), (v, node_v))``, the nodes
+    ``(2, len(chain.node_dofs))`` [m] and their rates beside the segments'; inert node entries stay at rest."""
     q, v = y
     cable, disc, chain = motion.cable, motion.disc, motion.chain
-    force = chain.forces(q, v, motion.stretch_m, cable, disc)
+    masses = bool(support_masses(cable))
+    if masses:
+        (q, nodes), (v, node_v) = q, v
+        force, node_force = chain.node_forces(q, nodes, v, node_v, motion.stretch_m, cable, disc)
+    else:
+        force = chain.forces(q, v, motion.stretch_m, cable, disc)
     if motion.hammer is not None:
         force = force + chain.point_force(q, motion.hammer.force_vector_n(t), motion.hammer.arclength_m, cable, disc)
     real = segment_mask(disc)[:, None]
-    return v, jnp.where(real, force / chain.mass_diagonal(cable, disc), 0.0)
+    acceleration = jnp.where(real, force / chain.mass_diagonal(cable, disc), 0.0)
+    if not masses:
+        return v, acceleration
+    moving = node_mask(cable, chain.node_dofs)
+    return (v, node_v), (acceleration, jnp.where(moving, node_force / chain.node_mass(cable), 0.0))
 
 
 def mechanical_energy(y, motion: Motion) -> jax.Array:
-    """Kinetic plus potential energy [J] of the state ``y = (q, v)`` (inert padding segments stay at 0 and
-    contribute nothing)."""
+    """Kinetic plus potential energy [J] of the state ``y`` (of `vector_field`; inert padding segments and
+    node entries stay at 0 and contribute nothing)."""
     q, v = y
-    chain = motion.chain
-    return chain.kinetic_energy(v, motion.cable, motion.disc) + chain.potential_energy(q, motion.stretch_m,
-                                                                                       motion.cable, motion.disc)
+    chain, cable, disc = motion.chain, motion.cable, motion.disc
+    if not support_masses(cable):
+        return chain.kinetic_energy(v, cable, disc) + chain.potential_energy(q, motion.stretch_m, cable, disc)
+    (q, nodes), (v, node_v) = q, v
+    moving = node_mask(cable, chain.node_dofs)
+    node_kinetic = 0.5 * jnp.sum(jnp.where(moving, chain.node_mass(cable) * node_v**2, 0.0))
+    return (chain.kinetic_energy(v, cable, disc) + node_kinetic
+            + chain.node_energy(q, nodes, motion.stretch_m, cable, disc))
+
+
+def with_support_nodes(y0, stretch_m, cable: Cable, disc: Discretisation, chain: Chain):
+    """The state of `vector_field` with support masses for the segments' state ``y0 = (q, v)``: the nodes
+    start where they balance it (`Chain.rest_nodes`, the massless nodes' place) with the rate of that place
+    along ``v``, so every excitation that starts at rest (a hammer, a release) starts the nodes at rest;
+    ``y0`` itself without support masses."""
+    if not support_masses(cable):
+        return y0
+    q, v = y0
+    nodes, node_v = jax.jvp(lambda qq: chain.rest_nodes(qq, stretch_m, cable, disc), (q,), (v,))
+    return (q, nodes), (v, node_v)
 
 
 class Response(eqx.Module):
@@ -141,13 +171,20 @@ def _read_sensors(times, states, rates, motion: Motion, eq: Equilibrium, positio
     """Sensor signals of states ``(q, v)`` and rates ``(v, a)`` sampled at ``times``."""
     cable, disc, chain = motion.cable, motion.disc, motion.chain
     directions = channel_directions(positions_m, directions)
+    masses = bool(support_masses(cable))
 
     def one(q, v, a):
+        if masses:  # the sensors sit on the segments; the load cell's joint ends at the moving left node
+            (q, nodes), v, a = q, v[0], a[0]
+            load = chain.node_load_cell_force(q, nodes, motion.stretch_m, cable, disc)
+        else:
+            load = chain.load_cell_force(q, motion.stretch_m, cable, disc)
+
         def point_and_rate(qq, vv):
             return jax.jvp(lambda x: _sensor_readings(x, positions_m, directions, chain, cable, disc), (qq,), (vv,))
 
         (y, y_dot), (_, y_ddot) = jax.jvp(point_and_rate, (q, v), (v, a))
-        return y, y_dot, y_ddot, chain.load_cell_force(q, motion.stretch_m, cable, disc)
+        return y, y_dot, y_ddot, load
 
     y, y_dot, y_ddot, load = jax.vmap(one)(states[0], states[1], rates[1])
     rest = _sensor_readings(chain.embed(eq.coordinates), positions_m, directions, chain, cable, disc)
@@ -241,14 +278,20 @@ def simulate(
     (then zero) force; with a traced hammer and no ``pulse_samples``, generalised-alpha integrates the
     whole record with the hammer at ``substeps``.  Unbatched and un-jitted.
 
-    Returns the sensor `Response` and the states ``(q, v)``, each ``(T, size, width)``, at the samples.
+    With support masses (`jaxcable.physics.supports`) the moving support-node translations are
+    coordinates of their own: ``y0`` stays the segments' state, the nodes start where they balance it
+    (`with_support_nodes`), the sensors read the segments and the load cell the joint at the moving left
+    node; the implicit integrator's Newton systems are the chain's, bordered by the nodes.
+
+    Returns the sensor `Response` and the states ``(q, v)``, each ``(T, size, width)``, at the samples
+    (with support masses ``((q, nodes), (v, node_v))``, the nodes ``(T, 2, len(chain.node_dofs))``).
     Differentiable in forward mode (``jax.jvp``, ``jax.jacfwd``) with respect to every cable parameter and
     the load.
     """
-    check_support_masses(cable, disc.size, "a nonlinear time response")  # static: which fields are set
     solver = GeneralisedAlpha() if solver is None else solver
     chain = PlanarChain() if chain is None else chain
     substeps = resolve_substeps(solver, substeps)
+    y0 = with_support_nodes(y0, eq.stretch_m, cable, disc, chain)
     exponential = isinstance(solver, ExponentialRK2)
     motion = Motion(cable, disc, eq.stretch_m, hammer, chain)
     pulse = pulse_sample_count(hammer, sample_interval_s) if pulse_samples is None else int(pulse_samples)
@@ -259,7 +302,7 @@ def simulate(
     fine = substeps * max(1, _ceil_div(_ceil_div(PULSE_STEPS, pulse), substeps)) if pulse else substeps
     if exponential and solver.propagator is None:  # one linearisation, about the equilibrium of the motion
         q_rest = chain.embed(eq.coordinates)
-        at_rest = (q_rest, jnp.zeros_like(q_rest))
+        at_rest = with_support_nodes((q_rest, jnp.zeros_like(q_rest)), eq.stretch_m, cable, disc, chain)
         exact = exponential_propagator(diffrax.ODETerm(vector_field), 0.0, at_rest, motion, sample_interval_s / fine)
 
     def solver_for(steps_per_sample):
@@ -289,7 +332,7 @@ def simulate(
             ok = ok & ok_rest
     rates = jax.vmap(lambda t, q, v: vector_field(t, (q, v), motion))(times, *states)
     response = _read_sensors(times, states, rates, motion, eq, positions_m, directions)
-    finite = jnp.all(jnp.isfinite(states[0])) & jnp.all(jnp.isfinite(states[1]))
+    finite = jnp.all(jnp.stack([jnp.all(jnp.isfinite(x)) for x in jax.tree_util.tree_leaves(states)]))
     return eqx.tree_at(lambda r: r.ok, response, ok & finite & eq.converged & covered), states
 
 

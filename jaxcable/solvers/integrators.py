@@ -64,7 +64,8 @@ class GeneralisedAlpha(diffrax.AbstractSolver):
             coordinates of ~1 m carry ~1e-9 N of round-off).
         max_newton_steps: iterations per step before the step is reported as failed.
         linear_solver: the lineax solver of the Newton systems, factored once per solve: `ChainSolver`
-            (O(n); needs ``v`` of shape ``(size, 3)``, the chain's coordinates) or any other, e.g.
+            (O(n); needs ``v`` of shape ``(size, b)``, the chain's coordinates, or ``((size, b), nodes)``
+            with the support nodes' translations as its border) or any other, e.g.
             ``lineax.LU()`` for a system that is no chain.
 
     Use with ``diffrax.StepTo`` or ``diffrax.ConstantStepSize``: the Newton matrix is built for the first
