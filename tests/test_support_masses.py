@@ -304,6 +304,25 @@ def test_the_nonlinear_response_on_undamped_support_masses_conserves_energy_and_
     assert np.ptp(accel[:, 1]) > 0.0
 
 
+@pytest.mark.slow  # the massless supports' nonlinear program: ~20 s
+def test_a_light_support_mass_leaves_the_massless_supports_nonlinear_response():
+    """1e-6 kg nodes, every damper at 0, a 1 N hit (nonlinear: large enough that the load cell's
+    second-order part shows): generalised-alpha gives the massless supports' response within 1e-5 of the
+    peak at the sensors (2.6e-7 measured) and 5e-3 of the swing at the load cell (2e-3 measured, at one
+    sample, the same for 1e-8 kg: the Newton tolerance's imprint on the stiff wall joint -- with it at
+    1e-12 the first 250 samples agree within 6e-6)."""
+    undamped = dict(left_support_x_damping_n_s_m=0.0, left_support_y_damping_n_s_m=0.0,
+                    right_support_y_damping_n_s_m=0.0, mass_damping_1_s=0.0)
+    light, _, _ = _hit(_node_cable(**undamped, left_support_mass_kg=1e-6, right_support_mass_kg=1e-6), 1.0,
+                       jc.GeneralisedAlpha())
+    massless, _, _ = _hit(_node_cable(**undamped, left_support_mass_kg=None, right_support_mass_kg=None), 1.0,
+                          jc.GeneralisedAlpha())
+    assert bool(light.ok) and bool(massless.ok)
+    reference, cell = np.asarray(massless.displacement_m), np.asarray(massless.load_cell_n)
+    assert np.max(np.abs(np.asarray(light.displacement_m) - reference)) < 1e-5 * np.max(np.abs(reference))
+    assert np.max(np.abs(np.asarray(light.load_cell_n) - cell)) < 5e-3 * np.ptp(cell)
+
+
 @pytest.mark.slow  # the 3-D linearised response at n = 40: ~45 s (the default tier's check is planar)
 def test_a_hammer_on_support_masses_rings_at_the_modes_in_and_out_of_the_plane():
     """The linearised 3-D response (4 s) of the cable on mass-spring supports, undamped, hit obliquely at
