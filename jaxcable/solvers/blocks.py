@@ -210,14 +210,19 @@ class ChainSolver(lx.AbstractLinearSolver):
         size, dtype, width = q_struct.shape[0], q_struct.dtype, q_struct.shape[1]
         if bordered:
             s_shape = structure[1].shape
-            m = math.prod(s_shape)
             zero_q = jnp.zeros(q_struct.shape, dtype)
             blocks = probe_block_tridiagonal(lambda v: operator.mv((v, jnp.zeros(s_shape, dtype)))[0], size, dtype,
                                              width)
-            units = jnp.eye(m, dtype=dtype).reshape((m, *s_shape))
-            col, corner = jax.vmap(lambda e: operator.mv((zero_q, e)))(units)  # (m, size, b), (m, *s_shape)
-            row = jax.vmap(lambda e: operator.transpose().mv((zero_q, e))[0])(units)
-            border = (jnp.moveaxis(col, 0, -1), jnp.moveaxis(row, 0, -1), corner.reshape(m, m).T)
+            if s_shape == ():  # one unknown (the equilibrium's stretch): one product each way, no batch axis
+                col, corner = operator.mv((zero_q, jnp.ones((), dtype)))
+                row = operator.transpose().mv((zero_q, jnp.ones((), dtype)))[0]
+                border = (col, row, corner)
+            else:
+                m = math.prod(s_shape)
+                units = jnp.eye(m, dtype=dtype).reshape((m, *s_shape))
+                col, corner = jax.vmap(lambda e: operator.mv((zero_q, e)))(units)  # (m, size, b), (m, *s_shape)
+                row = jax.vmap(lambda e: operator.transpose().mv((zero_q, e))[0])(units)
+                border = (jnp.moveaxis(col, 0, -1), jnp.moveaxis(row, 0, -1), corner.reshape(m, m).T)
         else:
             blocks = probe_block_tridiagonal(operator.mv, size, dtype, width)
             border = None
@@ -228,14 +233,17 @@ class ChainSolver(lx.AbstractLinearSolver):
         _, factors, border = state
         if border is None:
             return solve_factored(factors, vector), lx.RESULTS.successful, {}
-        col, row, corner = border  # (size, b, m), (size, b, m), (m, m)
+        col, row, corner = border  # (size, b[, m]) each, corner () or (m, m)
         r_q, r_s = vector
+        if corner.ndim == 0:  # one unknown: a division, not a LAPACK call inside a batch
+            both = solve_factored(factors, jnp.stack([r_q, col], axis=-1))
+            x_r, x_col = both[..., 0], both[..., 1]
+            s = (r_s - jnp.sum(row * x_r)) / (corner - jnp.sum(row * x_col))
+            return (x_r - x_col * s, s), lx.RESULTS.successful, {}
         both = solve_factored(factors, jnp.concatenate([r_q[..., None], col], axis=-1))
         x_r, x_col = both[..., 0], both[..., 1:]
         schur = corner - jnp.einsum("nbi,nbj->ij", row, x_col)
-        rhs = jnp.ravel(r_s) - jnp.einsum("nbi,nb->i", row, x_r)
-        # one border unknown (the equilibrium's stretch): a division, not a LAPACK call inside a batch
-        s = rhs / schur[0, 0] if schur.shape == (1, 1) else jnp.linalg.solve(schur, rhs)
+        s = jnp.linalg.solve(schur, jnp.ravel(r_s) - jnp.einsum("nbi,nb->i", row, x_r))
         return (x_r - x_col @ s, s.reshape(jnp.shape(r_s))), lx.RESULTS.successful, {}
 
     def transpose(self, state, options: dict[str, Any]):
