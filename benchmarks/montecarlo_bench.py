@@ -5,6 +5,12 @@ this process.  Also: the peak memory of each run (largest process), the Dask lay
 time a rerun takes to skip a complete store.
 
     .venv/bin/python benchmarks/montecarlo_bench.py [--samples 100000] [--chunk-size 1000]
+    .venv/bin/python benchmarks/montecarlo_bench.py --per-chunk 20 [--chunk-size 1000]
+
+``--per-chunk R`` measures the Dask layer's cost per chunk alone, interleaved: R rounds, each one chunk
+computed in this process and the same chunk on a warm one-worker LocalCluster (the product's settings,
+submitted and gathered as `montecarlo_study._chunk_results` does), in alternating order, so both see the
+same machine; it prints every round's ratio and their median.
 
 Each ``jaxcable sweep`` runs as a child process; the persistent compilation cache is warmed first, so every
 run loads its one program instead of compiling it (as a cluster's workers would after the first).
@@ -83,11 +89,50 @@ def _cluster_startup(workers: int) -> float:
     return time.perf_counter() - start
 
 
+def _per_chunk(rounds: int, chunk_size: int) -> None:
+    """Round by round: one chunk in this process and the same chunk on a warm 1-worker LocalCluster."""
+    from distributed import Client, LocalCluster
+
+    from jaxcable.io.montecarlo_study import _CORE, _TRIM_THRESHOLD, compute_chunk
+    from jaxcable.io.study import load_study
+
+    with tempfile.TemporaryDirectory() as tmp:
+        study = load_study(_study(Path(tmp), (rounds + 1) * chunk_size, chunk_size))
+    core = {k: study[k] for k in _CORE}
+    compute_chunk(core, (0, chunk_size))  # warm: compile or load the program here
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None,
+                      env={"MALLOC_TRIM_THRESHOLD_": str(_TRIM_THRESHOLD)}) as cluster, Client(cluster) as client:
+        start = time.perf_counter()
+        client.submit(compute_chunk, core, (0, chunk_size), pure=False).result()  # the worker's first chunk
+        print(f"worker's first chunk (import, program from the cache): {time.perf_counter() - start:.2f} s", flush=True)
+        ratios = []
+        for r in range(rounds):
+            bounds = ((r + 1) * chunk_size, (r + 2) * chunk_size)
+            times = {}
+            for where in (("here", "worker") if r % 2 == 0 else ("worker", "here")):
+                start = time.perf_counter()
+                if where == "here":
+                    compute_chunk(core, bounds)
+                else:
+                    client.submit(compute_chunk, core, bounds, pure=False).result()
+                times[where] = time.perf_counter() - start
+            ratios.append(times["worker"] / times["here"])
+            print(f"round {r + 1}: in-process {times['here']:.3f} s, worker {times['worker']:.3f} s, "
+                  f"ratio {ratios[-1]:.3f}", flush=True)
+    print(f"median worker / in-process per chunk of {chunk_size}: {np.median(ratios):.3f} "
+          f"(quartiles {np.quantile(ratios, 0.25):.3f} .. {np.quantile(ratios, 0.75):.3f}, {rounds} rounds)")
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--samples", type=int, default=100_000)
     parser.add_argument("--chunk-size", type=int, default=1000)
+    parser.add_argument("--per-chunk", type=int, default=0, metavar="ROUNDS",
+                        help="only the interleaved per-chunk cost of one Dask worker, over ROUNDS rounds")
     args = parser.parse_args()
+    if args.per_chunk:
+        _per_chunk(args.per_chunk, args.chunk_size)
+        return 0
     chunks = -(-args.samples // args.chunk_size)
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
