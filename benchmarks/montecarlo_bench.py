@@ -1,5 +1,5 @@
 """Monte Carlo throughput: the shipped study (sweeps/monte_carlo.toml: 4 uncertain parameters, n = 30,
-4 modes) at ``--samples`` samples, run by ``jaxcable sweep`` in-process, on a Dask LocalCluster of 1 and of
+4 modes; its per-sample gradients turned off, modes only, as the baseline) at ``--samples`` samples, run by ``jaxcable sweep`` in-process, on a Dask LocalCluster of 1 and of
 2 workers, against its baseline, the batched `jaxcable.sweep` of the same samples at the same chunk size in
 this process.  Also: the peak memory of each run (largest process), the Dask layer's cost per chunk, and the
 time a rerun takes to skip a complete store.
@@ -35,6 +35,10 @@ def _study(folder: Path, samples: int, chunk_size: int) -> Path:
     text = (ROOT / "sweeps" / "monte_carlo.toml").read_text()
     text = text.replace("samples = 2000", f"samples = {samples}").replace("chunk_size = 250",
                                                                           f"chunk_size = {chunk_size}")
+    # modes only, as the baseline (the shipped study also computes per-sample gradients: ~2x the work)
+    text = text.replace("\ngradients = true", "\ngradients = false")
+    if "gradients = false" not in text:
+        raise SystemExit("sweeps/monte_carlo.toml changed: the benchmark cannot turn its gradients off")
     path = folder / "mc.toml"
     path.write_text(text)
     return path
