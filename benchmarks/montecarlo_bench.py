@@ -1,5 +1,6 @@
 """Monte Carlo throughput: the shipped study (sweeps/monte_carlo.toml: 4 uncertain parameters, n = 30,
-4 modes; its per-sample gradients turned off, modes only, as the baseline) at ``--samples`` samples, run by ``jaxcable sweep`` in-process, on a Dask LocalCluster of 1 and of
+4 modes; its per-sample gradients turned off, modes only, as the baseline) at ``--samples`` samples, run by
+``jaxcable sweep`` in-process, on a Dask LocalCluster of 1 and of
 2 workers, against its baseline, the batched `jaxcable.sweep` of the same samples at the same chunk size in
 this process.  Also: the peak memory of each run (largest process), the Dask layer's cost per chunk, and the
 time a rerun takes to skip a complete store.

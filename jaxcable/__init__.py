@@ -76,6 +76,7 @@ from .analyses.identify import (
     lscf_poles as lscf_poles,
     stabilisation as stabilisation,
 )
+from .analyses.loaded import LoadedResult as LoadedResult, solve_loaded_modes as solve_loaded_modes
 from .analyses.measurements import ModalData as ModalData, load_modal_data as load_modal_data, table3 as table3
 from .analyses.montecarlo import (
     Distribution as Distribution,
@@ -146,6 +147,13 @@ from .physics.model import (
     support_reactions as support_reactions,
 )
 from .physics.rig import LoadCell as LoadCell, Rig as Rig, paper_sensors_m as paper_sensors_m
+from .physics.spatial import spatial_kinetic_energy as spatial_kinetic_energy
+from .physics.static_loads import (
+    StaticLoad as StaticLoad,
+    combine_loads as combine_loads,
+    lateral_load as lateral_load,
+    point_load as point_load,
+)
 from .physics.stringing import (
     FIXED_SPAN_TARGETS as FIXED_SPAN_TARGETS,
     FixedSpan as FixedSpan,
@@ -183,6 +191,14 @@ from .solvers.integrators import (
     GeneralisedAlpha as GeneralisedAlpha,
     exponential_propagator as exponential_propagator,
     integrator_name as integrator_name,
+)
+from .solvers.loaded import (
+    LOADED_MAX_SEGMENTS as LOADED_MAX_SEGMENTS,
+    SHARE_NAMES as SHARE_NAMES,
+    LoadedEquilibrium as LoadedEquilibrium,
+    LoadedModes as LoadedModes,
+    loaded_equilibrium as loaded_equilibrium,
+    loaded_modes as loaded_modes,
 )
 from .solvers.loads import (
     Excitation as Excitation,

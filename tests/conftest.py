@@ -112,7 +112,7 @@ PROGRAMS = [("jaxcable.analyses.solve", "_equilibrium"), ("jaxcable.analyses.sol
             ("jaxcable.analyses.experiment", "_test_program"), ("jaxcable.analyses.batching", "_run_chunk"),
             ("jaxcable.analyses.calibrate", "_model_modes"), ("jaxcable.analyses.calibrate", "_residual_and_jacobian"),
             ("jaxcable.analyses.calibrate", "_least_squares"), ("jaxcable.analyses.fixed_span", "_fixed_span"),
-            ("jaxcable.analyses.spatial", "_spatial")]
+            ("jaxcable.analyses.spatial", "_spatial"), ("jaxcable.analyses.loaded", "_loaded")]
 
 
 @pytest.fixture

@@ -18,25 +18,19 @@ import scipy.linalg
 
 import jaxcable as jc
 from jaxcable.physics.cable import segment_constants
-from jaxcable.physics.chains import SpatialChain
-from jaxcable.physics.spatial import orientations
+from jaxcable.physics.chains import SpatialChain, spatial_state
+from jaxcable.physics.spatial import spatial_kinetic_energy
 from jaxcable.physics.wind import blowout_angle_rad, swung_cable, swung_state
 
 N, COUNT = 8, 2  # the sizes of test_fixed_span's 3-D program (one compiled program, shared through the cache)
 WIND = 3.0  # N/m: a blowout of 49 degrees for the paper cable
 
 
-def _quaternion_product(a, b):
-    aw, av = a[..., :1], a[..., 1:]
-    bw, bv = b[..., :1], b[..., 1:]
-    return jnp.concatenate([aw * bw - jnp.sum(av * bv, -1, keepdims=True), aw * bv + bw * av + jnp.cross(av, bv)], -1)
-
-
 @eqx.filter_jit
 def _full_3d(cable, wind, coordinates, stretch_m, disc):
     """Gradient, Hessian and the exact mass matrix of the 3-D chain under gravity and the wind at
-    ``coordinates (size, 6)``: the kinetic energy m |v|^2 / 2 + omega_b . I omega_b / 2 with the body rate
-    omega_b = 2 vec(conj(Q) dQ/dt) of the Gibbs quaternion, I = (m d^2 / 8, J_G, J_G)."""
+    ``coordinates (size, 6)``: the mass matrix is the Hessian of `spatial_kinetic_energy`, m |v|^2 / 2 +
+    omega_b . I omega_b / 2 with the body rate omega_b = 2 vec(conj(Q) dQ/dt) of the Gibbs quaternion."""
     seg = segment_constants(cable, disc.segment_count)
     chain = SpatialChain()
     size = coordinates.shape[0]
@@ -46,14 +40,7 @@ def _full_3d(cable, wind, coordinates, stretch_m, disc):
         return chain.potential_energy(q, stretch_m, cable, disc) - wind * seg.length_m * jnp.sum(q[:, 3])
 
     def kinetic(rates):
-        v = rates.reshape(size, 6)
-        quaternion = lambda q: orientations(q[:, 2], q[:, 4:6])  # noqa: E731
-        q0, dq = jax.jvp(quaternion, (coordinates,), (v,))
-        conjugate = q0 * jnp.array([1.0, -1.0, -1.0, -1.0])
-        omega = 2.0 * _quaternion_product(conjugate, dq)[:, 1:]
-        inertia = jnp.stack([seg.mass_kg * cable.diameter_m**2 / 8.0, seg.inertia_kg_m2, seg.inertia_kg_m2])
-        velocity = jnp.stack([v[:, 0], v[:, 1], v[:, 3]], axis=1)
-        return 0.5 * seg.mass_kg * jnp.sum(velocity**2) + 0.5 * jnp.sum(inertia * omega**2)
+        return spatial_kinetic_energy(spatial_state(coordinates), spatial_state(rates.reshape(size, 6)), cable, disc)
 
     flat = coordinates.reshape(-1)
     return jax.grad(energy)(flat), jax.hessian(energy)(flat), jax.hessian(kinetic)(jnp.zeros_like(flat))

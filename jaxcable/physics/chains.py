@@ -60,7 +60,7 @@ from .spatial import (
 )
 from .supports import TRANSLATIONS
 
-__all__ = ["Chain", "PlanarChain", "SpatialChain", "CHAINS", "chain_for"]
+__all__ = ["Chain", "PlanarChain", "SpatialChain", "CHAINS", "chain_for", "spatial_state"]
 
 
 class Chain(eqx.Module):
@@ -185,7 +185,7 @@ class PlanarChain(Chain):
         return joint_deflections(q, stretch_m, cable, disc).support_m
 
 
-def _state(q):
+def spatial_state(q):
     """The `spatial` state ``(position (size, 3), theta (size,), phi (size, 2))`` of ``q (size, 6)``."""
     return jnp.stack([q[:, 0], q[:, 1], q[:, 3]], axis=1), q[:, 2], q[:, 4:6]
 
@@ -202,34 +202,34 @@ class SpatialChain(Chain):
         return jnp.concatenate([q_planar, jnp.zeros_like(q_planar)], axis=1)
 
     def potential_energy(self, q, stretch_m, cable, disc):
-        return spatial_energy(_state(q), stretch_m, cable, disc)
+        return spatial_energy(spatial_state(q), stretch_m, cable, disc)
 
     def dissipation(self, q, v, stretch_m, cable, disc):
-        return spatial_dissipation(_state(q), _state(v), stretch_m, cable, disc)
+        return spatial_dissipation(spatial_state(q), spatial_state(v), stretch_m, cable, disc)
 
     def mass_diagonal(self, cable, disc):
         return jnp.concatenate([mass_diagonal(cable, disc), out_of_plane_mass(cable, disc)], axis=1)
 
     def material_point(self, q, arclength_m, cable, disc):
-        return spatial_material_point(_state(q), arclength_m, cable, disc)
+        return spatial_material_point(spatial_state(q), arclength_m, cable, disc)
 
     def load_cell_force(self, q, stretch_m, cable, disc):
-        return spatial_load_cell_force(_state(q), stretch_m, cable, disc)
+        return spatial_load_cell_force(spatial_state(q), stretch_m, cable, disc)
 
     def node_energy(self, q, nodes, stretch_m, cable, disc):
-        return spatial_node_energy(_state(q), nodes, stretch_m, cable, disc)
+        return spatial_node_energy(spatial_state(q), nodes, stretch_m, cable, disc)
 
     def node_dissipation(self, q, nodes, v, node_v, stretch_m, cable, disc):
-        return spatial_node_dissipation(_state(q), nodes, _state(v), node_v, stretch_m, cable, disc)
+        return spatial_node_dissipation(spatial_state(q), nodes, spatial_state(v), node_v, stretch_m, cable, disc)
 
     def node_load_cell_force(self, q, nodes, stretch_m, cable, disc):
-        return spatial_node_load_cell_force(_state(q), nodes, stretch_m, cable, disc)
+        return spatial_node_load_cell_force(spatial_state(q), nodes, stretch_m, cable, disc)
 
     def condensed_nodes(self, q, stretch_m, cable, disc):
-        return spatial_deflections(_state(q), stretch_m, cable, disc)[2][0]
+        return spatial_deflections(spatial_state(q), stretch_m, cable, disc)[2][0]
 
     def forces(self, q, v, stretch_m, cable, disc):  # the joint kinematics shared (`spatial_forces`)
-        position, theta, phi = spatial_forces(_state(q), _state(v), stretch_m, cable, disc)
+        position, theta, phi = spatial_forces(spatial_state(q), spatial_state(v), stretch_m, cable, disc)
         return jnp.stack([position[:, 0], position[:, 1], theta, position[:, 2], phi[:, 0], phi[:, 1]], axis=1)
 
 

@@ -47,7 +47,8 @@ from .supports import ROTATIONS, TRANSLATIONS, condense_walls, support_dissipati
 
 __all__ = ["spatial_energy", "spatial_dissipation", "spatial_node_energy", "spatial_node_dissipation", "spatial_forces",
            "spatial_deflections", "out_of_plane_mass", "embed_planar", "orientations", "rotation_vector",
-           "spatial_material_point", "spatial_load_cell_force", "spatial_node_load_cell_force"]
+           "spatial_material_point", "spatial_load_cell_force", "spatial_node_load_cell_force",
+           "spatial_kinetic_energy", "body_angular_velocity", "rotary_inertia"]
 
 #: Below this squared sine of half the relative angle, the rotation vector uses its series (smooth at 0).
 _SMALL = 1e-12
@@ -255,6 +256,34 @@ def out_of_plane_mass(cable: Cable, disc: Discretisation):
     seg = segment_constants(cable, disc.segment_count)
     per_segment = jnp.stack([seg.mass_kg, seg.mass_kg * cable.diameter_m**2 / 8.0, seg.inertia_kg_m2])
     return jnp.where(segment_mask(disc)[:, None], per_segment[None, :], 1.0)
+
+
+def body_angular_velocity(theta, phi, theta_dot, phi_dot) -> jax.Array:
+    """``(size, 3)`` each segment's angular velocity in its body frame [rad/s] (about its axis, then the two
+    transverse axes), ``2 vec(Q^* dQ/dt)`` of the orientation quaternion, at the angles ``theta (size,)``,
+    ``phi (size, 2)`` moving at ``theta_dot``, ``phi_dot`` [rad/s]."""
+    quaternion, rate = jax.jvp(orientations, (theta, phi), (theta_dot, phi_dot))
+    return 2.0 * _multiply(_conjugate(quaternion), rate)[:, 1:]
+
+
+def rotary_inertia(cable: Cable, disc: Discretisation) -> jax.Array:
+    """``(3,)`` a segment's principal moments of inertia [kg m^2] about its axis and the two transverse
+    axes: ``(m d^2 / 8, J_G, J_G)``."""
+    seg = segment_constants(cable, disc.segment_count)
+    return jnp.stack([seg.mass_kg * cable.diameter_m**2 / 8.0, seg.inertia_kg_m2, seg.inertia_kg_m2])
+
+
+def spatial_kinetic_energy(state, rates, cable: Cable, disc: Discretisation) -> jax.Array:
+    """The exact rigid-body kinetic energy [J] of the real segments at ``state`` with coordinate rates
+    ``rates`` (same structure): ``m |v|^2 / 2 + omega_b . I omega_b / 2`` (`body_angular_velocity`,
+    `rotary_inertia`).  Its Hessian in the rates is the configuration-dependent mass matrix (block
+    diagonal: one 3 x 3 rotational block per segment); at a planar state it is the planar mass and
+    `out_of_plane_mass`, diagonal."""
+    omega = body_angular_velocity(state[1], state[2], rates[1], rates[2])
+    real = segment_mask(disc)[:, None]
+    mass = segment_constants(cable, disc.segment_count).mass_kg
+    translation = jnp.sum(jnp.where(real, rates[0] ** 2, 0.0))
+    return 0.5 * mass * translation + 0.5 * jnp.sum(jnp.where(real, rotary_inertia(cable, disc) * omega**2, 0.0))
 
 
 def spatial_material_point(state, arclength_m, cable: Cable, disc: Discretisation) -> jax.Array:

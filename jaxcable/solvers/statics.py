@@ -40,6 +40,7 @@ __all__ = [
     "joint_positions",
     "midspan_sag",
     "weighted_equilibrium",
+    "newton_root_find",
     "TENSION_RTOL",
     "BALANCE_RTOL",
 ]
@@ -194,8 +195,10 @@ def _polish(residual, y, args):
     return jax.tree_util.tree_map(lambda a, b: a - jnp.where(finite, b, 0.0), y, step)
 
 
-def _root_find(residual, y0, args):
-    """Newton root find with the implicit adjoint, then a value-only polish; returns (value, ok, steps)."""
+def newton_root_find(residual, y0, args):
+    """Newton root find of ``residual(y, args)`` with the implicit adjoint (`ChainSolver` for the Jacobian:
+    ``y`` is a chain's coordinates ``(size, b)``, optionally bordered), then a value-only polish; returns
+    ``(value, ok, steps)``."""
     sol = optx.root_find(
         residual, _NEWTON, y0, args=args, max_steps=_MAX_STEPS, throw=False, adjoint=_ADJOINT
     )
@@ -228,7 +231,7 @@ def equilibrium(cable: Cable, tension_n, disc: Discretisation) -> Equilibrium:
     tension_n = jnp.asarray(tension_n, dtype=jnp.float64)
     q0, chord = catenary_guess(cable, _horizontal_from_tension(cable, tension_n), disc)
     y0 = (q0, chord - cable.span_m)
-    (q, stretch), ok, steps = _root_find(_tension_residual, y0, (cable, disc, tension_n))
+    (q, stretch), ok, steps = newton_root_find(_tension_residual, y0, (cable, disc, tension_n))
     eq = _finish(q, stretch, cable, disc, ok, steps)
     on_target = jnp.abs(eq.tension_n - tension_n) <= TENSION_RTOL * jnp.abs(tension_n)
     return eqx.tree_at(lambda e: e.converged, eq, _accepted(eq, cable, disc, ok, tension_n) & on_target)
@@ -287,7 +290,7 @@ def fixed_span_equilibrium(cable: Cable, spec: FixedSpan, disc: Discretisation) 
     hanging = jnp.where(sagged, 2.0 * a * jnp.sinh(0.5 * distance / a), distance)
     length0 = jax.lax.stop_gradient(hanging / (1.0 + h0 / cable.axial_stiffness_n))
     q0, _ = catenary_guess(strung_cable(cable, length0), h0, disc)
-    (q, length), ok, steps = _root_find(_fixed_span_residual, (q0, length0), (cable, disc, spec))
+    (q, length), ok, steps = newton_root_find(_fixed_span_residual, (q0, length0), (cable, disc, spec))
     strung = strung_cable(cable, length)
     eq = _finish(q, distance - length, strung, disc, ok, steps)
     reached = _measured(spec.target, q, eq.stretch_m, strung, disc)
@@ -317,7 +320,7 @@ def equilibrium_at_stretch(cable: Cable, stretch_m, disc: Discretisation) -> Equ
     start = optx.root_find(_chord_error, _BISECTION, 0.5 * (lower + upper), args=(cable, disc, target),
                            options=dict(lower=lower, upper=upper), max_steps=200, throw=False)
     q0, _ = catenary_guess(cable, jnp.exp(start.value), disc)
-    q, ok, steps = _root_find(_stretch_residual, q0, (cable, disc, stretch_m))
+    q, ok, steps = newton_root_find(_stretch_residual, q0, (cable, disc, stretch_m))
     return _finish(q, stretch_m, cable, disc, ok, steps)
 
 
@@ -339,5 +342,5 @@ def weighted_equilibrium(cable: Cable, eq: Equilibrium, disc: Discretisation, ma
     parameter and in the mass.  ``tension_n`` of the result is the load cell's reading with the weight on.
     """
     args = (cable, disc, eq.stretch_m, jnp.asarray(mass_kg, jnp.float64), jnp.asarray(arclength_m, jnp.float64))
-    q, ok, steps = _root_find(_weighted_residual, eq.coordinates, args)
+    q, ok, steps = newton_root_find(_weighted_residual, eq.coordinates, args)
     return _finish(q, eq.stretch_m, cable, disc, ok & eq.converged, steps)
