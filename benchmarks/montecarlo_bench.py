@@ -96,17 +96,16 @@ def _cluster_startup(workers: int) -> float:
 
 def _per_chunk(rounds: int, chunk_size: int) -> None:
     """Round by round: one chunk in this process and the same chunk on a warm 1-worker LocalCluster."""
-    from distributed import Client, LocalCluster
+    from distributed import Client
 
-    from jaxcable.io.montecarlo_study import _CORE, _TRIM_THRESHOLD, compute_chunk
+    from jaxcable.io.montecarlo_study import _CORE, compute_chunk, local_cluster
     from jaxcable.io.study import load_study
 
     with tempfile.TemporaryDirectory() as tmp:
         study = load_study(_study(Path(tmp), (rounds + 1) * chunk_size, chunk_size))
     core = {k: study[k] for k in _CORE}
     compute_chunk(core, (0, chunk_size))  # warm: compile or load the program here
-    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None,
-                      env={"MALLOC_TRIM_THRESHOLD_": str(_TRIM_THRESHOLD)}) as cluster, Client(cluster) as client:
+    with local_cluster(1) as cluster, Client(cluster) as client:
         start = time.perf_counter()
         client.submit(compute_chunk, core, (0, chunk_size), pure=False).result()  # the worker's first chunk
         print(f"worker's first chunk (import, program from the cache): {time.perf_counter() - start:.2f} s", flush=True)

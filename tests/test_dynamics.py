@@ -340,16 +340,19 @@ def test_release_starts_from_the_loaded_equilibrium():
 
 @pytest.mark.slow
 def test_batched_response_equals_single_calls_and_masks_failures():
-    """response_sweep over 3 tensions equals three time_response calls, vmapped at once or 2 at a time
-    (lax.map); a NaN tension (past validation) flags only its own element."""
+    """response_sweep over 3 tensions equals three time_response calls within 1e-8 of the peak, vmapped at
+    once or 2 at a time (lax.map); a NaN tension (past validation) flags only its own element.  (Measured
+    0.9e-9 .. 1.2e-9 of the peak acceleration and up to 7.5e-9 of the displacement since the batching
+    engine compiles a uniform segment count in, 02a9052: round-off of a 2,000-step propagation, which the
+    earlier 1e-9 bound missed; below 1e-9 before.)"""
     ham = jc.hammer(DAMPED, N, segment=7, peak_n=0.1)
     tensions = np.array([200.0, 300.0, 400.0])
     rig = jc.Rig()  # the record of `hammer_responses`: its single-call program is reused
     batch = jc.response_sweep(DAMPED, tensions, ham, N, rig, linear=True)
     for i, t in enumerate(tensions):
         single = jc.time_response(DAMPED, t, ham, N, rig, linear=True)
-        assert np.allclose(batch.acceleration_m_s2[i], single.acceleration_m_s2, rtol=1e-9,
-                           atol=1e-9 * np.max(np.abs(single.acceleration_m_s2)))
+        assert np.allclose(batch.acceleration_m_s2[i], single.acceleration_m_s2, rtol=0.0,
+                           atol=1e-8 * np.max(np.abs(single.acceleration_m_s2)))
     assert np.all(batch.ok)
     looped = jc.response_sweep(DAMPED, tensions, ham, N, rig, linear=True, batch_size=2)
     assert np.allclose(looped.acceleration_m_s2, batch.acceleration_m_s2, rtol=1e-9,

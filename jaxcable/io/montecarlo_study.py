@@ -41,7 +41,7 @@ import numpy as np
 from . import studyfile
 from .files import csv_text, json_ready
 
-__all__ = ["load_monte_carlo", "run_monte_carlo"]
+__all__ = ["load_monte_carlo", "run_monte_carlo", "local_cluster", "compute_chunk"]
 
 _TOP = {"study", "name", "cable_file", "cable", "monte_carlo", "parameters"}
 _MC = {"samples", "seed", "sampling", "tension_n", "segment_count", "modes", "chunk_size", "end_condition",
@@ -148,8 +148,18 @@ def _open_store(path: Path, study: dict, overwrite: bool):
     return group
 
 
-#: glibc's trim threshold [bytes] for local Dask workers (see `_chunk_results`).
-_TRIM_THRESHOLD = 256 * 2**20
+def local_cluster(workers: int):
+    """A Dask ``LocalCluster`` of ``workers`` single-threaded worker processes for a study's chunks.
+
+    Dask starts its workers with ``MALLOC_TRIM_THRESHOLD_`` set (64 kB).  Setting glibc's trim threshold at
+    all turns off its dynamic mmap threshold, so every large XLA buffer is mapped and unmapped again per
+    use: a worker then ran a chunk ~25 % slower than this process with 64 kB and ~10-14 % slower with
+    256 MiB (benchmarks/RESULTS.md).  The workers get glibc's default instead, as this process has it."""
+    import dask
+    from distributed import LocalCluster
+
+    with dask.config.set({"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None}):
+        return LocalCluster(n_workers=int(workers), threads_per_worker=1, processes=True, dashboard_address=None)
 
 #: What a chunk's computation needs of a study (a small picklable dict, sent to Dask workers).
 _CORE = ("distributions", "seed", "sampling", "tension_n", "segment_count", "modes", "chunk_size", "cable_file",
@@ -188,15 +198,9 @@ def _chunk_results(core: dict, bounds, todo, workers: int | None, scheduler: str
         for k in todo:
             yield k, compute_chunk(core, bounds[k])
         return
-    from distributed import Client, LocalCluster, as_completed
+    from distributed import Client, as_completed
 
-    cluster = None
-    if scheduler is None:
-        # Dask starts its workers with MALLOC_TRIM_THRESHOLD_ = 64 kB, so glibc hands XLA's buffers back to
-        # the system after every chunk and maps them again for the next: one worker alone ran 25 % slower
-        # than this process (benchmarks/RESULTS.md).  256 MiB keeps a chunk's buffers mapped.
-        cluster = LocalCluster(n_workers=int(workers), threads_per_worker=1, processes=True,
-                               dashboard_address=None, env={"MALLOC_TRIM_THRESHOLD_": str(_TRIM_THRESHOLD)})
+    cluster = None if scheduler is not None else local_cluster(workers)
     client = Client(cluster if cluster is not None else scheduler)
     try:
         futures = {client.submit(compute_chunk, core, bounds[k], pure=False, retries=2): k for k in todo}
