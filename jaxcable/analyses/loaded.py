@@ -54,8 +54,9 @@ def solve_loaded_modes(cable: Cable, tension_n: float, load: StaticLoad, segment
         raise ValueError(f"segment_count={segment_count!r} is invalid for the loaded 3-D modes: they are solved "
                          f"densely, for at most {LOADED_MAX_SEGMENTS} segments")
     disc, tension = prepare_configuration(cable, tension_n, segment_count, end_condition, count, _footprint)
-    if support_masses(cable):
-        raise ValueError(f"{support_masses(cable)[0]}_support_mass_kg is invalid for the loaded 3-D modes: support "
+    ends = support_masses(cable)
+    if ends:
+        raise ValueError(f"{ends[0]}_support_mass_kg is invalid for the loaded 3-D modes: support "
                          "masses are modelled about planar equilibria only")
     check_static_load(load, disc)
     if not all(np.all(np.isfinite(np.asarray(x))) for x in (load.segment_force_n_m, load.point_force_n)):

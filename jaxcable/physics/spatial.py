@@ -48,7 +48,7 @@ from .supports import ROTATIONS, TRANSLATIONS, condense_walls, support_dissipati
 __all__ = ["spatial_energy", "spatial_dissipation", "spatial_node_energy", "spatial_node_dissipation", "spatial_forces",
            "spatial_deflections", "out_of_plane_mass", "embed_planar", "orientations", "rotation_vector",
            "spatial_material_point", "spatial_load_cell_force", "spatial_node_load_cell_force",
-           "spatial_kinetic_energy", "body_angular_velocity", "rotary_inertia"]
+           "spatial_kinetic_energy", "kinetic_energy_parts", "body_angular_velocity", "rotary_inertia"]
 
 #: Below this squared sine of half the relative angle, the rotation vector uses its series (smooth at 0).
 _SMALL = 1e-12
@@ -273,17 +273,25 @@ def rotary_inertia(cable: Cable, disc: Discretisation) -> jax.Array:
     return jnp.stack([seg.mass_kg * cable.diameter_m**2 / 8.0, seg.inertia_kg_m2, seg.inertia_kg_m2])
 
 
-def spatial_kinetic_energy(state, rates, cable: Cable, disc: Discretisation) -> jax.Array:
-    """The exact rigid-body kinetic energy [J] of the real segments at ``state`` with coordinate rates
-    ``rates`` (same structure): ``m |v|^2 / 2 + omega_b . I omega_b / 2`` (`body_angular_velocity`,
-    `rotary_inertia`).  Its Hessian in the rates is the configuration-dependent mass matrix (block
-    diagonal: one 3 x 3 rotational block per segment); at a planar state it is the planar mass and
-    `out_of_plane_mass`, diagonal."""
+def kinetic_energy_parts(state, rates, cable: Cable, disc: Discretisation) -> jax.Array:
+    """``(6,)`` the real segments' kinetic energy [J] at ``state`` with coordinate rates ``rates`` (same
+    structure), by where it lies: translation along x, y, z (``m v_i^2 / 2``) and rotation about each
+    segment's axis and its two transverse axes (``I_k omega_k^2 / 2``, `body_angular_velocity`,
+    `rotary_inertia`)."""
     omega = body_angular_velocity(state[1], state[2], rates[1], rates[2])
     real = segment_mask(disc)[:, None]
     mass = segment_constants(cable, disc.segment_count).mass_kg
-    translation = jnp.sum(jnp.where(real, rates[0] ** 2, 0.0))
-    return 0.5 * mass * translation + 0.5 * jnp.sum(jnp.where(real, rotary_inertia(cable, disc) * omega**2, 0.0))
+    translation = 0.5 * mass * jnp.sum(jnp.where(real, rates[0] ** 2, 0.0), axis=0)
+    rotation = 0.5 * jnp.sum(jnp.where(real, rotary_inertia(cable, disc) * omega**2, 0.0), axis=0)
+    return jnp.concatenate([translation, rotation])
+
+
+def spatial_kinetic_energy(state, rates, cable: Cable, disc: Discretisation) -> jax.Array:
+    """The exact rigid-body kinetic energy [J] of the real segments at ``state`` with coordinate rates
+    ``rates``: ``m |v|^2 / 2 + omega_b . I omega_b / 2``, the sum of `kinetic_energy_parts`.  Its Hessian in
+    the rates is the configuration-dependent mass matrix (block diagonal: one 3 x 3 rotational block per
+    segment); at a planar state it is the planar mass and `out_of_plane_mass`, diagonal."""
+    return jnp.sum(kinetic_energy_parts(state, rates, cable, disc))
 
 
 def spatial_material_point(state, arclength_m, cable: Cable, disc: Discretisation) -> jax.Array:

@@ -24,10 +24,10 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
-from ..physics.cable import Cable, segment_constants
+from ..physics.cable import Cable
 from ..physics.chains import SpatialChain, spatial_state
 from ..physics.model import Discretisation, segment_mask
-from ..physics.spatial import body_angular_velocity, rotary_inertia, spatial_dissipation, spatial_kinetic_energy
+from ..physics.spatial import kinetic_energy_parts, spatial_dissipation, spatial_kinetic_energy
 from ..physics.static_loads import StaticLoad, load_potential
 from .statics import Equilibrium, newton_root_find
 
@@ -108,6 +108,7 @@ def loaded_modes(cable: Cable, leq: LoadedEquilibrium, disc: Discretisation, loa
     unbatched and un-jitted."""
     size = disc.size
     q = leq.coordinates
+    state = spatial_state(q)
     flat = q.reshape(-1)
     real = jnp.repeat(segment_mask(disc), 6)
 
@@ -118,11 +119,11 @@ def loaded_modes(cable: Cable, leq: LoadedEquilibrium, disc: Discretisation, loa
 
     def kinetic(v):  # the inert padding moves with unit mass, away from the real spectrum (K = -1 there)
         rates = v.reshape(size, 6)
-        return (spatial_kinetic_energy(spatial_state(q), spatial_state(rates), cable, disc)
+        return (spatial_kinetic_energy(state, spatial_state(rates), cable, disc)
                 + 0.5 * jnp.sum(jnp.where(real, 0.0, v**2)))
 
     def dissipation(v):
-        return spatial_dissipation(spatial_state(q), spatial_state(v.reshape(size, 6)), leq.stretch_m, cable, disc)
+        return spatial_dissipation(state, spatial_state(v.reshape(size, 6)), leq.stretch_m, cable, disc)
 
     zero = jnp.zeros_like(flat)
     stiffness = jax.hessian(energy)(flat)
@@ -139,19 +140,12 @@ def loaded_modes(cable: Cable, leq: LoadedEquilibrium, disc: Discretisation, loa
     omega = jnp.sqrt(jnp.maximum(omega2, 0.0))
     zeta = jnp.sum(shapes * (damping @ shapes), axis=0) / (2.0 * jnp.where(omega > 0, omega, 1.0) * modal_mass)
 
-    # each mode's kinetic energy by where it lies: the translations (x, y, z) and the body rotations
+    # each mode's kinetic energy by where it lies: the translations (x, y, z), the twist, the bendings
     per_mode = shapes.T.reshape(-1, size, 6)
-    _, theta, phi = spatial_state(q)
-    seg_mass = segment_constants(cable, disc.segment_count).mass_kg
-    inertia = rotary_inertia(cable, disc)
-    on = segment_mask(disc)[:, None]
 
     def shares(mode):
-        position, theta_dot, phi_dot = spatial_state(mode)
-        omega = body_angular_velocity(theta, phi, theta_dot, phi_dot)
-        translation = 0.5 * seg_mass * jnp.sum(jnp.where(on, position**2, 0.0), axis=0)  # (3,)
-        rotation = 0.5 * jnp.sum(jnp.where(on, inertia * omega**2, 0.0), axis=0)  # (3,): twist, bendings
-        parts = jnp.concatenate([translation, rotation[:1], rotation[1:].sum(keepdims=True)])
+        parts = kinetic_energy_parts(state, spatial_state(mode), cable, disc)
+        parts = jnp.concatenate([parts[:4], parts[4:].sum(keepdims=True)])
         return parts / jnp.maximum(jnp.sum(parts), 1e-300)
 
     energy_share = jax.vmap(shares)(jax.lax.stop_gradient(per_mode))
