@@ -37,9 +37,7 @@ from jaxcable.solvers import blocks, modal, spatial_modes  # noqa: E402
 
 def _solve_pivots(factor, rhs):
     """Solve with batched pivot factors (`blocks._pivot_factor` of a stack of pivots)."""
-    if len(factor) == 4:
-        return blocks._lu3_solve(factor, rhs)
-    return jax.vmap(jax.scipy.linalg.lu_solve)(factor, rhs)
+    return blocks._pivot_solve(factor, rhs)
 
 
 def _levels(n: int) -> int:

@@ -55,8 +55,9 @@ def test_probing_recovers_every_block():
 
 
 def test_six_wide_blocks_probe_and_solve():
-    """The 3-D chain's blocks of 6: 18 products recover every block exactly, and `ChainSolver` (pivoted LU
-    of each 6 x 6 pivot) solves a non-symmetric system to 1e-12 of the dense solve."""
+    """The 3-D chain's blocks of 6: 18 products recover every block exactly, and `ChainSolver` (each 6 x 6
+    pivot inverted, the solves written as products and sums) solves a non-symmetric system to 1e-12 of the
+    dense solve."""
     rng = np.random.default_rng(3)
     n, b = 7, 6
     dense = jnp.asarray(_random_blocks(n, rng, b=b))
@@ -68,6 +69,27 @@ def test_six_wide_blocks_probe_and_solve():
     x = np.asarray(lx.linear_solve(operator, rhs, jc.ChainSolver()).value).reshape(-1)
     exact = np.linalg.solve(np.asarray(dense), np.asarray(rhs).reshape(-1))
     assert np.max(np.abs(x - exact)) < 1e-12 * np.max(np.abs(exact))
+
+
+@pytest.mark.parametrize("dtype", [float, complex])
+def test_six_wide_solves_complex_and_stiff_systems(dtype):
+    """6-wide blocks, several right-hand sides: a complex system to 1e-12 of numpy's dense solve, and a
+    symmetric one whose coordinates are scaled 1e-3.5 .. 1e3.5 within each block (condition ~1e14, the
+    3-D chain's mix of axial, shear and twist stiffnesses exaggerated) to 1e-10: the explicit pivot
+    inverses must not lose what a pivoted LU keeps (5e-13 measured with either)."""
+    rng = np.random.default_rng(4)
+    n, b = 9, 6
+    dense = _random_blocks(n, rng, dtype, b=b)
+    if dtype is float:
+        scale = np.tile(10.0 ** np.linspace(-3.5, 3.5, b), n)
+        dense = scale[:, None] * (dense + dense.T) * scale[None, :]
+        assert np.linalg.cond(dense) > 1e13
+    rhs = rng.normal(size=(n, b, 3)) + (1j * rng.normal(size=(n, b, 3)) if dtype is complex else 0)
+    blocks = jc.block_tridiagonal(jnp.asarray(dense), block=b)
+    x = np.asarray(jc.solve_factored(jc.factor_block_tridiagonal(blocks), jnp.asarray(rhs)))
+    exact = np.linalg.solve(dense, rhs.reshape(b * n, 3)).reshape(n, b, 3)
+    tolerance = 1e-12 if dtype is complex else 1e-10
+    assert np.max(np.abs(x - exact)) < tolerance * np.max(np.abs(exact))
 
 
 @pytest.mark.parametrize("bordered", [False, True])

@@ -149,7 +149,7 @@ def test_exponential_propagator_composes_to_longer_steps():
     long = jc.exponential_propagator(term, 0.0, y0, args, 6e-3)
     composed = short.times(6)
     for name in ("propagator", "phi_1", "phi_2"):
-        a, b = getattr(composed, name), getattr(long, name)
+        (a,), (b,) = getattr(composed, name), getattr(long, name)
         assert np.max(np.abs(a - b)) < 1e-12 * np.max(np.abs(b)), name
     assert abs(float(composed.step_s) - 6e-3) < 1e-18
     own = _exponential_solve(args, 0.2, 0.6, 100).ys[0][-1, 0]

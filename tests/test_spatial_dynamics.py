@@ -6,6 +6,7 @@ is in test_identify, beside the planar one it is compared with.  The nonlinear 3
 minute each to compile, so these tests are in the slow tier (``pytest -m slow``) except the bad-input ones.
 """
 
+import diffrax
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -14,7 +15,7 @@ import pytest
 
 import jaxcable as jc
 from jaxcable.physics.chains import SpatialChain
-from jaxcable.solvers.dynamics import Motion, mechanical_energy, simulate
+from jaxcable.solvers.dynamics import Motion, mechanical_energy, simulate, vector_field, with_support_nodes
 from jaxcable.solvers.loads import InitialFields, initial_state
 from jaxcable.solvers.statics import equilibrium
 
@@ -109,6 +110,44 @@ def test_an_oblique_hit_matches_the_linearised_3d_response_at_small_amplitude(hi
     assert bool(nonlinear.ok) and bool(linear.ok)
     for c in range(np.asarray(linear.displacement_m).shape[1]):
         assert rms_error(nonlinear.displacement_m[:, c], linear.displacement_m[:, c]) < 0.01, c
+
+
+@pytest.mark.parametrize("masses", [False, True])
+def test_the_split_propagator_is_the_whole_one_at_a_planar_state(masses):
+    """About a planar rest state the 3-D chain's in-plane and out-of-plane families decouple, so the
+    exponential integrator's propagator built per family (`Chain.decoupled_groups`, two matrix
+    exponentials of half the size) equals the one built whole: every block to 1e-12 of the largest entry,
+    and every entry the split drops below 1e-12 of it (measured: 9e-15, and the dropped entries are
+    exactly 0, the forces' cross-family derivatives vanishing identically there).  With support masses
+    (elastic x, y, z supports, node masses) the node translations join their families (node x, y
+    in-plane, z out-of-plane).  n = 8."""
+    n = 8
+    springs = dict(left_support_x_stiffness_n_m=2e5, left_support_y_stiffness_n_m=5e4,
+                   left_support_z_stiffness_n_m=4e4, right_support_z_stiffness_n_m=6e4,
+                   left_support_mass_kg=3.0, right_support_mass_kg=2.0) if masses else {}
+    cable = jc.Cable(bending_damping_n_m2_s=2.8e-3, mass_damping_1_s=0.47, **springs)
+    disc, chain = jc.discretise(n), SpatialChain()
+    eq = equilibrium(cable, TENSION, disc)
+    q = chain.embed(eq.coordinates)
+    at_rest = with_support_nodes((q, jnp.zeros_like(q)), eq.stretch_m, cable, disc, chain)
+    groups = chain.decoupled_groups(at_rest[0])
+    nd = 6 * n + (6 if masses else 0)
+    assert len(groups) == 2 and sorted(i for g in groups for i in g) == list(range(nd))
+    if masses:  # the flattened nodes (2, 3) follow the segments: node z entries are out-of-plane
+        assert {6 * n + 2, 6 * n + 5} <= set(groups[1]) and {6 * n, 6 * n + 4} <= set(groups[0])
+    term, motion = diffrax.ODETerm(vector_field), Motion(cable, disc, eq.stretch_m, chain=chain)
+    whole = jc.exponential_propagator(term, 0.0, at_rest, motion, 2.5e-4)
+    split = jc.exponential_propagator(term, 0.0, at_rest, motion, 2.5e-4, groups=groups)
+    for name in ("propagator", "phi_1", "phi_2"):
+        (full,), parts = getattr(whole, name), getattr(split, name)
+        full = np.asarray(full)
+        kept = np.zeros(full.shape, bool)
+        for g, part in zip(groups, parts, strict=True):
+            rows = np.concatenate([np.asarray(g), nd + np.asarray(g)])
+            cols = rows if full.shape[1] == 2 * nd else np.asarray(g)
+            assert np.max(np.abs(full[np.ix_(rows, cols)] - np.asarray(part))) < 1e-12 * np.max(np.abs(full)), name
+            kept[np.ix_(rows, cols)] = True
+        assert np.max(np.abs(full[~kept])) < 1e-12 * np.max(np.abs(full)), name
 
 
 def test_bad_directions_are_named_before_anything_runs():

@@ -29,6 +29,7 @@ from typing import ClassVar
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from .cable import Cable
 from .model import (
@@ -72,6 +73,10 @@ class Chain(eqx.Module):
     name: ClassVar[str]
     #: the support-node translations a support mass moves (the columns of ``nodes``)
     node_dofs: ClassVar[tuple[str, ...]]
+    #: which family each coordinate column and each node translation belongs to: families decouple in the
+    #: linearisation about a planar state (`decoupled_groups`)
+    column_families: ClassVar[tuple[int, ...]]
+    node_families: ClassVar[tuple[int, ...]]
 
     def embed(self, q_planar):
         """This chain's coordinates ``(size, width)`` of planar coordinates ``(size, 3)``."""
@@ -99,6 +104,20 @@ class Chain(eqx.Module):
         """The generalised force ``-(dV/dq + dD/dv)`` ``(size, width)`` of the energy and the dissipation."""
         return -(jax.grad(self.potential_energy)(q, stretch_m, cable, disc)
                  + jax.grad(self.dissipation, argnums=1)(q, v, stretch_m, cable, disc))
+
+    def decoupled_groups(self, q) -> tuple[tuple[int, ...], ...]:
+        """The families of the flattened coordinates (`jax.flatten_util.ravel_pytree` order) of ``q``
+        (``(size, width)``, or ``(q, nodes)`` with support masses) as static index tuples: coordinates of
+        different families do not couple in the linearisation about a planar state (the plane is a mirror
+        plane of the chain: x, y, theta are even under the reflection z -> -z, z, phi_x, phi_y odd).  One
+        group for the planar chain; in 3-D the in-plane (x, y, theta; node x, y) and the out-of-plane
+        (z, phi_x, phi_y; node z) family."""
+        segments, nodes = q if isinstance(q, tuple) else (q, None)
+        labels = [np.broadcast_to(np.asarray(self.column_families), segments.shape).ravel()]
+        if nodes is not None:
+            labels.append(np.broadcast_to(np.asarray(self.node_families), nodes.shape).ravel())
+        labels = np.concatenate(labels)
+        return tuple(tuple(int(i) for i in np.flatnonzero(labels == f)) for f in np.unique(labels))
 
     def kinetic_energy(self, v, cable: Cable, disc: Discretisation):
         """Kinetic energy [J] of the velocities ``v (size, width)`` over the real segments."""
@@ -153,6 +172,8 @@ class PlanarChain(Chain):
     width: ClassVar[int] = 3
     name: ClassVar[str] = "planar"
     node_dofs: ClassVar[tuple[str, ...]] = ("x", "y")
+    column_families: ClassVar[tuple[int, ...]] = (0, 0, 0)
+    node_families: ClassVar[tuple[int, ...]] = (0, 0)
 
     def embed(self, q_planar):
         return q_planar
@@ -197,6 +218,8 @@ class SpatialChain(Chain):
     width: ClassVar[int] = 6
     name: ClassVar[str] = "3d"
     node_dofs: ClassVar[tuple[str, ...]] = TRANSLATIONS
+    column_families: ClassVar[tuple[int, ...]] = (0, 0, 0, 1, 1, 1)  # (x, y, theta) | (z, phi_x, phi_y)
+    node_families: ClassVar[tuple[int, ...]] = (0, 0, 1)  # node x, y | z
 
     def embed(self, q_planar):
         return jnp.concatenate([q_planar, jnp.zeros_like(q_planar)], axis=1)

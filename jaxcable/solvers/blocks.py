@@ -118,19 +118,26 @@ def _lu3_solve(factor, rhs: jax.Array) -> jax.Array:
     return jnp.stack([x0, x1, x2], axis=-2)
 
 
+def _product(a: jax.Array, x: jax.Array) -> jax.Array:
+    """``a @ x`` for small blocks ``a (..., b, c)`` and ``x (..., c, k)`` written as products and a sum:
+    XLA:CPU fuses them, where a matrix product of blocks wider than 3 inside a scan is a call per product
+    (the 6-wide block solve of the 3-D time response: 4.5 against 55 us at n = 30, benchmarks/RESULTS.md)."""
+    return jnp.sum(a[..., :, :, None] * x[..., None, :, :], axis=-2)
+
+
 def _pivot_factor(matrix: jax.Array):
-    """Factors of one pivot block: the closed-form `_lu3` for 3 x 3 blocks, LAPACK's partially pivoted LU
-    (``jax.scipy.linalg.lu_factor``) for any other width."""
+    """Factors of one pivot block (or a stack of them): the closed-form `_lu3` for 3 x 3 blocks; for any
+    other width the inverse, from LAPACK's partially pivoted LU, so that solves are `_product` s."""
     if matrix.shape[-1] == 3:
         return _lu3(matrix)
-    return jax.scipy.linalg.lu_factor(matrix)
+    return jnp.linalg.inv(matrix)
 
 
 def _pivot_solve(factor, rhs: jax.Array) -> jax.Array:
-    """Solve with `_pivot_factor`'s factors for ``rhs (b, k)``."""
-    if len(factor) == 4:
+    """Solve with `_pivot_factor`'s factors for ``rhs (..., b, k)``."""
+    if isinstance(factor, tuple):
         return _lu3_solve(factor, rhs)
-    return jax.scipy.linalg.lu_solve(factor, rhs)
+    return _product(factor, rhs)
 
 
 def factor_block_tridiagonal(blocks: BlockTridiagonal):
@@ -138,7 +145,7 @@ def factor_block_tridiagonal(blocks: BlockTridiagonal):
     Exact for any block-tridiagonal matrix with nonsingular pivots; stable for the positive definite K of
     a tensioned chain, for Q(lambda) = lambda^2 M + lambda C + K near its low poles, which K dominates,
     and for the Newton matrices of `GeneralisedAlpha`, which M dominates.  Blocks of 3 use the closed-form
-    `_lu3`, other widths (the 3-D chain's 6) a pivoted LU of each pivot block.
+    `_lu3`, other widths (the 3-D chain's 6) the inverse of each pivot block (`_pivot_factor`).
     """
     lower, diag, upper = blocks
     n, b, _ = diag.shape
@@ -148,7 +155,7 @@ def factor_block_tridiagonal(blocks: BlockTridiagonal):
 
     def forward(prev_gain, inputs):
         low, d, up = inputs
-        pivot = _pivot_factor(d - low @ prev_gain)
+        pivot = _pivot_factor(d - _product(low, prev_gain))
         gain = _pivot_solve(pivot, up)
         return gain, (pivot, gain)
 
@@ -164,14 +171,14 @@ def solve_factored(factors, rhs: jax.Array) -> jax.Array:
 
     def forward(prev_y, inputs):
         low, pivot, ri = inputs
-        y = _pivot_solve(pivot, ri - low @ prev_y)
+        y = _pivot_solve(pivot, ri - _product(low, prev_y))
         return y, y
 
     _, y = jax.lax.scan(forward, jnp.zeros_like(r[0]), (low_pad, pivots, r))
 
     def backward(x_next, inputs):
         gain, yi = inputs
-        x = yi - gain @ x_next
+        x = yi - _product(gain, x_next)
         return x, x
 
     _, x = jax.lax.scan(backward, jnp.zeros_like(r[0]), (gains, y), reverse=True)

@@ -303,7 +303,9 @@ def simulate(
     if exponential and solver.propagator is None:  # one linearisation, about the equilibrium of the motion
         q_rest = chain.embed(eq.coordinates)
         at_rest = with_support_nodes((q_rest, jnp.zeros_like(q_rest)), eq.stretch_m, cable, disc, chain)
-        exact = exponential_propagator(diffrax.ODETerm(vector_field), 0.0, at_rest, motion, sample_interval_s / fine)
+        # about the planar rest state the chain's families decouple: one exponential each (exact)
+        exact = exponential_propagator(diffrax.ODETerm(vector_field), 0.0, at_rest, motion, sample_interval_s / fine,
+                                       groups=chain.decoupled_groups(at_rest[0]))
 
     def solver_for(steps_per_sample):
         if not exponential or solver.propagator is not None:

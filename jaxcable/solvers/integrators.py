@@ -31,6 +31,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import lineax as lx
+import numpy as np
 from jax.flatten_util import ravel_pytree
 
 from .blocks import ChainSolver
@@ -204,31 +205,58 @@ class GeneralisedAlpha(diffrax.AbstractSolver):
 
 
 class ExponentialPropagator(eqx.Module):
-    """The exact step of ``du/dt = A u + B F`` for ``F`` linear in time over a step of ``step_s`` [s].
+    """The exact step of ``du/dt = A u + B F`` for ``F`` linear in time over a step of ``step_s`` [s], for
+    ``A`` block diagonal over ``groups`` of the coordinates.
 
     ``u = scale * (y - origin)`` in coordinates balanced by each coordinate's own frequency ``omega``:
     ``scale = (omega, 1)`` ``(2N,)``, ``origin = (q0, 0)`` ``(2N,)``; ``B`` puts ``F`` ``(N,)`` into the
-    v-rows.  ``propagator = exp(h A)`` ``(2N, 2N)``, ``phi_1 = h phi_1(h A) B`` and
-    ``phi_2 = h phi_2(h A) B`` ``(2N, N)``; ``linear = [J_vq, J_vv]`` ``(N, 2N)`` in unbalanced coordinates.
+    v-rows.  ``groups`` (static): tuples of indices into the N flattened coordinates that partition them,
+    each group's coordinates and rates coupled to no other group's in ``A`` (one group holds everything by
+    default; the 3-D chain's in-plane and out-of-plane families decouple at a planar state).  Per group g
+    of ``N_g`` coordinates, with ``u_g = (u[g], u[N + g])`` ``(2 N_g,)``: ``propagator[g] = exp(h A_g)``
+    ``(2 N_g, 2 N_g)``, ``phi_1[g] = h phi_1(h A_g) B_g`` and ``phi_2[g] = h phi_2(h A_g) B_g``
+    ``(2 N_g, N_g)``; ``linear[g] = [J_vq, J_vv]`` of the group ``(N_g, 2 N_g)`` in unbalanced coordinates.
     """
 
-    propagator: jax.Array
-    phi_1: jax.Array
-    phi_2: jax.Array
+    propagator: tuple
+    phi_1: tuple
+    phi_2: tuple
     step_s: jax.Array
-    linear: jax.Array
+    linear: tuple
     scale: jax.Array
     origin: jax.Array
+    groups: tuple = eqx.field(static=True)
+
+    def _order(self) -> np.ndarray:
+        """The static permutation of the 2N entries of ``u`` that lists each group's ``u_g`` in turn."""
+        nd = sum(len(g) for g in self.groups)
+        return np.concatenate([np.concatenate([np.asarray(g), nd + np.asarray(g)]) for g in self.groups])
+
+    def split(self, u: jax.Array) -> tuple:
+        """``(u_g, ...)`` of ``u (2N,)``."""
+        ordered = u[self._order()]
+        return tuple(jnp.split(ordered, np.cumsum([2 * len(g) for g in self.groups])[:-1]))
+
+    def merge(self, parts) -> jax.Array:
+        """``u (2N,)`` of ``parts = (u_g, ...)`` (the inverse of `split`)."""
+        return jnp.concatenate(parts)[np.argsort(self._order())]
+
+    def split_forces(self, force: jax.Array) -> tuple:
+        """``(F[g], ...)`` of a v-row vector ``F (N,)``."""
+        return tuple(force[np.asarray(g)] for g in self.groups)
 
     def then(self, other: ExponentialPropagator) -> ExponentialPropagator:
         """The propagator of this step followed by ``other`` (same linearisation), by the block algebra of
         the augmented exponential ``[[exp(hA), h phi_1 B, h^2 phi_2 B], [0, I, h I], [0, 0, I]]``."""
-        e1, p1, r1, h1 = self.propagator, self.phi_1, self.phi_2 * self.step_s, self.step_s
-        e2, p2, r2, h2 = other.propagator, other.phi_1, other.phi_2 * other.step_s, other.step_s
-        h = h1 + h2
-        r = e2 @ r1 + h1 * p2 + r2
+        h1, h2 = self.step_s, other.step_s
+        blocks = []
+        for e1, p1, q1, e2, p2, q2 in zip(self.propagator, self.phi_1, self.phi_2, other.propagator, other.phi_1,
+                                          other.phi_2, strict=True):
+            r = e2 @ (q1 * h1) + h1 * p2 + q2 * h2
+            blocks.append((e2 @ e1, e2 @ p1 + p2, r / (h1 + h2)))
+        propagator, phi_1, phi_2 = (tuple(x) for x in zip(*blocks, strict=True))
         return eqx.tree_at(lambda x: (x.propagator, x.phi_1, x.phi_2, x.step_s), self,
-                           (e2 @ e1, e2 @ p1 + p2, r / h, h))
+                           (propagator, phi_1, phi_2, h1 + h2))
 
     def times(self, count: int) -> ExponentialPropagator:
         """The propagator of ``count`` (static) consecutive steps, by repeated doubling."""
@@ -242,33 +270,46 @@ class ExponentialPropagator(eqx.Module):
         return result
 
 
-def exponential_propagator(terms, t0, y0, args, step_s) -> ExponentialPropagator:
+def exponential_propagator(terms, t0, y0, args, step_s, groups=None) -> ExponentialPropagator:
     """`ExponentialPropagator` of the vector field of ``terms`` linearised at ``(t0, y0)``, ``y0 = (q, v)``,
-    for steps of ``step_s`` [s]: one matrix exponential of the ``(4N, 4N)`` augmented matrix (Al-Mohy &
-    Higham's construction of the phi functions), balanced so that scaling and squaring needs few squarings.
+    for steps of ``step_s`` [s]: per group of ``groups`` (static index tuples partitioning the flattened
+    coordinates of ``q``, whose Jacobian blocks between groups are dropped: exact only where they vanish,
+    e.g. `jaxcable.physics.chains.Chain.decoupled_groups` at a planar state; default one group), one matrix
+    exponential of the ``(4 N_g, 4 N_g)`` augmented matrix (Al-Mohy & Higham's construction of the phi
+    functions), balanced so that scaling and squaring needs few squarings.  Two groups of N / 2 cost a
+    quarter of one group's exponential and half its products per step.
     """
     j_vq, j_vv = _acceleration_jacobian(terms, t0, y0, args)
     nd = j_vq.shape[0]
     dtype = j_vq.dtype
+    groups = (tuple(range(nd)),) if groups is None else tuple(tuple(int(i) for i in g) for g in groups)
+    if sorted(i for g in groups for i in g) != list(range(nd)):
+        raise ValueError(f"groups={groups!r} is invalid: they must partition the {nd} coordinates")
     omega = jnp.sqrt(jnp.abs(jnp.diagonal(j_vq)))
     omega = jnp.where(omega > 0.0, omega, 1.0)  # inert coordinates (zero rows) keep unit scale
-    zeros, eye = jnp.zeros((nd, nd), dtype), jnp.eye(nd, dtype=dtype)
     h = jnp.asarray(step_s, dtype)
-    system = jnp.block([[zeros, jnp.diag(omega)], [j_vq / omega[None, :], j_vv]])  # A on (omega dq, v)
-    augmented = jnp.block(
-        [
-            [h * system, h * jnp.concatenate([zeros, eye]), jnp.zeros((2 * nd, nd), dtype)],
-            [jnp.zeros((nd, 3 * nd), dtype), h * eye],
-            [jnp.zeros((nd, 4 * nd), dtype)],
-        ]
-    )
-    exponential = jax.scipy.linalg.expm(augmented, max_squarings=64)
+    propagator, phi_1, phi_2, linear = [], [], [], []
+    for group in groups:
+        g = np.asarray(group)
+        ng = g.size
+        jq, jv, w = j_vq[np.ix_(g, g)], j_vv[np.ix_(g, g)], omega[g]
+        zeros, eye = jnp.zeros((ng, ng), dtype), jnp.eye(ng, dtype=dtype)
+        system = jnp.block([[zeros, jnp.diag(w)], [jq / w[None, :], jv]])  # A_g on (omega dq, v)
+        augmented = jnp.block(
+            [
+                [h * system, h * jnp.concatenate([zeros, eye]), jnp.zeros((2 * ng, ng), dtype)],
+                [jnp.zeros((ng, 3 * ng), dtype), h * eye],
+                [jnp.zeros((ng, 4 * ng), dtype)],
+            ]
+        )
+        exponential = jax.scipy.linalg.expm(augmented, max_squarings=64)
+        propagator.append(exponential[: 2 * ng, : 2 * ng])
+        phi_1.append(exponential[: 2 * ng, 2 * ng : 3 * ng])
+        phi_2.append(exponential[: 2 * ng, 3 * ng :] / h)
+        linear.append(jnp.concatenate([jq, jv], axis=1))
     origin = jnp.concatenate([ravel_pytree(y0[0])[0], jnp.zeros(nd, dtype)])
-    return ExponentialPropagator(
-        exponential[: 2 * nd, : 2 * nd], exponential[: 2 * nd, 2 * nd : 3 * nd],
-        exponential[: 2 * nd, 3 * nd :] / h, h, jnp.concatenate([j_vq, j_vv], axis=1),
-        jnp.concatenate([omega, jnp.ones_like(omega)]), origin,
-    )
+    return ExponentialPropagator(tuple(propagator), tuple(phi_1), tuple(phi_2), h, tuple(linear),
+                                 jnp.concatenate([omega, jnp.ones_like(omega)]), origin, groups)
 
 
 class ExponentialRK2(diffrax.AbstractSolver):
@@ -283,7 +324,8 @@ class ExponentialRK2(diffrax.AbstractSolver):
 
         a = exp(h A) u_n + h phi_1(h A) F_n,    u_{n+1} = a + h phi_2(h A) (F(t_n + h, a) - F_n)
 
-    Two vector-field evaluations and ~5 N^2 multiply-adds per step; no Newton iteration.
+    Two vector-field evaluations and ~5 N^2 multiply-adds per step (per group of a block-diagonal ``A``,
+    `ExponentialPropagator`); no Newton iteration.
 
     Exact for linear systems with forcing linear in time over each step; second order otherwise, with an
     error constant proportional to the size of ``F``'s variation.  That makes it the method for the
@@ -312,11 +354,14 @@ class ExponentialRK2(diffrax.AbstractSolver):
     def init(self, terms, t0, t1, y0, args):
         prop = exponential_propagator(terms, t0, y0, args, t1 - t0) if self.propagator is None else self.propagator
         rate = terms.vf(t0, y0, args)
-        return rate, prop, self._remainder(prop, rate, _balanced(prop, y0))
+        return rate, prop, self._remainder(prop, rate, prop.split(_balanced(prop, y0)))
 
     @staticmethod
-    def _remainder(prop, rate, balanced):
-        return ravel_pytree(rate[1])[0] - prop.linear @ (balanced / prop.scale)
+    def _remainder(prop, rate, parts):
+        """``F`` per group: the v-rows of ``rate`` minus the linear part at the balanced ``parts``."""
+        scales = prop.split(prop.scale)
+        forces = prop.split_forces(ravel_pytree(rate[1])[0])
+        return tuple(f - lin @ (u / s) for f, lin, u, s in zip(forces, prop.linear, parts, scales, strict=True))
 
     def step(self, terms, t0, t1, y0, args, solver_state, made_jump):
         del made_jump
@@ -325,16 +370,17 @@ class ExponentialRK2(diffrax.AbstractSolver):
         _, unravel_q = ravel_pytree(y0[0])
         _, unravel_v = ravel_pytree(y0[1])
 
-        def state(balanced):
-            flat = prop.origin + balanced / prop.scale
+        def state(parts):
+            flat = prop.origin + prop.merge(parts) / prop.scale
             return unravel_q(flat[:nd]), unravel_v(flat[nd:])
 
-        a = prop.propagator @ _balanced(prop, y0) + prop.phi_1 @ remainder0
+        a = tuple(e @ u + p @ r for e, p, u, r in zip(prop.propagator, prop.phi_1, prop.split(_balanced(prop, y0)),
+                                                       remainder0, strict=True))
         remainder_a = self._remainder(prop, terms.vf(t1, state(a), args), a)
-        u1 = a + prop.phi_2 @ (remainder_a - remainder0)
+        u1 = tuple(x + p @ (ra - r0) for x, p, ra, r0 in zip(a, prop.phi_2, remainder_a, remainder0, strict=True))
         y1 = state(u1)
         rate1 = terms.vf(t1, y1, args)
-        ok = jnp.all(jnp.isfinite(u1))
+        ok = jnp.all(jnp.stack([jnp.all(jnp.isfinite(x)) for x in u1]))
         result = diffrax.RESULTS.where(ok, diffrax.RESULTS.successful, diffrax.RESULTS.nonlinear_divergence)
         tree = jax.tree_util.tree_map
         h = t1 - t0
