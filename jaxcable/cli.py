@@ -376,6 +376,8 @@ def _calibrate_command(args) -> dict:
         study["start"] = {k: v for k, v in study["start"].items() if k in study["free"]}
     if args.holdout:
         study["holdout_n"] = list(args.holdout)
+    if args.damping_holdout:
+        study["damping_holdout_n"] = list(args.damping_holdout)
     if args.model:
         study["model"] = args.model
     if args.per_test_tension is not None:
@@ -420,7 +422,8 @@ def _print_calibration(out: dict) -> None:
         print(f"  {m['tension_n']:>6g} {m['measured_hz']:>8.3f} {model:>8.3f} "
               f"{100 * (model / m['measured_hz'] - 1):>6.2f} {measured_zeta:>9.4f} {zeta:>10.4f}"
               + (f"  {m['family']:<12}" if three_d else "")
-              + f"{'  hold-out' if m['holdout'] else ''}{'  outlier' if m.get('outlier') else ''}")
+              + f"{'  hold-out' if m['holdout'] else ''}{'  damping predicted' if m.get('damping_holdout') else ''}"
+              + f"{'  outlier' if m.get('outlier') else ''}")
     for part, c in out["agreement"].items():
         print(f"  {part.replace('_', ' ')} ({c['modes']} modes, {c['modelled']} modelled): frequency within 3 % "
               f"{c['frequency_within_3pct']}, within 5 % {c['frequency_within_5pct']}; damping ratio within x1.5 "
@@ -710,6 +713,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--data", metavar="FILE", help="measured modes, CSV or JSON (default: the paper's Table 3)")
     p.add_argument("--free", metavar="NAME", nargs="+", help="free parameters (see jaxcable.calibrate)")
     p.add_argument("--holdout", metavar="TENSION", type=float, nargs="+", help="tensions to predict, not fit")
+    p.add_argument("--damping-holdout", metavar="TENSION", type=float, nargs="+",
+                   help="tensions whose frequencies are fitted but whose damping ratios are only predicted")
     p.add_argument("--model", choices=("planar", "3d"),
                    help="planar: in-plane modes (the study's default); 3d: in-plane and out-of-plane modes, each "
                         "measured mode matched to either family")

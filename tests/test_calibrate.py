@@ -101,6 +101,35 @@ def test_holdout_is_predicted_not_fitted():
         calibrate(Cable(), data, FREE, holdout_tensions=[555.0], segment_count=N)
 
 
+def test_a_damping_holdout_fits_the_frequencies_and_only_predicts_the_damping():
+    """The 300 N set's damping ratios corrupted 10x and held out of the damping residuals
+    (``damping_holdout_tensions``): the fit equals the one on data where those damping ratios are blank, to
+    1e-6 in every parameter, while its frequencies are still fitted (the fit differs from the one with the
+    whole set held out); the corrupted set pulls the damping parameters when it is fitted.  The report
+    flags the modes; a tension without modes is named."""
+    data = synthetic(noise_f=0.002, noise_z=0.05)
+    at = data.tension_n == 300.0
+    records = data.records()
+    corrupted = ModalData([{**r, "measured_damping_ratio": 10 * r["measured_damping_ratio"]} if a else r
+                           for r, a in zip(records, at, strict=True)], "synthetic")
+    blank = ModalData([{k: v for k, v in r.items() if k != "measured_damping_ratio"} if a else r
+                       for r, a in zip(records, at, strict=True)], "synthetic")
+    options = dict(segment_count=N, robust=False, starts=1)
+    held = calibrate(Cable(), corrupted, FREE, damping_holdout_tensions=[300.0], **options)
+    reference = calibrate(Cable(), blank, FREE, **options)
+    np.testing.assert_allclose(held.values, reference.values, rtol=1e-6)
+    assert np.array_equal(held.fit["damping_holdout"], at) and not held.fit["holdout"].any()
+    whole = calibrate(Cable(), data, FREE, holdout_tensions=[300.0], **options)
+    assert np.max(np.abs(held.values / whole.values - 1)) > 1e-4  # the set's frequencies are fitted
+    pulled = calibrate(Cable(), corrupted, FREE, **options)
+    damping = [FREE.index("mass_damping_1_s"), FREE.index("bending_damping_n_m2_s")]
+    truth = np.array([TRUE["mass_damping_1_s"], TRUE["bending_damping_n_m2_s"]])
+    assert np.max(np.abs(held.values[damping] / truth - 1)) < 0.15
+    assert np.max(np.abs(pulled.values[damping] / truth - 1)) > 0.3
+    with pytest.raises(ValueError, match="damping_holdout=555"):
+        calibrate(Cable(), data, FREE, damping_holdout_tensions=[555.0], segment_count=N)
+
+
 def test_table3_ships_with_the_paper_values():
     data = table3()
     assert len(data) == 18 and data.tensions_n.tolist() == [91.4, 140.6, 230.8, 300.7, 350.0, 400.0]
@@ -161,11 +190,10 @@ def test_parameters_the_data_cannot_inform_are_not_freed_or_get_no_standard_erro
     data = synthetic()
     frequencies_only = ModalData([{"tension_n": t, "measured_hz": f} for t, f in
                                   zip(data.tension_n, data.measured_hz, strict=True)], "synthetic")
-    held = np.zeros(len(data), dtype=bool)
-    free, warnings = _informed(FREE, frequencies_only, held)
+    free, warnings = _informed(FREE, frequencies_only.measured_damping_ratio)
     assert free == ("axial_stiffness_n", "tension_scale")
     assert [w.split(" ")[0] for w in warnings] == ["mass_damping_1_s", "bending_damping_n_m2_s"]
-    assert _informed(FREE, data, held) == (FREE, [])
+    assert _informed(FREE, data.measured_damping_ratio) == (FREE, [])
     u = np.zeros(2)
     values = np.array([6e5, 1.02])
     rng = np.random.default_rng(0)

@@ -241,7 +241,8 @@ class Calibration(eqx.Module):
     Attributes: free (names); values, standard_errors ``(p,)`` physical units; correlation ``(p, p)``;
     warnings (strings); loss; iterations (Levenberg-Marquardt steps over all starts); starts (final loss
     of each start); cable (calibrated Cable); tension_scale, tension_offset_n; fit (dict of arrays per
-    measured mode: model_hz, model_damping_ratio, holdout, family (codes into `FAMILY_NAMES`)); wall_time_s;
+    measured mode: model_hz, model_damping_ratio, holdout, damping_holdout, family (codes into
+    `FAMILY_NAMES`)); wall_time_s;
     model (`CALIBRATION_MODELS`); tests (dict of arrays per test set, ascending load-cell reading:
     tension_n (the reading), cable_tension_n (the fitted true tension), cable_tension_error_n (its standard
     error; NaN where it has none), log_factor (tau_k, 0 without per-test tensions)).
@@ -348,6 +349,7 @@ def calibrate(
     free=DEFAULT_FREE,
     *,
     holdout_tensions=(),
+    damping_holdout_tensions=(),
     segment_count: int = 30,
     weights=(1.0, 0.02),
     robust: bool = True,
@@ -361,6 +363,10 @@ def calibrate(
     per_test_tension: PerTestTension | None = None,
 ) -> Calibration:
     """Fit the ``free`` parameters (names from `PARAMETERS`) to ``data`` at the tensions not held out.
+
+    ``holdout_tensions``: test sets predicted, not fitted; ``damping_holdout_tensions``: test sets whose
+    frequencies are fitted but whose damping ratios are only predicted (a set whose damping another
+    mechanism sets, e.g. a different rig, must not pull the damping parameters of the others).
 
     ``weights = (w_f, w_z)`` weight the relative frequency errors and the log damping ratios.
     ``starts`` optimisations from the default start (or ``start_values``) and random points of the
@@ -376,15 +382,12 @@ def calibrate(
     check_model(model)
     if per_test_tension is not None and not isinstance(per_test_tension, PerTestTension):
         raise ValueError(f"per_test_tension={per_test_tension!r} is invalid: give a PerTestTension or None")
-    held = np.zeros(len(data), dtype=bool)
-    for t in holdout_tensions:
-        match = np.isclose(data.tension_n, float(t), rtol=0, atol=1e-6)
-        if not match.any():
-            raise ValueError(f"holdout={t!r} is invalid: no measured mode at that tension ({data.tensions_n.tolist()})")
-        held |= match
+    held = _tension_sets(data, holdout_tensions, "holdout")
     if held.all():
         raise ValueError("holdout is invalid: it holds out every tension, nothing is left to fit")
-    free, unfreed = _informed(free, data, held)
+    damping_held = _tension_sets(data, damping_holdout_tensions, "damping_holdout")
+    fitted_zeta = np.where(held | damping_held, np.nan, data.measured_damping_ratio)
+    free, unfreed = _informed(free, fitted_zeta)
     cable.validate()
     check_tension(cable, data.tension_n)
     tensions, rows = _layout(data)
@@ -399,7 +402,7 @@ def calibrate(
     prior_scale = 0.0 if per_test_tension is None else math.sqrt(weights[0]) * per_test_tension.prior_scale
     problem = _Problem(
         cable, free, jnp.asarray(tensions), tuple(jnp.asarray(r) for r in rows),
-        jnp.asarray(data.measured_hz[order]), jnp.asarray(data.measured_damping_ratio[order]),
+        jnp.asarray(data.measured_hz[order]), jnp.asarray(fitted_zeta[order]),
         jnp.asarray((~held[order]).astype(float)), jnp.sqrt(jnp.asarray(weights, dtype=jnp.float64)),
         jnp.asarray(bool(robust)), jnp.asarray(prior_scale, dtype=jnp.float64),
         int(segment_count), int(count), model, per_test_tension is not None,
@@ -453,7 +456,8 @@ def calibrate(
     warnings = unfreed + warnings
     model_hz, model_zeta, family = _per_mode(rows, f, z, assignment, len(data), count)
     fitted, scale, offset = _configure(cable, {n: jnp.asarray(values[i]) for i, n in enumerate(free)})
-    fit = {"model_hz": model_hz, "model_damping_ratio": model_zeta, "holdout": held, "family": family}
+    fit = {"model_hz": model_hz, "model_damping_ratio": model_zeta, "holdout": held, "family": family,
+           "damping_holdout": damping_held & ~held}
     tests = _test_tensions(free, tensions, values, u_best[p:], covariance, float(scale), float(offset))
     return Calibration(free, values, errors[:p], correlation[:p, :p], tuple(warnings), best_loss, total_iterations,
                        tuple(item[0] for item in results), fitted, float(scale), float(offset), fit,
@@ -487,11 +491,23 @@ _DAMPING_PARAMETERS = ("axial_damping_n_s", "shear_damping_n_s", "bending_dampin
                        *SUPPORT_DAMPING_FIELDS)
 
 
-def _informed(free, data: ModalData, held) -> tuple[tuple, list[str]]:
+def _tension_sets(data: ModalData, tensions, name: str) -> np.ndarray:
+    """``(len(data),)`` bool: the modes of the test sets at ``tensions`` [N]; one-line error (naming the
+    key ``name``) for a tension with no measured mode."""
+    chosen = np.zeros(len(data), dtype=bool)
+    for t in tensions:
+        match = np.isclose(data.tension_n, float(t), rtol=0, atol=1e-6)
+        if not match.any():
+            raise ValueError(f"{name}={t!r} is invalid: no measured mode at that tension ({data.tensions_n.tolist()})")
+        chosen |= match
+    return chosen
+
+
+def _informed(free, fitted_zeta) -> tuple[tuple, list[str]]:
     """The free parameters the data can inform, and a warning for each one they cannot: without a
-    measured damping ratio among the fitted modes, no damping parameter is freed (it would only fit noise
-    of nothing and report a meaningless standard error)."""
-    if np.isfinite(data.measured_damping_ratio[~held]).any():
+    measured damping ratio among the fitted ones (``fitted_zeta``, NaN where none is fitted), no damping
+    parameter is freed (it would only fit noise of nothing and report a meaningless standard error)."""
+    if np.isfinite(fitted_zeta).any():
         return free, []
     dropped = [name for name in free if name in _DAMPING_PARAMETERS]
     kept = tuple(name for name in free if name not in _DAMPING_PARAMETERS)

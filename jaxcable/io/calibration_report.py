@@ -7,6 +7,7 @@ Study file (TOML; every key optional; unknown keys are errors naming the key)::
     data = "table3" | "path/to/modes.csv"     # measured modes (see jaxcable.load_modal_data)
     free = ["axial_stiffness_n", ...]         # names from jaxcable.CALIBRATION_PARAMETERS
     holdout_n = [230.8]                       # tensions predicted, not fitted
+    damping_holdout_n = [91.4]                # tensions whose damping ratios are predicted, not fitted
     outlier_sets = 1                          # tension sets the outlier test may set aside (0: no test)
     segment_count = 30
     starts = 3
@@ -37,8 +38,8 @@ __all__ = ["load_calibration_study", "run_calibration", "run_calibration_fit", "
            "load_calibration", "agreement_counts"]
 
 _OUTPUTS = ("json", "csv", "png", "cable.toml")
-_TOP = {"study", "name", "data", "free", "holdout_n", "outlier_sets", "segment_count", "starts", "weights",
-        "cable_file", "cable", "start", "model", "per_test_tension"}
+_TOP = {"study", "name", "data", "free", "holdout_n", "damping_holdout_n", "outlier_sets", "segment_count", "starts",
+        "weights", "cable_file", "cable", "start", "model", "per_test_tension"}
 
 
 def _fail(key, value, why):
@@ -60,6 +61,8 @@ def load_calibration(raw: dict, path: Path | None) -> dict:
     study["free"] = list(check_free(top.list("free", list(DEFAULT_FREE), "a list of parameter names")))
     holdout = top.list("holdout_n", [], "a list of tensions [N]")
     study["holdout_n"] = [check_number(t, "holdout_n", positive=False) for t in holdout]
+    damping_holdout = top.list("damping_holdout_n", [], "a list of tensions [N]")
+    study["damping_holdout_n"] = [check_number(t, "damping_holdout_n", positive=False) for t in damping_holdout]
     study["outlier_sets"] = top.integer("outlier_sets", 1, 0)
     study["segment_count"] = top.integer("segment_count", 30, 2)
     study["starts"] = top.integer("starts", 3, 1)
@@ -153,7 +156,8 @@ def run_calibration_fit(study: dict, progress=None):
     data = table3() if study["data"] == "table3" else load_modal_data(study["data"])
     cal, outliers = calibrate_with_outliers(
         study["cable"], data, study["free"], holdout_tensions=study["holdout_n"],
-        max_outlier_sets=study["outlier_sets"], segment_count=study["segment_count"], weights=study["weights"],
+        damping_holdout_tensions=study.get("damping_holdout_n", []), max_outlier_sets=study["outlier_sets"],
+        segment_count=study["segment_count"], weights=study["weights"],
         starts=study["starts"], progress=progress, start_values={**study["cable_start"], **study["start"]},
         model=study["model"], per_test_tension=study["per_test_tension"])
     fit = cal.fit
@@ -161,6 +165,7 @@ def run_calibration_fit(study: dict, progress=None):
     for found in outliers:
         outlier |= np.isclose(data.tension_n, found.tension_n)
     held = fit["holdout"] & ~outlier
+    damping_held = fit["damping_holdout"] & ~outlier
     prior = study["per_test_tension"]
     tests = cal.tests
     report = {
@@ -186,7 +191,7 @@ def run_calibration_fit(study: dict, progress=None):
             {"tension_n": data.tension_n[i], "measured_hz": data.measured_hz[i],
              "model_hz": fit["model_hz"][i], "measured_damping_ratio": data.measured_damping_ratio[i],
              "model_damping_ratio": fit["model_damping_ratio"][i], "family": FAMILY_NAMES[fit["family"][i]],
-             "holdout": bool(held[i]),
+             "holdout": bool(held[i]), "damping_holdout": bool(damping_held[i]),
              "outlier": bool(outlier[i]),
              "paper_hz": data.paper_hz[i], "paper_damping_ratio": data.paper_damping_ratio[i]}
             for i in range(len(data))
@@ -198,6 +203,8 @@ def run_calibration_fit(study: dict, progress=None):
         report["agreement"]["fitted"] = agreement_counts(*(a[~(held | outlier)] for a in args))
     if held.any():
         report["agreement"]["holdout"] = agreement_counts(*(a[held] for a in args))
+    if damping_held.any():  # their frequencies fitted, their damping ratios predicted
+        report["agreement"]["damping_holdout"] = agreement_counts(*(a[damping_held] for a in args))
     if outlier.any():
         report["agreement"]["outliers"] = agreement_counts(*(a[outlier] for a in args))
     if np.isfinite(data.paper_hz).any():
