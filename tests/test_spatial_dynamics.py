@@ -84,10 +84,12 @@ def test_a_vertical_hit_moves_the_3d_chain_as_the_planar_one(hits, integrator, t
     """Nothing pushes the chain out of its plane: the 3-D response's vertical channels and load cell equal
     the planar model's, and the horizontal channels stay exactly at zero.  Not to round-off: the two
     programs differ in their arithmetic -- generalised-alpha's Newton stops at its tolerance (agreement to
-    1e-6 relative), and the exponential integrator's matrix exponential of the 3-D system (twice the
-    size, the torsional modes far higher) takes more squarings than the planar one (4e-6 measured on the
-    acceleration, 1e-5 asserted; 1.1e-5 of the load cell's change, which carries the kHz axial mode,
-    3e-5 asserted)."""
+    1e-6 relative), and the exponential integrator's records differ by 5.3e-6 of the acceleration's peak
+    (1e-5 asserted) and 8.9e-6 of the load cell's change, which carries the kHz axial mode (3e-5
+    asserted).  Not its propagator: the 3-D in-plane block is now built alone (`Chain.decoupled_groups`),
+    the planar matrix, and the agreement was the same (4e-6, 1.1e-5) with one exponential of the whole 3-D
+    system; presumably the round-off of the 3-D (quaternion) against the planar forces, which nothing in
+    an explicit step damps (not traced further)."""
     planar, spatial = hits["planar_" + integrator], hits["3d_" + integrator]
     assert bool(planar.ok) and bool(spatial.ok)
     directions = np.asarray(spatial.directions)
