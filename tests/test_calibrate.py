@@ -159,21 +159,24 @@ def test_calibrate_command_json(tmp_path, cli):
     study = tmp_path / "study.toml"
     study.write_text(f'study = "calibration"\nsegment_count = {N}\nstarts = 1\n')
     code, stdout, err = cli("calibrate", study, "--data", path, "--free", "axial_stiffness_n", "tension_scale",
-                            "mass_damping_1_s", "bending_damping_n_m2_s", "--holdout", "200", "--out",
-                            tmp_path / "results", "--json")  # --out creates the folder
+                            "mass_damping_1_s", "bending_damping_n_m2_s", "--holdout", "200", "--damping-holdout",
+                            "300", "--out", tmp_path / "results", "--json")  # --out creates the folder
     assert code == 0, err[-2000:]
     out = json.loads(stdout)
     assert set(out["parameters"]) == set(FREE)
     assert all({"value", "standard_error"} <= set(p) for p in out["parameters"].values())
     assert len(out["modes"]) == 12 and sum(m["holdout"] for m in out["modes"]) == 3
+    assert [m["tension_n"] for m in out["modes"] if m["damping_holdout"]] == [300.0] * 3
+    assert out["agreement"]["damping_holdout"]["modes"] == 3
     keys = {"tension_n", "measured_hz", "model_hz", "measured_damping_ratio", "model_damping_ratio", "holdout"}
     assert all(keys <= set(m) for m in out["modes"])
     assert sorted(p.name for p in (tmp_path / "results").iterdir()) == ["study.cable.toml", "study.csv", "study.json",
                                                                         "study.png"]
     # the calibrated cable as the start point: the fit starts at its solution and stays there
     code, again, err = cli("calibrate", study, "--data", path, "--free", "axial_stiffness_n", "tension_scale",
-                           "mass_damping_1_s", "bending_damping_n_m2_s", "--holdout", "200", "--out",
-                           tmp_path / "again", "--json", "--cable", tmp_path / "results" / "study.cable.toml")
+                           "mass_damping_1_s", "bending_damping_n_m2_s", "--holdout", "200", "--damping-holdout",
+                           "300", "--out", tmp_path / "again", "--json", "--cable",
+                           tmp_path / "results" / "study.cable.toml")
     assert code == 0, err[-2000:]
     again = json.loads(again)
     assert again["loss"] <= out["loss"] * (1 + 1e-6) and again["iterations"] < out["iterations"]
@@ -234,13 +237,17 @@ def test_per_test_tension_prior_is_validated_and_bad_study_keys_are_named(tmp_pa
     for text, message in (('model = "4d"', "model='4d' is invalid"),
                           ("[per_test_tension]\nprior_width = -0.1", "per_test_tension.prior_width=-0.1"),
                           ("[per_test_tension]\nwidth = 0.1", "per_test_tension.width is an unknown key"),
-                          ("per_test_tension = 0.05", "per_test_tension=0.05 is invalid: it must be a table")):
+                          ("per_test_tension = 0.05", "per_test_tension=0.05 is invalid: it must be a table"),
+                          ('damping_holdout_n = ["low"]', "damping_holdout_n='low' is invalid"),
+                          ("damping_holdout_n = 91.4", "damping_holdout_n=91.4 is invalid")):
         path = tmp_path / "study.toml"
         path.write_text(f'study = "calibration"\n{text}\n')
         with pytest.raises(ValueError, match=message.replace("(", r"\(")):
             load_calibration_study(path)
     with pytest.raises(ValueError, match="model='4d'"):
         calibrate(Cable(), synthetic_placeholders(), FREE, model="4d")
+    with pytest.raises(ValueError, match="damping_holdout=91.4 is invalid: no measured mode at that tension"):
+        calibrate(Cable(), synthetic_placeholders(), FREE, damping_holdout_tensions=[91.4])
 
 
 def synthetic_placeholders():
