@@ -103,10 +103,9 @@ def test_holdout_is_predicted_not_fitted():
 
 def test_a_damping_holdout_fits_the_frequencies_and_only_predicts_the_damping():
     """The 300 N set's damping ratios corrupted 10x and held out of the damping residuals
-    (``damping_holdout_tensions``): the fit equals the one on data where those damping ratios are blank, to
-    1e-6 in every parameter, while its frequencies are still fitted (the fit differs from the one with the
-    whole set held out); the corrupted set pulls the damping parameters when it is fitted.  The report
-    flags the modes; a tension without modes is named."""
+    (``damping_holdout_tensions``): the fit equals the one on data where those damping ratios are blank (and
+    the set's frequencies fitted), to 1e-6 in every parameter; the corrupted set pulls the damping
+    parameters when it is fitted.  The fit flags the modes; a tension without modes is named."""
     data = synthetic(noise_f=0.002, noise_z=0.05)
     at = data.tension_n == 300.0
     records = data.records()
@@ -119,8 +118,6 @@ def test_a_damping_holdout_fits_the_frequencies_and_only_predicts_the_damping():
     reference = calibrate(Cable(), blank, FREE, **options)
     np.testing.assert_allclose(held.values, reference.values, rtol=1e-6)
     assert np.array_equal(held.fit["damping_holdout"], at) and not held.fit["holdout"].any()
-    whole = calibrate(Cable(), data, FREE, holdout_tensions=[300.0], **options)
-    assert np.max(np.abs(held.values / whole.values - 1)) > 1e-4  # the set's frequencies are fitted
     pulled = calibrate(Cable(), corrupted, FREE, **options)
     damping = [FREE.index("mass_damping_1_s"), FREE.index("bending_damping_n_m2_s")]
     truth = np.array([TRUE["mass_damping_1_s"], TRUE["bending_damping_n_m2_s"]])

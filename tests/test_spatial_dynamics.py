@@ -114,7 +114,7 @@ def test_an_oblique_hit_matches_the_linearised_3d_response_at_small_amplitude(hi
         assert rms_error(nonlinear.displacement_m[:, c], linear.displacement_m[:, c]) < 0.01, c
 
 
-@pytest.mark.parametrize("masses", [False, True])
+@pytest.mark.parametrize("masses", [pytest.param(False, marks=pytest.mark.slow), True])
 def test_the_split_propagator_is_the_whole_one_at_a_planar_state(masses):
     """About a planar rest state the 3-D chain's in-plane and out-of-plane families decouple, so the
     exponential integrator's propagator built per family (`Chain.decoupled_groups`, two matrix
@@ -122,7 +122,8 @@ def test_the_split_propagator_is_the_whole_one_at_a_planar_state(masses):
     and every entry the split drops below 1e-12 of it (measured: 9e-15, and the dropped entries are
     exactly 0, the forces' cross-family derivatives vanishing identically there).  With support masses
     (elastic x, y, z supports, node masses) the node translations join their families (node x, y
-    in-plane, z out-of-plane).  n = 8."""
+    in-plane, z out-of-plane).  n = 8.  The massless case (slow tier) is the same check without the
+    nodes; the default tier runs the case with them, which holds the segments' families too."""
     n = 8
     springs = dict(left_support_x_stiffness_n_m=2e5, left_support_y_stiffness_n_m=5e4,
                    left_support_z_stiffness_n_m=4e4, right_support_z_stiffness_n_m=6e4,
@@ -138,8 +139,13 @@ def test_the_split_propagator_is_the_whole_one_at_a_planar_state(masses):
     if masses:  # the flattened nodes (2, 3) follow the segments: node z entries are out-of-plane
         assert {6 * n + 2, 6 * n + 5} <= set(groups[1]) and {6 * n, 6 * n + 4} <= set(groups[0])
     term, motion = diffrax.ODETerm(vector_field), Motion(cable, disc, eq.stretch_m, chain=chain)
-    whole = jc.exponential_propagator(term, 0.0, at_rest, motion, 2.5e-4)
-    split = jc.exponential_propagator(term, 0.0, at_rest, motion, 2.5e-4, groups=groups)
+
+    @jax.jit  # one program for both (op by op, the 3-D Jacobian compiles each primitive alone)
+    def propagators(at_rest, motion):
+        return (jc.exponential_propagator(term, 0.0, at_rest, motion, 2.5e-4),
+                jc.exponential_propagator(term, 0.0, at_rest, motion, 2.5e-4, groups=groups))
+
+    whole, split = propagators(at_rest, motion)
     for name in ("propagator", "phi_1", "phi_2"):
         (full,), parts = getattr(whole, name), getattr(split, name)
         full = np.asarray(full)
