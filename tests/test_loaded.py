@@ -120,7 +120,10 @@ def test_the_kinetic_energy_is_the_diagonal_mass_at_a_planar_state():
 def test_loaded_frequency_gradients_match_finite_differences():
     """d f / d (lateral load, EI) of the lowest two loaded modes (a wind over the left half of the span) by
     forward mode through the loaded equilibrium's implicit adjoint and the dense eigenproblem, against
-    central differences within 1e-5 relative."""
+    central differences within 1e-5 relative.  The step is 1e-3 of each value: measured, the quotient's
+    truncation error there is ~1e-7 relative (1e-5 at a step of 1e-2 of the load), and its round-off ~1e-7
+    (the loaded equilibrium's round-off, ~1e-11 Hz, over a frequency change of ~7e-6 Hz for EI; at a step of 1e-4 it
+    reaches 1.5e-5 for d f / d EI and moves with any change of the solver's round-off)."""
     cable, disc = jc.Cable(), jc.discretise(N)
 
     def frequencies(load_n_m, bending):
@@ -134,7 +137,7 @@ def test_loaded_frequency_gradients_match_finite_differences():
     jac = eqx.filter_jit(jax.jacfwd(frequencies, argnums=(0, 1)))(*base)
     run = eqx.filter_jit(frequencies)
     for i, value in enumerate(base):
-        step = 1e-4 * float(value)
+        step = 1e-3 * float(value)
         up = [*base]
         down = [*base]
         up[i], down[i] = value + step, value - step
