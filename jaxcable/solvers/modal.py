@@ -150,17 +150,28 @@ def subspace_width(count: int, size: int) -> int:
     return min(2 * count + 2, 3 * size)
 
 
-def _start_block(size: int, width: int, real_dofs) -> jax.Array:
-    """Deterministic start vectors ``(size, 3, width)``: a hash of (segment, coordinate, column) on the real
-    coordinates (the same for every padding size), and unit vectors on inert coordinates for the columns
-    beyond the real dimension, so the block always has full rank."""
+#: Weight of the hashed noise beside the taut string's shapes in `_start_block` (measured at n = 2,000: 1e-2
+#: converges the in-plane block in 3 iterations and the out-of-plane one in 2, against 6 and 5 from noise
+#: alone; benchmarks/RESULTS.md)
+_START_NOISE = 1e-2
+
+
+def _start_block(size: int, width: int, real_dofs, transverse: int) -> jax.Array:
+    """Start vectors ``(size, 3, width)``: column k holds the taut string's (k + 1)-th shape
+    sin((k + 1) pi (i + 1/2) / n) in the coordinate ``transverse`` of each real segment i (while k + 1 <= n),
+    which the lowest transverse modes nearly are, plus `_START_NOISE` times a hash of (segment, coordinate,
+    column) on every real coordinate, so that no mode is missing from the block (the same for every padding
+    size); unit vectors on inert coordinates for the columns beyond the real dimension, so the block always
+    has full rank."""
     i, d, k = jnp.meshgrid(jnp.arange(size), jnp.arange(3), jnp.arange(width), indexing="ij")
     noise = jnp.sin(12.9898 * i + 78.233 * d + 37.719 * k) * 43758.5453
     noise = noise - jnp.floor(noise) - 0.5
     flat = (3 * i + d).astype(jnp.float64)
     real = flat < real_dofs
+    segments = real_dofs // 3
+    string = jnp.where((d == transverse) & (k < segments), jnp.sin((k + 1) * jnp.pi * (i + 0.5) / segments), 0.0)
     unit = flat == k  # column k >= real_dofs: the inert coordinate k
-    return jnp.where(k < real_dofs, jnp.where(real, noise, 0.0), unit.astype(jnp.float64))
+    return jnp.where(k < real_dofs, jnp.where(real, string + _START_NOISE * noise, 0.0), unit.astype(jnp.float64))
 
 
 def lowest_modes(lin: Linearisation, disc: Discretisation, count: int, sign_coordinate: int = 1):
@@ -171,9 +182,10 @@ def lowest_modes(lin: Linearisation, disc: Discretisation, count: int, sign_coor
     are iterated until their relative residual ||K phi - omega^2 M phi||_{M^-1} / omega^2 is below 1e-8
     or 100 times its round-off floor eps ||M^-1 K|| / omega^2 (K spans ~1e10 times the lowest omega^2),
     at most 200 iterations; a pair counts as converged below 1e-6 (or 1e4 times the floor), where
-    omega^2 is already exact to round-off (its error is quadratic in the residual).  Each shape's sign
-    makes sum_i (i + 1) x_i > 0 for the coordinate ``sign_coordinate`` (of 3) of every segment,
-    independent of padding.  Values carry exact first derivatives through the Rayleigh quotient
+    omega^2 is already exact to round-off (its error is quadratic in the residual).  ``sign_coordinate``
+    (of 3) is the transverse coordinate of every segment (y in the plane, z out of it): the iteration starts
+    from the taut string's shapes in it (`_start_block`), and each shape's sign makes sum_i (i + 1) x_i > 0
+    there, independent of padding.  Values carry exact first derivatives through the Rayleigh quotient
     of the converged (gradient-stopped) vectors; the shapes carry none.
     """
     size = disc.size
@@ -212,7 +224,7 @@ def lowest_modes(lin: Linearisation, disc: Discretisation, count: int, sign_coor
         unconverged = rel > jnp.maximum(_SUBSPACE_STOP_RTOL, 100.0 * floor)
         return jnp.any(tracked & unconverged) & (it < _SUBSPACE_ITERATIONS)
 
-    omega2, x, rel = rayleigh_ritz(_start_block(size, width, real_dofs))
+    omega2, x, rel = rayleigh_ritz(_start_block(size, width, real_dofs, sign_coordinate))
     omega2, x, rel, _, _ = jax.lax.while_loop(cond, body, (omega2, x, rel, jnp.full_like(rel, jnp.inf), 0))
     converged = rel <= jnp.maximum(_SUBSPACE_VALID_RTOL, 1e4 * spread / jnp.maximum(jnp.abs(omega2), 1e-300))
     # fix each sign so that sum_i (i + 1) y_i > 0: independent of padding, so padded runs match unpadded
