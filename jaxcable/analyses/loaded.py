@@ -6,7 +6,6 @@ count, number of point forces, load steps)."""
 from __future__ import annotations
 
 import equinox as eqx
-import numpy as np
 
 from ..physics.cable import Cable
 from ..physics.model import EndCondition
@@ -58,7 +57,5 @@ def solve_loaded_modes(cable: Cable, tension_n: float, load: StaticLoad, segment
     if ends:
         raise ValueError(f"{ends[0]}_support_mass_kg is invalid for the loaded 3-D modes: support "
                          "masses are modelled about planar equilibria only")
-    check_static_load(load, disc)
-    if not all(np.all(np.isfinite(np.asarray(x))) for x in (load.segment_force_n_m, load.point_force_n)):
-        raise ValueError("load is invalid: its forces must be finite")
+    check_static_load(load, disc, cable)
     return _loaded(cable, tension, disc, load, int(count), int(load_steps))
