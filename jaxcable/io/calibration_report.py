@@ -156,7 +156,7 @@ def run_calibration_fit(study: dict, progress=None):
     data = table3() if study["data"] == "table3" else load_modal_data(study["data"])
     cal, outliers = calibrate_with_outliers(
         study["cable"], data, study["free"], holdout_tensions=study["holdout_n"],
-        damping_holdout_tensions=study.get("damping_holdout_n", []), max_outlier_sets=study["outlier_sets"],
+        damping_holdout_tensions=study["damping_holdout_n"], max_outlier_sets=study["outlier_sets"],
         segment_count=study["segment_count"], weights=study["weights"],
         starts=study["starts"], progress=progress, start_values={**study["cable_start"], **study["start"]},
         model=study["model"], per_test_tension=study["per_test_tension"])

@@ -254,9 +254,10 @@ def calibration_png(data, fit: dict, outlier=None, title: str = "") -> bytes:
     finite value are left out, the legend sits beside the axes."""
     fig, axes = plt.subplots(1, 2, figsize=(12, 4.6))
     held = np.asarray(fit["holdout"])
-    # a mode whose damping ratio was predicted, not fitted, is a hold-out in the damping panel only
-    damping_held = np.asarray(fit.get("damping_holdout", np.zeros(held.shape, dtype=bool)))
     outlier = np.zeros_like(held) if outlier is None else np.asarray(outlier)
+    # a fitted mode whose damping ratio was predicted, not fitted, is a hold-out in the damping panel only
+    # (an outlier set stays an outlier in both panels)
+    damping_held = np.asarray(fit.get("damping_holdout", np.zeros(held.shape, dtype=bool))) & ~held & ~outlier
     family = np.asarray(fit.get("family", np.zeros(held.shape, dtype=int)))
     # a 3-D fit marks the family each fitted mode matched: in-plane crosses, out-of-plane pluses
     fitted = (((~held) & (family == 0), "bx", "calibrated model (fitted, in-plane)"),
@@ -278,8 +279,8 @@ def calibration_png(data, fit: dict, outlier=None, title: str = "") -> bytes:
         if style in ("D", "s"):
             kwargs["color"] = "tab:orange" if style == "D" else "tab:purple"
         keep_z = keep
-        if source is fit:  # in the damping panel a damping hold-out is drawn as a hold-out
-            keep_z = keep | (damping_held & ~outlier) if style == "D" else keep & ~damping_held
+        if source is fit and style != "s":  # in the damping panel a damping hold-out is drawn as a hold-out
+            keep_z = keep | damping_held if style == "D" else keep & ~damping_held
         for ax, values, log, shown in ((axes[0], f, False, keep), (axes[1], z, True, keep_z)):
             shown = shown & np.isfinite(values)
             if shown.any():
