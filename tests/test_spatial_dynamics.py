@@ -88,8 +88,10 @@ def test_a_vertical_hit_moves_the_3d_chain_as_the_planar_one(hits, integrator, t
     (1e-5 asserted) and 8.9e-6 of the load cell's change, which carries the kHz axial mode (3e-5
     asserted).  Not its propagator: the 3-D in-plane block is now built alone (`Chain.decoupled_groups`),
     the planar matrix, and the agreement was the same (4e-6, 1.1e-5) with one exponential of the whole 3-D
-    system; presumably the round-off of the 3-D (quaternion) against the planar forces, which nothing in
-    an explicit step damps (not traced further)."""
+    system.  Measured (benchmarks/RESULTS.md): the difference does not scale with the hit -- 3e-7 m/s^2
+    over 0.2 s at 0.1 N and at 1 N, 7-9e-7 over 1 s -- while the inputs agree (in-plane propagator blocks
+    to 6e-13, forces to 6e-15): the two chains' force round-off (cosines against quaternions), which
+    builds up over the record and which nothing in an explicit step damps."""
     planar, spatial = hits["planar_" + integrator], hits["3d_" + integrator]
     assert bool(planar.ok) and bool(spatial.ok)
     directions = np.asarray(spatial.directions)
