@@ -181,6 +181,26 @@ def test_the_o_n_searches_find_the_lowest_dense_eigenpairs_of_each_family(torsio
         assert torsional[0] < transverse[-1]
 
 
+@pytest.mark.parametrize("method", ["dense", "subspace"])
+def test_out_of_plane_damping_ratios_are_the_projections_on_the_assembled_damping_matrix(method):
+    """The out-of-plane and torsional damping ratios come from the 3-D dissipation at each mode's shape,
+    ``phi^T C phi = 2 D(phi)``, without probing C: against ``phi^T C phi / (2 omega)`` with C assembled
+    from the block's 9 probes (`out_of_plane_linearisation`), every damper on (axial, shear, bending,
+    torsion, air), n = 30, 140.6 N, gravity on, both eigensolvers; to 1e-10 relative."""
+    cable = jc.Cable(axial_damping_n_s=2.0, shear_damping_n_s=0.5, bending_damping_n_m2_s=3e-3,
+                     torsional_damping_n_m2_s=2e-5, mass_damping_1_s=0.47)
+    disc = jc.discretise(30)
+    res = jax.jit(jc.spatial_modes, static_argnums=(2, 3, 4, 5))(cable, 140.6, disc, 4, 3, method)
+    damping = np.asarray(jax.jit(lambda c, e: jc.out_of_plane_linearisation(c, e, disc).damping)(cable,
+                                                                                                 res.equilibrium))
+    for family in (res.out_of_plane, res.torsional):
+        shapes = np.asarray(family.shape).reshape(len(family.frequency_hz), -1)
+        omega = 2 * np.pi * np.asarray(family.frequency_hz)
+        expected = np.einsum("ki,ij,kj->k", shapes, damping, shapes) / (2 * omega)
+        assert np.all(expected > 1e-4)
+        np.testing.assert_allclose(family.damping_ratio, expected, rtol=1e-10)
+
+
 @pytest.mark.slow  # 41 s of compiling; the 3-D calibration and the batching engine's tests share its paths
 def test_a_3d_sweep_equals_single_calls_and_flags_a_failing_element():
     """`spatial_sweep` over three tensions and two segment counts (one program, padded to 24 segments)

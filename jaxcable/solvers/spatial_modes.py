@@ -62,11 +62,9 @@ class SpatialModes(eqx.Module):
     valid: jax.Array
 
 
-def out_of_plane_linearisation(cable: Cable, eq: Equilibrium, disc: Discretisation) -> Linearisation:
-    """The out-of-plane block at the planar equilibrium ``eq`` as a `modal.Linearisation` in the
-    coordinates (z [m], phi_x [rad], phi_y [rad]) of each segment: the mass diagonal ``(3 size,)`` and the
-    block-tridiagonal stiffness and damping, each from 9 Hessian-vector products of the 3-D energy and
-    dissipation (``.stiffness`` / ``.damping`` assemble the dense ``(3 size, 3 size)`` matrices)."""
+def _out_of_plane_coordinates(eq: Equilibrium):
+    """``(state, rates)``: the 3-D state at the planar equilibrium ``eq`` displaced by, and the 3-D rates
+    of, out-of-plane coordinates ``(size, 3)`` (z [m], phi_x [rad], phi_y [rad])."""
     position, theta, _ = embed_planar(eq.coordinates)
 
     def state(u):
@@ -75,12 +73,35 @@ def out_of_plane_linearisation(cable: Cable, eq: Equilibrium, disc: Discretisati
     def rates(u_dot):
         return jnp.zeros_like(position).at[:, 2].set(u_dot[:, 0]), jnp.zeros_like(theta), u_dot[:, 1:]
 
+    return state, rates
+
+
+def out_of_plane_linearisation(cable: Cable, eq: Equilibrium, disc: Discretisation) -> Linearisation:
+    """The out-of-plane block at the planar equilibrium ``eq`` as a `modal.Linearisation` in the
+    coordinates (z [m], phi_x [rad], phi_y [rad]) of each segment: the mass diagonal ``(3 size,)`` and the
+    block-tridiagonal stiffness and damping, each from 9 Hessian-vector products of the 3-D energy and
+    dissipation (``.stiffness`` / ``.damping`` assemble the dense ``(3 size, 3 size)`` matrices)."""
+    state, rates = _out_of_plane_coordinates(eq)
     zero = jnp.zeros((disc.size, 3))
     force = jax.grad(lambda u: spatial_energy(state(u), eq.stretch_m, cable, disc))
     damping_force = jax.grad(lambda v: spatial_dissipation(state(zero), rates(v), eq.stretch_m, cable, disc))
     return Linearisation(out_of_plane_mass(cable, disc).reshape(-1),
                          probe_block_tridiagonal(lambda v: jax.jvp(force, (zero,), (v,))[1], disc.size),
                          probe_block_tridiagonal(damping_force, disc.size))
+
+
+def _damping_form(cable: Cable, eq: Equilibrium, disc: Discretisation):
+    """``shapes (3 size, k) -> (k,)``: ``phi^T C phi`` of each column of the out-of-plane block, as twice
+    the 3-D dissipation at the rates ``phi`` (it is quadratic in them): forward mode through the joint
+    kinematics, without probing C (what the modal damping ratios need, at a third of the probes' cost
+    in a sweep; benchmarks/RESULTS.md)."""
+    state, rates = _out_of_plane_coordinates(eq)
+    rest = state(jnp.zeros((disc.size, 3)))
+
+    def form(shape):
+        return 2.0 * spatial_dissipation(rest, rates(shape.reshape(disc.size, 3)), eq.stretch_m, cable, disc)
+
+    return lambda shapes: jax.vmap(form, in_axes=1)(shapes)
 
 
 def _family(shape, mass, disc: Discretisation):
@@ -96,33 +117,31 @@ def _family(shape, mass, disc: Discretisation):
     return jnp.where(jnp.sum(shares) < 0.5, _INERT, kind)
 
 
-def _block_damping(lin: Linearisation):
-    """C times shapes ``(3 size, k)`` for the block-tridiagonal ``lin``."""
-    size = lin.mass.shape[0] // 3
-    return lambda x: block_matvec(lin.damping_blocks, x.reshape(size, 3, -1)).reshape(3 * size, -1)
-
-
-def _modal_data(mass, damping_times, omega2, shapes, converged, disc: Discretisation, node_share=None):
-    """Frequencies [Hz], first-order damping ratios and family codes of pairs ``omega^2 (k,)``, shapes
+def _modal_data(mass, omega2, shapes, converged, disc: Discretisation, node_share=None):
+    """Frequencies [Hz], shapes ``(k, size, 3)`` and family codes of pairs ``omega^2 (k,)``, shapes
     ``(N, k)`` (the segments' ``3 size`` coordinates first, then any support nodes'), with the segments'
-    mass ``(size, 3)`` and ``damping_times`` (C times shapes); a pair is usable where it converged,
-    omega^2 > 0 and, with support masses, less than half its kinetic energy ``node_share`` is the nodes'."""
+    mass ``(size, 3)``; a pair is usable where it converged, omega^2 > 0 and, with support masses, less
+    than half its kinetic energy ``node_share`` is the nodes'."""
     size = disc.size
     omega = jnp.sqrt(jnp.maximum(omega2, 0.0))
-    zeta = jnp.sum(shapes * damping_times(shapes), axis=0) / (2.0 * jnp.where(omega > 0, omega, 1.0))
     per_mode = shapes[:3 * size].T.reshape(-1, size, 3)
     kinds = jax.vmap(lambda s: _family(s, mass, disc))(jax.lax.stop_gradient(per_mode))
     usable = converged & (omega2 > 0)
     if node_share is not None:
         usable = usable & (node_share <= 0.5)
-    return omega / (2.0 * jnp.pi), zeta, kinds, per_mode, usable
+    return omega / (2.0 * jnp.pi), kinds, per_mode, usable
 
 
-def _pick(frequency, zeta, kinds, shapes, wanted, count):
+def _pick(frequency, kinds, per_mode, shapes, wanted, count, damping_form):
+    """The ``count`` lowest ``wanted`` pairs as `SpatialModes`, their damping ratios the first-order
+    projections ``phi^T C phi / (2 omega)`` of the mass-normalised shapes (``damping_form``: shapes
+    ``(N, k)`` -> ``phi^T C phi (k,)``), taken for the picked pairs only."""
     order = jnp.argsort(jnp.where(wanted, jax.lax.stop_gradient(frequency), jnp.inf))[:count]
     valid = wanted[order]
     nan = jnp.where(valid, 1.0, jnp.nan)
-    return SpatialModes(frequency[order] * nan, zeta[order] * nan, kinds[order], shapes[order], valid)
+    omega = 2.0 * jnp.pi * frequency[order]
+    zeta = damping_form(shapes[:, order]) / (2.0 * jnp.where(omega > 0, omega, 1.0))
+    return SpatialModes(frequency[order] * nan, zeta * nan, kinds[order], per_mode[order], valid)
 
 
 _RQI_STEPS = 12  # Rayleigh-quotient iterations at most (from the wave equation's shape: ~3 needed)
@@ -206,22 +225,24 @@ def out_of_plane_modes(cable: Cable, eq: Equilibrium, disc: Discretisation, coun
     if support_masses(cable):  # the nodes' z are coordinates: the dense system of `support_modes`
         node_lin = out_of_plane_node_linearisation(cable, eq, disc)
         omega2, shapes, node_share = dense_pairs(node_lin, 3 * disc.size)
-        data = _modal_data(mass, lambda x: node_lin.damping @ x, omega2, shapes, jnp.ones(omega2.shape, dtype=bool),
-                           disc, node_share)
+        data = _modal_data(mass, omega2, shapes, jnp.ones(omega2.shape, dtype=bool), disc, node_share)
+        damping_form = lambda x: jnp.sum(x * (node_lin.damping @ x), axis=0)  # noqa: E731
         dense = True
     else:
         lin = out_of_plane_linearisation(cable, eq, disc)
+        damping_form = _damping_form(cable, eq, disc)  # C's probes are then dead code, removed by XLA
         dense = method == "dense" or (method == "auto" and disc.size <= DENSE_MAX_SEGMENTS)
         if dense:
             omega2, shapes = undamped_modes(lin)
             converged = jnp.ones(omega2.shape, dtype=bool)
         else:
             omega2, shapes, converged = lowest_modes(lin, disc, count, sign_coordinate=0)
-        data = _modal_data(mass, _block_damping(lin), omega2, shapes, converged, disc)
-    frequency, zeta, kinds, per_mode, usable = data
-    transverse = _pick(frequency, zeta, kinds, per_mode, usable & (kinds <= ANTISYMMETRIC), count)
+        data = _modal_data(mass, omega2, shapes, converged, disc)
+    frequency, kinds, per_mode, usable = data
+    transverse = _pick(frequency, kinds, per_mode, shapes, usable & (kinds <= ANTISYMMETRIC), count, damping_form)
     if not dense and torsion_count > 0:  # the subspace holds the lowest pairs only: search each torsional one
         omega2, shapes, converged = jax.vmap(lambda k: _torsional_pair(lin, disc, k))(jnp.arange(1, torsion_count + 1))
-        frequency, zeta, kinds, per_mode, usable = _modal_data(mass, _block_damping(lin), omega2, shapes.T, converged,
-                                                               disc)
-    return transverse, _pick(frequency, zeta, kinds, per_mode, usable & (kinds == TORSIONAL), torsion_count)
+        shapes = shapes.T
+        frequency, kinds, per_mode, usable = _modal_data(mass, omega2, shapes, converged, disc)
+    return transverse, _pick(frequency, kinds, per_mode, shapes, usable & (kinds == TORSIONAL), torsion_count,
+                             damping_form)
