@@ -15,7 +15,9 @@ each is found on its own by Rayleigh-quotient iteration from the torsional wave 
 over the modes; a stranded cable's low GJ brings them among the transverse ones, which the iteration
 handles alike (tested against the dense spectrum).
 Damping ratios are the modal projections ``phi^T C phi / (2 omega phi^T M phi)`` (first order in the
-damping: exact for mass-proportional damping, and within ~zeta^2 otherwise).
+damping: exact for mass-proportional damping, and within ~zeta^2 otherwise), ``phi^T C phi`` taken as twice
+the 3-D dissipation at the rates ``phi`` of each mode reported, so C itself is assembled only where a
+caller asks for it (`out_of_plane_linearisation`).
 """
 
 from __future__ import annotations
@@ -93,8 +95,8 @@ def out_of_plane_linearisation(cable: Cable, eq: Equilibrium, disc: Discretisati
 def _damping_form(cable: Cable, eq: Equilibrium, disc: Discretisation):
     """``shapes (3 size, k) -> (k,)``: ``phi^T C phi`` of each column of the out-of-plane block, as twice
     the 3-D dissipation at the rates ``phi`` (it is quadratic in them): forward mode through the joint
-    kinematics, without probing C (what the modal damping ratios need, at a third of the probes' cost
-    in a sweep; benchmarks/RESULTS.md)."""
+    kinematics, without probing C: what the modal damping ratios need, for the picked modes only (12 of
+    them cost 0.10 s per 1,000 tensions at n = 30 against 0.22 s for C's 9 probes; benchmarks/RESULTS.md)."""
     state, rates = _out_of_plane_coordinates(eq)
     rest = state(jnp.zeros((disc.size, 3)))
 
