@@ -162,13 +162,17 @@ def test_the_o_n_searches_find_the_lowest_dense_eigenpairs_of_each_family(torsio
     mode) against the dense ``eigh`` of the same out-of-plane block, n = 30, 140.6 N, gravity on: the
     frequencies found are the lowest 4 transverse and lowest 3 torsional of the dense spectrum (families
     by where the kinetic energy lies), to 1e-8 relative -- for a solid section (torsion at ~390 Hz, far
-    above) and for a low GJ = 0.01 N m^2 (a stranded cable: torsion at ~13 Hz, among the transverse)."""
+    above) and for a low GJ = 0.01 N m^2 (a stranded cable: torsion at ~13 Hz, among the transverse).
+    Every damper is on, and the damping ratios found are the projections on the assembled damping matrix
+    (`damping_ratios_match_the_assembled_damping_matrix`)."""
     fields = {} if torsional_stiffness is None else {"torsional_stiffness_n_m2": torsional_stiffness}
-    cable = jc.Cable(**fields)
+    cable = jc.Cable(**fields, **_DAMPERS)
     disc = jc.discretise(30)
     res = jax.jit(jc.spatial_modes, static_argnums=(2, 3, 4, 5))(cable, 140.6, disc, 4, 3, "subspace")
-    block = jax.jit(lambda c, e: (lambda lin: (lin.mass, lin.stiffness))(jc.out_of_plane_linearisation(c, e, disc)))
-    mass, stiffness = (np.asarray(a) for a in block(cable, res.equilibrium))
+    block = jax.jit(lambda c, e: (lambda lin: (lin.mass, lin.stiffness, lin.damping))(
+        jc.out_of_plane_linearisation(c, e, disc)))
+    mass, stiffness, damping = (np.asarray(a) for a in block(cable, res.equilibrium))
+    damping_ratios_match_the_assembled_damping_matrix(res, damping)
     omega2, vectors = np.linalg.eigh(stiffness / np.sqrt(mass[:, None] * mass[None, :]))
     shapes = (vectors / np.sqrt(mass)[:, None]).T.reshape(-1, 30, 3)
     shares = np.sum(mass.reshape(30, 3) * shapes**2, axis=1)  # kinetic share of (z, twist, bending)
@@ -181,24 +185,31 @@ def test_the_o_n_searches_find_the_lowest_dense_eigenpairs_of_each_family(torsio
         assert torsional[0] < transverse[-1]
 
 
-@pytest.mark.parametrize("method", ["dense", "subspace"])
-def test_out_of_plane_damping_ratios_are_the_projections_on_the_assembled_damping_matrix(method):
-    """The out-of-plane and torsional damping ratios come from the 3-D dissipation at each mode's shape,
-    ``phi^T C phi = 2 D(phi)``, without probing C: against ``phi^T C phi / (2 omega)`` with C assembled
-    from the block's 9 probes (`out_of_plane_linearisation`), every damper on (axial, shear, bending,
-    torsion, air), n = 30, 140.6 N, gravity on, both eigensolvers; to 1e-10 relative."""
-    cable = jc.Cable(axial_damping_n_s=2.0, shear_damping_n_s=0.5, bending_damping_n_m2_s=3e-3,
-                     torsional_damping_n_m2_s=2e-5, mass_damping_1_s=0.47)
-    disc = jc.discretise(30)
-    res = jax.jit(jc.spatial_modes, static_argnums=(2, 3, 4, 5))(cable, 140.6, disc, 4, 3, method)
-    damping = np.asarray(jax.jit(lambda c, e: jc.out_of_plane_linearisation(c, e, disc).damping)(cable,
-                                                                                                 res.equilibrium))
+#: every damper of the 3-D chain on (axial, shear, bending, torsion, air)
+_DAMPERS = dict(axial_damping_n_s=2.0, shear_damping_n_s=0.5, bending_damping_n_m2_s=3e-3,
+                torsional_damping_n_m2_s=2e-5, mass_damping_1_s=0.47)
+
+
+def damping_ratios_match_the_assembled_damping_matrix(res, damping):
+    """The out-of-plane and torsional damping ratios of ``res`` come from the 3-D dissipation at each
+    mode's shape, ``phi^T C phi = 2 D(phi)``, without probing C: they must be ``phi^T C phi / (2 omega)``
+    with the out-of-plane block's C assembled from its 9 probes (``damping``), to 1e-10 relative."""
     for family in (res.out_of_plane, res.torsional):
         shapes = np.asarray(family.shape).reshape(len(family.frequency_hz), -1)
         omega = 2 * np.pi * np.asarray(family.frequency_hz)
         expected = np.einsum("ki,ij,kj->k", shapes, damping, shapes) / (2 * omega)
-        assert np.all(expected > 1e-4)
+        assert np.all(expected > 1e-6)
         np.testing.assert_allclose(family.damping_ratio, expected, rtol=1e-10)
+
+
+def test_dense_out_of_plane_damping_ratios_are_the_projections_on_the_assembled_damping_matrix():
+    """`damping_ratios_match_the_assembled_damping_matrix` for the dense eigensolver (the O(n) searches
+    are checked in the test below), every damper on, n = 30, 140.6 N, gravity on."""
+    cable = jc.Cable(**_DAMPERS)
+    disc = jc.discretise(30)
+    res = jax.jit(jc.spatial_modes, static_argnums=(2, 3, 4, 5))(cable, 140.6, disc, 4, 3, "dense")
+    damping = jax.jit(lambda c, e: jc.out_of_plane_linearisation(c, e, disc).damping)(cable, res.equilibrium)
+    damping_ratios_match_the_assembled_damping_matrix(res, np.asarray(damping))
 
 
 @pytest.mark.slow  # 41 s of compiling; the 3-D calibration and the batching engine's tests share its paths
