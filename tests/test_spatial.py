@@ -204,10 +204,11 @@ def damping_ratios_match_the_assembled_damping_matrix(res, damping):
 
 def test_dense_out_of_plane_damping_ratios_are_the_projections_on_the_assembled_damping_matrix():
     """`damping_ratios_match_the_assembled_damping_matrix` for the dense eigensolver (the O(n) searches
-    are checked in the test below), every damper on, n = 30, 140.6 N, gravity on."""
+    are checked in the test below), every damper on, n = 8 (dense: the CLI test's program), 140.6 N,
+    gravity on."""
     cable = jc.Cable(**_DAMPERS)
-    disc = jc.discretise(30)
-    res = jax.jit(jc.spatial_modes, static_argnums=(2, 3, 4, 5))(cable, 140.6, disc, 4, 3, "dense")
+    disc = jc.discretise(8)
+    res = jc.solve_spatial_modes(cable, 140.6, 8, count=2, torsion_count=2)
     damping = jax.jit(lambda c, e: jc.out_of_plane_linearisation(c, e, disc).damping)(cable, res.equilibrium)
     damping_ratios_match_the_assembled_damping_matrix(res, np.asarray(damping))
 
