@@ -83,10 +83,10 @@ def combine_loads(*loads: StaticLoad) -> StaticLoad:
                       jnp.concatenate([load.point_arclength_m for load in loads]))
 
 
-def check_static_load(load: StaticLoad, disc: Discretisation, cable: Cable | None = None) -> None:
-    """One-line ValueError (before tracing) for a load that does not fit the discretisation; given the
-    ``cable`` (and a concrete load), also for non-finite forces and for a point force off the cable (its
-    ``point_arclength_m`` outside [0, span], as `point_load` refuses; a hand-built `StaticLoad` too)."""
+def check_static_load(load: StaticLoad, disc: Discretisation, cable: Cable) -> None:
+    """One-line ValueError (before tracing) for a load that does not fit the discretisation, has
+    non-finite forces or puts a point force off the ``cable`` (its ``point_arclength_m`` outside
+    [0, span], as `point_load` refuses; a hand-built `StaticLoad` too)."""
     if not isinstance(load, StaticLoad):
         raise TypeError(f"load must be a jaxcable.StaticLoad, not {type(load).__name__}")
     shape = tuple(jnp.shape(load.segment_force_n_m))
@@ -95,8 +95,6 @@ def check_static_load(load: StaticLoad, disc: Discretisation, cable: Cable | Non
     if jnp.shape(load.point_force_n) != (jnp.shape(load.point_arclength_m)[0], 3):
         raise ValueError(f"point_force_n has shape {tuple(jnp.shape(load.point_force_n))}: it must be "
                          f"({jnp.shape(load.point_arclength_m)[0]}, 3), one row per point_arclength_m")
-    if cable is None:
-        return
     if not all(np.all(np.isfinite(np.asarray(x))) for x in (load.segment_force_n_m, load.point_force_n)):
         raise ValueError("load is invalid: its forces must be finite")
     for i, arclength in enumerate(np.asarray(load.point_arclength_m).tolist()):
