@@ -92,6 +92,43 @@ def test_generalised_alpha_damps_stiff_modes_by_rho_inf():
     assert _amplification_radius(rho_inf, 0.05) > 0.9999  # the modes of interest are not damped
 
 
+_DUFFING_CALLS = [0]
+
+
+def _duffing(t, y, args):
+    omega2, beta = args
+    q, v = y
+    jax.debug.callback(lambda: _DUFFING_CALLS.__setitem__(0, _DUFFING_CALLS[0] + 1))  # vector-field evaluations
+    return v, -omega2 * q - beta * q**3
+
+
+def test_newton_leaves_no_more_error_than_its_tolerance_on_a_hardening_oscillator():
+    """q'' + w^2 q + beta q^3 = 0 from q = 1 at rest, 1,000 steps over 1 s (5 Hz), beta = 3 and 10 w^2 (the
+    cubic force 3-10x the linear one at q = 1, so the Jacobian frozen at the start is 4-11x the one at
+    q = 0): the default Newton's velocities lie within ``steps * newton_rtol * max |v|`` of the same
+    scheme's with Newton converged to round-off -- each step may leave its tolerance, no more.  (With the
+    contraction rate carried over unmeasured, the rule stopped after one iteration at a stale rate: a 2.4 %
+    error at beta = 3 w^2.)  And it iterates at most half as often as the converged one."""
+    omega2, steps = (2 * np.pi * 5.0) ** 2, 1000
+    default = jc.GeneralisedAlpha(linear_solver=lx.LU())
+    converged = jc.GeneralisedAlpha(linear_solver=lx.LU(), newton_rtol=1e-14, newton_atol=1e-15, max_newton_steps=40)
+
+    def run(solver, beta):
+        _DUFFING_CALLS[0] = 0
+        sol = diffrax.diffeqsolve(
+            diffrax.ODETerm(_duffing), solver, 0.0, 1.0, 1.0 / steps, (jnp.array([1.0]), jnp.array([0.0])),
+            args=(omega2, beta * omega2), stepsize_controller=diffrax.ConstantStepSize(),
+            max_steps=steps + 1, saveat=diffrax.SaveAt(steps=True))
+        assert sol.result == diffrax.RESULTS.successful
+        return np.asarray(sol.ys[1][:steps, 0]), _DUFFING_CALLS[0]
+
+    for beta in (3.0, 10.0):
+        (v, calls), (reference, reference_calls) = run(default, beta), run(converged, beta)
+        bound = steps * default.newton_rtol * np.max(np.abs(reference))
+        assert np.max(np.abs(v - reference)) < bound, (beta, np.max(np.abs(v - reference)), bound)
+        assert calls < 0.5 * reference_calls, (beta, calls, reference_calls)
+
+
 def test_generalised_alpha_rejects_bad_rho():
     with pytest.raises(ValueError, match="rho_inf=1.5"):
         jc.GeneralisedAlpha(rho_inf=1.5)

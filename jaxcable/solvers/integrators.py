@@ -10,14 +10,20 @@ steps while modes with omega h << 1 see an algorithmic damping of order (omega h
 for the modes of interest alone.
 
 The implicit equations are solved by Newton's method with the Jacobian of the vector field frozen at the
-initial state (simplified Newton).  For ``y = (q, v)`` with ``q' = v`` the q-rows of the Newton system are
-eliminated exactly, leaving one matrix ``alpha_m I - c J_vv - (c^2 / alpha_m) J_vq`` for the end
-acceleration.  For the chain it is block tridiagonal, and `ChainSolver` (a lineax solver) probes it with 9
-Jacobian-vector products and factors it in O(n) once per solve; each Newton iteration is then one
-vector-field evaluation and one O(n) block solve.  Around a static equilibrium the frozen Jacobian is the
-exact tangent to first order in the amplitude, so the iteration contracts at a rate proportional to the
-amplitude (1-3 iterations at the amplitudes of a modal test); an iteration that fails to converge is
-reported in the solution's ``result``.  Why this loop and not diffrax's ``VeryChord``: see
+initial state (simplified Newton), started from the end acceleration extrapolated from the last three
+steps' (quadratic in time; linear on the second step, the start's on the first).  For ``y = (q, v)``
+with ``q' = v`` the q-rows of the Newton system are eliminated exactly, leaving one matrix
+``alpha_m I - c J_vv - (c^2 / alpha_m) J_vq`` for the end acceleration.  For the chain it is block
+tridiagonal, and `ChainSolver` (a lineax solver) probes it with 9 Jacobian-vector products and factors it
+in O(n) once per solve; each Newton iteration is then one vector-field evaluation and one O(n) block
+solve.  Around a static equilibrium the frozen Jacobian is the exact tangent to first order in the
+amplitude, and the extrapolated start leaves it only the step's departure from a quadratic to remove.
+The contraction rate that the stopping rule needs is measured whenever a step iterates twice and, when
+carried over unmeasured, inflated from step to step (Hairer & Wanner), so a stale small rate cannot stop a
+changing motion's iteration early.  On a 2 s, 1 N hammer record at n = 30 that keeps two iterations per
+step and makes the record's Newton error ~15x smaller than starting from the previous step's acceleration
+with the rate carried unchanged (benchmarks/RESULTS.md).  An iteration that fails to converge is reported
+in the solution's ``result``.  Why this loop and not diffrax's ``VeryChord``: see
 benchmarks/RESULTS.md (its state cannot be carried from step to step, and it always iterates twice).
 """
 
@@ -59,8 +65,10 @@ class GeneralisedAlpha(diffrax.AbstractSolver):
     Attributes:
         rho_inf: spectral radius at infinite frequency in [0, 1]; 1 is the (non-dissipative) trapezoidal
             rule, smaller values damp high-frequency modes harder.
-        newton_rtol, newton_atol: Newton stops once the largest velocity increment of an iteration is below
-            ``newton_rtol * max |v| + newton_atol`` [units of v].  The default atol, 1e-10, sits just
+        newton_rtol, newton_atol: Newton stops once the velocity error it estimates it leaves (the last
+            increment's largest entry times theta / (1 - theta), theta the contraction rate) is below
+            ``newton_rtol * max |v| + newton_atol`` [units of v], per step: the record's Newton error is
+            the sum over its steps.  The default atol, 1e-10, sits just
             above the round-off floor of the chain's velocity increments (forces of 1e7 N/m springs on
             coordinates of ~1 m carry ~1e-9 N of round-off).
         max_newton_steps: iterations per step before the step is reported as failed.
@@ -146,11 +154,24 @@ class GeneralisedAlpha(diffrax.AbstractSolver):
     def init(self, terms, t0, t1, y0, args):
         rate = terms.vf(t0, y0, args)
         factored = self.linear_solver.init(self.newton_operator(terms, t0, t1, y0, args), {})
-        return rate, factored, jnp.asarray(1.0, ravel_pytree(rate[1])[0].dtype)  # theta = 1: iterate twice at first
+        flat = ravel_pytree(rate[1])[0]
+        # theta = 1: iterate twice at first; no earlier accelerations yet (history length 0)
+        return rate, factored, jnp.asarray(1.0, flat.dtype), (flat, flat, jnp.asarray(0, jnp.int32))
+
+    @staticmethod
+    def predicted(flat_av0, history, made_jump) -> jax.Array:
+        """The start of the Newton iteration for the end acceleration: the quadratic through this step's
+        start ``flat_av0`` and the two before it (``history = (a_{n-1}, a_{n-2}, known)``, ``known`` of them
+        recorded), at the step's end, equal steps; linear with one earlier value, ``flat_av0`` with none or
+        after a jump of the vector field (``made_jump``), where the history says nothing."""
+        previous, before, known = history
+        known = jnp.where(made_jump, 0, known)
+        linear = 2.0 * flat_av0 - previous
+        quadratic = 3.0 * (flat_av0 - previous) + before
+        return jnp.where(known >= 2, quadratic, jnp.where(known == 1, linear, flat_av0))
 
     def step(self, terms, t0, t1, y0, args, solver_state, made_jump):
-        del made_jump
-        rate0, factored, theta0 = solver_state
+        rate0, factored, theta0, history = solver_state
         alpha_m, alpha_f, gamma = self.coefficients
         h = t1 - t0
         t_alpha = t0 + alpha_f * h
@@ -167,9 +188,9 @@ class GeneralisedAlpha(diffrax.AbstractSolver):
             return flat_av0 + alpha_m * (flat_av1 - flat_av0) - force
 
         # Hairer & Wanner's stopping rule for simplified Newton: with the contraction rate theta (the ratio
-        # of successive increments, or the last step's when only one increment exists), the remaining
+        # of successive increments, or the carried-over rate when only one increment exists), the remaining
         # error after an increment d is about theta / (1 - theta) d; stop once that is below tolerance.
-        # At small amplitudes theta ~ 1e-3 and one vector-field evaluation per step suffices.
+        # Where the start is good and theta small, one vector-field evaluation per step suffices.
         def tolerance(flat_av1):
             v1 = ravel_pytree(states(flat_av1)[0][1])[0]
             return self.newton_rtol * jnp.max(jnp.abs(v1)) + self.newton_atol
@@ -189,7 +210,11 @@ class GeneralisedAlpha(diffrax.AbstractSolver):
             done = (it >= 1) & (remaining(change, theta) <= tolerance(flat_av1))
             return (it < self.max_newton_steps) & ~done
 
-        init = (flat_av0, jnp.asarray(jnp.inf, flat_av0.dtype), theta0, 0)
+        # The contraction rate is measured only in steps that iterate twice; carried over without a new
+        # measurement it grows as theta^0.8 per step (Hairer & Wanner's RADAU5), so that a stale small
+        # rate cannot keep stopping the iteration after one increment while the motion changes.
+        theta_start = jnp.maximum(theta0, jnp.finfo(flat_av0.dtype).eps) ** 0.8
+        init = (self.predicted(flat_av0, history, made_jump), jnp.asarray(jnp.inf, flat_av0.dtype), theta_start, 0)
         flat_av1, change, theta, _ = jax.lax.while_loop(cond, body, init)
         y1, rate1, _ = states(flat_av1)
         ok = (remaining(change, theta) <= tolerance(flat_av1)) & jnp.all(jnp.isfinite(flat_av1))
@@ -197,8 +222,9 @@ class GeneralisedAlpha(diffrax.AbstractSolver):
         k0 = tree(lambda a: h * a, rate0)
         k1 = tree(lambda a: h * a, rate1)
         dense_info = dict(y0=y0, y1=y1, k0=k0, k1=k1)
-        # a fresh contraction estimate next step: never below 1e-6 (a lucky ratio must not stop Newton early)
-        return y1, None, dense_info, (rate1, factored, jnp.clip(theta, 1e-6, 1.0)), result
+        known = jnp.where(made_jump, 0, jnp.minimum(history[2] + 1, 2))  # a_n is from before a jump at t_n
+        state = (rate1, factored, jnp.minimum(theta, 1.0), (flat_av0, history[0], known))
+        return y1, None, dense_info, state, result
 
     def func(self, terms, t0, y0, args):
         return terms.vf(t0, y0, args)
