@@ -444,7 +444,11 @@ def test_the_cli_simulates_support_masses(tmp_path, cli):
 @pytest.mark.slow  # four response programs (batched and single, linearised and nonlinear): ~80 s
 def test_a_response_sweep_over_support_masses_equals_single_linearised_responses():
     """`response_sweep(linear=True)` over two tensions on mass-spring supports: each element equals its
-    own `time_response` within 1e-9 of the peak; so does the nonlinear sweep (generalised-alpha)."""
+    own `time_response` within 1e-9 of the peak; the nonlinear sweep (generalised-alpha) within
+    ``newton_rtol`` (1e-7) of it: the batched and the single program round differently, which can tip a
+    step's Newton iteration over its stopping threshold (one iteration or two) and move the record by up to
+    the Newton tolerance (measured: 1e-8 with the suite's compile options, 6e-11 with XLA's defaults, and
+    2e-11 at newton_rtol = 1e-10)."""
     cable = jc.Cable(left_support_y_stiffness_n_m=2e4, right_support_y_stiffness_n_m=2e4, left_support_mass_kg=1.5,
                      right_support_mass_kg=0.7)
     ham, rig = jc.hammer(cable, 8, segment=3), jc.Rig(duration_s=0.2)
@@ -457,4 +461,5 @@ def test_a_response_sweep_over_support_masses_equals_single_linearised_responses
     assert np.all(np.asarray(swept.ok))
     for i, tension in enumerate((250.0, 300.0)):
         one = np.asarray(jc.time_response(cable, tension, ham, 8, rig).displacement_m)
-        assert np.max(np.abs(np.asarray(swept.displacement_m[i]) - one)) < 1e-9 * np.max(np.abs(one))
+        newton = jc.GeneralisedAlpha().newton_rtol
+        assert np.max(np.abs(np.asarray(swept.displacement_m[i]) - one)) < newton * np.max(np.abs(one))
