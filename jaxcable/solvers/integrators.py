@@ -68,9 +68,9 @@ class GeneralisedAlpha(diffrax.AbstractSolver):
         newton_rtol, newton_atol: Newton stops once the velocity error it estimates it leaves (the last
             increment's largest entry times theta / (1 - theta), theta the contraction rate) is below
             ``newton_rtol * max |v| + newton_atol`` [units of v], per step: the record's Newton error is
-            the sum over its steps.  The default atol, 1e-10, sits just
-            above the round-off floor of the chain's velocity increments (forces of 1e7 N/m springs on
-            coordinates of ~1 m carry ~1e-9 N of round-off).
+            the sum over its steps.  The default atol, 1e-10, sits just above the round-off floor of the
+            chain's velocity increments (forces of 1e7 N/m springs on coordinates of ~1 m carry ~1e-9 N
+            of round-off).
         max_newton_steps: iterations per step before the step is reported as failed.
         linear_solver: the lineax solver of the Newton systems, factored once per solve: `ChainSolver`
             (O(n); needs ``v`` of shape ``(size, b)``, the chain's coordinates, or ``((size, b), nodes)``
