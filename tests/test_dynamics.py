@@ -129,6 +129,21 @@ def test_newton_leaves_no_more_error_than_its_tolerance_on_a_hardening_oscillato
         assert calls < 0.5 * reference_calls, (beta, calls, reference_calls)
 
 
+def test_the_newton_start_extrapolates_the_last_accelerations():
+    """The start of each step's Newton iteration: exact for accelerations quadratic in time (equal steps)
+    with two earlier values known, linear with one, the step's own start with none or after a jump."""
+    quadratic = lambda n: 2.0 - 0.5 * n + 0.25 * n**2  # noqa: E731  a at steps n = 0, 1, 2, 3
+    linear = lambda n: 1.0 + 3.0 * n  # noqa: E731
+    start = jc.GeneralisedAlpha.predicted
+    a = lambda f, n: jnp.array([f(n), -f(n)])  # noqa: E731
+    np.testing.assert_allclose(start(a(quadratic, 2), (a(quadratic, 1), a(quadratic, 0), 2), False), a(quadratic, 3),
+                               rtol=1e-15)
+    np.testing.assert_allclose(start(a(linear, 1), (a(linear, 0), a(linear, 0), 1), False), a(linear, 2), rtol=1e-15)
+    for known, jump in ((0, False), (2, True)):
+        np.testing.assert_array_equal(start(a(quadratic, 2), (a(quadratic, 1), a(quadratic, 0), known), jump),
+                                      a(quadratic, 2))
+
+
 def test_generalised_alpha_rejects_bad_rho():
     with pytest.raises(ValueError, match="rho_inf=1.5"):
         jc.GeneralisedAlpha(rho_inf=1.5)
