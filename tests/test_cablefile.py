@@ -65,6 +65,7 @@ def test_bad_cable_files_are_one_line_naming_the_key(tmp_path, text, message):
         read_cable_file(tmp_path / "missing.toml")
 
 
+@pytest.mark.slow  # the Table 3 prediction at n = 30 (~20 s of compiling on a 2-core machine)
 def test_the_paper_cable_is_the_calibration_it_records():
     """The shipped `paper` cable predicts Table 3 as its provenance says (sweeps/make_paper_cable.py):
     the same count of the 15 fitted modes within 3 % in frequency and within x1.5 in damping."""

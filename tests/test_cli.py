@@ -45,6 +45,7 @@ def test_modes_json_schema_and_values(capsys, tmp_path):
     assert plot.stat().st_size > 10_000
 
 
+@pytest.mark.slow  # a 3-D program (~35 s of compiling on a 2-core machine)
 def test_modes_3d_json_reports_every_family_as_the_api_computes_it(cli):
     """``modes --model 3d``: each result holds the in-plane modes as the planar model gives them, and the
     out-of-plane and torsional families with their kinds, equal to `solve_spatial_modes` (the program the
@@ -215,7 +216,8 @@ def test_version_is_the_installed_distribution(cli):
     assert code == 0 and out.strip() == f"jaxcable {version('jaxcable')}"
 
 
-@pytest.mark.parametrize("segments, duration", [pytest.param(8, "0.1", marks=pytest.mark.slow), (30, "0.5")])
+@pytest.mark.slow  # a record program each (~25 s of compiling on a 2-core machine)
+@pytest.mark.parametrize("segments, duration", [(8, "0.1"), (30, "0.5")])
 def test_the_default_hammer_sits_at_the_papers_arclength_for_every_n(segments, duration, cli):
     code, out, err = cli("simulate", "--tension", "300", "--segments", segments, "--duration", duration, "--linear",
                          "--json")

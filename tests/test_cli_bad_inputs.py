@@ -165,6 +165,7 @@ def test_a_byte_order_mark_is_accepted(tmp_path):
     assert data.tension_n.tolist() == [350.0] and data.measured_hz.tolist() == [5.3]
 
 
+@pytest.mark.slow  # its own program (~25 s of compiling on a 2-core machine); test_modal checks one per mode
 def test_overdamped_modes_are_reported_per_mode_with_exit_1(cli):
     """`modes --mass-damping 1e6` (zeta = alpha / 2 omega ~ 1e4): every mode asked for comes back, marked
     overdamped with its reason, counted, warned about, and the exit code is 1 (it used to be 0 with

@@ -95,7 +95,8 @@ def _result(cli, args):
 @pytest.mark.parametrize(
     "prefix, cases",
     # simulate and the modal test compile one record program per case (~45 s each): slow tier
-    [pytest.param(MODES, MODES_CASES, id="modes"),
+    # and modes one program per case too (~95 s together on a 2-core machine)
+    [pytest.param(MODES, MODES_CASES, id="modes", marks=pytest.mark.slow),
      pytest.param(SIMULATE + ["--linear"], SIMULATE_CASES, id="simulate", marks=pytest.mark.slow),
      pytest.param(MODALTEST + ["--linear"], MODALTEST_CASES, id="modaltest", marks=pytest.mark.slow),
      pytest.param(SIMULATE, METHOD_CASES, id="simulate-method", marks=pytest.mark.slow)],
@@ -120,7 +121,7 @@ def test_modaltest_method_options_change_the_result(cli):
 
 
 @pytest.mark.parametrize("prefix", [pytest.param(MODES, id="modes"),
-                                    pytest.param(SIMULATE + ["--linear"], id="simulate"),
+                                    pytest.param(SIMULATE + ["--linear"], id="simulate", marks=pytest.mark.slow),
                                     pytest.param(MODALTEST + ["--linear"], id="modaltest", marks=pytest.mark.slow)])
 def test_output_options_take_effect(cli, prefix, tmp_path):
     code, text, _ = cli(*prefix)

@@ -45,7 +45,7 @@ def _oscillator(t, y, args):
     return v, -omega2 * q - 2.0 * zeta * jnp.sqrt(omega2) * v
 
 
-@pytest.mark.parametrize("rho_inf", [0.8, 1.0])
+@pytest.mark.parametrize("rho_inf", [pytest.param(0.8, marks=pytest.mark.slow), 1.0])  # three programs each
 def test_generalised_alpha_is_second_order_on_an_oscillator(rho_inf):
     """q'' + 2 zeta w q' + w^2 q = 0 against its closed form: the largest error over 1.05 s (an end time
     that is no zero of the phase error's sine) falls 4x per halving of the step."""
@@ -275,6 +275,7 @@ def test_undamped_energy_is_conserved(damped):
     assert drift < 5e-6, drift  # measured 1.1e-6
 
 
+@pytest.mark.slow  # its own record program (rho_inf = 0.8); the damping ratios' default-tier checks are test_modal's
 def test_decay_rates_match_the_damping_ratios(damped):
     """Free decay from the shape of each of the two lowest modes: the log of its Hilbert envelope falls
     with the slope zeta * omega of the damped eigenvalue, within 5 %."""
@@ -295,17 +296,24 @@ def test_decay_rates_match_the_damping_ratios(damped):
 
 @pytest.fixture(scope="module")
 def hammer_responses():
-    """Hammer at segment 7, 2 s: small (0.1 N) nonlinear at 4 and 8 substeps, its linearised response,
-    and a large (10 N) one, nonlinear and linearised."""
+    """Hammer at segment 7, 2 s: small (0.1 N) nonlinear at 4 substeps, its linearised response, and a large
+    (10 N) one, nonlinear and linearised (two record programs)."""
     small = jc.hammer(DAMPED, N, segment=7, peak_n=0.1)
     large = jc.hammer(DAMPED, N, segment=7, peak_n=10.0)
     out = {}
     for name, ham in (("small", small), ("large", large)):
         out[name] = jc.time_response(DAMPED, TENSION, ham, N)
         out[name + "_linear"] = jc.time_response(DAMPED, TENSION, ham, N, linear=True)
-    out["small_fine"] = jc.time_response(DAMPED, TENSION, small, N, substeps=8)
-    out["small_exponential"] = jc.time_response(DAMPED, TENSION, small, N, solver=jc.ExponentialRK2(), substeps=1)
     return out
+
+
+@pytest.fixture(scope="module")
+def refined_responses():
+    """The small hit of `hammer_responses` at 8 substeps, and with the exponential integrator at one step
+    per sample: two more record programs (~60 s of compiling on a 2-core machine), for the slow tier."""
+    small = jc.hammer(DAMPED, N, segment=7, peak_n=0.1)
+    return {"small_fine": jc.time_response(DAMPED, TENSION, small, N, substeps=8),
+            "small_exponential": jc.time_response(DAMPED, TENSION, small, N, solver=jc.ExponentialRK2(), substeps=1)}
 
 
 def test_nonlinear_matches_linearised_at_small_amplitude(hammer_responses):
@@ -323,26 +331,29 @@ def test_nonlinear_matches_linearised_at_small_amplitude(hammer_responses):
     assert rms_error(big.displacement_m, big_lin.displacement_m) > 20 * small_diff
 
 
-def test_response_is_step_size_independent(hammer_responses):
+@pytest.mark.slow  # the 8-substep record: its own program
+def test_response_is_step_size_independent(hammer_responses, refined_responses):
     """4 substeps per sample (the default) within 0.5 % RMS of 8."""
-    assert rms_error(hammer_responses["small"].displacement_m, hammer_responses["small_fine"].displacement_m) < 0.005
+    assert rms_error(hammer_responses["small"].displacement_m, refined_responses["small_fine"].displacement_m) < 0.005
 
 
 @pytest.mark.slow
-def test_the_chain_response_converges_at_second_order(hammer_responses):
+def test_the_chain_response_converges_at_second_order(hammer_responses, refined_responses):
     """Substeps 2 -> 4 -> 8 on the chain: the displacement's error falls 2.5-6x per halving (second order;
     the oscillator test above shows the order in closed form, this one on the full nonlinear chain)."""
     coarse = jc.time_response(DAMPED, TENSION, jc.hammer(DAMPED, N, segment=7, peak_n=0.1), N, substeps=2)
-    mid, fine = hammer_responses["small"].displacement_m, hammer_responses["small_fine"].displacement_m
+    mid, fine = hammer_responses["small"].displacement_m, refined_responses["small_fine"].displacement_m
     d1, d2 = rms_error(coarse.displacement_m, fine), rms_error(mid, fine)
     assert 2.5 < d1 / d2 < 6.0, (d1, d2)
 
 
-def test_exponential_integrator_matches_generalised_alpha(hammer_responses):
+@pytest.mark.slow  # two record programs of their own; the exponential integrator's default-tier checks are the
+# closed forms above (exact on a stiff linear oscillator, second order, composed propagators)
+def test_exponential_integrator_matches_generalised_alpha(hammer_responses, refined_responses):
     """The exponential integrator at one step per sample (48 over the pulse) against generalised-alpha at
     8 substeps: displacement and velocity within 0.3 % RMS (both are within 0.1 % of a Tsit5 rtol 1e-11
     reference; benchmarks/RESULTS.md), and within 1 % of the linearised response."""
-    exp, ga = hammer_responses["small_exponential"], hammer_responses["small_fine"]
+    exp, ga = refined_responses["small_exponential"], refined_responses["small_fine"]
     assert bool(exp.ok)
     for channel in ("displacement_m", "velocity_m_s"):
         assert rms_error(getattr(exp, channel), getattr(ga, channel)) < 0.003, channel
@@ -365,6 +376,7 @@ def test_spectral_peaks_are_the_eigenfrequencies(hammer_responses, damped):
         assert abs(peak / f_k - 1) < 0.005, (k, peak, f_k)
 
 
+@pytest.mark.slow  # two programs of its own (~40 s of compiling on a 2-core machine)
 def test_release_starts_from_the_loaded_equilibrium():
     """Experiment B: the response starts at rest at the weighted equilibrium; for a light weight the static
     deflection is the linear one K^-1 f (within 1 %) and the load cell reads more than the target."""
@@ -438,7 +450,9 @@ def _loss(damping, target, linear):
     return jnp.mean((response.acceleration_m_s2 - target) ** 2)
 
 
-@pytest.mark.parametrize("linear", [True, pytest.param(False, marks=pytest.mark.slow)], ids=["linear", "nonlinear"])
+@pytest.mark.slow  # a gradient program through a record (~40 s of compiling); the default tier's gradient checks
+# are through the modes (test_modal, test_statics, test_calibrate)
+@pytest.mark.parametrize("linear", [True, False], ids=["linear", "nonlinear"])
 def test_response_loss_gradients_match_finite_differences(linear):
     """d(loss)/d(bending damping, mass damping) of a 0.3 s response loss: reverse mode through the
     linearised response against central differences with step sqrt(eps) times the value (rtol 1e-6), and

@@ -25,7 +25,8 @@ def _strung(cable, spec, disc):
     return jc.fixed_span_equilibrium(cable, spec, disc)
 
 
-@pytest.mark.parametrize("target", jc.FIXED_SPAN_TARGETS)
+@pytest.mark.parametrize("target", [t if t == "tension_n" else pytest.param(t, marks=pytest.mark.slow)  # ~12 s each
+                                    for t in jc.FIXED_SPAN_TARGETS])
 def test_a_fixed_span_is_the_moved_end_state_that_it_describes(moved, target):
     """Supports where the moved end put them (3.6 m + stretch), and the moved-end state's load-cell tension,
     H or sag as the target: the solved unstretched length is the cable's 3.6 m to 1e-12 relative, the
@@ -81,6 +82,7 @@ def test_without_gravity_the_length_is_the_span_shortened_by_the_strain():
         assert bool(eq.converged) and abs(float(strung.span_m) / expected - 1) < 1e-13, (distance, tension)
 
 
+@pytest.mark.slow  # a forward-mode program (~20 s); the implicit-function gradients of the moved end are test_statics'
 def test_gradients_through_the_fixed_span_match_finite_differences():
     """d(unstretched length, first frequency) / d(support distance, target sag) through the implicit function
     theorem (forward mode) against central differences with relative steps 1e-3: 2e-5 relative (the
@@ -123,6 +125,7 @@ def test_unreachable_targets_are_refused_before_computing(cable, spec, message, 
         jc.solve_fixed_span(cable, spec, N, 4)
 
 
+@pytest.mark.slow  # 3-D fixed-span programs through the CLI (~50 s of compiling on a 2-core machine)
 def test_modes_command_strings_a_fixed_span(cli):
     """``jaxcable modes --support-distance D --sag S --json``: the result states the target and the solved
     unstretched length, and its frequencies and sag are the library's `solve_fixed_span` at the same

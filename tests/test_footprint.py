@@ -10,6 +10,9 @@ from jaxcable.analyses import experiment, solve
 from jaxcable.analyses.footprint import modes_bytes, response_bytes
 from jaxcable.io.experiment_report import excitation_from
 
+# Every case compiles a program of its own only to read XLA's accounting (~15 s each on a 2-core machine).
+pytestmark = pytest.mark.slow
+
 
 def _xla_bytes(fn, *args):
     compiled = eqx.filter_jit(fn).lower(*args).compile()
@@ -23,9 +26,7 @@ def test_the_modes_estimate_bounds_the_compiled_program(segments):
     assert measured <= modes_bytes(segments, 3) <= 3 * measured
 
 
-@pytest.mark.parametrize(("linear", "model"), [(True, "planar"), pytest.param(False, "planar", marks=pytest.mark.slow),
-                                               pytest.param(True, "3d", marks=pytest.mark.slow),
-                                               pytest.param(False, "3d", marks=pytest.mark.slow)],
+@pytest.mark.parametrize(("linear", "model"), [(True, "planar"), (False, "planar"), (True, "3d"), (False, "3d")],
                          ids=["linear", "nonlinear", "linear-3d", "nonlinear-3d"])
 def test_the_response_estimate_bounds_the_compiled_program(linear, model):
     cable = jc.Cable(mass_damping_1_s=0.47)

@@ -31,6 +31,7 @@ def _swung_at(cable, wind, stretch_m, disc, count):
             out_of_plane.frequency_hz)
 
 
+@pytest.mark.slow  # the loaded program (~90 s of compiling on a 2-core machine); test_wind loads it via the CLI
 def test_a_uniform_lateral_load_is_the_exact_swung_cable():
     """3 N/m across the whole span of the nominal cable tensioned to 200 N (then loaded, supports fixed):
     Newton on the full 3-D chain (4 load steps) lands on the wind module's swung state at the same end
@@ -54,6 +55,7 @@ def test_a_uniform_lateral_load_is_the_exact_swung_cable():
     assert np.all(share[:, 1] + share[:, 2] + share[:, 4] > 0.999), share  # no twist, no axial motion
 
 
+@pytest.mark.slow  # the loaded program (~100 s of compiling on a 2-core machine)
 def test_without_a_load_the_modes_split_into_the_plane_and_out_of_it():
     """A zero load (the same program): the equilibrium stays planar (|z|, |phi| below 1e-12), and the
     coupled modes are the in-plane and out-of-plane modes of `solve_spatial_modes` within 1e-9, none with

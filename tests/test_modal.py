@@ -40,7 +40,7 @@ def test_beam_string_without_gravity():
     assert list(np.asarray(res.modes.kind)) == [SYMMETRIC, ANTISYMMETRIC, SYMMETRIC]
 
 
-@pytest.mark.parametrize("segments, tol", [(60, 0.015), (120, 0.01)])
+@pytest.mark.parametrize("segments, tol", [(60, 0.015), pytest.param(120, 0.01, marks=pytest.mark.slow)])
 def test_sagged_cable_against_irvine(segments, tol):
     cable = Cable(bending_stiffness_n_m2=1e-6)
     mu, w, ea = float(cable.mass_per_length_kg_m), float(cable.weight_per_length_n_m), float(cable.axial_stiffness_n)
@@ -70,7 +70,7 @@ def _damped_cable(scale):
 
 def test_refined_poles_equal_dense_state_space_eigenvalues():
     cable, disc = _damped_cable(10.0), discretise(20)
-    res = solve_modes(cable, 230.8, 20, count=8)
+    res = solve_modes(cable, 230.8, 20, count=4)  # the program of the damping tests below
     dense_poles = eqx.filter_jit(lambda c, eq: state_space_eigenvalues(linearise(c, eq, disc)))
     dense = np.asarray(dense_poles(cable, res.equilibrium))
     for lam in np.asarray(res.modes.eigenvalue):
@@ -88,6 +88,7 @@ def _first_order_damping(cable, eq, disc, index):
     return jnp.einsum("ik,ij,jk->k", phi, lin.damping, phi) / (2 * jnp.sqrt(omega2[index]))
 
 
+@pytest.mark.slow  # two programs of its own (~20 s); test_refined_poles checks damped poles
 def test_damped_tends_to_undamped_and_light_damping_matches_first_order():
     disc = discretise(20)
     errors = []
@@ -144,14 +145,15 @@ def test_frequency_gradients_match_beam_string_derivatives():
 def test_changing_values_does_not_retrace():
     """`solve_modes` with other tensions and material values reuses its program: nothing is traced or
     lowered again (counted by JAX's own monitoring events, through the public entry point)."""
-    assert bool(solve_modes(Cable(), 150.0, 10, count=4).equilibrium.converged)  # compiles
+    assert bool(solve_modes(Cable(), 150.0, 20, count=4).equilibrium.converged)  # compiles (or reuses)
     before = programs_lowered()
     for tension, ea, ei in ((100.0, 5e6, 0.5), (200.0, 4e6, 0.3), (350.0, 1e6, 0.9)):
-        out = solve_modes(Cable(axial_stiffness_n=ea, bending_stiffness_n_m2=ei), tension, 10, count=4)
+        out = solve_modes(Cable(axial_stiffness_n=ea, bending_stiffness_n_m2=ei), tension, 20, count=4)
         assert bool(out.equilibrium.converged)
     assert programs_lowered() == before
 
 
+@pytest.mark.slow  # clears every cache (~25 s); test_changing_values_does_not_retrace guards retracing
 def test_public_entry_point_compiles_once_per_segment_count():
     jax.clear_caches()  # this worker may have compiled the program in an earlier module
     before = programs_lowered()
@@ -163,6 +165,7 @@ def test_public_entry_point_compiles_once_per_segment_count():
     assert programs_lowered() == before
 
 
+@pytest.mark.slow  # two programs at n = 120 (~35 s of compiling on a 2-core machine)
 def test_clamped_ends_raise_frequencies_as_tensioned_beam_asymptotics():
     # Tensioned beam, eps = sqrt(EI / (T L^2)) small: clamped / pinned - 1 = 2 eps + 4 eps^2 + O(eps^3)
     cable = Cable(gravity_m_s2=0.0)

@@ -60,6 +60,7 @@ std = 30.0
 """
 
 
+@pytest.mark.slow  # ~60 s of compiling on a 2-core machine
 def test_a_tension_distribution_through_the_beam_string_formula(tmp_path):
     """Gravity off, only the tension uncertain: every sample's frequencies are the beam-string formula's
     at its tension (the model's discretisation error at n = 40: < 2e-4), so the summary's quantiles are the
@@ -105,6 +106,7 @@ def test_a_tension_distribution_through_the_beam_string_formula(tmp_path):
     assert json.loads((out / "mc.json").read_text())["summary"]["ok"] == 48
 
 
+@pytest.mark.slow  # the study's sample program (~40 s of compiling on a 2-core machine)
 def test_an_interrupted_study_resumes_with_the_same_bits_and_another_study_is_refused(tmp_path):
     study = _study(tmp_path, TAUT)
     whole, resumed = tmp_path / "whole", tmp_path / "resumed"

@@ -101,6 +101,7 @@ def test_3d_mode_figures(figures, tmp_path):
         _check(figure, r"cable 'x'")
 
 
+@pytest.mark.slow  # three record programs (~50 s of compiling on a 2-core machine)
 def test_experiment_figures(figures, tmp_path, cli):
     base = ["--tension", "300", "--segments", "8", "--linear", "--quiet"]  # the programs of test_cli_options
     assert cli("simulate", *base, "--duration", "0.1", "--plot", tmp_path / "hit.png")[0] == 0

@@ -156,6 +156,7 @@ def test_out_of_plane_and_torsional_frequency_gradients_match_finite_differences
         assert abs(jacobian[mode, i] - fd) <= 1e-5 * abs(fd) + noise, (mode, i, jacobian[mode, i], fd)
 
 
+@pytest.mark.slow  # the dense 3-D reference and the searches (~45 s of compiling on a 2-core machine)
 @pytest.mark.parametrize("torsional_stiffness", [None, 0.01], ids=["solid", "stranded"])
 def test_the_o_n_searches_find_the_lowest_dense_eigenpairs_of_each_family(torsional_stiffness):
     """The O(n) searches (subspace iteration for the transverse modes, one shifted search per torsional
@@ -202,6 +203,7 @@ def damping_ratios_match_the_assembled_damping_matrix(res, damping):
         np.testing.assert_allclose(family.damping_ratio, expected, rtol=1e-10)
 
 
+@pytest.mark.slow  # a dense 3-D program (~25 s of compiling on a 2-core machine)
 def test_dense_out_of_plane_damping_ratios_are_the_projections_on_the_assembled_damping_matrix():
     """`damping_ratios_match_the_assembled_damping_matrix` for the dense eigensolver (the O(n) searches
     are checked in the test below), every damper on, n = 8 (dense: the CLI test's program), 140.6 N,

@@ -116,7 +116,8 @@ def test_an_oblique_hit_matches_the_linearised_3d_response_at_small_amplitude(hi
         assert rms_error(nonlinear.displacement_m[:, c], linear.displacement_m[:, c]) < 0.01, c
 
 
-@pytest.mark.parametrize("masses", [pytest.param(False, marks=pytest.mark.slow), True])
+@pytest.mark.slow  # two 3-D propagator programs (~80 s of compiling on a 2-core machine)
+@pytest.mark.parametrize("masses", [False, True])
 def test_the_split_propagator_is_the_whole_one_at_a_planar_state(masses):
     """About a planar rest state the 3-D chain's in-plane and out-of-plane families decouple, so the
     exponential integrator's propagator built per family (`Chain.decoupled_groups`, two matrix

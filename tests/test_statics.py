@@ -90,6 +90,7 @@ def equilibrium_jacobians():
     return jacobian, jax.jacrev(outputs)(x0), fd, np.asarray(value)
 
 
+@pytest.mark.slow  # a forward-mode program (~25 s of compiling on a 2-core machine); test_modal checks gradients
 @pytest.mark.parametrize("column, field", list(enumerate(GRADIENT_FIELDS)))
 def test_equilibrium_gradients_match_finite_differences(equilibrium_jacobians, column, field):
     forward, reverse, fd, value = equilibrium_jacobians

@@ -58,6 +58,7 @@ _spatial_gradients = eqx.filter_jit(lambda state, nodes, stretch, cable, disc: (
     jax.grad(spatial_node_energy, argnums=1)(state, nodes, stretch, cable, disc)))
 
 
+@pytest.mark.slow  # its gradient programs (~50 s of compiling on a 2-core machine)
 def test_the_condensed_node_is_where_a_massive_node_balances():
     """At the (condensed) equilibrium with support masses, `node_energy` at the condensed nodes equals the
     potential energy to 1e-12 relative and its gradient in the segments and the nodes is the equilibrium's
@@ -113,6 +114,7 @@ def test_two_heavy_support_masses_on_axial_springs_are_the_two_dof_system():
     assert np.all(np.min(np.abs(reported[:, None] / node_modes[None, :] - 1), axis=0) > 1e-3)
 
 
+@pytest.mark.slow  # a 3-D program at n = 40 (~50 s); the planar 2-DOF limit stays in the default tier
 def test_a_string_between_mass_spring_supports_follows_the_continuum_equation():
     """Gravity off, EI ~ 0, n = 40: at each end a 0.2 kg support mass on vertical and lateral springs
     k = 2 T / L.  In-plane and out-of-plane modes follow the string's frequency equation with the ends'
@@ -252,6 +254,7 @@ def _hit(cable, peak_n, solver, samples=301):
     return response, states, eq
 
 
+@pytest.mark.slow  # ~35 s; the default tier runs the nonlinear response on masses undamped
 def test_the_nonlinear_response_on_support_masses_is_the_linearised_one_at_small_amplitude():
     """A 0.01 N hammer on the 3 and 2 kg mass-spring supports, 0.3 s: the nonlinear response (exponential
     integrator; the nodes' translations are coordinates) agrees with the exact linearised one (every mode
@@ -274,6 +277,7 @@ def test_the_nonlinear_response_on_support_masses_is_the_linearised_one_at_small
     assert np.ptp(np.asarray(nodes)[:, 0, 1]) > 1e-9  # the left node moves vertically
 
 
+@pytest.mark.slow  # the nonlinear record on support nodes (~40 s of compiling on a 2-core machine)
 def test_the_nonlinear_response_on_undamped_support_masses_conserves_energy_and_newtons_law():
     """The same supports, every damper at 0, a 1 N hit, the non-dissipative generalised-alpha (rho_inf = 1):
     after the pulse the mechanical energy (the nodes' kinetic energy included) stays within 2e-5 of the
@@ -399,6 +403,7 @@ def test_bad_support_masses_are_refused_before_computing(make, message, no_compu
         make()
 
 
+@pytest.mark.slow  # a 3-D program at n = 40 (~55 s of compiling on a 2-core machine)
 def test_the_cli_reads_support_masses_from_a_cable_file(tmp_path, cli):
     """A cable file with a support mass: ``modes --json`` gives the library's frequencies (``simulate``
     with it: the slow tier's next test)."""

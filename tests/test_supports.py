@@ -11,7 +11,8 @@ import jaxcable as jc
 from jaxcable.analyses.theory import elastic_string_frequencies_hz
 from jaxcable.physics.supports import SUPPORT_DAMPING_FIELDS, SUPPORT_STIFFNESS_FIELDS
 
-N = 40  # every test here: one elastic-support program (all 24 fields given) and one rigid one at this n
+N = 40  # every test here: one elastic-support program (all 24 fields given) at this n; the comparison
+# with the rigid model compiles that one too
 
 
 def supported(**fields):
@@ -27,23 +28,34 @@ def modes(cable, tension_n):
     return jc.solve_spatial_modes(cable, tension_n, N, count=3, torsion_count=1)
 
 
+@pytest.mark.slow  # the 3-D elastic-support program (80-110 s of compiling on a 2-core machine, shared by this module)
 def test_very_stiff_supports_reproduce_rigid_ones():
     """Every support spring at 1e12 N/m or N m/rad (both ends): every family's frequencies and damping
-    ratios within 1e-6 of the rigid supports' (the springs' compliance against the wall joints')."""
-    cable = jc.Cable(axial_stiffness_n=4.4e5, mass_damping_1_s=0.4, bending_damping_n_m2_s=3e-3)
-    stiff = supported(axial_stiffness_n=4.4e5, mass_damping_1_s=0.4, bending_damping_n_m2_s=3e-3,
-                      **{name: 1e12 for name in SUPPORT_STIFFNESS_FIELDS})
-    rigid, held = modes(cable, 200.0), modes(stiff, 200.0)
-    # inf is rigid too: the elastic program with every support rigid is the rigid model
-    np.testing.assert_allclose(np.asarray(modes(supported(axial_stiffness_n=4.4e5, mass_damping_1_s=0.4,
-                                                          bending_damping_n_m2_s=3e-3), 200.0).in_plane.frequency_hz),
-                               np.asarray(rigid.in_plane.frequency_hz), rtol=1e-12)
+    ratios within 1e-6 of the rigid supports' (the springs' compliance against the wall joints').  Rigid
+    here is the same program with every support at inf (the next test: that is the rigid model)."""
+    values = dict(axial_stiffness_n=4.4e5, mass_damping_1_s=0.4, bending_damping_n_m2_s=3e-3)
+    rigid = modes(supported(**values), 200.0)
+    held = modes(supported(**values, **{name: 1e12 for name in SUPPORT_STIFFNESS_FIELDS}), 200.0)
     for family in ("in_plane", "out_of_plane", "torsional"):
         a, b = getattr(rigid, family), getattr(held, family)
         np.testing.assert_allclose(np.asarray(b.frequency_hz), np.asarray(a.frequency_hz), rtol=1e-6, err_msg=family)
         np.testing.assert_allclose(np.asarray(b.damping_ratio), np.asarray(a.damping_ratio), rtol=1e-5, err_msg=family)
 
 
+@pytest.mark.slow  # and the rigid model's own program (~70 s more)
+def test_supports_at_inf_are_the_rigid_model():
+    """The elastic-support program with every support spring at inf gives the rigid model's modes (its
+    own program, no support fields set): every family's frequencies and damping ratios to 1e-12."""
+    values = dict(axial_stiffness_n=4.4e5, mass_damping_1_s=0.4, bending_damping_n_m2_s=3e-3)
+    elastic, rigid = modes(supported(**values), 200.0), modes(jc.Cable(**values), 200.0)
+    for family in ("in_plane", "out_of_plane", "torsional"):
+        a, b = getattr(rigid, family), getattr(elastic, family)
+        np.testing.assert_allclose(np.asarray(b.frequency_hz), np.asarray(a.frequency_hz), rtol=1e-12, err_msg=family)
+        np.testing.assert_allclose(np.asarray(b.damping_ratio), np.asarray(a.damping_ratio), rtol=1e-12,
+                                   err_msg=family)
+
+
+@pytest.mark.slow  # the 3-D elastic-support program (80-110 s of compiling on a 2-core machine, shared by this module)
 def test_soft_axial_supports_lower_the_sag_raise_as_a_series_spring():
     """Irvine's lambda^2 holds the chord's axial compliance L / EA; an axial support spring k at each end
     adds 1 / k twice.  A cable between two such springs has the first in-plane symmetric frequency of a
@@ -51,13 +63,14 @@ def test_soft_axial_supports_lower_the_sag_raise_as_a_series_spring():
     the wall joints along the sagged cable), while the rigid cable with the original EA lies 10 % higher."""
     ea, k, span = 4.4e5, 2e5, 3.6
     soft = supported(axial_stiffness_n=ea, left_support_x_stiffness_n_m=k, right_support_x_stiffness_n_m=k)
-    series = jc.Cable(axial_stiffness_n=1.0 / (1.0 / ea + 2.0 / (k * span)))
+    series = supported(axial_stiffness_n=1.0 / (1.0 / ea + 2.0 / (k * span)))  # rigid supports (at inf)
     f = {name: float(modes(c, 140.0).in_plane.frequency_hz[0])
-         for name, c in (("soft", soft), ("series", series), ("rigid", jc.Cable(axial_stiffness_n=ea)))}
+         for name, c in (("soft", soft), ("series", series), ("rigid", supported(axial_stiffness_n=ea)))}
     assert f["soft"] == pytest.approx(f["series"], rel=1e-3)
     assert f["rigid"] > 1.08 * f["soft"]
 
 
+@pytest.mark.slow  # the 3-D elastic-support program (80-110 s of compiling on a 2-core machine, shared by this module)
 def test_a_spring_supported_string_follows_the_continuum_frequency_equation():
     """Gravity off, EI ~ 0, n = 40: vertical and lateral end springs of k = 2 H / L make the string's ends
     move (the lowest mode drops by a third).  In-plane and out-of-plane modes both follow the string-on-

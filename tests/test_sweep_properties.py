@@ -10,6 +10,7 @@ runs a long profile."""
 import os
 
 import numpy as np
+import pytest
 from hypothesis import HealthCheck, event, given, settings, strategies as st
 
 from jaxcable import Cable, batch_trace_count, sweep
@@ -44,6 +45,7 @@ def _run(configurations):
     return sweep(Cable(**fields), ratio * lowest, counts, COUNT, size=SIZE, chunk_size=BATCH)
 
 
+@pytest.mark.slow  # ~55 s of compiling on a 2-core machine; test_sweeps checks a batch against single calls
 @settings(max_examples=EXAMPLES, deadline=None, database=None, derandomize=True,
           suppress_health_check=[HealthCheck.too_slow])
 @given(st.lists(CONFIGURATION, min_size=BATCH, max_size=BATCH))

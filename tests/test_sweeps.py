@@ -93,6 +93,7 @@ def test_bad_configurations_fail_before_tracing(kwargs, message):
         sweep(Cable(), kwargs.pop("tension_n"), **{"segment_count": 10, **kwargs})
 
 
+@pytest.mark.slow  # its own sweep program (~30 s of compiling on a 2-core machine)
 def test_tracking_keeps_mode_identity_through_the_sag_crossover():
     tension = np.linspace(120.0, 400.0, 41)
     result = sweep(Cable(), tension, 24, 4)

@@ -94,6 +94,7 @@ def test_bad_winds_are_refused(wind, cable, message):
         jc.check_wind(cable, wind)
 
 
+@pytest.mark.slow  # a 3-D program (~30 s of compiling on a 2-core machine)
 def test_modes_command_swings_the_cable_in_the_wind(cli):
     """``modes --model 3d --wind Q --json``: the blowout angle, the vertical and lateral parts of the
     swung sag, and the frequencies of `solve_spatial_modes` on the swung cable (the same program); a
