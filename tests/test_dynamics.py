@@ -451,7 +451,7 @@ def _loss(damping, target, linear):
 
 
 @pytest.mark.slow  # a gradient program through a record (~40 s of compiling); the default tier's gradient checks
-# are through the modes (test_modal, test_statics, test_calibrate)
+# are through the modes (test_modal)
 @pytest.mark.parametrize("linear", [True, False], ids=["linear", "nonlinear"])
 def test_response_loss_gradients_match_finite_differences(linear):
     """d(loss)/d(bending damping, mass damping) of a 0.3 s response loss: reverse mode through the

@@ -53,7 +53,7 @@ def test_the_modes_of_the_fixed_span_are_those_of_the_same_moved_end_state(moved
     assert float(res.unstretched_length_m) == pytest.approx(3.6, rel=1e-12)
 
 
-@pytest.mark.slow  # two 3-D programs (~30 s); the default tier runs the 3-D fixed span through the CLI test
+@pytest.mark.slow  # two 3-D programs (~30 s)
 def test_the_3d_modes_of_the_fixed_span_are_those_of_the_same_moved_end_state():
     """``model="3d"``: the in-plane, out-of-plane and torsional frequencies and damping ratios of the fixed
     span at the moved-end state's support distance and sag equal `solve_spatial_modes` at its tension to
@@ -82,7 +82,7 @@ def test_without_gravity_the_length_is_the_span_shortened_by_the_strain():
         assert bool(eq.converged) and abs(float(strung.span_m) / expected - 1) < 1e-13, (distance, tension)
 
 
-@pytest.mark.slow  # a forward-mode program (~20 s); the implicit-function gradients of the moved end are test_statics'
+@pytest.mark.slow  # a forward-mode program (~20 s); test_modal's frequency gradients go through the moved end
 def test_gradients_through_the_fixed_span_match_finite_differences():
     """d(unstretched length, first frequency) / d(support distance, target sag) through the implicit function
     theorem (forward mode) against central differences with relative steps 1e-3: 2e-5 relative (the

@@ -82,7 +82,7 @@ def _beam_string_deflection(force, tension, bending, span, a):
     return force / tension * (a * b / span - math.sinh(k * a) * math.sinh(k * b) / (k * math.sinh(k * span)))
 
 
-@pytest.mark.slow  # its own program (n = 40, one point force): ~60 s; the default tier checks the wind case
+@pytest.mark.slow  # its own program (n = 40, one point force): ~60 s
 def test_a_lateral_point_force_deflects_a_taut_cable_as_a_beam_string():
     """Gravity off, 350 N, EI = 20 N m^2 (a stiff conductor: the bending length sqrt(EI / T) = 0.24 m spans
     several of the 40 segments), a 0.5 N lateral force at midspan (a joint): the deflection under the force

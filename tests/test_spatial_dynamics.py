@@ -125,8 +125,8 @@ def test_the_split_propagator_is_the_whole_one_at_a_planar_state(masses):
     and every entry the split drops below 1e-12 of it (measured: 9e-15, and the dropped entries are
     exactly 0, the forces' cross-family derivatives vanishing identically there).  With support masses
     (elastic x, y, z supports, node masses) the node translations join their families (node x, y
-    in-plane, z out-of-plane).  n = 8.  The massless case (slow tier) is the same check without the
-    nodes; the default tier runs the case with them, which holds the segments' families too."""
+    in-plane, z out-of-plane).  n = 8.  The massless case is the same check without the nodes; the
+    case with them holds the segments' families too."""
     n = 8
     springs = dict(left_support_x_stiffness_n_m=2e5, left_support_y_stiffness_n_m=5e4,
                    left_support_z_stiffness_n_m=4e4, right_support_z_stiffness_n_m=6e4,

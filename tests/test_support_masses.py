@@ -254,7 +254,7 @@ def _hit(cable, peak_n, solver, samples=301):
     return response, states, eq
 
 
-@pytest.mark.slow  # ~35 s; the default tier runs the nonlinear response on masses undamped
+@pytest.mark.slow  # ~35 s of compiling on a 2-core machine
 def test_the_nonlinear_response_on_support_masses_is_the_linearised_one_at_small_amplitude():
     """A 0.01 N hammer on the 3 and 2 kg mass-spring supports, 0.3 s: the nonlinear response (exponential
     integrator; the nodes' translations are coordinates) agrees with the exact linearised one (every mode

@@ -46,7 +46,7 @@ def _full_3d(cable, wind, coordinates, stretch_m, disc):
     return jax.grad(energy)(flat), jax.hessian(energy)(flat), jax.hessian(kinetic)(jnp.zeros_like(flat))
 
 
-@pytest.mark.slow  # the full 3-D Hessian program (~30 s with its modes); the CLI test runs in the default tier
+@pytest.mark.slow  # the full 3-D Hessian program (~30 s with its modes)
 def test_the_swung_cable_is_the_3d_equilibrium_and_its_modes_under_the_wind():
     """The paper cable (undamped) at 200 N under 3 N/m of wind: the swung planar equilibrium at
     g_eff = sqrt(g^2 + (q / mu)^2), turned by psi = atan(q / mu g) = 49 degrees, is stationary in the 3-D energy
