@@ -24,6 +24,8 @@ from jaxcable.analyses.measurements import ModalData, load_modal_data, table3
 TRUE = {"axial_stiffness_n": 6e5, "tension_scale": 1.02, "mass_damping_1_s": 0.4, "bending_damping_n_m2_s": 2e-3}
 FREE = tuple(TRUE)
 N = 12
+#: The fits share one calibration program (~110 s of compiling on a 2-core machine): slow tier.
+calibration_program = pytest.mark.slow
 
 
 def test_matching_is_order_preserving_skips_missing_modes_and_ignores_invalid_ones():
@@ -75,7 +77,7 @@ def recovered():
                      starts=2, weights=(1.0, 0.05))
 
 
-@pytest.mark.slow  # the calibration program (~110 s of compiling on a 2-core machine, shared by this module's fits)
+@calibration_program
 def test_synthetic_parameters_are_recovered_within_their_standard_errors(recovered):
     truth = np.array([TRUE[name] for name in recovered.free])
     z_scores = np.abs(recovered.values - truth) / recovered.standard_errors
@@ -85,14 +87,14 @@ def test_synthetic_parameters_are_recovered_within_their_standard_errors(recover
     assert recovered.warnings == ()
 
 
-@pytest.mark.slow  # the calibration program (~110 s of compiling on a 2-core machine, shared by this module's fits)
+@calibration_program
 def test_noise_free_synthetic_data_are_fitted_exactly():
     cal = calibrate(Cable(), synthetic(), FREE, segment_count=N, robust=False, starts=1, weights=(1.0, 0.05))
     np.testing.assert_allclose(cal.values, [TRUE[n] for n in cal.free], rtol=2e-3)
     assert cal.loss < 1e-8
 
 
-@pytest.mark.slow  # the calibration program (~110 s of compiling on a 2-core machine, shared by this module's fits)
+@calibration_program
 def test_holdout_is_predicted_not_fitted():
     data = synthetic(noise_f=0.002, noise_z=0.05)
     cal = calibrate(Cable(), data, FREE, holdout_tensions=[300.0], segment_count=N, robust=False, starts=1)
@@ -104,7 +106,7 @@ def test_holdout_is_predicted_not_fitted():
         calibrate(Cable(), data, FREE, holdout_tensions=[555.0], segment_count=N)
 
 
-@pytest.mark.slow  # the calibration program (~110 s of compiling on a 2-core machine, shared by this module's fits)
+@calibration_program
 def test_a_damping_holdout_fits_the_frequencies_and_only_predicts_the_damping():
     """The 300 N set's damping ratios corrupted 10x and held out of the damping residuals
     (``damping_holdout_tensions``): the fit equals the one on data where those damping ratios are blank (and
@@ -153,7 +155,7 @@ def test_bad_data_files_name_the_key(tmp_path, text, message):
         load_modal_data(path)
 
 
-@pytest.mark.slow  # the calibration program (~110 s of compiling on a 2-core machine, shared by this module's fits)
+@calibration_program
 def test_calibrate_command_json(tmp_path, cli):
     data = synthetic(noise_f=0.002, noise_z=0.05)
     path = tmp_path / "modes.json"

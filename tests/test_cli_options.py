@@ -92,14 +92,13 @@ def _result(cli, args):
     return result
 
 
+@pytest.mark.slow  # one program per case: a record each for simulate and the modal test (~45 s), ~95 s for modes
 @pytest.mark.parametrize(
     "prefix, cases",
-    # simulate and the modal test compile one record program per case (~45 s each): slow tier
-    # and modes one program per case too (~95 s together on a 2-core machine)
-    [pytest.param(MODES, MODES_CASES, id="modes", marks=pytest.mark.slow),
-     pytest.param(SIMULATE + ["--linear"], SIMULATE_CASES, id="simulate", marks=pytest.mark.slow),
-     pytest.param(MODALTEST + ["--linear"], MODALTEST_CASES, id="modaltest", marks=pytest.mark.slow),
-     pytest.param(SIMULATE, METHOD_CASES, id="simulate-method", marks=pytest.mark.slow)],
+    [pytest.param(MODES, MODES_CASES, id="modes"),
+     pytest.param(SIMULATE + ["--linear"], SIMULATE_CASES, id="simulate"),
+     pytest.param(MODALTEST + ["--linear"], MODALTEST_CASES, id="modaltest"),
+     pytest.param(SIMULATE, METHOD_CASES, id="simulate-method")],
 )
 def test_every_option_changes_the_result(cli, prefix, cases):
     results = {}

@@ -14,6 +14,10 @@ def _synthetic_frf(poles, residues, freq):
     return FRF(freq, h, np.ones(h.shape), 0.0, 1e-3)
 
 
+#: The 3-D modal test's record program (~45 s of compiling on a 2-core machine), shared by two tests: slow tier.
+modal_test_3d = pytest.mark.slow
+
+
 def test_lscf_recovers_known_poles():
     """FRFs that are exact sums of three continuous-time modes (two outputs): the stabilisation diagram's
     columns are those modes, frequencies to 1e-4 and damping ratios to 1 % (the z-domain model is not
@@ -81,7 +85,7 @@ def _spectral_peak(signal, sample_interval_s, f_k):
     return freq[near][np.argmax(spectrum[near])]
 
 
-@pytest.mark.slow  # the 3-D modal test's record program (~45 s of compiling on a 2-core machine)
+@modal_test_3d
 def test_a_3d_modal_test_identifies_both_families_from_an_oblique_hit(hammer_test):
     """The 3-D chain hit at 45 degrees between vertical and horizontal (linearised, 4 s at 350 N), read by
     vertical and horizontal channels at both sensors:
@@ -123,7 +127,7 @@ def test_a_3d_modal_test_identifies_both_families_from_an_oblique_hit(hammer_tes
             assert abs(found.damping_ratio[j] / float(model.damping_ratio[i]) - 1) < 0.10
 
 
-@pytest.mark.slow  # the 3-D modal test's record program (~45 s of compiling on a 2-core machine)
+@modal_test_3d
 def test_modaltest_3d_command_reports_both_families(capsys, tmp_path):
     """``jaxcable modaltest --model 3d --hammer-direction oblique --linear --json`` (the configuration of
     the test above, so it reuses its compiled program): the JSON names the model, the channels each family

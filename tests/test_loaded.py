@@ -31,7 +31,7 @@ def _swung_at(cable, wind, stretch_m, disc, count):
             out_of_plane.frequency_hz)
 
 
-@pytest.mark.slow  # the loaded program (~90 s of compiling on a 2-core machine); test_wind loads it via the CLI
+@pytest.mark.slow  # the loaded program (~90 s of compiling on a 2-core machine)
 def test_a_uniform_lateral_load_is_the_exact_swung_cable():
     """3 N/m across the whole span of the nominal cable tensioned to 200 N (then loaded, supports fixed):
     Newton on the full 3-D chain (4 load steps) lands on the wind module's swung state at the same end

@@ -70,7 +70,7 @@ def _damped_cable(scale):
 
 def test_refined_poles_equal_dense_state_space_eigenvalues():
     cable, disc = _damped_cable(10.0), discretise(20)
-    res = solve_modes(cable, 230.8, 20, count=4)  # the program of the damping tests below
+    res = solve_modes(cable, 230.8, 20, count=8)
     dense_poles = eqx.filter_jit(lambda c, eq: state_space_eigenvalues(linearise(c, eq, disc)))
     dense = np.asarray(dense_poles(cable, res.equilibrium))
     for lam in np.asarray(res.modes.eigenvalue):

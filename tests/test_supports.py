@@ -11,8 +11,11 @@ import jaxcable as jc
 from jaxcable.analyses.theory import elastic_string_frequencies_hz
 from jaxcable.physics.supports import SUPPORT_DAMPING_FIELDS, SUPPORT_STIFFNESS_FIELDS
 
-N = 40  # every test here: one elastic-support program (all 24 fields given) at this n; the comparison
-# with the rigid model compiles that one too
+N = 40  # every test here: one elastic-support program (all 24 fields given) at this n
+#: That program costs 80-110 s of compiling on a 2-core machine: the tests sharing it are in the slow tier.
+elastic_program = pytest.mark.slow
+#: The cable of the comparisons with rigid supports.
+VALUES = dict(axial_stiffness_n=4.4e5, mass_damping_1_s=0.4, bending_damping_n_m2_s=3e-3)
 
 
 def supported(**fields):
@@ -28,26 +31,24 @@ def modes(cable, tension_n):
     return jc.solve_spatial_modes(cable, tension_n, N, count=3, torsion_count=1)
 
 
-@pytest.mark.slow  # the 3-D elastic-support program (80-110 s of compiling on a 2-core machine, shared by this module)
+@elastic_program
 def test_very_stiff_supports_reproduce_rigid_ones():
     """Every support spring at 1e12 N/m or N m/rad (both ends): every family's frequencies and damping
     ratios within 1e-6 of the rigid supports' (the springs' compliance against the wall joints').  Rigid
     here is the same program with every support at inf (the next test: that is the rigid model)."""
-    values = dict(axial_stiffness_n=4.4e5, mass_damping_1_s=0.4, bending_damping_n_m2_s=3e-3)
-    rigid = modes(supported(**values), 200.0)
-    held = modes(supported(**values, **{name: 1e12 for name in SUPPORT_STIFFNESS_FIELDS}), 200.0)
+    rigid = modes(supported(**VALUES), 200.0)
+    held = modes(supported(**VALUES, **{name: 1e12 for name in SUPPORT_STIFFNESS_FIELDS}), 200.0)
     for family in ("in_plane", "out_of_plane", "torsional"):
         a, b = getattr(rigid, family), getattr(held, family)
         np.testing.assert_allclose(np.asarray(b.frequency_hz), np.asarray(a.frequency_hz), rtol=1e-6, err_msg=family)
         np.testing.assert_allclose(np.asarray(b.damping_ratio), np.asarray(a.damping_ratio), rtol=1e-5, err_msg=family)
 
 
-@pytest.mark.slow  # and the rigid model's own program (~70 s more)
+@pytest.mark.slow  # that program and the rigid model's own (~70 s more)
 def test_supports_at_inf_are_the_rigid_model():
     """The elastic-support program with every support spring at inf gives the rigid model's modes (its
     own program, no support fields set): every family's frequencies and damping ratios to 1e-12."""
-    values = dict(axial_stiffness_n=4.4e5, mass_damping_1_s=0.4, bending_damping_n_m2_s=3e-3)
-    elastic, rigid = modes(supported(**values), 200.0), modes(jc.Cable(**values), 200.0)
+    elastic, rigid = modes(supported(**VALUES), 200.0), modes(jc.Cable(**VALUES), 200.0)
     for family in ("in_plane", "out_of_plane", "torsional"):
         a, b = getattr(rigid, family), getattr(elastic, family)
         np.testing.assert_allclose(np.asarray(b.frequency_hz), np.asarray(a.frequency_hz), rtol=1e-12, err_msg=family)
@@ -55,7 +56,7 @@ def test_supports_at_inf_are_the_rigid_model():
                                    err_msg=family)
 
 
-@pytest.mark.slow  # the 3-D elastic-support program (80-110 s of compiling on a 2-core machine, shared by this module)
+@elastic_program
 def test_soft_axial_supports_lower_the_sag_raise_as_a_series_spring():
     """Irvine's lambda^2 holds the chord's axial compliance L / EA; an axial support spring k at each end
     adds 1 / k twice.  A cable between two such springs has the first in-plane symmetric frequency of a
@@ -70,7 +71,7 @@ def test_soft_axial_supports_lower_the_sag_raise_as_a_series_spring():
     assert f["rigid"] > 1.08 * f["soft"]
 
 
-@pytest.mark.slow  # the 3-D elastic-support program (80-110 s of compiling on a 2-core machine, shared by this module)
+@elastic_program
 def test_a_spring_supported_string_follows_the_continuum_frequency_equation():
     """Gravity off, EI ~ 0, n = 40: vertical and lateral end springs of k = 2 H / L make the string's ends
     move (the lowest mode drops by a third).  In-plane and out-of-plane modes both follow the string-on-
