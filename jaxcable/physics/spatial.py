@@ -53,46 +53,84 @@ __all__ = ["spatial_energy", "spatial_dissipation", "spatial_node_energy", "spat
 #: Below this squared sine of half the relative angle, the rotation vector uses its series (smooth at 0).
 _SMALL = 1e-12
 
-
-def _multiply(a, b):
-    """Quaternion product ``a (x) b`` of ``(..., 4)`` arrays (w, x, y, z)."""
-    aw, ax, ay, az = jnp.moveaxis(a, -1, 0)
-    bw, bx, by, bz = jnp.moveaxis(b, -1, 0)
-    return jnp.stack([aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
-                      aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw], axis=-1)
+# The kinematics are written on components: a quaternion is a tuple ``(w, x, y, z)`` of equal-shaped
+# arrays, a vector a tuple ``(x, y, z)``, and the chain's coordinates are stacked as rows ``(6, size)``
+# (x, y, z, theta, phi_x, phi_y).  Every product is written out on whole rows, so that neither the
+# deflections nor their derivatives slice a component out of a packed array: on XLA:CPU the transpose of
+# each such slice is a padded array of its own, one kernel each (benchmarks/RESULTS.md, 2026-12-20).
 
 
-def _conjugate(a):
-    return a * jnp.array([1.0, -1.0, -1.0, -1.0])
+def _unstack(stacked):
+    """The rows of ``stacked (k, ...)`` as a tuple, by `jnp.split`: its transpose is one concatenation,
+    where indexing each row transposes to a padded array per row."""
+    return tuple(jnp.squeeze(row, 0) for row in jnp.split(stacked, stacked.shape[0]))
 
 
-def _rotate(a, v):
-    """``R(a) v`` for unit quaternions ``a (..., 4)`` and vectors ``v (..., 3)``."""
-    pure = jnp.concatenate([jnp.zeros(v.shape[:-1] + (1,)), v], axis=-1)
-    return _multiply(_multiply(a, pure), _conjugate(a))[..., 1:]
+def _orientation(theta, phi_x, phi_y):
+    """``Q_z(theta) (x) normalise(1, phi_x / 2, phi_y / 2, 0)`` as components ``(w, x, y, z)``."""
+    c, s = jnp.cos(0.5 * theta), jnp.sin(0.5 * theta)
+    a, b = 0.5 * phi_x, 0.5 * phi_y
+    inverse_norm = jax.lax.rsqrt(1.0 + a * a + b * b)
+    return c * inverse_norm, (c * a - s * b) * inverse_norm, (c * b + s * a) * inverse_norm, s * inverse_norm
+
+
+def _axis(w, x, y, z):
+    """``R(Q) e_x``: the segment's axis in the inertial frame, components ``(x, y, z)``."""
+    return w * w + x * x - y * y - z * z, 2.0 * (x * y + w * z), 2.0 * (x * z - w * y)
+
+
+def _cross(u, v):
+    return u[1] * v[2] - u[2] * v[1], u[2] * v[0] - u[0] * v[2], u[0] * v[1] - u[1] * v[0]
+
+
+def _rotate(quaternion, v):
+    """``R(Q) v`` for a unit quaternion ``Q = (w, u)``: ``v + w t + u x t`` with ``t = 2 u x v``."""
+    w, u = quaternion[0], tuple(quaternion[1:])
+    t = tuple(2.0 * c for c in _cross(u, v))
+    return tuple(vi + w * ti + ci for vi, ti, ci in zip(v, t, _cross(u, t), strict=True))
+
+
+def _conjugate(quaternion):
+    return quaternion[0], -quaternion[1], -quaternion[2], -quaternion[3]
+
+
+def _relative(left, right):
+    """``conj(left) (x) right``: the rotation from the frame ``left`` to ``right``, in ``left``."""
+    aw, ax, ay, az = _conjugate(left)
+    bw, bx, by, bz = right
+    return (aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw)
+
+
+def _log(w, x, y, z):
+    """The rotation vector ``2 atan2(|v|, w) v / |v|`` of a unit quaternion's components, through its
+    series near the identity so that it is smooth (and twice differentiable) there."""
+    s2 = x * x + y * y + z * z
+    small = s2 < _SMALL
+    safe = jnp.where(small, 1.0, s2)
+    inverse_sine = jax.lax.rsqrt(safe)
+    exact = jnp.arctan2(safe * inverse_sine, w) * inverse_sine
+    inverse_w = 1.0 / w
+    t = s2 * inverse_w * inverse_w
+    series = (1.0 - t / 3.0 + t * t / 5.0) * inverse_w
+    factor = 2.0 * jnp.where(small, series, exact)
+    return factor * x, factor * y, factor * z
+
+
+def _matrix(quaternion):
+    """``R(Q) (3, 3)``: the axes of the frame of a unit quaternion ``(4,)`` as columns."""
+    return jnp.stack([jnp.stack(_rotate(tuple(quaternion), tuple(e))) for e in jnp.eye(3)], axis=1)
 
 
 def orientations(theta, phi):
-    """Unit quaternions ``(size, 4)`` of in-plane angles ``theta (size,)`` [rad] and body rotations
-    ``phi (size, 2)`` = (twist, out-of-plane bending) [rad]."""
-    half = 0.5 * theta
-    zero = jnp.zeros_like(theta)
-    in_plane = jnp.stack([jnp.cos(half), zero, zero, jnp.sin(half)], axis=-1)
-    body = jnp.stack([jnp.ones_like(theta), 0.5 * phi[:, 0], 0.5 * phi[:, 1], zero], axis=-1)
-    body = body / jnp.linalg.norm(body, axis=-1, keepdims=True)
-    return _multiply(in_plane, body)
+    """Unit quaternions ``(size, 4)`` (w, x, y, z) of in-plane angles ``theta (size,)`` [rad] and body
+    rotations ``phi (size, 2)`` = (twist, out-of-plane bending) [rad]."""
+    return jnp.stack(_orientation(theta, phi[:, 0], phi[:, 1]), axis=-1)
 
 
 def rotation_vector(a):
-    """The rotation vector ``(..., 3)`` [rad] of unit quaternions ``a (..., 4)``: ``2 atan2(|v|, w) v / |v|``,
-    through its series near the identity so that it is smooth (and twice differentiable) there."""
-    w, v = a[..., 0], a[..., 1:]
-    s2 = jnp.sum(v * v, axis=-1)
-    small = s2 < _SMALL
-    safe = jnp.where(small, 1.0, s2)
-    exact = jnp.arctan2(jnp.sqrt(safe), w) / jnp.sqrt(safe)
-    series = (1.0 - s2 / (3.0 * w**2) + s2**2 / (5.0 * w**4)) / w
-    return 2.0 * jnp.where(small, series, exact)[..., None] * v
+    """The rotation vector ``(..., 3)`` [rad] of unit quaternions ``a (..., 4)`` (see `_log`)."""
+    return jnp.stack(_log(*jnp.moveaxis(a, -1, 0)), axis=-1)
 
 
 def embed_planar(q):
@@ -100,6 +138,65 @@ def embed_planar(q):
     ``q (size, 3)``: z = 0, no twist, no out-of-plane rotation."""
     size = q.shape[0]
     return jnp.concatenate([q[:, :2], jnp.zeros((size, 1))], axis=1), q[:, 2], jnp.zeros((size, 2))
+
+
+def _rows(state):
+    """``(6, size)``: the rows x, y, z, theta, phi_x, phi_y of a 3-D state."""
+    position, theta, phi = state
+    return jnp.concatenate([position.T, theta[None], phi.T], axis=0)
+
+
+def _state(rows):
+    """The 3-D state of ``rows (6, size)`` (the inverse of `_rows`)."""
+    position, theta, phi = jnp.split(rows, [3, 4])
+    return position.T, jnp.squeeze(theta, 0), phi.T
+
+
+def _joint_rows(rows, length_m, disc: Discretisation, left_anchor, right_anchor):
+    """The joints' deflections ``(6, size + 1)`` (axial, shear y, shear z [m]; twist, bending y, bending z
+    [rad]) of the coordinates ``rows (6, size)``, with the joint frames and the left segments' orientations,
+    each ``(4, size + 1)``: the two ends of each segment and its orientation are computed once per
+    segment, then each joint reads its left and right neighbour (the anchors at the walls)."""
+    x, y, z, theta, phi_x, phi_y = _unstack(rows)
+    quaternion = _orientation(theta, phi_x, phi_y)
+    half = tuple(0.5 * length_m * e for e in _axis(*quaternion))
+    a = jnp.stack([p + h for p, h in zip((x, y, z), half, strict=True)])
+    b = jnp.stack([p - h for p, h in zip((x, y, z), half, strict=True)])
+    quaternion = jnp.stack(quaternion)
+    at_right_wall = (jnp.arange(disc.size + 1) == disc.segment_count)[None, :]
+    identity = jnp.array([[1.0], [0.0], [0.0], [0.0]])
+    q_left = jnp.concatenate([identity, quaternion], axis=1)
+    q_right = jnp.where(at_right_wall, identity, jnp.concatenate([quaternion, identity], axis=1))
+    left = jnp.concatenate([left_anchor[:, None], a], axis=1)
+    right = jnp.where(at_right_wall, right_anchor[:, None], jnp.concatenate([b, right_anchor[:, None]], axis=1))
+    frame = jnp.where(at_right_wall, q_left, q_right)
+    translation = _rotate(_conjugate(_unstack(frame)), _unstack(right - left))
+    rotation = _log(*_relative(_unstack(q_left), _unstack(q_right)))
+    return jnp.stack(translation + rotation), frame, q_left
+
+
+def _row_deflections(rows, stretch_m, cable: Cable, disc: Discretisation, anchor_points=None):
+    """`spatial_deflections` of the coordinates as rows ``(6, size)`` (`_rows`)."""
+    n = disc.segment_count
+    seg = segment_constants(cable, n)
+    left_anchor, right_anchor = (anchor_points if anchor_points is not None else
+                                 (jnp.concatenate([p, jnp.zeros(1)]) for p in anchors(cable, stretch_m)))
+    deflection, frame, q_left = _joint_rows(rows, seg.length_m, disc, left_anchor, right_anchor)
+    translation, rotation = (part.T for part in jnp.split(deflection, 2))
+    # the wall joints in series with the elastic supports (the massless support node eliminated exactly);
+    # a support left unset (None) traces nothing here
+    translational, bending_weight = joint_weights(disc)
+    walls = (0, n)
+    translation, nodes, e_t = condense_walls(
+        cable, TRANSLATIONS, translation, walls,
+        lambda j_wall: translational[j_wall] * jnp.stack([seg.axial_n_m, seg.shear_n_m, seg.shear_n_m]),
+        lambda j_wall: _matrix(frame[:, j_wall]))
+    rotation, turns, e_r = condense_walls(
+        cable, ROTATIONS, rotation, walls,
+        lambda j_wall: jnp.stack([translational[j_wall] * cable.torsional_stiffness_n_m2 / seg.length_m,
+                                  bending_weight[j_wall] * seg.bending_n_m, bending_weight[j_wall] * seg.bending_n_m]),
+        lambda j_wall: _matrix(q_left[:, j_wall]))
+    return translation, rotation, (nodes, turns, e_t + e_r)
 
 
 def spatial_deflections(state, stretch_m, cable: Cable, disc: Discretisation, anchor_points=None):
@@ -110,53 +207,15 @@ def spatial_deflections(state, stretch_m, cable: Cable, disc: Discretisation, an
     nodes' displacement and rotation in the inertial frame and the support springs' energy
     (`jaxcable.physics.supports`).  ``anchor_points`` (optional): the left and right anchors ``(3,)`` [m]
     instead of those of ``stretch_m``."""
-    position, theta, phi = state
-    n = disc.segment_count
-    length = segment_constants(cable, n).length_m
-    quaternion = orientations(theta, phi)
-    axis = _rotate(quaternion, jnp.broadcast_to(jnp.array([1.0, 0.0, 0.0]), position.shape))
-    a, b = position + 0.5 * length * axis, position - 0.5 * length * axis
-    left_anchor, right_anchor = (anchor_points if anchor_points is not None else
-                                 (jnp.concatenate([p, jnp.zeros(1)]) for p in anchors(cable, stretch_m)))
-    j = jnp.arange(disc.size + 1)
-    at_right_wall = (j == n)[:, None]
-    left = jnp.concatenate([left_anchor[None], a], axis=0)
-    right = jnp.where(at_right_wall, right_anchor, jnp.concatenate([b, right_anchor[None]], axis=0))
-    identity = jnp.array([[1.0, 0.0, 0.0, 0.0]])
-    q_right = jnp.where(at_right_wall, identity, jnp.concatenate([quaternion, identity], axis=0))
-    q_left = jnp.concatenate([identity, quaternion], axis=0)
-    frame = jnp.where(at_right_wall, q_left, q_right)
-    translation = _rotate(_conjugate(frame), right - left)
-    rotation = rotation_vector(_multiply(_conjugate(q_left), q_right))
-    # the wall joints in series with the elastic supports (the massless support node eliminated exactly);
-    # a support left unset (None) traces nothing here
-    seg = segment_constants(cable, n)
-    translational, bending_weight = joint_weights(disc)
-    walls, eye = (0, n), jnp.eye(3)
-
-    def axes(quaternion):  # a frame's axes as columns in the inertial frame
-        return _rotate(jnp.broadcast_to(quaternion, (3, 4)), eye).T
-
-    translation, nodes, e_t = condense_walls(
-        cable, TRANSLATIONS, translation, walls,
-        lambda j_wall: translational[j_wall] * jnp.stack([seg.axial_n_m, seg.shear_n_m, seg.shear_n_m]),
-        lambda j_wall: axes(frame[j_wall]))
-    rotation, turns, e_r = condense_walls(
-        cable, ROTATIONS, rotation, walls,
-        lambda j_wall: jnp.stack([translational[j_wall] * cable.torsional_stiffness_n_m2 / seg.length_m,
-                                  bending_weight[j_wall] * seg.bending_n_m, bending_weight[j_wall] * seg.bending_n_m]),
-        lambda j_wall: axes(q_left[j_wall]))
-    energy = e_t + e_r
-    return translation, rotation, (nodes, turns, energy)
+    return _row_deflections(_rows(state), stretch_m, cable, disc, anchor_points)
 
 
 def _joint_sum(translation, rotation, axial, shear, bending, twist, disc: Discretisation):
     # the twist is held at the walls for either end condition, as the translations are: doubled there
     translational, bending_weight = joint_weights(disc)
-    return 0.5 * jnp.sum(translational * (axial * translation[:, 0] ** 2 + shear * (translation[:, 1] ** 2
-                                                                                      + translation[:, 2] ** 2))
-                         + bending_weight * bending * (rotation[:, 1] ** 2 + rotation[:, 2] ** 2)
-                         + translational * twist * rotation[:, 0] ** 2)
+    weights = jnp.stack([translational * axial, translational * shear, translational * shear, translational * twist,
+                         bending_weight * bending, bending_weight * bending], axis=1)
+    return 0.5 * jnp.sum(weights * jnp.concatenate([translation, rotation], axis=1) ** 2)
 
 
 def _spring_energy(deflections, cable: Cable, disc: Discretisation):
@@ -181,9 +240,10 @@ def _body_energy(state, cable: Cable, disc: Discretisation):
     pass through the joints."""
     seg = segment_constants(cable, disc.segment_count)
     position, theta, phi = state
-    real = segment_mask(disc)
-    gravity = seg.mass_kg * cable.gravity_m_s2 * jnp.sum(jnp.where(real, position[:, 1], 0.0))
-    padding = jnp.sum(jnp.where(real[:, None], 0.0, jnp.concatenate([position, theta[:, None], phi], axis=1) ** 2))
+    real = segment_mask(disc)[:, None]
+    up = jnp.array([0.0, 1.0, 0.0])
+    gravity = seg.mass_kg * cable.gravity_m_s2 * jnp.sum(jnp.where(real, position * up, 0.0))
+    padding = jnp.sum(jnp.where(real, 0.0, jnp.concatenate([position, theta[:, None], phi], axis=1) ** 2))
     return gravity - 0.5 * padding
 
 
@@ -240,14 +300,15 @@ def spatial_forces(state, rates, stretch_m, cable: Cable, disc: Discretisation):
     linearised once, J(q) v gives their rates, and both the springs' and the dampers' forces are
     ``J(q)^T`` applied to one vector, ``dE/dd + dE_damp/dd'`` (one linearisation and one transpose instead
     of a gradient of each function; equal to them to round-off, tested)."""
-    deflections, tangent = jax.linearize(lambda s: spatial_deflections(s, stretch_m, cable, disc), state)
+    rows = _rows(state)
+    deflections, tangent = jax.linearize(lambda r: _row_deflections(r, stretch_m, cable, disc), rows)
     through_joints = jax.tree_util.tree_map(
         jnp.add, jax.grad(_spring_energy)(deflections, cable, disc),
-        jax.grad(_damper_dissipation)(tangent(rates), cable, disc))
-    (joint_force,) = jax.linear_transpose(tangent, state)(through_joints)
+        jax.grad(_damper_dissipation)(tangent(_rows(rates)), cable, disc))
+    (joint_force,) = jax.linear_transpose(tangent, rows)(through_joints)
     body = jax.grad(_body_energy)(state, cable, disc)
     air = jax.grad(_air_dissipation)(rates, cable, disc)
-    return jax.tree_util.tree_map(lambda a, b, c: -(a + b + c), joint_force, body, air)
+    return jax.tree_util.tree_map(lambda a, b, c: -(a + b + c), _state(joint_force), body, air)
 
 
 def out_of_plane_mass(cable: Cable, disc: Discretisation):
@@ -263,7 +324,7 @@ def body_angular_velocity(theta, phi, theta_dot, phi_dot) -> jax.Array:
     transverse axes), ``2 vec(Q^* dQ/dt)`` of the orientation quaternion, at the angles ``theta (size,)``,
     ``phi (size, 2)`` moving at ``theta_dot``, ``phi_dot`` [rad/s]."""
     quaternion, rate = jax.jvp(orientations, (theta, phi), (theta_dot, phi_dot))
-    return 2.0 * _multiply(_conjugate(quaternion), rate)[:, 1:]
+    return 2.0 * jnp.stack(_relative(tuple(quaternion.T), tuple(rate.T))[1:], axis=1)
 
 
 def rotary_inertia(cable: Cable, disc: Discretisation) -> jax.Array:
@@ -299,8 +360,8 @@ def spatial_material_point(state, arclength_m, cable: Cable, disc: Discretisatio
     on segment ``i``, at its offset from the centre along the segment's axis (`model.material_segment`)."""
     position, theta, phi = state
     index, offset = material_segment(arclength_m, cable, disc)
-    quaternion = orientations(theta[index][None], phi[index][None])[0]
-    return position[index] + offset * _rotate(quaternion, jnp.array([1.0, 0.0, 0.0]))
+    axis = _axis(*_orientation(theta[index], phi[index, 0], phi[index, 1]))
+    return position[index] + offset * jnp.stack(axis)
 
 
 def spatial_load_cell_force(state, stretch_m, cable: Cable, disc: Discretisation, anchor_points=None) -> jax.Array:
