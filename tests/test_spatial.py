@@ -15,9 +15,34 @@ import pytest
 import jaxcable as jc
 from jaxcable.analyses.theory import beam_string_frequencies_hz
 from jaxcable.physics.model import potential_energy
-from jaxcable.physics.spatial import embed_planar, spatial_energy
+from jaxcable.physics.spatial import embed_planar, rotation_vector, spatial_energy
 from jaxcable.solvers.modal import ANTISYMMETRIC, SYMMETRIC
 from jaxcable.solvers.spatial_modes import TORSIONAL
+
+
+def test_the_rotation_vector_inverts_the_exponential_map_on_both_sides_of_its_series():
+    """`rotation_vector` of ``exp(r) = (cos(|r| / 2), sin(|r| / 2) r / |r|)`` is ``r``, to 1e-13 relative, for
+    angles from 1e-9 rad (its series branch, below ``|v|^2 = 1e-12``) through the switch to 3 rad; its
+    Jacobian in the quaternion's vector part is 2 I at the identity (where the series is used) and is
+    continuous across the switch (the two branches' Jacobians differ by <= 1e-11 there)."""
+    directions = jax.random.normal(jax.random.key(3), (7, 3))
+    directions = directions / jnp.linalg.norm(directions, axis=1, keepdims=True)
+
+    def quaternion(r):
+        angle = jnp.linalg.norm(r, axis=-1, keepdims=True)
+        return jnp.concatenate([jnp.cos(angle / 2), jnp.sin(angle / 2) * r / angle], axis=-1)
+
+    for angle in (1e-9, 1e-7, 1.999e-6, 2.001e-6, 1e-3, 0.5, 3.0):
+        r = angle * directions
+        np.testing.assert_allclose(rotation_vector(quaternion(r)), r, rtol=1e-13, atol=1e-13 * angle)
+
+    def of_vector(v):  # the unit quaternion with vector part v
+        return rotation_vector(jnp.concatenate([jnp.sqrt(1.0 - jnp.sum(v * v))[None], v]))
+
+    jacobian = jax.jit(jax.jacfwd(of_vector))
+    np.testing.assert_allclose(jacobian(jnp.zeros(3)), 2.0 * np.eye(3), rtol=0, atol=1e-15)
+    below, above = (jacobian(s * directions[0]) for s in (0.9999e-6, 1.0001e-6))  # |v|^2 = 1e-12 between
+    assert float(jnp.max(jnp.abs(below - above))) < 1e-11
 
 
 def test_the_planar_model_is_the_in_plane_restriction_of_the_3d_energy():
