@@ -188,7 +188,11 @@ def test_bad_directions_are_named_before_anything_runs():
 @pytest.mark.slow
 def test_a_3d_response_sweep_equals_single_calls():
     """`response_sweep(..., model="3d")`: an oblique hit at 3 tensions, linearised, in one vmapped program
-    equals three `time_response` calls on every channel (vertical and horizontal) to 1e-9."""
+    equals three `time_response` calls on every channel (vertical and horizontal) to 1e-8 of the largest
+    acceleration.  (Round-off: the two programs differ by 5.7-7.2e-10 of it, the same before and after the
+    3-D kinematics were rewritten on component rows, and by just over 1e-9 in one run beside another
+    process: the stiff linearisation, K spanning ~1e9 against ~1e3 rad^2/s^2 for the low modes, leaves
+    them ~1e-9 apart.  A batching error would be O(1).)"""
     ham = jc.hammer(DAMPED, N, segment=7, peak_n=0.1, direction="oblique")
     rig = jc.Rig(duration_s=1.0, sensor_directions=BOTH)
     tensions = np.array([200.0, 300.0, 400.0])
@@ -197,4 +201,4 @@ def test_a_3d_response_sweep_equals_single_calls():
     for i, t in enumerate(tensions):
         single = jc.time_response(DAMPED, t, ham, N, rig, linear=True, model="3d")
         scale = np.max(np.abs(single.acceleration_m_s2))
-        assert np.allclose(batch.acceleration_m_s2[i], single.acceleration_m_s2, rtol=1e-9, atol=1e-9 * scale)
+        assert np.allclose(batch.acceleration_m_s2[i], single.acceleration_m_s2, rtol=1e-8, atol=1e-8 * scale)
