@@ -46,7 +46,7 @@ from .model import (
 from .supports import ROTATIONS, TRANSLATIONS, condense_walls, support_dissipation
 
 __all__ = ["spatial_energy", "spatial_dissipation", "spatial_node_energy", "spatial_node_dissipation", "spatial_forces",
-           "spatial_deflections", "out_of_plane_mass", "embed_planar", "orientations", "rotation_vector",
+           "spatial_deflections", "out_of_plane_mass", "embed_planar", "rotation_vector",
            "spatial_material_point", "spatial_load_cell_force", "spatial_node_load_cell_force",
            "spatial_kinetic_energy", "kinetic_energy_parts", "body_angular_velocity", "rotary_inertia"]
 
@@ -120,12 +120,6 @@ def _log(w, x, y, z):
 def _matrix(quaternion):
     """``R(Q) (3, 3)``: the axes of the frame of a unit quaternion ``(4,)`` as columns."""
     return jnp.stack([jnp.stack(_rotate(tuple(quaternion), tuple(e))) for e in jnp.eye(3)], axis=1)
-
-
-def orientations(theta, phi):
-    """Unit quaternions ``(size, 4)`` (w, x, y, z) of in-plane angles ``theta (size,)`` [rad] and body
-    rotations ``phi (size, 2)`` = (twist, out-of-plane bending) [rad]."""
-    return jnp.stack(_orientation(theta, phi[:, 0], phi[:, 1]), axis=-1)
 
 
 def rotation_vector(a):
@@ -323,8 +317,8 @@ def body_angular_velocity(theta, phi, theta_dot, phi_dot) -> jax.Array:
     """``(size, 3)`` each segment's angular velocity in its body frame [rad/s] (about its axis, then the two
     transverse axes), ``2 vec(Q^* dQ/dt)`` of the orientation quaternion, at the angles ``theta (size,)``,
     ``phi (size, 2)`` moving at ``theta_dot``, ``phi_dot`` [rad/s]."""
-    quaternion, rate = jax.jvp(orientations, (theta, phi), (theta_dot, phi_dot))
-    return 2.0 * jnp.stack(_relative(tuple(quaternion.T), tuple(rate.T))[1:], axis=1)
+    quaternion, rate = jax.jvp(lambda t, p: _orientation(t, p[:, 0], p[:, 1]), (theta, phi), (theta_dot, phi_dot))
+    return 2.0 * jnp.stack(_relative(quaternion, rate)[1:], axis=1)
 
 
 def rotary_inertia(cable: Cable, disc: Discretisation) -> jax.Array:
