@@ -164,14 +164,32 @@ def _start_block(size: int, width: int, real_dofs, transverse: int) -> jax.Array
     size); unit vectors on inert coordinates for the columns beyond the real dimension, so the block always
     has full rank."""
     i, d, k = jnp.meshgrid(jnp.arange(size), jnp.arange(3), jnp.arange(width), indexing="ij")
-    noise = jnp.sin(12.9898 * i + 78.233 * d + 37.719 * k) * 43758.5453
-    noise = noise - jnp.floor(noise) - 0.5
-    flat = (3 * i + d).astype(jnp.float64)
+    flat = 3 * i + d
     real = flat < real_dofs
     segments = real_dofs // 3
-    string = jnp.where((d == transverse) & (k < segments), jnp.sin((k + 1) * jnp.pi * (i + 0.5) / segments), 0.0)
+    # one sine per (segment, column), stacked into the transverse coordinate alone: XLA fuses the sines into
+    # the block's elementwise kernel, and a broadcast over the coordinates would evaluate each three times
+    # (sines were most of the block's cost at n = 2,000, benchmarks/RESULTS.md)
+    column = jnp.arange(width)[None, :]
+    sines = jnp.sin((column + 1) * jnp.pi * (jnp.arange(size)[:, None] + 0.5) / segments)
+    sines = jnp.where(column < segments, sines, 0.0)
+    string = jnp.stack([sines if c == transverse else jnp.zeros_like(sines) for c in range(3)], axis=1)
     unit = flat == k  # column k >= real_dofs: the inert coordinate k
-    return jnp.where(k < real_dofs, jnp.where(real, string + _START_NOISE * noise, 0.0), unit.astype(jnp.float64))
+    return jnp.where(k < real_dofs, jnp.where(real, string + _START_NOISE * _hash_noise(i, d, k), 0.0),
+                     unit.astype(jnp.float64))
+
+
+def _hash_noise(i: jax.Array, d: jax.Array, k: jax.Array) -> jax.Array:
+    """Uniform pseudo-random numbers in [-0.5, 0.5) from the integer indices (segment, coordinate, column)
+    alone (a multiply-xorshift hash of 32-bit words): the same for every padding size and every run, and
+    integer arithmetic, not sines."""
+    h = jnp.zeros(i.shape, jnp.uint32)
+    for index, odd in zip((i, d, k), (0x9E3779B1, 0x85EBCA77, 0xC2B2AE3D), strict=True):
+        h = (h ^ index.astype(jnp.uint32)) * jnp.uint32(odd)
+        h = h ^ (h >> 15)
+    h = (h ^ (h >> 16)) * jnp.uint32(0x7FEB352D)
+    h = h ^ (h >> 15)
+    return h.astype(jnp.float64) / 2.0**32 - 0.5
 
 
 def lowest_modes(lin: Linearisation, disc: Discretisation, count: int, sign_coordinate: int = 1):
