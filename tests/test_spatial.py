@@ -99,6 +99,32 @@ def test_the_shared_kinematics_forces_are_the_gradients_of_energy_and_dissipatio
         np.testing.assert_allclose(a, b, rtol=1e-13, atol=1e-13 * float(jnp.max(jnp.abs(b))))
 
 
+def test_both_neighbour_layouts_give_the_same_energy_gradient_and_hessian():
+    """`spatial_energy`'s ``stacked`` switch changes how each joint reads its neighbours (for speed) and
+    nothing else: at a random 3-D state of a padded chain (5 segments in 6) with an elastic support, the
+    energy, its gradient and its Hessian agree to 1e-13 relative between the two layouts."""
+    cable = jc.Cable(right_support_z_stiffness_n_m=1e4, left_support_x_stiffness_n_m=5e5)
+    disc = jc.discretise(5, size=6, end_condition="clamped")
+    sagged, chord = jc.catenary_guess(cable, 200.0, disc)
+    keys = jax.random.split(jax.random.key(2), 3)
+    position, theta, phi = embed_planar(sagged)
+    state = (position + 1e-3 * jax.random.normal(keys[0], position.shape),
+             theta + 1e-2 * jax.random.normal(keys[1], theta.shape), 1e-2 * jax.random.normal(keys[2], phi.shape))
+    stretch = chord - cable.span_m
+
+    def flat(stacked):
+        def energy(x):
+            p, t, f = x[:18].reshape(6, 3), x[18:24], x[24:].reshape(6, 2)
+            return spatial_energy((p, t, f), stretch, cable, disc, stacked=stacked)
+        return energy
+
+    x = jnp.concatenate([state[0].reshape(-1), state[1], state[2].reshape(-1)])
+    results = [jax.jit(lambda y, s=s: (flat(s)(y), jax.grad(flat(s))(y), jax.hessian(flat(s))(y)))(x)
+               for s in (True, False)]
+    for a, b in zip(*results, strict=True):
+        np.testing.assert_allclose(a, b, rtol=1e-13, atol=1e-13 * float(jnp.max(jnp.abs(a))))
+
+
 def test_without_gravity_out_of_plane_modes_are_the_in_plane_ones_and_the_beam_string():
     """A straight cable is symmetric about its axis: at g = 0 the out-of-plane transverse modes equal the
     in-plane ones (to round-off) and the pinned beam-string formula at n = 80 within 1e-3; the torsional

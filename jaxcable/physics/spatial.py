@@ -146,36 +146,65 @@ def _state(rows):
     return position.T, jnp.squeeze(theta, 0), phi.T
 
 
-def _joint_rows(rows, length_m, disc: Discretisation, left_anchor, right_anchor):
+def _neighbours(quaternion, a, b, left_anchor, right_anchor, at_right_wall, stacked: bool):
+    """What each joint reads of its neighbours, component by component ``(size + 1,)``: the left and right
+    orientations (the identity at the walls), the joint frame (the right one, the left one at the right
+    wall) and the separation of the right neighbour's end B from the left one's end A (the anchors at the
+    walls), from the segments' orientations ``quaternion`` and ends ``a``, ``b`` (tuples of rows).
+
+    ``stacked`` chooses how, for speed alone (the values are the same): True reads each quantity's
+    components as stacked rows through one concatenation, which XLA:CPU runs in the fewest kernels for
+    values and first derivatives (the vector field at n = 30: 31 against 42-44 us); False reads them one by
+    one, which second derivatives need: there XLA fuses the stacked reads' derivatives into one kernel per
+    quantity that recomputes its inputs per element (the out-of-plane stiffness, 9 Hessian-vector
+    products: 1.14 against 0.55 ms at n = 30, 65 against 21 ms at n = 2,000; benchmarks/RESULTS.md)."""
+    identity = (1.0, 0.0, 0.0, 0.0)
+    if stacked:  # one concatenation per quantity, the components as rows
+        ident = jnp.array(identity)[:, None]
+        quaternion = jnp.stack(quaternion)
+        q_left = jnp.concatenate([ident, quaternion], axis=1)
+        q_right = jnp.where(at_right_wall, ident, jnp.concatenate([quaternion, ident], axis=1))
+        left = jnp.concatenate([left_anchor[:, None], jnp.stack(a)], axis=1)
+        right = jnp.where(at_right_wall, right_anchor[:, None],
+                          jnp.concatenate([jnp.stack(b), right_anchor[:, None]], axis=1))
+        return (_unstack(q_left), _unstack(q_right), _unstack(jnp.where(at_right_wall, q_left, q_right)),
+                _unstack(right - left))
+    q_left = tuple(jnp.concatenate([jnp.full((1,), f), r]) for f, r in zip(identity, quaternion, strict=True))
+    q_right = tuple(jnp.where(at_right_wall, f, jnp.concatenate([r, jnp.full((1,), f)]))
+                    for r, f in zip(quaternion, identity, strict=True))
+    left = tuple(jnp.concatenate([f[None], r]) for f, r in zip(left_anchor, a, strict=True))
+    right = tuple(jnp.where(at_right_wall, f, jnp.concatenate([r, f[None]]))
+                  for r, f in zip(b, right_anchor, strict=True))
+    frame = tuple(jnp.where(at_right_wall, ql, qr) for ql, qr in zip(q_left, q_right, strict=True))
+    return q_left, q_right, frame, tuple(r - s for r, s in zip(right, left, strict=True))
+
+
+def _joint_rows(rows, length_m, disc: Discretisation, left_anchor, right_anchor, stacked: bool):
     """The joints' deflections ``(6, size + 1)`` (axial, shear y, shear z [m]; twist, bending y, bending z
     [rad]) of the coordinates ``rows (6, size)``, with the joint frames and the left segments' orientations,
     each ``(4, size + 1)``: the two ends of each segment and its orientation are computed once per
-    segment, then each joint reads its left and right neighbour (the anchors at the walls)."""
+    segment, then each joint reads its left and right neighbour (the anchors at the walls; ``stacked`` as in
+    `_neighbours`)."""
     x, y, z, theta, phi_x, phi_y = _unstack(rows)
     quaternion = _orientation(theta, phi_x, phi_y)
     half = tuple(0.5 * length_m * e for e in _axis(*quaternion))
-    a = jnp.stack([p + h for p, h in zip((x, y, z), half, strict=True)])
-    b = jnp.stack([p - h for p, h in zip((x, y, z), half, strict=True)])
-    quaternion = jnp.stack(quaternion)
-    at_right_wall = (jnp.arange(disc.size + 1) == disc.segment_count)[None, :]
-    identity = jnp.array([[1.0], [0.0], [0.0], [0.0]])
-    q_left = jnp.concatenate([identity, quaternion], axis=1)
-    q_right = jnp.where(at_right_wall, identity, jnp.concatenate([quaternion, identity], axis=1))
-    left = jnp.concatenate([left_anchor[:, None], a], axis=1)
-    right = jnp.where(at_right_wall, right_anchor[:, None], jnp.concatenate([b, right_anchor[:, None]], axis=1))
-    frame = jnp.where(at_right_wall, q_left, q_right)
-    translation = _rotate(_conjugate(_unstack(frame)), _unstack(right - left))
-    rotation = _log(*_relative(_unstack(q_left), _unstack(q_right)))
-    return jnp.stack(translation + rotation), frame, q_left
+    a = tuple(p + h for p, h in zip((x, y, z), half, strict=True))
+    b = tuple(p - h for p, h in zip((x, y, z), half, strict=True))
+    at_right_wall = jnp.arange(disc.size + 1) == disc.segment_count
+    q_left, q_right, frame, separation = _neighbours(quaternion, a, b, left_anchor, right_anchor, at_right_wall,
+                                                     stacked)
+    translation = _rotate(_conjugate(frame), separation)
+    rotation = _log(*_relative(q_left, q_right))
+    return jnp.stack(translation + rotation), jnp.stack(frame), jnp.stack(q_left)
 
 
-def _row_deflections(rows, stretch_m, cable: Cable, disc: Discretisation, anchor_points=None):
+def _row_deflections(rows, stretch_m, cable: Cable, disc: Discretisation, anchor_points=None, stacked=True):
     """`spatial_deflections` of the coordinates as rows ``(6, size)`` (`_rows`)."""
     n = disc.segment_count
     seg = segment_constants(cable, n)
     left_anchor, right_anchor = (anchor_points if anchor_points is not None else
                                  (jnp.concatenate([p, jnp.zeros(1)]) for p in anchors(cable, stretch_m)))
-    deflection, frame, q_left = _joint_rows(rows, seg.length_m, disc, left_anchor, right_anchor)
+    deflection, frame, q_left = _joint_rows(rows, seg.length_m, disc, left_anchor, right_anchor, stacked)
     translation, rotation = (part.T for part in jnp.split(deflection, 2))
     # the wall joints in series with the elastic supports (the massless support node eliminated exactly);
     # a support left unset (None) traces nothing here
@@ -193,15 +222,17 @@ def _row_deflections(rows, stretch_m, cable: Cable, disc: Discretisation, anchor
     return translation, rotation, (nodes, turns, e_t + e_r)
 
 
-def spatial_deflections(state, stretch_m, cable: Cable, disc: Discretisation, anchor_points=None):
+def spatial_deflections(state, stretch_m, cable: Cable, disc: Discretisation, anchor_points=None, *,
+                        stacked: bool = True):
     """Joint deflections of a 3-D state: ``(translation (size + 1, 3), rotation (size + 1, 3), supports)``
     -- the relative displacement in the joint frame (axial, shear y, shear z) [m] and the relative rotation
     vector (twist, bending y, bending z) [rad], at the walls the joint's share when the support is elastic;
     ``supports = (node (2, 3) [m], node rotation (2, 3) [rad], energy [J])``: the left and right support
     nodes' displacement and rotation in the inertial frame and the support springs' energy
     (`jaxcable.physics.supports`).  ``anchor_points`` (optional): the left and right anchors ``(3,)`` [m]
-    instead of those of ``stretch_m``."""
-    return _row_deflections(_rows(state), stretch_m, cable, disc, anchor_points)
+    instead of those of ``stretch_m``.  ``stacked`` (speed alone, the values are the same): leave it True,
+    except for second derivatives (Hessians), which run 2-3x faster with False (`_neighbours`)."""
+    return _row_deflections(_rows(state), stretch_m, cable, disc, anchor_points, stacked)
 
 
 def _joint_sum(translation, rotation, axial, shear, bending, twist, disc: Discretisation):
@@ -248,10 +279,11 @@ def _air_dissipation(rates, cable: Cable, disc: Discretisation):
     return 0.5 * cable.mass_damping_1_s * seg.mass_kg * jnp.sum(velocity**2)
 
 
-def spatial_energy(state, stretch_m, cable: Cable, disc: Discretisation):
-    """Potential energy [J] of a 3-D state (springs, gravity in -y, inert padding at eigenvalue -1)."""
-    return _spring_energy(spatial_deflections(state, stretch_m, cable, disc), cable, disc) + _body_energy(
-        state, cable, disc)
+def spatial_energy(state, stretch_m, cable: Cable, disc: Discretisation, *, stacked: bool = True):
+    """Potential energy [J] of a 3-D state (springs, gravity in -y, inert padding at eigenvalue -1);
+    ``stacked`` as in `spatial_deflections` (False for Hessians)."""
+    return _spring_energy(spatial_deflections(state, stretch_m, cable, disc, stacked=stacked), cable, disc) + (
+        _body_energy(state, cable, disc))
 
 
 def spatial_dissipation(state, rates, stretch_m, cable: Cable, disc: Discretisation):
@@ -268,11 +300,12 @@ def _node_anchors(nodes, stretch_m, cable: Cable):
     return left + moved[0], right + moved[1]
 
 
-def spatial_node_energy(state, nodes, stretch_m, cable: Cable, disc: Discretisation):
+def spatial_node_energy(state, nodes, stretch_m, cable: Cable, disc: Discretisation, *, stacked: bool = True):
     """`spatial_energy` [J] with the moving support-node translations as coordinates ``nodes (2, 3)`` [m]
     (the left and right node's x, y, z displacement from its anchor; `model.node_energy` in 3-D)."""
     free = moving_node_cable(cable, TRANSLATIONS)
-    deflections = spatial_deflections(state, stretch_m, free, disc, _node_anchors(nodes, stretch_m, cable))
+    deflections = spatial_deflections(state, stretch_m, free, disc, _node_anchors(nodes, stretch_m, cable),
+                                      stacked=stacked)
     return (_spring_energy(deflections, free, disc) + _body_energy(state, cable, disc)
             + node_springs(cable, nodes, TRANSLATIONS))
 

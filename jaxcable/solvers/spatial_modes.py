@@ -85,7 +85,8 @@ def out_of_plane_linearisation(cable: Cable, eq: Equilibrium, disc: Discretisati
     dissipation (``.stiffness`` / ``.damping`` assemble the dense ``(3 size, 3 size)`` matrices)."""
     state, rates = _out_of_plane_coordinates(eq)
     zero = jnp.zeros((disc.size, 3))
-    force = jax.grad(lambda u: spatial_energy(state(u), eq.stretch_m, cable, disc))
+    # the Hessian's reads component by component: 2-3x faster (`spatial.spatial_deflections`)
+    force = jax.grad(lambda u: spatial_energy(state(u), eq.stretch_m, cable, disc, stacked=False))
     damping_force = jax.grad(lambda v: spatial_dissipation(state(zero), rates(v), eq.stretch_m, cable, disc))
     return Linearisation(out_of_plane_mass(cable, disc).reshape(-1),
                          probe_block_tridiagonal(lambda v: jax.jvp(force, (zero,), (v,))[1], disc.size),

@@ -77,7 +77,7 @@ def out_of_plane_node_linearisation(cable: Cable, eq: Equilibrium, disc: Discret
                 jnp.concatenate([jnp.zeros_like(in_plane), v[chain:, None]], axis=1))
 
     rest, nodes = state(jnp.zeros(chain + 2))
-    return _assemble(lambda x: spatial_node_energy(*state(x), eq.stretch_m, cable, disc),
+    return _assemble(lambda x: spatial_node_energy(*state(x), eq.stretch_m, cable, disc, stacked=False),
                      lambda v: spatial_node_dissipation(rest, nodes, *rates(v), eq.stretch_m, cable, disc),
                      jnp.zeros(chain + 2),
                      jnp.concatenate([out_of_plane_mass(cable, disc).reshape(-1),
