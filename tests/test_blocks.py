@@ -131,3 +131,18 @@ def test_chain_solver_through_lineax(bordered):
         flat = np.asarray(value).reshape(-1)
     exact = np.linalg.solve(dense, flat_rhs)
     assert np.max(np.abs(flat - exact)) < 1e-11 * np.max(np.abs(exact))
+
+
+def test_the_block_lu_solves_a_tensioned_chain_stiffness_to_near_its_condition():
+    """The paper cable's K at 350 N (n = 30, condition ~3e6: axial EA/l against transverse T/l in one
+    pivot) is solved to 1e-9 of numpy's dense solve; LU of each 3 x 3 pivot gives ~2e-11, an explicit
+    pivot inverse ~1e-8, which stalls the modes' subspace iteration above its tolerance."""
+    cable = jc.read_cable_file("paper").cable
+    disc = jc.discretise(30)
+    eq = jc.solve_equilibrium(cable, 350.0, 30)
+    blocks = jax.jit(lambda c, e: jc.linearise(c, e, disc).stiffness_blocks)(cable, eq)
+    dense = np.asarray(jc.assemble_block_tridiagonal(blocks))
+    rhs = np.random.default_rng(3).normal(size=(30, 3, 4))
+    x = np.asarray(jc.solve_factored(jc.factor_block_tridiagonal(blocks), jnp.asarray(rhs)))
+    exact = np.linalg.solve(dense, rhs.reshape(90, 4)).reshape(30, 3, 4)
+    assert np.max(np.abs(x - exact)) < 1e-9 * np.max(np.abs(exact))

@@ -86,30 +86,36 @@ def block_matvec(blocks: BlockTridiagonal, x: jax.Array) -> jax.Array:
     return y.at[:-1].add(jnp.einsum("nij,nj...->ni...", upper, x[1:]))
 
 
-def _inverse3(matrix: jax.Array) -> jax.Array:
-    """Inverse of ``(..., 3, 3)`` matrices in closed form, from their LU without pivoting (Doolittle: unit
-    lower L, inverse U^-1 L^-1): elementwise arithmetic, three reciprocals.  It vectorises over a batch far
-    better than batched LAPACK calls on 3 x 3 matrices, and inside the Thomas scan it is one fused kernel
-    per step where the LU factors and their triangular solves were several (the factorisation at n = 2,000:
-    ~4.5 -> ~2.5 ms, benchmarks/RESULTS.md).  For a symmetric (or complex-symmetric) matrix the LU is
-    LDL^T; it is backward stable for the positive definite pivots of a tensioned chain (whose condition
-    numbers reach ~1e7: axial EA/l against transverse T/l) and for the Newton matrices of an implicit
-    integrator, which the mass matrix dominates."""
+def _lu3(matrix: jax.Array):
+    """LU of ``(..., 3, 3)`` matrices without pivoting, in closed form (Doolittle: unit lower L): elementwise
+    arithmetic that vectorises over a batch far better than batched LAPACK calls on 3 x 3 matrices.  For a
+    symmetric (or complex-symmetric) matrix it is LDL^T; it is backward stable for the positive definite
+    pivots of a tensioned chain (whose condition numbers reach ~1e7: axial EA/l against transverse T/l)
+    and for the Newton matrices of an implicit integrator, which the mass matrix dominates.
+    Returns (l10, l20, l21, u) with u the 6 entries (u00, u01, u02, u11, u12, u22)."""
     a = matrix
-    u01, u02 = a[..., 0, 1], a[..., 0, 2]
-    r0 = 1.0 / a[..., 0, 0]
-    l10, l20 = a[..., 1, 0] * r0, a[..., 2, 0] * r0
-    u11, u12 = a[..., 1, 1] - l10 * u01, a[..., 1, 2] - l10 * u02
-    r1 = 1.0 / u11
-    l21 = (a[..., 2, 1] - l20 * u01) * r1
-    r2 = 1.0 / (a[..., 2, 2] - l20 * u02 - l21 * u12)
-    m10, m20, m21 = -l10, l10 * l21 - l20, -l21  # L^-1 below its unit diagonal
-    v01, v12 = -u01 * r0 * r1, -u12 * r1 * r2  # U^-1 above its diagonal (r0, r1, r2)
-    v02 = (u01 * u12 * r1 - u02) * r0 * r2
-    rows = ((r0 + v01 * m10 + v02 * m20, v01 + v02 * m21, v02),
-            (r1 * m10 + v12 * m20, r1 + v12 * m21, v12),
-            (r2 * m20, r2 * m21, r2))
-    return jnp.stack([jnp.stack(row, axis=-1) for row in rows], axis=-2)
+    u00, u01, u02 = a[..., 0, 0], a[..., 0, 1], a[..., 0, 2]
+    l10 = a[..., 1, 0] / u00
+    l20 = a[..., 2, 0] / u00
+    u11 = a[..., 1, 1] - l10 * u01
+    u12 = a[..., 1, 2] - l10 * u02
+    l21 = (a[..., 2, 1] - l20 * u01) / u11
+    u22 = a[..., 2, 2] - l20 * u02 - l21 * u12
+    return l10, l20, l21, (u00, u01, u02, u11, u12, u22)
+
+
+def _lu3_solve(factor, rhs: jax.Array) -> jax.Array:
+    """Solve with the `_lu3` factors for ``rhs (..., 3, k)``."""
+    l10, l20, l21, u = factor
+    l10, l20, l21 = l10[..., None], l20[..., None], l21[..., None]
+    u00, u01, u02, u11, u12, u22 = (x[..., None] for x in u)
+    y0 = rhs[..., 0, :]
+    y1 = rhs[..., 1, :] - l10 * y0
+    y2 = rhs[..., 2, :] - l20 * y0 - l21 * y1
+    x2 = y2 / u22
+    x1 = (y1 - u12 * x2) / u11
+    x0 = (y0 - u01 * x1 - u02 * x2) / u00
+    return jnp.stack([x0, x1, x2], axis=-2)
 
 
 def _product(a: jax.Array, x: jax.Array) -> jax.Array:
@@ -119,12 +125,19 @@ def _product(a: jax.Array, x: jax.Array) -> jax.Array:
     return jnp.sum(a[..., :, :, None] * x[..., None, :, :], axis=-2)
 
 
-def _pivot_inverse(matrix: jax.Array) -> jax.Array:
-    """Inverse of one pivot block (or a stack of them): the closed-form `_inverse3` for 3 x 3 blocks, for
-    any other width LAPACK's (partially pivoted LU); every solve with a pivot is then a `_product`."""
+def _pivot_factor(matrix: jax.Array):
+    """Factors of one pivot block (or a stack of them): the closed-form `_lu3` for 3 x 3 blocks; for any
+    other width the inverse, from LAPACK's partially pivoted LU, so that solves are `_product` s."""
     if matrix.shape[-1] == 3:
-        return _inverse3(matrix)
+        return _lu3(matrix)
     return jnp.linalg.inv(matrix)
+
+
+def _pivot_solve(factor, rhs: jax.Array) -> jax.Array:
+    """Solve with `_pivot_factor`'s factors for ``rhs (..., b, k)``."""
+    if isinstance(factor, tuple):
+        return _lu3_solve(factor, rhs)
+    return _product(factor, rhs)
 
 
 def _fold(top: jax.Array, bottom: jax.Array) -> jax.Array:
@@ -143,12 +156,16 @@ def factor_block_tridiagonal(blocks: BlockTridiagonal):
     (benchmarks/RESULTS.md).  Exact for any block-tridiagonal matrix whose pivots from both ends and whose
     middle coupling are nonsingular; stable for the positive definite K of a tensioned chain, for
     Q(lambda) = lambda^2 M + lambda C + K near its low poles, which K dominates, and for the Newton
-    matrices of `GeneralisedAlpha`, which M dominates.  Blocks of 3 use the closed-form `_inverse3`, other
-    widths (the 3-D chain's 6) LAPACK's inverse of each pivot block (`_pivot_inverse`).
+    matrices of `GeneralisedAlpha`, which M dominates.  Blocks of 3 use the closed-form `_lu3`, other
+    widths (the 3-D chain's 6) the inverse of each pivot block (`_pivot_factor`).  (An explicit inverse of
+    the 3 x 3 pivots too would save kernels, but it solves the chain's K, whose pivots mix axial EA/l with
+    transverse T/l, only to ~1e-8 against ~2e-11, and the modes' subspace iteration then stalls above its
+    tolerance: benchmarks/RESULTS.md.)
 
-    Returns ``(lower, pivot inverses, gains, middle)``: the first three ``(m, 2, b, b)``, halves side by
-    side (the bottom half reversed, so that its recurrence reads like the top one, with the roles of the
-    lower and upper blocks swapped), ``middle (b, b)`` the inverse of the two middle rows' Schur complement.
+    Returns ``(lower, pivot factors, gains, middle, coupling)``: the first three ``(m, 2, b, b)``, halves
+    side by side (the bottom half reversed, so that its recurrence reads like the top one, with the roles of
+    the lower and upper blocks swapped; m = ceil(n / 2)), ``middle`` the factors of the Schur complement
+    of row m (the bottom half's last) and ``coupling (b, b)`` its block in column m - 1.
     """
     lower, diag, upper = blocks
     n, b, _ = diag.shape
@@ -163,34 +180,43 @@ def factor_block_tridiagonal(blocks: BlockTridiagonal):
     bottom_diag = diag[m:][::-1] if n - m == m else jnp.concatenate([eye, diag[m:][::-1]])  # an odd chain's: I
     d = _fold(diag[:m], bottom_diag)
 
-    def forward(prev_gain, inputs):
+    def forward(carry, inputs):
+        prev_gain, _ = carry
         low_i, d_i, up_i = inputs
-        pivot = _pivot_inverse(d_i - _product(low_i, prev_gain))
-        gain = _product(pivot, up_i)
-        return gain, (pivot, gain)
+        pivot = d_i - _product(low_i, prev_gain)
+        factor = _pivot_factor(pivot)
+        gain = _pivot_solve(factor, up_i)
+        return (gain, pivot), (factor, gain)
 
-    last, (pivots, gains) = jax.lax.scan(forward, jnp.zeros((2, b, b), dtype=diag.dtype), (low, d, up))
-    # rows m-1 and m after the elimination: x_{m-1} + G_top x_m = y_top, x_m + G_bottom x_{m-1} = y_bottom
-    middle = _pivot_inverse(jnp.eye(b, dtype=diag.dtype) - _product(last[1], last[0]))
-    return low, pivots, gains, middle
+    zeros = jnp.zeros((2, b, b), dtype=diag.dtype)
+    (last_gain, last_pivot), (pivots, gains) = jax.lax.scan(forward, (zeros, zeros), (low, d, up))
+    # the middle row m, whose lower block couples it to row m - 1, the top half's last: its Schur
+    # complement S = Q_m - L_m P_{m-1}^{-1} U_{m-1} (the twist of a symmetrically permuted LU: as stable)
+    coupling = up[-1, 1]
+    middle = _pivot_factor(last_pivot[1] - _product(coupling, last_gain[0]))
+    return low, pivots, gains, middle, coupling
 
 
 def solve_factored(factors, rhs: jax.Array) -> jax.Array:
     """Solve ``A x = rhs`` with the factors of `factor_block_tridiagonal`; ``rhs (n, b)`` or ``(n, b, k)``."""
-    low, pivots, gains, middle = factors
+    low, pivots, gains, middle, coupling = factors
     vector = rhs.ndim == 2
     r = (rhs[..., None] if vector else rhs).astype(gains.dtype)
-    n, m = r.shape[0], pivots.shape[0]
+    n, m = r.shape[0], gains.shape[0]
     folded = _fold(r[:m], r[m:][::-1])
 
-    def forward(prev_y, inputs):
+    def forward(carry, inputs):
+        prev_y, _ = carry
         low_i, pivot, ri = inputs
-        y = _product(pivot, ri - _product(low_i, prev_y))
-        return y, y
+        reduced = ri - _product(low_i, prev_y)
+        y = _pivot_solve(pivot, reduced)
+        return (y, reduced), y
 
-    last, y = jax.lax.scan(forward, jnp.zeros_like(folded[0]), (low, pivots, folded))
-    x_bottom = _product(middle, last[1] - _product(gains[-1, 1], last[0]))  # x_m
-    x_top = last[0] - _product(gains[-1, 0], x_bottom)  # x_{m-1}
+    zero = jnp.zeros_like(folded[0])
+    (last, reduced), y = jax.lax.scan(forward, (zero, zero), (low, pivots, folded))
+    # x_m from its Schur complement, x_{m-1} = y_{m-1} - G_{m-1} x_m
+    x_bottom = _pivot_solve(middle, reduced[1] - _product(coupling, last[0]))
+    x_top = last[0] - _product(gains[-1, 0], x_bottom)
 
     def backward(x_next, inputs):
         gain, yi = inputs
