@@ -24,12 +24,13 @@ def _random_blocks(n, rng, dtype=float, symmetric=False, b=3):
     return dense + 4.0 * b * np.eye(b * n)
 
 
-@pytest.mark.parametrize("n", [1, 2, 7, 8])
+@pytest.mark.parametrize("n", [1, 2, 7, 200, 201])
 @pytest.mark.parametrize("dtype", [float, complex])
 def test_block_lu_solves_non_symmetric_systems(dtype, n):
     """Solutions of a non-symmetric (and a complex) block-tridiagonal system equal numpy's dense solve
-    to 1e-12 relative, for one right-hand side and for several, for odd and even chains (the twisted
-    elimination meets in the middle row or between the two middle rows) and the shortest ones."""
+    to 1e-12 relative, for one right-hand side and for several: the shortest chains, and from
+    `TWIST_MIN_BLOCKS` on, where the elimination runs from both ends, an even and an odd one."""
+    assert jc.solvers.blocks.TWIST_MIN_BLOCKS in (200, 201)  # so that both sides of it are tested here
     rng = np.random.default_rng(n)
     dense = _random_blocks(n, rng, dtype)
     rhs = rng.normal(size=(3 * n,)) + (1j * rng.normal(size=(3 * n,)) if dtype is complex else 0)

@@ -140,6 +140,14 @@ def _pivot_solve(factor, rhs: jax.Array) -> jax.Array:
     return _product(factor, rhs)
 
 
+#: From this many blocks on, `factor_block_tridiagonal` eliminates from both ends (twisted); below, from
+#: the top alone.  Halving the scans pays where a scan step's kernel launches dominate (one chain, large
+#: n: the modes at n = 2,000 15-20 % faster); in a batch of small chains the steps are work, and the
+#: halves' folding costs more than it saves (the 1,000-tension planar sweep at n = 30: 3.1-3.2 s twisted
+#: against 2.5-2.8 s; benchmarks/RESULTS.md).
+TWIST_MIN_BLOCKS = 200
+
+
 def _fold(top: jax.Array, bottom: jax.Array) -> jax.Array:
     """Stack the chain's top half ``(m, ...)`` and its bottom half ``(p, ...)``, given in reverse order
     (``p = m`` or ``m - 1``), as ``(m, 2, ...)``; an odd chain's bottom half starts with one zero entry."""
@@ -149,23 +157,24 @@ def _fold(top: jax.Array, bottom: jax.Array) -> jax.Array:
 
 
 def factor_block_tridiagonal(blocks: BlockTridiagonal):
-    """Block LU without pivoting between blocks, *twisted*: eliminated from both ends at once towards the
-    middle, so that every sequential scan of `factor_block_tridiagonal` and `solve_factored` has
-    ceil(n / 2) steps, each on the two halves side by side.  On XLA:CPU a scan step costs a few kernel
-    launches whatever its width, and these scans are most of the large-n modes' and equilibria's time
-    (benchmarks/RESULTS.md).  Exact for any block-tridiagonal matrix whose pivots from both ends and whose
-    middle coupling are nonsingular; stable for the positive definite K of a tensioned chain, for
-    Q(lambda) = lambda^2 M + lambda C + K near its low poles, which K dominates, and for the Newton
-    matrices of `GeneralisedAlpha`, which M dominates.  Blocks of 3 use the closed-form `_lu3`, other
-    widths (the 3-D chain's 6) the inverse of each pivot block (`_pivot_factor`).  (An explicit inverse of
-    the 3 x 3 pivots too would save kernels, but it solves the chain's K, whose pivots mix axial EA/l with
-    transverse T/l, only to ~1e-8 against ~2e-11, and the modes' subspace iteration then stalls above its
-    tolerance: benchmarks/RESULTS.md.)
+    """Block LU without pivoting between blocks; from `TWIST_MIN_BLOCKS` blocks on *twisted*: eliminated
+    from both ends at once towards the middle, so that every sequential scan of `factor_block_tridiagonal`
+    and `solve_factored` has ceil(n / 2) steps, each on the two halves side by side.  On XLA:CPU a scan
+    step costs a few kernel launches whatever its width, and these scans are most of the large-n modes'
+    and equilibria's time (benchmarks/RESULTS.md).  Exact for any block-tridiagonal matrix whose pivots
+    (from both ends) and middle Schur complement are nonsingular; stable for the positive definite K of a
+    tensioned chain, for Q(lambda) = lambda^2 M + lambda C + K near its low poles, which K dominates, and
+    for the Newton matrices of `GeneralisedAlpha`, which M dominates.  Blocks of 3 use the closed-form
+    `_lu3`, other widths (the 3-D chain's 6) the inverse of each pivot block (`_pivot_factor`).  (An
+    explicit inverse of the 3 x 3 pivots too would save kernels, but it solves the chain's K, whose pivots
+    mix axial EA/l with transverse T/l, only to ~1e-8 against ~2e-11, and the modes' subspace iteration
+    then stalls above its tolerance: benchmarks/RESULTS.md.)
 
-    Returns ``(lower, pivot factors, gains, middle, coupling)``: the first three ``(m, 2, b, b)``, halves
-    side by side (the bottom half reversed, so that its recurrence reads like the top one, with the roles of
-    the lower and upper blocks swapped; m = ceil(n / 2)), ``middle`` the factors of the Schur complement
-    of row m (the bottom half's last) and ``coupling (b, b)`` its block in column m - 1.
+    Returns ``(lower, pivot factors, gains, middle, coupling)``: one-sided, the first three ``(n, 1, ...)``
+    and the last two None; twisted, the first three ``(m, 2, ...)``, the halves side by side (the bottom
+    half reversed, so that its recurrence reads like the top one, with the roles of the lower and upper
+    blocks swapped; m = ceil(n / 2)), ``middle`` the factors of the Schur complement of row m (the bottom
+    half's last) and ``coupling (b, b)`` its block in column m - 1.
     """
     lower, diag, upper = blocks
     n, b, _ = diag.shape
@@ -173,12 +182,14 @@ def factor_block_tridiagonal(blocks: BlockTridiagonal):
     zero = jnp.zeros((1, b, b), dtype=diag.dtype)
     couplings = jnp.concatenate([lower, zero], axis=0)  # n - 1 blocks, padded so that n = 1 slices too
     top_upper = jnp.concatenate([upper, zero], axis=0)[:m]
-    # top half: rows 0 .. m-1; bottom half reversed: rows n-1 .. m, its "lower" the upper blocks
-    low = _fold(jnp.concatenate([zero, lower[:m - 1]], axis=0), jnp.concatenate([zero, upper[m:][::-1]], axis=0))
-    up = _fold(top_upper, couplings[m - 1:n - 1][::-1])
-    eye = jnp.eye(b, dtype=diag.dtype)[None]
-    bottom_diag = diag[m:][::-1] if n - m == m else jnp.concatenate([eye, diag[m:][::-1]])  # an odd chain's: I
-    d = _fold(diag[:m], bottom_diag)
+    if n < TWIST_MIN_BLOCKS:  # one-sided: the whole chain as the top "half"
+        low, d, up = (a[:, None] for a in (jnp.concatenate([zero, lower]), diag, jnp.concatenate([upper, zero])))
+    else:  # top half: rows 0 .. m-1; bottom half reversed: rows n-1 .. m, its "lower" the upper blocks
+        low = _fold(jnp.concatenate([zero, lower[:m - 1]]), jnp.concatenate([zero, upper[m:][::-1]]))
+        up = _fold(top_upper, couplings[m - 1:n - 1][::-1])
+        eye = jnp.eye(b, dtype=diag.dtype)[None]
+        bottom_diag = diag[m:][::-1] if n - m == m else jnp.concatenate([eye, diag[m:][::-1]])  # odd: I first
+        d = _fold(diag[:m], bottom_diag)
 
     def forward(carry, inputs):
         prev_gain, _ = carry
@@ -188,8 +199,10 @@ def factor_block_tridiagonal(blocks: BlockTridiagonal):
         gain = _pivot_solve(factor, up_i)
         return (gain, pivot), (factor, gain)
 
-    zeros = jnp.zeros((2, b, b), dtype=diag.dtype)
+    zeros = jnp.zeros(d.shape[1:], dtype=diag.dtype)
     (last_gain, last_pivot), (pivots, gains) = jax.lax.scan(forward, (zeros, zeros), (low, d, up))
+    if n < TWIST_MIN_BLOCKS:
+        return low, pivots, gains, None, None
     # the middle row m, whose lower block couples it to row m - 1, the top half's last: its Schur
     # complement S = Q_m - L_m P_{m-1}^{-1} U_{m-1} (the twist of a symmetrically permuted LU: as stable)
     coupling = up[-1, 1]
@@ -203,7 +216,7 @@ def solve_factored(factors, rhs: jax.Array) -> jax.Array:
     vector = rhs.ndim == 2
     r = (rhs[..., None] if vector else rhs).astype(gains.dtype)
     n, m = r.shape[0], gains.shape[0]
-    folded = _fold(r[:m], r[m:][::-1])
+    folded = r[:, None] if middle is None else _fold(r[:m], r[m:][::-1])
 
     def forward(carry, inputs):
         prev_y, _ = carry
@@ -214,18 +227,20 @@ def solve_factored(factors, rhs: jax.Array) -> jax.Array:
 
     zero = jnp.zeros_like(folded[0])
     (last, reduced), y = jax.lax.scan(forward, (zero, zero), (low, pivots, folded))
-    # x_m from its Schur complement, x_{m-1} = y_{m-1} - G_{m-1} x_m
-    x_bottom = _pivot_solve(middle, reduced[1] - _product(coupling, last[0]))
-    x_top = last[0] - _product(gains[-1, 0], x_bottom)
+    if middle is None:
+        start = zero
+    else:  # x_m from its Schur complement, x_{m-1} = y_{m-1} - G_{m-1} x_m
+        x_bottom = _pivot_solve(middle, reduced[1] - _product(coupling, last[0]))
+        # each half's back substitution starts from the other half's middle row: x_m above, x_{m-1} below
+        start = jnp.stack([x_bottom, last[0] - _product(gains[-1, 0], x_bottom)])
 
     def backward(x_next, inputs):
         gain, yi = inputs
         x = yi - _product(gain, x_next)
         return x, x
 
-    # each half's back substitution starts from the other half's middle row: x_m above, x_{m-1} below
-    _, x = jax.lax.scan(backward, jnp.stack([x_bottom, x_top]), (gains, y), reverse=True)
-    x = jnp.concatenate([x[:, 0], x[::-1, 1][:n - m]], axis=0)
+    _, x = jax.lax.scan(backward, start, (gains, y), reverse=True)
+    x = x[:, 0] if middle is None else jnp.concatenate([x[:, 0], x[::-1, 1][:n - m]], axis=0)
     return x[..., 0] if vector else x
 
 
