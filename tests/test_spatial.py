@@ -68,6 +68,16 @@ def test_the_planar_model_is_the_in_plane_restriction_of_the_3d_energy():
     np.testing.assert_allclose(k3, k2, rtol=1e-10, atol=1e-10 * float(jnp.max(jnp.abs(k2))))
 
 
+def _random_state(cable, disc, key):
+    """A random 3-D state near the catenary at 200 N (1 mm, 0.01 rad) and its end stretch [m]."""
+    sagged, chord = jc.catenary_guess(cable, 200.0, disc)
+    keys = jax.random.split(key, 3)
+    position, theta, phi = embed_planar(sagged)
+    state = (position + 1e-3 * jax.random.normal(keys[0], position.shape),
+             theta + 1e-2 * jax.random.normal(keys[1], theta.shape), 1e-2 * jax.random.normal(keys[2], phi.shape))
+    return state, chord - cable.span_m
+
+
 def test_the_shared_kinematics_forces_are_the_gradients_of_energy_and_dissipation():
     """`spatial_forces` (one linearisation of the joint kinematics, transposed once) equals
     ``-(dV/dq + dD/dv)`` by two gradients, to 1e-13 relative, at a random 3-D state and rates with every
@@ -78,14 +88,9 @@ def test_the_shared_kinematics_forces_are_the_gradients_of_energy_and_dissipatio
                      torsional_damping_n_m2_s=1e-4, mass_damping_1_s=0.5, right_support_z_stiffness_n_m=1e4,
                      right_support_z_damping_n_s_m=3.0)
     disc = jc.discretise(5, size=6, end_condition="clamped")
-    sagged, chord = jc.catenary_guess(cable, 200.0, disc)
-    keys = jax.random.split(jax.random.key(1), 6)
-    position, theta, phi = embed_planar(sagged)
-    state = (position + 1e-3 * jax.random.normal(keys[0], position.shape),
-             theta + 1e-2 * jax.random.normal(keys[1], theta.shape), 1e-2 * jax.random.normal(keys[2], phi.shape))
-    rates = (jax.random.normal(keys[3], position.shape), jax.random.normal(keys[4], theta.shape),
-             jax.random.normal(keys[5], phi.shape))
-    stretch = chord - cable.span_m
+    state, stretch = _random_state(cable, disc, jax.random.key(1))
+    keys = jax.random.split(jax.random.key(4), 3)
+    rates = tuple(jax.random.normal(k, x.shape) for k, x in zip(keys, state, strict=True))
 
     @jax.jit
     def both(state, rates):
@@ -105,12 +110,7 @@ def test_both_neighbour_layouts_give_the_same_energy_gradient_and_hessian():
     energy, its gradient and its Hessian agree to 1e-13 relative between the two layouts."""
     cable = jc.Cable(right_support_z_stiffness_n_m=1e4, left_support_x_stiffness_n_m=5e5)
     disc = jc.discretise(5, size=6, end_condition="clamped")
-    sagged, chord = jc.catenary_guess(cable, 200.0, disc)
-    keys = jax.random.split(jax.random.key(2), 3)
-    position, theta, phi = embed_planar(sagged)
-    state = (position + 1e-3 * jax.random.normal(keys[0], position.shape),
-             theta + 1e-2 * jax.random.normal(keys[1], theta.shape), 1e-2 * jax.random.normal(keys[2], phi.shape))
-    stretch = chord - cable.span_m
+    state, stretch = _random_state(cable, disc, jax.random.key(2))
 
     def flat(stacked):
         def energy(x):
