@@ -179,29 +179,29 @@ def factor_block_tridiagonal(blocks: BlockTridiagonal):
     lower, diag, upper = blocks
     n, b, _ = diag.shape
     m = (n + 1) // 2
+    twisted = n >= TWIST_MIN_BLOCKS
     zero = jnp.zeros((1, b, b), dtype=diag.dtype)
-    couplings = jnp.concatenate([lower, zero], axis=0)  # n - 1 blocks, padded so that n = 1 slices too
-    top_upper = jnp.concatenate([upper, zero], axis=0)[:m]
-    if n < TWIST_MIN_BLOCKS:  # one-sided: the whole chain as the top "half"
+    if not twisted:  # one-sided: the whole chain as the top "half"
         low, d, up = (a[:, None] for a in (jnp.concatenate([zero, lower]), diag, jnp.concatenate([upper, zero])))
     else:  # top half: rows 0 .. m-1; bottom half reversed: rows n-1 .. m, its "lower" the upper blocks
         low = _fold(jnp.concatenate([zero, lower[:m - 1]]), jnp.concatenate([zero, upper[m:][::-1]]))
-        up = _fold(top_upper, couplings[m - 1:n - 1][::-1])
+        up = _fold(jnp.concatenate([upper, zero])[:m], lower[m - 1:][::-1])
         eye = jnp.eye(b, dtype=diag.dtype)[None]
         bottom_diag = diag[m:][::-1] if n - m == m else jnp.concatenate([eye, diag[m:][::-1]])  # odd: I first
         d = _fold(diag[:m], bottom_diag)
 
-    def forward(carry, inputs):
+    def forward(carry, inputs):  # the carry keeps the last pivot too where the middle row needs it
         prev_gain, _ = carry
         low_i, d_i, up_i = inputs
         pivot = d_i - _product(low_i, prev_gain)
         factor = _pivot_factor(pivot)
         gain = _pivot_solve(factor, up_i)
-        return (gain, pivot), (factor, gain)
+        return (gain, pivot if twisted else None), (factor, gain)
 
     zeros = jnp.zeros(d.shape[1:], dtype=diag.dtype)
-    (last_gain, last_pivot), (pivots, gains) = jax.lax.scan(forward, (zeros, zeros), (low, d, up))
-    if n < TWIST_MIN_BLOCKS:
+    init = (zeros, zeros if twisted else None)
+    (last_gain, last_pivot), (pivots, gains) = jax.lax.scan(forward, init, (low, d, up))
+    if not twisted:
         return low, pivots, gains, None, None
     # the middle row m, whose lower block couples it to row m - 1, the top half's last: its Schur
     # complement S = Q_m - L_m P_{m-1}^{-1} U_{m-1} (the twist of a symmetrically permuted LU: as stable)
@@ -218,15 +218,15 @@ def solve_factored(factors, rhs: jax.Array) -> jax.Array:
     n, m = r.shape[0], gains.shape[0]
     folded = r[:, None] if middle is None else _fold(r[:m], r[m:][::-1])
 
-    def forward(carry, inputs):
+    def forward(carry, inputs):  # the carry keeps the last reduced right-hand side for the middle row
         prev_y, _ = carry
         low_i, pivot, ri = inputs
         reduced = ri - _product(low_i, prev_y)
         y = _pivot_solve(pivot, reduced)
-        return (y, reduced), y
+        return (y, None if middle is None else reduced), y
 
     zero = jnp.zeros_like(folded[0])
-    (last, reduced), y = jax.lax.scan(forward, (zero, zero), (low, pivots, folded))
+    (last, reduced), y = jax.lax.scan(forward, (zero, None if middle is None else zero), (low, pivots, folded))
     if middle is None:
         start = zero
     else:  # x_m from its Schur complement, x_{m-1} = y_{m-1} - G_{m-1} x_m
