@@ -179,6 +179,7 @@ from .solvers.blocks import (
 from .solvers.dynamics import (
     Motion as Motion,
     Response as Response,
+    SegmentSpeed as SegmentSpeed,
     linear_response as linear_response,
     mechanical_energy as mechanical_energy,
     simulate as simulate,

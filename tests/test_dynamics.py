@@ -15,6 +15,7 @@ import pytest
 import scipy.signal
 
 import jaxcable as jc
+from jaxcable.physics.chains import PlanarChain, SpatialChain
 from jaxcable.solvers.dynamics import Motion, mechanical_energy, simulate, vector_field
 from jaxcable.solvers.loads import InitialFields, initial_state
 from jaxcable.solvers.modal import linearise
@@ -129,6 +130,69 @@ def test_newton_leaves_no_more_error_than_its_tolerance_on_a_hardening_oscillato
         assert calls < 0.5 * reference_calls, (beta, calls, reference_calls)
 
 
+def _stiff_pair(t, y, args):
+    """A slow hardening oscillator (coordinate 0, 5 Hz) beside a fast, light one (coordinate 1, 400 Hz,
+    started at 0.03, where its cubic term is 0.3 % of the linear one: the twist of a 3-D segment, whose
+    rates in rad/s dwarf the translations' m/s)."""
+    q, v = y
+    omega2 = jnp.array([(2 * np.pi * 5.0) ** 2, (2 * np.pi * 400.0) ** 2])
+    return v, -omega2 * q - 3.0 * omega2 * q**3
+
+
+def test_newton_measures_its_error_in_the_velocity_norm_it_is_given():
+    """`GeneralisedAlpha.velocity_norm`: the slow oscillator in m/s beside the fast one in rad/s, whose
+    speed counts through a radius of 1e-3 m.  With that norm, the default Newton's velocities lie within
+    ``steps * newton_rtol * max |v|`` of the converged scheme's, both measured in it, and it iterates less
+    than the plain largest-entry norm, in which the fast coordinate's increments set the count."""
+    steps = 1000
+    weights = jnp.array([1.0, 1e-3])
+    norm = jax.tree_util.Partial(lambda w, v: jnp.sqrt(jnp.sum((w * v) ** 2)), weights)
+    solvers = {"plain": jc.GeneralisedAlpha(linear_solver=lx.LU()),
+               "weighted": jc.GeneralisedAlpha(linear_solver=lx.LU(), velocity_norm=norm),
+               "converged": jc.GeneralisedAlpha(linear_solver=lx.LU(), newton_rtol=1e-14, newton_atol=1e-15,
+                                                max_newton_steps=40)}
+    counts, velocities = {}, {}
+    for name, solver in solvers.items():
+        _DUFFING_CALLS[0] = 0
+
+        def counted(t, y, args):
+            jax.debug.callback(lambda: _DUFFING_CALLS.__setitem__(0, _DUFFING_CALLS[0] + 1))
+            return _stiff_pair(t, y, args)
+
+        sol = diffrax.diffeqsolve(
+            diffrax.ODETerm(counted), solver, 0.0, 0.2, 0.2 / steps, (jnp.array([1.0, 0.03]), jnp.zeros(2)),
+            stepsize_controller=diffrax.ConstantStepSize(), max_steps=steps + 1, saveat=diffrax.SaveAt(steps=True))
+        assert sol.result == diffrax.RESULTS.successful, name
+        velocities[name], counts[name] = np.asarray(sol.ys[1][:steps]), _DUFFING_CALLS[0]
+    speed = lambda v: np.sqrt(np.sum((np.asarray(weights) * v) ** 2, axis=-1))  # noqa: E731
+    bound = steps * solvers["weighted"].newton_rtol * np.max(speed(velocities["converged"]))
+    error = np.max(speed(velocities["weighted"] - velocities["converged"]))
+    assert error < bound, (error, bound)
+    assert counts["weighted"] < counts["plain"], counts
+
+
+@pytest.mark.parametrize("chain", [PlanarChain(), SpatialChain()],
+                         ids=["planar", "3d"])
+def test_segment_speed_is_the_speed_of_the_segments_kinetic_energy(chain):
+    """`SegmentSpeed` (the Newton norm `simulate` gives generalised-alpha): of a random rate state, the
+    largest over the segments of the speed whose kinetic energy m / 2 s^2 is the segment's (the chain's
+    kinetic energy of that segment's rates alone, to 1e-13), and unchanged when a segment's translational
+    velocity is turned in space."""
+    disc = jc.discretise(N)
+    rng = np.random.default_rng(7)
+    v = jnp.asarray(rng.normal(size=(disc.size, chain.width)))
+    mass = np.asarray(chain.mass_diagonal(DAMPED, disc))[:, 0]
+    norm = jc.SegmentSpeed.of(chain, DAMPED, disc)
+    energy = [float(chain.kinetic_energy(jnp.where(jnp.arange(disc.size)[:, None] == i, v, 0.0), DAMPED, disc))
+              for i in range(disc.size)]
+    expected = np.max(np.sqrt(2.0 * np.asarray(energy) / mass))
+    np.testing.assert_allclose(float(norm(v)), expected, rtol=1e-13)
+    translations = [0, 1] if chain.width == 3 else [0, 1, 3]
+    turn = np.linalg.qr(rng.normal(size=(len(translations), len(translations))))[0]
+    turned = v.at[:, translations].set(v[:, translations] @ jnp.asarray(turn))
+    np.testing.assert_allclose(float(norm(turned)), float(norm(v)), rtol=1e-13)
+
+
 def test_the_newton_start_extrapolates_the_last_accelerations():
     """The start of each step's Newton iteration: exact for accelerations quadratic in time (equal steps)
     with two earlier values known, linear with one, the step's own start with none or after a jump."""
@@ -144,9 +208,11 @@ def test_the_newton_start_extrapolates_the_last_accelerations():
                                       a(quadratic, 2))
 
 
-def test_generalised_alpha_rejects_bad_rho():
+def test_generalised_alpha_rejects_bad_rho_and_norm():
     with pytest.raises(ValueError, match="rho_inf=1.5"):
         jc.GeneralisedAlpha(rho_inf=1.5)
+    with pytest.raises(ValueError, match="velocity_norm=2.0"):
+        jc.GeneralisedAlpha(velocity_norm=2.0)
 
 
 def _forced_oscillator(t, y, args):

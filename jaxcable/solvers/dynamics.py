@@ -51,6 +51,7 @@ __all__ = [
     "vector_field",
     "mechanical_energy",
     "with_support_nodes",
+    "SegmentSpeed",
     "simulate",
     "linear_response",
     "sample_times",
@@ -119,6 +120,30 @@ def with_support_nodes(y0, stretch_m, cable: Cable, disc: Discretisation, chain:
     q, v = y0
     nodes, node_v = jax.jvp(lambda qq: chain.rest_nodes(qq, stretch_m, cable, disc), (q,), (v,))
     return (q, nodes), (v, node_v)
+
+
+class SegmentSpeed(eqx.Module):
+    """The largest speed [m/s] of a velocity-like state ``v`` of `vector_field`: per segment the speed
+    ``sqrt(sum_c (r_c v_c)^2)`` whose kinetic energy ``m / 2 speed^2`` is the segment's (``r_c =
+    sqrt(M_cc / m)``: 1 for a translation, the radius of gyration [m] about the axis of a rotation), per
+    moving support node the magnitude of its velocity; `GeneralisedAlpha`'s Newton tolerance.
+
+    ``radius``: ``(size, width)`` [1 or m], 1 on inert padding (which stays at rest)."""
+
+    radius: jax.Array
+    nodes: bool = eqx.field(static=True, default=False)
+
+    @classmethod
+    def of(cls, chain: Chain, cable: Cable, disc: Discretisation) -> SegmentSpeed:
+        mass = chain.mass_diagonal(cable, disc)
+        return cls(jnp.sqrt(mass / mass[:, :1]), bool(support_masses(cable)))
+
+    def __call__(self, v) -> jax.Array:
+        segments, node_v = v if self.nodes else (v, None)
+        speed = jnp.max(jnp.sqrt(jnp.sum((self.radius * segments) ** 2, axis=-1)))
+        if node_v is None:
+            return speed
+        return jnp.maximum(speed, jnp.max(jnp.sqrt(jnp.sum(node_v**2, axis=-1))))
 
 
 class Response(eqx.Module):
@@ -292,6 +317,9 @@ def simulate(
     chain = PlanarChain() if chain is None else chain
     substeps = resolve_substeps(solver, substeps)
     y0 = with_support_nodes(y0, eq.stretch_m, cable, disc, chain)
+    if isinstance(solver, GeneralisedAlpha) and solver.velocity_norm is None:
+        solver = eqx.tree_at(lambda s: s.velocity_norm, solver, SegmentSpeed.of(chain, cable, disc),
+                             is_leaf=lambda x: x is None)
     exponential = isinstance(solver, ExponentialRK2)
     motion = Motion(cable, disc, eq.stretch_m, hammer, chain)
     pulse = pulse_sample_count(hammer, sample_interval_s) if pulse_samples is None else int(pulse_samples)

@@ -66,11 +66,17 @@ class GeneralisedAlpha(diffrax.AbstractSolver):
         rho_inf: spectral radius at infinite frequency in [0, 1]; 1 is the (non-dissipative) trapezoidal
             rule, smaller values damp high-frequency modes harder.
         newton_rtol, newton_atol: Newton stops once the velocity error it estimates it leaves (the last
-            increment's largest entry times theta / (1 - theta), theta the contraction rate) is below
-            ``newton_rtol * max |v| + newton_atol`` [units of v], per step: the record's Newton error is
-            the sum over its steps.  The default atol, 1e-10, sits just above the round-off floor of the
-            chain's velocity increments (forces of 1e7 N/m springs on coordinates of ~1 m carry ~1e-9 N
-            of round-off).
+            increment's size times theta / (1 - theta), theta the contraction rate) is below
+            ``newton_rtol * |v| + newton_atol``, per step, sizes measured by ``velocity_norm``: the
+            record's Newton error is the sum over its steps.  The default atol, 1e-10, sits just above
+            the round-off floor of the chain's velocity increments (forces of 1e7 N/m springs on
+            coordinates of ~1 m carry ~1e-9 N of round-off).
+        velocity_norm: the size [m/s] of a velocity-like PyTree shaped like ``v``; None: its largest
+            entry's magnitude.  `dynamics.simulate` sets `dynamics.SegmentSpeed`, the largest speed of a
+            segment (the speed whose kinetic energy is the segment's), so that a rotation rate counts
+            through its inertia and the size does not depend on the direction of the motion: the twist's
+            fast, light rotations (a millionth of the bending inertia) and an oblique hit's split into
+            two directions do not set the iteration count of a 3-D record (benchmarks/RESULTS.md).
         max_newton_steps: iterations per step before the step is reported as failed.
         linear_solver: the lineax solver of the Newton systems, factored once per solve: `ChainSolver`
             (O(n); needs ``v`` of shape ``(size, b)``, the chain's coordinates, or ``((size, b), nodes)``
@@ -86,6 +92,7 @@ class GeneralisedAlpha(diffrax.AbstractSolver):
     newton_atol: float = 1e-10
     max_newton_steps: int = 12
     linear_solver: lx.AbstractLinearSolver = ChainSolver()
+    velocity_norm: Callable | None = None
 
     #: steps per sample of a time response when none are given (~0.2 % error on a 1 kHz hammer test)
     default_substeps: ClassVar[int] = 4
@@ -97,6 +104,8 @@ class GeneralisedAlpha(diffrax.AbstractSolver):
     def __check_init__(self):
         if not 0.0 <= self.rho_inf <= 1.0:
             raise ValueError(f"rho_inf={self.rho_inf!r} is invalid: it must lie in [0, 1]")
+        if self.velocity_norm is not None and not callable(self.velocity_norm):
+            raise ValueError(f"velocity_norm={self.velocity_norm!r} is invalid: it must be None or a function of v")
 
     def order(self, terms):
         return 2
@@ -191,9 +200,13 @@ class GeneralisedAlpha(diffrax.AbstractSolver):
         # of successive increments, or the carried-over rate when only one increment exists), the remaining
         # error after an increment d is about theta / (1 - theta) d; stop once that is below tolerance.
         # Where the start is good and theta small, one vector-field evaluation per step suffices.
+        def size(flat):  # of a velocity-like flat vector
+            if self.velocity_norm is None:
+                return jnp.max(jnp.abs(flat))
+            return self.velocity_norm(unravel_v(flat))
+
         def tolerance(flat_av1):
-            v1 = ravel_pytree(states(flat_av1)[0][1])[0]
-            return self.newton_rtol * jnp.max(jnp.abs(v1)) + self.newton_atol
+            return self.newton_rtol * size(ravel_pytree(states(flat_av1)[0][1])[0]) + self.newton_atol
 
         def remaining(change, theta):
             return jnp.where(theta < 1.0, theta / (1.0 - theta), jnp.inf) * change
@@ -201,7 +214,7 @@ class GeneralisedAlpha(diffrax.AbstractSolver):
         def body(carry):
             flat_av1, change, theta, it = carry
             increment = -ravel_pytree(self.newton_solve(factored, unravel_v(residual(flat_av1))))[0]
-            new_change = gamma * h * jnp.max(jnp.abs(increment))
+            new_change = gamma * h * size(increment)
             theta = jnp.where(it >= 1, new_change / jnp.maximum(change, 1e-300), theta)
             return flat_av1 + increment, new_change, theta, it + 1
 
