@@ -56,6 +56,21 @@ def test_probing_recovers_every_block():
                        np.asarray(dense) @ x.reshape(-1), rtol=1e-14, atol=1e-13)
 
 
+@pytest.mark.parametrize("n", [1, 2, 9])
+def test_block_products_equal_the_dense_ones_for_real_and_complex_vectors(n):
+    """`block_matvec` (a dot for real vectors, elementwise sums for complex ones) equals the dense
+    product to 1e-14, for one vector and for several columns, real and complex blocks."""
+    rng = np.random.default_rng(10 + n)
+    for dtype in (float, complex):
+        dense = _random_blocks(n, rng, dtype)
+        blocks = jc.block_tridiagonal(jnp.asarray(dense))
+        for x in (rng.normal(size=(n, 3)), rng.normal(size=(n, 3)) + 1j * rng.normal(size=(n, 3)),
+                  rng.normal(size=(n, 3, 4)) + 1j * rng.normal(size=(n, 3, 4))):
+            got = np.asarray(jc.block_matvec(blocks, jnp.asarray(x))).reshape(3 * n, -1)
+            exact = dense @ x.reshape(3 * n, -1)
+            assert np.max(np.abs(got - exact)) < 1e-14 * np.max(np.abs(exact)), (dtype, x.shape)
+
+
 def test_six_wide_blocks_probe_and_solve():
     """The 3-D chain's blocks of 6: 18 products recover every block exactly, and `ChainSolver` (each 6 x 6
     pivot inverted, the solves written as products and sums) solves a non-symmetric system to 1e-12 of the

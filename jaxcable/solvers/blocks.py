@@ -79,11 +79,24 @@ def probe_block_tridiagonal(matvec, size: int, dtype=jnp.float64, block: int = _
 
 
 def block_matvec(blocks: BlockTridiagonal, x: jax.Array) -> jax.Array:
-    """``A x`` for ``x`` of shape ``(n, b)`` or ``(n, b, k)``."""
+    """``A x`` for ``x`` of shape ``(n, b)`` or ``(n, b, k)``.
+
+    A complex ``x`` (the damped refinement's vectors) is multiplied as elementwise products and sums
+    (`_product`): XLA:CPU's complex dot of these batched 3 x 3 blocks took 3.2 ms against 0.5-0.7 ms at
+    n = 2,000 for 10 vectors (benchmarks/RESULTS.md); for a real ``x`` the dot is the faster one."""
     lower, diag, upper = blocks
-    y = jnp.einsum("nij,nj...->ni...", diag, x)
-    y = y.at[1:].add(jnp.einsum("nij,nj...->ni...", lower, x[:-1]))
-    return y.at[:-1].add(jnp.einsum("nij,nj...->ni...", upper, x[1:]))
+    if jnp.iscomplexobj(x):
+        column = x.ndim == 2
+
+        def times(a, v):
+            y = _product(a, v[..., None] if column else v)
+            return y[..., 0] if column else y
+    else:
+        def times(a, v):
+            return jnp.einsum("nij,nj...->ni...", a, v)
+    y = times(diag, x)
+    y = y.at[1:].add(times(lower, x[:-1]))
+    return y.at[:-1].add(times(upper, x[1:]))
 
 
 def _lu3(matrix: jax.Array):
