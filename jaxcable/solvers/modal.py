@@ -79,11 +79,14 @@ MODE_STATUS = (
     "the equilibrium did not converge",
 )
 _DAMPED_ITERATIONS = 30
-# Stop the (v, lambda) Newton iteration when the estimated relative error of lambda is below this.  The
-# estimate of an iterate reached by a relative step s is s min(1, s / g), g the pole's relative distance
-# to its nearest neighbour: Newton's error after a step well inside the basin (s << g) is ~ s^2 / g.
-# lambda itself carries ~1e-12 (n = 30) to ~1e-9 (n = 2,000) relative round-off, where the steps stall;
-# the closing Rayleigh-quotient correction squares the remaining eigenvector error.
+# Stop the (v, lambda) Newton iteration when the estimated relative error of the pole it returns is below
+# this.  That pole is the Rayleigh functional rho of the iterate v (v^T Q(rho) v = 0, the closing
+# correction), whose error is second order in v's: with the residual r = Q(rho) v, in the undamped modes'
+# coordinates |rho - lambda| ~ |sum_j r_j^2 / q_j| / |v^T Q'(rho) v| <= ||r||^2_{M^-1} / (min_j |q_j|
+# |v^T Q' v|), q_j ~ omega_j^2 - omega^2, at least omega^2 g (2 - g) for a nearest neighbour at the
+# relative gap g.  After one step that estimate is 1e-19 (n = 30) to 3e-13 (n = 2,000), at its round-off
+# floor (r's entries carry eps (|K| |v|)_i); lambda itself carries ~1e-12 (n = 30) to ~1e-9 (n = 2,000)
+# relative round-off from the products that form rho (benchmarks/RESULTS.md).
 _DAMPED_STOP_RTOL = 1e-12
 _DAMPED_STALL_RTOL = 1e-7  # a refinement that ends with a larger error estimate is reported as not converged
 _OVERDAMPED_RTOL = 1e-9  # a converged pole with |Im| below this fraction of |lambda| is real: overdamped
@@ -337,12 +340,14 @@ def _separate_near_doubles(lin: Linearisation, omega2, shapes, disc: Discretisat
 
 
 class _Operators(eqx.Module):
-    """What the damped refinement needs of a linearisation: the mass diagonal ``(N,)``, products with C
-    and K, and solves with Q(lambda) = lambda^2 M + lambda C + K (complex)."""
+    """What the damped refinement needs of a linearisation: the mass diagonal ``(N,)``, products with C,
+    K and ``|K|`` (entrywise: the round-off bound of K's products), and solves with
+    Q(lambda) = lambda^2 M + lambda C + K (complex)."""
 
     mass: jax.Array
     damping_times: object
     stiffness_times: object
+    stiffness_bound_times: object
     solve: object
 
 
@@ -361,14 +366,15 @@ def _block_operators(lin: Linearisation) -> _Operators:
         diag = lam**2 * mass_blocks + lam * c_blocks[1] + k_blocks[1]
         return solve_block_tridiagonal((lower, diag, upper), rhs)
 
-    return _Operators(m, times(c_blocks), times(k_blocks), solve)
+    return _Operators(m, times(c_blocks), times(k_blocks), times(jax.tree_util.tree_map(jnp.abs, k_blocks)), solve)
 
 
 def _dense_operators(lin: NodeLinearisation) -> _Operators:
     def solve(lam, rhs):
         return jnp.linalg.solve(lam**2 * jnp.diag(lin.mass) + lam * lin.damping + lin.stiffness, rhs)
 
-    return _Operators(lin.mass, lambda v: lin.damping @ v, lambda v: lin.stiffness @ v, solve)
+    return _Operators(lin.mass, lambda v: lin.damping @ v, lambda v: lin.stiffness @ v,
+                      lambda v: jnp.abs(lin.stiffness) @ v, solve)
 
 
 def _relative_gaps(omega2, index):
@@ -389,30 +395,45 @@ def _refine_damped(ops: _Operators, omega2, shape, gap):
     zeta1 = shape @ damping_times(shape) / (2.0 * jnp.maximum(omega, 1e-300))
     lam0 = omega * (-zeta1 + 1j * jnp.sqrt(jnp.clip(1.0 - zeta1**2, 0.0, None)))
     normal = (m * shape).astype(jnp.complex128)
+    near = jnp.minimum(gap, 1.0)
+    separation = near * (2.0 - near)  # min_j |omega_j^2 / omega^2 - 1| over the neighbours, at least
+
+    def rayleigh(lam, v):
+        """The Rayleigh functional of v near lam (one Newton correction of v^T Q(.) v = 0)."""
+        mv, cv = v @ (m * v), v @ damping_times(v)
+        return lam - (lam**2 * mv + lam * cv + v @ stiffness_times(v)) / (2.0 * lam * mv + cv)
+
+    def estimate(lam, v):
+        """``(error, floor)``: the estimated relative error of ``rayleigh(lam, v)`` and its round-off floor."""
+        rho = rayleigh(lam, v)
+        residual = rho**2 * (m * v) + rho * damping_times(v) + stiffness_times(v)
+        scale = jnp.abs(2.0 * rho * (v @ (m * v)) + v @ damping_times(v)) * jnp.abs(rho) ** 3 * separation
+        scale = jnp.maximum(scale, 1e-300)
+        rounding = jnp.finfo(jnp.float64).eps * ops.stiffness_bound_times(jnp.abs(v))
+        return jnp.sum(jnp.abs(residual) ** 2 / m) / scale, jnp.sum(rounding**2 / m) / scale
 
     def body(carry):
-        lam, v, error, _, it = carry
+        lam, v, error, _, _, it = carry
         dq_v = 2.0 * lam * (m * v) + damping_times(v)
         a = ops.solve(lam, dq_v)
         step = 1.0 / (normal @ a)
-        rel = jnp.abs(step) / jnp.abs(lam)
-        return lam - step, a * step, rel * jnp.minimum(1.0, rel / gap), error, it + 1
+        lam, v = lam - step, a * step
+        new_error, floor = estimate(lam, v)
+        return lam, v, new_error, error, floor, it + 1
 
     def cond(carry):
-        _, _, error, error_prev, it = carry
-        # stop when converged, or when round-off stalls the quadratic convergence
+        _, _, error, error_prev, floor, it = carry
+        # stop when converged, or when round-off stalls the decrease
         stalled = (it >= 3) & (error > 0.5 * error_prev)
-        return (error > _DAMPED_STOP_RTOL) & (it < _DAMPED_ITERATIONS) & ~stalled
+        return (error > jnp.maximum(_DAMPED_STOP_RTOL, floor)) & (it < _DAMPED_ITERATIONS) & ~stalled
 
     inf = jnp.asarray(jnp.inf)
-    init = (lam0.astype(jnp.complex128), shape.astype(jnp.complex128), inf, inf, 0)
-    lam, v, error, _, _ = jax.lax.while_loop(cond, body, jax.lax.stop_gradient(init))
+    init = (lam0.astype(jnp.complex128), shape.astype(jnp.complex128), inf, inf, jnp.asarray(0.0), 0)
+    lam, v, error, _, floor, _ = jax.lax.while_loop(cond, body, jax.lax.stop_gradient(init))
     lam, v = jax.lax.stop_gradient((lam, v))
     # One differentiable Newton correction in lambda: value unchanged at convergence, derivative equal
     # to -(v^T dQ v) / (v^T Q'(lambda) v), the implicit-function formula for complex-symmetric Q.
-    quad = lam**2 * (v @ (m * v)) + lam * (v @ damping_times(v)) + v @ stiffness_times(v)
-    slope = 2.0 * lam * (v @ (m * v)) + v @ damping_times(v)
-    return lam - quad / slope, error <= _DAMPED_STALL_RTOL, zeta1
+    return rayleigh(lam, v), error <= jnp.maximum(_DAMPED_STALL_RTOL, floor), zeta1
 
 
 def _node_pairs(cable: Cable, eq: Equilibrium, disc: Discretisation):
