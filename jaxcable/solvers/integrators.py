@@ -75,8 +75,9 @@ class GeneralisedAlpha(diffrax.AbstractSolver):
             entry's magnitude.  `dynamics.simulate` sets `dynamics.SegmentSpeed`, the largest speed of a
             segment (the speed whose kinetic energy is the segment's), so that a rotation rate counts
             through its inertia and the size does not depend on the direction of the motion: the twist's
-            fast, light rotations (m d^2 / 8, ~1/270 of the bending inertia at n = 30) and an oblique hit's split into
-            two directions do not set the iteration count of a 3-D record (benchmarks/RESULTS.md).
+            fast, light rotations (m d^2 / 8, ~1/270 of the bending inertia at n = 30) and an oblique
+            hit's split into two directions do not set the iteration count of a 3-D record
+            (benchmarks/RESULTS.md).
         max_newton_steps: iterations per step before the step is reported as failed.
         linear_solver: the lineax solver of the Newton systems, factored once per solve: `ChainSolver`
             (O(n); needs ``v`` of shape ``(size, b)``, the chain's coordinates, or ``((size, b), nodes)``

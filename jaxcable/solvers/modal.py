@@ -399,15 +399,17 @@ def _refine_damped(ops: _Operators, omega2, shape, gap):
     separation = near * (2.0 - near)  # min_j |omega_j^2 / omega^2 - 1| over the neighbours, at least
 
     def rayleigh(lam, v):
-        """The Rayleigh functional of v near lam (one Newton correction of v^T Q(.) v = 0)."""
-        mv, cv = v @ (m * v), v @ damping_times(v)
-        return lam - (lam**2 * mv + lam * cv + v @ stiffness_times(v)) / (2.0 * lam * mv + cv)
+        """``(rho, M v, C v, K v)``: the Rayleigh functional of v near lam (one Newton correction of
+        v^T Q(.) v = 0) and the products it is made of."""
+        mv, cv, kv = m * v, damping_times(v), stiffness_times(v)
+        vmv, vcv = v @ mv, v @ cv
+        return lam - (lam**2 * vmv + lam * vcv + v @ kv) / (2.0 * lam * vmv + vcv), mv, cv, kv
 
     def estimate(lam, v):
         """``(error, floor)``: the estimated relative error of ``rayleigh(lam, v)`` and its round-off floor."""
-        rho = rayleigh(lam, v)
-        residual = rho**2 * (m * v) + rho * damping_times(v) + stiffness_times(v)
-        scale = jnp.abs(2.0 * rho * (v @ (m * v)) + v @ damping_times(v)) * jnp.abs(rho) ** 3 * separation
+        rho, mv, cv, kv = rayleigh(lam, v)
+        residual = rho**2 * mv + rho * cv + kv
+        scale = jnp.abs(2.0 * rho * (v @ mv) + v @ cv) * jnp.abs(rho) ** 3 * separation
         scale = jnp.maximum(scale, 1e-300)
         rounding = jnp.finfo(jnp.float64).eps * ops.stiffness_bound_times(jnp.abs(v))
         return jnp.sum(jnp.abs(residual) ** 2 / m) / scale, jnp.sum(rounding**2 / m) / scale
@@ -433,7 +435,7 @@ def _refine_damped(ops: _Operators, omega2, shape, gap):
     lam, v = jax.lax.stop_gradient((lam, v))
     # One differentiable Newton correction in lambda: value unchanged at convergence, derivative equal
     # to -(v^T dQ v) / (v^T Q'(lambda) v), the implicit-function formula for complex-symmetric Q.
-    return rayleigh(lam, v), error <= jnp.maximum(_DAMPED_STALL_RTOL, floor), zeta1
+    return rayleigh(lam, v)[0], error <= jnp.maximum(_DAMPED_STALL_RTOL, floor), zeta1
 
 
 def _node_pairs(cable: Cable, eq: Equilibrium, disc: Discretisation):
