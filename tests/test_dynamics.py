@@ -16,7 +16,8 @@ import scipy.signal
 
 import jaxcable as jc
 from jaxcable.physics.chains import PlanarChain, SpatialChain
-from jaxcable.solvers.dynamics import Motion, mechanical_energy, simulate, vector_field
+from jaxcable.solvers.blocks import assemble_block_tridiagonal
+from jaxcable.solvers.dynamics import Motion, acceleration_blocks, mechanical_energy, simulate, vector_field
 from jaxcable.solvers.loads import InitialFields, initial_state
 from jaxcable.solvers.modal import linearise
 from jaxcable.solvers.statics import equilibrium
@@ -325,6 +326,61 @@ def _mode_fields(shapes, amplitudes, velocity=False):
     return InitialFields(zero, field) if velocity else InitialFields(field, zero)
 
 
+@pytest.mark.parametrize("chain", [PlanarChain(), SpatialChain()], ids=["planar", "3d"])
+def test_the_probed_jacobian_and_its_band_rows_are_the_dense_ones(chain):
+    """`acceleration_blocks` (3 b probes per argument) equals jacfwd's dense Jacobian of the accelerations
+    at a state off the plane and off rest (n = 8, every damper on), to 1e-12 of its largest entry, nothing
+    outside the band; the exponential propagator built from them about the rest state equals the one built
+    by jacfwd, and each family's linear part applied as band rows equals the dense product, to 1e-13."""
+    n = 8
+    disc = jc.discretise(n)
+    eq = equilibrium(DAMPED, TENSION, disc)
+    q_rest = chain.embed(eq.coordinates)
+    rng = np.random.default_rng(3)
+    q = q_rest + 1e-3 * rng.standard_normal(q_rest.shape)
+    v = 1e-1 * rng.standard_normal(q_rest.shape)
+    motion = Motion(DAMPED, disc, eq.stretch_m, chain=chain)
+    term = diffrax.ODETerm(vector_field)
+    at_rest = (q_rest, jnp.zeros_like(q_rest))
+    groups = chain.decoupled_groups(q_rest)
+
+    @jax.jit
+    def compute(q, v, at_rest, motion):
+        blocks = acceleration_blocks(0.0, (q, v), motion)
+        dense = jax.jacfwd(lambda qq, vv: vector_field(0.0, (qq, vv), motion)[1], argnums=(0, 1))(q, v)
+        probed = jc.exponential_propagator(term, 0.0, at_rest, motion, 2.5e-4, groups=groups,
+                                           jacobian=acceleration_blocks(0.0, at_rest, motion))
+        return blocks, dense, probed, jc.exponential_propagator(term, 0.0, at_rest, motion, 2.5e-4, groups=groups)
+
+    blocks, dense, probed, reference = compute(q, v, at_rest, motion)
+    for part, full in zip(blocks, dense, strict=True):
+        full = np.asarray(full).reshape(q.size, q.size)
+        assert np.max(np.abs(np.asarray(assemble_block_tridiagonal(part)) - full)) < 1e-12 * np.max(np.abs(full))
+    for name in ("propagator", "phi_1", "phi_2"):
+        for a, b in zip(getattr(probed, name), getattr(reference, name), strict=True):
+            assert np.max(np.abs(np.asarray(a - b))) < 1e-13 * np.max(np.abs(np.asarray(b))), name
+    for index, (banded, full) in enumerate(zip(probed.linear, reference.linear, strict=True)):
+        assert banded.ndim == 3 and full.ndim == 2  # band rows against the dense (N_g, 2 N_g) matrix
+        u = jnp.asarray(rng.standard_normal(2 * full.shape[0]))
+        exact = reference.linear_part(index, u)
+        assert np.max(np.abs(np.asarray(probed.linear_part(index, u) - exact))) < 1e-13 * np.max(np.abs(exact))
+
+
+def test_a_given_propagator_must_be_for_the_finest_step():
+    """The exponential integrator composes a record's coarser steps from its finest (48 steps across a
+    hammer pulse): a propagator given for another step is named before anything runs (it was integrated
+    with silently, 3.5x the peak wrong)."""
+    ham = jc.hammer(DAMPED, N, segment=7)
+    disc = jc.discretise(N)
+    q = jnp.zeros((N, 3))
+    motion = Motion(DAMPED, disc, jnp.asarray(0.0))
+    given = jc.exponential_propagator(diffrax.ODETerm(lambda t, y, args: (y[1], -1e4 * y[0])), 0.0,
+                                      (q, jnp.zeros_like(q)), motion, 1e-3)
+    with pytest.raises(ValueError, match=r"^propagator is invalid: its step is 0.001 s, but this record's finest "
+                                         r"step is 6.25e-05 s \(sample interval / 16\)"):
+        jc.time_response(DAMPED, TENSION, ham, N, solver=jc.ExponentialRK2(given))
+
+
 def test_undamped_energy_is_conserved(damped):
     """Undamped, non-dissipative scheme (rho_inf = 1), free vibration of the two lowest modes with
     ~0.5 mm peak normal displacement for 1 s: the mechanical energy changes by less than 5e-6 of the
@@ -505,6 +561,9 @@ def test_bad_solver_rig_and_batch_size_are_named():
         jc.time_response(DAMPED, TENSION, ham, N, jc.Rig(sensors_m=[1.0, 9.0]))
     with pytest.raises(ValueError, match="batch_size=0 is invalid"):
         jc.response_sweep(DAMPED, [200.0, 300.0], ham, N, batch_size=0)
+    wrong = (jnp.zeros((N, 6)), jnp.zeros((N, 6)))  # a 3-D state for the planar chain
+    with pytest.raises(ValueError, match=r"^linearisation is invalid: it must be a state shaped like"):
+        jc.time_response(DAMPED, TENSION, ham, N, solver=jc.GeneralisedAlpha(linearisation=wrong))
 
 
 def _loss(damping, target, linear):

@@ -28,7 +28,15 @@ from ..physics.rig import Rig
 from ..physics.supports import check_support_masses
 from ..runtime.memory import check_memory
 from ..runtime.programs import stored_program
-from ..solvers.dynamics import Response, linear_response, pulse_sample_count, resolve_substeps, simulate
+from ..solvers.dynamics import (
+    Response,
+    check_propagator_step,
+    linear_response,
+    pulse_sample_count,
+    pulse_steps_per_sample,
+    resolve_substeps,
+    simulate,
+)
 from ..solvers.integrators import GeneralisedAlpha
 from ..solvers.loads import as_excitation
 from ..solvers.modal import Modes, modes
@@ -133,6 +141,9 @@ def prepare_test(cable: Cable, tension_n, excitation, segment_count: int, rig: R
             raise ValueError(f"pulse_duration={pulse_s!r} s is invalid: the hammer pulse must end inside the "
                              f"{rig.duration_s:g} s record (give a shorter pulse or a longer duration)")
     pulse = pulse_sample_count(excitation.pulse, rig.sample_interval_s)
+    if not linear and getattr(solver, "propagator", None) is not None:  # a given exponential propagator
+        check_propagator_step(solver.propagator, rig.sample_interval_s,
+                              pulse_steps_per_sample(substeps, min(pulse or 0, rig.sample_count - 1)))
     check_memory(response_bytes(disc.size, rig.sample_count, linear, chain.width),
                  f"duration_s={rig.duration_s!r} at sample_rate_hz={rig.sample_rate_hz!r} ({rig.sample_count:,} "
                  f"samples at n = {disc.size})")

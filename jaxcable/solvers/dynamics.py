@@ -38,6 +38,7 @@ from ..physics.cable import Cable
 from ..physics.chains import Chain, PlanarChain
 from ..physics.model import Discretisation, joint_deflections, node_load_cell_force, node_mask, segment_mask
 from ..physics.supports import support_masses
+from .blocks import BlockTridiagonal, probe_block_tridiagonal
 from .integrators import INTEGRATORS, ExponentialRK2, GeneralisedAlpha, exponential_propagator
 from .loads import Hammer
 from .modal import Linearisation, linearise, undamped_modes
@@ -52,10 +53,13 @@ __all__ = [
     "mechanical_energy",
     "with_support_nodes",
     "SegmentSpeed",
+    "acceleration_blocks",
     "simulate",
     "linear_response",
     "sample_times",
     "pulse_sample_count",
+    "pulse_steps_per_sample",
+    "check_propagator_step",
     "resolve_substeps",
     "channel_directions",
     "linear_blocks",
@@ -120,6 +124,23 @@ def with_support_nodes(y0, stretch_m, cable: Cable, disc: Discretisation, chain:
     q, v = y0
     nodes, node_v = jax.jvp(lambda qq: chain.rest_nodes(qq, stretch_m, cable, disc), (q,), (v,))
     return (q, nodes), (v, node_v)
+
+
+def acceleration_blocks(t, y, motion: Motion) -> tuple[BlockTridiagonal, BlockTridiagonal]:
+    """The Jacobian of `vector_field`'s accelerations at ``(t, y)``, ``y = (q, v)`` each ``(size, width)``,
+    with respect to ``q`` and to ``v``: two `BlockTridiagonal` of width-wide blocks [1/s^2, 1/s], from
+    ``3 width`` Jacobian-vector products each (`probe_block_tridiagonal`: joint j couples only segments
+    j - 1 and j), where a dense Jacobian takes ``size width``.  Without support masses (their nodes border
+    the blocks)."""
+    q, v = y
+    size, width = q.shape
+
+    def along(tangent_q, tangent_v):
+        return jax.jvp(lambda qq, vv: vector_field(t, (qq, vv), motion)[1], (q, v), (tangent_q, tangent_v))[1]
+
+    zero = jnp.zeros_like(q)
+    return (probe_block_tridiagonal(lambda d: along(d, zero), size, q.dtype, width),
+            probe_block_tridiagonal(lambda d: along(zero, d), size, q.dtype, width))
 
 
 class SegmentSpeed(eqx.Module):
@@ -219,6 +240,11 @@ def _read_sensors(times, states, rates, motion: Motion, eq: Equilibrium, positio
 
 PULSE_STEPS = 48  # fewest integration steps across the hammer pulse
 
+#: Samples per chunk where the vector field is evaluated at every sample of a record (the sensors'
+#: accelerations): 2,001 samples at n = 30 took 14 / 16 ms (planar) and 45 / 28 ms (3-D) vmapped
+#: whole / in chunks of 16, at n = 100 73 / 54 and 212 / 91 ms (benchmarks/RESULTS.md).
+SAMPLE_CHUNK = 16
+
 
 def resolve_substeps(solver, substeps: int | None) -> int:
     """Steps per sample for the integrator instance ``solver`` (its ``default_substeps`` when ``substeps``
@@ -242,6 +268,25 @@ def pulse_sample_count(hammer: Hammer | None, sample_interval_s) -> int | None:
     if isinstance(hammer.duration_s, jax.core.Tracer) or isinstance(sample_interval_s, jax.core.Tracer):
         return None
     return max(1, int(np.ceil(float(hammer.duration_s) / float(sample_interval_s) - 1e-9)))
+
+
+def pulse_steps_per_sample(substeps: int, pulse_samples: int) -> int:
+    """Steps per sample over the first ``pulse_samples`` samples (the hammer pulse; 0: none): at least
+    `PULSE_STEPS` across the pulse and a multiple of ``substeps``; ``substeps`` where there is no pulse."""
+    if not pulse_samples:
+        return substeps
+    return substeps * max(1, _ceil_div(_ceil_div(PULSE_STEPS, pulse_samples), substeps))
+
+
+def check_propagator_step(propagator, sample_interval_s, steps_per_sample: int) -> None:
+    """ValueError unless a given `ExponentialPropagator` is for the record's finest step,
+    ``sample_interval_s / steps_per_sample`` (`pulse_steps_per_sample`); silent where either is traced."""
+    step, finest = propagator.step_s, sample_interval_s / steps_per_sample
+    if isinstance(step, jax.core.Tracer) or isinstance(finest, jax.core.Tracer):
+        return
+    if abs(float(step) - float(finest)) > 1e-9 * abs(float(finest)):
+        raise ValueError(f"propagator is invalid: its step is {float(step)!r} s, but this record's finest step is "
+                         f"{float(finest)!r} s (sample interval / {steps_per_sample}); build it for that step")
 
 
 def _ceil_div(a: int, b: int) -> int:
@@ -297,7 +342,10 @@ def simulate(
     integrator instance ``solver`` (default ``GeneralisedAlpha()``): `GeneralisedAlpha` (implicit, spectral
     radius ``rho_inf``; robust at any amplitude) or `ExponentialRK2` (explicit with the kHz modes carried
     exactly, linearised about ``eq``; for the near-linear motions of hammer tests, where it is ~7x more
-    accurate per step, but its error grows with the nonlinearity: see benchmarks/RESULTS.md).
+    accurate per step, but its error grows with the nonlinearity: see benchmarks/RESULTS.md).  Both are
+    linearised about the rest state at ``eq`` unless the instance says otherwise (generalised-alpha's
+    ``linearisation``, a given ``propagator``, which must be for the finest step: the sample interval over
+    the steps per sample across the pulse, `pulse_steps_per_sample`).
     With a hammer the first ``pulse_samples`` samples (static; default ``ceil(tau / dt)`` from concrete
     values) are integrated with at least 48 steps across them and the rest without the hammer's
     (then zero) force; with a traced hammer and no ``pulse_samples``, generalised-alpha integrates the
@@ -322,21 +370,34 @@ def simulate(
                              is_leaf=lambda x: x is None)
     exponential = isinstance(solver, ExponentialRK2)
     motion = Motion(cable, disc, eq.stretch_m, hammer, chain)
+    # both integrators linearise about the equilibrium the motion vibrates about, at rest
+    q_rest = chain.embed(eq.coordinates)
+    at_rest = with_support_nodes((q_rest, jnp.zeros_like(q_rest)), eq.stretch_m, cable, disc, chain)
+    if isinstance(solver, GeneralisedAlpha):
+        if solver.linearisation is None:
+            solver = eqx.tree_at(lambda s: s.linearisation, solver, at_rest, is_leaf=lambda x: x is None)
+        elif jax.tree_util.tree_structure(solver.linearisation) != jax.tree_util.tree_structure(y0) or any(
+                jnp.shape(a) != jnp.shape(b) for a, b in zip(jax.tree_util.tree_leaves(solver.linearisation),
+                                                            jax.tree_util.tree_leaves(y0), strict=True)):
+            raise ValueError("linearisation is invalid: it must be a state shaped like the motion's "
+                             f"{jax.tree_util.tree_map(jnp.shape, y0)}")
     pulse = pulse_sample_count(hammer, sample_interval_s) if pulse_samples is None else int(pulse_samples)
     if pulse is None and exponential:
         raise ValueError("pulse_samples is needed by the exponential integrator when the hammer is traced")
     pulse = 0 if pulse is None else min(pulse, sample_count - 1)  # traced hammer: one phase, hammer throughout
-    # steps per sample over the pulse: at least PULSE_STEPS across it, and a multiple of `substeps`
-    fine = substeps * max(1, _ceil_div(_ceil_div(PULSE_STEPS, pulse), substeps)) if pulse else substeps
+    fine = pulse_steps_per_sample(substeps, pulse)
     if exponential and solver.propagator is None:  # one linearisation, about the equilibrium of the motion
-        q_rest = chain.embed(eq.coordinates)
-        at_rest = with_support_nodes((q_rest, jnp.zeros_like(q_rest)), eq.stretch_m, cable, disc, chain)
-        # about the planar rest state the chain's families decouple: one exponential each (exact)
+        # about the planar rest state the chain's families decouple: one exponential each (exact); the
+        # Jacobian probed as the chain's blocks where no support node borders them
+        blocks = None if support_masses(cable) else acceleration_blocks(0.0, at_rest, motion)
         exact = exponential_propagator(diffrax.ODETerm(vector_field), 0.0, at_rest, motion, sample_interval_s / fine,
-                                       groups=chain.decoupled_groups(at_rest[0]))
+                                       groups=chain.decoupled_groups(at_rest[0]), jacobian=blocks)
+    elif exponential:  # given: it must be the finest step's, from which the coarser ones are composed
+        check_propagator_step(solver.propagator, sample_interval_s, fine)
+        exact = solver.propagator
 
     def solver_for(steps_per_sample):
-        if not exponential or solver.propagator is not None:
+        if not exponential:
             return solver
         # coarser steps: the fine propagator composed, no second matrix exponential
         return eqx.tree_at(lambda s: s.propagator, solver, exact.times(fine // steps_per_sample),
@@ -360,7 +421,10 @@ def simulate(
             rest, ok_rest = _integrate(solver_for(substeps), end, free, times[pulse:], substeps)
             states = jax.tree_util.tree_map(lambda a, b: jnp.concatenate([a, b[1:]]), first, rest)
             ok = ok & ok_rest
-    rates = jax.vmap(lambda t, q, v: vector_field(t, (q, v), motion))(times, *states)
+    # the rates at the samples in chunks: a vmap over all of them streams every intermediate of the
+    # vector field through memory (the 3-D chain at n = 30: 45 against 28 ms for 2,001 samples)
+    rates = jax.lax.map(lambda x: vector_field(x[0], (x[1], x[2]), motion), (times, *states),
+                        batch_size=SAMPLE_CHUNK)
     response = _read_sensors(times, states, rates, motion, eq, positions_m, directions)
     finite = jnp.all(jnp.stack([jnp.all(jnp.isfinite(x)) for x in jax.tree_util.tree_leaves(states)]))
     return eqx.tree_at(lambda r: r.ok, response, ok & finite & eq.converged & covered), states

@@ -10,8 +10,9 @@ steps while modes with omega h << 1 see an algorithmic damping of order (omega h
 for the modes of interest alone.
 
 The implicit equations are solved by Newton's method with the Jacobian of the vector field frozen at the
-initial state (simplified Newton), started from the end acceleration extrapolated from the last three
-steps' (quadratic in time; linear on the second step, the start's on the first).  For ``y = (q, v)``
+initial state or at a state it is given, e.g. the equilibrium of the motion (simplified Newton), started
+from the end acceleration extrapolated from the last three steps' (quadratic in time; linear on the
+second step, the start's on the first).  For ``y = (q, v)``
 with ``q' = v`` the q-rows of the Newton system are eliminated exactly, leaving one matrix
 ``alpha_m I - c J_vv - (c^2 / alpha_m) J_vq`` for the end acceleration.  For the chain it is block
 tridiagonal, and `ChainSolver` (a lineax solver) probes it with 9 Jacobian-vector products and factors it
@@ -40,7 +41,7 @@ import lineax as lx
 import numpy as np
 from jax.flatten_util import ravel_pytree
 
-from .blocks import ChainSolver
+from .blocks import BlockTridiagonal, ChainSolver, assemble_block_tridiagonal
 
 __all__ = ["GeneralisedAlpha", "ExponentialRK2", "ExponentialPropagator", "exponential_propagator", "INTEGRATORS",
            "integrator_name"]
@@ -79,6 +80,13 @@ class GeneralisedAlpha(diffrax.AbstractSolver):
             hit's split into two directions do not set the iteration count of a 3-D record
             (benchmarks/RESULTS.md).
         max_newton_steps: iterations per step before the step is reported as failed.
+        linearisation: the state ``(q, v)`` (structure of ``y0``) whose Jacobian the Newton matrix is
+            built from; None: each solve's initial state.  `dynamics.simulate` sets the equilibrium the
+            motion vibrates about (at rest), which the exponential integrator linearises at too: over a
+            free decay it is the mean state, where the state a free phase starts from (the end of a
+            hammer pulse, displaced at the hit) is an extreme one, and for the 3-D chain it is planar, so
+            the out-of-plane rows do not carry the start's couplings (an oblique 3-D hit iterated
+            12,611 against 10,888 times over its 8,036 steps; benchmarks/RESULTS.md).
         linear_solver: the lineax solver of the Newton systems, factored once per solve: `ChainSolver`
             (O(n); needs ``v`` of shape ``(size, b)``, the chain's coordinates, or ``((size, b), nodes)``
             with the support nodes' translations as its border) or any other, e.g.
@@ -94,6 +102,7 @@ class GeneralisedAlpha(diffrax.AbstractSolver):
     max_newton_steps: int = 12
     linear_solver: lx.AbstractLinearSolver = ChainSolver()
     velocity_norm: Callable | None = None
+    linearisation: tuple | None = None
 
     #: steps per sample of a time response when none are given (~0.2 % error on a 1 kHz hammer test)
     default_substeps: ClassVar[int] = 4
@@ -163,7 +172,8 @@ class GeneralisedAlpha(diffrax.AbstractSolver):
 
     def init(self, terms, t0, t1, y0, args):
         rate = terms.vf(t0, y0, args)
-        factored = self.linear_solver.init(self.newton_operator(terms, t0, t1, y0, args), {})
+        at = y0 if self.linearisation is None else self.linearisation
+        factored = self.linear_solver.init(self.newton_operator(terms, t0, t1, at, args), {})
         flat = ravel_pytree(rate[1])[0]
         # theta = 1: iterate twice at first; no earlier accelerations yet (history length 0)
         return rate, factored, jnp.asarray(1.0, flat.dtype), (flat, flat, jnp.asarray(0, jnp.int32))
@@ -249,13 +259,15 @@ class ExponentialPropagator(eqx.Module):
     ``A`` block diagonal over ``groups`` of the coordinates.
 
     ``u = scale * (y - origin)`` in coordinates balanced by each coordinate's own frequency ``omega``:
-    ``scale = (omega, 1)`` ``(2N,)``, ``origin = (q0, 0)`` ``(2N,)``; ``B`` puts ``F`` ``(N,)`` into the
-    v-rows.  ``groups`` (static): tuples of indices into the N flattened coordinates that partition them,
-    each group's coordinates and rates coupled to no other group's in ``A`` (one group holds everything by
-    default; the 3-D chain's in-plane and out-of-plane families decouple at a planar state).  Per group g
-    of ``N_g`` coordinates, with ``u_g = (u[g], u[N + g])`` ``(2 N_g,)``: ``propagator[g] = exp(h A_g)``
-    ``(2 N_g, 2 N_g)``, ``phi_1[g] = h phi_1(h A_g) B_g`` and ``phi_2[g] = h phi_2(h A_g) B_g``
-    ``(2 N_g, N_g)``; ``linear[g] = [J_vq, J_vv]`` of the group ``(N_g, 2 N_g)`` in unbalanced coordinates.
+    per group the scale ``(omega[g], 1)`` ``(2 N_g,)``; ``origin = (q0, 0)`` ``(2N,)``; ``B`` puts ``F``
+    ``(N,)`` into the v-rows.  ``groups`` (static): tuples of indices into the N flattened coordinates that
+    partition them, each group's coordinates and rates coupled to no other group's in ``A`` (one group holds
+    everything by default; the 3-D chain's in-plane and out-of-plane families decouple at a planar state).
+    Per group g of ``N_g`` coordinates, with ``u_g = (u[g], u[N + g])`` ``(2 N_g,)``: ``propagator[g] =
+    exp(h A_g)`` ``(2 N_g, 2 N_g)``, ``phi_1[g] = h phi_1(h A_g) B_g`` and ``phi_2[g] = h phi_2(h A_g) B_g``
+    ``(2 N_g, N_g)``; ``linear[g]``: the group's ``[J_vq, J_vv]`` in unbalanced coordinates, a dense
+    ``(N_g, 2 N_g)`` matrix or, for a group of whole columns of a chain's blocks, its band rows
+    ``(size, b_g, 6 b_g)`` on the balanced coordinates (`_band_rows`, applied in O(N_g): `linear_part`).
     """
 
     propagator: tuple
@@ -263,27 +275,54 @@ class ExponentialPropagator(eqx.Module):
     phi_2: tuple
     step_s: jax.Array
     linear: tuple
-    scale: jax.Array
+    scale: tuple
     origin: jax.Array
     groups: tuple = eqx.field(static=True)
 
-    def _order(self) -> np.ndarray:
-        """The static permutation of the 2N entries of ``u`` that lists each group's ``u_g`` in turn."""
+    def _order(self) -> np.ndarray | None:
+        """The static permutation of the 2N entries of ``u`` that lists each group's ``u_g`` in turn; None
+        where that is the identity (one group), so that no gather is traced."""
         nd = sum(len(g) for g in self.groups)
-        return np.concatenate([np.concatenate([np.asarray(g), nd + np.asarray(g)]) for g in self.groups])
+        order = np.concatenate([np.concatenate([np.asarray(g), nd + np.asarray(g)]) for g in self.groups])
+        return None if np.array_equal(order, np.arange(2 * nd)) else order
 
     def split(self, u: jax.Array) -> tuple:
         """``(u_g, ...)`` of ``u (2N,)``."""
-        ordered = u[self._order()]
+        order = self._order()
+        ordered = u if order is None else u[order]
         return tuple(jnp.split(ordered, np.cumsum([2 * len(g) for g in self.groups])[:-1]))
 
     def merge(self, parts) -> jax.Array:
         """``u (2N,)`` of ``parts = (u_g, ...)`` (the inverse of `split`)."""
-        return jnp.concatenate(parts)[np.argsort(self._order())]
+        order = self._order()
+        joined = jnp.concatenate(parts)
+        return joined if order is None else joined[np.argsort(order)]
 
     def split_forces(self, force: jax.Array) -> tuple:
-        """``(F[g], ...)`` of a v-row vector ``F (N,)``."""
-        return tuple(force[np.asarray(g)] for g in self.groups)
+        """``(F[g], ...)`` of a v-row vector ``F (N,)``, by one gather (none for one group)."""
+        order = np.concatenate([np.asarray(g) for g in self.groups])
+        ordered = force if np.array_equal(order, np.arange(order.size)) else force[order]
+        return tuple(jnp.split(ordered, np.cumsum([len(g) for g in self.groups])[:-1]))
+
+    def balanced(self, flat: jax.Array) -> tuple:
+        """The groups' balanced coordinates ``(u_g, ...)`` of the flattened state ``flat = (q, v)`` ``(2N,)``."""
+        return tuple(s * u for s, u in zip(self.scale, self.split(flat - self.origin), strict=True))
+
+    def unbalanced(self, parts) -> jax.Array:
+        """The flattened state ``(q, v)`` ``(2N,)`` of the groups' balanced coordinates (inverse of `balanced`)."""
+        return self.origin + self.merge([u / s for u, s in zip(parts, self.scale, strict=True)])
+
+    def linear_part(self, index: int, u: jax.Array) -> jax.Array:
+        """``[J_vq, J_vv] (u_g / scale_g)`` ``(N_g,)``: the linear part's v-rows of group ``index`` (static)
+        at its balanced coordinates ``u (2 N_g,)``."""
+        linear = self.linear[index]
+        if linear.ndim == 2:  # dense, in unbalanced coordinates
+            return linear @ (u / self.scale[index])
+        size, width = linear.shape[:2]  # band rows (`_band_rows`): the scale is folded in
+        segments = jnp.concatenate([part.reshape(size, width) for part in jnp.split(u, 2)], axis=1)
+        padded = jnp.pad(segments, ((1, 1), (0, 0)))
+        neighbours = jnp.concatenate([padded[:-2], padded[1:-1], padded[2:]], axis=1)  # (size, 6 width)
+        return jnp.sum(linear * neighbours[:, None, :], axis=-1).reshape(-1)
 
     def then(self, other: ExponentialPropagator) -> ExponentialPropagator:
         """The propagator of this step followed by ``other`` (same linearisation), by the block algebra of
@@ -310,7 +349,39 @@ class ExponentialPropagator(eqx.Module):
         return result
 
 
-def exponential_propagator(terms, t0, y0, args, step_s, groups=None) -> ExponentialPropagator:
+def _band_rows(stiffness: BlockTridiagonal, damping: BlockTridiagonal, scale: jax.Array) -> jax.Array:
+    """``(size, b, 6 b)``: per segment i the rows of ``[J_vq, J_vv]`` that act on segments i - 1, i, i + 1,
+    as one row over their balanced coordinates ``(omega dq, v)`` side by side (zero past the ends):
+    ``[K_(i,i-1) / w, C_(i,i-1), K_(i,i) / w, C_(i,i), K_(i,i+1) / w, C_(i,i+1)]`` with ``scale = (w, 1)``.
+    One elementwise product and a sum apply it, which XLA:CPU fuses (two `block_matvec` calls, their dots
+    and shifted adds, took 2 us per group at n = 30; benchmarks/RESULTS.md)."""
+    size, width = stiffness[1].shape[:2]
+    inverse = 1.0 / scale[: size * width].reshape(size, width)  # 1 / omega per segment and column
+
+    def shifted(blocks, k):  # the blocks of row i acting on segment i + k, zero where i + k is outside
+        lower, diag, upper = blocks
+        zero = jnp.zeros((1, width, width), diag.dtype)
+        return {-1: jnp.concatenate([zero, lower]), 0: diag, 1: jnp.concatenate([upper, zero])}[k]
+
+    def column_scale(k):  # 1 / omega of segment i + k, as columns
+        padded = jnp.pad(inverse, ((1, 1), (0, 0)), constant_values=1.0)
+        return padded[1 + k : 1 + k + size][:, None, :]
+
+    return jnp.concatenate([part for k in (-1, 0, 1) for part in
+                            (shifted(stiffness, k) * column_scale(k), shifted(damping, k))], axis=2)
+
+
+def _column_group(group: np.ndarray, width: int) -> np.ndarray | None:
+    """The columns of ``(size, width)`` blocks that the flattened indices ``group`` take whole (every
+    segment's entries in those columns, segment by segment); None if they are not such a set."""
+    columns = np.unique(group % width)
+    size = (int(group.max()) // width) + 1
+    whole = (np.arange(size)[:, None] * width + columns[None, :]).ravel()
+    return columns if np.array_equal(group, whole) else None
+
+
+def exponential_propagator(terms, t0, y0, args, step_s, groups=None,
+                           jacobian: tuple[BlockTridiagonal, BlockTridiagonal] | None = None) -> ExponentialPropagator:
     """`ExponentialPropagator` of the vector field of ``terms`` linearised at ``(t0, y0)``, ``y0 = (q, v)``,
     for steps of ``step_s`` [s]: per group of ``groups`` (static index tuples partitioning the flattened
     coordinates of ``q``, whose Jacobian blocks between groups are dropped: exact only where they vanish,
@@ -318,8 +389,21 @@ def exponential_propagator(terms, t0, y0, args, step_s, groups=None) -> Exponent
     exponential of the ``(4 N_g, 4 N_g)`` augmented matrix (Al-Mohy & Higham's construction of the phi
     functions), balanced so that scaling and squaring needs few squarings.  Two groups of N / 2 cost a
     quarter of one group's exponential and half its products per step.
+
+    ``jacobian`` (optional): the Jacobian's ``(J_vq, J_vv)`` where ``q`` is a chain's ``(size, b)``, as
+    `BlockTridiagonal` blocks of width b (`jaxcable.solvers.dynamics.acceleration_blocks`: 3 b
+    Jacobian-vector products each, where ``jacfwd`` takes N); then each group that takes whole columns of
+    the blocks applies its linear part as blocks, O(N_g) per step instead of a dense product.
     """
-    j_vq, j_vv = _acceleration_jacobian(terms, t0, y0, args)
+    flat_q = ravel_pytree(y0[0])[0]
+    if jacobian is None:
+        j_vq, j_vv = _acceleration_jacobian(terms, t0, y0, args)
+    else:
+        width = jacobian[0][1].shape[-1]
+        if flat_q.shape != (jacobian[0][1].shape[0] * width,):
+            raise ValueError(f"jacobian blocks of {jacobian[0][1].shape[0]} x {width} coordinates do not match the "
+                             f"{flat_q.size} coordinates of q")
+        j_vq, j_vv = (assemble_block_tridiagonal(blocks) for blocks in jacobian)
     nd = j_vq.shape[0]
     dtype = j_vq.dtype
     groups = (tuple(range(nd)),) if groups is None else tuple(tuple(int(i) for i in g) for g in groups)
@@ -328,7 +412,7 @@ def exponential_propagator(terms, t0, y0, args, step_s, groups=None) -> Exponent
     omega = jnp.sqrt(jnp.abs(jnp.diagonal(j_vq)))
     omega = jnp.where(omega > 0.0, omega, 1.0)  # inert coordinates (zero rows) keep unit scale
     h = jnp.asarray(step_s, dtype)
-    propagator, phi_1, phi_2, linear = [], [], [], []
+    propagator, phi_1, phi_2, linear, scale = [], [], [], [], []
     for group in groups:
         g = np.asarray(group)
         ng = g.size
@@ -346,10 +430,16 @@ def exponential_propagator(terms, t0, y0, args, step_s, groups=None) -> Exponent
         propagator.append(exponential[: 2 * ng, : 2 * ng])
         phi_1.append(exponential[: 2 * ng, 2 * ng : 3 * ng])
         phi_2.append(exponential[: 2 * ng, 3 * ng :] / h)
-        linear.append(jnp.concatenate([jq, jv], axis=1))
-    origin = jnp.concatenate([ravel_pytree(y0[0])[0], jnp.zeros(nd, dtype)])
-    return ExponentialPropagator(tuple(propagator), tuple(phi_1), tuple(phi_2), h, tuple(linear),
-                                 jnp.concatenate([omega, jnp.ones_like(omega)]), origin, groups)
+        columns = None if jacobian is None else _column_group(g, width)
+        scale.append(jnp.concatenate([w, jnp.ones_like(w)]))
+        if columns is None:
+            linear.append(jnp.concatenate([jq, jv], axis=1))
+        else:  # the group's own blocks: rows and columns of the b-wide blocks in `columns`, as band rows
+            own = (tuple(part[:, columns][:, :, columns] for part in blocks) for blocks in jacobian)
+            linear.append(_band_rows(*own, scale[-1]))
+    origin = jnp.concatenate([flat_q, jnp.zeros(nd, dtype)])
+    return ExponentialPropagator(tuple(propagator), tuple(phi_1), tuple(phi_2), h, tuple(linear), tuple(scale),
+                                 origin, groups)
 
 
 class ExponentialRK2(diffrax.AbstractSolver):
@@ -364,8 +454,10 @@ class ExponentialRK2(diffrax.AbstractSolver):
 
         a = exp(h A) u_n + h phi_1(h A) F_n,    u_{n+1} = a + h phi_2(h A) (F(t_n + h, a) - F_n)
 
-    Two vector-field evaluations and ~5 N^2 multiply-adds per step (per group of a block-diagonal ``A``,
-    `ExponentialPropagator`); no Newton iteration.
+    Two vector-field evaluations and ~8 N_g^2 multiply-adds per step per group of a block-diagonal ``A``
+    (`ExponentialPropagator`; the linear part's products O(N) where the propagator holds band rows, 4 N_g^2
+    more where it is dense); no Newton iteration.  Each step continues from the balanced coordinates the
+    last one ended with (carried in the solver state, so ``y0`` is not balanced again).
 
     Exact for linear systems with forcing linear in time over each step; second order otherwise, with an
     error constant proportional to the size of ``F``'s variation.  That makes it the method for the
@@ -394,28 +486,25 @@ class ExponentialRK2(diffrax.AbstractSolver):
     def init(self, terms, t0, t1, y0, args):
         prop = exponential_propagator(terms, t0, y0, args, t1 - t0) if self.propagator is None else self.propagator
         rate = terms.vf(t0, y0, args)
-        return rate, prop, self._remainder(prop, rate, prop.split(_balanced(prop, y0)))
+        parts = prop.balanced(_flat(y0))
+        return rate, prop, self._remainder(prop, rate, parts), parts
 
     @staticmethod
     def _remainder(prop, rate, parts):
         """``F`` per group: the v-rows of ``rate`` minus the linear part at the balanced ``parts``."""
-        scales = prop.split(prop.scale)
         forces = prop.split_forces(ravel_pytree(rate[1])[0])
-        return tuple(f - lin @ (u / s) for f, lin, u, s in zip(forces, prop.linear, parts, scales, strict=True))
+        return tuple(f - prop.linear_part(i, u) for i, (f, u) in enumerate(zip(forces, parts, strict=True)))
 
     def step(self, terms, t0, t1, y0, args, solver_state, made_jump):
+        # the step starts from the balanced coordinates it ended the last one with (y0 is their state)
         del made_jump
-        rate0, prop, remainder0 = solver_state
-        nd = prop.scale.shape[0] // 2
-        _, unravel_q = ravel_pytree(y0[0])
-        _, unravel_v = ravel_pytree(y0[1])
+        rate0, prop, remainder0, parts0 = solver_state
+        _, unravel = ravel_pytree(y0)
 
         def state(parts):
-            flat = prop.origin + prop.merge(parts) / prop.scale
-            return unravel_q(flat[:nd]), unravel_v(flat[nd:])
+            return unravel(prop.unbalanced(parts))
 
-        a = tuple(e @ u + p @ r for e, p, u, r in zip(prop.propagator, prop.phi_1, prop.split(_balanced(prop, y0)),
-                                                       remainder0, strict=True))
+        a = tuple(e @ u + p @ r for e, p, u, r in zip(prop.propagator, prop.phi_1, parts0, remainder0, strict=True))
         remainder_a = self._remainder(prop, terms.vf(t1, state(a), args), a)
         u1 = tuple(x + p @ (ra - r0) for x, p, ra, r0 in zip(a, prop.phi_2, remainder_a, remainder0, strict=True))
         y1 = state(u1)
@@ -425,15 +514,15 @@ class ExponentialRK2(diffrax.AbstractSolver):
         tree = jax.tree_util.tree_map
         h = t1 - t0
         dense_info = dict(y0=y0, y1=y1, k0=tree(lambda r: h * r, rate0), k1=tree(lambda r: h * r, rate1))
-        return y1, None, dense_info, (rate1, prop, self._remainder(prop, rate1, u1)), result
+        return y1, None, dense_info, (rate1, prop, self._remainder(prop, rate1, u1), u1), result
 
     def func(self, terms, t0, y0, args):
         return terms.vf(t0, y0, args)
 
 
-def _balanced(prop: ExponentialPropagator, y) -> jax.Array:
-    """``(2N,)`` balanced coordinates ``(omega (q - q0), v)`` of the state ``y = (q, v)``."""
-    return prop.scale * (jnp.concatenate([ravel_pytree(y[0])[0], ravel_pytree(y[1])[0]]) - prop.origin)
+def _flat(y) -> jax.Array:
+    """``(2N,)`` the flattened ``(q, v)`` of a state ``y = (q, v)`` (`ravel_pytree`'s order)."""
+    return ravel_pytree(y)[0]
 
 
 #: The nonlinear integrators by their command-line names.
