@@ -180,6 +180,7 @@ from .solvers.dynamics import (
     Motion as Motion,
     Response as Response,
     SegmentSpeed as SegmentSpeed,
+    acceleration_blocks as acceleration_blocks,
     linear_response as linear_response,
     mechanical_energy as mechanical_energy,
     simulate as simulate,

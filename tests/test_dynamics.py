@@ -17,7 +17,7 @@ import scipy.signal
 import jaxcable as jc
 from jaxcable.physics.chains import PlanarChain, SpatialChain
 from jaxcable.solvers.blocks import assemble_block_tridiagonal
-from jaxcable.solvers.dynamics import Motion, acceleration_blocks, mechanical_energy, simulate, vector_field
+from jaxcable.solvers.dynamics import Motion, mechanical_energy, simulate, vector_field
 from jaxcable.solvers.loads import InitialFields, initial_state
 from jaxcable.solvers.modal import linearise
 from jaxcable.solvers.statics import equilibrium
@@ -346,10 +346,10 @@ def test_the_probed_jacobian_and_its_band_rows_are_the_dense_ones(chain):
 
     @jax.jit
     def compute(q, v, at_rest, motion):
-        blocks = acceleration_blocks(0.0, (q, v), motion)
+        blocks = jc.acceleration_blocks(0.0, (q, v), motion)
         dense = jax.jacfwd(lambda qq, vv: vector_field(0.0, (qq, vv), motion)[1], argnums=(0, 1))(q, v)
         probed = jc.exponential_propagator(term, 0.0, at_rest, motion, 2.5e-4, groups=groups,
-                                           jacobian=acceleration_blocks(0.0, at_rest, motion))
+                                           jacobian=jc.acceleration_blocks(0.0, at_rest, motion))
         return blocks, dense, probed, jc.exponential_propagator(term, 0.0, at_rest, motion, 2.5e-4, groups=groups)
 
     blocks, dense, probed, reference = compute(q, v, at_rest, motion)

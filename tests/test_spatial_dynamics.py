@@ -79,19 +79,21 @@ def hits():
 
 @pytest.mark.slow
 @pytest.mark.parametrize(("integrator", "tolerance", "cell_tolerance"),
-                         [("alpha", 1e-6, 1e-6), ("exponential", 1e-5, 3e-5)])
+                         [("alpha", 5e-6, 5e-6), ("exponential", 1e-5, 3e-5)])
 def test_a_vertical_hit_moves_the_3d_chain_as_the_planar_one(hits, integrator, tolerance, cell_tolerance):
-    """Nothing pushes the chain out of its plane: the 3-D response's vertical channels and load cell equal
-    the planar model's, and the horizontal channels stay exactly at zero.  Not to round-off: the two
-    programs differ in their arithmetic -- generalised-alpha's Newton stops at its tolerance (agreement to
-    1e-6 relative), and the exponential integrator's records differ by 5.3e-6 of the acceleration's peak
-    (1e-5 asserted) and 8.9e-6 of the load cell's change, which carries the kHz axial mode (3e-5
-    asserted).  Not its propagator: the 3-D in-plane block is now built alone (`Chain.decoupled_groups`),
-    the planar matrix, and the agreement was the same (4e-6, 1.1e-5) with one exponential of the whole 3-D
-    system.  Measured (benchmarks/RESULTS.md): the difference does not scale with the hit -- 3e-7 m/s^2
-    over 0.2 s at 0.1 N and at 1 N, 7-9e-7 over 1 s -- while the inputs agree (in-plane propagator blocks
-    to 6e-13, forces to 6e-15): the two chains' force round-off (cosines against quaternions), which
-    builds up over the record and which nothing in an explicit step damps."""
+    """Nothing pushes the chain out of its plane: the 3-D response's vertical channels and load cell equal the
+    planar model's, and the horizontal channels stay exactly at zero. Not to round-off: the two programs differ
+    in their arithmetic -- generalised-alpha's Newton stops at its tolerance, and round-off decides differently
+    in the two records whether a step iterates again (1.1e-6 of the peak apart since both are linearised at
+    rest, 1e-6 before; each record's own Newton error against converged Newton is ~4e-6 of the peak at a 1 N
+    hit, benchmarks/RESULTS.md, so 5e-6 is asserted), and the exponential integrator's records differ by 5.3e-6
+    of the acceleration's peak (1e-5 asserted) and 8.9e-6 of the load cell's change, which carries the kHz axial
+    mode (3e-5 asserted). Not its propagator: the 3-D in-plane block is now built alone
+    (`Chain.decoupled_groups`), the planar matrix, and the agreement was the same (4e-6, 1.1e-5) with one
+    exponential of the whole 3-D system. Measured (benchmarks/RESULTS.md): the difference does not scale with
+    the hit -- 3e-7 m/s^2 over 0.2 s at 0.1 N and at 1 N, 7-9e-7 over 1 s -- while the inputs agree (in-plane
+    propagator blocks to 6e-13, forces to 6e-15): the two chains' force round-off (cosines against quaternions),
+    which builds up over the record and which nothing in an explicit step damps."""
     planar, spatial = hits["planar_" + integrator], hits["3d_" + integrator]
     assert bool(planar.ok) and bool(spatial.ok)
     directions = np.asarray(spatial.directions)
@@ -102,8 +104,8 @@ def test_a_vertical_hit_moves_the_3d_chain_as_the_planar_one(hits, integrator, t
         assert np.max(np.abs(got[:, vertical] - reference)) < tolerance * np.max(np.abs(reference)), channel
         assert np.max(np.abs(got[:, horizontal])) == 0.0, channel
     change = np.asarray(planar.load_cell_n) - TENSION
-    assert np.max(np.abs(np.asarray(spatial.load_cell_n) - np.asarray(planar.load_cell_n))) < cell_tolerance * np.max(
-        np.abs(change))
+    cell = np.max(np.abs(np.asarray(spatial.load_cell_n) - np.asarray(planar.load_cell_n))) / np.max(np.abs(change))
+    assert cell < cell_tolerance, cell
 
 
 @pytest.mark.slow
