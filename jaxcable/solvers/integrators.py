@@ -371,11 +371,10 @@ def _band_rows(stiffness: BlockTridiagonal, damping: BlockTridiagonal, scale: ja
                             (shifted(stiffness, k) * column_scale(k), shifted(damping, k))], axis=2)
 
 
-def _column_group(group: np.ndarray, width: int) -> np.ndarray | None:
+def _column_group(group: np.ndarray, size: int, width: int) -> np.ndarray | None:
     """The columns of ``(size, width)`` blocks that the flattened indices ``group`` take whole (every
     segment's entries in those columns, segment by segment); None if they are not such a set."""
     columns = np.unique(group % width)
-    size = (int(group.max()) // width) + 1
     whole = (np.arange(size)[:, None] * width + columns[None, :]).ravel()
     return columns if np.array_equal(group, whole) else None
 
@@ -430,7 +429,7 @@ def exponential_propagator(terms, t0, y0, args, step_s, groups=None,
         propagator.append(exponential[: 2 * ng, : 2 * ng])
         phi_1.append(exponential[: 2 * ng, 2 * ng : 3 * ng])
         phi_2.append(exponential[: 2 * ng, 3 * ng :] / h)
-        columns = None if jacobian is None else _column_group(g, width)
+        columns = None if jacobian is None else _column_group(g, jacobian[0][1].shape[0], width)
         scale.append(jnp.concatenate([w, jnp.ones_like(w)]))
         if columns is None:
             linear.append(jnp.concatenate([jq, jv], axis=1))
