@@ -376,11 +376,9 @@ def simulate(
     if isinstance(solver, GeneralisedAlpha):
         if solver.linearisation is None:
             solver = eqx.tree_at(lambda s: s.linearisation, solver, at_rest, is_leaf=lambda x: x is None)
-        elif jax.tree_util.tree_structure(solver.linearisation) != jax.tree_util.tree_structure(y0) or any(
-                jnp.shape(a) != jnp.shape(b) for a, b in zip(jax.tree_util.tree_leaves(solver.linearisation),
-                                                            jax.tree_util.tree_leaves(y0), strict=True)):
-            raise ValueError("linearisation is invalid: it must be a state shaped like the motion's "
-                             f"{jax.tree_util.tree_map(jnp.shape, y0)}")
+        elif (shapes := jax.tree_util.tree_map(jnp.shape, y0)) != jax.tree_util.tree_map(jnp.shape,
+                                                                                          solver.linearisation):
+            raise ValueError(f"linearisation is invalid: it must be a state shaped like the motion's {shapes}")
     pulse = pulse_sample_count(hammer, sample_interval_s) if pulse_samples is None else int(pulse_samples)
     if pulse is None and exponential:
         raise ValueError("pulse_samples is needed by the exponential integrator when the hammer is traced")

@@ -283,8 +283,8 @@ class ExponentialPropagator(eqx.Module):
         """The static permutation of the 2N entries of ``u`` that lists each group's ``u_g`` in turn; None
         where that is the identity (one group), so that no gather is traced."""
         nd = sum(len(g) for g in self.groups)
-        order = np.concatenate([np.concatenate([np.asarray(g), nd + np.asarray(g)]) for g in self.groups])
-        return None if np.array_equal(order, np.arange(2 * nd)) else order
+        return _unless_identity(np.concatenate([np.concatenate([np.asarray(g), nd + np.asarray(g)])
+                                                for g in self.groups]))
 
     def split(self, u: jax.Array) -> tuple:
         """``(u_g, ...)`` of ``u (2N,)``."""
@@ -300,8 +300,8 @@ class ExponentialPropagator(eqx.Module):
 
     def split_forces(self, force: jax.Array) -> tuple:
         """``(F[g], ...)`` of a v-row vector ``F (N,)``, by one gather (none for one group)."""
-        order = np.concatenate([np.asarray(g) for g in self.groups])
-        ordered = force if np.array_equal(order, np.arange(order.size)) else force[order]
+        order = _unless_identity(np.concatenate([np.asarray(g) for g in self.groups]))
+        ordered = force if order is None else force[order]
         return tuple(jnp.split(ordered, np.cumsum([len(g) for g in self.groups])[:-1]))
 
     def balanced(self, flat: jax.Array) -> tuple:
@@ -349,6 +349,11 @@ class ExponentialPropagator(eqx.Module):
         return result
 
 
+def _unless_identity(order: np.ndarray) -> np.ndarray | None:
+    """A static permutation, or None where it is the identity (nothing to gather)."""
+    return None if np.array_equal(order, np.arange(order.size)) else order
+
+
 def _band_rows(stiffness: BlockTridiagonal, damping: BlockTridiagonal, scale: jax.Array) -> jax.Array:
     """``(size, b, 6 b)``: per segment i the rows of ``[J_vq, J_vv]`` that act on segments i - 1, i, i + 1,
     as one row over their balanced coordinates ``(omega dq, v)`` side by side (zero past the ends):
@@ -356,19 +361,18 @@ def _band_rows(stiffness: BlockTridiagonal, damping: BlockTridiagonal, scale: ja
     One elementwise product and a sum apply it, which XLA:CPU fuses (two `block_matvec` calls, their dots
     and shifted adds, took 2 us per group at n = 30; benchmarks/RESULTS.md)."""
     size, width = stiffness[1].shape[:2]
-    inverse = 1.0 / scale[: size * width].reshape(size, width)  # 1 / omega per segment and column
+    zero = jnp.zeros((1, width, width), stiffness[1].dtype)
 
-    def shifted(blocks, k):  # the blocks of row i acting on segment i + k, zero where i + k is outside
+    def neighbours(blocks):  # the blocks of row i acting on segments i - 1, i, i + 1 (zero past the ends)
         lower, diag, upper = blocks
-        zero = jnp.zeros((1, width, width), diag.dtype)
-        return {-1: jnp.concatenate([zero, lower]), 0: diag, 1: jnp.concatenate([upper, zero])}[k]
+        return jnp.concatenate([zero, lower]), diag, jnp.concatenate([upper, zero])
 
-    def column_scale(k):  # 1 / omega of segment i + k, as columns
-        padded = jnp.pad(inverse, ((1, 1), (0, 0)), constant_values=1.0)
-        return padded[1 + k : 1 + k + size][:, None, :]
-
-    return jnp.concatenate([part for k in (-1, 0, 1) for part in
-                            (shifted(stiffness, k) * column_scale(k), shifted(damping, k))], axis=2)
+    # 1 / omega of segments i - 1, i, i + 1, as columns (1 past the ends, where the blocks are zero)
+    inverse = jnp.pad(1.0 / scale[: size * width].reshape(size, width), ((1, 1), (0, 0)), constant_values=1.0)
+    parts = []
+    for k, k_block, c_block in zip((0, 1, 2), neighbours(stiffness), neighbours(damping), strict=True):
+        parts += [k_block * inverse[k : k + size][:, None, :], c_block]
+    return jnp.concatenate(parts, axis=2)
 
 
 def _column_group(group: np.ndarray, size: int, width: int) -> np.ndarray | None:
@@ -485,7 +489,7 @@ class ExponentialRK2(diffrax.AbstractSolver):
     def init(self, terms, t0, t1, y0, args):
         prop = exponential_propagator(terms, t0, y0, args, t1 - t0) if self.propagator is None else self.propagator
         rate = terms.vf(t0, y0, args)
-        parts = prop.balanced(_flat(y0))
+        parts = prop.balanced(ravel_pytree(y0)[0])
         return rate, prop, self._remainder(prop, rate, parts), parts
 
     @staticmethod
@@ -517,11 +521,6 @@ class ExponentialRK2(diffrax.AbstractSolver):
 
     def func(self, terms, t0, y0, args):
         return terms.vf(t0, y0, args)
-
-
-def _flat(y) -> jax.Array:
-    """``(2N,)`` the flattened ``(q, v)`` of a state ``y = (q, v)`` (`ravel_pytree`'s order)."""
-    return ravel_pytree(y)[0]
 
 
 #: The nonlinear integrators by their command-line names.
