@@ -15,7 +15,15 @@ import pytest
 import jaxcable as jc
 from jaxcable.analyses.theory import beam_string_frequencies_hz
 from jaxcable.physics.model import potential_energy
-from jaxcable.physics.spatial import embed_planar, rotation_vector, spatial_energy
+from jaxcable.physics.spatial import (
+    body_angular_velocity,
+    embed_planar,
+    orientation,
+    orientation_angles,
+    rotation_vector,
+    spatial_energy,
+    spatial_material_point,
+)
 from jaxcable.solvers.modal import ANTISYMMETRIC, SYMMETRIC
 from jaxcable.solvers.spatial_modes import TORSIONAL
 
@@ -44,6 +52,30 @@ def test_the_rotation_vector_inverts_the_exponential_map_on_both_sides_of_its_se
     below, above = (jacobian(s * directions[0]) for s in (0.9999e-6, 1.0001e-6))  # |v|^2 = 1e-12 between
     assert float(jnp.max(jnp.abs(below - above))) < 1e-11
 
+
+
+def test_the_twist_turns_a_segment_about_its_own_axis_and_the_angles_invert_the_orientation():
+    """At any orientation (angles up to 1.2 rad, out of the plane too), a change of the twist phi_x is a turn
+    about the segment's own axis alone: the body rate it gives is ``(d alpha / d phi_x, 0, 0)`` with the
+    Cayley angle ``alpha = 2 atan(phi_x / 2)`` (transverse parts below 1e-15), so no point of its axis moves
+    (<= 1e-15 m per rad) and the twist's generalised force is the torque about the axis alone.  (The
+    simultaneous form ``normalise(1, phi_x / 2, phi_y / 2, 0)`` turned it about z by phi_y / 2 per rad.)
+    `orientation_angles` gives the angles back to 1e-14 rad."""
+    cable, disc = jc.Cable(), jc.discretise(4)
+    angles = jax.random.uniform(jax.random.key(5), (3, disc.size), minval=-1.2, maxval=1.2)
+    theta, phi = angles[0], angles[1:].T
+    twist_rate = jnp.stack([jnp.ones(disc.size), jnp.zeros(disc.size)], axis=1)
+    omega = body_angular_velocity(theta, phi, jnp.zeros(disc.size), twist_rate)
+    np.testing.assert_allclose(omega[:, 0], 1.0 / (1.0 + phi[:, 0] ** 2 / 4), rtol=1e-14)
+    assert float(jnp.max(jnp.abs(omega[:, 1:]))) < 1e-15
+    length = float(cable.span_m) / 4
+    state = (jnp.zeros((disc.size, 3)), theta, phi)
+    for end in (0.0, 0.999 * length):  # the first segment's two ends (the joint itself is the next one's)
+        def point(twist, end=end):
+            return spatial_material_point((state[0], theta, phi.at[0, 0].add(twist)), end, cable, disc)
+        assert float(jnp.max(jnp.abs(jax.jacfwd(point)(0.0)))) < 1e-15
+    back = orientation_angles(*orientation(theta, phi[:, 0], phi[:, 1]))
+    np.testing.assert_allclose(jnp.stack(back), jnp.stack([theta, phi[:, 0], phi[:, 1]]), rtol=0, atol=1e-14)
 
 def test_the_planar_model_is_the_in_plane_restriction_of_the_3d_energy():
     """At any planar state (here a perturbed catenary, n = 6, clamped ends so every spring is loaded):

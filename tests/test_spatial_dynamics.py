@@ -61,6 +61,28 @@ def test_the_undamped_3d_chain_conserves_energy():
     assert np.max(np.abs(energy - energy[0])) < 5e-6 * given, np.max(np.abs(energy - energy[0])) / given
 
 
+
+@pytest.mark.slow
+def test_a_displacement_without_its_rotations_conserves_energy_in_3d():
+    """Undamped, rho_inf = 1, free vibration from a 0.3 mm half-sine displacement down and across the span
+    with the segments' angles left at the equilibrium's: the joints' shear springs kick every segment's
+    rotation at kHz (0.23 J given, ~20 rad/s, against the twist's light inertia m d^2 / 8).  Over 1 s the
+    mechanical energy changes by less than 1e-5 of the energy given (2.6e-6 measured).  With the twist
+    also turning the segment about z, as the simultaneous parametrisation did, the record diverged in its
+    first millisecond.  (At 1 mm, 2.6 J, the frozen-Jacobian Newton of the undamped scheme fails; with the
+    default rho_inf = 0.8, which damps the kHz modes, the record runs.)"""
+    disc = jc.discretise(N)
+    shape = 3e-4 * np.sin(np.pi * (np.arange(disc.size) + 0.5) / N)
+    field = np.zeros((disc.size, 6))
+    field[:, 1] = field[:, 3] = shape
+    zero = np.zeros_like(field)
+    energy = np.asarray(_free_vibration_3d(UNDAMPED, TENSION, InitialFields(jnp.asarray(field), jnp.asarray(zero)),
+                                           1001))
+    rest = float(_free_vibration_3d(UNDAMPED, TENSION, InitialFields(jnp.asarray(zero), jnp.asarray(zero)), 1001)[0])
+    given = energy[0] - rest
+    assert given > 0
+    assert np.max(np.abs(energy - energy[0])) < 1e-5 * given, np.max(np.abs(energy - energy[0])) / given
+
 @pytest.fixture(scope="module")
 def hits():
     """1 s, vertical and horizontal channels: a 0.1 N vertical hit, planar and 3-D (both integrators),

@@ -30,7 +30,7 @@ WIND = 3.0  # N/m: a blowout of 49 degrees for the paper cable
 def _full_3d(cable, wind, coordinates, stretch_m, disc):
     """Gradient, Hessian and the exact mass matrix of the 3-D chain under gravity and the wind at
     ``coordinates (size, 6)``: the mass matrix is the Hessian of `spatial_kinetic_energy`, m |v|^2 / 2 +
-    omega_b . I omega_b / 2 with the body rate omega_b = 2 vec(conj(Q) dQ/dt) of the Gibbs quaternion."""
+    omega_b . I omega_b / 2 with the body rate omega_b = 2 vec(conj(Q) dQ/dt) of the orientation quaternion."""
     seg = segment_constants(cable, disc.segment_count)
     chain = SpatialChain()
     size = coordinates.shape[0]

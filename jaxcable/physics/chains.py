@@ -8,12 +8,13 @@ coordinates.  `PlanarChain` is `jaxcable.physics.model` (``width`` 3: x, y, thet
 are the planar model's coordinates and a planar state is the 3-D state with zeros in the last three.
 
 The 3-D chain's mass matrix is taken constant: its value at the planar state, where it is exact (m for
-x, y, z; J_G for theta and phi_y; m d^2 / 8 for the twist phi_x).  Away from the plane the Gibbs
-parametrisation couples the angular rates at first order in the out-of-plane rotation, so the kinetic
-energy it leaves out is a fraction ~|phi| of the rotational one -- ~1e-4 at the rotations of a hammer
-test, whose rotational energy is itself a small part of the kinetic energy.  The equations of motion
-keep a conserved energy (kinetic with this mass plus potential) and are exact to first order in the
-amplitude, which is what the modal tests need.
+x, y, z; J_G for theta and phi_y; m d^2 / 8 for the twist phi_x).  Away from the plane the angles' rates
+couple: with the twist applied last (`jaxcable.physics.spatial`), at first order in the out-of-plane
+rotation only through the twist inertia m d^2 / 8 (the body rate about the axis is phi_x' - phi_y theta'
+to first order), otherwise at second order, so the kinetic energy left out is a small part of the
+rotational one, itself a small part of a hammer test's.  The equations of motion keep a conserved energy
+(kinetic with this mass plus potential) and are exact to first order in the amplitude, which is what
+the modal tests need.
 
 Support masses (`jaxcable.physics.supports`) make the moving support-node translations coordinates of their
 own: ``nodes (2, k)`` [m], the left and right node's displacement from its anchor in ``node_dofs`` (x, y in

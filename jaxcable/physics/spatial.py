@@ -1,16 +1,24 @@
 """The chain in three dimensions: the planar model's segments free to leave their plane and to twist.
 
 State.  Each segment has its centre ``(x, y, z)`` [m] (x along the span, y up, z across) and an
-orientation, the unit quaternion ``Q_i = Q_z(theta_i) (x) Q(phi_i)``: the planar model's in-plane angle
-``theta`` followed by a body-frame rotation vector ``phi = (phi_x, phi_y)`` -- a twist about the segment's
-own axis and a bending out of the plane -- with ``Q(phi) = normalise(1, phi_x / 2, phi_y / 2, 0)`` (the
-Gibbs / Cayley form).  Why this parametrisation: it is smooth and differentiable everywhere (no gimbal
-lock, none of the rotation logarithm's 0 / 0 at a straight cable), it is the planar model exactly at
-``z = phi = 0``, it agrees with the exponential map to second order, so the tangent stiffness at an
-equilibrium does not depend on the choice, and the mass matrix there is diagonal: ``m`` for x, y, z,
-``J_G`` (Eq. 3) for theta and phi_y, ``m d^2 / 8`` for the twist phi_x.  A motion far from the plane would
-re-base ``theta`` on the current orientation (as Lie-group integrators do); the linearisation about a
-planar equilibrium, which is what the 3-D modes need, never leaves the chart.
+orientation, the unit quaternion ``Q_i = Q_z(theta_i) (x) Q_y(phi_y,i) (x) Q_x(phi_x,i)``: the planar
+model's in-plane angle ``theta``, then in the body frame a bending out of the plane ``phi_y`` and, last, a
+twist ``phi_x`` about the segment's own axis, each of the two in the Cayley form ``Q_y(phi_y) =
+normalise(1, 0, phi_y / 2, 0)``, ``Q_x(phi_x) = normalise(1, phi_x / 2, 0, 0)`` (a turn by
+``2 atan(phi / 2)``).  Why this parametrisation: it is smooth and differentiable everywhere the cable goes
+(no rotation logarithm's 0 / 0 at a straight cable; its one singular place, a bending of 90 degrees out of
+the plane, is no cable's), it is the planar model exactly at ``z = phi = 0``, and the mass matrix there is
+diagonal: ``m`` for x, y, z, ``J_G`` (Eq. 3) for theta and phi_y, ``m d^2 / 8`` for the twist phi_x.  At an
+equilibrium, where every generalised force vanishes, the tangent stiffness and so the modes do not depend
+on the choice of coordinates.  The twist comes last so that a change of ``phi_x`` turns the segment about
+its own axis alone, whatever its other angles: its ends do not move, and the twist's generalised force is
+the torque about the axis.  The time responses take the mass matrix constant (`chains`), and with the
+simultaneous Gibbs form ``normalise(1, phi_x / 2, phi_y / 2, 0)`` used before, a change of phi_x also
+turned the segment about its transverse z axis by phi_y / 2 per radian, so the twist's force carried
+phi_y / 2 times the joints' in-plane bending moments, which the light twist inertia turned into a twist
+acceleration J_G / (m d^2 / 8) ~ 270 times too large at n = 30: a 1 mm half-sine displacement across
+and down the span diverged, and the Newton iterations of an oblique hammer record contracted only by
+~1e-2 per iteration (benchmarks/RESULTS.md, 2026-12-21).
 
 Joints.  As in the plane (`model`): joint ``j`` links A of segment ``j - 1`` (or the left anchor) to B of
 segment ``j`` (or the right anchor); the relative displacement, in the frame of the segment to the right
@@ -46,8 +54,8 @@ from .model import (
 from .supports import ROTATIONS, TRANSLATIONS, condense_walls, support_dissipation
 
 __all__ = ["spatial_energy", "spatial_dissipation", "spatial_node_energy", "spatial_node_dissipation", "spatial_forces",
-           "spatial_deflections", "out_of_plane_mass", "embed_planar", "rotation_vector",
-           "spatial_material_point", "spatial_load_cell_force", "spatial_node_load_cell_force",
+           "spatial_deflections", "out_of_plane_mass", "embed_planar", "rotation_vector", "orientation",
+           "orientation_angles", "spatial_material_point", "spatial_load_cell_force", "spatial_node_load_cell_force",
            "spatial_kinetic_energy", "kinetic_energy_parts", "body_angular_velocity", "rotary_inertia"]
 
 #: Below this squared sine of half the relative angle, the rotation vector uses its series (smooth at 0).
@@ -66,12 +74,25 @@ def _unstack(stacked):
     return tuple(jnp.squeeze(row, 0) for row in jnp.split(stacked, stacked.shape[0]))
 
 
-def _orientation(theta, phi_x, phi_y):
-    """``Q_z(theta) (x) normalise(1, phi_x / 2, phi_y / 2, 0)`` as components ``(w, x, y, z)``."""
+def orientation(theta, phi_x, phi_y):
+    """``Q_z(theta) (x) normalise(1, 0, phi_y / 2, 0) (x) normalise(1, phi_x / 2, 0, 0)`` as components
+    ``(w, x, y, z)``: ``Q_z(theta) (x) (1, a, b, -a b) / sqrt((1 + a^2) (1 + b^2))``, ``a, b = phi / 2``."""
     c, s = jnp.cos(0.5 * theta), jnp.sin(0.5 * theta)
     a, b = 0.5 * phi_x, 0.5 * phi_y
-    inverse_norm = jax.lax.rsqrt(1.0 + a * a + b * b)
-    return c * inverse_norm, (c * a - s * b) * inverse_norm, (c * b + s * a) * inverse_norm, s * inverse_norm
+    ab = a * b
+    inverse_norm = jax.lax.rsqrt((1.0 + a * a) * (1.0 + b * b))
+    return ((c + s * ab) * inverse_norm, (c * a - s * b) * inverse_norm, (c * b + s * a) * inverse_norm,
+            (s - c * ab) * inverse_norm)
+
+
+def orientation_angles(w, x, y, z):
+    """``(theta, phi_x, phi_y)`` [rad] of unit quaternions' components (the inverse of the parametrisation
+    ``Q_z(theta) (x) Q_y(phi_y) (x) Q_x(phi_x)``): the z-y-x angles of the rotation, the last two in the
+    Cayley form ``phi = 2 tan(angle / 2)``; for bendings out of the plane below 90 degrees."""
+    yaw = jnp.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    pitch = jnp.arcsin(jnp.clip(2.0 * (w * y - z * x), -1.0, 1.0))
+    roll = jnp.arctan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
+    return yaw, 2.0 * jnp.tan(0.5 * roll), 2.0 * jnp.tan(0.5 * pitch)
 
 
 def _axis(w, x, y, z):
@@ -186,7 +207,7 @@ def _joint_rows(rows, length_m, disc: Discretisation, left_anchor, right_anchor,
     segment, then each joint reads its left and right neighbour (the anchors at the walls; ``stacked`` as in
     `_neighbours`)."""
     x, y, z, theta, phi_x, phi_y = _unstack(rows)
-    quaternion = _orientation(theta, phi_x, phi_y)
+    quaternion = orientation(theta, phi_x, phi_y)
     half = tuple(0.5 * length_m * e for e in _axis(*quaternion))
     a = tuple(p + h for p, h in zip((x, y, z), half, strict=True))
     b = tuple(p - h for p, h in zip((x, y, z), half, strict=True))
@@ -350,7 +371,7 @@ def body_angular_velocity(theta, phi, theta_dot, phi_dot) -> jax.Array:
     """``(size, 3)`` each segment's angular velocity in its body frame [rad/s] (about its axis, then the two
     transverse axes), ``2 vec(Q^* dQ/dt)`` of the orientation quaternion, at the angles ``theta (size,)``,
     ``phi (size, 2)`` moving at ``theta_dot``, ``phi_dot`` [rad/s]."""
-    quaternion, rate = jax.jvp(lambda t, p: _orientation(t, p[:, 0], p[:, 1]), (theta, phi), (theta_dot, phi_dot))
+    quaternion, rate = jax.jvp(lambda t, p: orientation(t, p[:, 0], p[:, 1]), (theta, phi), (theta_dot, phi_dot))
     return 2.0 * jnp.stack(_relative(quaternion, rate)[1:], axis=1)
 
 
@@ -387,7 +408,7 @@ def spatial_material_point(state, arclength_m, cable: Cable, disc: Discretisatio
     on segment ``i``, at its offset from the centre along the segment's axis (`model.material_segment`)."""
     position, theta, phi = state
     index, offset = material_segment(arclength_m, cable, disc)
-    axis = _axis(*_orientation(theta[index], phi[index, 0], phi[index, 1]))
+    axis = _axis(*orientation(theta[index], phi[index, 0], phi[index, 1]))
     return position[index] + offset * jnp.stack(axis)
 
 

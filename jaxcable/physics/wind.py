@@ -25,6 +25,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .cable import Cable
+from .spatial import orientation_angles
 from .supports import ENDS, damping_name, stiffness_name
 
 __all__ = ["swung_cable", "blowout_angle_rad", "swung_state", "check_wind"]
@@ -70,13 +71,10 @@ def swung_state(q_planar, angle_rad) -> jax.Array:
     planar state ``q_planar (size, 3)`` turned about the chord by ``angle_rad`` psi, downwind (+z).
 
     Positions: ``(x, y cos psi, -y sin psi)``.  Each segment turns about the swung plane's normal
-    ``n = (0, sin psi, cos psi)`` by its planar angle theta (no twist), which in the Gibbs parametrisation
-    Q_z(theta') (x) normalise(1, phi_x / 2, phi_y / 2, 0) is, with t = tan(theta / 2) and
-    C^2 = 1 / (1 + cos^2 psi t^2): ``theta' = 2 atan(cos psi t)``, ``phi_x = 2 C^2 cos psi sin psi t^2``,
-    ``phi_y = 2 C^2 sin psi t``."""
+    ``n = (0, sin psi, cos psi)`` by its planar angle theta (no twist): the quaternion
+    ``(cos(theta / 2), sin(theta / 2) n)``, in the 3-D chain's angles (`spatial.orientation_angles`)."""
     cos, sin = jnp.cos(angle_rad), jnp.sin(angle_rad)
     x, y, theta = q_planar[:, 0], q_planar[:, 1], q_planar[:, 2]
-    t = jnp.tan(0.5 * theta)
-    c2 = 1.0 / (1.0 + (cos * t) ** 2)
-    return jnp.stack([x, cos * y, 2.0 * jnp.arctan(cos * t), -sin * y, 2.0 * c2 * cos * sin * t**2,
-                      2.0 * c2 * sin * t], axis=1)
+    ct, st = jnp.cos(0.5 * theta), jnp.sin(0.5 * theta)
+    turned, phi_x, phi_y = orientation_angles(ct, jnp.zeros_like(ct), st * sin, st * cos)
+    return jnp.stack([x, cos * y, turned, -sin * y, phi_x, phi_y], axis=1)

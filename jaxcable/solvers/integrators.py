@@ -86,7 +86,8 @@ class GeneralisedAlpha(diffrax.AbstractSolver):
             free decay it is the mean state, where the state a free phase starts from (the end of a
             hammer pulse, displaced at the hit) is an extreme one, and for the 3-D chain it is planar, so
             the out-of-plane rows do not carry the start's couplings (an oblique 3-D hit iterated
-            12,611 against 10,888 times over its 8,036 steps; benchmarks/RESULTS.md).
+            12,611 against 10,888 times over its 8,036 steps, with the twist parametrised as before
+            2026-12-21; benchmarks/RESULTS.md).
         linear_solver: the lineax solver of the Newton systems, factored once per solve: `ChainSolver`
             (O(n); needs ``v`` of shape ``(size, b)``, the chain's coordinates, or ``((size, b), nodes)``
             with the support nodes' translations as its border) or any other, e.g.

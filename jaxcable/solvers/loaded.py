@@ -11,7 +11,7 @@ one makes the state differentiable in every parameter and in the load).
 `loaded_modes` linearises there without the plane's symmetry: K is the Hessian of the 3-D energy plus the
 load's potential (a point force off a segment's centre has a load stiffness), C the Hessian of the
 dissipation, and M the Hessian of the exact rigid-body kinetic energy at the loaded state (away from the
-plane the Gibbs parametrisation couples the angular rates: M is block diagonal, not diagonal).  The
+plane the angles' rates couple: M is block diagonal, not diagonal).  The
 coupled eigenproblem is solved densely (``eigh`` of 6 n coordinates after a Cholesky of M; at most
 `LOADED_MAX_SEGMENTS` segments) and its modes are described by where their kinetic energy lies: along the
 span, vertical, across, in the twist -- in-plane and out-of-plane families mix once the cable leaves its
