@@ -77,12 +77,11 @@ def _unstack(stacked):
 def orientation(theta, phi_x, phi_y):
     """``Q_z(theta) (x) normalise(1, 0, phi_y / 2, 0) (x) normalise(1, phi_x / 2, 0, 0)`` as components
     ``(w, x, y, z)``: ``Q_z(theta) (x) (1, a, b, -a b) / sqrt((1 + a^2) (1 + b^2))``, ``a, b = phi / 2``."""
-    c, s = jnp.cos(0.5 * theta), jnp.sin(0.5 * theta)
     a, b = 0.5 * phi_x, 0.5 * phi_y
     ab = a * b
-    inverse_norm = jax.lax.rsqrt((1.0 + a * a) * (1.0 + b * b))
-    return ((c + s * ab) * inverse_norm, (c * a - s * b) * inverse_norm, (c * b + s * a) * inverse_norm,
-            (s - c * ab) * inverse_norm)
+    inverse_norm = jax.lax.rsqrt(1.0 + a * a + b * b + ab * ab)  # the two factors' norms, multiplied
+    c, s = jnp.cos(0.5 * theta) * inverse_norm, jnp.sin(0.5 * theta) * inverse_norm
+    return c + s * ab, c * a - s * b, c * b + s * a, s - c * ab
 
 
 def orientation_angles(w, x, y, z):
