@@ -184,10 +184,11 @@ def factor_block_tridiagonal(blocks: BlockTridiagonal):
     then stalls above its tolerance: benchmarks/RESULTS.md.)
 
     Returns ``(lower, pivot factors, gains, middle, coupling)``: one-sided, the first three ``(n, 1, ...)``
-    and the last two None; twisted, the first three ``(m, 2, ...)``, the halves side by side (the bottom
-    half reversed, so that its recurrence reads like the top one, with the roles of the lower and upper
-    blocks swapped; m = ceil(n / 2)), ``middle`` the factors of the Schur complement of row m (the bottom
-    half's last) and ``coupling (b, b)`` its block in column m - 1.
+    (with pivot inverses, ``lower`` premultiplied by them: ``P_i^-1 L_i``) and the last two None;
+    twisted, the first three ``(m, 2, ...)``, the halves side by side (the bottom half reversed, so that
+    its recurrence reads like the top one, with the roles of the lower and upper blocks swapped; m =
+    ceil(n / 2)), ``middle`` the factors of the Schur complement of row m (the bottom half's last) and
+    ``coupling (b, b)`` its block in column m - 1.
     """
     lower, diag, upper = blocks
     n, b, _ = diag.shape
@@ -215,6 +216,8 @@ def factor_block_tridiagonal(blocks: BlockTridiagonal):
     init = (zeros, zeros if twisted else None)
     (last_gain, last_pivot), (pivots, gains) = jax.lax.scan(forward, init, (low, d, up))
     if not twisted:
+        if not isinstance(pivots, tuple):  # pivot inverses: the lower blocks premultiplied (`solve_factored`)
+            low = _product(pivots, low)
         return low, pivots, gains, None, None
     # the middle row m, whose lower block couples it to row m - 1, the top half's last: its Schur
     # complement S = Q_m - L_m P_{m-1}^{-1} U_{m-1} (the twist of a symmetrically permuted LU: as stable)
@@ -239,7 +242,21 @@ def solve_factored(factors, rhs: jax.Array) -> jax.Array:
         return (y, None if middle is None else reduced), y
 
     zero = jnp.zeros_like(folded[0])
-    (last, reduced), y = jax.lax.scan(forward, (zero, None if middle is None else zero), (low, pivots, folded))
+    if middle is None and not isinstance(pivots, tuple):
+        # one-sided with pivot inverses P_i^-1 (blocks wider than 3), the lower blocks premultiplied by
+        # them (`factor_block_tridiagonal`): y_i = P_i^-1 r_i - (P_i^-1 L_i) y_{i-1}, the first term for all
+        # rows at once, so that each scan step reads two blocks fewer.  That brings the 6-wide scan under
+        # XLA:CPU's small-loop threshold (1 kB read per step, `xla_cpu_small_while_loop_byte_threshold`),
+        # which runs a loop as one kernel instead of ~5 per step: the 3-D generalised-alpha record 2,845 ->
+        # 2,622 M instructions (benchmarks/RESULTS.md, 2026-12-21).
+        def recurrence(prev_y, inputs):
+            gain_i, z_i = inputs
+            y = z_i - _product(gain_i, prev_y)
+            return y, y
+
+        _, y = jax.lax.scan(recurrence, zero, (low, _product(pivots, folded)))
+    else:
+        (last, reduced), y = jax.lax.scan(forward, (zero, None if middle is None else zero), (low, pivots, folded))
     if middle is None:
         start = zero
     else:  # x_m from its Schur complement, x_{m-1} = y_{m-1} - G_{m-1} x_m
