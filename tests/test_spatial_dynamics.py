@@ -42,6 +42,16 @@ def _free_vibration_3d(cable, tension, fields, sample_count):
     return jax.vmap(lambda q, v: mechanical_energy((q, v), motion))(*states)
 
 
+def _undamped_energy_drift(field):
+    """(energy given [J], largest change of the mechanical energy over 1 s [J]) of the undamped 3-D
+    chain's free vibration (rho_inf = 1) from the displacement ``field (size, 6)`` at rest."""
+    zero = np.zeros_like(field)
+    energy = np.asarray(_free_vibration_3d(UNDAMPED, TENSION, InitialFields(jnp.asarray(field), jnp.asarray(zero)),
+                                           1001))
+    rest = float(_free_vibration_3d(UNDAMPED, TENSION, InitialFields(jnp.asarray(zero), jnp.asarray(zero)), 1001)[0])
+    return energy[0] - rest, float(np.max(np.abs(energy - energy[0])))
+
+
 @pytest.mark.slow
 def test_the_undamped_3d_chain_conserves_energy():
     """Undamped, non-dissipative scheme (rho_inf = 1), free vibration from the lowest in-plane and the
@@ -52,13 +62,9 @@ def test_the_undamped_3d_chain_conserves_energy():
     out_of_plane = np.asarray(spatial.out_of_plane.shape[0])
     field = np.concatenate([in_plane, out_of_plane], axis=1)
     field = 5e-4 * field / np.max(np.abs(field[:, [1, 3]]))
-    zero = np.zeros_like(field)
-    energy = np.asarray(_free_vibration_3d(UNDAMPED, TENSION, InitialFields(jnp.asarray(field), jnp.asarray(zero)),
-                                           1001))
-    rest = float(_free_vibration_3d(UNDAMPED, TENSION, InitialFields(jnp.asarray(zero), jnp.asarray(zero)), 1001)[0])
-    given = energy[0] - rest
+    given, drift = _undamped_energy_drift(field)
     assert given > 0
-    assert np.max(np.abs(energy - energy[0])) < 5e-6 * given, np.max(np.abs(energy - energy[0])) / given
+    assert drift < 5e-6 * given, drift / given
 
 
 
@@ -75,13 +81,10 @@ def test_a_displacement_without_its_rotations_conserves_energy_in_3d():
     shape = 3e-4 * np.sin(np.pi * (np.arange(disc.size) + 0.5) / N)
     field = np.zeros((disc.size, 6))
     field[:, 1] = field[:, 3] = shape
-    zero = np.zeros_like(field)
-    energy = np.asarray(_free_vibration_3d(UNDAMPED, TENSION, InitialFields(jnp.asarray(field), jnp.asarray(zero)),
-                                           1001))
-    rest = float(_free_vibration_3d(UNDAMPED, TENSION, InitialFields(jnp.asarray(zero), jnp.asarray(zero)), 1001)[0])
-    given = energy[0] - rest
+    given, drift = _undamped_energy_drift(field)
     assert given > 0
-    assert np.max(np.abs(energy - energy[0])) < 1e-5 * given, np.max(np.abs(energy - energy[0])) / given
+    assert drift < 1e-5 * given, drift / given
+
 
 @pytest.fixture(scope="module")
 def hits():
