@@ -186,6 +186,10 @@ from .solvers.dynamics import (
     simulate as simulate,
     vector_field as vector_field,
 )
+from .solvers.end_rates import (
+    StateAndRateTerm as StateAndRateTerm,
+    WithEndRate as WithEndRate,
+)
 from .solvers.integrators import (
     INTEGRATORS as INTEGRATORS,
     ExponentialPropagator as ExponentialPropagator,

@@ -39,6 +39,7 @@ from ..physics.chains import Chain, PlanarChain
 from ..physics.model import Discretisation, joint_deflections, node_load_cell_force, node_mask, segment_mask
 from ..physics.supports import support_masses
 from .blocks import BlockTridiagonal, probe_block_tridiagonal
+from .end_rates import StateAndRateTerm, WithEndRate, has_end_rate
 from .integrators import INTEGRATORS, ExponentialRK2, GeneralisedAlpha, exponential_propagator
 from .loads import Hammer
 from .modal import Linearisation, linearise, undamped_modes
@@ -241,8 +242,10 @@ def _read_sensors(times, states, rates, motion: Motion, eq: Equilibrium, positio
 PULSE_STEPS = 48  # fewest integration steps across the hammer pulse
 
 #: Samples per chunk where the vector field is evaluated at every sample of a record (the sensors'
-#: accelerations): 2,001 samples at n = 30 took 14 / 16 ms (planar) and 45 / 28 ms (3-D) vmapped
-#: whole / in chunks of 16, at n = 100 73 / 54 and 212 / 91 ms (benchmarks/RESULTS.md).
+#: accelerations) because the integrator does not hold it (generalised-alpha; the exponential
+#: integrator's records save the rates it integrated, `end_rates`): 2,001 samples at n = 30 took 14 / 16
+#: ms (planar) and 45 / 28 ms (3-D) vmapped whole / in chunks of 16, at n = 100 73 / 54 and 212 / 91 ms
+#: (benchmarks/RESULTS.md).
 SAMPLE_CHUNK = 16
 
 
@@ -294,13 +297,17 @@ def _ceil_div(a: int, b: int) -> int:
 
 
 def _integrate(solver, y0, motion: Motion, times, substeps: int):
-    """Fixed steps, ``substeps`` per sample interval, across ``times`` (``(T,)``, uniform); the states at
-    ``times`` and whether every step succeeded."""
+    """Fixed steps, ``substeps`` per sample interval, across ``times`` (``(T,)``, uniform); the states and
+    rates (`vector_field`) at ``times`` and whether every step succeeded.  The rates are the solver's
+    own where it holds them (`end_rates.has_end_rate`), else one field evaluation per sample."""
     steps = (times.shape[0] - 1) * substeps
     grid = times[0] + jnp.arange(steps + 1) * ((times[1] - times[0]) / substeps)
     grid = grid.at[::substeps].set(times)  # sample times are step ends, bit for bit
+    term, saves_rates = diffrax.ODETerm(vector_field), has_end_rate(solver)
+    if saves_rates:
+        term, solver, y0 = StateAndRateTerm(term), WithEndRate(solver), (y0, vector_field(times[0], y0, motion))
     solution = diffrax.diffeqsolve(
-        diffrax.ODETerm(vector_field),
+        term,
         solver,
         t0=grid[0],
         t1=grid[-1],
@@ -315,7 +322,14 @@ def _integrate(solver, y0, motion: Motion, times, substeps: int):
         # (jax.jvp / jacfwd; cheap for a few parameters); reverse mode is available on `linear_response`
         adjoint=diffrax.ForwardMode(),
     )
-    return solution.ys, solution.result == diffrax.RESULTS.successful
+    ok = solution.result == diffrax.RESULTS.successful
+    if saves_rates:
+        return *solution.ys, ok
+    # the rates at the samples in chunks: a vmap over all of them streams every intermediate of the
+    # vector field through memory (the 3-D chain at n = 30: 45 against 28 ms for 2,001 samples)
+    rates = jax.lax.map(lambda x: vector_field(x[0], (x[1], x[2]), motion), (times, *solution.ys),
+                        batch_size=SAMPLE_CHUNK)
+    return solution.ys, rates, ok
 
 
 def simulate(
@@ -349,7 +363,9 @@ def simulate(
     With a hammer the first ``pulse_samples`` samples (static; default ``ceil(tau / dt)`` from concrete
     values) are integrated with at least 48 steps across them and the rest without the hammer's
     (then zero) force; with a traced hammer and no ``pulse_samples``, generalised-alpha integrates the
-    whole record with the hammer at ``substeps``.  Unbatched and un-jitted.
+    whole record with the hammer at ``substeps``.  The sensors' accelerations are the vector field at the
+    samples: the exponential integrator's own rates at its step ends (`end_rates.WithEndRate`), one more
+    evaluation per sample for generalised-alpha.  Unbatched and un-jitted.
 
     With support masses (`jaxcable.physics.supports`) the moving support-node translations are
     coordinates of their own: ``y0`` stays the segments' state, the nodes start where they balance it
@@ -409,20 +425,16 @@ def simulate(
                          f"not cover the hammer pulse of {float(hammer.duration_s)!r} s")
     times = sample_times(sample_interval_s, sample_count)
     if pulse == 0:
-        states, ok = _integrate(solver_for(substeps), y0, motion, times, substeps)
+        states, rates, ok = _integrate(solver_for(substeps), y0, motion, times, substeps)
     else:
-        first, ok = _integrate(solver_for(fine), y0, motion, times[: pulse + 1], fine)
-        states = first
+        states, rates, ok = _integrate(solver_for(fine), y0, motion, times[: pulse + 1], fine)
         if pulse < sample_count - 1:
-            end = jax.tree_util.tree_map(lambda x: x[-1], first)
+            end = jax.tree_util.tree_map(lambda x: x[-1], states)
             free = Motion(cable, disc, eq.stretch_m, None, chain)
-            rest, ok_rest = _integrate(solver_for(substeps), end, free, times[pulse:], substeps)
-            states = jax.tree_util.tree_map(lambda a, b: jnp.concatenate([a, b[1:]]), first, rest)
+            *rest, ok_rest = _integrate(solver_for(substeps), end, free, times[pulse:], substeps)
+            states, rates = jax.tree_util.tree_map(lambda a, b: jnp.concatenate([a, b[1:]]), (states, rates),
+                                                   tuple(rest))
             ok = ok & ok_rest
-    # the rates at the samples in chunks: a vmap over all of them streams every intermediate of the
-    # vector field through memory (the 3-D chain at n = 30: 45 against 28 ms for 2,001 samples)
-    rates = jax.lax.map(lambda x: vector_field(x[0], (x[1], x[2]), motion), (times, *states),
-                        batch_size=SAMPLE_CHUNK)
     response = _read_sensors(times, states, rates, motion, eq, positions_m, directions)
     finite = jnp.all(jnp.stack([jnp.all(jnp.isfinite(x)) for x in jax.tree_util.tree_leaves(states)]))
     return eqx.tree_at(lambda r: r.ok, response, ok & finite & eq.converged & covered), states

@@ -520,6 +520,12 @@ class ExponentialRK2(diffrax.AbstractSolver):
         dense_info = dict(y0=y0, y1=y1, k0=tree(lambda r: h * r, rate0), k1=tree(lambda r: h * r, rate1))
         return y1, None, dense_info, (rate1, prop, self._remainder(prop, rate1, u1), u1), result
 
+    @staticmethod
+    def end_rate(solver_state):
+        """The vector field at the last step's end state (at the initial state before the first step),
+        which the next step starts from (`jaxcable.solvers.end_rates.WithEndRate` saves it)."""
+        return solver_state[0]
+
     def func(self, terms, t0, y0, args):
         return terms.vf(t0, y0, args)
 
