@@ -331,7 +331,8 @@ def test_the_probed_jacobian_and_its_band_rows_are_the_dense_ones(chain):
     """`acceleration_blocks` (3 b probes per argument) equals jacfwd's dense Jacobian of the accelerations
     at a state off the plane and off rest (n = 8, every damper on), to 1e-12 of its largest entry, nothing
     outside the band; the exponential propagator built from them about the rest state equals the one built
-    by jacfwd, and each family's linear part applied as band rows equals the dense product, to 1e-13."""
+    by jacfwd, and each family's linear part applied as band rows equals the dense product, to 1e-13; its
+    column slices split a state into the families, and merge them back, exactly as jacfwd's gathers do."""
     n = 8
     disc = jc.discretise(n)
     eq = equilibrium(DAMPED, TENSION, disc)
@@ -364,6 +365,14 @@ def test_the_probed_jacobian_and_its_band_rows_are_the_dense_ones(chain):
         u = jnp.asarray(rng.standard_normal(2 * full.shape[0]))
         exact = reference.linear_part(index, u)
         assert np.max(np.abs(np.asarray(probed.linear_part(index, u) - exact))) < 1e-13 * np.max(np.abs(exact))
+    # the blocks' propagator separates the families by column slices, jacfwd's by gathers: the same entries
+    assert probed.layout is not None and reference.layout is None
+    flat = jnp.asarray(rng.standard_normal(2 * q.size))
+    for a, b in zip(probed.split(flat), reference.split(flat), strict=True):
+        np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(probed.merge(probed.split(flat)), flat)
+    for a, b in zip(probed.split_forces(flat[: q.size]), reference.split_forces(flat[: q.size]), strict=True):
+        np.testing.assert_array_equal(a, b)
 
 
 def test_a_given_propagator_must_be_for_the_finest_step():

@@ -269,6 +269,9 @@ class ExponentialPropagator(eqx.Module):
     ``(2 N_g, N_g)``; ``linear[g]``: the group's ``[J_vq, J_vv]`` in unbalanced coordinates, a dense
     ``(N_g, 2 N_g)`` matrix or, for a group of whole columns of a chain's blocks, its band rows
     ``(size, b_g, 6 b_g)`` on the balanced coordinates (`_band_rows`, applied in O(N_g): `linear_part`).
+    ``layout`` (static): ``(size, width, columns)`` where the coordinates are a chain's ``(size, width)``
+    and each group takes whole columns (``columns``, one tuple per group), so that the groups are
+    separated by slicing columns; None: by gathers.
     """
 
     propagator: tuple
@@ -279,6 +282,7 @@ class ExponentialPropagator(eqx.Module):
     scale: tuple
     origin: jax.Array
     groups: tuple = eqx.field(static=True)
+    layout: tuple | None = eqx.field(static=True, default=None)
 
     def _order(self) -> np.ndarray | None:
         """The static permutation of the 2N entries of ``u`` that lists each group's ``u_g`` in turn; None
@@ -287,20 +291,43 @@ class ExponentialPropagator(eqx.Module):
         return _unless_identity(np.concatenate([np.concatenate([np.asarray(g), nd + np.asarray(g)])
                                                 for g in self.groups]))
 
+    def _by_columns(self) -> bool:
+        """Whether the groups are separated by column slices (several groups and a `layout`): XLA:CPU
+        fuses slices into the kernels that read them, where a gather is a kernel of its own per use (4
+        per exponential step; 31 M of the 3-D hammer record's 1,013 M instructions; benchmarks/RESULTS.md)."""
+        return self.layout is not None and len(self.groups) > 1
+
+    def _columns_of(self, flat: jax.Array) -> tuple:
+        """Each group's entries of one flattened ``(size, width)`` array ``flat (N,)``, group-major."""
+        size, width, columns = self.layout
+        return tuple(_take_columns(flat.reshape(size, width), c).ravel() for c in columns)
+
     def split(self, u: jax.Array) -> tuple:
         """``(u_g, ...)`` of ``u (2N,)``."""
+        if self._by_columns():
+            q, v = jnp.split(u, 2)
+            return tuple(jnp.concatenate(parts) for parts in zip(self._columns_of(q), self._columns_of(v),
+                                                                   strict=True))
         order = self._order()
         ordered = u if order is None else u[order]
         return tuple(jnp.split(ordered, np.cumsum([2 * len(g) for g in self.groups])[:-1]))
 
     def merge(self, parts) -> jax.Array:
         """``u (2N,)`` of ``parts = (u_g, ...)`` (the inverse of `split`)."""
+        if self._by_columns():
+            size, width, columns = self.layout
+            halves = [jnp.split(part, 2) for part in parts]
+            return jnp.concatenate([_place_columns([h[k].reshape(size, len(c)) for h, c in
+                                                    zip(halves, columns, strict=True)], columns, width).ravel()
+                                    for k in (0, 1)])
         order = self._order()
         joined = jnp.concatenate(parts)
         return joined if order is None else joined[np.argsort(order)]
 
     def split_forces(self, force: jax.Array) -> tuple:
-        """``(F[g], ...)`` of a v-row vector ``F (N,)``, by one gather (none for one group)."""
+        """``(F[g], ...)`` of a v-row vector ``F (N,)``, by column slices or one gather (none for one group)."""
+        if self._by_columns():
+            return self._columns_of(force)
         order = _unless_identity(np.concatenate([np.asarray(g) for g in self.groups]))
         ordered = force if order is None else force[order]
         return tuple(jnp.split(ordered, np.cumsum([len(g) for g in self.groups])[:-1]))
@@ -350,6 +377,24 @@ class ExponentialPropagator(eqx.Module):
         return result
 
 
+def _take_columns(x: jax.Array, columns: tuple) -> jax.Array:
+    """``x[:, columns]`` ``(size, len(columns))`` of ``x (size, width)`` for static ascending ``columns``,
+    as slices of its runs of consecutive columns (no gather)."""
+    runs, start = [], 0
+    for k in range(1, len(columns) + 1):
+        if k == len(columns) or columns[k] != columns[k - 1] + 1:
+            runs.append(x[:, columns[start] : columns[k - 1] + 1])
+            start = k
+    return runs[0] if len(runs) == 1 else jnp.concatenate(runs, axis=1)
+
+
+def _place_columns(blocks, columns, width: int) -> jax.Array:
+    """``(size, width)`` whose ``columns[g]`` are ``blocks[g]`` ``(size, len(columns[g]))`` (the inverse of
+    `_take_columns` over groups that partition the columns)."""
+    where = {c: (g, k) for g, cols in enumerate(columns) for k, c in enumerate(cols)}
+    return jnp.concatenate([blocks[where[c][0]][:, where[c][1] : where[c][1] + 1] for c in range(width)], axis=1)
+
+
 def _unless_identity(order: np.ndarray) -> np.ndarray | None:
     """A static permutation, or None where it is the identity (nothing to gather)."""
     return None if np.array_equal(order, np.arange(order.size)) else order
@@ -397,7 +442,8 @@ def exponential_propagator(terms, t0, y0, args, step_s, groups=None,
     ``jacobian`` (optional): the Jacobian's ``(J_vq, J_vv)`` where ``q`` is a chain's ``(size, b)``, as
     `BlockTridiagonal` blocks of width b (`jaxcable.solvers.dynamics.acceleration_blocks`: 3 b
     Jacobian-vector products each, where ``jacfwd`` takes N); then each group that takes whole columns of
-    the blocks applies its linear part as blocks, O(N_g) per step instead of a dense product.
+    the blocks applies its linear part as blocks, O(N_g) per step instead of a dense product, and where
+    every group does, the groups are separated by column slices instead of gathers (``layout``).
     """
     flat_q = ravel_pytree(y0[0])[0]
     if jacobian is None:
@@ -416,7 +462,7 @@ def exponential_propagator(terms, t0, y0, args, step_s, groups=None,
     omega = jnp.sqrt(jnp.abs(jnp.diagonal(j_vq)))
     omega = jnp.where(omega > 0.0, omega, 1.0)  # inert coordinates (zero rows) keep unit scale
     h = jnp.asarray(step_s, dtype)
-    propagator, phi_1, phi_2, linear, scale = [], [], [], [], []
+    propagator, phi_1, phi_2, linear, scale, group_columns = [], [], [], [], [], []
     for group in groups:
         g = np.asarray(group)
         ng = g.size
@@ -435,6 +481,7 @@ def exponential_propagator(terms, t0, y0, args, step_s, groups=None,
         phi_1.append(exponential[: 2 * ng, 2 * ng : 3 * ng])
         phi_2.append(exponential[: 2 * ng, 3 * ng :] / h)
         columns = None if jacobian is None else _column_group(g, jacobian[0][1].shape[0], width)
+        group_columns.append(columns)
         scale.append(jnp.concatenate([w, jnp.ones_like(w)]))
         if columns is None:
             linear.append(jnp.concatenate([jq, jv], axis=1))
@@ -442,8 +489,11 @@ def exponential_propagator(terms, t0, y0, args, step_s, groups=None,
             own = (tuple(part[:, columns][:, :, columns] for part in blocks) for blocks in jacobian)
             linear.append(_band_rows(*own, scale[-1]))
     origin = jnp.concatenate([flat_q, jnp.zeros(nd, dtype)])
+    whole_columns = all(c is not None for c in group_columns)
+    layout = ((jacobian[0][1].shape[0], width, tuple(tuple(int(i) for i in c) for c in group_columns))
+              if whole_columns else None)
     return ExponentialPropagator(tuple(propagator), tuple(phi_1), tuple(phi_2), h, tuple(linear), tuple(scale),
-                                 origin, groups)
+                                 origin, groups, layout)
 
 
 class ExponentialRK2(diffrax.AbstractSolver):
