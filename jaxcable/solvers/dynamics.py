@@ -214,8 +214,9 @@ def _sensor_readings(q, positions_m, directions, chain: Chain, cable: Cable, dis
     return jax.vmap(lambda s, d: jnp.dot(d, chain.material_point(q, s, cable, disc)))(positions_m, directions)
 
 
-def _read_sensors(times, states, rates, motion: Motion, eq: Equilibrium, positions_m, directions=None):
-    """Sensor signals of states ``(q, v)`` and rates ``(v, a)`` sampled at ``times``."""
+def _read_sensors(times, states, accelerations, motion: Motion, eq: Equilibrium, positions_m, directions=None):
+    """Sensor signals of states ``(q, v)`` and their accelerations ``a`` (structure of ``v``) sampled at
+    ``times``."""
     cable, disc, chain = motion.cable, motion.disc, motion.chain
     directions = channel_directions(positions_m, directions)
     masses = bool(support_masses(cable))
@@ -233,7 +234,7 @@ def _read_sensors(times, states, rates, motion: Motion, eq: Equilibrium, positio
         (y, y_dot), (_, y_ddot) = jax.jvp(point_and_rate, (q, v), (v, a))
         return y, y_dot, y_ddot, load
 
-    y, y_dot, y_ddot, load = jax.vmap(one)(states[0], states[1], rates[1])
+    y, y_dot, y_ddot, load = jax.vmap(one)(states[0], states[1], accelerations)
     rest = _sensor_readings(chain.embed(eq.coordinates), positions_m, directions, chain, cable, disc)
     return Response(times, positions_m, y - rest, y_dot, y_ddot, load, _hammer_history(motion.hammer, times), True,
                     directions)
@@ -296,10 +297,18 @@ def _ceil_div(a: int, b: int) -> int:
     return -(-a // b)
 
 
+def _state_and_acceleration(t, y, args):
+    """What a record saves of `WithEndRate`'s ``(state, rate)``: the state and the rate's v-rows."""
+    del t, args
+    state, (_, acceleration) = y
+    return state, acceleration
+
+
 def _integrate(solver, y0, motion: Motion, times, substeps: int):
-    """Fixed steps, ``substeps`` per sample interval, across ``times`` (``(T,)``, uniform); the states and
-    rates (`vector_field`) at ``times`` and whether every step succeeded.  The rates are the solver's
-    own where it holds them (`end_rates.has_end_rate`), else one field evaluation per sample."""
+    """Fixed steps, ``substeps`` per sample interval, across ``times`` (``(T,)``, uniform); the states, the
+    accelerations (`vector_field`'s v-rows) at ``times`` and whether every step succeeded.  The
+    accelerations are the solver's own rates where it holds them (`end_rates.has_end_rate`; the rates' q-rows,
+    the velocities, are not saved twice), else one field evaluation per sample."""
     steps = (times.shape[0] - 1) * substeps
     grid = times[0] + jnp.arange(steps + 1) * ((times[1] - times[0]) / substeps)
     grid = grid.at[::substeps].set(times)  # sample times are step ends, bit for bit
@@ -314,7 +323,7 @@ def _integrate(solver, y0, motion: Motion, times, substeps: int):
         dt0=None,
         y0=y0,
         args=motion,
-        saveat=diffrax.SaveAt(ts=times),
+        saveat=diffrax.SaveAt(ts=times, fn=_state_and_acceleration) if saves_rates else diffrax.SaveAt(ts=times),
         stepsize_controller=diffrax.StepTo(ts=grid),
         max_steps=steps + 1,
         throw=False,
@@ -325,11 +334,11 @@ def _integrate(solver, y0, motion: Motion, times, substeps: int):
     ok = solution.result == diffrax.RESULTS.successful
     if saves_rates:
         return *solution.ys, ok
-    # the rates at the samples in chunks: a vmap over all of them streams every intermediate of the
-    # vector field through memory (the 3-D chain at n = 30: 45 against 28 ms for 2,001 samples)
-    rates = jax.lax.map(lambda x: vector_field(x[0], (x[1], x[2]), motion), (times, *solution.ys),
-                        batch_size=SAMPLE_CHUNK)
-    return solution.ys, rates, ok
+    # the accelerations at the samples in chunks: a vmap over all of them streams every intermediate of
+    # the vector field through memory (the 3-D chain at n = 30: 45 against 28 ms for 2,001 samples)
+    accelerations = jax.lax.map(lambda x: vector_field(x[0], (x[1], x[2]), motion)[1], (times, *solution.ys),
+                                batch_size=SAMPLE_CHUNK)
+    return solution.ys, accelerations, ok
 
 
 def simulate(
@@ -425,17 +434,17 @@ def simulate(
                          f"not cover the hammer pulse of {float(hammer.duration_s)!r} s")
     times = sample_times(sample_interval_s, sample_count)
     if pulse == 0:
-        states, rates, ok = _integrate(solver_for(substeps), y0, motion, times, substeps)
+        states, accelerations, ok = _integrate(solver_for(substeps), y0, motion, times, substeps)
     else:
-        states, rates, ok = _integrate(solver_for(fine), y0, motion, times[: pulse + 1], fine)
+        states, accelerations, ok = _integrate(solver_for(fine), y0, motion, times[: pulse + 1], fine)
         if pulse < sample_count - 1:
             end = jax.tree_util.tree_map(lambda x: x[-1], states)
             free = Motion(cable, disc, eq.stretch_m, None, chain)
             *rest, ok_rest = _integrate(solver_for(substeps), end, free, times[pulse:], substeps)
-            states, rates = jax.tree_util.tree_map(lambda a, b: jnp.concatenate([a, b[1:]]), (states, rates),
-                                                   tuple(rest))
+            states, accelerations = jax.tree_util.tree_map(lambda a, b: jnp.concatenate([a, b[1:]]),
+                                                           (states, accelerations), tuple(rest))
             ok = ok & ok_rest
-    response = _read_sensors(times, states, rates, motion, eq, positions_m, directions)
+    response = _read_sensors(times, states, accelerations, motion, eq, positions_m, directions)
     finite = jnp.all(jnp.stack([jnp.all(jnp.isfinite(x)) for x in jax.tree_util.tree_leaves(states)]))
     return eqx.tree_at(lambda r: r.ok, response, ok & finite & eq.converged & covered), states
 
