@@ -12,7 +12,8 @@ Measures, steady state (compiled once, median of --reps calls), on the paper cab
   `jaxcable.spatial_sweep` (target <= 2x), steady state (median of 3);
 * with ``--hammer``: a 2 s hammer response at n = 30 (1 kHz, the paper's two sensors), planar (vertical
   hit, vertical channels) against 3-D (oblique hit, vertical and horizontal channels) for each integrator
-  and the linearised response (target <= 2x), steady state (median of 3), and the first call (compile).
+  and the linearised response (target <= 2x), steady state (9 adjacent pairs: each model's fastest and
+  the median pair ratio), and the first call (compile).
 
 Run: .venv/bin/python benchmarks/spatial_bench.py [--segments 30 100 400 2000] [--reps 10]
 """
@@ -55,31 +56,37 @@ def main():
         hammer_rows(cable)
 
 
-def hammer_rows(cable):
-    """2 s hammer responses at n = 30: planar against 3-D, per integrator, steady state and first call."""
+def hammer_rows(cable, pairs=9):
+    """2 s hammer responses at n = 30: planar against 3-D, per integrator: the first call of each, then
+    ``pairs`` adjacent (planar, 3-D) calls, reported as each model's fastest and the median of the pairs'
+    ratios (a machine whose speed drifts between calls slows both calls of a pair alike)."""
     import time
 
     n = 30
     vertical = jc.hammer(cable, n, segment=7, peak_n=1.0)
     oblique = jc.hammer(cable, n, segment=7, peak_n=1.0, direction="oblique")
     rig2, rig3 = jc.Rig(), jc.Rig(sensor_directions=("vertical", "horizontal"))
-    print("2 s hammer response, n = 30: integrator, planar first call [s], 3-D first call [s], planar [s], "
-          "3-D [s], 3-D / planar")
+    print(f"2 s hammer response, n = 30, {pairs} adjacent pairs: integrator, planar first call [s], 3-D first "
+          "call [s], planar fastest [s], 3-D fastest [s], 3-D / planar (fastest), 3-D / planar (median pair)")
+
+    def once(call):
+        start = time.perf_counter()
+        jax.block_until_ready(call())
+        return time.perf_counter() - start
+
     for name, solver, linear in (("generalised-alpha", jc.GeneralisedAlpha(), False),
                                  ("exponential", jc.ExponentialRK2(), False), ("linear", None, True)):
-        times = []
-        for ham, rig, model in ((vertical, rig2, "planar"), (oblique, rig3, "3d")):
-            def call(ham=ham, rig=rig, model=model, solver=solver, linear=linear):
-                return jc.time_response(cable, 350.0, ham, n, rig, solver=solver, linear=linear,
-                                        model=model).acceleration_m_s2
-
-            start = time.perf_counter()
-            jax.block_until_ready(call())
-            times.append(time.perf_counter() - start)
-            times.append(timed(call, 3))
-        print(f"{name}, {times[0]:.1f}, {times[2]:.1f}, {times[1]:.3f}, {times[3]:.3f}, {times[3] / times[1]:.2f}",
-              flush=True)
-
+        calls = [lambda ham=ham, rig=rig, model=model, solver=solver, linear=linear: jc.time_response(
+            cable, 350.0, ham, n, rig, solver=solver, linear=linear, model=model).acceleration_m_s2
+            for ham, rig, model in ((vertical, rig2, "planar"), (oblique, rig3, "3d"))]
+        first = [once(call) for call in calls]
+        for call in calls:
+            once(call)  # warm
+        timings = np.array([[once(call) for call in calls] for _ in range(pairs)])
+        fastest = timings.min(axis=0)
+        median = float(np.median(timings[:, 1] / timings[:, 0]))
+        print(f"{name}, {first[0]:.1f}, {first[1]:.1f}, {fastest[0]:.3f}, {fastest[1]:.3f}, "
+              f"{fastest[1] / fastest[0]:.2f}, {median:.2f}", flush=True)
 
 
 def row(cable, n, reps, dense_limit):
