@@ -3,14 +3,16 @@
 A record's sensors read accelerations, so a time response needs the rate ``dy/dt = f(t, y)`` at every
 sample as well as the state ``y``.  diffrax saves states only, and evaluating ``f`` again at every saved
 state costs one vector-field evaluation per sample: on a 2 s hammer record at n = 30 with the exponential
-integrator, 44 M of its 565 M instructions in the plane and 175 M of 1,186 M in 3-D
+integrator, 51 M of its 564 M instructions in the plane and 172 M of 1,186 M in 3-D
 (benchmarks/RESULTS.md).  An explicit integrator that evaluates ``f`` at each step's end state anyway
 (`ExponentialRK2`: it starts the next step) already holds that rate.  `WithEndRate` makes it part of
 what the integrator advances: its state is ``(y, rate)``, so ``SaveAt(ts=...)`` saves both.
 
 Generalised-alpha has no such rate: its end acceleration satisfies the equation of motion at
-``t_n + alpha_f h``, not at the end state, and differs from ``f(t_{n+1}, y_{n+1})``, most in the kHz modes
-it damps.  A record made with it evaluates the field at the samples instead.
+``t_n + alpha_f h``, not at the end state, and differs from ``f(t_{n+1}, y_{n+1})``: read as the sensors'
+accelerations of the planar 2 s hammer record at n = 30, by 0.6 % of their peak (0.4 % RMS; 2e-4 after
+the first 0.1 s), the size of the method's own error there.  A record made with it evaluates the field at
+the samples instead.
 """
 
 from __future__ import annotations
