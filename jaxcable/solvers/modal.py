@@ -32,6 +32,7 @@ from ..physics.model import (
     spring_energies,
 )
 from ..physics.supports import support_masses
+from . import sequential
 from .blocks import (
     BlockTridiagonal,
     assemble_block_tridiagonal,
@@ -220,10 +221,11 @@ def lowest_modes(lin: Linearisation, disc: Discretisation, count: int, sign_coor
     root_m = jnp.sqrt(mass)[..., None]
 
     def rayleigh_ritz(x):
-        basis, _ = jnp.linalg.qr((root_m * x).reshape(3 * size, width))  # M-orthonormal columns
+        # one configuration at a time under vmap: batched LAPACK kernels can deadlock (`sequential`)
+        basis, _ = sequential.qr((root_m * x).reshape(3 * size, width))  # M-orthonormal columns
         x = basis.reshape(size, 3, width) / root_m
         kx = block_matvec(k_blocks, x)
-        omega2, coeffs = jnp.linalg.eigh(jnp.einsum("ndk,ndl->kl", x, kx))
+        omega2, coeffs = sequential.eigh(jnp.einsum("ndk,ndl->kl", x, kx))
         x, kx = x @ coeffs, kx @ coeffs
         residual = jnp.sqrt(jnp.sum((kx - omega2 * mass[..., None] * x) ** 2 / mass[..., None], axis=(0, 1)))
         return omega2, x, residual / jnp.maximum(jnp.abs(omega2), 1e-300)
