@@ -9,16 +9,13 @@ JAX already has one or ``JAXCABLE_NO_CACHE=1`` (see `jaxcable.runtime.cache`): a
 program loads it from disk instead of compiling it again; the public entry points also store their traced
 programs there (`jaxcable.runtime.programs`), so a second process does not trace them again either.
 
-Equinox's runtime checks (inside diffrax, optimistix, lineax) are set to ``EQX_ON_ERROR=nan`` unless you
-set that variable yourself before importing equinox: jaxcable reports every solver failure through its own
-per-result flags, and programs without the checks' host callbacks can be stored and loaded.
+Nothing else outside jaxcable changes: equinox's runtime checks (inside diffrax, optimistix, lineax) return
+NaN only inside jaxcable's own programs (`jaxcable.runtime.programs.jaxcable_errors`), where jaxcable
+reports every solver failure through its own per-result flags; a user's own equinox code keeps its
+``EQX_ON_ERROR`` behaviour.
 
 Every public name is re-exported here explicitly (``name as name``); the modules hold the code.
 """
-
-import os as _os
-
-_os.environ.setdefault("EQX_ON_ERROR", "nan")  # before equinox is imported; see the docstring
 
 import jax as _jax
 
