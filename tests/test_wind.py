@@ -94,6 +94,14 @@ def test_bad_winds_are_refused(wind, cable, message):
         jc.check_wind(cable, wind)
 
 
+def test_without_wind_any_support_is_accepted():
+    """A support elastic in one direction only (a pole top's lateral spring) has no swing to spoil at zero
+    wind: `modes` used to refuse it there (issue 44)."""
+    jc.check_wind(jc.Cable(right_support_z_stiffness_n_m=2e4), 0.0)
+    with pytest.raises(ValueError, match="invalid with a wind"):
+        jc.check_wind(jc.Cable(right_support_z_stiffness_n_m=2e4), 0.5)
+
+
 @pytest.mark.slow  # a 3-D program (~30 s of compiling on a 2-core machine)
 def test_modes_command_swings_the_cable_in_the_wind(cli):
     """``modes --model 3d --wind Q --json``: the blowout angle, the vertical and lateral parts of the

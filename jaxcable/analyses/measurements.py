@@ -5,7 +5,8 @@ Format (CSV with ``#`` comment lines, or JSON): one record per identified mode w
     tension_n               load-cell tension of the test [N]                  required
     measured_hz             identified natural frequency [Hz]                  required
     measured_damping_ratio  identified damping ratio, a fraction (not %)       optional (empty = unknown)
-    mode                    the mode's rank at that tension, 1, 2, ...         optional
+                            of critical in (0, 0.3): 0.3 and above can only be percent and are refused
+    mode                    the mode's rank at that tension, an integer 1, 2, ...   optional
     paper_hz, paper_damping_ratio   a reference simulation to compare with     optional
 
 JSON is either a list of such records or ``{"modes": [records]}``.
@@ -21,11 +22,19 @@ from pathlib import Path
 
 import numpy as np
 
+from ..runtime.inputs import DATA_FILE_LIMIT, read_text
+
 __all__ = ["ModalData", "load_modal_data", "table3"]
 
 _REQUIRED = ("tension_n", "measured_hz")
 _OPTIONAL = ("measured_damping_ratio", "mode", "paper_hz", "paper_damping_ratio")
-_EXTRA = "\0extra fields"  # DictReader's key for the fields of a row beyond the header
+_EXTRA = "\0extra fields"
+#: Damping ratios at or above this are refused as values that can only be percent: a cable's modes are
+#: damped ~1e-4 to 1e-2 of critical, Table 3's most damped 0.164 (the 91.4 N set).
+MAX_DAMPING_RATIO = 0.3
+#: Measured frequencies at or above this are refused: beyond any accelerometer's band (and the model's
+#: highest axial modes, ~12 kHz at n = 30).
+MAX_MEASURED_HZ = 1e5  # DictReader's key for the fields of a row beyond the header
 
 
 class ModalData:
@@ -64,6 +73,11 @@ class ModalData:
         self.paper_hz = column("paper_hz")
         self.paper_damping_ratio = column("paper_damping_ratio")
         mode = column("mode")
+        given = mode[~np.isnan(mode)]
+        bad = (given < 1) | (given != np.round(given)) | ~np.isfinite(given)
+        if np.any(bad):
+            raise ValueError(f"mode={given[bad][0].item()!r} is invalid: a mode's rank is an integer 1, 2, ... "
+                             f"({source})")
         if np.any(np.isnan(mode)):  # rank by frequency within each tension
             mode = np.empty_like(self.tension_n)
             for t in np.unique(self.tension_n):
@@ -75,11 +89,17 @@ class ModalData:
             bad = ~(values > low) | ~np.isfinite(values)
             if np.any(bad):
                 raise ValueError(f"{key}={values[bad][0].item()!r} is invalid: it must be a positive number ({source})")
+        bad = self.measured_hz >= MAX_MEASURED_HZ
+        if np.any(bad):
+            raise ValueError(f"measured_hz={self.measured_hz[bad][0].item()!r} is invalid: a measured mode lies below "
+                             f"{MAX_MEASURED_HZ:g} Hz, beyond any accelerometer's band ({source})")
         zeta = self.measured_damping_ratio
-        bad = ~np.isnan(zeta) & ~((zeta > 0) & (zeta < 1))
+        bad = ~np.isnan(zeta) & ~((zeta > 0) & (zeta < MAX_DAMPING_RATIO))
         if np.any(bad):
             value = zeta[bad][0].item()
-            raise ValueError(f"measured_damping_ratio={value!r} is invalid: a fraction in (0, 1) ({source})")
+            percent = " (a value in percent? give the fraction: 0.88 % is 0.0088)" if value >= MAX_DAMPING_RATIO else ""
+            raise ValueError(f"measured_damping_ratio={value!r} is invalid: a fraction of critical in (0, "
+                             f"{MAX_DAMPING_RATIO:g}){percent} ({source})")
 
     @property
     def tensions_n(self) -> np.ndarray:
@@ -142,14 +162,7 @@ def _parse(text: str, source: str) -> list[dict]:
 
 def load_modal_data(path: str | Path) -> ModalData:
     """Read measured modes from a CSV or JSON file (format in the module docstring)."""
-    path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8-sig")  # a byte-order mark is accepted and dropped
-    except OSError as err:
-        raise ValueError(f"data={str(path)!r} is invalid: {err.strerror}") from None
-    except UnicodeDecodeError as err:
-        raise ValueError(f"data={str(path)!r} is invalid: it must be UTF-8 text (byte {err.start} is "
-                         f"0x{err.object[err.start]:02x})") from None
+    text = read_text(path, "data", DATA_FILE_LIMIT)  # a byte-order mark is accepted and dropped
     return ModalData(_parse(text, str(path)), str(path))
 
 

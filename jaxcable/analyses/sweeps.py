@@ -23,7 +23,7 @@ import numpy as np
 
 from ..physics.cable import Cable
 from ..physics.chains import Chain, PlanarChain
-from ..physics.model import EndCondition, discretise, mass_diagonal
+from ..physics.model import MAX_SEGMENTS, EndCondition, discretise, mass_diagonal
 from ..physics.rig import Rig
 from ..physics.supports import check_support_masses
 from ..runtime.memory import available_memory_bytes, check_memory
@@ -105,11 +105,11 @@ def validate_sweep(cable: Cable, tension_n: np.ndarray, counts: np.ndarray, coun
     cable values, tensions), before anything is traced."""
     if not isinstance(cable, Cable):
         raise TypeError(f"cable must be a jaxcable.Cable, not {type(cable).__name__}")
-    bad = (counts < 2) | (counts != np.round(counts))
+    bad = (counts < 2) | (counts > MAX_SEGMENTS) | (counts != np.round(counts))
     if np.any(bad):
         value = counts[bad][0].item()
         value = int(value) if value == int(value) else value
-        raise ValueError(f"segment_count={value!r} is invalid: it must be an integer >= 2")
+        raise ValueError(f"segment_count={value!r} is invalid: it must be an integer from 2 to {MAX_SEGMENTS:,}")
     if size < counts.max():
         raise ValueError(f"size={size!r} is invalid: it must be >= the largest segment count {int(counts.max())}")
     if int(count) != count or count < 1 or count > counts.min() - 1:

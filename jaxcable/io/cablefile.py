@@ -30,6 +30,7 @@ import numpy as np
 from ..physics.cable import Cable
 from ..physics.limits import check_plausible
 from ..physics.rig import LoadCell
+from ..runtime.inputs import read_text
 from .studyfile import Table, check_number
 
 __all__ = ["CableFile", "NAMED_CABLES", "read_cable_file", "cable_file_text", "cable_record", "with_overrides",
@@ -76,15 +77,10 @@ def read_cable_file(name_or_path: str | Path) -> CableFile:
         text = resources.files("jaxcable").joinpath("data", packaged).read_text(encoding="utf-8")
         return _parse(text, text_name, text_name)
     path = Path(name_or_path)
-    try:
-        text = path.read_text(encoding="utf-8-sig")
-    except FileNotFoundError:
+    if not path.exists():
         known = ", ".join(sorted(NAMED_CABLES))
-        raise ValueError(f"cable={text_name!r} is invalid: no such file (or use a named cable: {known})") from None
-    except OSError as err:
-        raise ValueError(f"cable={text_name!r} is invalid: {err.strerror}") from None
-    except UnicodeDecodeError:
-        raise ValueError(f"cable={text_name!r} is invalid: it must be UTF-8 text") from None
+        raise ValueError(f"cable={text_name!r} is invalid: no such file (or use a named cable: {known})")
+    text = read_text(path, "cable")
     return _parse(text, path.stem.removesuffix(".cable"), text_name)
 
 

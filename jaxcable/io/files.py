@@ -19,6 +19,7 @@ import os
 import re
 import secrets
 import shutil
+import stat
 from collections.abc import Callable
 
 import numpy as np
@@ -100,6 +101,7 @@ def check_writable(path: str, parameter: str, folder_output: bool = False) -> st
     folder = os.path.dirname(full)
     if os.path.isdir(full) and not folder_output:
         raise ValueError(f"{parameter}={path!r} is invalid: it is a folder, not a file name")
+    _check_replaceable(path, parameter)
     if not os.path.isdir(folder):
         raise ValueError(f"{parameter}={path!r} is invalid: its folder {folder!r} does not exist")
     try:
@@ -110,6 +112,20 @@ def check_writable(path: str, parameter: str, folder_output: bool = False) -> st
     os.close(descriptor)
     _discard(probe)
     return path
+
+
+def _check_replaceable(path: str, parameter: str) -> None:
+    """An output may replace only a regular file or a folder (a store): a rename onto a device, a FIFO or
+    a socket (``/dev/null`` as root) would replace that node with the output."""
+    try:
+        mode = os.stat(path).st_mode
+    except FileNotFoundError:
+        return
+    except OSError as err:
+        raise ValueError(f"{parameter}={path!r} is invalid: {err.strerror}") from None
+    if not (stat.S_ISREG(mode) or stat.S_ISDIR(mode)):
+        raise ValueError(f"{parameter}={path!r} is invalid: it exists and is not a regular file "
+                         "(a device, a FIFO or a socket), so it cannot be replaced by the output")
 
 
 def write_atomically(files: dict[str, bytes | str | Callable[[str], None]]) -> None:
@@ -130,6 +146,8 @@ def write_atomically(files: dict[str, bytes | str | Callable[[str], None]]) -> N
                 continue
             with os.fdopen(descriptor, "wb") as handle:
                 handle.write(content.encode() if isinstance(content, str) else content)
+        for _, path in staged:  # checked again right before the renames: the path may have changed since
+            _check_replaceable(path, "output")
         with interrupts.deferred():
             for temporary, path in staged:
                 if os.path.isdir(path) and not os.path.islink(path):  # an earlier run's store

@@ -38,6 +38,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..physics.model import MAX_SEGMENTS
 from . import studyfile
 from .files import csv_text, json_ready
 
@@ -62,10 +63,10 @@ def load_monte_carlo(raw: dict, path: Path | None) -> dict:
     if "samples" not in table:
         raise ValueError("monte_carlo.samples is missing: give the number of samples")
     study["samples"] = table.integer("samples", None, 1)
-    study["seed"] = table.integer("seed", 0, 0)
+    study["seed"] = table.integer("seed", 0, 0, 2**32 - 1)  # jax.random.key takes a uint32
     study["sampling"] = table.string("sampling", "random", ("random", "sobol"))
     study["tension_n"] = table.number("tension_n", 350.0)
-    study["segment_count"] = table.integer("segment_count", 30, 2)
+    study["segment_count"] = table.integer("segment_count", 30, 2, MAX_SEGMENTS)
     study["modes"] = table.integer("modes", 4, 1)
     study["chunk_size"] = table.integer("chunk_size", 256, 1)
     study["end_condition"] = table.string("end_condition", "pinned", ("pinned", "clamped"))
@@ -189,27 +190,51 @@ def compute_chunk(core: dict, bounds: tuple[int, int]):
     return values, result
 
 
-def _chunk_results(core: dict, bounds, todo, workers: int | None, scheduler: str | None):
-    """``(chunk index, (values, results))`` for every chunk in ``todo``: in this process (the default), on
-    a Dask ``LocalCluster`` of ``workers`` processes, or on the Dask scheduler at ``scheduler``.  Dask
-    reruns the chunk of a worker that dies elsewhere; results come back to this process, which alone
-    writes the store."""
+def _connect(workers: int | None, scheduler: str | None):
+    """The Dask client a study's chunks run on (None: this process), connected before anything is written:
+    a scheduler that does not answer within 10 s is a one-line ValueError naming ``--scheduler``."""
     if workers is None and scheduler is None:
+        return None, None
+    from distributed import Client
+
+    if scheduler is None:
+        cluster = local_cluster(workers)
+        return Client(cluster), cluster
+    try:
+        return Client(scheduler, timeout="10s"), None
+    except (OSError, TimeoutError, ValueError, TypeError) as err:
+        reason = str(err).splitlines()[0] if str(err) else type(err).__name__
+        raise ValueError(f"--scheduler={scheduler!r} is invalid: no Dask scheduler answered there within 10 s "
+                         f"({reason})") from None
+
+
+def _chunk_results(core: dict, bounds, todo, client):
+    """``(chunk index, (values, results))`` for every chunk in ``todo``: in this process (``client`` None)
+    or on the Dask workers of ``client``.  Dask reruns the chunk of a worker that dies elsewhere; results
+    come back to this process, which alone writes the store."""
+    if client is None:
         for k in todo:
             yield k, compute_chunk(core, bounds[k])
         return
-    from distributed import Client, as_completed
+    from distributed import as_completed
 
-    cluster = None if scheduler is not None else local_cluster(workers)
-    client = Client(cluster if cluster is not None else scheduler)
+    futures = {client.submit(compute_chunk, core, bounds[k], pure=False, retries=2): k for k in todo}
+    for future in as_completed(futures):
+        yield futures[future], future.result()
+
+
+def _check_tensions(study: dict) -> None:
+    """The lowest tension the study can draw (or its one tension) checked before the store is made."""
+    from ..solvers.statics import check_tension
+
+    names = study["parameter_names"]
+    lowest = (study["distributions"][names.index("tension_n")].lowest if "tension_n" in names
+              else study["tension_n"])
+    label = "parameters.tension_n" if "tension_n" in names else "monte_carlo.tension_n"
     try:
-        futures = {client.submit(compute_chunk, core, bounds[k], pure=False, retries=2): k for k in todo}
-        for future in as_completed(futures):
-            yield futures[future], future.result()
-    finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
+        check_tension(study["cable_file"].cable, float(study["cable_file"].cable_tension_n(lowest)))
+    except ValueError as exc:
+        raise ValueError(f"{label} (lowest {lowest:g} N) {str(exc).split(' ', 1)[1]}") from None
 
 
 def run_monte_carlo(study: dict, out_dir, progress=None) -> dict:
@@ -217,13 +242,26 @@ def run_monte_carlo(study: dict, out_dir, progress=None) -> dict:
     ``study["overwrite"]`` (``--overwrite``) replaces a store of another study; ``study["workers"]``
     (``--workers N``: a Dask LocalCluster) or ``study["scheduler"]`` (``--scheduler ADDRESS``) run the
     chunks on Dask workers."""
-    from ..analyses.montecarlo import chunk_bounds, summary_statistics
     from .cablefile import cable_record
 
     start_time = time.perf_counter()
     studyfile.check_outputs(out_dir, study["name"], _OUTPUTS)
     study = {**study, "cable": cable_record(study["cable_file"])}  # the cable as run (after any --cable)
     study["fingerprint"] = _fingerprint(study)
+    _check_tensions(study)
+    client, cluster = _connect(study.get("workers"), study.get("scheduler"))  # before the store is made
+    try:
+        return _run_into_store(study, out_dir, client, progress, start_time)
+    finally:
+        if client is not None:
+            client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def _run_into_store(study: dict, out_dir, client, progress, start_time: float) -> dict:
+    from ..analyses.montecarlo import chunk_bounds, summary_statistics
+
     store_path = Path(out_dir) / f"{study['name']}.zarr"
     group = _open_store(store_path, study, bool(study.get("overwrite")))
     bounds = chunk_bounds(study["samples"], study["chunk_size"])
@@ -233,7 +271,7 @@ def run_monte_carlo(study: dict, out_dir, progress=None) -> dict:
     if progress:
         progress(completed, study["samples"])
     core = {key: study[key] for key in _CORE}
-    for k, (values, result) in _chunk_results(core, bounds, todo, study.get("workers"), study.get("scheduler")):
+    for k, (values, result) in _chunk_results(core, bounds, todo, client):
         a, b = bounds[k]
         for name, v in values.items():
             group[name][a:b] = v

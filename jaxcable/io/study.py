@@ -33,6 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..physics.model import MAX_SEGMENTS
 from . import studyfile
 from .files import csv_text, json_ready
 from .studyfile import Table, check_number
@@ -72,7 +73,7 @@ def load_tension_sweep(raw: dict, path: Path) -> dict:
     table = top.table("sweep", _SWEEP)
     study["max_configurations"] = table.integer("max_configurations", MAX_CONFIGURATIONS, 1)
     study["tension_n"] = _tensions(table, "tension_n", {"start": 50.0, "stop": 500.0, "count": 200})
-    study["segment_count"] = table.integer("segment_count", 30, 2)
+    study["segment_count"] = table.integer("segment_count", 30, 2, MAX_SEGMENTS)
     study["modes"] = table.integer("modes", 6, 1)
     study["chunk_size"] = table.integer("chunk_size", 256, 1)
     study["end_condition"] = table.string("end_condition", "pinned", _END_CONDITIONS)
@@ -102,7 +103,7 @@ def load_convergence(raw: dict, path: Path) -> dict:
         raise ValueError("figure is an unknown key for study = 'convergence'")
     table = top.table("convergence", _CONVERGENCE)
     study["tension_n"] = table.number("tension_n", 350.0)
-    study["segment_counts"] = table.integers("segment_counts", [5, 10, 20, 40, 80, 160], 2)
+    study["segment_counts"] = table.integers("segment_counts", [5, 10, 20, 40, 80, 160], 2, MAX_SEGMENTS)
     study["modes"] = table.integer("modes", 4, 1)
     study["accuracy"] = table.number("accuracy", 1e-3)
     study["sensitivities"] = table.boolean("sensitivities", True)

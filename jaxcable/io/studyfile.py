@@ -21,6 +21,7 @@ import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
+from ..runtime.inputs import read_text
 from .files import check_writable, write_atomically
 
 __all__ = ["StudyKind", "STUDY_KINDS", "read_study", "load_study", "run_study", "Table", "write_outputs",
@@ -50,12 +51,9 @@ STUDY_KINDS: dict[str, StudyKind] = {
 def read_study(path: str | Path) -> dict:
     """The TOML table of a study file; ValueError naming the file when it cannot be read or parsed."""
     path = Path(path)
+    text = read_text(path, "study")
     try:
-        return tomllib.loads(path.read_text(encoding="utf-8-sig"))
-    except OSError as err:
-        raise ValueError(f"study={str(path)!r} is invalid: {err.strerror}") from None
-    except UnicodeDecodeError:
-        raise ValueError(f"study={str(path)!r} is invalid: it must be UTF-8 text") from None
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
         raise ValueError(f"study={str(path)!r} is not valid TOML: {err}") from None
 
@@ -108,12 +106,12 @@ class Table:
     def number(self, key: str, default=None, positive: bool = True, minimum: float | None = None) -> float:
         return check_number(self.raw.get(key, default), self.name(key), positive, minimum)
 
-    def integer(self, key: str, default: int, minimum: int) -> int:
-        return check_integer(self.raw.get(key, default), self.name(key), minimum)
+    def integer(self, key: str, default: int, minimum: int, maximum: int | None = None) -> int:
+        return check_integer(self.raw.get(key, default), self.name(key), minimum, maximum)
 
-    def integers(self, key: str, default: list, minimum: int) -> list[int]:
+    def integers(self, key: str, default: list, minimum: int, maximum: int | None = None) -> list[int]:
         values = self.list(key, default, "a list of integers")
-        return [check_integer(value, self.name(key), minimum) for value in values]
+        return [check_integer(value, self.name(key), minimum, maximum) for value in values]
 
     def boolean(self, key: str, default: bool) -> bool:
         value = self.raw.get(key, default)
@@ -168,10 +166,12 @@ def check_name(value, default: str) -> str:
     return value
 
 
-def check_integer(value, name: str, minimum: int) -> int:
-    """``value`` as an integer of at least ``minimum``; ValueError naming ``name``."""
+def check_integer(value, name: str, minimum: int, maximum: int | None = None) -> int:
+    """``value`` as an integer from ``minimum`` to ``maximum`` (None: no bound); ValueError naming ``name``."""
     if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
         raise ValueError(f"{name}={value!r} is invalid: it must be an integer >= {minimum}")
+    if maximum is not None and value > maximum:
+        raise ValueError(f"{name}={value!r} is invalid: it must be an integer from {minimum} to {maximum:,}")
     return value
 
 

@@ -40,6 +40,7 @@ from .supports import ENDS, condense_walls, damping_name, stiffness_name, suppor
 from .trigonometry import sincos
 
 __all__ = [
+    "MAX_SEGMENTS",
     "Discretisation",
     "discretise",
     "JointDeflections",
@@ -71,6 +72,10 @@ __all__ = [
     "node_mass",
 ]
 
+#: The most segments a chain may have: counts are int32 on the device and every solver's memory grows
+#: with n, so a larger count is refused before anything is computed.
+MAX_SEGMENTS = 1_000_000
+
 EndCondition = Literal["pinned", "clamped"]
 #: Eigenvalue (rad^2/s^2) of every coordinate of an inert padding segment.
 INERT_EIGENVALUE = -1.0
@@ -98,8 +103,9 @@ def discretise(
         if size is None:
             raise ValueError("size must be given when segment_count is traced")
     else:
-        if int(segment_count) != segment_count or int(segment_count) < 2:
-            raise ValueError(f"segment_count={segment_count!r} is invalid: it must be an integer >= 2")
+        if int(segment_count) != segment_count or not 2 <= int(segment_count) <= MAX_SEGMENTS:
+            raise ValueError(f"segment_count={segment_count!r} is invalid: it must be an integer from 2 to "
+                             f"{MAX_SEGMENTS:,}")
         segment_count = int(segment_count)
     size = segment_count if size is None else size
     if int(size) != size or (not isinstance(segment_count, jax.core.Tracer) and size < segment_count):

@@ -37,11 +37,14 @@ _AXISYMMETRIC_PAIRS = tuple((name(end, a), name(end, b)) for end in ENDS for a, 
 
 def check_wind(cable: Cable, wind_load_n_m) -> None:
     """One-line ValueError (before tracing) for a wind load that is not a finite number >= 0 [N/m], or
-    supports that are not axisymmetric about the chord (the swing's symmetry needs them: see the module)."""
+    supports that are not axisymmetric about the chord (the swing's symmetry needs them: see the module);
+    without wind (every value 0) the supports are not restricted."""
     value = np.asarray(wind_load_n_m, dtype=float)
     if np.any(~np.isfinite(value) | (value < 0)):
         raise ValueError(f"wind_load_n_m={float(value[~np.isfinite(value) | (value < 0)].flat[0])!r} is invalid: it "
                          "must be a finite number >= 0 [N/m]")
+    if not np.any(value > 0):
+        return
     for a, b in _AXISYMMETRIC_PAIRS:
         va, vb = getattr(cable, a), getattr(cable, b)
         if va is None and vb is None:
