@@ -21,7 +21,8 @@ JSON schema of ``jaxcable modes --json`` (one object on stdout)::
 mode without values says why.  With ``--model 3d`` each result also holds the ``--count`` lowest
 out-of-plane transverse modes and the ``--torsion-count`` lowest torsional modes (their damping ratios
 are first-order modal projections).  Exit codes: 0 done, 1 some tension or mode failed, 2 bad input (one line on stderr,
-nothing computed or written), 130 / 143 interrupted by SIGINT / SIGTERM (`runtime.interrupts`).
+nothing computed or written), 3 stalled (no progress for ``JAXCABLE_STALL_S`` seconds, default 600:
+`runtime.watchdog`), 130 / 143 interrupted by SIGINT / SIGTERM (`runtime.interrupts`).
 
 JSON of ``jaxcable sweep FILE --json``: ``{"study", "name", "files": {"csv", "json", "png"},
 "wall_time_s", ...}`` plus the study's key numbers — tension sweep: ``configurations``, ``failed``,
@@ -33,9 +34,11 @@ JSON of ``jaxcable sweep FILE --json``: ``{"study", "name", "files": {"csv", "js
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import os
+import re
 import sys
 from pathlib import Path
 
@@ -654,8 +657,17 @@ def _print_modes(out: dict) -> None:
         print(f"figure written to {out['plot']}")
 
 
+_NEGATIVE_NUMBER = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$|^-(inf|infinity|nan)$", re.IGNORECASE)
+
+
 class _OneLineParser(argparse.ArgumentParser):
-    """argparse, but a usage error is one line on stderr and exit code 2."""
+    """argparse, but a usage error is one line on stderr and exit code 2, and a negative number in any
+    notation (``-1e5``, ``-.5``, ``-inf``) is an option's value, so that it reaches jaxcable's own check
+    (argparse alone takes only ``-5`` and ``-0.5`` for numbers)."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = _NEGATIVE_NUMBER
 
     def error(self, message):
         print(f"jaxcable: error: {message} (see '{self.prog} --help')", file=sys.stderr)
@@ -789,6 +801,37 @@ def main(argv: list[str] | None = None) -> int:
         return _run(args)
 
 
+#: The options a value of the library's (named by its field in a refusal) can come from on the command line.
+_OPTIONS_OF_FIELDS = {
+    "duration_s": ("duration", "pulse_duration"), "segment_count": ("segments",), "sample_rate_hz": ("sample_rate",),
+    "pulse_duration": ("pulse_duration",), "peak_n": ("peak",), "impulse_n_s": ("impulse",),
+    "release_mass_kg": ("release_mass",), "position_m": ("hammer_position",), "sensor position_m": ("sensor",),
+    "release position_m": ("release_position",), "sensor direction": ("sensor_direction",),
+    "segment": ("hammer_segment",), "band_hz": ("band",), "count": ("count",), "torsion_count": ("torsion_count",),
+    "tension_n": ("tension",), "wind_load_n_m": ("wind",), "hammer direction": ("hammer_direction",),
+}
+_FIELD_IN_REFUSAL = re.compile(r"(?<![\w.-])(" + "|".join(sorted(map(re.escape, _OPTIONS_OF_FIELDS), key=len,
+                                                                     reverse=True)) + r")=")
+
+
+def _as_typed(message: str, args) -> str:
+    """A refusal that names a library field (``duration_s=0.0 is invalid``) names the option the value was
+    typed as instead (``--duration=0.0 is invalid``); a field no option of this command set stays."""
+    def option(match):
+        given = [a for a in _OPTIONS_OF_FIELDS[match[1]] if getattr(args, a, None) is not None]
+        after = message[match.end():]
+        for attr in given:
+            value = getattr(args, attr)
+            shown = [repr(v) for v in (value if isinstance(value, list) else [value])] + [repr(tuple(value))
+                                                                                        if isinstance(value, list)
+                                                                                        else repr(value)]
+            if len(given) == 1 or any(after.startswith(text) for text in shown):
+                return f"--{attr.replace('_', '-')}="
+        return match[0]
+
+    return _FIELD_IN_REFUSAL.sub(option, message)
+
+
 def _run(args) -> int:
     from .io.files import check_writable
 
@@ -799,9 +842,13 @@ def _run(args) -> int:
         import jax
 
         jax.config.update("jax_enable_x64", True)
-        out = args.run(args)
+        from .runtime.watchdog import stall_guard
+
+        on_dask = getattr(args, "workers", None) is not None or getattr(args, "scheduler", None) is not None
+        with contextlib.nullcontext() if on_dask else stall_guard(f"jaxcable {args.command}"):
+            out = args.run(args)
     except (ValueError, CliError, TypeError) as exc:
-        print(f"jaxcable: error: {exc}", file=sys.stderr)
+        print(f"jaxcable: error: {_as_typed(str(exc), args)}", file=sys.stderr)
         return 2
     except OSError as exc:  # a write that the up-front checks could not foresee (a full disk)
         print(f"jaxcable: error: {exc.strerror or exc}{f': {exc.filename!r}' if exc.filename else ''}",
