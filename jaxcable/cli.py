@@ -3,7 +3,8 @@
 JSON schema of ``jaxcable modes --json`` (one object on stdout)::
 
     {"segments": int, "gravity": bool, "end_condition": "pinned" | "clamped",
-     "results": [{"tension_n": float, "stretch_m": float, "sag_m": float,
+     "results": [{"tension_n": float (the load cell's reading; also "load_cell_reading_n"),
+                  "cable_tension_n": float (what the cable carries there), "stretch_m": float, "sag_m": float,
                   "horizontal_tension_n": float, "converged": bool,
                   "modes": [{"frequency_hz": float, "damped_frequency_hz": float,
                              "undamped_frequency_hz": float, "damping_ratio": float,
@@ -35,6 +36,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import dataclasses
 import json
 import math
 import os
@@ -65,6 +67,10 @@ def _cable_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--bending-damping", type=float, default=None, help="bending damper modulus [N m^2 s]")
     parser.add_argument("--mass-damping", type=float, default=None, help="mass-proportional damping alpha [1/s]")
     parser.add_argument("--clamped", action="store_true", help="clamped instead of pinned ends")
+    parser.add_argument("--support", metavar="SIDE.DOF[.damping]=VALUE", action="append",
+                        help="an elastic support: SIDE left or right, DOF x, y, z (N/m) or rx, ry, rz (N m/rad); "
+                             "SIDE.DOF.damping a damper (N s/m, N m s/rad), SIDE.mass a support mass (kg); "
+                             "repeatable, e.g. --support right.z=2e4")
 
 
 _FIELD_OPTIONS = (("--ea", "ea", "axial_stiffness_n", True), ("--ei", "ei", "bending_stiffness_n_m2", False),
@@ -88,9 +94,44 @@ def _cable_file_from(args):
     except ValueError as exc:
         raise CliError(str(exc).replace("cable=", "--cable=", 1)) from None
     fields = {field: getattr(args, attr) for _, attr, field, _ in _FIELD_OPTIONS}
+    names = {field: flag for flag, _, field, _ in _FIELD_OPTIONS}
+    for spec in args.support or []:
+        field, value = _support_field(spec)
+        fields[field], names[field] = value, f"--support={spec.split('=', 1)[0]}"
     if args.no_gravity:
         fields["gravity_m_s2"] = 0.0
-    return with_overrides(base, {field: flag for flag, _, field, _ in _FIELD_OPTIONS}, **fields)
+    cable_file = with_overrides(base, names, **fields)
+    if getattr(args, "model", "planar") == "planar":
+        from .physics.supports import planar_ignored_fields
+
+        ignored = planar_ignored_fields(cable_file.cable)
+        if ignored:
+            print(f"jaxcable: warning: the planar model ignores {', '.join(ignored)} (out-of-plane settings of the "
+                  "cable); use --model 3d to include them", file=sys.stderr)
+    return cable_file
+
+
+def _support_field(spec: str) -> tuple[str, float]:
+    """``--support SIDE.DOF[.damping]=VALUE`` or ``SIDE.mass=VALUE``: the `Cable` field and its value."""
+    from .physics.supports import ENDS, ROTATIONS, TRANSLATIONS, damping_name, stiffness_name
+
+    key, sep, text = spec.partition("=")
+    parts = key.strip().split(".")
+    try:
+        value = float(text)
+    except ValueError:
+        value = None
+    if not sep or value is None:
+        raise CliError(f"--support={spec!r} is invalid: give SIDE.DOF=VALUE, e.g. right.z=2e4")
+    if parts[0] not in ENDS or len(parts) not in (2, 3):
+        raise CliError(f"--support={spec!r} is invalid: SIDE is {' or '.join(ENDS)}")
+    if parts[1:] == ["mass"]:
+        return f"{parts[0]}_support_mass_kg", value
+    if parts[1] not in TRANSLATIONS + ROTATIONS or (len(parts) == 3 and parts[2] != "damping"):
+        raise CliError(f"--support={spec!r} is invalid: DOF is one of {', '.join(TRANSLATIONS + ROTATIONS)}, "
+                       "optionally followed by .damping, or mass")
+    name = damping_name if len(parts) == 3 else stiffness_name
+    return name(parts[0], parts[1]), value
 
 
 def _end_condition(args) -> str:
@@ -104,6 +145,21 @@ def _float(value: float) -> float | None:
 
 #: Warn when pre-tensioning moves the right support by more than this fraction of the span.
 _STRETCH_WARNING = 0.05
+
+
+def _readings(args, cable_file, default: list, readings, cable_tensions) -> list[float]:
+    """The load-cell readings a command runs at: ``--tension`` (readings) as given, or ``--cable-tension``
+    (cable tensions) turned into the readings of the cable file's load cell; never both."""
+    readings = [r for r in readings or [] if r is not None]
+    cable_tensions = [t for t in cable_tensions or [] if t is not None]
+    if readings and cable_tensions:
+        raise CliError("give either --tension (the load cell's reading) or --cable-tension, not both")
+    if not cable_tensions:
+        return readings or default
+    for value in cable_tensions:
+        if not (math.isfinite(value) and value > 0):
+            raise CliError(f"--cable-tension={value!r} is invalid: it must be a positive number of newtons")
+    return [float(r) for r in cable_file.load_cell_reading_n(cable_tensions)]
 
 
 def _check_tensions(cable_file, readings, flag: str = "--tension"):
@@ -172,6 +228,7 @@ def _modes_command(args) -> dict:
     from .physics.model import discretise
     from .physics.wind import blowout_angle_rad, check_wind, swung_cable
     from .solvers.modal import KIND_NAMES, MODE_STATUS, MODE_STATUS_NAMES, joint_shapes
+    from .solvers.statics import minimum_tension_n
 
     cable_file = _cable_file_from(args)
     cable = cable_file.cable
@@ -185,8 +242,14 @@ def _modes_command(args) -> dict:
     cable = swung_cable(cable, wind) if wind > 0 else cable
     specs = _fixed_span_specs(args, cable_file)
     if specs is None:
-        readings = args.tension or [350.0]
-        tensions = _check_tensions(cable_file, readings)
+        readings = _readings(args, cable_file, [350.0], args.tension, args.cable_tension)
+        try:
+            tensions = _check_tensions(dataclasses.replace(cable_file, cable=cable), readings)
+        except CliError as exc:
+            if wind > 0:  # the swung cable's weight includes the wind's load: say so
+                raise CliError(f"{exc} with --wind={wind!r} N/m (the wind's load adds to the weight the supports "
+                               "carry)") from None
+            raise
     else:
         readings, tensions = [None] * len(specs), [None] * len(specs)
     end = _end_condition(args)
@@ -214,8 +277,7 @@ def _modes_command(args) -> dict:
                                    2 if args.torsion_count is None else args.torsion_count)
             eq, md, fixed = res.equilibrium, res.modes, res
             tension = float(eq.tension_n)
-            scale, offset = (float(np.asarray(v)) for v in (cable_file.load_cell.scale, cable_file.load_cell.offset_n))
-            reading = (tension - offset) / scale  # what the load cell reads at the solved state
+            reading = float(cable_file.load_cell_reading_n(tension))  # what the load cell reads at the solved state
         elif spatial:
             res = solve_spatial_modes(cable, tension, args.segments, args.count,
                                       2 if args.torsion_count is None else args.torsion_count, end)
@@ -223,13 +285,14 @@ def _modes_command(args) -> dict:
         else:
             res = solve_modes(cable, tension, args.segments, args.count, end)
             eq, md = res.equilibrium, res.modes
-        result = {"tension_n": float(reading), "cable_tension_n": tension, "converged": bool(eq.converged)}
+        result = {"tension_n": float(reading), "load_cell_reading_n": float(reading), "cable_tension_n": tension,
+                  "converged": bool(eq.converged)}
         if fixed is not None:
             spec = specs[index]
             result["fixed_span"] = {"support_distance_m": float(spec.support_distance_m), "target": spec.target,
                                     "value": float(spec.value), "unstretched_length_m": float(fixed.cable.span_m)}
         if not result["converged"]:
-            result["reason"] = equilibrium_failure(eq.steps)
+            result["reason"] = equilibrium_failure(eq.steps, tension, minimum_tension_n(cable))
             out["results"].append(result)
             continue
         kinds = [KIND_NAMES[int(k)] for k in np.asarray(md.kind)]
@@ -353,7 +416,25 @@ def _sweep_command(args) -> dict:
     quiet = args.json or args.quiet
     out_dir = _make_folder(args.out or ".")
     progress = None if quiet else progress_bar(f"{study['study']} {study['name']}")
-    return run_study(study, out_dir, progress=progress)
+    with _dask_logs_quiet() if quiet else contextlib.nullcontext():
+        return run_study(study, out_dir, progress=progress)
+
+
+@contextlib.contextmanager
+def _dask_logs_quiet():
+    """``--quiet`` / ``--json``: Dask's own log lines (a nanny's "Worker process still alive after 4.0
+    seconds, killing" while a local cluster closes) are not printed; its errors still are."""
+    import logging
+
+    loggers = [logging.getLogger(name) for name in ("distributed", "distributed.nanny", "distributed.scheduler")]
+    levels = [logger.level for logger in loggers]
+    for logger in loggers:
+        logger.setLevel(logging.ERROR)
+    try:
+        yield
+    finally:
+        for logger, level in zip(loggers, levels, strict=True):
+            logger.setLevel(level)
 
 
 def _make_folder(out_dir: str) -> str:
@@ -439,6 +520,7 @@ def _experiment_options(args):
     from .io.experiment_report import excitation_from
 
     cable_file = _cable_file_from(args)
+    (args.tension,) = _readings(args, cable_file, [350.0], [args.tension], [args.cable_tension])
     (tension,) = _check_tensions(cable_file, [args.tension])
     excitation, description = excitation_from(
         cable_file.cable, args.segments, args.hammer_segment, args.hammer_position, args.peak, args.impulse,
@@ -457,8 +539,11 @@ def _experiment_title(cable_file, args, tension: float) -> str:
 def _with_cable(out: dict, cable_file, reading: float, tension: float) -> dict:
     from .io.cablefile import cable_record
 
-    return {"tension_n": float(reading), "cable_tension_n": tension, "cable": cable_record(cable_file),
-            **{k: v for k, v in out.items() if k != "tension_n"}}
+    if "load_cell_n" in out:  # the cable's tension at the load cell, and what the load cell reads of it
+        out = {**out, "load_cell_reading_record_n": [None if v is None else float(cable_file.load_cell_reading_n(v))
+                                                     for v in out["load_cell_n"]]}
+    return {"tension_n": float(reading), "load_cell_reading_n": float(reading), "cable_tension_n": tension,
+            "cable": cable_record(cable_file), **{k: v for k, v in out.items() if k != "tension_n"}}
 
 
 def _direction_option(text: str, flag: str):
@@ -519,7 +604,9 @@ def _print_simulate(out: dict) -> None:
         print(f"  sensor at {s['position_m']:.3f} m ({s['from_right_m']:.3f} m from right{direction}): "
               f"peak |a| = {max(acc):.4g} m/s^2, peak |w| = {max(disp) * 1e3:.4g} mm")
     cell = [v for v in out["load_cell_n"] if v is not None]
-    print(f"  load cell: {min(cell):.4f} .. {max(cell):.4f} N")
+    read = [v for v in out["load_cell_reading_record_n"] if v is not None]
+    print(f"  cable tension at the load cell: {min(cell):.4f} .. {max(cell):.4f} N (the load cell reads "
+          f"{min(read):.4f} .. {max(read):.4f} N)")
     for key in ("csv", "plot"):
         if key in out:
             print(f"  wrote {key}: {out[key]}")
@@ -571,8 +658,10 @@ def _cell(value, spec: str) -> str:
 def _print_sweep(out: dict) -> None:
     print(f"{out['study']} '{out['name']}' done in {out['wall_time_s']:.1f} s")
     if out["study"] == "monte_carlo":
-        print(f"  {out['samples']} samples ({out['failed']} failed), {out['computed_chunks']} of {out['chunks']} "
-              "chunks computed now (the rest were in the store)")
+        stored = out["chunks"] - out["computed_chunks"]
+        origin = (f"all {out['chunks']} chunks computed now" if not stored else
+                  f"{out['computed_chunks']} of {out['chunks']} chunks computed now, {stored} read from the store")
+        print(f"  {out['samples']} samples ({out['failed']} failed), {origin}")
         print(f"  {'mode':>4} {'mean [Hz]':>10} {'std [Hz]':>9} {'5 %':>8} {'95 %':>8}  strongest rank correlation")
         for m in out["modes"]:
             if m["mean_hz"] is None:
@@ -680,7 +769,11 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"jaxcable {jaxcable_version()}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_OneLineParser)
     p = sub.add_parser("modes", help="equilibrium and lowest transverse modes at given tensions")
-    p.add_argument("--tension", type=float, action="append", help="load-cell tension [N]; repeatable")
+    p.add_argument("--tension", type=float, action="append",
+                   help="the load cell's reading [N] (the cable file's load cell turns it into the cable tension); "
+                        "repeatable")
+    p.add_argument("--cable-tension", type=float, action="append",
+                   help="the cable tension at the load cell [N], instead of --tension; repeatable")
     p.add_argument("--count", type=int, default=6, help="number of transverse modes (default 6)")
     p.add_argument("--model", choices=("planar", "3d"), default="planar",
                    help="planar: the modes in the cable's plane (default; exact for them); 3d: also the "
@@ -743,7 +836,11 @@ def build_parser() -> argparse.ArgumentParser:
     for name, helptext in (("simulate", "time response to a hammer hit or a released weight"),
                            ("modaltest", "virtual hammer modal test: FRFs, LSCF, stabilisation diagram")):
         p = sub.add_parser(name, help=helptext)
-        p.add_argument("--tension", type=float, default=350.0, help="load-cell tension [N] (default 350)")
+        p.add_argument("--tension", type=float, default=None,
+                       help="the load cell's reading [N] (default 350; the cable file's load cell turns it into "
+                            "the cable tension)")
+        p.add_argument("--cable-tension", type=float, default=None,
+                       help="the cable tension at the load cell [N], instead of --tension")
         _cable_arguments(p)
         p.add_argument("--hammer-segment", type=int, help="hammer at the centre of this segment, 1-based")
         p.add_argument("--hammer-position", type=float,

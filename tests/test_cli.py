@@ -93,9 +93,44 @@ def test_a_failing_tension_is_reported_per_result_and_the_others_are_kept(cli):
     converged = [r["converged"] for r in out["results"]]
     assert converged == [True, True, False] and out["failed"] == 1
     assert "did not converge" in out["results"][2]["reason"] and "modes" not in out["results"][2]
+    assert "nearly slack" in out["results"][2]["reason"]  # 5 N is 1.09 times the least reachable tension
     assert len(out["results"][0]["modes"]) == 2
     assert len(out["warnings"]) == 1 and "--tension=4.7 N" in out["warnings"][0] and "inward" in out["warnings"][0]
     assert "jaxcable: warning:" in err
+
+
+def test_a_reading_and_a_cable_tension_are_named_apart(cli):
+    """Issue 44: ``--tension`` is the load cell's reading, ``--cable-tension`` what the cable carries; the
+    JSON names both, and the Python API's ``tension_n`` (a cable tension) gives the CLI's numbers when the
+    reading goes through the cable file's load cell."""
+    import jaxcable as jc
+
+    code, out, _ = cli("modes", "--tension", "350", "--segments", "30", "--count", "2", "--json")
+    assert code == 0
+    by_reading = json.loads(out)["results"][0]
+    paper = jc.read_cable_file("paper")
+    tension = float(paper.cable_tension_n(350.0))
+    assert by_reading["load_cell_reading_n"] == 350.0 and by_reading["cable_tension_n"] == pytest.approx(tension, 1e-15)
+    code, out, _ = cli("modes", "--cable-tension", repr(tension), "--segments", "30", "--count", "2", "--json")
+    by_tension = json.loads(out)["results"][0]
+    assert code == 0 and by_tension["load_cell_reading_n"] == pytest.approx(350.0, rel=1e-14)
+    api = jc.solve_modes(paper.cable, tension, 30, 2).modes.frequency_hz
+    for result in (by_reading, by_tension):
+        np.testing.assert_allclose([m["frequency_hz"] for m in result["modes"]], api, rtol=1e-12)
+    assert float(paper.load_cell_reading_n(tension)) == pytest.approx(350.0, rel=1e-15)
+
+
+def test_a_support_option_and_the_planar_models_warning(cli):
+    """``--support right.z=2e4`` sets the cable's lateral support spring; the planar model cannot feel it,
+    says so on stderr, and gives the rigid support's in-plane modes exactly."""
+    code, out, err = cli("modes", "--support", "right.z=2e4", "--segments", "30", "--count", "2", "--json")
+    assert code == 0
+    assert "the planar model ignores right_support_z_stiffness_n_m" in err
+    assert json.loads(out)["cable"]["cable"]["right_support_z_stiffness_n_m"] == 2e4
+    code, rigid, err = cli("modes", "--segments", "30", "--count", "2", "--json")
+    assert code == 0 and "ignores" not in err
+    assert ([m["frequency_hz"] for m in json.loads(out)["results"][0]["modes"]]
+            == [m["frequency_hz"] for m in json.loads(rigid)["results"][0]["modes"]])
 
 
 @pytest.mark.parametrize(

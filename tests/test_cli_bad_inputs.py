@@ -161,6 +161,16 @@ CASES = [
      {"m.csv": b"tension_n,measured_hz,mode\n350,5.3,-1\n"}, "mode=-1.0 is invalid"),
     ("data rank fractional", ["calibrate", "--data", "{in}/m.csv"],
      {"m.csv": b"tension_n,measured_hz,mode\n350,5.3,1.5\n"}, "mode=1.5 is invalid"),
+    ("support malformed", ["modes", "--support", "right.q=1"], {}, "--support='right.q=1' is invalid"),
+    ("support side unknown", ["modes", "--support", "up.z=1"], {}, "SIDE is left or right"),
+    ("support without a value", ["modes", "--support", "right.z"], {}, "give SIDE.DOF=VALUE"),
+    ("support stiffness negative", ["modes", "--support", "right.z=-5"], {}, "--support=right.z=-5.0 is invalid"),
+    ("cable tension negative", ["modes", "--cable-tension", "-3"], {}, "--cable-tension=-3.0 is invalid"),
+    ("reading and cable tension", ["simulate", "--tension", "300", "--cable-tension", "3"], {}, "not both"),
+    ("wind too strong for the tension", ["modes", "--wind", "300"], {}, "with --wind=300.0 N/m"),
+    ("stall guard value", ["modes", "--count", "2"], {}, "JAXCABLE_STALL_S='soon' is invalid"),
+    ("mc scheduler not answering", ["sweep", "{in}/m.toml", "--scheduler", "tcp://127.0.0.1:1"],
+     {"m.toml": _MC + _TENSION}, "--scheduler='tcp://127.0.0.1:1' is invalid: no Dask scheduler answered"),
     ("convergence count huge", ["sweep", "{in}/c.toml"],
      {"c.toml": b'study = "convergence"\n[convergence]\nsegment_counts = [5, 10, 100000000]\n'},
      "segment_counts=100000000 is invalid"),
@@ -168,13 +178,14 @@ CASES = [
 
 
 @pytest.fixture
-def workdir(tmp_path, monkeypatch, no_computation):
+def workdir(tmp_path, monkeypatch, no_computation, request):
     """An empty working folder (the command's default output folder) and a separate input folder."""
     work, inputs = tmp_path / "work", tmp_path / "inputs"
     work.mkdir()
     inputs.mkdir()
     monkeypatch.chdir(work)
     monkeypatch.setenv("JAXCABLE_MEMORY_LIMIT_BYTES", "1e9")
+    monkeypatch.setenv("JAXCABLE_STALL_S", "soon" if "stall guard" in request.node.name else "600")
     return work, inputs
 
 

@@ -149,6 +149,8 @@ def solve_modes(
     count: int = 6,
     end_condition: EndCondition = "pinned",
 ) -> ModalResult:
-    """Equilibrium at ``tension_n`` [N] and its ``count`` lowest transverse cable modes (jitted)."""
+    """Equilibrium at the cable tension ``tension_n`` [N] and its ``count`` lowest transverse cable modes
+    (jitted).  ``tension_n`` is what the cable carries, not a load-cell reading: the CLI's ``--tension``
+    is a reading, which a cable file's load cell turns into this (``cable_file.cable_tension_n(reading)``)."""
     disc, tension = prepare_configuration(cable, tension_n, segment_count, end_condition, count)
     return _modes(cable, tension, disc, int(count))

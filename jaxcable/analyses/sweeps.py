@@ -29,7 +29,7 @@ from ..physics.supports import check_support_masses
 from ..runtime.memory import available_memory_bytes, check_memory
 from ..solvers.dynamics import Response
 from ..solvers.modal import MODE_RESOLVED, MODE_STATUS, Modes
-from ..solvers.statics import Equilibrium, check_tension, equilibrium
+from ..solvers.statics import Equilibrium, check_tension, equilibrium, minimum_tension_n
 from .batching import broadcast_cable, plan_batch, run_batch
 from .experiment import prepare_test, response_at
 from .footprint import modes_bytes
@@ -230,9 +230,23 @@ def memory_chunk_size(per_configuration_bytes: float, chunk_size: int, request: 
     return max(1, min(int(chunk_size), fits))
 
 
-def equilibrium_failure(steps) -> str:
-    """The reason given for an equilibrium that did not converge after ``steps`` Newton steps."""
-    return f"the equilibrium (Newton on the load-cell tension) did not converge in {int(steps)} steps"
+#: A failed equilibrium at a tension below this multiple of the least reachable one is reported as slack.
+SLACK_FACTOR = 1.5
+
+
+def equilibrium_failure(steps, tension_n=None, minimum_tension_n=None) -> str:
+    """The reason given for an equilibrium that did not converge after ``steps`` Newton steps; with the
+    cable tension and the least reachable one [N] (`solvers.statics.minimum_tension_n`), a tension within
+    `SLACK_FACTOR` of it is named as the cause (the paper cable fails at 5 N, 1.07 times its 4.68 N)."""
+    reason = f"the equilibrium (Newton on the load-cell tension) did not converge in {int(steps)} steps"
+    if tension_n is None or minimum_tension_n is None:
+        return reason
+    ratio = float(tension_n) / float(minimum_tension_n)
+    if ratio >= SLACK_FACTOR:
+        return reason
+    return (f"{reason}: at {float(tension_n):.4g} N the cable hangs nearly slack (a hanging cable's end carries at "
+            f"least half its weight, {float(minimum_tension_n):.4g} N, and this is {ratio:.2f} times that); "
+            "raise the tension")
 
 
 def configuration_reasons(result: Sweep) -> list[str]:
@@ -240,10 +254,12 @@ def configuration_reasons(result: Sweep) -> list[str]:
     with its `MODE_STATUS` reason, e.g. ``"mode 3: overdamped: ..."``."""
     converged = np.asarray(result.equilibrium.converged)
     status = np.asarray(result.modes.status)
+    minimum = np.broadcast_to(np.asarray(minimum_tension_n(result.cable)), converged.shape)
     reasons = []
     for b in range(converged.size):
         if not converged[b]:
-            reasons.append(equilibrium_failure(np.asarray(result.equilibrium.steps)[b]))
+            reasons.append(equilibrium_failure(np.asarray(result.equilibrium.steps)[b],
+                                               np.asarray(result.tension_n)[b], np.asarray(minimum)[b]))
             continue
         failed = np.flatnonzero(status[b] != MODE_RESOLVED)
         groups = {}

@@ -56,8 +56,14 @@ class CableFile:
     source: str = ""  # the name or path it was read from
 
     def cable_tension_n(self, reading_n):
-        """The tension the cable carries [N] for load-cell readings ``reading_n`` [N]."""
+        """The tension the cable carries [N] for load-cell readings ``reading_n`` [N]: what the Python
+        entry points' ``tension_n`` takes (the CLI's ``--tension`` is the reading)."""
         return self.load_cell.cable_tension_n(np.asarray(reading_n, dtype=float))
+
+    def load_cell_reading_n(self, cable_tension_n):
+        """What the load cell reads [N] where the cable carries ``cable_tension_n`` [N] (the inverse)."""
+        cell = self.load_cell
+        return (np.asarray(cable_tension_n, dtype=float) - float(cell.offset_n)) / float(cell.scale)
 
 
 def _cable_fields(cable: Cable) -> dict[str, float]:

@@ -3,10 +3,13 @@ the CSV / PNG files (all computed first, then written atomically together).
 
 JSON of ``jaxcable simulate --json``::
 
-    {"tension_n", "segments", "method": "nonlinear" | "linear", "chain_model": "planar" | "3d",
+    {"tension_n" (= "load_cell_reading_n", the reading), "cable_tension_n", "segments",
+     "method": "nonlinear" | "linear", "chain_model": "planar" | "3d",
      "integrator": "generalised-alpha" | "exponential" | null (linear), "excitation": {..., "direction": [3]},
      "sample_rate_hz", "duration_s", "ok", "wall_time_s",
-     "time_s": [T], "force_n": [T], "load_cell_n": [T], "model_frequency_hz": [6 lowest in-plane modes],
+     "time_s": [T], "force_n": [T], "load_cell_n": [T] (the cable tension at the load cell),
+     "load_cell_reading_record_n": [T] (what the load cell reads of it), "model_frequency_hz": [6 lowest
+     in-plane modes],
      "model_out_of_plane_frequency_hz": [6 lowest out-of-plane modes]  (3-D only),
      "sensors": [{"position_m", "from_right_m", "direction": [x, y, z], "direction_name",
                   "displacement_m": [T], "velocity_m_s": [T], "acceleration_m_s2": [T]}, ...]}

@@ -37,12 +37,14 @@ the same node energy and dissipation, `jaxcable.physics.chains`).
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
+import numpy as np
 
 __all__ = ["SUPPORT_FIELDS", "SUPPORT_STIFFNESS_FIELDS", "SUPPORT_DAMPING_FIELDS", "SUPPORT_MASS_FIELDS", "ENDS",
            "TRANSLATIONS", "ROTATIONS", "support_compliance", "support_damping", "series_deflection", "condense_walls",
            "support_dissipation", "support_masses", "check_support_masses", "SUPPORT_MASS_MAX_SEGMENTS",
-           "stiffness_name", "damping_name"]
+           "stiffness_name", "damping_name", "OUT_OF_PLANE_SUPPORT_FIELDS", "planar_ignored_fields"]
 
 ENDS = ("left", "right")
 TRANSLATIONS = ("x", "y", "z")
@@ -64,6 +66,20 @@ SUPPORT_DAMPING_FIELDS = tuple(damping_name(e, d) for e in ENDS for d in TRANSLA
 #: The support nodes' point masses [kg] (positive; None, the default: a massless node, condensed).
 SUPPORT_MASS_FIELDS = tuple(f"{e}_support_mass_kg" for e in ENDS)
 SUPPORT_FIELDS = SUPPORT_STIFFNESS_FIELDS + SUPPORT_DAMPING_FIELDS + SUPPORT_MASS_FIELDS
+#: The support springs and dampers that act only out of the (x, y) plane: the lateral translation z, the
+#: twist rx and the out-of-plane rotation ry.  The planar model has none of these motions.
+OUT_OF_PLANE_SUPPORT_FIELDS = tuple(name(e, d) for name in (stiffness_name, damping_name) for e in ENDS
+                                    for d in ("z", "rx", "ry"))
+
+
+def planar_ignored_fields(cable) -> list[str]:
+    """The fields of ``cable`` set to values that the planar model cannot feel (a z spring, a twist
+    damper, a torsion damper): a run of the planar model should say so rather than ignore them."""
+    names = [f for f in OUT_OF_PLANE_SUPPORT_FIELDS if getattr(cable, f) is not None]
+    damping = getattr(cable, "torsional_damping_n_m2_s", None)
+    if damping is not None and not isinstance(damping, jax.core.Tracer) and np.any(np.asarray(damping) != 0):
+        names.append("torsional_damping_n_m2_s")
+    return names
 
 
 def support_masses(cable) -> tuple:
