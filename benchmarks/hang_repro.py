@@ -6,13 +6,15 @@ finish within ``--timeout`` seconds is counted as a hang (the hung process sits 
 (ABAB...), so the machine's load is shared fairly between them.
 
 Arms:
-  today      jaxcable as it is (the subspace iteration's QR and eigh one configuration at a time)
-  batched    the subspace iteration's QR and eigh as plain batched LAPACK calls (the code before the fix)
-  minimal    `--minimal`: no jaxcable, two independent batched QRs in one program (the upstream report)
+  today      this checkout (every dense LAPACK call one matrix at a time: jaxcable.solvers.sequential)
+  old        the checkout given by ``--old`` (e.g. a git worktree of 398b99a, before the fix)
+  minimal    no jaxcable: `xla_lapack_deadlock.py`, four batched QRs in one loop body (the upstream report)
 
-Usage: python benchmarks/hang_repro.py [--runs 20] [--timeout 240] [--arms today,batched] [--case sweep]
+Usage: git worktree add /tmp/old 398b99a &&
+       python benchmarks/hang_repro.py --old /tmp/old [--runs 20] [--timeout 240] [--arms today,old] [--case sweep]
 Cases: ``sweep`` (jc.spatial_sweep over n = 100, 100, 200, 200 with a z spring: the issue's call) and
-``convergence`` (a 3-D convergence study over n = 5, 10, 200).
+``convergence`` (a 3-D convergence study over n = 5, 10, 100, 200 with the same spring) and ``response``
+(the slow tier's linearised 3-D response sweep at three tensions, which hung there three times).
 """
 
 from __future__ import annotations
@@ -23,45 +25,34 @@ import subprocess
 import sys
 import tempfile
 import time
+from pathlib import Path
 
 _CASES = {
     "sweep": "jc.spatial_sweep(jc.Cable(right_support_z_stiffness_n_m=2e4), [350, 91.4, 350, 91.4], "
              "[100, 100, 200, 200], count=6, torsion_count=1)",
-    "convergence": "jc.convergence_study(jc.Cable(), 350.0, [5, 10, 200], count=4, model='3d')",
+    "convergence": "jc.convergence_study(jc.Cable(right_support_z_stiffness_n_m=2e4), 350.0, [5, 10, 100, 200], "
+                   "count=4, model='3d')",
 }
 
-_PATCH = """
-import jax.numpy as jnp
-import jaxcable.solvers.sequential as s
-s._qr = jnp.linalg.qr
-s._eigh = jnp.linalg.eigh
-"""
-
-# Two independent batched QRs of a size that jaxlib splits across the thread pool, inside one loop.
-_MINIMAL = """
-import jax, jax.numpy as jnp
-jax.config.update("jax_enable_x64", True)
-@jax.jit
-def f(a, b):
-    def body(i, c):
-        x, y = c
-        return jnp.linalg.qr(x)[0] + 1e-3 * i, jnp.linalg.qr(y)[0] - 1e-3 * i
-    return jax.lax.fori_loop(0, 200, body, (a, b))
-a = jax.random.normal(jax.random.key(0), (8, 600, 12))
-jax.block_until_ready(f(a, 2.0 * a))
-"""
-
+_CASES["response"] = (
+    "jc.response_sweep(jc.Cable(bending_damping_n_m2_s=2.8e-3, mass_damping_1_s=0.47), [200.0, 300.0, 400.0], "
+    "jc.hammer(jc.Cable(bending_damping_n_m2_s=2.8e-3, mass_damping_1_s=0.47), 30, segment=7, peak_n=0.1, "
+    "direction='oblique'), 30, jc.Rig(duration_s=1.0, sensor_directions=('vertical', 'horizontal')), linear=True, "
+    "model='3d')")
 
 def _script(arm: str, case: str) -> str:
     if arm == "minimal":
-        return _MINIMAL
-    return "import jaxcable as jc\n" + (_PATCH if arm == "batched" else "") + f"r = {_CASES[case]}\n"
+        return Path(__file__).with_name("xla_lapack_deadlock.py").read_text()
+    return f"import jaxcable as jc\nr = {_CASES[case]}\n"
 
 
-def _run(arm: str, case: str, timeout: float, cache: str) -> tuple[str, float, float]:
-    env = dict(os.environ, JAXCABLE_CACHE_DIR=os.path.join(cache, arm), PYTHONUNBUFFERED="1")
+def _run(arm: str, case: str, timeout: float, cache: str, old: str | None) -> tuple[str, float, float]:
+    env = dict(os.environ, JAXCABLE_CACHE_DIR=os.path.join(cache, arm), PYTHONUNBUFFERED="1",
+               JAXCABLE_STALL_S="0")
+    if arm == "old":
+        env["PYTHONPATH"] = old
     start = time.perf_counter()
-    process = subprocess.Popen([sys.executable, "-c", _script(arm, case)], env=env,
+    process = subprocess.Popen([sys.executable, "-c", _script(arm, case)], env=env, cwd=cache,
                                stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     try:
         _, err = process.communicate(timeout=timeout)
@@ -81,7 +72,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--runs", type=int, default=20, help="runs per arm")
     parser.add_argument("--timeout", type=float, default=240.0, help="seconds before a run counts as hung")
-    parser.add_argument("--arms", default="today,batched")
+    parser.add_argument("--arms", default="today,old")
+    parser.add_argument("--old", help="the older checkout, for the 'old' arm")
     parser.add_argument("--case", default="sweep", choices=sorted(_CASES))
     args = parser.parse_args()
     arms = args.arms.split(",")
@@ -89,7 +81,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as cache:
         for i in range(args.runs):
             for arm in arms:
-                outcome, wall, cpu = _run(arm, args.case, args.timeout, cache)
+                outcome, wall, cpu = _run(arm, args.case, args.timeout, cache, args.old)
                 key = outcome if outcome in ("ok", "hang") else "other"
                 tally[arm][key] += 1
                 print(f"run {i + 1:3d} {arm:8s} {outcome:6s} {wall:7.1f} s wall"

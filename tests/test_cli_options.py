@@ -24,6 +24,7 @@ CABLE_CASES = [
     ("--bending-damping", [], ["--bending-damping", "0.01"]),
     ("--mass-damping", [], ["--mass-damping", "0.6"]),
     ("--clamped", [], ["--clamped"]),
+    ("--support", [], ["--support", "right.y=2e4"]),
 ]
 MODES = ["modes", "--tension", "200", "--segments", "8", "--count", "2"]
 MODES_CASES = CABLE_CASES + [
@@ -69,6 +70,10 @@ MODALTEST_CASES = [case for case in EXPERIMENT_CASES if case[0] not in SHARED_WI
 # options that choose the method: compared without --linear (nonlinear, generalised-alpha by default)
 METHOD_CASES = [("--linear", [], ["--linear"]), ("--integrator", [], ["--integrator", "exponential"])]
 OUTPUT_OPTIONS = {"--json", "--quiet", "--plot", "--csv", "--shapes"}  # test_output_options_take_effect
+# --cable-tension replaces the prefixes' --tension (the two together are refused): every command reads it
+# through cli._readings, and test_cli.py::test_a_reading_and_a_cable_tension_are_named_apart shows it reaching
+# the computation with the numbers of the equivalent reading
+TESTED_ELSEWHERE = {"--cable-tension"}
 
 
 def _options(command: str) -> set[str]:
@@ -81,7 +86,7 @@ def _options(command: str) -> set[str]:
 def test_every_option_has_a_case(command, cases):
     shared = SHARED_WITH_SIMULATE if command == "modaltest" else set()
     assert shared <= _options("simulate")  # tested there, option by option
-    assert _options(command) - OUTPUT_OPTIONS - shared == {option for option, _, _ in cases}
+    assert _options(command) - OUTPUT_OPTIONS - TESTED_ELSEWHERE - shared == {option for option, _, _ in cases}
 
 
 def _result(cli, args):

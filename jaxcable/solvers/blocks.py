@@ -21,6 +21,8 @@ import jax
 import jax.numpy as jnp
 import lineax as lx
 
+from . import sequential
+
 __all__ = [
     "BlockTridiagonal",
     "block_tridiagonal",
@@ -143,7 +145,7 @@ def _pivot_factor(matrix: jax.Array):
     other width the inverse, from LAPACK's partially pivoted LU, so that solves are `_product` s."""
     if matrix.shape[-1] == 3:
         return _lu3(matrix)
-    return jnp.linalg.inv(matrix)
+    return sequential.inv(matrix)
 
 
 def _pivot_solve(factor, rhs: jax.Array) -> jax.Array:
@@ -346,7 +348,7 @@ class ChainSolver(lx.AbstractLinearSolver):
         both = solve_factored(factors, jnp.concatenate([r_q[..., None], col], axis=-1))
         x_r, x_col = both[..., 0], both[..., 1:]
         schur = corner - jnp.einsum("nbi,nbj->ij", row, x_col)
-        s = jnp.linalg.solve(schur, jnp.ravel(r_s) - jnp.einsum("nbi,nb->i", row, x_r))
+        s = sequential.solve(schur, jnp.ravel(r_s) - jnp.einsum("nbi,nb->i", row, x_r))
         return (x_r - x_col @ s, s.reshape(jnp.shape(r_s))), lx.RESULTS.successful, {}
 
     def transpose(self, state, options: dict[str, Any]):

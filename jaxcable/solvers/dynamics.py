@@ -38,6 +38,7 @@ from ..physics.cable import Cable
 from ..physics.chains import Chain, PlanarChain
 from ..physics.model import Discretisation, joint_deflections, node_load_cell_force, node_mask, segment_mask
 from ..physics.supports import support_masses
+from . import sequential
 from .blocks import BlockTridiagonal, probe_block_tridiagonal
 from .end_rates import StateAndRateTerm, WithEndRate, has_end_rate
 from .integrators import INTEGRATORS, ExponentialRK2, GeneralisedAlpha, exponential_propagator
@@ -486,7 +487,7 @@ def _superpose(lin: Linearisation | NodeLinearisation, columns, embed, reading, 
     nodes = nd - chain_dofs  # static: the support nodes' coordinates of the block (0 without masses)
     if nodes:
         k_nodes = lin.stiffness[chain_dofs:]
-        condensation = -jnp.linalg.solve(k_nodes[:, chain_dofs:], k_nodes[:, :chain_dofs])  # (nodes, 3 size)
+        condensation = -sequential.solve(k_nodes[:, chain_dofs:], k_nodes[:, :chain_dofs])  # (nodes, 3 size)
 
     def block(x):  # the block's coordinates (nd,) of a chain array (size, width)
         segments = x[:, cols].reshape(-1)
@@ -514,12 +515,12 @@ def _superpose(lin: Linearisation | NodeLinearisation, columns, embed, reading, 
     on = 0.0 if hammer is None else 1.0
     z0 = jnp.concatenate([omega * eta0, eta_dot0, jnp.array([0.0, on])])
     dt = sample_interval_s
-    propagator = jax.scipy.linalg.expm(system * dt)
+    propagator = sequential.expm(system * dt)
     if hammer is None:
         switch, kick = jnp.int32(sample_count + 1), jnp.zeros(2 * nd + 2)
     else:  # the second sine, started at tau, at the first sample after tau
         switch = jnp.floor(tau / dt).astype(jnp.int32) + 1
-        kick = jax.scipy.linalg.expm(system * (switch * dt - tau))[:, -1]
+        kick = sequential.expm(system * (switch * dt - tau))[:, -1]
 
     def advance(z, k):
         z_next = propagator @ z + jnp.where(k + 1 == switch, kick, 0.0)

@@ -41,6 +41,7 @@ import lineax as lx
 import numpy as np
 from jax.flatten_util import ravel_pytree
 
+from . import sequential
 from .blocks import BlockTridiagonal, ChainSolver, assemble_block_tridiagonal
 
 __all__ = ["GeneralisedAlpha", "ExponentialRK2", "ExponentialPropagator", "exponential_propagator", "INTEGRATORS",
@@ -476,7 +477,7 @@ def exponential_propagator(terms, t0, y0, args, step_s, groups=None,
                 [jnp.zeros((ng, 4 * ng), dtype)],
             ]
         )
-        exponential = jax.scipy.linalg.expm(augmented, max_squarings=64)
+        exponential = sequential.expm(augmented, 64)
         propagator.append(exponential[: 2 * ng, : 2 * ng])
         phi_1.append(exponential[: 2 * ng, 2 * ng : 3 * ng])
         phi_2.append(exponential[: 2 * ng, 3 * ng :] / h)

@@ -29,6 +29,7 @@ from ..physics.chains import SpatialChain, spatial_state
 from ..physics.model import Discretisation, segment_mask
 from ..physics.spatial import kinetic_energy_parts, spatial_dissipation, spatial_kinetic_energy
 from ..physics.static_loads import StaticLoad, load_potential
+from . import sequential
 from .statics import Equilibrium, newton_root_find
 
 __all__ = ["LoadedEquilibrium", "LoadedModes", "loaded_equilibrium", "loaded_modes", "LOADED_MAX_SEGMENTS",
@@ -131,9 +132,9 @@ def loaded_modes(cable: Cable, leq: LoadedEquilibrium, disc: Discretisation, loa
     damping = jax.hessian(dissipation)(zero)
     stiffness, mass, damping = (0.5 * (a + a.T) for a in (stiffness, mass, damping))
 
-    factor = jax.lax.stop_gradient(jnp.linalg.cholesky(mass))
-    inverse = jax.scipy.linalg.solve_triangular(factor, jnp.eye(flat.shape[0]), lower=True)
-    _, vectors = jnp.linalg.eigh(jax.lax.stop_gradient(inverse @ stiffness @ inverse.T))
+    factor = sequential.cholesky(mass)
+    inverse = sequential.solve_triangular(factor, jnp.eye(flat.shape[0]), lower=True)
+    _, vectors = sequential.eigh(jax.lax.stop_gradient(inverse @ stiffness @ inverse.T))
     shapes = jax.lax.stop_gradient(inverse.T @ vectors)  # M-orthonormal columns
     modal_mass = jnp.sum(shapes * (mass @ shapes), axis=0)  # 1, with its derivative in the parameters
     omega2 = jnp.sum(shapes * (stiffness @ shapes), axis=0) / modal_mass  # Rayleigh quotients: exact gradients

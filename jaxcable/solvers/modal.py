@@ -145,7 +145,7 @@ def undamped_modes(lin: Linearisation) -> tuple[jax.Array, jax.Array]:
     ascending [rad^2/s^2] and mass-normalised shapes ``(3 size, 3 size)`` (columns; phi^T M phi = 1)."""
     scale = 1.0 / jnp.sqrt(lin.mass)
     reduced = scale[:, None] * lin.stiffness * scale[None, :]
-    omega2, vectors = jnp.linalg.eigh(0.5 * (reduced + reduced.T))
+    omega2, vectors = sequential.eigh(0.5 * (reduced + reduced.T))
     return omega2, scale[:, None] * vectors
 
 
@@ -373,7 +373,7 @@ def _block_operators(lin: Linearisation) -> _Operators:
 
 def _dense_operators(lin: NodeLinearisation) -> _Operators:
     def solve(lam, rhs):
-        return jnp.linalg.solve(lam**2 * jnp.diag(lin.mass) + lam * lin.damping + lin.stiffness, rhs)
+        return sequential.solve(lam**2 * jnp.diag(lin.mass) + lam * lin.damping + lin.stiffness, rhs)
 
     return _Operators(lin.mass, lambda v: lin.damping @ v, lambda v: lin.stiffness @ v,
                       lambda v: jnp.abs(lin.stiffness) @ v, solve)

@@ -18,6 +18,7 @@ import jax.numpy as jnp
 from ..physics.cable import Cable
 from ..physics.model import Discretisation, joint_deflections, mass_diagonal, node_dissipation, node_energy, node_mass
 from ..physics.spatial import embed_planar, out_of_plane_mass, spatial_node_dissipation, spatial_node_energy
+from . import sequential
 from .statics import Equilibrium
 
 __all__ = ["NodeLinearisation", "node_linearisation", "out_of_plane_node_linearisation", "dense_pairs"]
@@ -89,7 +90,7 @@ def dense_pairs(lin: NodeLinearisation, chain: int):
     K), mass-normalised shapes ``(N, N)`` (columns, no derivatives) and each pair's share of its kinetic
     energy in the node coordinates (those past the first ``chain``)."""
     scale = 1.0 / jnp.sqrt(lin.mass)
-    _, vectors = jnp.linalg.eigh(scale[:, None] * lin.stiffness * scale[None, :])
+    _, vectors = sequential.eigh(scale[:, None] * lin.stiffness * scale[None, :])
     shapes = jax.lax.stop_gradient(scale[:, None] * vectors)
     omega2 = jnp.sum(shapes * (lin.stiffness @ shapes), axis=0) / jnp.sum(lin.mass[:, None] * shapes**2, axis=0)
     node_share = jnp.sum(lin.mass[chain:, None] * shapes[chain:] ** 2, axis=0)
