@@ -905,7 +905,7 @@ _OPTIONS_OF_FIELDS = {
     "release_mass_kg": ("release_mass",), "position_m": ("hammer_position",), "sensor position_m": ("sensor",),
     "release position_m": ("release_position",), "sensor direction": ("sensor_direction",),
     "segment": ("hammer_segment",), "band_hz": ("band",), "count": ("count",), "torsion_count": ("torsion_count",),
-    "tension_n": ("tension",), "wind_load_n_m": ("wind",), "hammer direction": ("hammer_direction",),
+    "wind_load_n_m": ("wind",), "hammer direction": ("hammer_direction",),
 }
 _FIELD_IN_REFUSAL = re.compile(r"(?<![\w.-])(" + "|".join(sorted(map(re.escape, _OPTIONS_OF_FIELDS), key=len,
                                                                      reverse=True)) + r")=")
@@ -918,10 +918,8 @@ def _as_typed(message: str, args) -> str:
         given = [a for a in _OPTIONS_OF_FIELDS[match[1]] if getattr(args, a, None) is not None]
         after = message[match.end():]
         for attr in given:
-            value = getattr(args, attr)
-            shown = [repr(v) for v in (value if isinstance(value, list) else [value])] + [repr(tuple(value))
-                                                                                        if isinstance(value, list)
-                                                                                        else repr(value)]
+            values = getattr(args, attr) if isinstance(getattr(args, attr), list) else [getattr(args, attr)]
+            shown = [repr(v) for v in values] + [repr(tuple(values))]  # one value, or a list as a tuple
             if len(given) == 1 or any(after.startswith(text) for text in shown):
                 return f"--{attr.replace('_', '-')}="
         return match[0]

@@ -42,6 +42,7 @@ import functools
 import hashlib
 import json
 import os
+import stat
 import sys
 from importlib import metadata
 from pathlib import Path
@@ -56,6 +57,7 @@ _PACKAGES = ("jax", "jaxlib", "equinox", "diffrax", "optimistix", "lineax")
 _COUNTS = {"exported": 0, "loaded": 0, "jit": 0}
 _SUFFIX = ".jaxexport"
 _FORMAT = 2  # 1 was a pickle; such files are read as misses and replaced
+_MAX_FILE_BYTES = 256 << 20  # stored programs are ~0.1-1 MB
 _CONTEXT = jax.make_user_context(None)  # jaxcable's traces are cached apart from the user's
 
 
@@ -178,6 +180,9 @@ def _load(path: Path, key: str, leaves):
     """The stored program and its output structure, or None: a missing, damaged, foreign or mismatched
     file is a miss (see the module docstring); nothing in it is executed as Python."""
     try:
+        info = path.stat()  # a link to a device or a planted giant is a miss, not a read without end
+        if not stat.S_ISREG(info.st_mode) or info.st_size > _MAX_FILE_BYTES:
+            return None
         head, _, body = path.read_bytes().partition(b"\n")
         meta = json.loads(head)
         if meta.get("format") != _FORMAT or meta.get("key") != key:
