@@ -69,11 +69,16 @@ def main() -> None:
     parser.add_argument("--old", required=True, help="a checkout of the older commit (git worktree)")
     parser.add_argument("--rounds", type=int, default=3)
     parser.add_argument("--timeout", type=float, default=300.0)
+    parser.add_argument("--cases", default=",".join(CASES), help=f"comma-separated, of: {', '.join(CASES)}")
     args = parser.parse_args()
+    cases = [c.strip() for c in args.cases.split(",")]
+    unknown = sorted(set(cases) - set(CASES))
+    if unknown:
+        parser.error(f"--cases: unknown {unknown[0]!r}")
     here = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    ratios = {case: [] for case in CASES}
+    ratios = {case: [] for case in cases}
     for r in range(args.rounds):
-        for case in CASES:
+        for case in cases:
             new, old = _measure(here, case, args.timeout), _measure(args.old, case, args.timeout)
             line = f"round {r + 1} {case:28s} this {_shown(new)}  old {_shown(old)}"
             if new and old:
