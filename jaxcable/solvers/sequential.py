@@ -49,10 +49,12 @@ def _one_at_a_time(fn, core_dims: tuple[int, ...]):
 _qr = _one_at_a_time(lambda a: tuple(jnp.linalg.qr(a)), (2,))
 _eigh = _one_at_a_time(lambda a: tuple(jnp.linalg.eigh(a)), (2,))
 _solve = _one_at_a_time(jnp.linalg.solve, (2, 2))
+_cholesky = _one_at_a_time(jnp.linalg.cholesky, (2,))
+
+
 @functools.cache
 def _expm_of(max_squarings: int):
     return _one_at_a_time(functools.partial(jax.scipy.linalg.expm, max_squarings=max_squarings), (2,))
-_cholesky = _one_at_a_time(jnp.linalg.cholesky, (2,))
 
 
 def qr(matrix: jax.Array):
