@@ -164,6 +164,7 @@ def _readings(args, cable_file, default: list, readings, cable_tensions) -> list
 
 def _check_tensions(cable_file, readings, flag: str = "--tension"):
     """Every load-cell reading checked before anything is computed: ``(readings, cable tensions)``."""
+    from .physics.limits import check_tension_strain
     from .solvers.statics import check_tension
 
     for reading in readings:
@@ -171,6 +172,7 @@ def _check_tensions(cable_file, readings, flag: str = "--tension"):
             raise CliError(f"{flag}={reading!r} is invalid: it must be a positive number of newtons")
     tensions = [float(t) for t in cable_file.cable_tension_n(readings)]
     for reading, tension in zip(readings, tensions, strict=True):
+        check_tension_strain(flag, reading, tension, cable_file.cable)
         try:
             check_tension(cable_file.cable, tension)
         except ValueError as exc:

@@ -26,11 +26,16 @@ import numpy as np
 
 from .cable import Cable
 
-__all__ = ["MAX_MODULUS_PA", "MAX_VISCOSITY_PA_S", "MAX_LOAD_STRAIN", "check_plausible", "check_load"]
+__all__ = ["MAX_MODULUS_PA", "MAX_VISCOSITY_PA_S", "MAX_LOAD_STRAIN", "MAX_TENSION_STRAIN", "check_plausible",
+           "check_load", "check_tension_strain"]
 
 MAX_MODULUS_PA = 1e13
 MAX_VISCOSITY_PA_S = 1e15
 MAX_LOAD_STRAIN = 0.01
+#: A user's pre-tension, as a strain T / EA: 10 % is past the elastic limit of any cable material (steel
+#: wire yields below 1 %); the solvers themselves take any reachable tension (the property tests go to
+#: T / EA = 2.6), so this bounds what a user types (`check_tension_strain`), not the library.
+MAX_TENSION_STRAIN = 0.1
 
 
 def _value(x) -> float | None:
@@ -77,3 +82,17 @@ def check_load(name: str, value, force_n, cable: Cable) -> None:
         raise ValueError(f"{name}={value!r} is invalid: its {force:.4g} N would strain the cable by "
                          f"{100 * force / stiffness:.3g} % (EA = {stiffness:.4g} N), past the elastic range the model "
                          f"describes (at most {MAX_LOAD_STRAIN * stiffness:.4g} N, {100 * MAX_LOAD_STRAIN:g} % of EA)")
+
+
+def check_tension_strain(name: str, value, tension_n, cable: Cable) -> None:
+    """ValueError naming ``name`` (shown with ``value``) when the cable tension ``tension_n`` [N] it stands
+    for exceeds `MAX_TENSION_STRAIN` of EA (``--tension 1e300`` used to fail silently after 22 s)."""
+    stiffness = _value(cable.axial_stiffness_n)
+    if isinstance(tension_n, jax.core.Tracer) or stiffness is None:
+        return
+    tension = float(np.max(np.asarray(tension_n)))
+    if tension > MAX_TENSION_STRAIN * stiffness:
+        raise ValueError(f"{name}={value!r} is invalid: its cable tension {tension:.4g} N would stretch the cable "
+                         f"by {100 * tension / stiffness:.3g} % (EA = {stiffness:.4g} N), past the elastic range the "
+                         f"model describes (at most {MAX_TENSION_STRAIN * stiffness:.4g} N, "
+                         f"{100 * MAX_TENSION_STRAIN:g} % of EA)")

@@ -101,11 +101,6 @@ def minimum_tension_n(cable: Cable) -> jax.Array:
     return 0.5 * cable.weight_per_length_n_m * cable.span_m
 
 
-#: The largest cable tension accepted, as a strain T / EA: 10 % is past the elastic limit of any cable
-#: material (steel wire yields below 1 %), where the linear-elastic springs no longer describe it.
-MAX_TENSION_STRAIN = 0.1
-
-
 def check_tension(cable: Cable, tension_n) -> None:
     """Raise ValueError (before tracing) for a non-positive, non-finite or unreachable tension."""
     if isinstance(tension_n, jax.core.Tracer):
@@ -123,15 +118,6 @@ def check_tension(cable: Cable, tension_n) -> None:
             f"tension_n={float(np.broadcast_to(t, low.shape)[low].flat[0])!r} cannot be reached: the load cell "
             f"reads at least half the cable weight, {float(np.max(t_min)):.4g} N"
         )
-    if isinstance(cable.axial_stiffness_n, jax.core.Tracer):
-        return
-    t_max = MAX_TENSION_STRAIN * np.asarray(cable.axial_stiffness_n, dtype=float)
-    high = t > t_max
-    if np.any(high):
-        raise ValueError(
-            f"tension_n={float(np.broadcast_to(t, high.shape)[high].flat[0])!r} cannot be reached: it would "
-            f"stretch the cable by more than {100 * MAX_TENSION_STRAIN:g} % of its length (at most "
-            f"{float(np.min(t_max)):.4g} N), far past the elastic range the model holds for")
 
 
 def catenary_guess(cable: Cable, horizontal_tension_n, disc: Discretisation):
