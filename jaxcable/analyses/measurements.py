@@ -28,13 +28,13 @@ __all__ = ["ModalData", "load_modal_data", "table3"]
 
 _REQUIRED = ("tension_n", "measured_hz")
 _OPTIONAL = ("measured_damping_ratio", "mode", "paper_hz", "paper_damping_ratio")
-_EXTRA = "\0extra fields"
+_EXTRA = "\0extra fields"  # DictReader's key for the fields of a row beyond the header
 #: Damping ratios at or above this are refused as values that can only be percent: a cable's modes are
 #: damped ~1e-4 to 1e-2 of critical, Table 3's most damped 0.164 (the 91.4 N set).
 MAX_DAMPING_RATIO = 0.3
 #: Measured frequencies at or above this are refused: beyond any accelerometer's band (and the model's
 #: highest axial modes, ~12 kHz at n = 30).
-MAX_MEASURED_HZ = 1e5  # DictReader's key for the fields of a row beyond the header
+MAX_MEASURED_HZ = 1e5
 
 
 class ModalData:

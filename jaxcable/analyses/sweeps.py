@@ -237,7 +237,8 @@ SLACK_FACTOR = 1.5
 def equilibrium_failure(steps, tension_n=None, minimum_tension_n=None) -> str:
     """The reason given for an equilibrium that did not converge after ``steps`` Newton steps; with the
     cable tension and the least reachable one [N] (`solvers.statics.minimum_tension_n`), a tension within
-    `SLACK_FACTOR` of it is named as the cause (the paper cable fails at 5 N, 1.07 times its 4.68 N)."""
+    `SLACK_FACTOR` of it is named as the cause (the paper cable fails at a 5 N reading: a cable tension
+    1.09 times its 4.68 N)."""
     reason = f"the equilibrium (Newton on the load-cell tension) did not converge in {int(steps)} steps"
     if tension_n is None or minimum_tension_n is None:
         return reason

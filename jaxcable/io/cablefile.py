@@ -62,8 +62,7 @@ class CableFile:
 
     def load_cell_reading_n(self, cable_tension_n):
         """What the load cell reads [N] where the cable carries ``cable_tension_n`` [N] (the inverse)."""
-        cell = self.load_cell
-        return (np.asarray(cable_tension_n, dtype=float) - float(cell.offset_n)) / float(cell.scale)
+        return np.asarray(self.load_cell.reading_n(np.asarray(cable_tension_n, dtype=float)))
 
 
 def _cable_fields(cable: Cable) -> dict[str, float]:

@@ -73,6 +73,10 @@ class LoadCell(eqx.Module):
         """The tension the cable carries [N] when the cell reads ``reading_n`` [N] (any shape)."""
         return self.scale * reading_n + self.offset_n
 
+    def reading_n(self, cable_tension_n):
+        """What the cell reads [N] when the cable carries ``cable_tension_n`` [N]: `cable_tension_n`'s inverse."""
+        return (cable_tension_n - self.offset_n) / self.scale
+
 
 def paper_sensors_m(cable: Cable) -> np.ndarray:
     """The paper's accelerometer positions as arclengths from the left support [m]: midspan (which is
