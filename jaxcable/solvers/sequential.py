@@ -14,7 +14,8 @@ batch they are the plain LAPACK call, bit for bit.  The reproducers and measurem
 
 Derivatives: `eigh` carries the standard first-order perturbation rule (as `jax.numpy.linalg.eigh`),
 `solve` and `inv` are linear solves (`jax.lax.custom_linear_solve`: forward and reverse mode), `expm`
-carries JAX's Frechet derivative.  `qr`, `cholesky` and `solve_triangular` are for gradient-stopped
+is JAX's algorithm around `solve`, so its derivatives in either mode make their solves here too.
+`qr`, `cholesky` and `solve_triangular` are for gradient-stopped
 iterations and carry none.  Shapes, conventions and results are those of the jax.numpy / jax.scipy
 functions of the same names; leading dimensions are a stack of matrices.
 """
@@ -25,6 +26,9 @@ import functools
 
 import jax
 import jax.numpy as jnp
+
+# The steps of jax.scipy.linalg.expm around its one solve (tests/test_sequential.py checks them bit for bit):
+from jax._src.scipy.linalg import _calc_P_Q as _pade_step, _squaring
 from jax.custom_batching import sequential_vmap
 
 __all__ = ["qr", "eigh", "solve", "inv", "expm", "cholesky", "solve_triangular"]
@@ -50,11 +54,6 @@ _qr = _one_at_a_time(lambda a: tuple(jnp.linalg.qr(a)), (2,))
 _eigh = _one_at_a_time(lambda a: tuple(jnp.linalg.eigh(a)), (2,))
 _solve = _one_at_a_time(jnp.linalg.solve, (2, 2))
 _cholesky = _one_at_a_time(jnp.linalg.cholesky, (2,))
-
-
-@functools.cache
-def _expm_of(max_squarings: int):
-    return _one_at_a_time(functools.partial(jax.scipy.linalg.expm, max_squarings=max_squarings), (2,))
 
 
 def qr(matrix: jax.Array):
@@ -118,17 +117,16 @@ def inv(matrix: jax.Array) -> jax.Array:
     return solve(matrix, eye)
 
 
-@functools.partial(jax.custom_jvp, nondiff_argnums=(1,))
 def expm(matrix: jax.Array, max_squarings: int = 16) -> jax.Array:
     """The matrix exponential of ``matrix (..., k, k)``, as `jax.scipy.linalg.expm` (``max_squarings``
-    static, its default 16), with its Frechet derivative (whose own solves are JAX's: batched when
-    differentiated under vmap)."""
-    return _expm_of(max_squarings)(matrix)
+    static, its default 16; NaN where more squarings are needed), differentiable forward and reverse.
 
-
-@expm.defjvp
-def _expm_jvp(max_squarings, primals, tangents):
-    (matrix,), (dot,) = primals, tangents
-    exact = functools.partial(jax.scipy.linalg.expm, max_squarings=max_squarings)
-    _, derivative = jax.jvp(exact, (matrix,), (dot,))
-    return _expm_of(max_squarings)(matrix), derivative
+    It is jax's own scaling-and-squaring Pade algorithm, step for step (its Pade step and its squaring
+    loop are called as they are), with its one LAPACK call, the solve of the Pade quotient, made by
+    `solve` above: so its derivatives' solves (the Frechet derivative's, and their transposes in reverse
+    mode) run one matrix at a time under ``vmap`` as well."""
+    if matrix.ndim > 2:
+        return jax.vmap(lambda m: expm(m, max_squarings))(matrix)
+    numerator, denominator, squarings = _pade_step(matrix)
+    result = _squaring(solve(denominator, numerator), squarings, max_squarings)
+    return jnp.where(squarings > max_squarings, jnp.nan, result)
