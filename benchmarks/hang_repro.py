@@ -8,13 +8,20 @@ finish within ``--timeout`` seconds is counted as a hang (the hung process sits 
 Arms:
   today      this checkout (every dense LAPACK call one matrix at a time: jaxcable.solvers.sequential)
   old        the checkout given by ``--old`` (e.g. a git worktree of 398b99a, before the fix)
+  unfixed    the same older checkout with its two workarounds taken out (``--unfixed``: a worktree of
+             398b99a with `hang_unfixed.patch` applied), to show that the ``uniform`` and
+             ``response64`` cases still trigger the deadlock that the workarounds hid
   minimal    no jaxcable: `xla_lapack_deadlock.py`, four batched QRs in one loop body (the upstream report)
 
 Usage: git worktree add /tmp/old 398b99a &&
        python benchmarks/hang_repro.py --old /tmp/old [--runs 20] [--timeout 240] [--arms today,old] [--case sweep]
 Cases: ``sweep`` (jc.spatial_sweep over n = 100, 100, 200, 200 with a z spring: the issue's call) and
 ``convergence`` (a 3-D convergence study over n = 5, 10, 100, 200 with the same spring) and ``response``
-(the slow tier's linearised 3-D response sweep at three tensions, which hung there three times).
+(the slow tier's linearised 3-D response sweep at three tensions, which hung there three times);
+``uniform`` (a 3-D sweep of 64 tensions at n = 30 with the subspace searches, four calls: the trigger of
+the first workaround, the batch's one segment count compiled in) and ``response64`` (a linearised planar
+response sweep of 64 tensions, four calls: the trigger of the second, the hammer and the sensors
+compiled in).
 """
 
 from __future__ import annotations
@@ -40,17 +47,25 @@ _CASES["response"] = (
     "direction='oblique'), 30, jc.Rig(duration_s=1.0, sensor_directions=('vertical', 'horizontal')), linear=True, "
     "model='3d')")
 
+_CASES["uniform"] = ("[jc.spatial_sweep(jc.read_cable_file('paper').cable, __import__('numpy').linspace(50.0, "
+                     "500.0, 64), 30, count=6, torsion_count=6, method='subspace') for _ in range(4)]")
+_CASES["response64"] = (
+    "[jc.response_sweep(jc.Cable(bending_damping_n_m2_s=2.8e-3, mass_damping_1_s=0.47), "
+    "__import__('numpy').linspace(150.0, 450.0, 64), jc.hammer(jc.Cable(), 30, segment=7, peak_n=0.1), 30, "
+    "jc.Rig(duration_s=1.0), linear=True) for _ in range(4)]")
+
+
 def _script(arm: str, case: str) -> str:
     if arm == "minimal":
         return Path(__file__).with_name("xla_lapack_deadlock.py").read_text()
     return f"import jaxcable as jc\nr = {_CASES[case]}\n"
 
 
-def _run(arm: str, case: str, timeout: float, cache: str, old: str | None) -> tuple[str, float, float]:
+def _run(arm: str, case: str, timeout: float, cache: str, old: dict) -> tuple[str, float, float]:
     env = dict(os.environ, JAXCABLE_CACHE_DIR=os.path.join(cache, arm), PYTHONUNBUFFERED="1",
                JAXCABLE_STALL_S="0")
-    if arm == "old":
-        env["PYTHONPATH"] = old
+    if arm in ("old", "unfixed"):
+        env["PYTHONPATH"] = old[arm]
     start = time.perf_counter()
     process = subprocess.Popen([sys.executable, "-c", _script(arm, case)], env=env, cwd=cache,
                                stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
@@ -74,6 +89,7 @@ def main() -> None:
     parser.add_argument("--timeout", type=float, default=240.0, help="seconds before a run counts as hung")
     parser.add_argument("--arms", default="today,old")
     parser.add_argument("--old", help="the older checkout, for the 'old' arm")
+    parser.add_argument("--unfixed", help="the older checkout without its workarounds, for the 'unfixed' arm")
     parser.add_argument("--case", default="sweep", choices=sorted(_CASES))
     args = parser.parse_args()
     arms = args.arms.split(",")
@@ -81,7 +97,8 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as cache:
         for i in range(args.runs):
             for arm in arms:
-                outcome, wall, cpu = _run(arm, args.case, args.timeout, cache, args.old)
+                outcome, wall, cpu = _run(arm, args.case, args.timeout, cache,
+                                           {"old": args.old, "unfixed": args.unfixed})
                 key = outcome if outcome in ("ok", "hang") else "other"
                 tally[arm][key] += 1
                 print(f"run {i + 1:3d} {arm:8s} {outcome:6s} {wall:7.1f} s wall"

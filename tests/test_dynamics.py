@@ -536,10 +536,10 @@ def test_release_starts_from_the_loaded_equilibrium():
 @pytest.mark.slow
 def test_batched_response_equals_single_calls_and_masks_failures():
     """response_sweep over 3 tensions equals three time_response calls within 1e-8 of the peak, vmapped at
-    once or 2 at a time (lax.map); a NaN tension (past validation) flags only its own element.  (Measured
-    0.9e-9 .. 1.2e-9 of the peak acceleration and up to 7.5e-9 of the displacement since the batching
-    engine compiles a uniform segment count in, 02a9052: round-off of a 2,000-step propagation, which the
-    earlier 1e-9 bound missed; below 1e-9 before.)"""
+    once or 2 at a time (lax.map); a NaN tension (past validation) flags only its own element.  (The
+    1e-8 bound: measured 0.4e-9 .. 1.0e-9 of the peak acceleration and 2.7e-9 .. 4.3e-9 of the
+    displacement with the segment count and the hammer traced (issue 44), 0.3e-9 .. 0.9e-9 and up to
+    5.0e-9 with them compiled in before: round-off of a 2,000-step propagation.)"""
     ham = jc.hammer(DAMPED, N, segment=7, peak_n=0.1)
     tensions = np.array([200.0, 300.0, 400.0])
     rig = jc.Rig()  # the record of `hammer_responses`: its single-call program is reused

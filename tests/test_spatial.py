@@ -335,10 +335,10 @@ assert all(bool(np.all(r.ok)) for r in runs)
 
 @pytest.mark.slow  # ~90 s: two programs compiled in a fresh process
 def test_a_uniform_3d_sweep_with_the_subspace_searches_completes():
-    """Regression guard for the batching engine's constant segment count (`vmap_configurations`): 64
-    tensions at n = 30 with the O(n) out-of-plane searches, four calls in a fresh process (with the count
-    traced, XLA:CPU deadlocked within two calls in 5 of 5 runs), each equal bit for bit to the first, and
-    to the dense eigensolver's frequencies within 1e-8 in every family.  A deadlock fails the test through
-    the timeout."""
+    """Regression guard for the LAPACK deadlock (`jaxcable.solvers.sequential`): 64 tensions at n = 30
+    with the O(n) out-of-plane searches and the segment count traced, four calls in a fresh process
+    (before the fix, without the constant count that then hid it, XLA:CPU deadlocked within two calls in
+    5 of 5 runs), each equal bit for bit to the first, and to the dense eigensolver's frequencies within
+    1e-8 in every family.  A deadlock fails the test through the timeout."""
     env = {**os.environ, "JAXCABLE_NO_CACHE": "1"}
     subprocess.run([sys.executable, "-c", _DEADLOCK_CHECK], check=True, timeout=600, env=env)

@@ -101,12 +101,8 @@ def vmap_configurations(problem: Callable, cable: Cable, tension_n, segment_coun
                         batch_size: int | None = None):
     """``problem`` over a batch, traced: ``cable`` leaves batched along axis 0 where ``cable_axes`` says 0
     (None: shared; default all batched), ``tension_n (B,)``, ``segment_count (B,)`` or one Python int
-    for the whole batch, compiled in as a constant.
-
-    A batch's one segment count should be given as that int: on the CPU backend (jax 0.10.2) the vmapped
-    3-D program with the O(n) out-of-plane searches and a *traced* count deadlocks in execution (0 % CPU,
-    every XLA worker idle) in 5 of 5 runs at n = 30 (64 and 1,000 tensions), each within two calls; with
-    the count a constant it ran 24 of 24 calls (benchmarks/RESULTS.md).  `run_batch` does so.
+    for the whole batch, compiled in as a constant (`run_batch` passes the counts traced, so one program
+    serves every count up to the batch's size).
 
     ``batch_size`` (static): vmap that many configurations at a time and loop over the groups inside the
     program (`jax.lax.map`; 1 runs them one by one, unbatched); None vmaps all at once."""
@@ -162,7 +158,6 @@ def run_batch(problem, batch: Batch, *, chunk_size: int | None = None, progress=
     leaves, treedef = jax.tree_util.tree_flatten(batch.cable)
     host = batch.cable_leaves()
     counts = batch.segment_count.astype(np.int32)
-    uniform = int(counts[0]) if np.all(counts == counts[0]) else None  # see vmap_configurations
     pieces = []
     if progress is not None:
         progress(0, total)  # started: a bar (or a line) before the first chunk compiles and runs
@@ -170,7 +165,7 @@ def run_batch(problem, batch: Batch, *, chunk_size: int | None = None, progress=
         take = np.minimum(np.arange(start, start + chunk), total - 1)  # pad the tail with its last element
         swept = [h[take] if axis == 0 else None for h, axis in zip(host, batch.cable_axes, strict=True)]
         swept, tension = jax.device_put((swept, batch.tension_n[take]), sharding)
-        count = jax.device_put(counts[take], sharding) if uniform is None else uniform
+        count = jax.device_put(counts[take], sharding)
         cable = jax.tree_util.tree_unflatten(
             treedef, [s if axis == 0 else leaf for s, leaf, axis in zip(swept, leaves, batch.cable_axes, strict=True)])
         out = _run_chunk(problem, cable, tension, count, batch.cable_axes,

@@ -299,17 +299,14 @@ def _frozen(value):
 class ResponseProblem(eqx.Module):
     """`experiment.time_response` of one configuration as a problem of the batching engine.
 
-    Every setting is static, the excitation and the sensor positions included: they are baked into the
-    program as constants.  (Workaround: on the CPU backend, jax 0.10.2, the vmapped linearised response
-    with the hammer and the sensor positions as traced arguments deadlocks in execution, reproducibly at
-    64 tensions: 0 % CPU in ``block_until_ready``; with them as constants, or unbatched, it runs.  A sweep
-    shares one excitation and one set of sensors, so this costs one compile per distinct test.)"""
+    The excitation and the sensor positions are arrays, traced and shared by every element of the batch,
+    so one program serves every hammer and every sensor layout of a record; the settings that set shapes
+    or pick code (size, rig, integrator, substeps, pulse length, directions, chain) are static."""
 
     size: int = eqx.field(static=True)
     rig: Rig = eqx.field(static=True)
-    excitation_leaves: tuple = eqx.field(static=True)
-    excitation_def: object = eqx.field(static=True)
-    sensors_m: tuple = eqx.field(static=True)
+    excitation: object
+    sensors_m: jax.Array
     linear: bool = eqx.field(static=True)
     solver: object = eqx.field(static=True)
     substeps: int = eqx.field(static=True)
@@ -319,11 +316,9 @@ class ResponseProblem(eqx.Module):
 
     def __call__(self, cable: Cable, tension_n, segment_count) -> Response:
         disc = discretise(segment_count, size=self.size, end_condition=self.rig.end_condition)
-        excitation = jax.tree_util.tree_unflatten(self.excitation_def,
-                                                  [np.asarray(x) for x in self.excitation_leaves])
         eq = equilibrium(cable, tension_n, disc)
-        directions = np.broadcast_to(np.asarray(self.directions), (len(self.sensors_m), 3))
-        return response_at(cable, eq, disc, excitation, np.asarray(self.sensors_m), self.rig.sample_interval_s,
+        directions = np.broadcast_to(np.asarray(self.directions), (self.sensors_m.shape[0], 3))
+        return response_at(cable, eq, disc, self.excitation, self.sensors_m, self.rig.sample_interval_s,
                            self.rig.sample_count, self.linear, self.solver, self.substeps, self.pulse_samples,
                            directions, self.chain)
 
@@ -361,7 +356,7 @@ def response_problem(cable: Cable, excitation=None, segment_count: int = 30, rig
     """The validated `ResponseProblem` of a virtual test (arguments as `response_sweep`), for
     `batching.run_batch` over any batch of tensions and cables (which it does not check)."""
     test = prepare_test(cable, None, excitation, segment_count, rig, solver, substeps, linear, model)
-    leaves, treedef = jax.tree_util.tree_flatten(excitation)
-    return ResponseProblem(test.disc.size, test.rig, tuple(_frozen(x) for x in leaves), treedef,
-                           _frozen(test.sensors_m), test.linear, test.solver, test.substeps, test.pulse_samples,
+    excitation = jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype=jnp.float64), excitation)
+    return ResponseProblem(test.disc.size, test.rig, excitation, jnp.asarray(test.sensors_m, dtype=jnp.float64),
+                           test.linear, test.solver, test.substeps, test.pulse_samples,
                            _frozen(test.directions), test.chain)
