@@ -38,7 +38,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..physics.model import MAX_SEGMENTS
+from ..physics.model import END_CONDITIONS, MAX_SEGMENTS
 from . import studyfile
 from .files import csv_text, json_ready
 
@@ -69,7 +69,7 @@ def load_monte_carlo(raw: dict, path: Path | None) -> dict:
     study["segment_count"] = table.integer("segment_count", 30, 2, MAX_SEGMENTS)
     study["modes"] = table.integer("modes", 4, 1)
     study["chunk_size"] = table.integer("chunk_size", 256, 1)
-    study["end_condition"] = table.string("end_condition", "pinned", ("pinned", "clamped"))
+    study["end_condition"] = table.string("end_condition", "pinned", END_CONDITIONS)
     study["gradients"] = table.boolean("gradients", False)
     if study["modes"] > study["segment_count"] - 1:
         raise ValueError(f"monte_carlo.modes={study['modes']!r} is invalid: a {study['segment_count']}-segment chain "

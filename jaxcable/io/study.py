@@ -33,7 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..physics.model import MAX_SEGMENTS
+from ..physics.model import END_CONDITIONS, MAX_SEGMENTS
 from . import studyfile
 from .files import csv_text, json_ready
 from .studyfile import Table, check_number
@@ -49,7 +49,6 @@ MAX_CONFIGURATIONS = 100_000
 _CONVERGENCE = {"tension_n", "segment_counts", "modes", "accuracy", "sensitivities", "end_condition", "model"}
 _FIGURE = {"measured", "continuum"}
 _RANGE = {"start", "stop", "count"}
-_END_CONDITIONS = ("pinned", "clamped")
 _OUTPUTS = ("csv", "json", "png")
 
 
@@ -76,7 +75,7 @@ def load_tension_sweep(raw: dict, path: Path) -> dict:
     study["segment_count"] = table.integer("segment_count", 30, 2, MAX_SEGMENTS)
     study["modes"] = table.integer("modes", 6, 1)
     study["chunk_size"] = table.integer("chunk_size", 256, 1)
-    study["end_condition"] = table.string("end_condition", "pinned", _END_CONDITIONS)
+    study["end_condition"] = table.string("end_condition", "pinned", END_CONDITIONS)
     figure = top.table("figure", _FIGURE)
     measured = figure.string("measured", "table3", what="'table3', a file path, or ''")
     if measured not in ("", "table3") and not Path(measured).is_absolute():
@@ -107,7 +106,7 @@ def load_convergence(raw: dict, path: Path) -> dict:
     study["modes"] = table.integer("modes", 4, 1)
     study["accuracy"] = table.number("accuracy", 1e-3)
     study["sensitivities"] = table.boolean("sensitivities", True)
-    study["end_condition"] = table.string("end_condition", "pinned", _END_CONDITIONS)
+    study["end_condition"] = table.string("end_condition", "pinned", END_CONDITIONS)
     study["model"] = table.string("model", "planar", ("planar", "3d"))
     study["dataset"] = top.boolean("dataset", False)
     return study

@@ -28,7 +28,7 @@ and every solver stay as they are.
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Literal, get_args
 
 import equinox as eqx
 import jax
@@ -41,6 +41,8 @@ from .trigonometry import sincos
 
 __all__ = [
     "MAX_SEGMENTS",
+    "END_CONDITIONS",
+    "check_end_condition",
     "Discretisation",
     "discretise",
     "JointDeflections",
@@ -76,7 +78,17 @@ __all__ = [
 #: with n, so a larger count is refused before anything is computed.
 MAX_SEGMENTS = 1_000_000
 
-EndCondition = Literal["pinned", "clamped"]
+#: How a chain's ends are held (3-D; in the plane both pinned kinds are the same pin):
+#: ``"pinned"``: a universal (Cardan) joint: the end turns freely about the wall's z axis and then about
+#: the turned y axis, and its twist about the cable's own axis is held (the z-y-x twist angle of the end
+#: segment's orientation relative to the wall);
+#: ``"pinned_bisector"``: a ball joint whose twist is held about the axis of the end's rotation vector,
+#: which for a sagged end lies halfway between the span and the end tangent, so it couples the twist to
+#: the bending out of the plane by tan(theta / 2) and the torsional modes converge slowly in n (the
+#: convention of jaxcable before issue 40; benchmarks/DECISIONS.md#end-twist);
+#: ``"clamped"``: every rotation held (twist and both bendings).
+EndCondition = Literal["pinned", "pinned_bisector", "clamped"]
+END_CONDITIONS: tuple[str, ...] = get_args(EndCondition)
 #: Eigenvalue (rad^2/s^2) of every coordinate of an inert padding segment.
 INERT_EIGENVALUE = -1.0
 
@@ -110,11 +122,16 @@ def discretise(
     size = segment_count if size is None else size
     if int(size) != size or (not isinstance(segment_count, jax.core.Tracer) and size < segment_count):
         raise ValueError(f"size={size!r} is invalid: it must be an integer >= segment_count")
-    if end_condition not in ("pinned", "clamped"):
-        raise ValueError(f"end_condition={end_condition!r} is invalid: use 'pinned' or 'clamped'")
+    check_end_condition(end_condition)
     # a numpy scalar is still a dynamic (traced) leaf for filter_jit, without a device transfer per call
     count = segment_count if isinstance(segment_count, jax.core.Tracer) else np.int32(segment_count)
     return Discretisation(count, int(size), end_condition)
+
+
+def check_end_condition(end_condition) -> None:
+    """ValueError naming ``end_condition`` unless it is one of `END_CONDITIONS`."""
+    if end_condition not in END_CONDITIONS:
+        raise ValueError(f"end_condition={end_condition!r} is invalid: use one of {', '.join(END_CONDITIONS)}")
 
 
 class JointDeflections(eqx.Module):
@@ -146,7 +163,7 @@ def joint_weights(disc: Discretisation):
     active = j <= disc.segment_count
     end = (j == 0) | (j == disc.segment_count)
     translational = jnp.where(end, 2.0, 1.0) * active
-    wall_torsion = 2.0 if disc.end_condition == "clamped" else 0.0
+    wall_torsion = 2.0 if disc.end_condition == "clamped" else 0.0  # a pin of either kind bends freely
     torsional = jnp.where(end, wall_torsion, 1.0) * active
     return translational, torsional
 

@@ -15,6 +15,7 @@ import jax
 import numpy as np
 
 from .cable import Cable
+from .model import check_end_condition
 
 __all__ = ["Rig", "LoadCell", "paper_sensors_m", "check_position", "MIN_SAMPLES", "DIRECTIONS", "direction_vector"]
 
@@ -117,7 +118,7 @@ class Rig(eqx.Module):
         duration_s: record length [s]; the record holds ``round(duration * rate) + 1`` samples (>= 8).
         sample_rate_hz: sampling rate [Hz].
         sensors_m: sensor positions as arclengths from the left support [m]; None: `paper_sensors_m`.
-        end_condition: ``"pinned"`` or ``"clamped"`` ends.
+        end_condition: how the ends are held, one of `physics.model.END_CONDITIONS` (default pinned).
         sensor_directions: what each sensor reads, one or more names of `DIRECTIONS` (``"vertical"``,
             ``"horizontal"`` across the line, ``"oblique"``, ``"axial"``) or vectors (x, y, z); default
             vertical.  Every sensor reads every direction: the channels are (sensor, direction) pairs,
@@ -138,8 +139,7 @@ class Rig(eqx.Module):
         if self.sample_count < MIN_SAMPLES:
             raise ValueError(f"duration_s={self.duration_s!r} is invalid: it holds fewer than {MIN_SAMPLES} samples "
                              f"at {self.sample_rate_hz:g} Hz")
-        if self.end_condition not in ("pinned", "clamped"):
-            raise ValueError(f"end_condition={self.end_condition!r} is invalid: use 'pinned' or 'clamped'")
+        check_end_condition(self.end_condition)
         if self.sensors_m is not None and (not self.sensors_m or not all(map(math.isfinite, self.sensors_m))):
             raise ValueError(f"sensors_m={self.sensors_m!r} is invalid: give one or more finite arclengths [m]")
 
