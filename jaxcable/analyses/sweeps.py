@@ -343,8 +343,8 @@ def response_sweep(
 
     ``batch_size`` (static): vmap that many elements at a time and loop over the groups inside the
     program (`jax.lax.map`); None vmaps all at once.  On a CPU the per-element dense matrices of the
-    integrators make wide batches memory-bound: the exponential integrator runs 2x faster with
-    ``batch_size=1`` than vmapped 64 wide (benchmarks/RESULTS.md)."""
+    integrators make wide batches memory-bound: the exponential integrator runs faster with
+    ``batch_size=1`` than vmapped wide (benchmarks/DECISIONS.md#response-batch-size)."""
     batch = plan_batch(cable, tension_n, segment_count)
     check_tension(cable, batch.tension_n)
     problem = response_problem(cable, excitation, segment_count, rig, solver, substeps, linear, model)

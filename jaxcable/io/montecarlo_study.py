@@ -153,8 +153,8 @@ def local_cluster(workers: int):
     """A Dask ``LocalCluster`` of ``workers`` single-threaded worker processes for a study's chunks.
 
     Dask starts its workers with ``MALLOC_TRIM_THRESHOLD_`` set (64 kB).  Setting glibc's trim threshold at
-    all turns off its dynamic mmap threshold (glibc's mallopt documentation): a worker then ran a chunk
-    ~25 % slower than this process with 64 kB and ~10-14 % slower with 256 MiB (benchmarks/RESULTS.md).
+    all turns off its dynamic mmap threshold (glibc's mallopt documentation), and a worker then ran a chunk
+    slower than this process (benchmarks/DECISIONS.md#dask-malloc).
     The workers get glibc's default instead, as this process has it."""
     import dask
     from distributed import LocalCluster

@@ -12,13 +12,8 @@ diagonal: ``m`` for x, y, z, ``J_G`` (Eq. 3) for theta and phi_y, ``m d^2 / 8`` 
 equilibrium, where every generalised force vanishes, the tangent stiffness and so the modes do not depend
 on the choice of coordinates.  The twist comes last so that a change of ``phi_x`` turns the segment about
 its own axis alone, whatever its other angles: its ends do not move, and the twist's generalised force is
-the torque about the axis.  The time responses take the mass matrix constant (`chains`), and with the
-simultaneous Gibbs form ``normalise(1, phi_x / 2, phi_y / 2, 0)`` used before, a change of phi_x also
-turned the segment about its transverse z axis by phi_y / 2 per radian, so the twist's force carried
-phi_y / 2 times the joints' in-plane bending moments, which the light twist inertia turned into a twist
-acceleration J_G / (m d^2 / 8) ~ 270 times too large at n = 30: a 1 mm half-sine displacement across
-and down the span diverged, and the Newton iterations of an oblique hammer record contracted only by
-~1e-2 per iteration (benchmarks/RESULTS.md, 2026-12-21).
+the torque about the axis (with the simultaneous form ``normalise(1, phi_x / 2, phi_y / 2, 0)`` it was
+not, and the constant-mass time responses diverged: benchmarks/DECISIONS.md#twist-last).
 
 Joints.  As in the plane (`model`): joint ``j`` links A of segment ``j - 1`` (or the left anchor) to B of
 segment ``j`` (or the right anchor); the relative displacement, in the frame of the segment to the right
@@ -68,7 +63,7 @@ _SMALL = 1e-12
 # arrays, a vector a tuple ``(x, y, z)``, and the chain's coordinates are stacked as rows ``(6, size)``
 # (x, y, z, theta, phi_x, phi_y).  Every product is written out on whole rows, so that neither the
 # deflections nor their derivatives slice a component out of a packed array: on XLA:CPU the transpose of
-# each such slice is a padded array of its own, one kernel each (benchmarks/RESULTS.md, 2026-12-20).
+# each such slice is a padded array of its own, one kernel each (benchmarks/DECISIONS.md#xla-cpu-layout).
 
 
 def _unstack(stacked):
@@ -177,10 +172,9 @@ def _neighbours(quaternion, a, b, left_anchor, right_anchor, at_right_wall, stac
 
     ``stacked`` chooses how, for speed alone (the values are the same): True reads each quantity's
     components as stacked rows through one concatenation, which XLA:CPU runs in the fewest kernels for
-    values and first derivatives (the vector field at n = 30: 31 against 42-44 us); False reads them one by
-    one, which second derivatives need: there XLA fuses the stacked reads' derivatives into one kernel per
-    quantity that recomputes its inputs per element (the out-of-plane stiffness, 9 Hessian-vector
-    products: 1.14 against 0.55 ms at n = 30, 65 against 21 ms at n = 2,000; benchmarks/RESULTS.md)."""
+    values and first derivatives; False reads them one by one, which second derivatives need: there XLA
+    fuses the stacked reads' derivatives into one kernel per quantity that recomputes its inputs per
+    element, 2-3x slower (benchmarks/DECISIONS.md#xla-cpu-layout)."""
     identity = (1.0, 0.0, 0.0, 0.0)
     if stacked:  # one concatenation per quantity, the components as rows
         ident = jnp.array(identity)[:, None]

@@ -3,10 +3,8 @@
 XLA:CPU fuses a cheap elementwise producer into every kernel that reads it and recomputes it there, element
 by element.  The joints, their rates and the transpose that turns joint forces into generalised forces read
 the segments' cos and sin (and, in 3-D, their orientation quaternions and the joints' relative rotations)
-in many kernels, so each value was computed again in each of them: at n = 30 the libm trigonometric
-functions took ~1/3 of the 3-D vector field's instructions and ~1/2 of the planar one's, and `sincos` and
-`materialised` take the vector field from 164 to 83 thousand instructions in 3-D and from 78 to 38 thousand
-in the plane (benchmarks/RESULTS.md, 2026-12-21).
+in many kernels, so each value was computed again in each of them; `sincos` and `materialised` compute
+each once, which halves the vector field's instructions (benchmarks/DECISIONS.md#xla-cpu-layout).
 """
 
 from __future__ import annotations

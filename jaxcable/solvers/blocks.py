@@ -84,8 +84,8 @@ def block_matvec(blocks: BlockTridiagonal, x: jax.Array) -> jax.Array:
     """``A x`` for ``x`` of shape ``(n, b)`` or ``(n, b, k)``.
 
     A complex ``x`` (the damped refinement's vectors) is multiplied as elementwise products and sums
-    (`_product`): XLA:CPU's complex dot of these batched 3 x 3 blocks took 3.2 ms against 0.5-0.7 ms at
-    n = 2,000 for 10 vectors (benchmarks/RESULTS.md); for a real ``x`` the dot is the faster one."""
+    (`_product`), several times faster than XLA:CPU's complex dot of these batched 3 x 3 blocks
+    (benchmarks/DECISIONS.md#xla-cpu-layout); for a real ``x`` the dot is the faster one."""
     lower, diag, upper = blocks
     if jnp.iscomplexobj(x):
         column = x.ndim == 2
@@ -136,7 +136,7 @@ def _lu3_solve(factor, rhs: jax.Array) -> jax.Array:
 def _product(a: jax.Array, x: jax.Array) -> jax.Array:
     """``a @ x`` for small blocks ``a (..., b, c)`` and ``x (..., c, k)`` written as products and a sum:
     XLA:CPU fuses them, where a matrix product of blocks wider than 3 inside a scan is a call per product
-    (the 6-wide block solve of the 3-D time response: 4.5 against 55 us at n = 30, benchmarks/RESULTS.md)."""
+    (the 6-wide block solve of the 3-D time response; benchmarks/DECISIONS.md#xla-cpu-layout)."""
     return jnp.sum(a[..., :, :, None] * x[..., None, :, :], axis=-2)
 
 
@@ -157,9 +157,8 @@ def _pivot_solve(factor, rhs: jax.Array) -> jax.Array:
 
 #: From this many blocks on, `factor_block_tridiagonal` eliminates from both ends (twisted); below, from
 #: the top alone.  Halving the scans pays where a scan step's kernel launches dominate (one chain, large
-#: n: the modes at n = 2,000 15-20 % faster); in a batch of small chains the steps are work, and the
-#: halves' folding costs more than it saves (the 1,000-tension planar sweep at n = 30: 3.1-3.2 s twisted
-#: against 2.5-2.8 s; benchmarks/RESULTS.md).
+#: n); in a batch of small chains the steps are work, and the halves' folding costs more than it saves
+#: (benchmarks/DECISIONS.md#twisted-scans).
 TWIST_MIN_BLOCKS = 200
 
 
@@ -176,14 +175,14 @@ def factor_block_tridiagonal(blocks: BlockTridiagonal):
     from both ends at once towards the middle, so that every sequential scan of `factor_block_tridiagonal`
     and `solve_factored` has ceil(n / 2) steps, each on the two halves side by side.  On XLA:CPU a scan
     step costs a few kernel launches whatever its width, and these scans are most of the large-n modes'
-    and equilibria's time (benchmarks/RESULTS.md).  Exact for any block-tridiagonal matrix whose pivots
+    and equilibria's time (benchmarks/DECISIONS.md#twisted-scans).  Exact for any block-tridiagonal matrix whose pivots
     (from both ends) and middle Schur complement are nonsingular; stable for the positive definite K of a
     tensioned chain, for Q(lambda) = lambda^2 M + lambda C + K near its low poles, which K dominates, and
     for the Newton matrices of `GeneralisedAlpha`, which M dominates.  Blocks of 3 use the closed-form
     `_lu3`, other widths (the 3-D chain's 6) the inverse of each pivot block (`_pivot_factor`).  (An
     explicit inverse of the 3 x 3 pivots too would save kernels, but it solves the chain's K, whose pivots
-    mix axial EA/l with transverse T/l, only to ~1e-8 against ~2e-11, and the modes' subspace iteration
-    then stalls above its tolerance: benchmarks/RESULTS.md.)
+    mix axial EA/l with transverse T/l, three orders of magnitude less accurately, and the modes' subspace
+    iteration then stalls above its tolerance: benchmarks/DECISIONS.md#twisted-scans.)
 
     Returns ``(lower, pivot factors, gains, middle, coupling)``: one-sided, the first three ``(n, 1, ...)``
     (with pivot inverses, ``lower`` premultiplied by them: ``P_i^-1 L_i``) and the last two None;
@@ -256,8 +255,7 @@ def solve_factored(factors, rhs: jax.Array) -> jax.Array:
         # the first term for all rows at once, so that each scan step reads two blocks fewer.  That brings
         # the 6-wide scan under XLA:CPU's small-loop threshold (1 kB read per step,
         # `xla_cpu_small_while_loop_byte_threshold`), which runs a loop as one kernel instead of ~5 per
-        # step: the 3-D generalised-alpha record 2,845 -> 2,622 M instructions (benchmarks/RESULTS.md,
-        # 2026-12-21).
+        # step (benchmarks/DECISIONS.md#xla-cpu-layout).
         def recurrence(prev_y, inputs):
             gain_i, z_i = inputs
             y = z_i - _product(gain_i, prev_y)

@@ -12,7 +12,7 @@ Solutions.  `simulate` integrates the nonlinear equations with diffrax and one o
 `integrators`, both with fixed steps sized for the modes of interest: `GeneralisedAlpha` (implicit, kHz
 modes damped numerically; robust at any amplitude) or `ExponentialRK2` (the linearised dynamics, kHz
 modes included, carried exactly by a matrix exponential; fastest and most accurate for small motions).
-See benchmarks/RESULTS.md for the measurements behind these choices.  `linear_response` is the exact
+The measurements behind these choices: benchmarks/DECISIONS.md#integrators.  `linear_response` is the exact
 response of the equations linearised at the equilibrium (M, C, K of `modal.linearise`): the state is
 propagated between samples by one matrix exponential, the half-sine pulse is carried exactly by two
 extra oscillator states, so there is no discretisation error at all — the reference for small
@@ -245,9 +245,8 @@ PULSE_STEPS = 48  # fewest integration steps across the hammer pulse
 
 #: Samples per chunk where the vector field is evaluated at every sample of a record (the sensors'
 #: accelerations) because the integrator does not hold it (generalised-alpha; the exponential
-#: integrator's records save the rates it integrated, `end_rates`): 2,001 samples at n = 30 took 14 / 16
-#: ms (planar) and 45 / 28 ms (3-D) vmapped whole / in chunks of 16, at n = 100 73 / 54 and 212 / 91 ms
-#: (benchmarks/RESULTS.md).
+#: integrator's records save the rates it integrated, `end_rates`): faster than one vmap over the whole
+#: record, at every n measured (benchmarks/DECISIONS.md#record-rates).
 SAMPLE_CHUNK = 16
 
 
@@ -365,8 +364,8 @@ def simulate(
     default the solver's ``default_substeps``: 4 for generalised-alpha, 1 for exponential) of the
     integrator instance ``solver`` (default ``GeneralisedAlpha()``): `GeneralisedAlpha` (implicit, spectral
     radius ``rho_inf``; robust at any amplitude) or `ExponentialRK2` (explicit with the kHz modes carried
-    exactly, linearised about ``eq``; for the near-linear motions of hammer tests, where it is ~7x more
-    accurate per step, but its error grows with the nonlinearity: see benchmarks/RESULTS.md).  Both are
+    exactly, linearised about ``eq``; for the near-linear motions of hammer tests, where it is more
+    accurate per step, but its error grows with the nonlinearity: benchmarks/DECISIONS.md#integrators).  Both are
     linearised about the rest state at ``eq`` unless the instance says otherwise (generalised-alpha's
     ``linearisation``, a given ``propagator``, which must be for the finest step: the sample interval over
     the steps per sample across the pulse, `pulse_steps_per_sample`).

@@ -2,11 +2,11 @@
 
 A record's sensors read accelerations, so a time response needs the rate ``dy/dt = f(t, y)`` at every
 sample as well as the state ``y``.  diffrax saves states only, and evaluating ``f`` again at every saved
-state costs one vector-field evaluation per sample: on a 2 s hammer record at n = 30 with the exponential
-integrator, 51 M of its 564 M instructions in the plane and 172 M of 1,186 M in 3-D
-(benchmarks/RESULTS.md).  An explicit integrator that evaluates ``f`` at each step's end state anyway
-(`ExponentialRK2`: it starts the next step) already holds that rate.  `WithEndRate` makes it part of
-what the integrator advances: its state is ``(y, rate)``, so ``SaveAt(ts=...)`` saves both.
+state costs one vector-field evaluation per sample, a tenth to a seventh of an exponential record's
+instructions (benchmarks/DECISIONS.md#record-rates).  An explicit integrator that evaluates ``f`` at each
+step's end state anyway (`ExponentialRK2`: it starts the next step) already holds that rate.
+`WithEndRate` makes it part of what the integrator advances: its state is ``(y, rate)``, so
+``SaveAt(ts=...)`` saves both.
 
 Generalised-alpha has no such rate: its end acceleration satisfies the equation of motion at
 ``t_n + alpha_f h``, not at the end state, and differs from ``f(t_{n+1}, y_{n+1})``: read as the sensors'

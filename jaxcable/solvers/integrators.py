@@ -21,11 +21,10 @@ solve.  Around a static equilibrium the frozen Jacobian is the exact tangent to 
 amplitude, and the extrapolated start leaves it only the step's departure from a quadratic to remove.
 The contraction rate that the stopping rule needs is measured whenever a step iterates twice and, when
 carried over unmeasured, inflated from step to step (Hairer & Wanner), so a stale small rate cannot stop a
-changing motion's iteration early.  On a 2 s, 1 N hammer record at n = 30 that keeps two iterations per
-step and makes the record's Newton error ~15x smaller than starting from the previous step's acceleration
-with the rate carried unchanged (benchmarks/RESULTS.md).  An iteration that fails to converge is reported
-in the solution's ``result``.  Why this loop and not diffrax's ``VeryChord``: see
-benchmarks/RESULTS.md (its state cannot be carried from step to step, and it always iterates twice).
+changing motion's iteration early: fewer iterations and a smaller Newton error than the previous step's
+acceleration with the rate carried unchanged.  An iteration that fails to converge is reported in the
+solution's ``result``.  Why this loop and not diffrax's ``VeryChord`` (its state cannot be carried from
+step to step, and it always iterates twice): benchmarks/DECISIONS.md#newton.
 """
 
 from __future__ import annotations
@@ -79,16 +78,15 @@ class GeneralisedAlpha(diffrax.AbstractSolver):
             through its inertia and the size does not depend on the direction of the motion: the twist's
             fast, light rotations (m d^2 / 8, ~1/270 of the bending inertia at n = 30) and an oblique
             hit's split into two directions do not set the iteration count of a 3-D record
-            (benchmarks/RESULTS.md).
+            (benchmarks/DECISIONS.md#newton).
         max_newton_steps: iterations per step before the step is reported as failed.
         linearisation: the state ``(q, v)`` (structure of ``y0``) whose Jacobian the Newton matrix is
             built from; None: each solve's initial state.  `dynamics.simulate` sets the equilibrium the
             motion vibrates about (at rest), which the exponential integrator linearises at too: over a
             free decay it is the mean state, where the state a free phase starts from (the end of a
             hammer pulse, displaced at the hit) is an extreme one, and for the 3-D chain it is planar, so
-            the out-of-plane rows do not carry the start's couplings (an oblique 3-D hit iterated
-            12,611 against 10,888 times over its 8,036 steps, with the twist parametrised as before
-            2026-12-21; benchmarks/RESULTS.md).
+            the out-of-plane rows do not carry the start's couplings, and an oblique 3-D hit iterates
+            fewer times (benchmarks/DECISIONS.md#newton).
         linear_solver: the lineax solver of the Newton systems, factored once per solve: `ChainSolver`
             (O(n); needs ``v`` of shape ``(size, b)``, the chain's coordinates, or ``((size, b), nodes)``
             with the support nodes' translations as its border) or any other, e.g.
@@ -294,8 +292,8 @@ class ExponentialPropagator(eqx.Module):
 
     def _by_columns(self) -> bool:
         """Whether the groups are separated by column slices (several groups and a `layout`): XLA:CPU
-        fuses slices into the kernels that read them, where a gather is a kernel of its own per use (4
-        per exponential step; 31 M of the 3-D hammer record's 1,013 M instructions; benchmarks/RESULTS.md)."""
+        fuses slices into the kernels that read them, where a gather is a kernel of its own per use
+        (benchmarks/DECISIONS.md#xla-cpu-layout)."""
         return self.layout is not None and len(self.groups) > 1
 
     def _columns_of(self, flat: jax.Array) -> tuple:
@@ -405,8 +403,8 @@ def _band_rows(stiffness: BlockTridiagonal, damping: BlockTridiagonal, scale: ja
     """``(size, b, 6 b)``: per segment i the rows of ``[J_vq, J_vv]`` that act on segments i - 1, i, i + 1,
     as one row over their balanced coordinates ``(omega dq, v)`` side by side (zero past the ends):
     ``[K_(i,i-1) / w, C_(i,i-1), K_(i,i) / w, C_(i,i), K_(i,i+1) / w, C_(i,i+1)]`` with ``scale = (w, 1)``.
-    One elementwise product and a sum apply it, which XLA:CPU fuses (two `block_matvec` calls, their dots
-    and shifted adds, took 2 us per group at n = 30; benchmarks/RESULTS.md)."""
+    One elementwise product and a sum apply it, which XLA:CPU fuses, where two `block_matvec` calls are
+    dots and shifted adds of their own (benchmarks/DECISIONS.md#xla-cpu-layout)."""
     size, width = stiffness[1].shape[:2]
     zero = jnp.zeros((1, width, width), stiffness[1].dtype)
 

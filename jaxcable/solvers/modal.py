@@ -85,9 +85,9 @@ _DAMPED_ITERATIONS = 30
 # correction), whose error is second order in v's: with the residual r = Q(rho) v, in the undamped modes'
 # coordinates |rho - lambda| ~ |sum_j r_j^2 / q_j| / |v^T Q'(rho) v| <= ||r||^2_{M^-1} / (min_j |q_j|
 # |v^T Q' v|), q_j ~ omega_j^2 - omega^2, at least omega^2 g (2 - g) for a nearest neighbour at the
-# relative gap g.  After one step that estimate is 1e-19 (n = 30) to 3e-13 (n = 2,000), at its round-off
-# floor (r's entries carry eps (|K| |v|)_i); lambda itself carries ~1e-12 (n = 30) to ~1e-9 (n = 2,000)
-# relative round-off from the products that form rho (benchmarks/RESULTS.md).
+# relative gap g.  After one step that estimate is at its round-off floor (r's entries carry
+# eps (|K| |v|)_i), below the relative round-off that lambda itself carries from the products that form
+# rho (benchmarks/DECISIONS.md#modal-iterations).
 _DAMPED_STOP_RTOL = 1e-12
 _DAMPED_STALL_RTOL = 1e-7  # a refinement that ends with a larger error estimate is reported as not converged
 _OVERDAMPED_RTOL = 1e-9  # a converged pole with |Im| below this fraction of |lambda| is real: overdamped
@@ -154,9 +154,8 @@ def subspace_width(count: int, size: int) -> int:
     return min(2 * count + 2, 3 * size)
 
 
-#: Weight of the hashed noise beside the taut string's shapes in `_start_block` (measured at n = 2,000: 1e-2
-#: converges the in-plane block in 3 iterations and the out-of-plane one in 2, against 6 and 5 from noise
-#: alone; benchmarks/RESULTS.md)
+#: Weight of the hashed noise beside the taut string's shapes in `_start_block`: half the iterations of
+#: noise alone (benchmarks/DECISIONS.md#modal-iterations)
 _START_NOISE = 1e-2
 
 
@@ -173,7 +172,7 @@ def _start_block(size: int, width: int, real_dofs, transverse: int) -> jax.Array
     segments = real_dofs // 3
     # one sine per (segment, column), stacked into the transverse coordinate alone: XLA fuses the sines into
     # the block's elementwise kernel, and a broadcast over the coordinates would evaluate each three times
-    # (sines were most of the block's cost at n = 2,000, benchmarks/RESULTS.md)
+    # (sines were most of the block's cost at n = 2,000, benchmarks/DECISIONS.md#xla-cpu-layout)
     column = jnp.arange(width)[None, :]
     sines = jnp.sin((column + 1) * jnp.pi * (jnp.arange(size)[:, None] + 0.5) / segments)
     sines = jnp.where(column < segments, sines, 0.0)

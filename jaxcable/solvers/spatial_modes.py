@@ -96,8 +96,8 @@ def out_of_plane_linearisation(cable: Cable, eq: Equilibrium, disc: Discretisati
 def _damping_form(cable: Cable, eq: Equilibrium, disc: Discretisation):
     """``shapes (3 size, k) -> (k,)``: ``phi^T C phi`` of each column of the out-of-plane block, as twice
     the 3-D dissipation at the rates ``phi`` (it is quadratic in them): forward mode through the joint
-    kinematics, without probing C: what the modal damping ratios need, for the picked modes only (12 of
-    them cost 0.10 s per 1,000 tensions at n = 30 against 0.22 s for C's 9 probes; benchmarks/RESULTS.md)."""
+    kinematics, without probing C: what the modal damping ratios need, for the picked modes only, at
+    half the cost of C's 9 probes (benchmarks/DECISIONS.md#out-of-plane-solvers)."""
     state, rates = _out_of_plane_coordinates(eq)
     rest = state(jnp.zeros((disc.size, 3)))
 
@@ -197,7 +197,8 @@ def _torsional_pair(lin: Linearisation, disc: Discretisation, k):
 #: The out-of-plane eigensolvers of `out_of_plane_modes`.
 METHODS = ("auto", "dense", "subspace")
 #: Up to this segment count `out_of_plane_modes` diagonalises the block densely (``eigh`` of 3 n
-#: coordinates), which is faster there than the O(n) searches' sequential block solves (benchmarks/RESULTS.md).
+#: coordinates), which is faster there than the O(n) searches' sequential block solves
+#: (benchmarks/DECISIONS.md#out-of-plane-solvers).
 DENSE_MAX_SEGMENTS = 50
 
 
