@@ -31,7 +31,7 @@ from ..physics.cable import Cable
 from ..physics.limits import check_plausible
 from ..physics.rig import LoadCell
 from ..runtime.inputs import read_text
-from .studyfile import Table, check_number
+from .tables import Table, check_number
 
 __all__ = ["CableFile", "NAMED_CABLES", "read_cable_file", "cable_file_text", "cable_record", "with_overrides",
            "study_cable", "figure_title"]

@@ -32,7 +32,7 @@ from ..physics.rig import LoadCell
 from . import studyfile
 from .cablefile import CableFile, cable_file_text, cable_record, study_cable, today
 from .files import csv_text, json_ready
-from .studyfile import Table, check_number
+from .tables import Table, check_name, check_number
 
 __all__ = ["load_calibration_study", "run_calibration", "run_calibration_fit", "calibrated_cable",
            "load_calibration", "agreement_counts"]
@@ -53,7 +53,7 @@ def load_calibration(raw: dict, path: Path | None) -> dict:
 
     top = Table(raw, "", _TOP)
     base = Path(".") if path is None else path.parent
-    study = {"name": studyfile.check_name(raw.get("name"), path.stem if path else "calibration")}
+    study = {"name": check_name(raw.get("name"), path.stem if path else "calibration")}
     data = top.string("data", "table3", what="'table3' or a CSV / JSON file path")
     if not data:
         _fail("data", data, "'table3' or a CSV / JSON file path")

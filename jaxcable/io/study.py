@@ -36,7 +36,7 @@ import numpy as np
 from ..physics.model import END_CONDITIONS, MAX_SEGMENTS
 from . import studyfile
 from .files import csv_text, json_ready
-from .studyfile import Table, check_number
+from .tables import Table, check_number
 
 __all__ = ["load_study", "run_study", "load_tension_sweep", "load_convergence", "run_tension_sweep", "check_size",
            "MAX_CONFIGURATIONS",
