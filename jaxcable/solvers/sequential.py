@@ -14,7 +14,7 @@ batch they are the plain LAPACK call, bit for bit.  The reproducers and measurem
 
 Derivatives: `eigh` carries the standard first-order perturbation rule (as `jax.numpy.linalg.eigh`),
 `solve` and `inv` are linear solves (`jax.lax.custom_linear_solve`: forward and reverse mode), `expm`
-is JAX's algorithm around `solve`, so its derivatives in either mode make their solves here too.
+is differentiated as JAX's algorithm around `solve`, so its derivatives in either mode solve here too.
 `qr`, `cholesky` and `solve_triangular` are for gradient-stopped
 iterations and carry none.  Shapes, conventions and results are those of the jax.numpy / jax.scipy
 functions of the same names; leading dimensions are a stack of matrices.
@@ -117,16 +117,36 @@ def inv(matrix: jax.Array) -> jax.Array:
     return solve(matrix, eye)
 
 
+@functools.cache
+def _expm_of(max_squarings: int):
+    return _one_at_a_time(functools.partial(jax.scipy.linalg.expm, max_squarings=max_squarings), (2,))
+
+
+def _expm_composed(matrix: jax.Array, max_squarings: int) -> jax.Array:
+    """jax's scaling-and-squaring Pade algorithm, step for step (its Pade step and its squaring loop are
+    called as they are), with its one LAPACK call, the solve of the Pade quotient, made by `solve`; one
+    matrix ``(k, k)``.  Differentiated, it is jax's derivative with every solve looped."""
+    numerator, denominator, squarings = _pade_step(matrix)
+    result = _squaring(solve(denominator, numerator), squarings, max_squarings)
+    return jnp.where(squarings > max_squarings, jnp.nan, result)
+
+
+@functools.partial(jax.custom_jvp, nondiff_argnums=(1,))
 def expm(matrix: jax.Array, max_squarings: int = 16) -> jax.Array:
     """The matrix exponential of ``matrix (..., k, k)``, as `jax.scipy.linalg.expm` (``max_squarings``
     static, its default 16; NaN where more squarings are needed), differentiable forward and reverse.
 
-    It is jax's own scaling-and-squaring Pade algorithm, step for step (its Pade step and its squaring
-    loop are called as they are), with its one LAPACK call, the solve of the Pade quotient, made by
-    `solve` above: so its derivatives' solves (the Frechet derivative's, and their transposes in reverse
-    mode) run one matrix at a time under ``vmap`` as well."""
-    if matrix.ndim > 2:
-        return jax.vmap(lambda m: expm(m, max_squarings))(matrix)
-    numerator, denominator, squarings = _pade_step(matrix)
-    result = _squaring(solve(denominator, numerator), squarings, max_squarings)
-    return jnp.where(squarings > max_squarings, jnp.nan, result)
+    The value is jax's, one matrix at a time under vmap, so that each matrix squares only as often as its
+    norm needs (a vmapped ``lax.cond`` would square every matrix ``max_squarings`` times).  The
+    derivative is that of `_expm_composed`: jax's algorithm around `solve`, so its solves (the Frechet
+    derivative's, and their transposes in reverse mode) run one matrix at a time under vmap as well."""
+    return _expm_of(max_squarings)(matrix)
+
+
+@expm.defjvp
+def _expm_jvp(max_squarings, primals, tangents):
+    (matrix,), (dot,) = primals, tangents
+    composed = jnp.vectorize(functools.partial(_expm_composed, max_squarings=max_squarings),
+                             signature="(n,n)->(n,n)")
+    _, derivative = jax.jvp(composed, (matrix,), (dot,))
+    return _expm_of(max_squarings)(matrix), derivative
