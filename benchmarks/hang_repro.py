@@ -1,6 +1,6 @@
 """Reproducer of the XLA:CPU deadlock of batched 3-D programs (issue 44): fresh processes under a timeout.
 
-Each run is a new Python process that makes one call and prints how long it took; a run that does not
+Each run is a new Python process that makes the case's call(s) and prints how long it took; a run that does not
 finish within ``--timeout`` seconds is counted as a hang (the hung process sits at 0 % CPU in
 ``BlockUntilReady``; its CPU time is printed to tell a hang from a slow run).  Arms alternate
 (ABAB...), so the machine's load is shared fairly between them.
@@ -15,6 +15,8 @@ Arms:
 
 Usage: git worktree add /tmp/old 398b99a &&
        python benchmarks/hang_repro.py --old /tmp/old [--runs 20] [--timeout 240] [--arms today,old] [--case sweep]
+       git worktree add /tmp/unfixed 398b99a && git -C /tmp/unfixed apply "$PWD/benchmarks/hang_unfixed.patch" &&
+       python benchmarks/hang_repro.py --unfixed /tmp/unfixed --arms today,unfixed --case uniform
 Cases: ``sweep`` (jc.spatial_sweep over n = 100, 100, 200, 200 with a z spring: the issue's call) and
 ``convergence`` (a 3-D convergence study over n = 5, 10, 100, 200 with the same spring) and ``response``
 (the slow tier's linearised 3-D response sweep at three tensions, which hung there three times);
