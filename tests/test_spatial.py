@@ -78,11 +78,11 @@ def test_the_twist_turns_a_segment_about_its_own_axis_and_the_angles_invert_the_
     back = orientation_angles(*orientation(theta, phi[:, 0], phi[:, 1]))
     np.testing.assert_allclose(jnp.stack(back), jnp.stack([theta, phi[:, 0], phi[:, 1]]), rtol=0, atol=1e-14)
 
-@pytest.mark.parametrize("end_condition", ["pinned", "pinned_bisector"])
-def test_a_pinned_end_holds_the_twist_about_the_cable_axis_the_bisector_about_a_tilted_one(end_condition):
+@pytest.mark.parametrize("end_condition", ["pinned_cardan", "pinned"])
+def test_a_cardan_end_holds_the_twist_about_the_cable_axis_a_pinned_one_about_a_tilted_one(end_condition):
     """The wall joints' twist, at end segments inclined by theta in the plane (a sagged cable's ends):
-    ``"pinned"`` (a Cardan joint) reads the end segment's own twist, d twist / d phi_x = 1 and d twist /
-    d phi_y = 0 (the bending out of the plane turns nothing about the axis); ``"pinned_bisector"`` reads
+    ``"pinned_cardan"`` (a universal joint) reads the end segment's own twist, d twist / d phi_x = 1 and
+    d twist / d phi_y = 0 (the bending out of the plane turns nothing about the axis); ``"pinned"`` reads
     the rotation vector's x component, (theta / 2) cot(theta / 2) phi_x - (theta / 2) phi_y: twist and
     bending coupled (the right-hand Jacobian inverse of the rotation vector theta e_z).  To 1e-13."""
     cable, disc = jc.Cable(), jc.discretise(5, end_condition=end_condition)
@@ -99,7 +99,7 @@ def test_a_pinned_end_holds_the_twist_about_the_cable_axis_the_bisector_about_a_
     for wall, segment, angle, sign in ends:
         d_twist, d_bend = np.asarray(jacobian[wall, segment]) * sign
         half = 0.5 * angle
-        if end_condition == "pinned":
+        if end_condition == "pinned_cardan":
             assert abs(d_twist - 1.0) < 1e-13 and abs(d_bend) < 1e-13, (wall, d_twist, d_bend)
         else:
             assert abs(d_twist - half / np.tan(half)) < 1e-13, (wall, d_twist)
@@ -107,13 +107,14 @@ def test_a_pinned_end_holds_the_twist_about_the_cable_axis_the_bisector_about_a_
         assert abs(float(jnp.sum(jnp.abs(jacobian[wall]))) - abs(d_twist) - abs(d_bend)) < 1e-13  # no other segment
 
 
-def test_the_torsional_frequencies_converge_at_order_two_in_n():
-    """The first three torsional modes at 91.4 N (the Table 3 tension with the most sag), n = 20, 40, 80 in
-    one padded sweep: the observed order log2(|f_20 - f_40| / |f_40 - f_80|) is 2 within 0.01 (measured
-    1.9997, 1.9983, 1.9962).  With the twist held about the rotation vector's axis (``pinned_bisector``,
-    jaxcable's convention before issue 40) the first mode's order is 5.9 here and 0.2 between n = 100, 200
-    and 400 (benchmarks/DECISIONS.md#end-twist; the slow tier checks it)."""
-    res = jc.spatial_sweep(jc.Cable(mass_damping_1_s=0.47), [91.4] * 3, [20, 40, 80], count=1, torsion_count=3)
+def test_with_cardan_ends_the_torsional_frequencies_converge_at_order_two_in_n():
+    """``"pinned_cardan"`` ends: the first three torsional modes at 91.4 N (the Table 3 tension with the
+    most sag), n = 20, 40, 80 in one padded sweep: the observed order log2(|f_20 - f_40| / |f_40 - f_80|) is
+    2 within 0.01 (measured 1.9997, 1.9983, 1.9962).  With the default ``"pinned"`` ends (the twist held
+    about the rotation vector's axis) the first mode's order is 5.9 here and 0.2 between n = 100, 200 and
+    400 (benchmarks/DECISIONS.md#end-twist; the slow tier checks it)."""
+    res = jc.spatial_sweep(jc.Cable(mass_damping_1_s=0.47), [91.4] * 3, [20, 40, 80], count=1, torsion_count=3,
+                           end_condition="pinned_cardan")
     f = np.asarray(res.torsional.frequency_hz)
     assert np.all(np.asarray(res.ok))
     order = np.log2(np.abs(f[0] - f[1]) / np.abs(f[1] - f[2]))
@@ -121,19 +122,19 @@ def test_the_torsional_frequencies_converge_at_order_two_in_n():
 
 
 @pytest.mark.slow  # two 3-D programs at n = 400 (~3 min)
-def test_the_bisector_twist_is_what_kept_the_torsional_modes_from_converging():
+def test_the_tilted_twist_axis_is_what_keeps_the_torsional_modes_from_converging():
     """Between n = 100, 200 and 400 at 91.4 N, the first torsional mode converges at order 2 within 0.01
-    with ``"pinned"`` ends and below order 1 with ``"pinned_bisector"`` (measured 0.21): the wall joints'
-    twist stiffness 2 GJ / l grows with n while its coupling to the end's bending out of the plane,
-    tan(theta / 2), does not vanish at a sagged end."""
+    with ``"pinned_cardan"`` ends and below order 1 with ``"pinned"`` ones (measured 0.21): the wall
+    joints' twist stiffness 2 GJ / l grows with n while its coupling to the end's bending out of the plane,
+    theta / 2, does not vanish at a sagged end."""
     orders = {}
-    for end_condition in ("pinned", "pinned_bisector"):
+    for end_condition in ("pinned_cardan", "pinned"):
         res = jc.spatial_sweep(jc.Cable(mass_damping_1_s=0.47), [91.4] * 3, [100, 200, 400], count=1,
                                torsion_count=1, end_condition=end_condition)
         f = np.asarray(res.torsional.frequency_hz)[:, 0]
         orders[end_condition] = np.log2(abs(f[0] - f[1]) / abs(f[1] - f[2]))
-    assert abs(orders["pinned"] - 2.0) < 0.01, orders
-    assert orders["pinned_bisector"] < 1.0, orders
+    assert abs(orders["pinned_cardan"] - 2.0) < 0.01, orders
+    assert orders["pinned"] < 1.0, orders
 
 
 def test_the_planar_model_is_the_in_plane_restriction_of_the_3d_energy():

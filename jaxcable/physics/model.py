@@ -79,15 +79,17 @@ __all__ = [
 MAX_SEGMENTS = 1_000_000
 
 #: How a chain's ends are held (3-D; in the plane both pinned kinds are the same pin):
-#: ``"pinned"``: a universal (Cardan) joint: the end turns freely about the wall's z axis and then about
-#: the turned y axis, and its twist about the cable's own axis is held (the z-y-x twist angle of the end
-#: segment's orientation relative to the wall);
-#: ``"pinned_bisector"``: a ball joint whose twist is held about the axis of the end's rotation vector,
-#: which for a sagged end lies halfway between the span and the end tangent, so it couples the twist to
-#: the bending out of the plane by tan(theta / 2) and the torsional modes converge slowly in n (the
-#: convention of jaxcable before issue 40; benchmarks/DECISIONS.md#end-twist);
+#: ``"pinned"``: a ball joint whose twist is held as the twist component of the end's rotation vector
+#: relative to the wall: axisymmetric about the chord (the wind's swung cable is exact with it), but at a
+#: sagged end, inclined by theta, the axis it holds lies halfway between the span and the end tangent,
+#: so it couples the twist to the bending out of the plane by theta / 2, and the torsional modes of a
+#: sagged cable converge slowly in n (benchmarks/DECISIONS.md#end-twist);
+#: ``"pinned_cardan"``: a universal (Cardan) joint: the end turns freely about the wall's z axis and
+#: then about the turned y axis, and its twist about the cable's own axis is held (the z-y-x twist angle
+#: of the end segment relative to the wall): no coupling in the vertical plane, torsional modes of order 2
+#: in n, but not axisymmetric about the chord (a swung cable is then twisted at its ends);
 #: ``"clamped"``: every rotation held (twist and both bendings).
-EndCondition = Literal["pinned", "pinned_bisector", "clamped"]
+EndCondition = Literal["pinned", "pinned_cardan", "clamped"]
 END_CONDITIONS: tuple[str, ...] = get_args(EndCondition)
 #: Eigenvalue (rad^2/s^2) of every coordinate of an inert padding segment.
 INERT_EIGENVALUE = -1.0

@@ -21,11 +21,11 @@ segment ``j`` (or the right anchor); the relative displacement, in the frame of 
 the relative rotation ``Q_left^* Q_right``, as a rotation vector in the left frame, loads a torsion spring
 (GJ / l, about local x) and two bending springs (EI / l about local y and z), each with a parallel
 damper.  The wall joints' translational springs are doubled (the half segment to the anchor), as in the
-plane.  End conditions (`physics.model.EndCondition`): *pinned* is a universal (Cardan) joint whose
-twist about the cable's own axis is restrained (2 GJ / l at the wall: a cable clamp or dead-end grip
-does not let the cable turn about its axis, and a free twist would add a zero-frequency rigid rotation);
-*pinned_bisector* restrains instead the twist component of the end's rotation vector; *clamped* also
-restrains both bendings (2 EI / l).  Elastic supports put
+plane.  End conditions (`physics.model.EndCondition`): *pinned* is a ball joint whose twist is restrained
+(2 GJ / l at the wall: a cable clamp or dead-end grip does not let the cable turn about its axis, and a
+free twist would add a zero-frequency rigid rotation), as the twist component of the wall joint's
+rotation vector; *pinned_cardan* restrains instead the twist about the end segment's own axis (a
+universal joint); *clamped* also restrains both bendings (2 EI / l).  Elastic supports put
 the `jaxcable.physics.supports` springs and dampers in series with the wall joints.
 
 Everything else (forces, the tangent stiffness, damping and mass matrices) is autodiff of
@@ -217,13 +217,13 @@ def _joint_rows(rows, length_m, disc: Discretisation, left_anchor, right_anchor,
 
 
 def _wall_twist(rotation, relative, disc: Discretisation):
-    """The rotation vectors ``rotation`` (3 rows ``(size + 1,)``) with, for ``"pinned"`` ends, the wall
-    joints' twist replaced by the Cardan twist: the z-y-x twist angle of the end segment's orientation
+    """The rotation vectors ``rotation`` (3 rows ``(size + 1,)``) with, for ``"pinned_cardan"`` ends, the
+    wall joints' twist replaced by the Cardan twist: the z-y-x twist angle of the end segment's orientation
     relative to the wall (``atan2(2 (w x + y z), 1 - 2 (x^2 + y^2))`` of the quaternion ``relative``; at
     the right wall of its inverse, negated so that both forms agree to first order).  The rotation
-    vector's own twist, which ``"pinned_bisector"`` keeps, is measured about an axis halfway between the
-    span and the end tangent (`physics.model.EndCondition`)."""
-    if disc.end_condition != "pinned":
+    vector's own twist, which ``"pinned"`` keeps, is measured about an axis halfway between the span and
+    the end tangent (`physics.model.EndCondition`)."""
+    if disc.end_condition != "pinned_cardan":
         return rotation
     w, x, y, z = relative
     across = 1.0 - 2.0 * (x * x + y * y)
