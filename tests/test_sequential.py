@@ -24,17 +24,19 @@ SPD = jnp.einsum("bij,bkj->bik", STACK, STACK) + 7.0 * jnp.eye(7)
 RHS = jnp.asarray(RNG.normal(size=(4, 7, 3)))
 
 
-def batched_lapack_calls(fn, *args) -> list[str]:
-    """The LAPACK custom calls of ``jit(fn)(*args)``'s StableHLO that take a batch of matrices."""
+def lapack_calls(fn, *args) -> tuple[int, list[str]]:
+    """How many LAPACK custom calls ``jit(fn)(*args)``'s StableHLO makes, and the names of those that take
+    a batch of matrices."""
     text = jax.jit(fn).lower(*args).as_text()
     calls = [line for line in text.splitlines() if "custom_call @lapack_" in line]
     assert all("num_batch_dims" in line for line in calls), "jaxlib's LAPACK calls no longer name their batch"
-    return [re.search(r"@(\w+)", line).group(1) for line in calls
-            if re.search(r'num_batch_dims = "(\d+)"', line).group(1) != "0"]
+    return len(calls), [re.search(r"@(\w+)", line).group(1) for line in calls
+                        if re.search(r'num_batch_dims = "(\d+)"', line).group(1) != "0"]
 
 
-def lapack_calls(fn, *args) -> int:
-    return jax.jit(fn).lower(*args).as_text().count("custom_call @lapack_")
+def batched_lapack_calls(fn, *args) -> list[str]:
+    """The LAPACK custom calls of ``jit(fn)(*args)`` that take a batch of matrices."""
+    return lapack_calls(fn, *args)[1]
 
 
 def expm_loss(fn):
@@ -65,8 +67,9 @@ def test_one_matrix_is_the_jax_call_bit_for_bit(name):
 def test_under_vmap_no_lapack_call_is_batched_and_values_agree(name):
     ours, theirs, stacked = CASES[name]
     assert batched_lapack_calls(jax.vmap(theirs), *stacked), "control: jax's own call is batched"
-    assert batched_lapack_calls(jax.vmap(ours), *stacked) == []
-    assert lapack_calls(jax.vmap(ours), *stacked) > 0  # the loop still calls LAPACK, once per matrix
+    count, batched = lapack_calls(jax.vmap(ours), *stacked)
+    assert batched == []
+    assert count > 0  # the loop still calls LAPACK, once per matrix
     mine, reference = jax.vmap(ours)(*stacked), jax.vmap(theirs)(*stacked)
     if name == "qr":  # QR factors and eigenvectors are unique up to signs: compare what is unique
         np.testing.assert_allclose(mine[0] @ mine[1], STACK, atol=1e-12)

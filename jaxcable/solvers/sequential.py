@@ -15,9 +15,9 @@ batch they are the plain LAPACK call, bit for bit.  The reproducers and measurem
 Derivatives: `eigh` carries the standard first-order perturbation rule (as `jax.numpy.linalg.eigh`),
 `solve` and `inv` are linear solves (`jax.lax.custom_linear_solve`: forward and reverse mode), `expm`
 is differentiated as JAX's algorithm around `solve`, so its derivatives in either mode solve here too.
-`qr`, `cholesky` and `solve_triangular` are for gradient-stopped
-iterations and carry none.  Shapes, conventions and results are those of the jax.numpy / jax.scipy
-functions of the same names; leading dimensions are a stack of matrices.
+`qr`, `cholesky` and `solve_triangular` are for gradient-stopped iterations and carry none.  Shapes,
+conventions and results are those of the jax.numpy / jax.scipy functions of the same names; leading
+dimensions are a stack of matrices.
 """
 
 from __future__ import annotations
@@ -27,7 +27,8 @@ import functools
 import jax
 import jax.numpy as jnp
 
-# The steps of jax.scipy.linalg.expm around its one solve (tests/test_sequential.py checks them bit for bit):
+# The steps of jax.scipy.linalg.expm around its one solve, differentiated by `expm`'s rule
+# (tests/test_sequential.py checks its tangent and gradient against jax's):
 from jax._src.scipy.linalg import _calc_P_Q as _pade_step, _squaring
 from jax.custom_batching import sequential_vmap
 
@@ -137,9 +138,10 @@ def expm(matrix: jax.Array, max_squarings: int = 16) -> jax.Array:
     static, its default 16; NaN where more squarings are needed), differentiable forward and reverse.
 
     The value is jax's, one matrix at a time under vmap, so that each matrix squares only as often as its
-    norm needs (a vmapped ``lax.cond`` would square every matrix ``max_squarings`` times).  The
-    derivative is that of `_expm_composed`: jax's algorithm around `solve`, so its solves (the Frechet
-    derivative's, and their transposes in reverse mode) run one matrix at a time under vmap as well."""
+    norm needs (a vmapped ``lax.cond`` would square every matrix ``max_squarings`` times).  Differentiated,
+    it is `_expm_composed` (the same value, bit for bit): jax's algorithm around `solve`, so its solves
+    (the Frechet derivative's, and their transposes in reverse mode) run one matrix at a time under vmap
+    as well."""
     return _expm_of(max_squarings)(matrix)
 
 
@@ -148,5 +150,4 @@ def _expm_jvp(max_squarings, primals, tangents):
     (matrix,), (dot,) = primals, tangents
     composed = jnp.vectorize(functools.partial(_expm_composed, max_squarings=max_squarings),
                              signature="(n,n)->(n,n)")
-    _, derivative = jax.jvp(composed, (matrix,), (dot,))
-    return _expm_of(max_squarings)(matrix), derivative
+    return jax.jvp(composed, (matrix,), (dot,))  # its value is jax's too, the one the tangent needs
