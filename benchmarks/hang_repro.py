@@ -63,11 +63,11 @@ def _script(arm: str, case: str) -> str:
     return f"import jaxcable as jc\nr = {_CASES[case]}\n"
 
 
-def _run(arm: str, case: str, timeout: float, cache: str, old: dict) -> tuple[str, float, float]:
+def _run(arm: str, case: str, timeout: float, cache: str, checkouts: dict) -> tuple[str, float, float]:
     env = dict(os.environ, JAXCABLE_CACHE_DIR=os.path.join(cache, arm), PYTHONUNBUFFERED="1",
                JAXCABLE_STALL_S="0")
-    if arm in ("old", "unfixed"):
-        env["PYTHONPATH"] = old[arm]
+    if arm in checkouts:  # the older checkouts ("old", "unfixed") are imported from their folders
+        env["PYTHONPATH"] = checkouts[arm]
     start = time.perf_counter()
     process = subprocess.Popen([sys.executable, "-c", _script(arm, case)], env=env, cwd=cache,
                                stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
@@ -96,11 +96,11 @@ def main() -> None:
     args = parser.parse_args()
     arms = args.arms.split(",")
     tally = {arm: {"ok": 0, "hang": 0, "other": 0} for arm in arms}
+    checkouts = {"old": args.old, "unfixed": args.unfixed}
     with tempfile.TemporaryDirectory() as cache:
         for i in range(args.runs):
             for arm in arms:
-                outcome, wall, cpu = _run(arm, args.case, args.timeout, cache,
-                                           {"old": args.old, "unfixed": args.unfixed})
+                outcome, wall, cpu = _run(arm, args.case, args.timeout, cache, checkouts)
                 key = outcome if outcome in ("ok", "hang") else "other"
                 tally[arm][key] += 1
                 print(f"run {i + 1:3d} {arm:8s} {outcome:6s} {wall:7.1f} s wall"
