@@ -78,6 +78,7 @@ def test_the_twist_turns_a_segment_about_its_own_axis_and_the_angles_invert_the_
     back = orientation_angles(*orientation(theta, phi[:, 0], phi[:, 1]))
     np.testing.assert_allclose(jnp.stack(back), jnp.stack([theta, phi[:, 0], phi[:, 1]]), rtol=0, atol=1e-14)
 
+
 @pytest.mark.parametrize("end_condition", ["pinned_cardan", "pinned"])
 def test_a_cardan_end_holds_the_twist_about_the_cable_axis_a_pinned_one_about_a_tilted_one(end_condition):
     """The wall joints' twist, at end segments inclined by theta in the plane (a sagged cable's ends):
