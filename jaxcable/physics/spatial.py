@@ -37,6 +37,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
+from . import rotations as rot
 from .cable import Cable, segment_constants
 from .model import (
     Discretisation,
@@ -48,101 +49,23 @@ from .model import (
     node_springs,
     segment_mask,
 )
+from .rotations import body_angular_velocity, orientation, orientation_angles, rotation_vector
 from .supports import ROTATIONS, TRANSLATIONS, condense_walls, support_dissipation
-from .trigonometry import materialised, sincos
+from .trigonometry import materialised
 
 __all__ = ["spatial_energy", "spatial_dissipation", "spatial_node_energy", "spatial_node_dissipation", "spatial_forces",
            "spatial_deflections", "out_of_plane_mass", "embed_planar", "rotation_vector", "orientation",
            "orientation_angles", "spatial_material_point", "spatial_load_cell_force", "spatial_node_load_cell_force",
            "spatial_kinetic_energy", "kinetic_energy_parts", "body_angular_velocity", "rotary_inertia"]
 
-#: Below this squared sine of half the relative angle, the rotation vector uses its series (smooth at 0).
-_SMALL = 1e-12
-
-# The kinematics are written on components: a quaternion is a tuple ``(w, x, y, z)`` of equal-shaped
-# arrays, a vector a tuple ``(x, y, z)``, and the chain's coordinates are stacked as rows ``(6, size)``
-# (x, y, z, theta, phi_x, phi_y).  Every product is written out on whole rows, so that neither the
-# deflections nor their derivatives slice a component out of a packed array: on XLA:CPU the transpose of
-# each such slice is a padded array of its own, one kernel each (benchmarks/DECISIONS.md#xla-cpu-layout).
+# The kinematics are written on components (`jaxcable.physics.rotations`), and the chain's coordinates are
+# stacked as rows ``(6, size)`` (x, y, z, theta, phi_x, phi_y).
 
 
 def _unstack(stacked):
     """The rows of ``stacked (k, ...)`` as a tuple, by `jnp.split`: its transpose is one concatenation,
     where indexing each row transposes to a padded array per row."""
     return tuple(jnp.squeeze(row, 0) for row in jnp.split(stacked, stacked.shape[0]))
-
-
-def orientation(theta, phi_x, phi_y):
-    """``Q_z(theta) (x) normalise(1, 0, phi_y / 2, 0) (x) normalise(1, phi_x / 2, 0, 0)`` as components
-    ``(w, x, y, z)``: ``Q_z(theta) (x) (1, a, b, -a b) / sqrt((1 + a^2) (1 + b^2))``, ``a, b = phi / 2``."""
-    a, b = 0.5 * phi_x, 0.5 * phi_y
-    ab = a * b
-    inverse_norm = jax.lax.rsqrt(1.0 + a * a + b * b + ab * ab)  # the two factors' norms, multiplied
-    c, s = (part * inverse_norm for part in sincos(0.5 * theta))
-    return c + s * ab, c * a - s * b, c * b + s * a, s - c * ab
-
-
-def orientation_angles(w, x, y, z):
-    """``(theta, phi_x, phi_y)`` [rad] of unit quaternions' components (the inverse of the parametrisation
-    ``Q_z(theta) (x) Q_y(phi_y) (x) Q_x(phi_x)``): the z-y-x angles of the rotation, the last two in the
-    Cayley form ``phi = 2 tan(angle / 2)``; for bendings out of the plane below 90 degrees."""
-    yaw = jnp.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
-    pitch = jnp.arcsin(jnp.clip(2.0 * (w * y - z * x), -1.0, 1.0))
-    roll = jnp.arctan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
-    return yaw, 2.0 * jnp.tan(0.5 * roll), 2.0 * jnp.tan(0.5 * pitch)
-
-
-def _axis(w, x, y, z):
-    """``R(Q) e_x``: the segment's axis in the inertial frame, components ``(x, y, z)``."""
-    return w * w + x * x - y * y - z * z, 2.0 * (x * y + w * z), 2.0 * (x * z - w * y)
-
-
-def _cross(u, v):
-    return u[1] * v[2] - u[2] * v[1], u[2] * v[0] - u[0] * v[2], u[0] * v[1] - u[1] * v[0]
-
-
-def _rotate(quaternion, v):
-    """``R(Q) v`` for a unit quaternion ``Q = (w, u)``: ``v + w t + u x t`` with ``t = 2 u x v``."""
-    w, u = quaternion[0], tuple(quaternion[1:])
-    t = tuple(2.0 * c for c in _cross(u, v))
-    return tuple(vi + w * ti + ci for vi, ti, ci in zip(v, t, _cross(u, t), strict=True))
-
-
-def _conjugate(quaternion):
-    return quaternion[0], -quaternion[1], -quaternion[2], -quaternion[3]
-
-
-def _relative(left, right):
-    """``conj(left) (x) right``: the rotation from the frame ``left`` to ``right``, in ``left``."""
-    aw, ax, ay, az = _conjugate(left)
-    bw, bx, by, bz = right
-    return (aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw)
-
-
-def _log(w, x, y, z):
-    """The rotation vector ``2 atan2(|v|, w) v / |v|`` of a unit quaternion's components, through its
-    series near the identity so that it is smooth (and twice differentiable) there."""
-    s2 = x * x + y * y + z * z
-    small = s2 < _SMALL
-    safe = jnp.where(small, 1.0, s2)
-    inverse_sine = jax.lax.rsqrt(safe)
-    exact = jnp.arctan2(safe * inverse_sine, w) * inverse_sine
-    inverse_w = 1.0 / w
-    t = s2 * inverse_w * inverse_w
-    series = (1.0 - t / 3.0 + t * t / 5.0) * inverse_w
-    factor = 2.0 * jnp.where(small, series, exact)
-    return factor * x, factor * y, factor * z
-
-
-def _matrix(quaternion):
-    """``R(Q) (3, 3)``: the axes of the frame of a unit quaternion ``(4,)`` as columns."""
-    return jnp.stack([jnp.stack(_rotate(tuple(quaternion), tuple(e))) for e in jnp.eye(3)], axis=1)
-
-
-def rotation_vector(a):
-    """The rotation vector ``(..., 3)`` [rad] of unit quaternions ``a (..., 4)`` (see `_log`)."""
-    return jnp.stack(_log(*jnp.moveaxis(a, -1, 0)), axis=-1)
 
 
 def embed_planar(q):
@@ -204,15 +127,15 @@ def _joint_rows(rows, length_m, disc: Discretisation, left_anchor, right_anchor,
     `_neighbours`)."""
     x, y, z, theta, phi_x, phi_y = _unstack(rows)
     quaternion = materialised(*orientation(theta, phi_x, phi_y))  # read by every joint kernel (`materialised`)
-    half = tuple(0.5 * length_m * e for e in _axis(*quaternion))
+    half = tuple(0.5 * length_m * e for e in rot.axis(*quaternion))
     a = tuple(p + h for p, h in zip((x, y, z), half, strict=True))
     b = tuple(p - h for p, h in zip((x, y, z), half, strict=True))
     at_right_wall = jnp.arange(disc.size + 1) == disc.segment_count
     q_left, q_right, frame, separation = _neighbours(quaternion, a, b, left_anchor, right_anchor, at_right_wall,
                                                      stacked)
-    translation = _rotate(_conjugate(frame), separation)
-    relative = materialised(*_relative(q_left, q_right))
-    rotation = _wall_twist(_log(*relative), relative, disc)
+    translation = rot.rotate(rot.conjugate(frame), separation)
+    relative = materialised(*rot.relative(q_left, q_right))
+    rotation = _wall_twist(rot.log(*relative), relative, disc)
     return jnp.stack(translation + rotation), jnp.stack(frame), jnp.stack(q_left)
 
 
@@ -249,12 +172,12 @@ def _row_deflections(rows, stretch_m, cable: Cable, disc: Discretisation, anchor
     translation, nodes, e_t = condense_walls(
         cable, TRANSLATIONS, translation, walls,
         lambda j_wall: translational[j_wall] * jnp.stack([seg.axial_n_m, seg.shear_n_m, seg.shear_n_m]),
-        lambda j_wall: _matrix(frame[:, j_wall]))
+        lambda j_wall: rot.matrix(frame[:, j_wall]))
     rotation, turns, e_r = condense_walls(
         cable, ROTATIONS, rotation, walls,
         lambda j_wall: jnp.stack([translational[j_wall] * cable.torsional_stiffness_n_m2 / seg.length_m,
                                   bending_weight[j_wall] * seg.bending_n_m, bending_weight[j_wall] * seg.bending_n_m]),
-        lambda j_wall: _matrix(q_left[:, j_wall]))
+        lambda j_wall: rot.matrix(q_left[:, j_wall]))
     return translation, rotation, (nodes, turns, e_t + e_r)
 
 
@@ -382,14 +305,6 @@ def out_of_plane_mass(cable: Cable, disc: Discretisation):
     return jnp.where(segment_mask(disc)[:, None], per_segment[None, :], 1.0)
 
 
-def body_angular_velocity(theta, phi, theta_dot, phi_dot) -> jax.Array:
-    """``(size, 3)`` each segment's angular velocity in its body frame [rad/s] (about its axis, then the two
-    transverse axes), ``2 vec(Q^* dQ/dt)`` of the orientation quaternion, at the angles ``theta (size,)``,
-    ``phi (size, 2)`` moving at ``theta_dot``, ``phi_dot`` [rad/s]."""
-    quaternion, rate = jax.jvp(lambda t, p: orientation(t, p[:, 0], p[:, 1]), (theta, phi), (theta_dot, phi_dot))
-    return 2.0 * jnp.stack(_relative(quaternion, rate)[1:], axis=1)
-
-
 def rotary_inertia(cable: Cable, disc: Discretisation) -> jax.Array:
     """``(3,)`` a segment's principal moments of inertia [kg m^2] about its axis and the two transverse
     axes: ``(m d^2 / 8, J_G, J_G)``."""
@@ -423,7 +338,7 @@ def spatial_material_point(state, arclength_m, cable: Cable, disc: Discretisatio
     on segment ``i``, at its offset from the centre along the segment's axis (`model.material_segment`)."""
     position, theta, phi = state
     index, offset = material_segment(arclength_m, cable, disc)
-    axis = _axis(*orientation(theta[index], phi[index, 0], phi[index, 1]))
+    axis = rot.axis(*orientation(theta[index], phi[index, 0], phi[index, 1]))
     return position[index] + offset * jnp.stack(axis)
 
 

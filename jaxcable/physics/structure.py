@@ -1,0 +1,399 @@
+"""A structure: members and the conditions that hold and tie them, with one energy, dissipation and mass.
+
+Coordinates.  One array per member, ``(n, 6)``: per segment the displacement of its centre from the
+reference line (x, y, z inertial, [m]) and its orientation relative to the member's reference frame
+(`jaxcable.physics.members`), the angles ``theta`` (about e3), ``phi_x`` (twist), ``phi_y`` (about e2) of
+`jaxcable.physics.rotations.orientation`, in the columns ``(x, y, theta, z, phi_x, phi_y)`` [m, m, rad, m,
+rad, rad] of the 3-D chain (`jaxcable.physics.chains`).  The reference configuration is all zeros.  With
+``planar=True`` the structure is restricted to the x-y plane: ``(n, 3)`` per member, the columns
+``(x, y, theta)``, the others held at 0 (every member must lie in the plane z = 0).
+
+Physics, written once.  The joints' deflections (`deflections`) are the relative displacement, in the
+frame of the segment on the right (of a joint's member, at a condition), and the relative rotation vector
+``log(Q_left^* Q_right)``, in the left frame, as in the chain (Eqs. 4-7 of the paper, extended to 3-D);
+between two segments of one member, at the member's supports and connections (`jaxcable.physics.conditions`),
+and the point springs' and foundations' displacements.  The potential energy is ``sum k d^2 / 2`` over
+them plus gravity (in -y, ``gravity_m_s2``); the Rayleigh dissipation ``sum c d'^2 / 2`` over their rates
+plus ``alpha m v^2 / 2``; the kinetic energy the exact rigid-body one of the segments and the point masses.
+Forces, reactions, the tangent stiffness, damping and mass matrices are their derivatives by autodiff.
+
+The cable of `jaxcable.physics.spatial` is one member between two supports (its energy is this one to
+round-off, tested); this module adds what a pole and a line need: any orientation, sections per segment,
+free ends, connections, distributed springs.
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from . import rotations as rot
+from .cable import Cable, require_float64
+from .conditions import Connection, Foundation, PointMass, PointSpring, Support
+from .members import DAMPING_MODULI, STIFFNESS_MODULI, Member, cable_section
+from .model import EndCondition
+from .supports import SUPPORT_FIELDS
+
+__all__ = ["Structure", "deflections", "potential_energy", "dissipation", "kinetic_energy", "link_forces",
+           "support_reactions", "material_point", "energy_shares", "stiffness_weights", "cable_structure", "SHARES"]
+
+#: The parts of a mode's kinetic energy that `energy_shares` names: translation along the members, across
+#: them (with the rotations about the transverse axes: bending), and the twist about their axes.
+SHARES = ("axial", "bending", "twist")
+_PINNED_MASK = np.array([1.0, 1.0, 1.0, 1.0, 0.0, 0.0])
+
+
+def _f64(x) -> jax.Array:
+    require_float64()
+    return jnp.asarray(x, dtype=jnp.float64)
+
+
+class Structure(eqx.Module):
+    """Members (`jaxcable.physics.members.Member`) and their conditions
+    (`jaxcable.physics.conditions`), under gravity ``gravity_m_s2`` [m/s^2] in -y; ``planar`` (static)
+    restricts every member to the x-y plane.  Validated at construction: indices name members, a member's
+    end is held by at most one support or connection, foundations have one value per segment."""
+
+    members: tuple[Member, ...]
+    supports: tuple[Support, ...] = ()
+    connections: tuple[Connection, ...] = ()
+    point_springs: tuple[PointSpring, ...] = ()
+    point_masses: tuple[PointMass, ...] = ()
+    foundations: tuple[Foundation, ...] = ()
+    gravity_m_s2: jax.Array = eqx.field(converter=_f64, default=9.81)
+    planar: bool = eqx.field(static=True, default=False)
+
+    def __check_init__(self):
+        if not self.members:
+            raise ValueError("members=() is invalid: a structure needs at least one member")
+        count = len(self.members)
+        ends: set[tuple[int, str]] = set()
+        for kind, conditions in (("supports", self.supports), ("connections", self.connections),
+                                 ("point_springs", self.point_springs), ("point_masses", self.point_masses),
+                                 ("foundations", self.foundations)):
+            for c in conditions:
+                for name in ("member", "host"):
+                    index = getattr(c, name, None)
+                    if index is not None and index >= count:
+                        raise ValueError(f"{kind}: {name}={index!r} is invalid: the structure has {count} "
+                                         f"members (0 .. {count - 1})")
+                if kind in ("supports", "connections"):
+                    if (c.member, c.end) in ends:
+                        raise ValueError(f"{kind}: member {c.member}'s {c.end} is held twice: a member's end "
+                                         "takes one support or connection")
+                    ends.add((c.member, c.end))
+        for f in self.foundations:
+            n = self.members[f.member].segment_count
+            for name in ("lateral_n_m2", "axial_n_m2", "lateral_damping_n_s_m2", "axial_damping_n_s_m2"):
+                shape = getattr(f, name).shape
+                if shape not in ((), (n,)):
+                    raise ValueError(f"foundations: {name} has shape {shape}: member {f.member} has {n} segments")
+        gravity = self.gravity_m_s2
+        if not isinstance(gravity, jax.core.Tracer) and not (np.isfinite(gravity) and gravity >= 0):
+            raise ValueError(f"gravity_m_s2={float(gravity)!r} is invalid: it must be a finite number >= 0")
+        if self.planar:
+            for i, m in enumerate(self.members):
+                ends_z = [v for v in (m.start_m[2], m.end_m[2]) if not isinstance(v, jax.core.Tracer)]
+                if any(float(v) != 0.0 for v in ends_z):
+                    raise ValueError(f"planar=True is invalid: member {i} leaves the plane z = 0")
+
+    @property
+    def width(self) -> int:
+        """Coordinates per segment: 3 (planar) or 6."""
+        return 3 if self.planar else 6
+
+    def zeros(self) -> tuple[jax.Array, ...]:
+        """The reference configuration's coordinates: one ``(n, width)`` array of zeros per member."""
+        return tuple(jnp.zeros((m.segment_count, self.width)) for m in self.members)
+
+    def embed(self, q) -> tuple[jax.Array, ...]:
+        """The full ``(n, 6)`` coordinates of ``q`` (planar ones with the out-of-plane columns 0)."""
+        if not self.planar:
+            return tuple(q)
+        return tuple(jnp.concatenate([c, jnp.zeros_like(c)], axis=1) for c in q)
+
+
+def cable_structure(cable: Cable, segment_count: int, stretch_m=0.0, end_condition: EndCondition = "pinned",
+                    planar: bool = False) -> Structure:
+    """Today's cable as a structure: one member of ``segment_count`` segments from (0, 0, 0) to (span, 0, 0)
+    with the cable's section and air damping, between two supports with ``end_condition``, the right one
+    moved by ``stretch_m`` [m] along the span (the pre-tensioning), under the cable's gravity.  Its energy,
+    dissipation and mass are those of `jaxcable.physics.spatial` (and, ``planar``, of
+    `jaxcable.physics.model`) to round-off.  Elastic supports and support masses are not conditions of a
+    structure yet: a cable with one set is refused."""
+    for name in SUPPORT_FIELDS:
+        if getattr(cable, name) is not None:
+            raise ValueError(f"{name} is set: a structure's supports are rigid (elastic ones are PointSprings on "
+                             "a free end)")
+    member = Member(start_m=jnp.zeros(3), end_m=jnp.stack([cable.span_m, 0.0, 0.0]),
+                    section=cable_section(cable, segment_count), mass_damping_1_s=cable.mass_damping_1_s)
+    supports = (Support(0, "start", end_condition),
+                Support(0, "end", end_condition, displacement_m=jnp.stack([jnp.asarray(stretch_m), 0.0, 0.0])))
+    return Structure(members=(member,), supports=supports, gravity_m_s2=cable.gravity_m_s2, planar=planar)
+
+
+# -- kinematics -----------------------------------------------------------------------------------------
+
+
+class _Pose(eqx.Module):
+    """A member's segments: centres, orientations (components, each ``(n,)``), front and back ends."""
+
+    position: tuple
+    quaternion: tuple
+    front: tuple
+    back: tuple
+    reference: tuple  # the reference frame's quaternion (4 scalars)
+
+
+def _pose(member: Member, q) -> _Pose:
+    x, y, theta, z, phi_x, phi_y = (q[:, k] for k in range(6))
+    ref = member.centres()
+    position = (ref[:, 0] + x, ref[:, 1] + y, ref[:, 2] + z)
+    reference = tuple(rot.frame_quaternion(member.frame()))
+    quaternion = rot.multiply(reference, rot.orientation(theta, phi_x, phi_y))
+    half = tuple(0.5 * member.segment_length_m * e for e in rot.axis(*quaternion))
+    front = tuple(p + h for p, h in zip(position, half, strict=True))
+    back = tuple(p - h for p, h in zip(position, half, strict=True))
+    return _Pose(position, quaternion, front, back, reference)
+
+
+def _at(components, index):
+    return tuple(c[index] for c in components)
+
+
+def _member_end(pose: _Pose, end: str):
+    """``(point, quaternion, on_right)`` of a member's end: its first segment's back end (the member is then
+    the joint's right side) or its last segment's front end (the left side)."""
+    if end == "start":
+        return _at(pose.back, 0), _at(pose.quaternion, 0), True
+    return _at(pose.front, -1), _at(pose.quaternion, -1), False
+
+
+def _segment_at(member: Member, arclength_m):
+    """``(index, offset [m])`` of the material point ``arclength_m`` from the member's start: the segment
+    that holds it and the point's offset from its centre along its axis (clipped to the member)."""
+    n, length = member.segment_count, member.segment_length_m
+    index = jnp.clip(jnp.floor(arclength_m / length).astype(jnp.int32), 0, n - 1)
+    return index, arclength_m - (index + 0.5) * length
+
+
+def _point(pose: _Pose, member: Member, arclength_m):
+    index, offset = _segment_at(member, arclength_m)
+    quaternion = _at(pose.quaternion, index)
+    axis = rot.axis(*quaternion)
+    return tuple(p[index] + offset * a for p, a in zip(pose.position, axis, strict=True)), quaternion
+
+
+def _joint(left, right, frame, cardan_right: bool | None = None):
+    """The deflection ``(6,)`` of a joint from ``left = (point, quaternion)`` to ``right``: the separation in
+    the frame ``frame``, then ``log(Q_left^* Q_right)``; ``cardan_right`` (True / False: the joint's
+    member on the right / left) replaces the twist by the Cardan one (`jaxcable.physics.spatial`)."""
+    translation = rot.rotate(rot.conjugate(frame), tuple(r - s for r, s in zip(right[0], left[0], strict=True)))
+    relative = rot.relative(left[1], right[1])
+    rotation = rot.log(*relative)
+    if cardan_right is not None:
+        w, x, y, z = relative
+        across = 1.0 - 2.0 * (x * x + y * y)
+        twist = (jnp.arctan2(2.0 * (w * x + y * z), across) if cardan_right
+                 else -jnp.arctan2(2.0 * (y * z - w * x), across))
+        rotation = (twist, *rotation[1:])
+    return jnp.stack(translation + rotation)
+
+
+def _series(a, b):
+    """Springs (or dampers) ``a`` and ``b`` in series, ``1 / (1 / a + 1 / b)``: 0 if either is 0, ``a`` if
+    ``b`` is infinite; smooth in both where both are positive."""
+    ok = (a > 0) & (b > 0)
+    return jnp.where(ok, 1.0 / (1.0 / jnp.where(ok, a, 1.0) + 1.0 / jnp.where(ok, b, 1.0)), 0.0)
+
+
+def _end_moduli(member: Member, end: str, names) -> jax.Array:
+    """``(6,)``: the springs (or dampers) of the half segment at a member's end, ``2 a / l``."""
+    return 2.0 * member.section.moduli(names)[0 if end == "start" else -1] / member.segment_length_m
+
+
+def _link_deflections(structure: Structure, poses) -> list[jax.Array]:
+    """Every support's and connection's deflection ``(6,)`` (`_joint`; the member's end segment's frame)."""
+    out = []
+    for s in structure.supports:
+        member, pose = structure.members[s.member], poses[s.member]
+        point, quaternion, on_right = _member_end(pose, s.end)
+        anchor = (member.start_m if s.end == "start" else member.end_m) + s.displacement_m
+        ground = (tuple(anchor), pose.reference)
+        left, right = (ground, (point, quaternion)) if on_right else ((point, quaternion), ground)
+        out.append(_joint(left, right, quaternion, on_right if s.condition == "pinned_cardan" else None))
+    for c in structure.connections:
+        point, quaternion, on_right = _member_end(poses[c.member], c.end)
+        if c.host_end is None:
+            other = _point(poses[c.host], structure.members[c.host], c.host_arclength_m)
+        else:
+            other = _member_end(poses[c.host], c.host_end)[:2]
+        left, right = (other, (point, quaternion)) if on_right else ((point, quaternion), other)
+        out.append(_joint(left, right, quaternion))
+    return out
+
+
+def _link_weights(structure: Structure, names) -> list[jax.Array]:
+    """Every support's and connection's six springs (``names`` = `STIFFNESS_MODULI`) or dampers
+    (`DAMPING_MODULI`): the member's half end segment, at a host's end in series with the host's, in
+    series with a connection's own springs; the bendings 0 where the end is pinned."""
+    out = []
+    for s in structure.supports:
+        mask = 1.0 if s.condition == "clamped" else _PINNED_MASK
+        out.append(mask * _end_moduli(structure.members[s.member], s.end, names))
+    for c in structure.connections:
+        k = _end_moduli(structure.members[c.member], c.end, names)
+        if c.host_end is not None:
+            k = _series(k, _end_moduli(structure.members[c.host], c.host_end, names))
+        if names is STIFFNESS_MODULI:
+            k = _series(k, c.stiffness)
+        out.append((1.0 if c.condition == "clamped" else _PINNED_MASK) * k)
+    return out
+
+
+def deflections(structure: Structure, q):
+    """Every spring's deflection, as a PyTree ``(internal, links, points, foundations)``: per member its
+    internal joints ``(n - 1, 6)`` (axial, shear, shear [m]; twist, bending, bending [rad]); per support and
+    connection ``(6,)``; per point spring the displacement (x, y, z [m]) and rotation (about e1, e2, e3
+    [rad]) of its material point ``(6,)``; per foundation the segment centres' displacement in the member's
+    frame ``(n, 3)`` [m]."""
+    q = structure.embed(q)
+    poses = [_pose(m, c) for m, c in zip(structure.members, q, strict=True)]
+    internal = []
+    for pose in poses:
+        left = (tuple(c[:-1] for c in pose.front), tuple(c[:-1] for c in pose.quaternion))
+        right = (tuple(c[1:] for c in pose.back), tuple(c[1:] for c in pose.quaternion))
+        internal.append(_joint(left, right, right[1]).T)
+    links = _link_deflections(structure, poses)
+    points = []
+    for p in structure.point_springs:
+        member, pose = structure.members[p.member], poses[p.member]
+        index, _ = _segment_at(member, p.arclength_m)
+        position, _ = _point(pose, member, p.arclength_m)
+        reference = member.start_m + p.arclength_m * member.frame()[:, 0]
+        turn = rot.log(*rot.relative(pose.reference, _at(pose.quaternion, index)))
+        points.append(jnp.concatenate([jnp.stack(position) - reference, jnp.stack(turn)]))
+    foundations = []
+    for f in structure.foundations:
+        member, pose = structure.members[f.member], poses[f.member]
+        foundations.append((jnp.stack(pose.position, axis=1) - member.centres()) @ member.frame())
+    return internal, links, points, foundations
+
+
+def _weights(structure: Structure, kind: str):
+    """The stiffness (``kind="stiffness"``) or damping weights of every spring, shaped as `deflections`."""
+    names = STIFFNESS_MODULI if kind == "stiffness" else DAMPING_MODULI
+    internal = []
+    for m in structure.members:
+        moduli = m.section.moduli(names)
+        internal.append(2.0 * _series(moduli[:-1], moduli[1:]) / m.segment_length_m)
+    links = _link_weights(structure, names)
+    points = [p.stiffness if kind == "stiffness" else p.damping for p in structure.point_springs]
+    foundations = []
+    for f in structure.foundations:
+        n, length = structure.members[f.member].segment_count, structure.members[f.member].segment_length_m
+        axial, lateral = ((f.axial_n_m2, f.lateral_n_m2) if kind == "stiffness"
+                          else (f.axial_damping_n_s_m2, f.lateral_damping_n_s_m2))
+        per = [jnp.broadcast_to(v, (n,)) * length for v in (axial, lateral, lateral)]
+        foundations.append(jnp.stack(per, axis=1))
+    return internal, links, points, foundations
+
+
+def stiffness_weights(structure: Structure):
+    """Every spring's stiffness [N/m, N m/rad; N/m per segment for foundations], shaped as `deflections`:
+    the potential energy is ``sum k d^2 / 2`` over them plus gravity."""
+    return _weights(structure, "stiffness")
+
+
+def _quadratic(weights, values):
+    """``sum w v^2 / 2`` over two PyTrees of the same structure."""
+    terms = jax.tree_util.tree_map(lambda w, v: 0.5 * jnp.sum(w * v**2), weights, values)
+    return sum(jax.tree_util.tree_leaves(terms), jnp.zeros(()))
+
+
+def _masses(structure: Structure):
+    return [m.masses() for m in structure.members]
+
+
+def potential_energy(structure: Structure, q) -> jax.Array:
+    """The potential energy [J] at the coordinates ``q``: every spring's ``k d^2 / 2`` and gravity (-y)."""
+    full = structure.embed(q)
+    gravity = sum(structure.gravity_m_s2 * jnp.sum(mass * (m.centres()[:, 1] + c[:, 1]))
+                  for m, c, (mass, _) in zip(structure.members, full, _masses(structure), strict=True))
+    return _quadratic(stiffness_weights(structure), deflections(structure, q)) + gravity
+
+
+def dissipation(structure: Structure, q, v) -> jax.Array:
+    """The Rayleigh dissipation [W] at ``q`` moving at ``v`` (same structure): every damper's ``c d'^2 /
+    2`` on its spring's deflection rate, and ``alpha m |v|^2 / 2`` on each segment's centre."""
+    _, rates = jax.jvp(lambda c: deflections(structure, c), (tuple(q),), (tuple(v),))
+    air = sum(0.5 * m.mass_damping_1_s * jnp.sum(mass[:, None] * c[:, jnp.array([0, 1, 3])] ** 2)
+              for m, c, (mass, _) in zip(structure.members, structure.embed(v), _masses(structure), strict=True))
+    return _quadratic(_weights(structure, "damping"), rates) + air
+
+
+def _body_rates(q, v):
+    """``(n, 3)`` body angular velocities of a member's segments at coordinates ``q`` and rates ``v``."""
+    return rot.body_angular_velocity(q[:, 2], q[:, 4:6], v[:, 2], v[:, 4:6])
+
+
+def kinetic_energy(structure: Structure, q, v) -> jax.Array:
+    """The exact rigid-body kinetic energy [J] of the segments and the point masses at ``q`` moving at
+    ``v``; its Hessian in ``v`` is the mass matrix."""
+    q, v = structure.embed(q), structure.embed(v)
+    total = jnp.zeros(())
+    for c, r, (mass, inertia) in zip(q, v, _masses(structure), strict=True):
+        total += 0.5 * jnp.sum(mass[:, None] * r[:, jnp.array([0, 1, 3])] ** 2)
+        total += 0.5 * jnp.sum(inertia * _body_rates(c, r) ** 2)
+    for p in structure.point_masses:
+        member = structure.members[p.member]
+        index, _ = _segment_at(member, p.arclength_m)
+        _, velocity = jax.jvp(lambda c, m=member, s=p.arclength_m: jnp.stack(_point(_pose(m, c), m, s)[0]),
+                              (q[p.member],), (v[p.member],))
+        omega = _body_rates(q[p.member], v[p.member])[index]
+        total += 0.5 * p.mass_kg * jnp.sum(velocity**2) + 0.5 * jnp.sum(p.inertia_kg_m2 * omega**2)
+    return total
+
+
+def link_forces(structure: Structure, q) -> jax.Array:
+    """``(supports + connections, 6)``: the force [N] and moment [N m] in each support's and connection's
+    joint springs, in the joint frame (axial, shear, shear; twist, bending, bending): ``k d``.  A support at
+    a member's start reads, in its first column, what an in-line load cell there reads."""
+    _, links, _, _ = deflections(structure, q)
+    _, weights, _, _ = _weights(structure, "stiffness")
+    if not links:
+        return jnp.zeros((0, 6))
+    return jnp.stack([w * d for w, d in zip(weights, links, strict=True)])
+
+
+def support_reactions(structure: Structure, q) -> jax.Array:
+    """``(supports, 3)`` [N]: the force each support exerts on the structure, the derivative of the energy
+    by its anchor's displacement (at an equilibrium they balance the weight and the point springs)."""
+    if not structure.supports:
+        return jnp.zeros((0, 3))
+    grads = jax.grad(lambda s: potential_energy(s, q))(structure)
+    return jnp.stack([s.displacement_m for s in grads.supports])
+
+
+def material_point(structure: Structure, q, member: int, arclength_m) -> jax.Array:
+    """``(3,)`` [m]: where the material point ``arclength_m`` from member ``member``'s start is at ``q``."""
+    m = structure.members[member]
+    return jnp.stack(_point(_pose(m, structure.embed(q)[member]), m, arclength_m)[0])
+
+
+def energy_shares(structure: Structure, q, v) -> jax.Array:
+    """``(members, 3)``: the kinetic energy of the rates ``v`` at ``q`` (a mode shape) per member and part
+    (`SHARES`: along the member, across it and its bending rotations, its twist), over the total."""
+    q, v = structure.embed(q), structure.embed(v)
+    rows = []
+    for m, c, r, (mass, inertia) in zip(structure.members, q, v, _masses(structure), strict=True):
+        velocity = r[:, jnp.array([0, 1, 3])] @ m.frame()  # along e1, e2, e3
+        omega = _body_rates(c, r)
+        axial = 0.5 * jnp.sum(mass * velocity[:, 0] ** 2)
+        twist = 0.5 * jnp.sum(inertia[:, 0] * omega[:, 0] ** 2)
+        bending = 0.5 * (jnp.sum(mass[:, None] * velocity[:, 1:] ** 2) + jnp.sum(inertia[:, 1:] * omega[:, 1:] ** 2))
+        rows.append(jnp.stack([axial, bending, twist]))
+    parts = jnp.stack(rows)
+    return parts / jnp.sum(parts)

@@ -1,0 +1,136 @@
+"""A structure's equilibrium and modes: the root of its energy gradient, and the eigenproblem of the
+tangent stiffness and the mass matrix there, both by autodiff of `jaxcable.physics.structure`.
+
+The matrices are dense here (``6 n`` coordinates over all members; a few hundred segments solve in about a
+second on a laptop core): the block-tridiagonal fast path of the cable (`jaxcable.solvers.modal`) applies
+to each member and is the next step, connections then making a small bordered system.  Every dense LAPACK
+call goes through `jaxcable.solvers.sequential`, so a batch under `jax.vmap` loops instead of hanging
+(benchmarks/DECISIONS.md#lapack-hang).
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import lineax as lx
+import optimistix as optx
+from jax.flatten_util import ravel_pytree
+
+from ..physics import structure as st
+from ..physics.structure import Structure
+from . import sequential
+
+__all__ = ["StructureEquilibrium", "StructureModes", "structure_equilibrium", "structure_modes"]
+
+_NEWTON = optx.Newton(rtol=1e-10, atol=1e-10, linear_solver=lx.AutoLinearSolver(well_posed=None))
+_MAX_STEPS = 64
+
+
+class StructureEquilibrium(eqx.Module):
+    """The static equilibrium: ``coordinates`` (one array per member, `Structure.zeros`' shapes), whether
+    the Newton iteration converged to finite values (``ok``, a bool array) in ``steps``, the supports'
+    reactions ``(supports, 3)`` [N] and the supports' and connections' joint forces ``(links, 6)`` [N, N m]
+    (`jaxcable.physics.structure.link_forces`)."""
+
+    coordinates: tuple[jax.Array, ...]
+    ok: jax.Array
+    steps: jax.Array
+    reactions_n: jax.Array
+    link_forces: jax.Array
+
+
+class StructureModes(eqx.Module):
+    """The undamped modes of a structure about a configuration, ascending.
+
+    Attributes (``k`` modes, every coordinate's):
+        frequency_hz: ``(k,)`` sqrt(omega^2) / 2 pi [Hz] (0 for a non-positive eigenvalue).
+        eigenvalue: ``(k,)`` omega^2 of ``K phi = omega^2 M phi`` [rad^2/s^2].
+        damping_ratio: ``(k,)`` ``phi^T C phi / (2 omega)`` of the mass-normalised shapes: the modal
+            damping of light, nearly proportional damping [-].
+        shapes: one ``(k, n, width)`` array per member: the mass-normalised shapes.
+        shares: ``(k, members, 3)`` each mode's kinetic energy by member and part (axial, bending, twist:
+            `jaxcable.physics.structure.SHARES`), summing to 1 over the members.
+    """
+
+    frequency_hz: jax.Array
+    eigenvalue: jax.Array
+    damping_ratio: jax.Array
+    shapes: tuple[jax.Array, ...]
+    shares: jax.Array
+
+
+def _all_finite(tree) -> jax.Array:
+    return jnp.all(jnp.stack([jnp.all(jnp.isfinite(x)) for x in jax.tree_util.tree_leaves(tree)]))
+
+
+def _residual(q, structure: Structure):
+    """The energy gradient over the stiffest axial joint's stiffness ``max EA / l`` [m]: a displacement,
+    so that Newton's absolute tolerance reads in metres whatever the structure's stiffness (the gradient's
+    own round-off grows with it: 1e-8 N for the paper's cable, 1e-5 N for a wooden pole)."""
+    scale = jnp.max(jnp.stack([jnp.max(m.section.axial_stiffness_n) / m.segment_length_m
+                               for m in structure.members]))
+    return jax.tree_util.tree_map(lambda g: g / scale, jax.grad(st.potential_energy, argnums=1)(structure, q))
+
+
+@eqx.filter_jit
+def structure_equilibrium(structure: Structure, start=None) -> StructureEquilibrium:
+    """The configuration where the potential energy is stationary, by optimistix Newton from ``start``
+    (default the reference configuration, all zeros) with the implicit adjoint (gradients through it are
+    those of the equilibrium)."""
+    y0 = structure.zeros() if start is None else tuple(start)
+    sol = optx.root_find(_residual, _NEWTON, y0, args=structure, max_steps=_MAX_STEPS, throw=False)
+    q = sol.value
+    return StructureEquilibrium(coordinates=q, ok=(sol.result == optx.RESULTS.successful) & _all_finite(q),
+                                steps=sol.stats["num_steps"], reactions_n=st.support_reactions(structure, q),
+                                link_forces=st.link_forces(structure, q))
+
+
+def _rayleigh_quotient(structure: Structure, q, shape) -> jax.Array:
+    """``phi^T K phi / phi^T M phi`` of a shape, evaluated without forming K: ``K = J^T W J + sum f d''``
+    (J the deflections' Jacobian, W their springs, f = W d the spring forces, d'' their second
+    derivative), so ``phi^T K phi = sum w (J phi)^2 + sum f (phi^T d'' phi)``, a sum of positive squares and
+    the small geometric term.  The dense eigensolver's eigenvalues carry an absolute error of about
+    ``eps * omega_max^2``, 1e-8 of the lowest for a wooden pole (its axial and shear modes sit 1e9 above its
+    bending ones); the quotient of its shapes, evaluated so, is accurate to about ``eps`` relative (the
+    shapes' own error enters squared): benchmarks/DECISIONS.md#dense-modes."""
+    def along(t):
+        return st.deflections(structure, jax.tree_util.tree_map(lambda a, b: a + t * b, q, shape))
+
+    def first(t):
+        return jax.jvp(along, (t,), (jnp.ones(()),))
+
+    (value, slope), (_, curvature) = jax.jvp(first, (jnp.zeros(()),), (jnp.ones(()),))
+    weights = st.stiffness_weights(structure)
+    terms = jax.tree_util.tree_map(lambda w, d, s, c: jnp.sum(w * (s * s + d * c)), weights, value, slope, curvature)
+    stiffness = sum(jax.tree_util.tree_leaves(terms), jnp.zeros(()))
+    mass = 2.0 * st.kinetic_energy(structure, q, shape)
+    return stiffness / mass
+
+
+@eqx.filter_jit
+def structure_modes(structure: Structure, coordinates) -> StructureModes:
+    """Every mode of ``structure`` linearised about ``coordinates`` (an equilibrium: at another
+    configuration the tangent stiffness is not symmetric positive in the same sense): ``K`` the Hessian of
+    the potential energy, ``M`` of the kinetic energy in the rates, dense; the modal damping ``phi^T C phi``
+    is twice the dissipation at the rates ``phi`` (it is quadratic in them), so C is never formed."""
+    q = tuple(coordinates)
+    flat, unravel = ravel_pytree(q)
+    zero = jnp.zeros_like(flat)
+    stiffness = jax.hessian(lambda x: st.potential_energy(structure, unravel(x)))(flat)
+    mass = jax.hessian(lambda v: st.kinetic_energy(structure, q, unravel(v)))(zero)
+    lower = sequential.cholesky(mass)
+    half = sequential.solve_triangular(lower, 0.5 * (stiffness + stiffness.T), lower=True)
+    reduced = sequential.solve_triangular(lower, half.T, lower=True)
+    _, vectors = sequential.eigh(0.5 * (reduced + reduced.T))
+    shapes = sequential.solve_triangular(lower.T, vectors, lower=False).T  # (k, dof), mass-normalised
+    eigenvalue = jax.vmap(lambda v: _rayleigh_quotient(structure, q, unravel(v)))(shapes)
+    order = jnp.argsort(eigenvalue)
+    eigenvalue, shapes = eigenvalue[order], shapes[order]
+    omega = jnp.sqrt(jnp.maximum(eigenvalue, 0.0))
+    per_member = jax.vmap(unravel)(shapes)
+    modal_damping = jax.vmap(lambda v: 2.0 * st.dissipation(structure, q, v))(per_member)  # phi^T C phi
+    ratio = jnp.where(omega > 0, modal_damping / (2.0 * jnp.where(omega > 0, omega, 1.0)), jnp.inf)
+    shares = jax.vmap(lambda v: st.energy_shares(structure, q, v))(per_member)
+    return StructureModes(frequency_hz=omega / (2.0 * jnp.pi), eigenvalue=eigenvalue, damping_ratio=ratio,
+                          shapes=per_member, shares=shares)
