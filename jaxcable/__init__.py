@@ -125,6 +125,15 @@ from .physics.cable import (
     require_float64 as require_float64,
     segment_constants as segment_constants,
 )
+from .physics.conditions import (
+    Connection as Connection,
+    Foundation as Foundation,
+    PointMass as PointMass,
+    PointSpring as PointSpring,
+    Support as Support,
+    Tensioning as Tensioning,
+)
+from .physics.members import Member as Member, Section as Section, round_section as round_section
 from .physics.model import (
     INERT_EIGENVALUE as INERT_EIGENVALUE,
     Discretisation as Discretisation,
@@ -156,6 +165,7 @@ from .physics.stringing import (
     FixedSpan as FixedSpan,
     strung_cable as strung_cable,
 )
+from .physics.structure import Structure as Structure, cable_structure as cable_structure
 from .physics.supports import SUPPORT_FIELDS as SUPPORT_FIELDS
 from .physics.wind import (
     blowout_angle_rad as blowout_angle_rad,
@@ -241,4 +251,10 @@ from .solvers.statics import (
     midspan_sag as midspan_sag,
     minimum_tension_n as minimum_tension_n,
     weighted_equilibrium as weighted_equilibrium,
+)
+from .solvers.structures import (
+    StructureEquilibrium as StructureEquilibrium,
+    StructureModes as StructureModes,
+    structure_equilibrium as structure_equilibrium,
+    structure_modes as structure_modes,
 )

@@ -86,19 +86,22 @@ def test_the_cable_is_one_member_between_two_supports(end_condition):
 
 
 def test_the_cable_structure_balances_where_the_chain_does_and_its_modes_are_the_chains():
-    """At today's stretch for 91.4 N, `structure_equilibrium` from the catenary of 91 N (where the chain's
-    solver starts) finds the planar solver's equilibrium (to 1e-10 m), its left support's joint reads 91.4 N
-    (the load cell, 1e-9), the reactions balance the weight (1e-9); its modes contain the planar chain's
+    """Tensioned to 91.4 N as a condition (`Tensioning`: the right support moved until the left one's joint
+    reads it), `structure_equilibrium` from the catenary of 91 N (where the chain's solver starts) finds
+    the planar solver's stretch (to 1e-12 m) and equilibrium (to 1e-10 m), its load cell reads 91.4 N
+    (1e-9), the reactions balance the weight (1e-9); its modes contain the planar chain's
     in-plane and the 3-D chain's out-of-plane and torsional ones (`solve_spatial_modes`, the
     block-tridiagonal solvers) to 1e-9; the planar restriction's modes are the in-plane family alone
     (1e-9)."""
     cable, n, tension = jc.Cable(), 16, 91.4
     res = jc.solve_spatial_modes(cable, tension, n, count=4, torsion_count=2)
-    structure = st.cable_structure(cable, n, res.equilibrium.stretch_m)
-    centres = structure.members[0].centres()
+    tensioned = st.cable_structure(cable, n, tension_n=tension)
+    centres = tensioned.members[0].centres()
     guess, _ = catenary_guess(cable, 91.0, discretise(n))
-    eq = structure_equilibrium(structure, (_state_of(embed_planar(guess), centres),))
+    eq = structure_equilibrium(tensioned, (_state_of(embed_planar(guess), centres),))
     assert bool(eq.ok)
+    np.testing.assert_allclose(eq.tensioning_m, res.equilibrium.stretch_m, rtol=0, atol=1e-12)
+    structure = eq.structure
     chain = _state_of(embed_planar(res.equilibrium.coordinates), centres)
     np.testing.assert_allclose(eq.coordinates[0], chain, rtol=0, atol=1e-10)
     np.testing.assert_allclose(eq.link_forces[0, 0], tension, rtol=1e-9)
@@ -299,7 +302,7 @@ def test_a_horizontal_cantilever_under_its_weight():
     (lambda: Connection(0, "start", 0), "host=0 is invalid"),
     (lambda: PointMass(0, 1.0, -2.0), "mass_kg=-2.0 is invalid"),
     (lambda: Member(start_m=[0, 0, 0], end_m=[0, 0, 0], section=round_section(0.05, 4, E, G, RHO)),
-     "end_m=[0.0, 0.0, 0.0] is invalid"),
+     r"end_m=\[0.0, 0.0, 0.0\] is invalid"),
     (lambda: round_section(0.05, 4, E, G, RHO, bore_m=0.06), "bore_m=0.06 is invalid"),
     (lambda: round_section(0.05, 4, -E, G, RHO), "axial_stiffness_n="),
     (lambda: st.Structure(members=(Member(start_m=[0, 0, 0], end_m=[1, 0, 0],
@@ -309,10 +312,15 @@ def test_a_horizontal_cantilever_under_its_weight():
                                           section=round_section(0.05, 4, E, G, RHO)),), planar=True),
      "planar=True is invalid"),
     (lambda: st.cable_structure(jc.Cable(left_support_y_stiffness_n_m=1e4), 8), "left_support_y_stiffness_n_m is set"),
+    (lambda: jc.Tensioning(moved=1, cell=0, tension_n=-5.0), "tension_n=-5.0 is invalid"),
+    (lambda: jc.Tensioning(moved=1, cell=0, tension_n=5.0, direction=[1.0, 1.0, 0.0]), "direction=.* is invalid"),
+    (lambda: eqx.tree_at(lambda s: s.tensioning, st.cable_structure(jc.Cable(), 8, tension_n=50.0),
+                         jc.Tensioning(moved=2, cell=0, tension_n=50.0)).__check_init__(), "moved=2 is invalid"),
 ])
 def test_bad_configurations_are_one_line_errors(build, message):
-    """Each bad configuration is a one-line ValueError naming the parameter, raised at construction."""
-    with pytest.raises(ValueError, match=message.replace("[", r"\[").replace("]", r"\]")) as info:
+    """Each bad configuration is a one-line ValueError naming the parameter (``message``, a pattern), raised
+    at construction."""
+    with pytest.raises(ValueError, match=message) as info:
         build()
     assert "\n" not in str(info.value)
 

@@ -16,6 +16,9 @@ validated at construction; their energy, dissipation and mass are written once i
   inertial frame [N/m], rotations about the member's reference axes [N m/rad] (a pole's butt on the soil,
   an elastic support).
 - `PointMass`: a mass and rotary inertia carried at a material point (a crossarm, an insulator, a fitting).
+- `Tensioning`: the paper's pre-tensioning as a condition: a support's anchor moved along a direction by
+  the distance that makes another support's joint (an in-line load cell) read a target tension; the
+  equilibrium solver finds that distance with the coordinates.
 - `Foundation`: springs and dampers per length along a member, on each segment centre's displacement from
   the reference line, across it and along it [N/m^2] (soil along a pole's embedded length: constant with
   depth for clay, ``n_h z`` for sand -- data per segment).
@@ -33,7 +36,8 @@ import numpy as np
 from .cable import require_float64
 from .model import EndCondition, check_end_condition
 
-__all__ = ["Support", "Connection", "PointSpring", "PointMass", "Foundation", "MemberEnd", "MEMBER_ENDS"]
+__all__ = ["Support", "Connection", "PointSpring", "PointMass", "Foundation", "Tensioning", "MemberEnd",
+           "MEMBER_ENDS"]
 
 MemberEnd = Literal["start", "end"]
 MEMBER_ENDS = ("start", "end")
@@ -169,3 +173,28 @@ class Foundation(eqx.Module):
             if value.ndim > 1:
                 raise ValueError(f"{name} has shape {value.shape}: it must be a scalar or one value per segment")
             _check(name, value, None)
+
+
+class Tensioning(eqx.Module):
+    """Support ``moved``'s anchor travels along ``direction (3,)`` (a unit vector; default +x, the span) by
+    the distance that makes the axial force in support ``cell``'s joint, an in-line load cell, read
+    ``tension_n`` [N] (indices into the structure's supports)."""
+
+    moved: int = eqx.field(static=True)
+    cell: int = eqx.field(static=True)
+    tension_n: jax.Array = eqx.field(converter=_f64)
+    direction: jax.Array = eqx.field(converter=_f64, default=(1.0, 0.0, 0.0))
+
+    def __check_init__(self):
+        for name in ("moved", "cell"):
+            value = getattr(self, name)
+            if not isinstance(value, int | np.integer) or isinstance(value, bool) or value < 0:
+                raise ValueError(f"{name}={value!r} is invalid: it must be a support's index, an integer >= 0")
+        _check("tension_n", self.tension_n, (), positive=True)
+        if self.direction.shape != (3,):
+            raise ValueError(f"direction has shape {self.direction.shape}: it must have shape (3,)")
+        if not isinstance(self.direction, jax.core.Tracer):
+            size = float(np.linalg.norm(np.asarray(self.direction)))
+            if not np.isfinite(size) or abs(size - 1.0) > 1e-9:
+                raise ValueError(f"direction={np.asarray(self.direction).tolist()!r} is invalid: it must be a "
+                                 "unit vector")

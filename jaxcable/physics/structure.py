@@ -31,13 +31,14 @@ import numpy as np
 
 from . import rotations as rot
 from .cable import Cable, require_float64
-from .conditions import Connection, Foundation, PointMass, PointSpring, Support
+from .conditions import Connection, Foundation, PointMass, PointSpring, Support, Tensioning
 from .members import DAMPING_MODULI, STIFFNESS_MODULI, Member, cable_section
 from .model import EndCondition
 from .supports import SUPPORT_FIELDS
 
 __all__ = ["Structure", "deflections", "potential_energy", "dissipation", "kinetic_energy", "link_forces",
-           "support_reactions", "material_point", "energy_shares", "stiffness_weights", "cable_structure", "SHARES"]
+           "support_reactions", "material_point", "energy_shares", "stiffness_weights", "cable_structure", "moved",
+           "SHARES"]
 
 #: The parts of a mode's kinetic energy that `energy_shares` names: translation along the members, across
 #: them (with the rotations about the transverse axes: bending), and the twist about their axes.
@@ -52,8 +53,10 @@ def _f64(x) -> jax.Array:
 
 class Structure(eqx.Module):
     """Members (`jaxcable.physics.members.Member`) and their conditions
-    (`jaxcable.physics.conditions`), under gravity ``gravity_m_s2`` [m/s^2] in -y; ``planar`` (static)
-    restricts every member to the x-y plane.  Validated at construction: indices name members, a member's
+    (`jaxcable.physics.conditions`), under gravity ``gravity_m_s2`` [m/s^2] in -y; ``tensioning``
+    (optional) a support moved until a load cell reads its target (solved by
+    `jaxcable.solvers.structures.structure_equilibrium`); ``planar`` (static) restricts every member to the
+    x-y plane.  Validated at construction: indices name members, a member's
     end is held by at most one support or connection, foundations have one value per segment."""
 
     members: tuple[Member, ...]
@@ -62,6 +65,7 @@ class Structure(eqx.Module):
     point_springs: tuple[PointSpring, ...] = ()
     point_masses: tuple[PointMass, ...] = ()
     foundations: tuple[Foundation, ...] = ()
+    tensioning: Tensioning | None = None
     gravity_m_s2: jax.Array = eqx.field(converter=_f64, default=9.81)
     planar: bool = eqx.field(static=True, default=False)
 
@@ -84,6 +88,12 @@ class Structure(eqx.Module):
                         raise ValueError(f"{kind}: member {c.member}'s {c.end} is held twice: a member's end "
                                          "takes one support or connection")
                     ends.add((c.member, c.end))
+        if self.tensioning is not None:
+            t = self.tensioning
+            for name in ("moved", "cell"):
+                if getattr(t, name) >= len(self.supports):
+                    raise ValueError(f"tensioning: {name}={getattr(t, name)!r} is invalid: the structure has "
+                                     f"{len(self.supports)} supports")
         for f in self.foundations:
             n = self.members[f.member].segment_count
             for name in ("lateral_n_m2", "axial_n_m2", "lateral_damping_n_s_m2", "axial_damping_n_s_m2"):
@@ -116,13 +126,14 @@ class Structure(eqx.Module):
 
 
 def cable_structure(cable: Cable, segment_count: int, stretch_m=0.0, end_condition: EndCondition = "pinned",
-                    planar: bool = False) -> Structure:
+                    planar: bool = False, tension_n=None) -> Structure:
     """Today's cable as a structure: one member of ``segment_count`` segments from (0, 0, 0) to (span, 0, 0)
     with the cable's section and air damping, between two supports with ``end_condition``, the right one
     moved by ``stretch_m`` [m] along the span (the pre-tensioning), under the cable's gravity.  Its energy,
     dissipation and mass are those of `jaxcable.physics.spatial` (and, ``planar``, of
-    `jaxcable.physics.model`) to round-off.  Elastic supports and support masses are not conditions of a
-    structure yet: a cable with one set is refused."""
+    `jaxcable.physics.model`) to round-off.  ``tension_n`` [N] (optional): the right support is moved on
+    along the span until the left one's joint, the load cell, reads it (`Tensioning`).  Elastic supports
+    and support masses are not conditions of a structure yet: a cable with one set is refused."""
     for name in SUPPORT_FIELDS:
         if getattr(cable, name) is not None:
             raise ValueError(f"{name} is set: a structure's supports are rigid (elastic ones are PointSprings on "
@@ -131,7 +142,20 @@ def cable_structure(cable: Cable, segment_count: int, stretch_m=0.0, end_conditi
                     section=cable_section(cable, segment_count), mass_damping_1_s=cable.mass_damping_1_s)
     supports = (Support(0, "start", end_condition),
                 Support(0, "end", end_condition, displacement_m=jnp.stack([jnp.asarray(stretch_m), 0.0, 0.0])))
-    return Structure(members=(member,), supports=supports, gravity_m_s2=cable.gravity_m_s2, planar=planar)
+    tensioning = None if tension_n is None else Tensioning(moved=1, cell=0, tension_n=tension_n)
+    return Structure(members=(member,), supports=supports, tensioning=tensioning, gravity_m_s2=cable.gravity_m_s2,
+                     planar=planar)
+
+
+def moved(structure: Structure, distance_m) -> Structure:
+    """The structure with its `Tensioning` support's anchor moved on by ``distance_m`` [m] along its
+    direction, the tensioning then dropped: what the equilibrium solver's distance makes of it."""
+    t = structure.tensioning
+    support = structure.supports[t.moved]
+    shifted = eqx.tree_at(lambda s: s.displacement_m, support, support.displacement_m + distance_m * t.direction)
+    supports = tuple(shifted if i == t.moved else s for i, s in enumerate(structure.supports))
+    return eqx.tree_at(lambda s: (s.supports, s.tensioning), structure, (supports, None),
+                       is_leaf=lambda x: x is None)
 
 
 # -- kinematics -----------------------------------------------------------------------------------------

@@ -28,12 +28,16 @@ _MAX_STEPS = 64
 
 
 class StructureEquilibrium(eqx.Module):
-    """The static equilibrium: ``coordinates`` (one array per member, `Structure.zeros`' shapes), whether
-    the Newton iteration converged to finite values (``ok``, a bool array) in ``steps``, the supports'
-    reactions ``(supports, 3)`` [N] and the supports' and connections' joint forces ``(links, 6)`` [N, N m]
+    """The static equilibrium: ``structure`` as it stands there (a `Tensioning` support moved by the solved
+    distance, the tensioning dropped), its ``coordinates`` (one array per member, `Structure.zeros`'
+    shapes), the tensioning distance ``tensioning_m`` [m] (0 without one), whether the Newton iteration
+    converged to finite values (``ok``, a bool array) in ``steps``, the supports' reactions ``(supports,
+    3)`` [N] and the supports' and connections' joint forces ``(links, 6)`` [N, N m]
     (`jaxcable.physics.structure.link_forces`)."""
 
+    structure: Structure
     coordinates: tuple[jax.Array, ...]
+    tensioning_m: jax.Array
     ok: jax.Array
     steps: jax.Array
     reactions_n: jax.Array
@@ -64,26 +68,43 @@ def _all_finite(tree) -> jax.Array:
     return jnp.all(jnp.stack([jnp.all(jnp.isfinite(x)) for x in jax.tree_util.tree_leaves(tree)]))
 
 
-def _residual(q, structure: Structure):
-    """The energy gradient over the stiffest axial joint's stiffness ``max EA / l`` [m]: a displacement,
-    so that Newton's absolute tolerance reads in metres whatever the structure's stiffness (the gradient's
-    own round-off grows with it: 1e-8 N for the paper's cable, 1e-5 N for a wooden pole)."""
-    scale = jnp.max(jnp.stack([jnp.max(m.section.axial_stiffness_n) / m.segment_length_m
-                               for m in structure.members]))
-    return jax.tree_util.tree_map(lambda g: g / scale, jax.grad(st.potential_energy, argnums=1)(structure, q))
+def _stiffness_scale(structure: Structure) -> jax.Array:
+    """The stiffest axial joint's stiffness ``max EA / l`` [N/m]."""
+    return jnp.max(jnp.stack([jnp.max(m.section.axial_stiffness_n) / m.segment_length_m
+                              for m in structure.members]))
 
 
 @eqx.filter_jit
 def structure_equilibrium(structure: Structure, start=None) -> StructureEquilibrium:
     """The configuration where the potential energy is stationary, by optimistix Newton from ``start``
     (default the reference configuration, all zeros) with the implicit adjoint (gradients through it are
-    those of the equilibrium)."""
-    y0 = structure.zeros() if start is None else tuple(start)
-    sol = optx.root_find(_residual, _NEWTON, y0, args=structure, max_steps=_MAX_STEPS, throw=False)
-    q = sol.value
-    return StructureEquilibrium(coordinates=q, ok=(sol.result == optx.RESULTS.successful) & _all_finite(q),
-                                steps=sol.stats["num_steps"], reactions_n=st.support_reactions(structure, q),
-                                link_forces=st.link_forces(structure, q))
+    those of the equilibrium); with a `Tensioning`, the distance its support moves is an unknown beside the
+    coordinates (Newton on both, from 0), the load cell's reading its equation."""
+    q0 = structure.zeros() if start is None else tuple(start)
+    tensioning = structure.tensioning
+
+    def residual(y, s):
+        # the gradient over the stiffness scale is a displacement [m]: Newton's tolerances then read in
+        # metres whatever the structure's stiffness (the gradient's own round-off grows with it: 1e-8 N for
+        # the paper's cable, 1e-5 N for a wooden pole); the load cell's error likewise
+        q, distance = y
+        scale = _stiffness_scale(s)
+        at = s if tensioning is None else st.moved(s, distance)
+        gradient = jax.grad(st.potential_energy, argnums=1)(at, q)
+        gradient = jax.tree_util.tree_map(lambda g: g / scale, gradient)
+        if tensioning is None:
+            return gradient, distance
+        cell = st.link_forces(at, q)[tensioning.cell, 0]
+        return gradient, (cell - s.tensioning.tension_n) / scale
+
+    sol = optx.root_find(residual, _NEWTON, (q0, jnp.zeros(())), args=structure, max_steps=_MAX_STEPS,
+                         throw=False)
+    q, distance = sol.value
+    solved = structure if tensioning is None else st.moved(structure, distance)
+    return StructureEquilibrium(structure=solved, coordinates=q, tensioning_m=distance,
+                                ok=(sol.result == optx.RESULTS.successful) & _all_finite(q) & jnp.isfinite(distance),
+                                steps=sol.stats["num_steps"], reactions_n=st.support_reactions(solved, q),
+                                link_forces=st.link_forces(solved, q))
 
 
 def _rayleigh_quotient(structure: Structure, q, shape) -> jax.Array:
