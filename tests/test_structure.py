@@ -16,10 +16,11 @@ from scipy.optimize import brentq
 import jaxcable as jc
 from jaxcable.physics import structure as st
 from jaxcable.physics.conditions import Connection, Foundation, PointMass, PointSpring, Support
-from jaxcable.physics.members import Member, Section, round_section
+from jaxcable.physics.members import Member, Section, cable_section, round_section
 from jaxcable.physics.model import discretise
 from jaxcable.physics.spatial import embed_planar, spatial_dissipation, spatial_energy
-from jaxcable.solvers.statics import catenary_guess
+from jaxcable.physics.stringing import strung_cable
+from jaxcable.solvers.statics import catenary_guess, fixed_span_equilibrium
 from jaxcable.solvers.structures import structure_equilibrium, structure_modes
 
 # a steel rod: E, G [Pa], density [kg/m^3]
@@ -120,6 +121,38 @@ def test_the_cable_structure_balances_where_the_chain_does_and_its_modes_are_the
     shapes = modes.shapes[0]
     is_in_plane = np.max(np.abs(shapes[:, :, 3:]), axis=(1, 2)) < 1e-9 * np.max(np.abs(shapes), axis=(1, 2))
     np.testing.assert_allclose(np.sort(frequencies[is_in_plane]), np.asarray(in_plane.frequency_hz), rtol=1e-9)
+
+
+@pytest.mark.parametrize("target, value", [
+    ("sag_m", 0.05),
+    pytest.param("tension_n", 91.4, marks=pytest.mark.slow),
+    pytest.param("horizontal_tension_n", 90.0, marks=pytest.mark.slow),
+])
+def test_fixed_span_stringing_is_a_condition(target, value):
+    """Supports 3.6 m apart, the member's unstretched length solved (`Tensioning` with ``strung``) for a
+    sag of 5 cm (slow tier: a load cell of 91.4 N, a horizontal tension of 90 N), from a guess 4e-4 longer
+    than the chord and the catenary of 90 N: the length equals `fixed_span_equilibrium`'s to 1e-12 m, the
+    coordinates to 1e-12 m, and the load cell, H and sag it reads equal the chain's to 1e-9."""
+    cable, n, distance = jc.Cable(), 16, 3.6
+    disc = discretise(n)
+    strung, reference = fixed_span_equilibrium(cable, jc.FixedSpan(distance, value, target), disc)
+    guess_length = 1.0004 * distance
+    member = Member(start_m=[0.0, 0.0, 0.0], end_m=[distance, 0.0, 0.0], section=cable_section(cable, n),
+                    unstretched_length_m=guess_length)
+    structure = st.Structure(members=(member,), supports=(Support(0, "start"), Support(0, "end")),
+                             tensioning=jc.Tensioning(value, target=target, strung=0, cell=0))
+    guess, _ = catenary_guess(strung_cable(cable, guess_length), 90.0, disc)
+    eq = structure_equilibrium(structure, (_state_of(embed_planar(guess), member.centres()),))
+    assert bool(eq.ok)
+    np.testing.assert_allclose(guess_length + eq.tensioning_m, strung.span_m, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(eq.coordinates[0], _state_of(embed_planar(reference.coordinates), member.centres()),
+                               rtol=0, atol=1e-12)
+    solved = eq.structure
+    np.testing.assert_allclose(solved.members[0].unstretched_length_m, strung.span_m, rtol=0, atol=1e-12)
+    readings = (eq.link_forces[0, 0], st.horizontal_tension(solved, eq.coordinates, 0),
+                st.sag(solved, eq.coordinates, 0))
+    np.testing.assert_allclose(readings, (reference.tension_n, reference.horizontal_tension_n, reference.sag_m),
+                               rtol=1e-9)
 
 
 def _cantilever(n, diameter_m=0.05, length_m=10.0, **structure):
@@ -312,10 +345,12 @@ def test_a_horizontal_cantilever_under_its_weight():
                                           section=round_section(0.05, 4, E, G, RHO)),), planar=True),
      "planar=True is invalid"),
     (lambda: st.cable_structure(jc.Cable(left_support_y_stiffness_n_m=1e4), 8), "left_support_y_stiffness_n_m is set"),
-    (lambda: jc.Tensioning(moved=1, cell=0, tension_n=-5.0), "tension_n=-5.0 is invalid"),
-    (lambda: jc.Tensioning(moved=1, cell=0, tension_n=5.0, direction=[1.0, 1.0, 0.0]), "direction=.* is invalid"),
+    (lambda: jc.Tensioning(-5.0, moved=1), "value=-5.0 is invalid"),
+    (lambda: jc.Tensioning(5.0, moved=1, direction=[1.0, 1.0, 0.0]), "direction=.* is invalid"),
+    (lambda: jc.Tensioning(5.0, moved=1, strung=0), "give exactly one handle"),
+    (lambda: jc.Tensioning(5.0, target="stretch_m", strung=0), "target='stretch_m' is invalid"),
     (lambda: eqx.tree_at(lambda s: s.tensioning, st.cable_structure(jc.Cable(), 8, tension_n=50.0),
-                         jc.Tensioning(moved=2, cell=0, tension_n=50.0)).__check_init__(), "moved=2 is invalid"),
+                         jc.Tensioning(50.0, moved=2)).__check_init__(), "moved=2 is invalid"),
 ])
 def test_bad_configurations_are_one_line_errors(build, message):
     """Each bad configuration is a one-line ValueError naming the parameter (``message``, a pattern), raised

@@ -16,9 +16,9 @@ validated at construction; their energy, dissipation and mass are written once i
   inertial frame [N/m], rotations about the member's reference axes [N m/rad] (a pole's butt on the soil,
   an elastic support).
 - `PointMass`: a mass and rotary inertia carried at a material point (a crossarm, an insulator, a fitting).
-- `Tensioning`: the paper's pre-tensioning as a condition: a support's anchor moved along a direction by
-  the distance that makes another support's joint (an in-line load cell) read a target tension; the
-  equilibrium solver finds that distance with the coordinates.
+- `Tensioning`: pre-tensioning as a condition: a support's anchor moved (the paper's moved end) or a
+  member's unstretched length (fixed-span stringing) solved with the coordinates so that a load cell, a
+  horizontal tension or a sag reads its target.
 - `Foundation`: springs and dampers per length along a member, on each segment centre's displacement from
   the reference line, across it and along it [N/m^2] (soil along a pole's embedded length: constant with
   depth for clay, ``n_h z`` for sand -- data per segment).
@@ -37,9 +37,11 @@ from .cable import require_float64
 from .model import EndCondition, check_end_condition
 
 __all__ = ["Support", "Connection", "PointSpring", "PointMass", "Foundation", "Tensioning", "MemberEnd",
-           "MEMBER_ENDS"]
+           "MEMBER_ENDS", "TENSIONING_TARGETS"]
 
 MemberEnd = Literal["start", "end"]
+#: What a `Tensioning` reads: the load cell, the horizontal tension, the sag (the fixed-span targets).
+TENSIONING_TARGETS = ("tension_n", "horizontal_tension_n", "sag_m")
 MEMBER_ENDS = ("start", "end")
 
 
@@ -176,21 +178,36 @@ class Foundation(eqx.Module):
 
 
 class Tensioning(eqx.Module):
-    """Support ``moved``'s anchor travels along ``direction (3,)`` (a unit vector; default +x, the span) by
-    the distance that makes the axial force in support ``cell``'s joint, an in-line load cell, read
-    ``tension_n`` [N] (indices into the structure's supports)."""
+    """Pre-tensioning as a condition: one unknown, the *handle*, solved with the coordinates so that the
+    *target* reads ``value``.
 
-    moved: int = eqx.field(static=True)
-    cell: int = eqx.field(static=True)
-    tension_n: jax.Array = eqx.field(converter=_f64)
+    Handle (exactly one): ``moved`` -- support ``moved``'s anchor travels along ``direction (3,)`` (a unit
+    vector, default +x: the paper's moved end); or ``strung`` -- member ``strung``'s unstretched length
+    (its supports stay where they are: fixed-span stringing).
+    Target (static): ``"tension_n"``, the axial force in support ``cell``'s joint (an in-line load cell)
+    [N]; ``"horizontal_tension_n"``, the horizontal component of the pull on support ``cell`` [N]; or
+    ``"sag_m"``, the depth of member ``cell``'s centreline below its chord at the chord's midpoint [m]
+    (`jaxcable.physics.structure.sag`)."""
+
+    value: jax.Array = eqx.field(converter=_f64)
+    target: Literal["tension_n", "horizontal_tension_n", "sag_m"] = eqx.field(static=True, default="tension_n")
+    cell: int = eqx.field(static=True, default=0)
+    moved: int | None = eqx.field(static=True, default=None)
+    strung: int | None = eqx.field(static=True, default=None)
     direction: jax.Array = eqx.field(converter=_f64, default=(1.0, 0.0, 0.0))
 
     def __check_init__(self):
-        for name in ("moved", "cell"):
+        if self.target not in TENSIONING_TARGETS:
+            raise ValueError(f"target={self.target!r} is invalid: use one of {', '.join(TENSIONING_TARGETS)}")
+        if (self.moved is None) == (self.strung is None):
+            raise ValueError(f"moved={self.moved!r}, strung={self.strung!r} is invalid: give exactly one handle "
+                             "(a support to move or a member to string)")
+        for name in ("cell", "moved", "strung"):
             value = getattr(self, name)
-            if not isinstance(value, int | np.integer) or isinstance(value, bool) or value < 0:
-                raise ValueError(f"{name}={value!r} is invalid: it must be a support's index, an integer >= 0")
-        _check("tension_n", self.tension_n, (), positive=True)
+            if value is not None and (not isinstance(value, int | np.integer) or isinstance(value, bool)
+                                      or value < 0):
+                raise ValueError(f"{name}={value!r} is invalid: it must be an index, an integer >= 0")
+        _check("value", self.value, (), positive=True)
         if self.direction.shape != (3,):
             raise ValueError(f"direction has shape {self.direction.shape}: it must have shape (3,)")
         if not isinstance(self.direction, jax.core.Tracer):

@@ -153,7 +153,10 @@ def cable_section(cable: Cable, segment_count: int) -> Section:
 class Member(eqx.Module):
     """A chain of ``section.segment_count`` rigid segments from ``start_m (3,)`` to ``end_m (3,)`` [m]
     (x along the span, y up, z across), with its `Section` and its mass-proportional (air) damping
-    ``mass_damping_1_s`` [1/s], a force ``-alpha m v`` on each segment's centre.  Its coordinates are, per
+    ``mass_damping_1_s`` [1/s], a force ``-alpha m v`` on each segment's centre, and optionally an
+    ``unstretched_length_m`` [m] other than ``|end - start|`` (a strung conductor: its segments are that
+    length over n, its reference line still the chord, so the reference configuration is stretched).
+    Its coordinates are, per
     segment, the centre's displacement from the reference line and the orientation relative to the
     member's reference frame (`jaxcable.physics.structure`)."""
 
@@ -161,6 +164,8 @@ class Member(eqx.Module):
     end_m: jax.Array = eqx.field(converter=_f64)
     section: Section
     mass_damping_1_s: jax.Array = eqx.field(converter=_f64, default=0.0)
+    unstretched_length_m: jax.Array | None = eqx.field(converter=lambda x: None if x is None else _f64(x),
+                                                       default=None)
 
     def __check_init__(self):
         for name in ("start_m", "end_m"):
@@ -175,6 +180,9 @@ class Member(eqx.Module):
             raise ValueError(f"end_m={end.tolist()!r} is invalid: a member must have a length (end_m != start_m)")
         if alpha is not None and (alpha.shape != () or not (np.isfinite(alpha) and alpha >= 0)):
             raise ValueError(f"mass_damping_1_s={alpha!r} is invalid: it must be a finite number >= 0")
+        length = None if self.unstretched_length_m is None else _concrete(self.unstretched_length_m)
+        if length is not None and (length.shape != () or not (np.isfinite(length) and length > 0)):
+            raise ValueError(f"unstretched_length_m={length!r} is invalid: it must be a positive finite number")
 
     @property
     def segment_count(self) -> int:
@@ -186,7 +194,9 @@ class Member(eqx.Module):
 
     @property
     def segment_length_m(self) -> jax.Array:
-        return self.length_m / self.segment_count
+        """The unstretched length of a segment [m]."""
+        length = self.length_m if self.unstretched_length_m is None else self.unstretched_length_m
+        return length / self.segment_count
 
     def frame(self) -> jax.Array:
         """``(3, 3)``: the reference frame's axes ``e1`` (along the member), ``e2``, ``e3`` as columns."""

@@ -37,8 +37,8 @@ from .model import EndCondition
 from .supports import SUPPORT_FIELDS
 
 __all__ = ["Structure", "deflections", "potential_energy", "dissipation", "kinetic_energy", "link_forces",
-           "support_reactions", "material_point", "energy_shares", "stiffness_weights", "cable_structure", "moved",
-           "SHARES"]
+           "support_reactions", "material_point", "energy_shares", "stiffness_weights", "cable_structure", "tensioned",
+           "sag", "horizontal_tension", "tensioning_reading", "SHARES"]
 
 #: The parts of a mode's kinetic energy that `energy_shares` names: translation along the members, across
 #: them (with the rotations about the transverse axes: bending), and the twist about their axes.
@@ -54,8 +54,8 @@ def _f64(x) -> jax.Array:
 class Structure(eqx.Module):
     """Members (`jaxcable.physics.members.Member`) and their conditions
     (`jaxcable.physics.conditions`), under gravity ``gravity_m_s2`` [m/s^2] in -y; ``tensioning``
-    (optional) a support moved until a load cell reads its target (solved by
-    `jaxcable.solvers.structures.structure_equilibrium`); ``planar`` (static) restricts every member to the
+    (optional) a support moved or a member strung until a load cell, a horizontal tension or a sag reads
+    its target (solved by `jaxcable.solvers.structures.structure_equilibrium`); ``planar`` (static) restricts every member to the
     x-y plane.  Validated at construction: indices name members, a member's
     end is held by at most one support or connection, foundations have one value per segment."""
 
@@ -90,10 +90,13 @@ class Structure(eqx.Module):
                     ends.add((c.member, c.end))
         if self.tensioning is not None:
             t = self.tensioning
-            for name in ("moved", "cell"):
-                if getattr(t, name) >= len(self.supports):
+            supports, members = len(self.supports), len(self.members)
+            for name, bound, what in (("moved", supports, "supports"), ("strung", members, "members"),
+                                      ("cell", members if t.target == "sag_m" else supports,
+                                       "members" if t.target == "sag_m" else "supports")):
+                if getattr(t, name) is not None and getattr(t, name) >= bound:
                     raise ValueError(f"tensioning: {name}={getattr(t, name)!r} is invalid: the structure has "
-                                     f"{len(self.supports)} supports")
+                                     f"{bound} {what}")
         for f in self.foundations:
             n = self.members[f.member].segment_count
             for name in ("lateral_n_m2", "axial_n_m2", "lateral_damping_n_s_m2", "axial_damping_n_s_m2"):
@@ -142,20 +145,28 @@ def cable_structure(cable: Cable, segment_count: int, stretch_m=0.0, end_conditi
                     section=cable_section(cable, segment_count), mass_damping_1_s=cable.mass_damping_1_s)
     supports = (Support(0, "start", end_condition),
                 Support(0, "end", end_condition, displacement_m=jnp.stack([jnp.asarray(stretch_m), 0.0, 0.0])))
-    tensioning = None if tension_n is None else Tensioning(moved=1, cell=0, tension_n=tension_n)
+    tensioning = None if tension_n is None else Tensioning(value=tension_n, moved=1, cell=0)
     return Structure(members=(member,), supports=supports, tensioning=tensioning, gravity_m_s2=cable.gravity_m_s2,
                      planar=planar)
 
 
-def moved(structure: Structure, distance_m) -> Structure:
-    """The structure with its `Tensioning` support's anchor moved on by ``distance_m`` [m] along its
-    direction, the tensioning then dropped: what the equilibrium solver's distance makes of it."""
+def tensioned(structure: Structure, amount) -> Structure:
+    """The structure with its `Tensioning` handle turned by ``amount``: the moved support's anchor on by
+    ``amount`` [m] along the direction, or the strung member's unstretched length longer by ``amount`` [m];
+    the tensioning then dropped.  What the equilibrium solver's unknown makes of the structure."""
     t = structure.tensioning
-    support = structure.supports[t.moved]
-    shifted = eqx.tree_at(lambda s: s.displacement_m, support, support.displacement_m + distance_m * t.direction)
-    supports = tuple(shifted if i == t.moved else s for i, s in enumerate(structure.supports))
-    return eqx.tree_at(lambda s: (s.supports, s.tensioning), structure, (supports, None),
-                       is_leaf=lambda x: x is None)
+    if t.moved is not None:
+        support = structure.supports[t.moved]
+        shifted = eqx.tree_at(lambda s: s.displacement_m, support, support.displacement_m + amount * t.direction)
+        changed = eqx.tree_at(lambda s: s.supports, structure,
+                              tuple(shifted if i == t.moved else s for i, s in enumerate(structure.supports)))
+    else:
+        member = structure.members[t.strung]
+        length = member.length_m if member.unstretched_length_m is None else member.unstretched_length_m
+        longer = eqx.tree_at(lambda m: m.unstretched_length_m, member, length + amount, is_leaf=lambda x: x is None)
+        changed = eqx.tree_at(lambda s: s.members, structure,
+                              tuple(longer if i == t.strung else m for i, m in enumerate(structure.members)))
+    return eqx.tree_at(lambda s: s.tensioning, changed, None)
 
 
 # -- kinematics -----------------------------------------------------------------------------------------
@@ -238,8 +249,9 @@ def _end_moduli(member: Member, end: str, names) -> jax.Array:
     return 2.0 * member.section.moduli(names)[0 if end == "start" else -1] / member.segment_length_m
 
 
-def _link_deflections(structure: Structure, poses) -> list[jax.Array]:
-    """Every support's and connection's deflection ``(6,)`` (`_joint`; the member's end segment's frame)."""
+def _link_geometry(structure: Structure, poses) -> list:
+    """Per support and connection: ``(left, right, frame, cardan)``, the joint's two sides as ``(point,
+    quaternion)``, its frame (the member's end segment) and the Cardan twist flag of `_joint`."""
     out = []
     for s in structure.supports:
         member, pose = structure.members[s.member], poses[s.member]
@@ -247,7 +259,7 @@ def _link_deflections(structure: Structure, poses) -> list[jax.Array]:
         anchor = (member.start_m if s.end == "start" else member.end_m) + s.displacement_m
         ground = (tuple(anchor), pose.reference)
         left, right = (ground, (point, quaternion)) if on_right else ((point, quaternion), ground)
-        out.append(_joint(left, right, quaternion, on_right if s.condition == "pinned_cardan" else None))
+        out.append((left, right, quaternion, on_right if s.condition == "pinned_cardan" else None))
     for c in structure.connections:
         point, quaternion, on_right = _member_end(poses[c.member], c.end)
         if c.host_end is None:
@@ -255,8 +267,13 @@ def _link_deflections(structure: Structure, poses) -> list[jax.Array]:
         else:
             other = _member_end(poses[c.host], c.host_end)[:2]
         left, right = (other, (point, quaternion)) if on_right else ((point, quaternion), other)
-        out.append(_joint(left, right, quaternion))
+        out.append((left, right, quaternion, None))
     return out
+
+
+def _link_deflections(structure: Structure, poses) -> list[jax.Array]:
+    """Every support's and connection's deflection ``(6,)`` (`_joint`)."""
+    return [_joint(*geometry) for geometry in _link_geometry(structure, poses)]
 
 
 def _link_weights(structure: Structure, names) -> list[jax.Array]:
@@ -421,3 +438,59 @@ def energy_shares(structure: Structure, q, v) -> jax.Array:
         rows.append(jnp.stack([axial, bending, twist]))
     parts = jnp.stack(rows)
     return parts / jnp.sum(parts)
+
+
+def _held(structure: Structure, member: int, end: str) -> int | None:
+    """The index among the links (supports, then connections) of the one holding a member's end."""
+    links = [(c.member, c.end) for c in structure.supports] + [(c.member, c.end) for c in structure.connections]
+    return links.index((member, end)) if (member, end) in links else None
+
+
+def sag(structure: Structure, q, member: int) -> jax.Array:
+    """The depth [m] of member ``member``'s centreline below its chord, at the chord's midpoint along its
+    horizontal projection: the centreline through the midpoints of the points each joint links (at a held
+    end, the anchor or host point and the end), the chord between the end joints' outer points (the
+    anchors; a free end's own end point), linearly interpolated (`jaxcable.solvers.statics.midspan_sag`'s
+    definition)."""
+    full = structure.embed(q)
+    poses = [_pose(m, c) for m, c in zip(structure.members, full, strict=True)]
+    pose, links = poses[member], _link_geometry(structure, poses)
+    inner = [0.5 * (jnp.stack(pose.front)[:, :-1] + jnp.stack(pose.back)[:, 1:])]
+    points, ends = [], []
+    for end in ("start", "end"):
+        index = _held(structure, member, end)
+        own = jnp.stack(_member_end(pose, end)[0])
+        if index is None:
+            points.append(own[:, None])
+            ends.append(own)
+            continue
+        left, right, _, _ = links[index]
+        outer = jnp.stack((left if end == "start" else right)[0])
+        points.append((0.5 * (jnp.stack(left[0]) + jnp.stack(right[0])))[:, None])
+        ends.append(outer)
+    line = jnp.concatenate([points[0], *inner, points[1]], axis=1).T  # (n + 1, 3)
+    chord = ends[1] - ends[0]
+    across = jnp.array([chord[0], 0.0, chord[2]])
+    along = across / jnp.linalg.norm(across)
+    x = (line - ends[0]) @ along
+    mid = 0.5 * jnp.dot(chord, along)
+    return ends[0][1] + 0.5 * chord[1] - jnp.interp(mid, x, line[:, 1])
+
+
+def horizontal_tension(structure: Structure, q, support: int) -> jax.Array:
+    """The horizontal component [N] of the pull of the structure on support ``support``, along its
+    member's horizontal chord direction, positive inward (the H of suspended-cable theory)."""
+    s = structure.supports[support]
+    e1 = structure.members[s.member].frame()[:, 0]
+    across = jnp.array([e1[0], 0.0, e1[2]])
+    inward = across / jnp.linalg.norm(across) * (1.0 if s.end == "start" else -1.0)
+    return -jnp.dot(support_reactions(structure, q)[support], inward)
+
+
+def tensioning_reading(structure: Structure, q, tensioning: Tensioning) -> jax.Array:
+    """What ``tensioning``'s target reads at ``q`` [N or m] (load cell, horizontal tension or sag)."""
+    if tensioning.target == "tension_n":
+        return link_forces(structure, q)[tensioning.cell, 0]
+    if tensioning.target == "horizontal_tension_n":
+        return horizontal_tension(structure, q, tensioning.cell)
+    return sag(structure, q, tensioning.cell)

@@ -30,7 +30,8 @@ _MAX_STEPS = 64
 class StructureEquilibrium(eqx.Module):
     """The static equilibrium: ``structure`` as it stands there (a `Tensioning` support moved by the solved
     distance, the tensioning dropped), its ``coordinates`` (one array per member, `Structure.zeros`'
-    shapes), the tensioning distance ``tensioning_m`` [m] (0 without one), whether the Newton iteration
+    shapes), the tensioning handle's solved amount ``tensioning_m`` [m] (how far the support moved or how
+    much longer the member is; 0 without one), whether the Newton iteration
     converged to finite values (``ok``, a bool array) in ``steps``, the supports' reactions ``(supports,
     3)`` [N] and the supports' and connections' joint forces ``(links, 6)`` [N, N m]
     (`jaxcable.physics.structure.link_forces`)."""
@@ -79,7 +80,8 @@ def structure_equilibrium(structure: Structure, start=None) -> StructureEquilibr
     """The configuration where the potential energy is stationary, by optimistix Newton from ``start``
     (default the reference configuration, all zeros) with the implicit adjoint (gradients through it are
     those of the equilibrium); with a `Tensioning`, the distance its support moves is an unknown beside the
-    coordinates (Newton on both, from 0), the load cell's reading its equation."""
+    coordinates (Newton on both, from 0: from the support where it is, the member at its given unstretched
+    length), the target's relative error its equation."""
     q0 = structure.zeros() if start is None else tuple(start)
     tensioning = structure.tensioning
 
@@ -89,18 +91,17 @@ def structure_equilibrium(structure: Structure, start=None) -> StructureEquilibr
         # the paper's cable, 1e-5 N for a wooden pole); the load cell's error likewise
         q, distance = y
         scale = _stiffness_scale(s)
-        at = s if tensioning is None else st.moved(s, distance)
+        at = s if tensioning is None else st.tensioned(s, distance)
         gradient = jax.grad(st.potential_energy, argnums=1)(at, q)
         gradient = jax.tree_util.tree_map(lambda g: g / scale, gradient)
         if tensioning is None:
             return gradient, distance
-        cell = st.link_forces(at, q)[tensioning.cell, 0]
-        return gradient, (cell - s.tensioning.tension_n) / scale
+        return gradient, st.tensioning_reading(at, q, s.tensioning) / s.tensioning.value - 1.0
 
     sol = optx.root_find(residual, _NEWTON, (q0, jnp.zeros(())), args=structure, max_steps=_MAX_STEPS,
                          throw=False)
     q, distance = sol.value
-    solved = structure if tensioning is None else st.moved(structure, distance)
+    solved = structure if tensioning is None else st.tensioned(structure, distance)
     return StructureEquilibrium(structure=solved, coordinates=q, tensioning_m=distance,
                                 ok=(sol.result == optx.RESULTS.successful) & _all_finite(q) & jnp.isfinite(distance),
                                 steps=sol.stats["num_steps"], reactions_n=st.support_reactions(solved, q),
