@@ -264,8 +264,8 @@ def test_two_members_joined_end_to_end_are_one_member():
 def test_a_beam_on_a_winkler_foundation():
     """A horizontal rod pinned at both ends (L = 10 m, d = 50 mm, gravity off) on a foundation of k = 2e4
     N/m^2: its bending frequencies in either plane are ``sqrt((EI (k pi / L)^4 + k_f) / mu) / 2 pi``
-    (the foundation's share is 96 % of the first mode's omega^2) within 1e-3 for k = 1..3 at n = 100
-    (measured below 2e-4)."""
+    (the foundation's share is 97 % of the first mode's omega^2) within 1e-3 for k = 1..3 at n = 100
+    (measured -0.5e-4, -1.7e-4, -3.1e-4)."""
     n, length, diameter, foundation = 100, 10.0, 0.05, 2.0e4
     member = Member(start_m=[0.0, 0.0, 0.0], end_m=[length, 0.0, 0.0], section=round_section(diameter, n, E, G, RHO))
     structure = st.Structure(members=(member,), supports=(Support(0, "start"), Support(0, "end")),
@@ -291,10 +291,11 @@ def _tip_mass_lambda(ratio, count):
                      if f(a) * f(b) < 0][:count])
 
 
+@pytest.mark.slow
 def test_a_point_mass_at_a_cantilevers_tip():
     """The vertical cantilever with a point mass of half its own at its top (`PointMass`, no rotary
     inertia): its first three bending frequencies are the roots of the tip-mass frequency equation within
-    1e-3 (measured below 5e-4)."""
+    1e-3 (measured -0.4e-4, -2.1e-4, -4.3e-4)."""
     n, length, diameter = 100, 10.0, 0.05
     area, inertia = np.pi * diameter**2 / 4, np.pi * diameter**4 / 64
     own = RHO * area * length
@@ -306,22 +307,27 @@ def test_a_point_mass_at_a_cantilevers_tip():
     np.testing.assert_allclose(np.asarray(modes.frequency_hz)[(family == 1) & in_plane][:3], theory, rtol=1e-3)
 
 
-def test_a_horizontal_cantilever_under_its_weight():
-    """A horizontal rod clamped at x = 0 (L = 2 m, d = 50 mm), under gravity: `structure_equilibrium`
-    converges, the support's reaction is the weight (1e-9), the tip deflects by ``w L^4 / 8 EI`` (the
-    thin beam's) within 1e-3 at n = 100 (measured 2e-4: the chain and the shear deflection), and a point
-    spring under the tip (`PointSpring`) carries the share a propped cantilever's theory gives it,
-    ``3 w L / 8``, within 1e-3."""
+def test_a_horizontal_cantilever_under_its_weight_and_a_tip_mass():
+    """A horizontal rod clamped at x = 0 (L = 2 m, d = 50 mm) carrying a point mass of half its own at its
+    tip, under gravity: `structure_equilibrium` converges, the support's reaction is the weight of both
+    (1e-9), the tip deflects by ``w L^4 / 8 EI + P L^3 / 3 EI`` (the thin beam's) within 1e-3 at n = 100
+    (measured +4.1e-4: the chain and the shear deflection); a stiff point spring under the tip
+    (`PointSpring`) takes the tip mass and ``3 w L / 8`` (a propped cantilever), so the clamp carries
+    ``5 w L / 8``, within 1e-3 (measured -1.0e-4)."""
     n, length, diameter = 100, 2.0, 0.05
-    member = Member(start_m=[0.0, 0.0, 0.0], end_m=[length, 0.0, 0.0], section=round_section(diameter, n, E, G, RHO))
-    structure = st.Structure(members=(member,), supports=(Support(0, "start", "clamped"),))
-    eq = structure_equilibrium(structure)
-    assert bool(eq.ok)
     area, inertia = np.pi * diameter**2 / 4, np.pi * diameter**4 / 64
     w = RHO * area * 9.81
-    np.testing.assert_allclose(eq.reactions_n[0], [0.0, w * length, 0.0], rtol=0, atol=1e-9 * w * length)
+    tip_mass = 0.5 * RHO * area * length
+    member = Member(start_m=[0.0, 0.0, 0.0], end_m=[length, 0.0, 0.0], section=round_section(diameter, n, E, G, RHO))
+    structure = st.Structure(members=(member,), supports=(Support(0, "start", "clamped"),),
+                             point_masses=(PointMass(0, length, tip_mass),))
+    eq = structure_equilibrium(structure)
+    assert bool(eq.ok)
+    weight = w * length + 9.81 * tip_mass
+    np.testing.assert_allclose(eq.reactions_n[0], [0.0, weight, 0.0], rtol=0, atol=1e-9 * weight)
     tip = st.material_point(structure, eq.coordinates, 0, length)
-    np.testing.assert_allclose(-tip[1], w * length**4 / (8 * E * inertia), rtol=1e-3)
+    theory = w * length**4 / (8 * E * inertia) + 9.81 * tip_mass * length**3 / (3 * E * inertia)
+    np.testing.assert_allclose(-tip[1], theory, rtol=1e-3)
     propped = eqx.tree_at(lambda s: s.point_springs, structure,
                           (PointSpring(0, length, stiffness=[0.0, 1e12, 0.0, 0.0, 0.0, 0.0]),))
     eq = structure_equilibrium(propped)

@@ -55,8 +55,8 @@ class Structure(eqx.Module):
     """Members (`jaxcable.physics.members.Member`) and their conditions
     (`jaxcable.physics.conditions`), under gravity ``gravity_m_s2`` [m/s^2] in -y; ``tensioning``
     (optional) a support moved or a member strung until a load cell, a horizontal tension or a sag reads
-    its target (solved by `jaxcable.solvers.structures.structure_equilibrium`); ``planar`` (static) restricts every member to the
-    x-y plane.  Validated at construction: indices name members, a member's
+    its target (solved by `jaxcable.solvers.structures.structure_equilibrium`); ``planar`` (static)
+    restricts every member to the x-y plane.  Validated at construction: indices name members, a member's
     end is held by at most one support or connection, foundations have one value per segment."""
 
     members: tuple[Member, ...]
@@ -359,10 +359,15 @@ def _masses(structure: Structure):
 
 
 def potential_energy(structure: Structure, q) -> jax.Array:
-    """The potential energy [J] at the coordinates ``q``: every spring's ``k d^2 / 2`` and gravity (-y)."""
+    """The potential energy [J] at the coordinates ``q``: every spring's ``k d^2 / 2`` and gravity (-y) on
+    the segments and the point masses."""
     full = structure.embed(q)
     gravity = sum(structure.gravity_m_s2 * jnp.sum(mass * (m.centres()[:, 1] + c[:, 1]))
                   for m, c, (mass, _) in zip(structure.members, full, _masses(structure), strict=True))
+    for p in structure.point_masses:
+        member = structure.members[p.member]
+        height = _point(_pose(member, full[p.member]), member, p.arclength_m)[0][1]
+        gravity = gravity + structure.gravity_m_s2 * p.mass_kg * height
     return _quadratic(stiffness_weights(structure), deflections(structure, q)) + gravity
 
 
