@@ -41,14 +41,25 @@ def _rates_of(v):
     return jnp.stack([position[:, 0], position[:, 1], theta, position[:, 2], phi[:, 0], phi[:, 1]], axis=1)
 
 
-@pytest.mark.parametrize("end_condition", ["pinned", "pinned_cardan", "clamped"])
-def test_the_cable_is_one_member_between_two_supports(end_condition):
+#: elastic supports: both ends' springs (some rigid) and dampers, as `Cable` fields
+ELASTIC = {"left_support_x_stiffness_n_m": 2e5, "left_support_y_stiffness_n_m": 5e4,
+           "left_support_z_stiffness_n_m": 3e4,
+           "left_support_rx_stiffness_n_m_rad": 40.0, "left_support_rz_stiffness_n_m_rad": 7.0,
+           "right_support_y_stiffness_n_m": 8e4, "right_support_ry_stiffness_n_m_rad": 5.0,
+           "left_support_x_damping_n_s_m": 30.0, "left_support_rx_damping_n_m_s_rad": 0.2,
+           "right_support_y_damping_n_s_m": 12.0, "right_support_z_damping_n_s_m": 4.0}
+
+
+@pytest.mark.parametrize(("end_condition", "supports"), [("pinned", {}), ("pinned_cardan", {}), ("clamped", {}),
+                                                         ("pinned", ELASTIC), ("clamped", ELASTIC)])
+def test_the_cable_is_one_member_between_two_supports(end_condition, supports):
     """`cable_structure`'s potential energy, its gradient and its dissipation equal the 3-D chain's
     (`spatial_energy`, `spatial_dissipation`) to 1e-13 relative at a state displaced out of the plane from
-    the catenary of 91.4 N (every damper set), for each end condition; its kinetic energy's Hessian at a
+    the catenary of 91.4 N (every damper set), for each end condition, on rigid and on elastic supports
+    (springs and dampers in series, condensed); its kinetic energy's Hessian at a
     planar state is the chain's mass diagonal (m; J_G; m d^2 / 8) to 1e-13."""
     cable = jc.Cable(axial_damping_n_s=0.3, shear_damping_n_s=0.2, bending_damping_n_m2_s=1e-3,
-                     torsional_damping_n_m2_s=2e-3, mass_damping_1_s=0.1)
+                     torsional_damping_n_m2_s=2e-3, mass_damping_1_s=0.1, **supports)
     n = 12
     disc = discretise(n, end_condition=end_condition)
     guess, _ = catenary_guess(cable, 91.4, disc)  # near the 91.4 N equilibrium
@@ -350,7 +361,10 @@ def test_a_horizontal_cantilever_under_its_weight_and_a_tip_mass():
     (lambda: st.Structure(members=(Member(start_m=[0, 0, 0], end_m=[1, 0, 1],
                                           section=round_section(0.05, 4, E, G, RHO)),), planar=True),
      "planar=True is invalid"),
-    (lambda: st.cable_structure(jc.Cable(left_support_y_stiffness_n_m=1e4), 8), "left_support_y_stiffness_n_m is set"),
+    (lambda: st.cable_structure(jc.Cable(left_support_y_stiffness_n_m=1e4, left_support_mass_kg=2.0), 8),
+     "left_support_mass_kg is set"),
+    (lambda: Support(0, "start", damping=[1.0] * 6), "damping is invalid without stiffness"),
+    (lambda: Support(0, "start", stiffness=[1e4, 1e4, 0.0, 1.0, 1.0, 1.0]), "stiffness=0.0 is invalid"),
     (lambda: jc.Tensioning(-5.0, moved=1), "value=-5.0 is invalid"),
     (lambda: jc.Tensioning(5.0, moved=1, direction=[1.0, 1.0, 0.0]), "direction=.* is invalid"),
     (lambda: jc.Tensioning(5.0, moved=1, strung=0), "give exactly one handle"),

@@ -77,14 +77,26 @@ def _check_end(name: str, value: str):
         raise ValueError(f"{name}={value!r} is invalid: use 'start' or 'end'")
 
 
+def _f64_or_none(x):
+    return None if x is None else _f64(x)
+
+
 class Support(eqx.Module):
     """The ``end`` (``"start"`` or ``"end"``) of member ``member`` held by the ground with ``condition``;
-    its anchor displaced by ``displacement_m (3,)`` [m] from the member's end (default 0)."""
+    its anchor displaced by ``displacement_m (3,)`` [m] from the member's end (default 0).
+
+    Elastic (optional): ``stiffness (6,)`` springs between the anchor and a massless support node, in the
+    inertial frame (x, y, z [N/m]; about x, y, z [N m/rad]; ``inf``: rigid), in series with the end joint and
+    condensed exactly (`jaxcable.physics.supports.series_deflection`), with parallel dampers ``damping
+    (6,)`` [N s/m, N m s/rad] on the node's motion; None (the default) traces nothing.  A rotational spring
+    carries what the end joint carries: the twist, and the bendings at a clamped end."""
 
     member: int = eqx.field(static=True)
     end: MemberEnd = eqx.field(static=True)
     condition: EndCondition = eqx.field(static=True, default="pinned")
     displacement_m: jax.Array = eqx.field(converter=_f64, default=(0.0, 0.0, 0.0))
+    stiffness: jax.Array | None = eqx.field(converter=_f64_or_none, default=None)
+    damping: jax.Array | None = eqx.field(converter=_f64_or_none, default=None)
 
     def __check_init__(self):
         _check_index("member", self.member)
@@ -92,6 +104,13 @@ class Support(eqx.Module):
         check_end_condition(self.condition)
         if self.displacement_m.shape != (3,):
             raise ValueError(f"displacement_m has shape {self.displacement_m.shape}: it must have shape (3,)")
+        if self.stiffness is not None:
+            _check("stiffness", self.stiffness, (6,), positive=True, infinite=True)
+        if self.damping is not None:
+            if self.stiffness is None:
+                raise ValueError("damping is invalid without stiffness: a support's dampers act on its node, "
+                                 "which springs hold")
+            _check("damping", self.damping, (6,))
 
 
 class Connection(eqx.Module):

@@ -34,7 +34,15 @@ from .cable import Cable, require_float64
 from .conditions import Connection, Foundation, PointMass, PointSpring, Support, Tensioning
 from .members import DAMPING_MODULI, STIFFNESS_MODULI, Member, cable_section
 from .model import EndCondition
-from .supports import SUPPORT_FIELDS
+from .supports import (
+    ENDS,
+    ROTATIONS,
+    SUPPORT_MASS_FIELDS,
+    TRANSLATIONS,
+    damping_name,
+    series_deflection,
+    stiffness_name,
+)
 
 __all__ = ["Structure", "deflections", "potential_energy", "dissipation", "kinetic_energy", "link_forces",
            "support_reactions", "material_point", "energy_shares", "stiffness_weights", "cable_structure", "tensioned",
@@ -135,16 +143,26 @@ def cable_structure(cable: Cable, segment_count: int, stretch_m=0.0, end_conditi
     moved by ``stretch_m`` [m] along the span (the pre-tensioning), under the cable's gravity.  Its energy,
     dissipation and mass are those of `jaxcable.physics.spatial` (and, ``planar``, of
     `jaxcable.physics.model`) to round-off.  ``tension_n`` [N] (optional): the right support is moved on
-    along the span until the left one's joint, the load cell, reads it (`Tensioning`).  Elastic supports
-    and support masses are not conditions of a structure yet: a cable with one set is refused."""
-    for name in SUPPORT_FIELDS:
+    along the span until the left one's joint, the load cell, reads it (`Tensioning`).  Its elastic
+    supports are the supports' springs and dampers (in series, condensed as in the chain); support masses
+    are not a condition of a structure yet: a cable with one is refused."""
+    for name in SUPPORT_MASS_FIELDS:
         if getattr(cable, name) is not None:
-            raise ValueError(f"{name} is set: a structure's supports are rigid (elastic ones are PointSprings on "
-                             "a free end)")
+            raise ValueError(f"{name} is set: a structure's support nodes are massless (a mass on an elastic end is "
+                             "not a condition yet)")
     member = Member(start_m=jnp.zeros(3), end_m=jnp.stack([cable.span_m, 0.0, 0.0]),
                     section=cable_section(cable, segment_count), mass_damping_1_s=cable.mass_damping_1_s)
-    supports = (Support(0, "start", end_condition),
-                Support(0, "end", end_condition, displacement_m=jnp.stack([jnp.asarray(stretch_m), 0.0, 0.0])))
+    springs = []
+    for end in ENDS:
+        dofs = TRANSLATIONS + ROTATIONS
+        stiffness = [getattr(cable, stiffness_name(end, d)) for d in dofs]
+        damping = [getattr(cable, damping_name(end, d)) for d in dofs]
+        springs.append({} if all(v is None for v in stiffness + damping) else {
+            "stiffness": jnp.stack([jnp.asarray(jnp.inf if v is None else v) for v in stiffness]),
+            "damping": jnp.stack([jnp.asarray(0.0 if v is None else v) for v in damping])})
+    supports = (Support(0, "start", end_condition, **springs[0]),
+                Support(0, "end", end_condition, displacement_m=jnp.stack([jnp.asarray(stretch_m), 0.0, 0.0]),
+                        **springs[1]))
     tensioning = None if tension_n is None else Tensioning(value=tension_n, moved=1, cell=0)
     return Structure(members=(member,), supports=supports, tensioning=tensioning, gravity_m_s2=cable.gravity_m_s2,
                      planar=planar)
@@ -271,9 +289,28 @@ def _link_geometry(structure: Structure, poses) -> list:
     return out
 
 
-def _link_deflections(structure: Structure, poses) -> list[jax.Array]:
-    """Every support's and connection's deflection ``(6,)`` (`_joint`)."""
-    return [_joint(*geometry) for geometry in _link_geometry(structure, poses)]
+def _link_deflections(structure: Structure, poses) -> tuple[list, list]:
+    """Every support's and connection's joint deflection ``(6,)`` (`_joint`), and per elastic support
+    ``(force (6,), node (6,))``: the force through its springs and its node's displacement, both in the
+    inertial frame (the end joint's share of the deflection is what the series leaves it)."""
+    joints, nodes = [], []
+    geometry = _link_geometry(structure, poses)
+    weights = _link_weights(structure, STIFFNESS_MODULI)
+    for i, (left, right, frame, cardan) in enumerate(geometry):
+        total = _joint(left, right, frame, cardan)
+        support = structure.supports[i] if i < len(structure.supports) else None
+        if support is None or support.stiffness is None:
+            joints.append(total)
+            continue
+        compliance = 1.0 / support.stiffness
+        parts = []
+        for part, axes in ((slice(0, 3), rot.matrix(jnp.stack(frame))), (slice(3, 6), rot.matrix(jnp.stack(left[1])))):
+            joint, node, _ = series_deflection(total[part], weights[i][part], compliance[part], axes)
+            parts.append((joint, axes @ (weights[i][part] * joint), node))
+        sign = 1.0 if support.end == "start" else -1.0  # a node at a member's end moves opposite to right - left
+        joints.append(jnp.concatenate([parts[0][0], parts[1][0]]))
+        nodes.append((jnp.concatenate([parts[0][1], parts[1][1]]), sign * jnp.concatenate([parts[0][2], parts[1][2]])))
+    return joints, nodes
 
 
 def _link_weights(structure: Structure, names) -> list[jax.Array]:
@@ -295,9 +332,11 @@ def _link_weights(structure: Structure, names) -> list[jax.Array]:
 
 
 def deflections(structure: Structure, q):
-    """Every spring's deflection, as a PyTree ``(internal, links, points, foundations)``: per member its
-    internal joints ``(n - 1, 6)`` (axial, shear, shear [m]; twist, bending, bending [rad]); per support and
-    connection ``(6,)``; per point spring the displacement (x, y, z [m]) and rotation (about e1, e2, e3
+    """Every spring's deflection, as a PyTree ``(internal, links, nodes, points, foundations)``: per member
+    its internal joints ``(n - 1, 6)`` (axial, shear, shear [m]; twist, bending, bending [rad]); per support
+    and connection ``(6,)``; per elastic support the force through its springs ``(6,)`` [N, N m] and its
+    node's displacement ``(6,)`` [m, rad] (inertial frame: the springs' energy is ``sum f^2 / k / 2``, the
+    dampers see the node's rate); per point spring the displacement (x, y, z [m]) and rotation (about e1, e2, e3
     [rad]) of its material point ``(6,)``; per foundation the segment centres' displacement in the member's
     frame ``(n, 3)`` [m]."""
     q = structure.embed(q)
@@ -307,7 +346,7 @@ def deflections(structure: Structure, q):
         left = (tuple(c[:-1] for c in pose.front), tuple(c[:-1] for c in pose.quaternion))
         right = (tuple(c[1:] for c in pose.back), tuple(c[1:] for c in pose.quaternion))
         internal.append(_joint(left, right, right[1]).T)
-    links = _link_deflections(structure, poses)
+    links, nodes = _link_deflections(structure, poses)
     points = []
     for p in structure.point_springs:
         member, pose = structure.members[p.member], poses[p.member]
@@ -320,7 +359,7 @@ def deflections(structure: Structure, q):
     for f in structure.foundations:
         member, pose = structure.members[f.member], poses[f.member]
         foundations.append((jnp.stack(pose.position, axis=1) - member.centres()) @ member.frame())
-    return internal, links, points, foundations
+    return internal, links, nodes, points, foundations
 
 
 def _weights(structure: Structure, kind: str):
@@ -331,6 +370,12 @@ def _weights(structure: Structure, kind: str):
         moduli = m.section.moduli(names)
         internal.append(2.0 * _series(moduli[:-1], moduli[1:]) / m.segment_length_m)
     links = _link_weights(structure, names)
+    nodes = []
+    for support in structure.supports:
+        if support.stiffness is not None:
+            zero = jnp.zeros(6)
+            damping = zero if support.damping is None else support.damping
+            nodes.append((1.0 / support.stiffness, zero) if kind == "stiffness" else (zero, damping))
     points = [p.stiffness if kind == "stiffness" else p.damping for p in structure.point_springs]
     foundations = []
     for f in structure.foundations:
@@ -339,7 +384,7 @@ def _weights(structure: Structure, kind: str):
                           else (f.axial_damping_n_s_m2, f.lateral_damping_n_s_m2))
         per = [jnp.broadcast_to(v, (n,)) * length for v in (axial, lateral, lateral)]
         foundations.append(jnp.stack(per, axis=1))
-    return internal, links, points, foundations
+    return internal, links, nodes, points, foundations
 
 
 def stiffness_weights(structure: Structure):
@@ -407,8 +452,7 @@ def link_forces(structure: Structure, q) -> jax.Array:
     """``(supports + connections, 6)``: the force [N] and moment [N m] in each support's and connection's
     joint springs, in the joint frame (axial, shear, shear; twist, bending, bending): ``k d``.  A support at
     a member's start reads, in its first column, what an in-line load cell there reads."""
-    _, links, _, _ = deflections(structure, q)
-    _, weights, _, _ = _weights(structure, "stiffness")
+    links, weights = deflections(structure, q)[1], _weights(structure, "stiffness")[1]
     if not links:
         return jnp.zeros((0, 6))
     return jnp.stack([w * d for w, d in zip(weights, links, strict=True)])
