@@ -191,8 +191,8 @@ def main():
         raw = rms(resp.acceleration_m_s2[:, 0], ref["a_raw"][:, 0])
         rows.append((f"jaxcable {integrator}, {substeps} substeps", t, e))
         print(f"{rows[-1][0]:<38} {t:>9.3f} {e[0]:>9.2e} {e[1]:>9.2e} {e[2]:>9.2e} {raw:>9.2e}", flush=True)
-    resp = jc.time_response(CABLE, TENSION, ham, N, linear=True)
-    t_lin = timed(lambda: jc.time_response(CABLE, TENSION, ham, N, linear=True), 10)
+    resp = jc.time_response(CABLE, TENSION, ham, N, solver=jc.LinearResponse())
+    t_lin = timed(lambda: jc.time_response(CABLE, TENSION, ham, N, solver=jc.LinearResponse()), 10)
     e = errors(resp, ref)
     print(f"{'jaxcable linearised (modal)':<38} {t_lin:>9.3f} {e[0]:>9.2e} {e[1]:>9.2e} {e[2]:>9.2e}"
           "   (differs by the 1 N hit's nonlinearity)", flush=True)
@@ -223,7 +223,7 @@ def main():
         ("exponential, batch_size 1", False, "exponential", 1, 1),
         ("linearised", True, "generalised-alpha", 4, None),
     ):
-        options = dict(linear=linear, solver=jc.INTEGRATORS[integrator](), substeps=substeps)
+        options = dict(solver=jc.LinearResponse() if linear else jc.INTEGRATORS[integrator](), substeps=substeps)
         t_batch = timed(lambda o=options, b=batch_size: jc.response_sweep(CABLE, tensions, ham, N, batch_size=b, **o),
                         2)
 

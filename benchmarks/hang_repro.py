@@ -43,18 +43,22 @@ _CASES = {
                    "count=4, model='3d')",
 }
 
+# the linearised response: `solver=jc.LinearResponse()` here, `linear=True` in the older checkouts
+_LINEAR = "**({'solver': jc.LinearResponse()} if hasattr(jc, 'LinearResponse') else {'linear': True})"
 _CASES["response"] = (
     "jc.response_sweep(jc.Cable(bending_damping_n_m2_s=2.8e-3, mass_damping_1_s=0.47), [200.0, 300.0, 400.0], "
     "jc.hammer(jc.Cable(bending_damping_n_m2_s=2.8e-3, mass_damping_1_s=0.47), 30, segment=7, peak_n=0.1, "
-    "direction='oblique'), 30, jc.Rig(duration_s=1.0, sensor_directions=('vertical', 'horizontal')), linear=True, "
-    "model='3d')")
+    "direction='oblique'), 30, jc.Rig(duration_s=1.0, sensor_directions=('vertical', 'horizontal')), "
+    "model='3d', " + _LINEAR + ")")
 
 _CASES["uniform"] = ("[jc.spatial_sweep(jc.read_cable_file('paper').cable, __import__('numpy').linspace(50.0, "
                      "500.0, 64), 30, count=6, torsion_count=6, method='subspace') for _ in range(4)]")
 _CASES["response64"] = (
     "[jc.response_sweep(jc.Cable(bending_damping_n_m2_s=2.8e-3, mass_damping_1_s=0.47), "
     "__import__('numpy').linspace(150.0, 450.0, 64), jc.hammer(jc.Cable(), 30, segment=7, peak_n=0.1), 30, "
-    "jc.Rig(duration_s=1.0), linear=True) for _ in range(4)]")
+    "jc.Rig(duration_s=1.0), " + _LINEAR + ") for _ in range(4)]")
+
+
 
 
 def _script(arm: str, case: str) -> str:

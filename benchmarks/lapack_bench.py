@@ -40,7 +40,8 @@ def run():
     damped = jc.Cable(bending_damping_n_m2_s=2.8e-3, mass_damping_1_s=0.47)
     hit = jc.hammer(damped, 30, segment=7, peak_n=0.1, direction="oblique")
     rig = jc.Rig(duration_s=1.0, sensor_directions=("vertical", "horizontal"))
-    r = jc.response_sweep(damped, [200.0, 300.0, 400.0], hit, 30, rig, linear=True, model="3d")
+    linear = {"solver": jc.LinearResponse()} if hasattr(jc, "LinearResponse") else {"linear": True}  # older checkouts
+    r = jc.response_sweep(damped, [200.0, 300.0, 400.0], hit, 30, rig, model="3d", **linear)
     return np.asarray(r.acceleration_m_s2)
 values = run()
 times = []

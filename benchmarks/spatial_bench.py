@@ -74,10 +74,10 @@ def hammer_rows(cable, pairs=9):
         jax.block_until_ready(call())
         return time.perf_counter() - start
 
-    for name, solver, linear in (("generalised-alpha", jc.GeneralisedAlpha(), False),
-                                 ("exponential", jc.ExponentialRK2(), False), ("linear", None, True)):
-        calls = [lambda ham=ham, rig=rig, model=model, solver=solver, linear=linear: jc.time_response(
-            cable, 350.0, ham, n, rig, solver=solver, linear=linear, model=model).acceleration_m_s2
+    for name, solver in (("generalised-alpha", jc.GeneralisedAlpha()), ("exponential", jc.ExponentialRK2()),
+                         ("linear", jc.LinearResponse())):
+        calls = [lambda ham=ham, rig=rig, model=model, solver=solver: jc.time_response(
+            cable, 350.0, ham, n, rig, solver=solver, model=model).acceleration_m_s2
             for ham, rig, model in ((vertical, rig2, "planar"), (oblique, rig3, "3d"))]
         first = [once(call) for call in calls]
         for call in calls:

@@ -184,6 +184,7 @@ from .solvers.blocks import (
     solve_factored as solve_factored,
 )
 from .solvers.dynamics import (
+    LinearResponse as LinearResponse,
     Motion as Motion,
     Response as Response,
     SegmentSpeed as SegmentSpeed,

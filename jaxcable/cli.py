@@ -571,6 +571,14 @@ def _rig(args):
     return Rig(args.duration, args.sample_rate, args.sensor, _end_condition(args), directions)
 
 
+def _solver(args):
+    """The time-response solver instance ``--linear`` / ``--integrator`` name."""
+    from .solvers.dynamics import LinearResponse
+    from .solvers.integrators import INTEGRATORS
+
+    return LinearResponse() if args.linear else INTEGRATORS[args.integrator]()
+
+
 def _progress(args):
     quiet = args.json or args.quiet
     return None if quiet else (lambda line: print(line, file=sys.stderr, flush=True))
@@ -580,8 +588,8 @@ def _simulate_command(args) -> dict:
     from .io.experiment_report import run_simulate
 
     cable_file, tension, excitation, description = _experiment_options(args)
-    out = run_simulate(cable_file.cable, tension, args.segments, excitation, description, _rig(args), args.linear,
-                       args.integrator, args.plot, args.csv, _progress(args),
+    out = run_simulate(cable_file.cable, tension, args.segments, excitation, description, _rig(args), _solver(args),
+                       args.plot, args.csv, _progress(args),
                        _experiment_title(cable_file, args, tension), args.model)
     return _with_cable(out, cable_file, args.tension, tension)
 
@@ -590,8 +598,8 @@ def _modaltest_command(args) -> dict:
     from .io.experiment_report import run_modaltest
 
     cable_file, tension, excitation, description = _experiment_options(args)
-    out = run_modaltest(cable_file.cable, tension, args.segments, excitation, description, _rig(args), args.linear,
-                        (args.band[0], args.band[1]), args.integrator, args.plot, _progress(args),
+    out = run_modaltest(cable_file.cable, tension, args.segments, excitation, description, _rig(args), _solver(args),
+                        (args.band[0], args.band[1]), args.plot, _progress(args),
                         _experiment_title(cable_file, args, tension), args.model)
     return _with_cable(out, cable_file, args.tension, tension)
 

@@ -173,7 +173,8 @@ def test_simulate_json_csv_and_plot(capsys, tmp_path):
     import jaxcable as jc
 
     cable = jc.Cable(mass_damping_1_s=0.47)
-    ref = jc.time_response(cable, 350.0, jc.hammer(cable, 30, segment=7), 30, jc.Rig(duration_s=0.5), linear=True)
+    ref = jc.time_response(cable, 350.0, jc.hammer(cable, 30, segment=7), 30, jc.Rig(duration_s=0.5),
+                           solver=jc.LinearResponse())
     assert np.allclose(out["sensors"][0]["acceleration_m_s2"], ref.acceleration_m_s2[:, 0], rtol=1e-9, atol=1e-12)
     table = np.loadtxt(csv_path, delimiter=",", skiprows=1)
     assert table.shape == (501, 9)

@@ -434,7 +434,7 @@ def hammer_responses():
     out = {}
     for name, ham in (("small", small), ("large", large)):
         out[name] = jc.time_response(DAMPED, TENSION, ham, N)
-        out[name + "_linear"] = jc.time_response(DAMPED, TENSION, ham, N, linear=True)
+        out[name + "_linear"] = jc.time_response(DAMPED, TENSION, ham, N, solver=jc.LinearResponse())
     return out
 
 
@@ -526,7 +526,8 @@ def test_release_starts_from_the_loaded_equilibrium():
     assert bool(loaded.converged) and float(loaded.tension_n) > TENSION
     actual = np.asarray(loaded.coordinates - eq.coordinates).reshape(-1)
     assert np.linalg.norm(actual - linear) < 0.01 * np.linalg.norm(linear)
-    response = jc.time_response(DAMPED, TENSION, jc.release(DAMPED, mass), N, jc.Rig(duration_s=0.5), linear=True)
+    response = jc.time_response(DAMPED, TENSION, jc.release(DAMPED, mass), N, jc.Rig(duration_s=0.5),
+                                solver=jc.LinearResponse())
     rest = float(jc.material_point(loaded.coordinates, 1.8, DAMPED, jc.discretise(N))[1]
                  - jc.material_point(eq.coordinates, 1.8, DAMPED, jc.discretise(N))[1])
     assert abs(float(response.displacement_m[0, 0]) / rest - 1) < 1e-4  # modes above 450 Hz are cut
@@ -543,25 +544,48 @@ def test_batched_response_equals_single_calls_and_masks_failures():
     ham = jc.hammer(DAMPED, N, segment=7, peak_n=0.1)
     tensions = np.array([200.0, 300.0, 400.0])
     rig = jc.Rig()  # the record of `hammer_responses`: its single-call program is reused
-    batch = jc.response_sweep(DAMPED, tensions, ham, N, rig, linear=True)
+    batch = jc.response_sweep(DAMPED, tensions, ham, N, rig, solver=jc.LinearResponse())
     for i, t in enumerate(tensions):
-        single = jc.time_response(DAMPED, t, ham, N, rig, linear=True)
+        single = jc.time_response(DAMPED, t, ham, N, rig, solver=jc.LinearResponse())
         assert np.allclose(batch.acceleration_m_s2[i], single.acceleration_m_s2, rtol=0.0,
                            atol=1e-8 * np.max(np.abs(single.acceleration_m_s2)))
     assert np.all(batch.ok)
-    looped = jc.response_sweep(DAMPED, tensions, ham, N, rig, linear=True, batch_size=2)
+    looped = jc.response_sweep(DAMPED, tensions, ham, N, rig, solver=jc.LinearResponse(), batch_size=2)
     assert np.allclose(looped.acceleration_m_s2, batch.acceleration_m_s2, rtol=1e-9,
                        atol=1e-9 * np.max(np.abs(batch.acceleration_m_s2)))
-    problem = jc.response_problem(DAMPED, ham, N, rig, linear=True)  # the engine, unvalidated
+    problem = jc.response_problem(DAMPED, ham, N, rig, solver=jc.LinearResponse())  # the engine, unvalidated
     bad = jc.run_batch(problem, jc.plan_batch(DAMPED, np.array([200.0, np.nan, 400.0]), N))
     assert list(np.asarray(bad.ok)) == [True, False, True]
     assert np.allclose(bad.acceleration_m_s2[0], batch.acceleration_m_s2[0], rtol=1e-12, atol=1e-12)
 
 
+@pytest.mark.slow  # three programs of ~10 s each for one option's plumbing
+def test_the_linear_response_solver_passes_its_cutoff():
+    """``solver=LinearResponse(cutoff_hz=12.0)`` keeps the modes below 12 Hz alone: its record equals
+    `linear_response` called with ``cutoff_hz=12.0`` (to 1e-9 of the peak: the direct call runs op by op,
+    the record jitted; measured 9e-11), and it differs from the default
+    cutoff's (0.45 / dt = 450 Hz here) by more than 1 % of the peak."""
+    ham = jc.hammer(DAMPED, 12, segment=3, peak_n=0.1)
+    rig = jc.Rig(duration_s=0.3)
+    cut = jc.time_response(DAMPED, TENSION, ham, 12, rig, solver=jc.LinearResponse(cutoff_hz=12.0)).acceleration_m_s2
+    full = jc.time_response(DAMPED, TENSION, ham, 12, rig, solver=jc.LinearResponse()).acceleration_m_s2
+    disc = jc.discretise(12)
+    eq = equilibrium(DAMPED, TENSION, disc)
+    y0, _ = ham.initial_state(DAMPED, eq, disc, PlanarChain())
+    sensors, directions = rig.channels(DAMPED)
+    direct = jc.linear_response(DAMPED, eq, disc, y0, jnp.asarray(sensors), rig.sample_interval_s, rig.sample_count,
+                                ham, cutoff_hz=12.0, directions=jnp.asarray(directions)).acceleration_m_s2
+    peak = float(jnp.max(jnp.abs(direct)))
+    np.testing.assert_allclose(cut, direct, rtol=0, atol=1e-9 * peak)
+    assert float(jnp.max(jnp.abs(full - cut))) > 1e-2 * float(jnp.max(jnp.abs(full)))
+
+
 def test_bad_solver_rig_and_batch_size_are_named():
     ham = jc.hammer(DAMPED, N, segment=7)
-    with pytest.raises(TypeError, match="^solver='rk4' is invalid: use an integrator instance"):
+    with pytest.raises(TypeError, match="^solver='rk4' is invalid: use a solver instance"):
         jc.time_response(DAMPED, TENSION, ham, N, solver="rk4")
+    with pytest.raises(ValueError, match="^cutoff_hz=-1.0 is invalid"):
+        jc.LinearResponse(cutoff_hz=-1.0)
     with pytest.raises(ValueError, match="^duration_s=0.001 is invalid: it holds fewer than 8 samples"):
         jc.Rig(duration_s=1e-3)
     with pytest.raises(ValueError, match="^end_condition='glued' is invalid"):
@@ -580,7 +604,8 @@ def _loss(damping, target, linear):
     ham = jc.hammer(DAMPED, N, segment=7, peak_n=0.1)
     disc = jc.discretise(N)
     eq = equilibrium(cable, TENSION, disc)
-    response = jc.response_at(cable, eq, disc, ham, jnp.asarray(SENSORS), 1e-3, 301, linear)
+    solver = jc.LinearResponse() if linear else None
+    response = jc.response_at(cable, eq, disc, ham, jnp.asarray(SENSORS), 1e-3, 301, solver)
     return jnp.mean((response.acceleration_m_s2 - target) ** 2)
 
 
@@ -594,7 +619,7 @@ def test_response_loss_gradients_match_finite_differences(linear):
     Newton tolerance, 1e-7 of the velocities, leaves noise in the loss that smaller steps amplify)."""
     base = jnp.array([2.8e-3, 0.47])
     target = jc.time_response(DAMPED, TENSION, jc.hammer(DAMPED, N, segment=7, peak_n=0.1), N, jc.Rig(duration_s=0.3),
-                              linear=True).acceleration_m_s2 * 1.01
+                              solver=jc.LinearResponse()).acceleration_m_s2 * 1.01
     derivative, rel, rtol = (jax.grad, np.sqrt(np.finfo(float).eps), 1e-6) if linear else (jax.jacfwd, 1e-3, 1e-3)
     # one program gives the derivative and (as its aux output) the loss for the differences
     with_loss = jax.jit(derivative(lambda d: (_loss(d, target, linear),) * 2, has_aux=True))

@@ -98,7 +98,7 @@ def hits():
         out["planar_" + name] = jc.time_response(DAMPED, TENSION, vertical, N, rig2, solver=solver)
         out["3d_" + name] = jc.time_response(DAMPED, TENSION, vertical, N, rig3, solver=solver, model="3d")
     out["oblique"] = jc.time_response(DAMPED, TENSION, oblique, N, rig3, solver=jc.ExponentialRK2(), model="3d")
-    out["oblique_linear"] = jc.time_response(DAMPED, TENSION, oblique, N, rig3, linear=True, model="3d")
+    out["oblique_linear"] = jc.time_response(DAMPED, TENSION, oblique, N, rig3, solver=jc.LinearResponse(), model="3d")
     return out
 
 
@@ -223,9 +223,9 @@ def test_a_3d_response_sweep_equals_single_calls():
     ham = jc.hammer(DAMPED, N, segment=7, peak_n=0.1, direction="oblique")
     rig = jc.Rig(duration_s=1.0, sensor_directions=BOTH)
     tensions = np.array([200.0, 300.0, 400.0])
-    batch = jc.response_sweep(DAMPED, tensions, ham, N, rig, linear=True, model="3d")
+    batch = jc.response_sweep(DAMPED, tensions, ham, N, rig, solver=jc.LinearResponse(), model="3d")
     assert np.all(batch.ok) and np.asarray(batch.directions).shape == (3, 4, 3)
     for i, t in enumerate(tensions):
-        single = jc.time_response(DAMPED, t, ham, N, rig, linear=True, model="3d")
+        single = jc.time_response(DAMPED, t, ham, N, rig, solver=jc.LinearResponse(), model="3d")
         scale = np.max(np.abs(single.acceleration_m_s2))
         assert np.allclose(batch.acceleration_m_s2[i], single.acceleration_m_s2, rtol=1e-8, atol=1e-8 * scale)

@@ -339,7 +339,7 @@ def test_a_hammer_on_support_masses_rings_at_the_modes_in_and_out_of_the_plane()
     n = 40
     rig = jc.Rig(duration_s=4.0, sensor_directions=("vertical", "horizontal"))
     ham = jc.hammer(cable, n, segment=14, peak_n=1.0, direction="oblique")
-    response = jc.time_response(cable, 300.0, ham, n, rig, linear=True, model="3d")
+    response = jc.time_response(cable, 300.0, ham, n, rig, solver=jc.LinearResponse(), model="3d")
     modes = jc.solve_spatial_modes(cable, 300.0, n, 3, torsion_count=1)  # the CLI test's program
     directions = np.asarray(response.directions)
     for family, column in ((modes.in_plane, 1), (modes.out_of_plane, 2)):
@@ -363,7 +363,7 @@ def test_the_nonlinear_3d_response_on_support_masses_is_the_linearised_one_at_sm
     rig = jc.Rig(duration_s=0.3, sensor_directions=("vertical", "horizontal"))
     ham = jc.hammer(cable, N, segment=7, peak_n=0.01, direction="oblique")
     nonlinear = jc.time_response(cable, 300.0, ham, N, rig, solver=jc.ExponentialRK2(), model="3d")
-    linear = jc.time_response(cable, 300.0, ham, N, rig, linear=True, model="3d")
+    linear = jc.time_response(cable, 300.0, ham, N, rig, solver=jc.LinearResponse(), model="3d")
     assert bool(nonlinear.ok) and bool(linear.ok)
     reference = np.asarray(linear.displacement_m)
     peaks = np.max(np.abs(reference), axis=0)
@@ -448,7 +448,7 @@ def test_the_cli_simulates_support_masses(tmp_path, cli):
 
 @pytest.mark.slow  # four response programs (batched and single, linearised and nonlinear): ~80 s
 def test_a_response_sweep_over_support_masses_equals_single_linearised_responses():
-    """`response_sweep(linear=True)` over two tensions on mass-spring supports: each element equals its
+    """`response_sweep(solver=jc.LinearResponse())` over two tensions on mass-spring supports: each element equals its
     own `time_response` within 1e-9 of the peak; the nonlinear sweep (generalised-alpha) within
     ``newton_rtol`` (1e-7) of it: the batched and the single program round differently, which can tip a
     step's Newton iteration over its stopping threshold (one iteration or two) and move the record by up to
@@ -457,10 +457,10 @@ def test_a_response_sweep_over_support_masses_equals_single_linearised_responses
     cable = jc.Cable(left_support_y_stiffness_n_m=2e4, right_support_y_stiffness_n_m=2e4, left_support_mass_kg=1.5,
                      right_support_mass_kg=0.7)
     ham, rig = jc.hammer(cable, 8, segment=3), jc.Rig(duration_s=0.2)
-    swept = jc.response_sweep(cable, np.array([250.0, 300.0]), ham, 8, rig, linear=True)
+    swept = jc.response_sweep(cable, np.array([250.0, 300.0]), ham, 8, rig, solver=jc.LinearResponse())
     assert np.all(np.asarray(swept.ok))
     for i, tension in enumerate((250.0, 300.0)):
-        one = np.asarray(jc.time_response(cable, tension, ham, 8, rig, linear=True).displacement_m)
+        one = np.asarray(jc.time_response(cable, tension, ham, 8, rig, solver=jc.LinearResponse()).displacement_m)
         assert np.max(np.abs(np.asarray(swept.displacement_m[i]) - one)) < 1e-9 * np.max(np.abs(one))
     swept = jc.response_sweep(cable, np.array([250.0, 300.0]), ham, 8, rig)
     assert np.all(np.asarray(swept.ok))

@@ -29,6 +29,7 @@ from ..physics.supports import check_support_masses
 from ..runtime.memory import check_memory
 from ..runtime.programs import stored_program
 from ..solvers.dynamics import (
+    LinearResponse,
     Response,
     check_propagator_step,
     linear_response,
@@ -69,7 +70,6 @@ def response_at(
     sensors_m,
     sample_interval_s,
     sample_count: int,
-    linear: bool = False,
     solver=None,
     substeps: int | None = None,
     pulse_samples: int | None = None,
@@ -77,15 +77,16 @@ def response_at(
     chain: Chain | None = None,
 ) -> Response:
     """The response to ``excitation`` of the cable pre-tensioned to ``eq`` (unbatched, un-jitted; the
-    arguments after ``linear`` are those of `dynamics.simulate`: the channels' ``directions (k, 3)``,
-    default vertical, and the `Chain` that moves, default the planar model)."""
+    arguments after ``sample_count`` are those of `dynamics.simulate`: the solver instance, an integrator
+    or `LinearResponse`, the channels' ``directions (k, 3)``, default vertical, and the `Chain` that moves,
+    default the planar model)."""
     excitation = as_excitation(excitation)
     chain = PlanarChain() if chain is None else chain
     hammer = excitation.pulse
     y0, start_ok = excitation.initial_state(cable, eq, disc, chain)
-    if linear:
+    if isinstance(solver, LinearResponse):
         response = linear_response(cable, eq, disc, y0, sensors_m, sample_interval_s, sample_count, hammer,
-                                   directions=directions, chain=chain)
+                                   cutoff_hz=solver.cutoff_hz, directions=directions, chain=chain)
     else:
         response, _ = simulate(cable, eq, disc, y0, sensors_m, sample_interval_s, sample_count, hammer, solver,
                                substeps, pulse_samples, directions, chain)
@@ -95,24 +96,27 @@ def response_at(
 @dataclass(frozen=True)
 class PreparedTest:
     """A validated virtual test: the discretisation, the rig, the channels' sensor arclengths ``(k,)`` [m],
-    the integrator instance, its steps per sample, the samples covering the hammer pulse, the channels'
-    unit directions ``(k, 3)`` and the `Chain` that moves (all static; for the linearised response the
-    integrator settings are fixed, since none of them enters it)."""
+    the solver instance (an integrator or `LinearResponse`), its steps per sample, the samples covering
+    the hammer pulse, the channels' unit directions ``(k, 3)`` and the `Chain` that moves (all static; for
+    the linearised response the step settings are fixed, since none of them enters it)."""
 
     disc: Discretisation
     rig: Rig
     sensors_m: np.ndarray
-    linear: bool
     solver: object
     substeps: int
     pulse_samples: int
     directions: np.ndarray
     chain: Chain
 
+    @property
+    def linear(self) -> bool:
+        """Whether the solver is the linearised response."""
+        return isinstance(self.solver, LinearResponse)
+
 
 def prepare_test(cable: Cable, tension_n, excitation, segment_count: int, rig: Rig | None = None,
-                 solver=None, substeps: int | None = None, linear: bool = False,
-                 model: str = "planar") -> PreparedTest:
+                 solver=None, substeps: int | None = None, model: str = "planar") -> PreparedTest:
     """Validate a virtual test before anything is traced (``tension_n=None``: the tensions are checked
     elsewhere, as for a batch).  ``model``: ``"planar"`` or ``"3d"`` (`jaxcable.physics.chains`)."""
     chain = chain_for(model)
@@ -128,6 +132,7 @@ def prepare_test(cable: Cable, tension_n, excitation, segment_count: int, rig: R
         check_tension(cable, tension_n)
     solver = GeneralisedAlpha() if solver is None else solver
     substeps = resolve_substeps(solver, substeps)
+    linear = isinstance(solver, LinearResponse)
     sensors, directions = rig.channels(cable)
     if chain.width == 3 and rig.out_of_plane:
         raise ValueError(f"sensor_directions={rig.sensor_directions!r} is invalid for the planar model: a "
@@ -147,18 +152,18 @@ def prepare_test(cable: Cable, tension_n, excitation, segment_count: int, rig: R
     check_memory(response_bytes(disc.size, rig.sample_count, linear, chain.width),
                  f"duration_s={rig.duration_s!r} at sample_rate_hz={rig.sample_rate_hz!r} ({rig.sample_count:,} "
                  f"samples at n = {disc.size})")
-    if linear:  # no integrator setting enters the linearised response: one program serves them all
-        solver, substeps, pulse = GeneralisedAlpha(), 1, 0
-    return PreparedTest(disc, rig, sensors, bool(linear), solver, substeps, pulse, directions, chain)
+    if linear:  # no step setting enters the linearised response: one program serves them all
+        substeps, pulse = 1, 0
+    return PreparedTest(disc, rig, sensors, solver, substeps, pulse, directions, chain)
 
 
 @stored_program
-def _test_program(cable, tension_n, disc, excitation, sensors_m, sample_interval_s, sample_count, linear, solver,
-                  substeps, pulse_samples, model_count, directions, chain):
+def _test_program(cable, tension_n, disc, excitation, sensors_m, sample_interval_s, sample_count, solver, substeps,
+                  pulse_samples, model_count, directions, chain):
     """The response of one virtual test and, when ``model_count`` (static) > 0, the model's lowest
     ``model_count`` in-plane modes (and, in 3-D, out-of-plane transverse modes), all from one equilibrium."""
     eq = equilibrium(cable, tension_n, disc)
-    response = response_at(cable, eq, disc, excitation, sensors_m, sample_interval_s, sample_count, linear, solver,
+    response = response_at(cable, eq, disc, excitation, sensors_m, sample_interval_s, sample_count, solver,
                            substeps, pulse_samples, directions, chain)
     if not model_count:
         return response, None, None
@@ -178,7 +183,7 @@ def run_spatial_test(test: PreparedTest, cable: Cable, tension_n, excitation, mo
     """`run_test` with the out-of-plane modes: ``(Response, Modes or None, SpatialModes or None)`` (the
     last only for the 3-D model and ``model_count > 0``)."""
     return _test_program(cable, jnp.float64(tension_n), test.disc, excitation, jnp.asarray(test.sensors_m),
-                         jnp.float64(test.rig.sample_interval_s), test.rig.sample_count, test.linear, test.solver,
+                         jnp.float64(test.rig.sample_interval_s), test.rig.sample_count, test.solver,
                          test.substeps, test.pulse_samples, int(model_count), jnp.asarray(test.directions), test.chain)
 
 
@@ -218,7 +223,6 @@ def time_response(
     rig: Rig | None = None,
     solver=None,
     substeps: int | None = None,
-    linear: bool = False,
     model: str = "planar",
 ) -> Response:
     """Sensor signals of the cable tensioned to ``tension_n`` [N] and excited by ``excitation`` (an
@@ -229,12 +233,12 @@ def time_response(
     coordinates) or ``"3d"`` (the 3-D chain: a hammer or sensors with a horizontal component, out-of-plane
     and torsional motion; at a vertical hit it equals the planar response).
 
-    ``solver`` is the nonlinear integrator instance: ``GeneralisedAlpha(rho_inf=0.8)`` (the robust
-    default) or ``ExponentialRK2()`` (faster and more accurate at the small amplitudes of a hammer test;
-    see `dynamics.simulate`), with ``substeps`` steps per sample (default the solver's: 4 and 1).
-    ``linear=True`` gives the modal-superposition response of the linearised system instead.
+    ``solver`` is the solver instance: the nonlinear integrators ``GeneralisedAlpha(rho_inf=0.8)`` (the
+    robust default) or ``ExponentialRK2()`` (faster and more accurate at the small amplitudes of a hammer
+    test; see `dynamics.simulate`), with ``substeps`` steps per sample (default the solver's: 4 and 1), or
+    ``LinearResponse()``, the modal-superposition response of the linearised system.
     """
-    test = prepare_test(cable, tension_n, excitation, segment_count, rig, solver, substeps, linear, model)
+    test = prepare_test(cable, tension_n, excitation, segment_count, rig, solver, substeps, model)
     return run_test(test, cable, tension_n, excitation)[0]
 
 
@@ -301,7 +305,6 @@ def modal_test(
     segment_count: int = 30,
     rig: Rig | None = None,
     solver=None,
-    linear: bool = False,
     band_hz=(1.0, 25.0),
     orders=range(4, 41, 2),
     window_decay_1_s: float | None = None,
@@ -326,13 +329,13 @@ def modal_test(
     chain = chain_for(model)
     if rig is None:
         rig = Rig(duration_s=4.0, sensor_directions=("vertical", "horizontal") if chain.width == 6 else "vertical")
-    test = prepare_test(cable, tension_n, excitation, segment_count, rig, solver, None, linear, model)
+    test = prepare_test(cable, tension_n, excitation, segment_count, rig, solver, None, model)
     lo, hi = check_band(band_hz, rig.sample_rate_hz)
     check_identifiable(cable, excitation, rig)
     count = min(model_count, segment_count - 1)
     response, in_plane, out_of_plane = run_spatial_test(test, cable, tension_n, excitation, count)
     if not bool(response.ok):
-        raise ValueError(f"the {'linear' if linear else 'nonlinear'} simulation of the hammer test failed at "
+        raise ValueError(f"the {'linear' if test.linear else 'nonlinear'} simulation of the hammer test failed at "
                          f"tension_n={float(tension_n):g} with a {float(np.asarray(excitation.peak_n)):g} N peak "
                          "(the equilibrium or the integrator's Newton iteration did not converge); a smaller "
                          "peak or more substeps may help")

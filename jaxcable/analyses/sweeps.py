@@ -307,7 +307,6 @@ class ResponseProblem(eqx.Module):
     rig: Rig = eqx.field(static=True)
     excitation: object
     sensors_m: jax.Array
-    linear: bool = eqx.field(static=True)
     solver: object = eqx.field(static=True)
     substeps: int = eqx.field(static=True)
     pulse_samples: int | None = eqx.field(static=True)
@@ -319,7 +318,7 @@ class ResponseProblem(eqx.Module):
         eq = equilibrium(cable, tension_n, disc)
         directions = np.broadcast_to(np.asarray(self.directions), (self.sensors_m.shape[0], 3))
         return response_at(cable, eq, disc, self.excitation, self.sensors_m, self.rig.sample_interval_s,
-                           self.rig.sample_count, self.linear, self.solver, self.substeps, self.pulse_samples,
+                           self.rig.sample_count, self.solver, self.substeps, self.pulse_samples,
                            directions, self.chain)
 
 
@@ -331,7 +330,6 @@ def response_sweep(
     rig: Rig | None = None,
     solver=None,
     substeps: int | None = None,
-    linear: bool = False,
     devices=None,
     batch_size: int | None = None,
     model: str = "planar",
@@ -347,16 +345,16 @@ def response_sweep(
     ``batch_size=1`` than vmapped wide (benchmarks/DECISIONS.md#response-batch-size)."""
     batch = plan_batch(cable, tension_n, segment_count)
     check_tension(cable, batch.tension_n)
-    problem = response_problem(cable, excitation, segment_count, rig, solver, substeps, linear, model)
+    problem = response_problem(cable, excitation, segment_count, rig, solver, substeps, model)
     return run_batch(problem, batch, devices=devices, batch_size=batch_size)
 
 
 def response_problem(cable: Cable, excitation=None, segment_count: int = 30, rig: Rig | None = None, solver=None,
-                     substeps: int | None = None, linear: bool = False, model: str = "planar") -> ResponseProblem:
+                     substeps: int | None = None, model: str = "planar") -> ResponseProblem:
     """The validated `ResponseProblem` of a virtual test (arguments as `response_sweep`), for
     `batching.run_batch` over any batch of tensions and cables (which it does not check)."""
-    test = prepare_test(cable, None, excitation, segment_count, rig, solver, substeps, linear, model)
+    test = prepare_test(cable, None, excitation, segment_count, rig, solver, substeps, model)
     excitation = jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype=jnp.float64), excitation)
     return ResponseProblem(test.disc.size, test.rig, excitation, jnp.asarray(test.sensors_m, dtype=jnp.float64),
-                           test.linear, test.solver, test.substeps, test.pulse_samples,
+                           test.solver, test.substeps, test.pulse_samples,
                            _frozen(test.directions), test.chain)

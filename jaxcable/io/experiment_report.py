@@ -43,7 +43,8 @@ import numpy as np
 
 from ..physics.cable import Cable
 from ..physics.rig import Rig
-from ..solvers.integrators import INTEGRATORS
+from ..solvers.dynamics import LinearResponse
+from ..solvers.integrators import integrator_name
 from ..solvers.modal import KIND_NAMES
 from .files import csv_text, json_ready, write_atomically
 
@@ -120,8 +121,7 @@ def _response_csv(response, directions_per_sensor: int = 1) -> str:
     return csv_text(header, [[f"{v:.10g}" for v in row] for row in table])
 
 
-def simulation_failure(tension_n: float, equilibrium_converged: bool, description: dict, rig: Rig, linear: bool,
-                       integrator: str) -> str:
+def simulation_failure(tension_n: float, equilibrium_converged: bool, description: dict, rig: Rig, solver) -> str:
     """Which solver failed and what it was given, for a time response whose ``ok`` flag is False."""
     if not equilibrium_converged:
         return (f"tension={tension_n!r} is invalid here: the equilibrium (Newton on the load-cell tension) did not "
@@ -131,27 +131,28 @@ def simulation_failure(tension_n: float, equilibrium_converged: bool, descriptio
     else:
         load = (f"a {description['peak_n']:g} N, {1e3 * description['duration_s']:g} ms hammer at "
                 f"{description['position_m']:.3f} m")
-    method = "the linearised response (modal superposition)" if linear else f"the {integrator} integrator"
+    method = ("the linearised response (modal superposition)" if isinstance(solver, LinearResponse)
+              else f"the {integrator_name(solver)} integrator")
     return (f"tension={tension_n!r}: {method} failed on a {rig.duration_s:g} s record at {rig.sample_rate_hz:g} Hz "
             f"with {load} (a Newton step did not converge or the state became non-finite)")
 
 
 def run_simulate(cable: Cable, tension_n: float, segments: int, excitation, description: dict, rig: Rig,
-                 linear: bool, integrator: str = "generalised-alpha", plot_path=None, csv_path=None,
-                 progress=None, title: str = "", model: str = "planar") -> dict:
-    """Run `time_response` on ``rig`` with the integrator named ``integrator`` (see `INTEGRATORS`) and the
-    chain ``model`` (``"planar"`` or ``"3d"``) and return the ``simulate`` JSON object; write the optional
-    files."""
+                 solver, plot_path=None, csv_path=None, progress=None, title: str = "",
+                 model: str = "planar") -> dict:
+    """Run `time_response` on ``rig`` with the solver instance ``solver`` (an integrator or
+    `LinearResponse`) and the chain ``model`` (``"planar"`` or ``"3d"``) and return the ``simulate`` JSON
+    object; write the optional files."""
     from ..analyses.experiment import prepare_test, run_test
     from ..analyses.solve import solve_modes
     from ..analyses.spatial import solve_spatial_modes
 
-    test = prepare_test(cable, tension_n, excitation, segments, rig, INTEGRATORS[integrator](), None, linear,
-                        model)
+    test = prepare_test(cable, tension_n, excitation, segments, rig, solver, None, model)
+    linear = test.linear
     duration_s, sample_rate_hz, end_condition = rig.duration_s, rig.sample_rate_hz, rig.end_condition
     start = time.perf_counter()
     if progress:
-        progress(f"simulating {duration_s:g} s at {tension_n:g} N ({'linear' if linear else integrator}; "
+        progress(f"simulating {duration_s:g} s at {tension_n:g} N ({'linear' if linear else integrator_name(solver)}; "
                  "the first call compiles, ~10 s)")
     response, _ = run_test(test, cable, tension_n, excitation)  # validated once, before any progress line
     # the model frequencies for the figure and the JSON: their own (small) program, shared by every record
@@ -166,14 +167,13 @@ def run_simulate(cable: Cable, tension_n: float, segments: int, excitation, desc
         solved = solve_modes(cable, tension_n, segments, count, rig.end_condition)
         solved_modes = solved.modes
     if not bool(response.ok):
-        raise ValueError(simulation_failure(tension_n, bool(solved.equilibrium.converged), description, rig, linear,
-                                            integrator))
+        raise ValueError(simulation_failure(tension_n, bool(solved.equilibrium.converged), description, rig, solver))
     wall = time.perf_counter() - start
     span = float(np.asarray(cable.span_m))
     out = {
         "tension_n": float(tension_n), "segments": segments, "end_condition": end_condition,
         "method": "linear" if linear else "nonlinear", "chain_model": model,
-        "integrator": None if linear else integrator,
+        "integrator": None if linear else integrator_name(solver),
         "excitation": description, "sample_rate_hz": float(sample_rate_hz), "duration_s": float(duration_s),
         "ok": bool(response.ok), "wall_time_s": wall,
         "time_s": np.asarray(response.time_s), "force_n": np.asarray(response.force_n),
@@ -243,8 +243,7 @@ def _channels_json(response, channels) -> list[dict]:
 
 
 def run_modaltest(cable: Cable, tension_n: float, segments: int, excitation, description: dict, rig: Rig,
-                  linear: bool, band_hz, integrator: str = "generalised-alpha", plot_path=None,
-                  progress=None, title: str = "", model: str = "planar") -> dict:
+                  solver, band_hz, plot_path=None, progress=None, title: str = "", model: str = "planar") -> dict:
     """Run `modal_test` on ``rig`` with the chain ``model`` and return the ``modaltest`` JSON object; write
     the optional figure (in 3-D one stabilisation diagram per family)."""
     from ..analyses.experiment import check_band, check_identifiable, modal_test, prepare_test
@@ -253,20 +252,19 @@ def run_modaltest(cable: Cable, tension_n: float, segments: int, excitation, des
 
     if not isinstance(excitation, Hammer):
         raise ValueError("a modal test needs a hammer (--hammer-segment or --hammer-position), not --release-mass")
-    solver = INTEGRATORS[integrator]()
-    prepare_test(cable, tension_n, excitation, segments, rig, solver, None, linear, model)  # before any progress
+    linear = prepare_test(cable, tension_n, excitation, segments, rig, solver, None, model).linear  # before progress
     duration_s, end_condition = rig.duration_s, rig.end_condition
     check_band(band_hz, rig.sample_rate_hz)
     check_identifiable(cable, excitation, rig)
     start = time.perf_counter()
     if progress:
         progress(f"hammer test of {duration_s:g} s at {tension_n:g} N, then LSCF (the first call compiles)")
-    test = modal_test(cable, tension_n, excitation, segments, rig, solver, linear, tuple(band_hz), model=model)
+    test = modal_test(cable, tension_n, excitation, segments, rig, solver, tuple(band_hz), model=model)
     if not bool(test.response.ok):
         from ..solvers.modal import MODE_EQUILIBRIUM_FAILED
 
         converged = not bool(np.any(np.asarray(test.model.status) == MODE_EQUILIBRIUM_FAILED))
-        raise ValueError(simulation_failure(tension_n, converged, description, rig, linear, integrator))
+        raise ValueError(simulation_failure(tension_n, converged, description, rig, solver))
     in_plane, rows, tones = _family_json(test.diagram, test.identified, test.model, test.matched, KIND_NAMES, band_hz)
     frf = test.diagram.frf
     in_band = (frf.frequency_hz >= band_hz[0]) & (frf.frequency_hz <= band_hz[1])
@@ -274,7 +272,7 @@ def run_modaltest(cable: Cable, tension_n: float, segments: int, excitation, des
     out = {
         "tension_n": float(tension_n), "segments": segments, "end_condition": end_condition,
         "method": "linear" if linear else "nonlinear", "chain_model": model,
-        "integrator": None if linear else integrator,
+        "integrator": None if linear else integrator_name(solver),
         "excitation": description, "band_hz": list(band_hz), "window_decay_1_s": frf.window_decay_1_s,
         "wall_time_s": time.perf_counter() - start,
         "sensors_m": np.asarray(test.response.positions_m)[planar_channels],

@@ -49,6 +49,8 @@ from .statics import Equilibrium
 from .support_modes import NodeLinearisation, node_linearisation, out_of_plane_node_linearisation
 
 __all__ = [
+    "LinearResponse",
+    "RESPONSE_SOLVERS",
     "Motion",
     "Response",
     "vector_field",
@@ -250,13 +252,34 @@ PULSE_STEPS = 48  # fewest integration steps across the hammer pulse
 SAMPLE_CHUNK = 16
 
 
+class LinearResponse(eqx.Module):
+    """The linearised response as a solver instance, beside the integrators `GeneralisedAlpha` and
+    `ExponentialRK2`: give ``solver=LinearResponse()`` to a time response, a response sweep or a modal test
+    for the modal superposition of the equations linearised at the equilibrium (`linear_response`: exact
+    in time, no integrator setting enters it).  ``cutoff_hz`` [Hz]: the modes above it are left out (None,
+    the default: 0.45 / sample interval, the ideal anti-aliasing filter; ``inf``: every mode)."""
+
+    cutoff_hz: float | None = None
+
+    def __check_init__(self):
+        if self.cutoff_hz is not None and not (float(self.cutoff_hz) > 0):
+            raise ValueError(f"cutoff_hz={self.cutoff_hz!r} is invalid: it must be a positive number of Hz (inf: "
+                             "every mode)")
+
+
+#: Every time-response solver: the integrators' classes and `LinearResponse`.
+RESPONSE_SOLVERS = (*INTEGRATORS.values(), LinearResponse)
+
+
 def resolve_substeps(solver, substeps: int | None) -> int:
-    """Steps per sample for the integrator instance ``solver`` (its ``default_substeps`` when ``substeps``
-    is None); TypeError for a solver that is not one of `INTEGRATORS`, ValueError for a substep count that
-    is not an integer >= 1."""
-    if not isinstance(solver, tuple(INTEGRATORS.values())):
-        raise TypeError(f"solver={solver!r} is invalid: use an integrator instance, "
-                        f"{' or '.join(k.__name__ + '()' for k in INTEGRATORS.values())}")
+    """Steps per sample for the solver instance ``solver`` (its ``default_substeps`` when ``substeps`` is
+    None; 1 for `LinearResponse`, which has no steps); TypeError for a solver that is not one of
+    `RESPONSE_SOLVERS`, ValueError for a substep count that is not an integer >= 1."""
+    if not isinstance(solver, RESPONSE_SOLVERS):
+        raise TypeError(f"solver={solver!r} is invalid: use a solver instance, "
+                        f"{' or '.join(k.__name__ + '()' for k in RESPONSE_SOLVERS)}")
+    if isinstance(solver, LinearResponse):
+        return 1
     if substeps is None:
         return solver.default_substeps
     if int(substeps) != substeps or substeps < 1:
