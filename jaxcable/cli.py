@@ -219,22 +219,28 @@ def _stretch_warning(stretch_m: float, span_m: float, reading: float) -> str | N
             f"{span_m:g} m span): the chord is {span_m + stretch_m:.3f} m")
 
 
-def _modes_command(args) -> dict:
-    import numpy as np
+@dataclasses.dataclass(frozen=True)
+class _ModesSetup:
+    """The validated configuration of one ``modes`` call (everything checked before anything is solved)."""
 
-    from .analyses.solve import solve_modes
-    from .analyses.spatial import solve_spatial_modes
-    from .analyses.sweeps import equilibrium_failure
-    from .analyses.theory import continuum_curves
-    from .io.cablefile import cable_record, figure_title
+    cable_file: object
+    cable: object  # the cable as solved (swung by the wind)
+    wind: float
+    blowout: float
+    specs: list | None  # fixed-span targets, or None for the moved end
+    readings: list
+    tensions: list
+    end: str
+    disc: object
+    spatial: bool
+
+
+def _modes_setup(args) -> _ModesSetup:
     from .physics.model import discretise
     from .physics.wind import blowout_angle_rad, check_wind, swung_cable
-    from .solvers.modal import KIND_NAMES, MODE_STATUS, MODE_STATUS_NAMES, joint_shapes
-    from .solvers.statics import minimum_tension_n
 
     cable_file = _cable_file_from(args)
     cable = cable_file.cable
-    spatial = args.model == "3d"
     wind = 0.0 if args.wind is None else args.wind
     try:
         check_wind(cable, wind)
@@ -259,95 +265,135 @@ def _modes_command(args) -> dict:
     if args.count < 1 or args.count > args.segments - 1:
         raise CliError(f"--count={args.count!r} is invalid: a {args.segments}-segment chain has 1 to "
                        f"{args.segments - 1} transverse modes")
+    spatial = args.model == "3d"
     if args.torsion_count is not None and (not spatial or args.torsion_count < 0):
         raise CliError(f"--torsion-count={args.torsion_count!r} is invalid: it needs --model 3d and must be >= 0")
     if specs is not None:
         for spec in specs:  # every target checked before anything is computed
             spec.check(cable)
-    out = {"segments": args.segments, "gravity": bool(float(cable.gravity_m_s2) > 0), "end_condition": end,
-           "model": args.model, "tensioning": "moved_end" if specs is None else "fixed_span",
-           "wind_load_n_m": wind, "blowout_deg": math.degrees(blowout),
-           "cable": cable_record(cable_file), "results": [], "warnings": []}
-    figures = []
-    span = float(cable.span_m)
-    for index, (reading, tension) in enumerate(zip(readings, tensions, strict=True)):
-        fixed = None
-        if specs is not None:
-            from .analyses.fixed_span import solve_fixed_span
+    return _ModesSetup(cable_file, cable, wind, blowout, specs, readings, tensions, end, disc, spatial)
 
-            res = solve_fixed_span(cable, specs[index], args.segments, args.count, end, args.model,
-                                   2 if args.torsion_count is None else args.torsion_count)
-            eq, md, fixed = res.equilibrium, res.modes, res
-            tension = float(eq.tension_n)
-            reading = float(cable_file.load_cell_reading_n(tension))  # what the load cell reads at the solved state
-        elif spatial:
-            res = solve_spatial_modes(cable, tension, args.segments, args.count,
-                                      2 if args.torsion_count is None else args.torsion_count, end)
-            eq, md = res.equilibrium, res.in_plane
-        else:
-            res = solve_modes(cable, tension, args.segments, args.count, end)
-            eq, md = res.equilibrium, res.modes
-        result = {"tension_n": float(reading), "load_cell_reading_n": float(reading), "cable_tension_n": tension,
-                  "converged": bool(eq.converged)}
-        if fixed is not None:
-            spec = specs[index]
-            result["fixed_span"] = {"support_distance_m": float(spec.support_distance_m), "target": spec.target,
-                                    "value": float(spec.value), "unstretched_length_m": float(fixed.cable.span_m)}
-        if not result["converged"]:
-            result["reason"] = equilibrium_failure(eq.steps, tension, minimum_tension_n(cable))
-            out["results"].append(result)
-            continue
-        kinds = [KIND_NAMES[int(k)] for k in np.asarray(md.kind)]
-        result.update(stretch_m=float(eq.stretch_m), sag_m=float(eq.sag_m),
-                      horizontal_tension_n=float(eq.horizontal_tension_n))
-        if wind > 0:  # the sag lies in the swung plane: its vertical and lateral parts
-            result.update(vertical_sag_m=result["sag_m"] * math.cos(blowout),
-                          lateral_deflection_m=result["sag_m"] * math.sin(blowout))
-        result["modes"] = [
-            {"mode": i + 1, "frequency_hz": _float(md.frequency_hz[i]),
-             "damped_frequency_hz": _float(md.damped_frequency_hz[i]),
-             "undamped_frequency_hz": _float(md.undamped_frequency_hz[i]),
-             "damping_ratio": _float(md.damping_ratio[i]), "family": "in_plane", "kind": kinds[i]}
-            if bool(md.valid[i]) else
-            {"mode": i + 1, "frequency_hz": None, "family": "in_plane", "kind": None,
-             "status": MODE_STATUS_NAMES[int(md.status[i])], "reason": MODE_STATUS[int(md.status[i])]}
-            for i in range(args.count)
-        ]
-        if spatial:
-            result["out_of_plane_modes"] = _spatial_mode_list(res.out_of_plane, "out_of_plane")
-            result["torsional_modes"] = _spatial_mode_list(res.torsional, "torsional")
-        unresolved = sum(m["frequency_hz"] is None for key in _FAMILY_KEYS for m in result.get(key, []))
-        if unresolved:
-            out["warnings"].append(f"at --tension={reading:g} N {unresolved} of the {args.count} modes asked for "
-                                   "have no values (see each mode's reason)")
-        warning = None if fixed is not None else _stretch_warning(result["stretch_m"], span, reading)
-        if warning:
-            out["warnings"].append(warning)
-        if args.plot or args.shapes:
-            x, y, shapes = (np.asarray(a) for a in joint_shapes(md, eq, cable if fixed is None else fixed.cable, disc))
-            joints = slice(0, args.segments + 1)
-            if args.shapes:
-                result["shapes"] = {"x_m": x[joints].tolist(), "y_m": y[joints].tolist(),
-                                    "normal_displacement": shapes[:, joints].tolist()}
-            n_sym = max(kinds.count("symmetric"), 1)
-            figure = {"tension_n": float(reading), "x_m": x[joints], "y_m": y[joints],
-                      "shapes": shapes[:, joints], "frequency_hz": np.asarray(md.frequency_hz),
-                      "kind": kinds, "continuum": continuum_curves(
-                          cable, float(eq.horizontal_tension_n), n_sym, max(args.count - n_sym, 1))}
-            if spatial:
-                length = span if fixed is None else float(fixed.cable.span_m)
-                figure["out_of_plane"] = _lateral_shapes(res.out_of_plane, eq, length, args.segments)
-            figures.append(figure)
+
+def _modes_command(args) -> dict:
+    from .io.cablefile import cable_record, figure_title
+
+    setup = _modes_setup(args)
+    cable = setup.cable
+    out = {"segments": args.segments, "gravity": bool(float(cable.gravity_m_s2) > 0), "end_condition": setup.end,
+           "model": args.model, "tensioning": "moved_end" if setup.specs is None else "fixed_span",
+           "wind_load_n_m": setup.wind, "blowout_deg": math.degrees(setup.blowout),
+           "cable": cable_record(setup.cable_file), "results": [], "warnings": []}
+    figures = []
+    for index, (reading, tension) in enumerate(zip(setup.readings, setup.tensions, strict=True)):
+        result, figure = _modes_at(args, setup, index, reading, tension, out["warnings"])
         out["results"].append(result)
+        if figure is not None:
+            figures.append(figure)
     out["failed"] = sum(not r["converged"] for r in out["results"])
     out["unresolved_modes"] = sum(m["frequency_hz"] is None for r in out["results"] for key in _FAMILY_KEYS
                                   for m in r.get(key, []))
     if args.plot and figures:
         from .io.plot import plot_mode_shapes
 
-        plot_mode_shapes(figures, args.plot, figure_title(cable_file, args.segments), _measured_modes(cable_file))
+        plot_mode_shapes(figures, args.plot, figure_title(setup.cable_file, args.segments),
+                         _measured_modes(setup.cable_file))
         out["plot"] = args.plot
     return out
+
+
+def _solve_modes_at(args, setup: _ModesSetup, index: int, reading, tension):
+    """``(res, eq, modes, fixed, tension, reading)`` of one configuration: fixed span, 3-D or planar."""
+    from .analyses.solve import solve_modes
+    from .analyses.spatial import solve_spatial_modes
+
+    torsion = 2 if args.torsion_count is None else args.torsion_count
+    if setup.specs is not None:
+        from .analyses.fixed_span import solve_fixed_span
+
+        res = solve_fixed_span(setup.cable, setup.specs[index], args.segments, args.count, setup.end, args.model,
+                               torsion)
+        tension = float(res.equilibrium.tension_n)
+        reading = float(setup.cable_file.load_cell_reading_n(tension))  # what the load cell reads there
+        return res, res.equilibrium, res.modes, res, tension, reading
+    if setup.spatial:
+        res = solve_spatial_modes(setup.cable, tension, args.segments, args.count, torsion, setup.end)
+        return res, res.equilibrium, res.in_plane, None, tension, reading
+    res = solve_modes(setup.cable, tension, args.segments, args.count, setup.end)
+    return res, res.equilibrium, res.modes, None, tension, reading
+
+
+def _modes_at(args, setup: _ModesSetup, index: int, reading, tension, warnings: list):
+    """``(result, figure or None)`` of one configuration of a ``modes`` call (its warnings appended)."""
+    import numpy as np
+
+    from .analyses.sweeps import equilibrium_failure
+    from .solvers.modal import KIND_NAMES, MODE_STATUS, MODE_STATUS_NAMES
+    from .solvers.statics import minimum_tension_n
+
+    res, eq, md, fixed, tension, reading = _solve_modes_at(args, setup, index, reading, tension)
+    result = {"tension_n": float(reading), "load_cell_reading_n": float(reading), "cable_tension_n": tension,
+              "converged": bool(eq.converged)}
+    if fixed is not None:
+        spec = setup.specs[index]
+        result["fixed_span"] = {"support_distance_m": float(spec.support_distance_m), "target": spec.target,
+                                "value": float(spec.value), "unstretched_length_m": float(fixed.cable.span_m)}
+    if not result["converged"]:
+        result["reason"] = equilibrium_failure(eq.steps, tension, minimum_tension_n(setup.cable))
+        return result, None
+    kinds = [KIND_NAMES[int(k)] for k in np.asarray(md.kind)]
+    result.update(stretch_m=float(eq.stretch_m), sag_m=float(eq.sag_m),
+                  horizontal_tension_n=float(eq.horizontal_tension_n))
+    if setup.wind > 0:  # the sag lies in the swung plane: its vertical and lateral parts
+        result.update(vertical_sag_m=result["sag_m"] * math.cos(setup.blowout),
+                      lateral_deflection_m=result["sag_m"] * math.sin(setup.blowout))
+    result["modes"] = [
+        {"mode": i + 1, "frequency_hz": _float(md.frequency_hz[i]),
+         "damped_frequency_hz": _float(md.damped_frequency_hz[i]),
+         "undamped_frequency_hz": _float(md.undamped_frequency_hz[i]),
+         "damping_ratio": _float(md.damping_ratio[i]), "family": "in_plane", "kind": kinds[i]}
+        if bool(md.valid[i]) else
+        {"mode": i + 1, "frequency_hz": None, "family": "in_plane", "kind": None,
+         "status": MODE_STATUS_NAMES[int(md.status[i])], "reason": MODE_STATUS[int(md.status[i])]}
+        for i in range(args.count)
+    ]
+    if setup.spatial:
+        result["out_of_plane_modes"] = _spatial_mode_list(res.out_of_plane, "out_of_plane")
+        result["torsional_modes"] = _spatial_mode_list(res.torsional, "torsional")
+    unresolved = sum(m["frequency_hz"] is None for key in _FAMILY_KEYS for m in result.get(key, []))
+    if unresolved:
+        warnings.append(f"at --tension={reading:g} N {unresolved} of the {args.count} modes asked for "
+                        "have no values (see each mode's reason)")
+    span = float(setup.cable.span_m)
+    warning = None if fixed is not None else _stretch_warning(result["stretch_m"], span, reading)
+    if warning:
+        warnings.append(warning)
+    if not (args.plot or args.shapes):
+        return result, None
+    return result, _modes_figure(args, setup, result, res, eq, md, fixed, kinds)
+
+
+def _modes_figure(args, setup: _ModesSetup, result: dict, res, eq, md, fixed, kinds) -> dict:
+    """The mode-shape figure's data of one configuration (and ``result["shapes"]`` with ``--shapes``)."""
+    import numpy as np
+
+    from .analyses.theory import continuum_curves
+    from .solvers.modal import joint_shapes
+
+    cable = setup.cable
+    x, y, shapes = (np.asarray(a) for a in joint_shapes(md, eq, cable if fixed is None else fixed.cable, setup.disc))
+    joints = slice(0, args.segments + 1)
+    if args.shapes:
+        result["shapes"] = {"x_m": x[joints].tolist(), "y_m": y[joints].tolist(),
+                            "normal_displacement": shapes[:, joints].tolist()}
+    n_sym = max(kinds.count("symmetric"), 1)
+    figure = {"tension_n": result["tension_n"], "x_m": x[joints], "y_m": y[joints],
+              "shapes": shapes[:, joints], "frequency_hz": np.asarray(md.frequency_hz),
+              "kind": kinds, "continuum": continuum_curves(
+                  cable, float(eq.horizontal_tension_n), n_sym, max(args.count - n_sym, 1))}
+    if setup.spatial:
+        length = float(cable.span_m) if fixed is None else float(fixed.cable.span_m)
+        figure["out_of_plane"] = _lateral_shapes(res.out_of_plane, eq, length, args.segments)
+    return figure
 
 
 def _lateral_shapes(family, eq, span: float, segments: int) -> dict:
@@ -773,11 +819,8 @@ class _OneLineParser(argparse.ArgumentParser):
         raise SystemExit(2)
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The argument parser of the `jaxcable` command (its sub-commands and every option)."""
-    parser = _OneLineParser(prog="jaxcable", description="Lumped-segment cable dynamics in JAX.")
-    parser.add_argument("--version", action="version", version=f"jaxcable {jaxcable_version()}")
-    sub = parser.add_subparsers(dest="command", required=True, parser_class=_OneLineParser)
+def _modes_parser(sub) -> None:
+    """The ``modes`` sub-command."""
     p = sub.add_parser("modes", help="equilibrium and lowest transverse modes at given tensions")
     p.add_argument("--tension", type=float, action="append",
                    help="the load cell's reading [N] (the cable file's load cell turns it into the cable tension); "
@@ -806,6 +849,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="write a figure: mode shapes and sag for up to 4 tensions, frequency against tension beyond")
     p.add_argument("--shapes", action="store_true", help="include the mode shapes at the joints in --json")
     p.set_defaults(run=_modes_command, show=_print_modes)
+
+def _sweep_parser(sub) -> None:
+    """The ``sweep`` sub-command."""
     p = sub.add_parser("sweep", help="run a study file (tension sweep or convergence study)")
     p.add_argument("study", metavar="FILE.toml", help="study file, e.g. sweeps/tension_sweep.toml")
     p.add_argument("--out", metavar="DIR", help="folder for the CSV, JSON and PNG outputs (default .)")
@@ -823,6 +869,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print one JSON object (files and key numbers)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(run=_sweep_command, show=_print_sweep)
+
+def _calibrate_parser(sub) -> None:
+    """The ``calibrate`` sub-command."""
     p = sub.add_parser("calibrate", help="fit model parameters to measured modal data (default: Table 3)")
     p.add_argument("study", metavar="STUDY.toml", nargs="?", help="calibration study file (optional)")
     p.add_argument("--data", metavar="FILE", help="measured modes, CSV or JSON (default: the paper's Table 3)")
@@ -843,56 +892,70 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--quiet", action="store_true", help="no per-iteration progress")
     p.set_defaults(run=_calibrate_command, show=_print_calibration)
+
+def _experiment_parser(sub, name: str, helptext: str) -> None:
+    """The ``simulate`` or ``modaltest`` sub-command (they share the cable, hammer, sensor and solver options)."""
+    p = sub.add_parser(name, help=helptext)
+    p.add_argument("--tension", type=float, default=None,
+                   help="the load cell's reading [N] (default 350; the cable file's load cell turns it into "
+                        "the cable tension)")
+    p.add_argument("--cable-tension", type=float, default=None,
+                   help="the cable tension at the load cell [N], instead of --tension")
+    _cable_arguments(p)
+    p.add_argument("--hammer-segment", type=int, help="hammer at the centre of this segment, 1-based")
+    p.add_argument("--hammer-position", type=float,
+                   help="hammer at this arclength from the left support [m] (default: the paper's point, "
+                        "6.5/30 of the span, 0.78 m on the 3.6 m cable, for every n)")
+    p.add_argument("--peak", type=float, help="hammer peak force [N] (default 1)")
+    p.add_argument("--impulse", type=float, help="hammer impulse [N s] instead of --peak")
+    p.add_argument("--pulse-duration", type=float, default=0.003, help="half-sine length [s] (default 0.003)")
+    p.add_argument("--model", choices=("planar", "3d"), default="planar",
+                   help="planar: the cable's plane (default; exact for a vertical hit); 3d: the 3-D chain, "
+                        "for a hammer or sensors with a horizontal component")
+    p.add_argument("--hammer-direction", metavar="DIR", default="vertical",
+                   help="the hammer's push: vertical (default), horizontal (across the line), oblique (45 "
+                        "degrees between them), axial, or x,y,z (y up, z across); needs --model 3d when it "
+                        "has a z component")
+    if name == "simulate":
+        p.add_argument("--release-mass", type=float, help="experiment B: weight hung and released [kg]")
+        p.add_argument("--release-position", type=float, help="where the weight hangs [m] (default midspan)")
+    p.add_argument("--sensor", type=float, action="append",
+                   help="sensor arclength from the left support [m]; repeatable (default: midspan and 0.3 m "
+                        "from the right end)")
+    p.add_argument("--sensor-direction", metavar="DIR", action="append",
+                   help="what every sensor reads: vertical, horizontal, oblique, axial or x,y,z; repeatable "
+                        "(one channel per sensor and direction; default vertical, with --model 3d for "
+                        "modaltest vertical and horizontal)")
+    p.add_argument("--duration", type=float, default=2.0 if name == "simulate" else 4.0,
+                   help=f"record length [s] (default {2 if name == 'simulate' else 4})")
+    p.add_argument("--sample-rate", type=float, default=1000.0, help="sampling rate [Hz] (default 1000)")
+    p.add_argument("--linear", action="store_true", help="linearised (modal superposition) response")
+    p.add_argument("--integrator", choices=("generalised-alpha", "exponential"), default="generalised-alpha",
+                   help="nonlinear integrator: implicit generalised-alpha (default, any amplitude) or "
+                        "exponential (faster and more accurate for small hammer hits)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--quiet", action="store_true", help="no progress lines")
+    p.add_argument("--plot", metavar="FILE.png", help="write a figure")
+    if name == "simulate":
+        p.add_argument("--csv", metavar="FILE.csv", help="write the signals as CSV")
+        p.set_defaults(run=_simulate_command, show=_print_simulate, release_mass=None)
+    else:
+        p.add_argument("--band", type=float, nargs=2, default=[1.0, 25.0], metavar=("LOW", "HIGH"),
+                       help="identification band [Hz] (default 1 25)")
+        p.set_defaults(run=_modaltest_command, show=_print_modaltest, release_mass=None, release_position=None)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of the `jaxcable` command (its sub-commands and every option)."""
+    parser = _OneLineParser(prog="jaxcable", description="Lumped-segment cable dynamics in JAX.")
+    parser.add_argument("--version", action="version", version=f"jaxcable {jaxcable_version()}")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_OneLineParser)
+    _modes_parser(sub)
+    _sweep_parser(sub)
+    _calibrate_parser(sub)
     for name, helptext in (("simulate", "time response to a hammer hit or a released weight"),
                            ("modaltest", "virtual hammer modal test: FRFs, LSCF, stabilisation diagram")):
-        p = sub.add_parser(name, help=helptext)
-        p.add_argument("--tension", type=float, default=None,
-                       help="the load cell's reading [N] (default 350; the cable file's load cell turns it into "
-                            "the cable tension)")
-        p.add_argument("--cable-tension", type=float, default=None,
-                       help="the cable tension at the load cell [N], instead of --tension")
-        _cable_arguments(p)
-        p.add_argument("--hammer-segment", type=int, help="hammer at the centre of this segment, 1-based")
-        p.add_argument("--hammer-position", type=float,
-                       help="hammer at this arclength from the left support [m] (default: the paper's point, "
-                            "6.5/30 of the span, 0.78 m on the 3.6 m cable, for every n)")
-        p.add_argument("--peak", type=float, help="hammer peak force [N] (default 1)")
-        p.add_argument("--impulse", type=float, help="hammer impulse [N s] instead of --peak")
-        p.add_argument("--pulse-duration", type=float, default=0.003, help="half-sine length [s] (default 0.003)")
-        p.add_argument("--model", choices=("planar", "3d"), default="planar",
-                       help="planar: the cable's plane (default; exact for a vertical hit); 3d: the 3-D chain, "
-                            "for a hammer or sensors with a horizontal component")
-        p.add_argument("--hammer-direction", metavar="DIR", default="vertical",
-                       help="the hammer's push: vertical (default), horizontal (across the line), oblique (45 "
-                            "degrees between them), axial, or x,y,z (y up, z across); needs --model 3d when it "
-                            "has a z component")
-        if name == "simulate":
-            p.add_argument("--release-mass", type=float, help="experiment B: weight hung and released [kg]")
-            p.add_argument("--release-position", type=float, help="where the weight hangs [m] (default midspan)")
-        p.add_argument("--sensor", type=float, action="append",
-                       help="sensor arclength from the left support [m]; repeatable (default: midspan and 0.3 m "
-                            "from the right end)")
-        p.add_argument("--sensor-direction", metavar="DIR", action="append",
-                       help="what every sensor reads: vertical, horizontal, oblique, axial or x,y,z; repeatable "
-                            "(one channel per sensor and direction; default vertical, with --model 3d for "
-                            "modaltest vertical and horizontal)")
-        p.add_argument("--duration", type=float, default=2.0 if name == "simulate" else 4.0,
-                       help=f"record length [s] (default {2 if name == 'simulate' else 4})")
-        p.add_argument("--sample-rate", type=float, default=1000.0, help="sampling rate [Hz] (default 1000)")
-        p.add_argument("--linear", action="store_true", help="linearised (modal superposition) response")
-        p.add_argument("--integrator", choices=("generalised-alpha", "exponential"), default="generalised-alpha",
-                       help="nonlinear integrator: implicit generalised-alpha (default, any amplitude) or "
-                            "exponential (faster and more accurate for small hammer hits)")
-        p.add_argument("--json", action="store_true", help="print one JSON object")
-        p.add_argument("--quiet", action="store_true", help="no progress lines")
-        p.add_argument("--plot", metavar="FILE.png", help="write a figure")
-        if name == "simulate":
-            p.add_argument("--csv", metavar="FILE.csv", help="write the signals as CSV")
-            p.set_defaults(run=_simulate_command, show=_print_simulate, release_mass=None)
-        else:
-            p.add_argument("--band", type=float, nargs=2, default=[1.0, 25.0], metavar=("LOW", "HIGH"),
-                           help="identification band [Hz] (default 1 25)")
-            p.set_defaults(run=_modaltest_command, show=_print_modaltest, release_mass=None, release_position=None)
+        _experiment_parser(sub, name, helptext)
     return parser
 
 

@@ -43,6 +43,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
+from typing import NamedTuple
 
 import equinox as eqx
 import jax
@@ -378,6 +379,58 @@ def calibrate(
     tension factor per test set with its prior (None: every test at the load cell's calibrated reading).
     """
     t0 = time.perf_counter()
+    setup = _setup(cable, data, free, holdout_tensions, damping_holdout_tensions, segment_count, weights, robust,
+                   model, per_test_tension)
+    free, rows, count, nuisance = setup.free, setup.rows, setup.count, setup.nuisance
+    rng = np.random.default_rng(seed)
+    defaults = {name: PARAMETERS[name][3] for name in free}
+    defaults.update({k: v for k, v in (start_values or {}).items() if k in defaults})
+    u_default = np.asarray([_to_unconstrained(n, defaults[n]) for n in free] + [0.0] * nuisance)
+    results, total_iterations = [], 0
+    for start in range(starts):
+        # every start puts each test at its reading: the prior's centre
+        u = u_default if start == 0 else np.concatenate([rng.uniform(-2.5, 2.5, size=len(free)), np.zeros(nuisance)])
+        result, iterations = _fit_from(setup, data, u, f"start {start + 1}/{starts}", max_rounds, max_steps,
+                                       progress or (lambda line: None))
+        results.append(result)
+        total_iterations += iterations
+    best_loss, u_best, assignment, (r, jac_u, f, z) = min(
+        results, key=lambda item: item[0] if np.isfinite(item[0]) else np.inf
+    )
+    if not np.isfinite(best_loss):
+        raise ValueError("calibration failed: the loss is not finite at any start (check the data and bounds)")
+    p = len(free)
+    values = np.asarray([float(_to_physical(n, u_best[i])) for i, n in enumerate(free)])
+    errors, correlation, warnings, covariance = _uncertainty(free, u_best, values, r, jac_u, nuisance)
+    warnings = setup.unfreed + warnings
+    model_hz, model_zeta, family = _per_mode(rows, f, z, assignment, len(data), count)
+    fitted, scale, offset = _configure(cable, {n: jnp.asarray(values[i]) for i, n in enumerate(free)})
+    fit = {"model_hz": model_hz, "model_damping_ratio": model_zeta, "holdout": setup.held, "family": family,
+           "damping_holdout": setup.damping_held & ~setup.held}
+    tests = _test_tensions(free, setup.tensions, values, u_best[p:], covariance, float(scale), float(offset))
+    return Calibration(free, values, errors[:p], correlation[:p, :p], tuple(warnings), best_loss, total_iterations,
+                       tuple(item[0] for item in results), fitted, float(scale), float(offset), fit,
+                       time.perf_counter() - t0, model, tests)
+
+
+class _Setup(NamedTuple):
+    """A calibration's validated configuration: the problem and the layout of its data."""
+
+    problem: _Problem
+    free: tuple
+    unfreed: list
+    held: np.ndarray
+    damping_held: np.ndarray
+    tensions: np.ndarray
+    rows: list
+    count: int
+    nuisance: int
+    families: int
+
+
+def _setup(cable, data, free, holdout_tensions, damping_holdout_tensions, segment_count, weights, robust, model,
+           per_test_tension) -> _Setup:
+    """Validate a calibration (before anything is traced) and build its `_Problem`."""
     free = check_free(free)
     check_model(model)
     if per_test_tension is not None and not isinstance(per_test_tension, PerTestTension):
@@ -407,61 +460,45 @@ def calibrate(
         jnp.asarray(bool(robust)), jnp.asarray(prior_scale, dtype=jnp.float64),
         int(segment_count), int(count), model, per_test_tension is not None,
     )
+    return _Setup(problem, free, unfreed, held, damping_held, tensions, rows, count, nuisance, families)
 
-    def assign(f):
-        f = np.where(np.isfinite(f), f, np.nan)
-        return tuple(jnp.asarray(match_pooled(f[t], data.measured_hz[r])) for t, r in enumerate(rows))
 
-    def evaluate(u, assignment):
-        r, jac, (f, z, valid) = _residual_and_jacobian(problem, jnp.asarray(u), assignment)
-        f = np.where(np.asarray(valid), np.asarray(f), np.nan)
-        return float(jnp.sum(r**2)), np.asarray(2.0 * jac.T @ r), (np.asarray(r), np.asarray(jac), f, np.asarray(z))
+def _assign(setup: _Setup, data, f):
+    """The mode matching of model frequencies ``f`` to the measured modes, per test set."""
+    f = np.where(np.isfinite(f), f, np.nan)
+    return tuple(jnp.asarray(match_pooled(f[t], data.measured_hz[r])) for t, r in enumerate(setup.rows))
 
-    rng = np.random.default_rng(seed)
-    defaults = {name: PARAMETERS[name][3] for name in free}
-    defaults.update({k: v for k, v in (start_values or {}).items() if k in defaults})
-    u_default = np.asarray([_to_unconstrained(n, defaults[n]) for n in free] + [0.0] * nuisance)
-    say = progress or (lambda line: None)
-    results, total_iterations = [], 0
-    for start in range(starts):
-        # every start puts each test at its reading: the prior's centre
-        u = u_default if start == 0 else np.concatenate([rng.uniform(-2.5, 2.5, size=len(free)), np.zeros(nuisance)])
-        _, _, (_, _, f, _) = evaluate(u, assign(np.full((len(rows), families * count), 1.0)))
-        assignment = assign(f)
-        at_solution = None  # evaluate(u, assignment) once both are final, kept to avoid a second call
-        for round_ in range(1, max_rounds + 1):
-            u_new, steps = _least_squares(problem, jnp.asarray(u), assignment, max_steps)
-            total_iterations += int(steps)
-            new = evaluate(np.asarray(u_new), assignment)
-            if not np.isfinite(new[0]):
-                break
-            u, (loss, grad, (_, _, f, _)) = np.asarray(u_new), new
-            say(f"start {start + 1}/{starts} round {round_}: loss {loss:.6e}  |grad| {np.linalg.norm(grad):.2e}  "
-                f"({int(steps)} Levenberg-Marquardt steps)")
-            matched = assign(f)
-            if all(np.array_equal(a, b) for a, b in zip(matched, assignment, strict=True)):
-                at_solution = new  # the mode matching is stable: this is a minimum of the matched problem
-                break
-            assignment = matched
-        loss, _, final = evaluate(u, assignment) if at_solution is None else at_solution
-        results.append((loss, np.asarray(u), assignment, final))
-    best_loss, u_best, assignment, (r, jac_u, f, z) = min(
-        results, key=lambda item: item[0] if np.isfinite(item[0]) else np.inf
-    )
-    if not np.isfinite(best_loss):
-        raise ValueError("calibration failed: the loss is not finite at any start (check the data and bounds)")
-    p = len(free)
-    values = np.asarray([float(_to_physical(n, u_best[i])) for i, n in enumerate(free)])
-    errors, correlation, warnings, covariance = _uncertainty(free, u_best, values, r, jac_u, nuisance)
-    warnings = unfreed + warnings
-    model_hz, model_zeta, family = _per_mode(rows, f, z, assignment, len(data), count)
-    fitted, scale, offset = _configure(cable, {n: jnp.asarray(values[i]) for i, n in enumerate(free)})
-    fit = {"model_hz": model_hz, "model_damping_ratio": model_zeta, "holdout": held, "family": family,
-           "damping_holdout": damping_held & ~held}
-    tests = _test_tensions(free, tensions, values, u_best[p:], covariance, float(scale), float(offset))
-    return Calibration(free, values, errors[:p], correlation[:p, :p], tuple(warnings), best_loss, total_iterations,
-                       tuple(item[0] for item in results), fitted, float(scale), float(offset), fit,
-                       time.perf_counter() - t0, model, tests)
+
+def _evaluate(setup: _Setup, u, assignment):
+    """``(loss, gradient, (residual, Jacobian, frequencies, damping ratios))`` at ``u`` for a matching."""
+    r, jac, (f, z, valid) = _residual_and_jacobian(setup.problem, jnp.asarray(u), assignment)
+    f = np.where(np.asarray(valid), np.asarray(f), np.nan)
+    return float(jnp.sum(r**2)), np.asarray(2.0 * jac.T @ r), (np.asarray(r), np.asarray(jac), f, np.asarray(z))
+
+
+def _fit_from(setup: _Setup, data, u, label: str, max_rounds: int, max_steps: int, say):
+    """One start: least squares with the matching held, a new matching at the solution, until the matching
+    is stable or ``max_rounds``; ``((loss, u, matching, evaluation), Levenberg-Marquardt steps)``."""
+    count, families, iterations = setup.count, setup.families, 0
+    _, _, (_, _, f, _) = _evaluate(setup, u, _assign(setup, data, np.full((len(setup.rows), families * count), 1.0)))
+    assignment = _assign(setup, data, f)
+    at_solution = None  # _evaluate(u, assignment) once both are final, kept to avoid a second call
+    for round_ in range(1, max_rounds + 1):
+        u_new, steps = _least_squares(setup.problem, jnp.asarray(u), assignment, max_steps)
+        iterations += int(steps)
+        new = _evaluate(setup, np.asarray(u_new), assignment)
+        if not np.isfinite(new[0]):
+            break
+        u, (loss, grad, (_, _, f, _)) = np.asarray(u_new), new
+        say(f"{label} round {round_}: loss {loss:.6e}  |grad| {np.linalg.norm(grad):.2e}  "
+            f"({int(steps)} Levenberg-Marquardt steps)")
+        matched = _assign(setup, data, f)
+        if all(np.array_equal(a, b) for a, b in zip(matched, assignment, strict=True)):
+            at_solution = new  # the mode matching is stable: this is a minimum of the matched problem
+            break
+        assignment = matched
+    loss, _, final = _evaluate(setup, u, assignment) if at_solution is None else at_solution
+    return (loss, np.asarray(u), assignment, final), iterations
 
 
 def _test_tensions(free, readings, values, log_factors, covariance, scale, offset) -> dict:

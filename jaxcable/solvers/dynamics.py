@@ -413,41 +413,18 @@ def simulate(
     chain = PlanarChain() if chain is None else chain
     substeps = resolve_substeps(solver, substeps)
     y0 = with_support_nodes(y0, eq.stretch_m, cable, disc, chain)
-    if isinstance(solver, GeneralisedAlpha) and solver.velocity_norm is None:
-        solver = eqx.tree_at(lambda s: s.velocity_norm, solver, SegmentSpeed.of(chain, cable, disc),
-                             is_leaf=lambda x: x is None)
     exponential = isinstance(solver, ExponentialRK2)
     motion = Motion(cable, disc, eq.stretch_m, hammer, chain)
     # both integrators linearise about the equilibrium the motion vibrates about, at rest
     q_rest = chain.embed(eq.coordinates)
     at_rest = with_support_nodes((q_rest, jnp.zeros_like(q_rest)), eq.stretch_m, cable, disc, chain)
-    if isinstance(solver, GeneralisedAlpha):
-        if solver.linearisation is None:
-            solver = eqx.tree_at(lambda s: s.linearisation, solver, at_rest, is_leaf=lambda x: x is None)
-        elif (shapes := jax.tree_util.tree_map(jnp.shape, y0)) != jax.tree_util.tree_map(jnp.shape,
-                                                                                          solver.linearisation):
-            raise ValueError(f"linearisation is invalid: it must be a state shaped like the motion's {shapes}")
+    solver = _with_defaults(solver, y0, at_rest, chain, cable, disc)
     pulse = pulse_sample_count(hammer, sample_interval_s) if pulse_samples is None else int(pulse_samples)
     if pulse is None and exponential:
         raise ValueError("pulse_samples is needed by the exponential integrator when the hammer is traced")
     pulse = 0 if pulse is None else min(pulse, sample_count - 1)  # traced hammer: one phase, hammer throughout
     fine = pulse_steps_per_sample(substeps, pulse)
-    if exponential and solver.propagator is None:  # one linearisation, about the equilibrium of the motion
-        # about the planar rest state the chain's families decouple: one exponential each (exact); the
-        # Jacobian probed as the chain's blocks where no support node borders them
-        blocks = None if support_masses(cable) else acceleration_blocks(0.0, at_rest, motion)
-        exact = exponential_propagator(diffrax.ODETerm(vector_field), 0.0, at_rest, motion, sample_interval_s / fine,
-                                       groups=chain.decoupled_groups(at_rest[0]), jacobian=blocks)
-    elif exponential:  # given: it must be the finest step's, from which the coarser ones are composed
-        check_propagator_step(solver.propagator, sample_interval_s, fine)
-        exact = solver.propagator
-
-    def solver_for(steps_per_sample):
-        if not exponential:
-            return solver
-        # coarser steps: the fine propagator composed, no second matrix exponential
-        return eqx.tree_at(lambda s: s.propagator, solver, exact.times(fine // steps_per_sample),
-                           is_leaf=lambda x: x is None)
+    solver_for = _solver_for(solver, at_rest, motion, sample_interval_s, fine)
 
     # the free phase drops the hammer: its force must be over by then (a flag, not a runtime error: a
     # program with an error callback cannot be kept in the persistent compilation cache)
@@ -456,20 +433,62 @@ def simulate(
         raise ValueError(f"pulse_samples={pulse!r} is invalid: {pulse} samples of {float(sample_interval_s)!r} s do "
                          f"not cover the hammer pulse of {float(hammer.duration_s)!r} s")
     times = sample_times(sample_interval_s, sample_count)
-    if pulse == 0:
-        states, accelerations, ok = _integrate(solver_for(substeps), y0, motion, times, substeps)
-    else:
-        states, accelerations, ok = _integrate(solver_for(fine), y0, motion, times[: pulse + 1], fine)
-        if pulse < sample_count - 1:
-            end = jax.tree_util.tree_map(lambda x: x[-1], states)
-            free = Motion(cable, disc, eq.stretch_m, None, chain)
-            *rest, ok_rest = _integrate(solver_for(substeps), end, free, times[pulse:], substeps)
-            states, accelerations = jax.tree_util.tree_map(lambda a, b: jnp.concatenate([a, b[1:]]),
-                                                           (states, accelerations), tuple(rest))
-            ok = ok & ok_rest
+    states, accelerations, ok = _two_phases(solver_for, y0, motion, times, pulse, fine, substeps)
     response = _read_sensors(times, states, accelerations, motion, eq, positions_m, directions)
     finite = jnp.all(jnp.stack([jnp.all(jnp.isfinite(x)) for x in jax.tree_util.tree_leaves(states)]))
     return eqx.tree_at(lambda r: r.ok, response, ok & finite & eq.converged & covered), states
+
+
+def _solver_for(solver, at_rest, motion: Motion, sample_interval_s, fine: int):
+    """``steps_per_sample -> integrator``: generalised-alpha as it is; the exponential integrator with the
+    propagator of its step, composed from the finest step's (``sample_interval_s / fine``), which is
+    computed once about the rest state (the chain's decoupled families one exponential each, the Jacobian
+    probed as blocks where no support node borders them) unless the instance brings it."""
+    if not isinstance(solver, ExponentialRK2):
+        return lambda steps_per_sample: solver
+    if solver.propagator is None:  # one linearisation, about the equilibrium of the motion
+        blocks = None if support_masses(motion.cable) else acceleration_blocks(0.0, at_rest, motion)
+        exact = exponential_propagator(diffrax.ODETerm(vector_field), 0.0, at_rest, motion, sample_interval_s / fine,
+                                       groups=motion.chain.decoupled_groups(at_rest[0]), jacobian=blocks)
+    else:  # given: it must be the finest step's, from which the coarser ones are composed
+        check_propagator_step(solver.propagator, sample_interval_s, fine)
+        exact = solver.propagator
+    # coarser steps: the fine propagator composed, no second matrix exponential
+    return lambda steps_per_sample: eqx.tree_at(lambda s: s.propagator, solver, exact.times(fine // steps_per_sample),
+                                                is_leaf=lambda x: x is None)
+
+
+def _with_defaults(solver, y0, at_rest, chain: Chain, cable: Cable, disc: Discretisation):
+    """The integrator with what it leaves to the motion filled in: generalised-alpha's velocity norm (the
+    chain's segment speed) and its linearisation (the rest state at the equilibrium; a given one must be
+    shaped like the motion's state)."""
+    if not isinstance(solver, GeneralisedAlpha):
+        return solver
+    if solver.velocity_norm is None:
+        solver = eqx.tree_at(lambda s: s.velocity_norm, solver, SegmentSpeed.of(chain, cable, disc),
+                             is_leaf=lambda x: x is None)
+    if solver.linearisation is None:
+        return eqx.tree_at(lambda s: s.linearisation, solver, at_rest, is_leaf=lambda x: x is None)
+    if (shapes := jax.tree_util.tree_map(jnp.shape, y0)) != jax.tree_util.tree_map(jnp.shape, solver.linearisation):
+        raise ValueError(f"linearisation is invalid: it must be a state shaped like the motion's {shapes}")
+    return solver
+
+
+def _two_phases(solver_for, y0, motion: Motion, times, pulse: int, fine: int, substeps: int):
+    """``(states, accelerations, ok)`` of a record: the first ``pulse`` samples (the hammer's) at ``fine``
+    steps per sample, the rest without the hammer at ``substeps`` (one phase when ``pulse`` is 0);
+    ``solver_for(steps_per_sample)`` gives the integrator for a step."""
+    if pulse == 0:
+        return _integrate(solver_for(substeps), y0, motion, times, substeps)
+    states, accelerations, ok = _integrate(solver_for(fine), y0, motion, times[: pulse + 1], fine)
+    if pulse < times.shape[0] - 1:
+        end = jax.tree_util.tree_map(lambda x: x[-1], states)
+        free = Motion(motion.cable, motion.disc, motion.stretch_m, None, motion.chain)
+        *rest, ok_rest = _integrate(solver_for(substeps), end, free, times[pulse:], substeps)
+        states, accelerations = jax.tree_util.tree_map(lambda a, b: jnp.concatenate([a, b[1:]]),
+                                                       (states, accelerations), tuple(rest))
+        ok = ok & ok_rest
+    return states, accelerations, ok
 
 
 def linear_blocks(chain: Chain, cable: Cable, eq: Equilibrium, disc: Discretisation):
