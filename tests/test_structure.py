@@ -391,3 +391,27 @@ def test_modes_compile_once_per_shape():
     assert programs_lowered() == before
     fa, fb = np.asarray(a.frequency_hz), np.asarray(b.frequency_hz)
     np.testing.assert_allclose(fb[:2] / fa[:2], 2.0, rtol=1e-4)
+
+
+def test_modes_vmap_over_values_and_differentiate():
+    """A batch of three Winkler beams (foundation stiffness 1e4, 2e4, 3e4 N/m^2; n = 40) through one
+    vmapped `structure_modes`: each element's first frequency is the single call's to 1e-12, and the
+    gradient of the first frequency with respect to the foundation stiffness, vmapped, matches central
+    differences of the vmapped values (step 1e-4 relative; 1e-6) and the theory's ``d f / d k = 1 / (8
+    pi^2 mu f)`` within 1e-3."""
+    n, length, diameter = 40, 10.0, 0.05
+    member = Member(start_m=[0.0, 0.0, 0.0], end_m=[length, 0.0, 0.0], section=round_section(diameter, n, E, G, RHO))
+
+    def first(k):
+        structure = st.Structure(members=(member,), supports=(Support(0, "start"), Support(0, "end")),
+                                 foundations=(Foundation(0, k),), gravity_m_s2=0.0)
+        return structure_modes(structure, structure.zeros()).frequency_hz[0]
+
+    stiffness = jnp.array([1e4, 2e4, 3e4])
+    h = 1e-4 * stiffness
+    values = jax.jit(jax.vmap(first))(jnp.concatenate([stiffness, stiffness - h, stiffness + h]))
+    np.testing.assert_allclose(values[:3], [first(k) for k in (1e4, 2e4, 3e4)], rtol=1e-12)
+    gradient = jax.jit(jax.vmap(jax.grad(first)))(stiffness)
+    np.testing.assert_allclose(gradient, (values[6:] - values[3:6]) / (2 * h), rtol=1e-6)
+    mu = RHO * np.pi * diameter**2 / 4
+    np.testing.assert_allclose(gradient, 1.0 / (8 * np.pi**2 * mu * values[:3]), rtol=1e-3)
