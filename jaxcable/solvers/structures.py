@@ -55,7 +55,8 @@ class StructureModes(eqx.Module):
             damping of light, nearly proportional damping [-].
         shapes: one ``(k, n, width)`` array per member: the mass-normalised shapes.
         shares: ``(k, members, 3)`` each mode's kinetic energy by member and part (axial, bending, twist:
-            `jaxcable.physics.structure.SHARES`), summing to 1 over the members.
+            `jaxcable.physics.structure.SHARES`), summing to 1 over the members (a point mass's own
+            kinetic energy is not counted).
     """
 
     frequency_hz: jax.Array
