@@ -175,12 +175,14 @@ def _cantilever(n, diameter_m=0.05, length_m=10.0, **structure):
 
 
 def _families(modes, member=0):
-    """Each mode's dominant part (`SHARES` index) and, for bending, its plane: the x-y plane where the
-    shape's x and y columns dominate its z column."""
+    """Each mode's dominant part (`StructureModes.kind`, a `SHARES` index), its plane (the x-y plane where
+    the shape's x and y columns dominate its z column) and its dominant part's share."""
     shares = np.asarray(modes.shares[:, member])
     shapes = np.asarray(modes.shapes[member])
     in_plane = np.sum(shapes[:, :, 0] ** 2 + shapes[:, :, 1] ** 2, axis=1) > np.sum(shapes[:, :, 3] ** 2, axis=1)
-    return np.argmax(shares, axis=1), in_plane, np.max(shares, axis=1)
+    kind = np.asarray(modes.kind)
+    np.testing.assert_array_equal(kind, np.argmax(shares, axis=1))  # one member: its own dominant part
+    return kind, in_plane, np.max(shares, axis=1)
 
 
 def test_a_vertical_cantilever_has_the_euler_bernoulli_torsional_and_axial_frequencies():
@@ -268,8 +270,10 @@ def test_two_members_joined_end_to_end_are_one_member():
     kick = 1e-3 * jax.random.normal(jax.random.key(1), (n, 6))
     energies = jax.jit(lambda k: (st.potential_energy(two, (k[:40], k[40:])), st.potential_energy(one, (k,))))
     np.testing.assert_allclose(*energies(kick), rtol=1e-13)
-    np.testing.assert_allclose(structure_modes(two, two.zeros()).frequency_hz,
-                               structure_modes(one, one.zeros()).frequency_hz, rtol=1e-9)
+    joined = structure_modes(two, two.zeros())
+    np.testing.assert_allclose(joined.frequency_hz, structure_modes(one, one.zeros()).frequency_hz, rtol=1e-9)
+    # the first bending mode of a clamped-free rod moves its upper part most: the upper member's mode
+    assert int(joined.member[0]) == 1 and int(joined.kind[0]) == 1
 
 
 def test_a_beam_on_a_winkler_foundation():

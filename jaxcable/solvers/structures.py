@@ -65,6 +65,18 @@ class StructureModes(eqx.Module):
     shapes: tuple[jax.Array, ...]
     shares: jax.Array
 
+    @property
+    def member(self) -> jax.Array:
+        """``(k,)`` the member that carries most of each mode's kinetic energy (its index): on a pole with
+        its conductors, whether a mode is the pole's or a span's."""
+        return jnp.argmax(jnp.sum(self.shares, axis=-1), axis=-1)
+
+    @property
+    def kind(self) -> jax.Array:
+        """``(k,)`` where most of each mode's kinetic energy lies, an index into
+        `jaxcable.physics.structure.SHARES` (0 axial, 1 bending, 2 twist), over all members."""
+        return jnp.argmax(jnp.sum(self.shares, axis=-2), axis=-1)
+
 
 def _all_finite(tree) -> jax.Array:
     return jnp.all(jnp.stack([jnp.all(jnp.isfinite(x)) for x in jax.tree_util.tree_leaves(tree)]))
