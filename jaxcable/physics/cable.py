@@ -18,6 +18,8 @@ from .supports import ENDS, SUPPORT_DAMPING_FIELDS, SUPPORT_MASS_FIELDS, SUPPORT
 
 __all__ = [
     "require_float64",
+    "as_float64",
+    "as_float64_or_none",
     "Cable",
     "SegmentConstants",
     "segment_constants",
@@ -61,13 +63,16 @@ def require_float64() -> None:
                            "on); call jax.config.update('jax_enable_x64', True) again")
 
 
-def _f64(x) -> jax.Array:
+def as_float64(x) -> jax.Array:
+    """``x`` as a float64 array, after `require_float64`: the converter of every traced parameter field."""
     require_float64()
     return jnp.asarray(x, dtype=jnp.float64)
 
 
-def _f64_or_none(x):
-    return None if x is None else _f64(x)
+def as_float64_or_none(x):
+    """`as_float64`, None left as None (a field left unset)."""
+    return None if x is None else as_float64(x)
+
 
 
 class Cable(eqx.Module):
@@ -111,47 +116,47 @@ class Cable(eqx.Module):
     so that the damping of the continuum limit does not depend on the segment count.
     """
 
-    span_m: jax.Array = eqx.field(converter=_f64, default=TABLE1["span_m"])
-    density_kg_m3: jax.Array = eqx.field(converter=_f64, default=TABLE1["density_kg_m3"])
-    youngs_modulus_pa: jax.Array = eqx.field(converter=_f64, default=TABLE1["youngs_modulus_pa"])
-    area_m2: jax.Array = eqx.field(converter=_f64, default=TABLE1["area_m2"])
-    diameter_m: jax.Array = eqx.field(converter=_f64_or_none, default=None)
-    bending_stiffness_n_m2: jax.Array = eqx.field(converter=_f64, default=_EI_DEFAULT)
-    axial_stiffness_n: jax.Array = eqx.field(converter=_f64_or_none, default=None)
-    shear_stiffness_n: jax.Array = eqx.field(converter=_f64_or_none, default=None)
-    gravity_m_s2: jax.Array = eqx.field(converter=_f64, default=9.81)
-    axial_damping_n_s: jax.Array = eqx.field(converter=_f64, default=0.0)
-    shear_damping_n_s: jax.Array = eqx.field(converter=_f64, default=0.0)
-    bending_damping_n_m2_s: jax.Array = eqx.field(converter=_f64, default=0.0)
-    mass_damping_1_s: jax.Array = eqx.field(converter=_f64, default=0.0)
-    torsional_stiffness_n_m2: jax.Array = eqx.field(converter=_f64_or_none, default=None)
-    torsional_damping_n_m2_s: jax.Array = eqx.field(converter=_f64, default=0.0)
-    left_support_x_stiffness_n_m: jax.Array = eqx.field(converter=_f64_or_none, default=None)
-    left_support_y_stiffness_n_m: jax.Array = eqx.field(converter=_f64_or_none, default=None)
-    left_support_z_stiffness_n_m: jax.Array = eqx.field(converter=_f64_or_none, default=None)
-    left_support_rx_stiffness_n_m_rad: jax.Array = eqx.field(converter=_f64_or_none, default=None)
-    left_support_ry_stiffness_n_m_rad: jax.Array = eqx.field(converter=_f64_or_none, default=None)
-    left_support_rz_stiffness_n_m_rad: jax.Array = eqx.field(converter=_f64_or_none, default=None)
-    right_support_x_stiffness_n_m: jax.Array = eqx.field(converter=_f64_or_none, default=None)
-    right_support_y_stiffness_n_m: jax.Array = eqx.field(converter=_f64_or_none, default=None)
-    right_support_z_stiffness_n_m: jax.Array = eqx.field(converter=_f64_or_none, default=None)
-    right_support_rx_stiffness_n_m_rad: jax.Array = eqx.field(converter=_f64_or_none, default=None)
-    right_support_ry_stiffness_n_m_rad: jax.Array = eqx.field(converter=_f64_or_none, default=None)
-    right_support_rz_stiffness_n_m_rad: jax.Array = eqx.field(converter=_f64_or_none, default=None)
-    left_support_x_damping_n_s_m: jax.Array = eqx.field(converter=_f64_or_none, default=None)
-    left_support_y_damping_n_s_m: jax.Array = eqx.field(converter=_f64_or_none, default=None)
-    left_support_z_damping_n_s_m: jax.Array = eqx.field(converter=_f64_or_none, default=None)
-    left_support_rx_damping_n_m_s_rad: jax.Array = eqx.field(converter=_f64_or_none, default=None)
-    left_support_ry_damping_n_m_s_rad: jax.Array = eqx.field(converter=_f64_or_none, default=None)
-    left_support_rz_damping_n_m_s_rad: jax.Array = eqx.field(converter=_f64_or_none, default=None)
-    right_support_x_damping_n_s_m: jax.Array = eqx.field(converter=_f64_or_none, default=None)
-    right_support_y_damping_n_s_m: jax.Array = eqx.field(converter=_f64_or_none, default=None)
-    right_support_z_damping_n_s_m: jax.Array = eqx.field(converter=_f64_or_none, default=None)
-    right_support_rx_damping_n_m_s_rad: jax.Array = eqx.field(converter=_f64_or_none, default=None)
-    right_support_ry_damping_n_m_s_rad: jax.Array = eqx.field(converter=_f64_or_none, default=None)
-    right_support_rz_damping_n_m_s_rad: jax.Array = eqx.field(converter=_f64_or_none, default=None)
-    left_support_mass_kg: jax.Array = eqx.field(converter=_f64_or_none, default=None)
-    right_support_mass_kg: jax.Array = eqx.field(converter=_f64_or_none, default=None)
+    span_m: jax.Array = eqx.field(converter=as_float64, default=TABLE1["span_m"])
+    density_kg_m3: jax.Array = eqx.field(converter=as_float64, default=TABLE1["density_kg_m3"])
+    youngs_modulus_pa: jax.Array = eqx.field(converter=as_float64, default=TABLE1["youngs_modulus_pa"])
+    area_m2: jax.Array = eqx.field(converter=as_float64, default=TABLE1["area_m2"])
+    diameter_m: jax.Array = eqx.field(converter=as_float64_or_none, default=None)
+    bending_stiffness_n_m2: jax.Array = eqx.field(converter=as_float64, default=_EI_DEFAULT)
+    axial_stiffness_n: jax.Array = eqx.field(converter=as_float64_or_none, default=None)
+    shear_stiffness_n: jax.Array = eqx.field(converter=as_float64_or_none, default=None)
+    gravity_m_s2: jax.Array = eqx.field(converter=as_float64, default=9.81)
+    axial_damping_n_s: jax.Array = eqx.field(converter=as_float64, default=0.0)
+    shear_damping_n_s: jax.Array = eqx.field(converter=as_float64, default=0.0)
+    bending_damping_n_m2_s: jax.Array = eqx.field(converter=as_float64, default=0.0)
+    mass_damping_1_s: jax.Array = eqx.field(converter=as_float64, default=0.0)
+    torsional_stiffness_n_m2: jax.Array = eqx.field(converter=as_float64_or_none, default=None)
+    torsional_damping_n_m2_s: jax.Array = eqx.field(converter=as_float64, default=0.0)
+    left_support_x_stiffness_n_m: jax.Array = eqx.field(converter=as_float64_or_none, default=None)
+    left_support_y_stiffness_n_m: jax.Array = eqx.field(converter=as_float64_or_none, default=None)
+    left_support_z_stiffness_n_m: jax.Array = eqx.field(converter=as_float64_or_none, default=None)
+    left_support_rx_stiffness_n_m_rad: jax.Array = eqx.field(converter=as_float64_or_none, default=None)
+    left_support_ry_stiffness_n_m_rad: jax.Array = eqx.field(converter=as_float64_or_none, default=None)
+    left_support_rz_stiffness_n_m_rad: jax.Array = eqx.field(converter=as_float64_or_none, default=None)
+    right_support_x_stiffness_n_m: jax.Array = eqx.field(converter=as_float64_or_none, default=None)
+    right_support_y_stiffness_n_m: jax.Array = eqx.field(converter=as_float64_or_none, default=None)
+    right_support_z_stiffness_n_m: jax.Array = eqx.field(converter=as_float64_or_none, default=None)
+    right_support_rx_stiffness_n_m_rad: jax.Array = eqx.field(converter=as_float64_or_none, default=None)
+    right_support_ry_stiffness_n_m_rad: jax.Array = eqx.field(converter=as_float64_or_none, default=None)
+    right_support_rz_stiffness_n_m_rad: jax.Array = eqx.field(converter=as_float64_or_none, default=None)
+    left_support_x_damping_n_s_m: jax.Array = eqx.field(converter=as_float64_or_none, default=None)
+    left_support_y_damping_n_s_m: jax.Array = eqx.field(converter=as_float64_or_none, default=None)
+    left_support_z_damping_n_s_m: jax.Array = eqx.field(converter=as_float64_or_none, default=None)
+    left_support_rx_damping_n_m_s_rad: jax.Array = eqx.field(converter=as_float64_or_none, default=None)
+    left_support_ry_damping_n_m_s_rad: jax.Array = eqx.field(converter=as_float64_or_none, default=None)
+    left_support_rz_damping_n_m_s_rad: jax.Array = eqx.field(converter=as_float64_or_none, default=None)
+    right_support_x_damping_n_s_m: jax.Array = eqx.field(converter=as_float64_or_none, default=None)
+    right_support_y_damping_n_s_m: jax.Array = eqx.field(converter=as_float64_or_none, default=None)
+    right_support_z_damping_n_s_m: jax.Array = eqx.field(converter=as_float64_or_none, default=None)
+    right_support_rx_damping_n_m_s_rad: jax.Array = eqx.field(converter=as_float64_or_none, default=None)
+    right_support_ry_damping_n_m_s_rad: jax.Array = eqx.field(converter=as_float64_or_none, default=None)
+    right_support_rz_damping_n_m_s_rad: jax.Array = eqx.field(converter=as_float64_or_none, default=None)
+    left_support_mass_kg: jax.Array = eqx.field(converter=as_float64_or_none, default=None)
+    right_support_mass_kg: jax.Array = eqx.field(converter=as_float64_or_none, default=None)
 
     def __post_init__(self):
         # Defaults that depend on other fields are filled in here, so the PyTree always holds arrays.

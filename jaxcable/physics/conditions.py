@@ -30,10 +30,9 @@ from typing import Literal
 
 import equinox as eqx
 import jax
-import jax.numpy as jnp
 import numpy as np
 
-from .cable import require_float64
+from .cable import as_float64, as_float64_or_none
 from .model import EndCondition, check_end_condition
 
 __all__ = ["Support", "Connection", "PointSpring", "PointMass", "Foundation", "Tensioning", "MemberEnd",
@@ -43,11 +42,6 @@ MemberEnd = Literal["start", "end"]
 #: What a `Tensioning` reads: the load cell, the horizontal tension, the sag (the fixed-span targets).
 TENSIONING_TARGETS = ("tension_n", "horizontal_tension_n", "sag_m")
 MEMBER_ENDS = ("start", "end")
-
-
-def _f64(x) -> jax.Array:
-    require_float64()
-    return jnp.asarray(x, dtype=jnp.float64)
 
 
 def _check(name: str, value, shape: tuple[int, ...] | None, *, positive=False, infinite=False):
@@ -77,10 +71,6 @@ def _check_end(name: str, value: str):
         raise ValueError(f"{name}={value!r} is invalid: use 'start' or 'end'")
 
 
-def _f64_or_none(x):
-    return None if x is None else _f64(x)
-
-
 class Support(eqx.Module):
     """The ``end`` (``"start"`` or ``"end"``) of member ``member`` held by the ground with ``condition``;
     its anchor displaced by ``displacement_m (3,)`` [m] from the member's end (default 0).
@@ -94,9 +84,9 @@ class Support(eqx.Module):
     member: int = eqx.field(static=True)
     end: MemberEnd = eqx.field(static=True)
     condition: EndCondition = eqx.field(static=True, default="pinned")
-    displacement_m: jax.Array = eqx.field(converter=_f64, default=(0.0, 0.0, 0.0))
-    stiffness: jax.Array | None = eqx.field(converter=_f64_or_none, default=None)
-    damping: jax.Array | None = eqx.field(converter=_f64_or_none, default=None)
+    displacement_m: jax.Array = eqx.field(converter=as_float64, default=(0.0, 0.0, 0.0))
+    stiffness: jax.Array | None = eqx.field(converter=as_float64_or_none, default=None)
+    damping: jax.Array | None = eqx.field(converter=as_float64_or_none, default=None)
 
     def __check_init__(self):
         _check_index("member", self.member)
@@ -124,9 +114,9 @@ class Connection(eqx.Module):
     end: MemberEnd = eqx.field(static=True)
     host: int = eqx.field(static=True)
     host_end: MemberEnd | None = eqx.field(static=True, default=None)
-    host_arclength_m: jax.Array = eqx.field(converter=_f64, default=0.0)
+    host_arclength_m: jax.Array = eqx.field(converter=as_float64, default=0.0)
     condition: Literal["pinned", "clamped"] = eqx.field(static=True, default="clamped")
-    stiffness: jax.Array = eqx.field(converter=_f64, default=(np.inf,) * 6)
+    stiffness: jax.Array = eqx.field(converter=as_float64, default=(np.inf,) * 6)
 
     def __check_init__(self):
         _check_index("member", self.member)
@@ -148,9 +138,9 @@ class PointSpring(eqx.Module):
     reference axes e1, e2, e3 [N m/rad]; ``damping (6,)`` the parallel dampers [N s/m, N m s/rad]."""
 
     member: int = eqx.field(static=True)
-    arclength_m: jax.Array = eqx.field(converter=_f64)
-    stiffness: jax.Array = eqx.field(converter=_f64, default=(0.0,) * 6)
-    damping: jax.Array = eqx.field(converter=_f64, default=(0.0,) * 6)
+    arclength_m: jax.Array = eqx.field(converter=as_float64)
+    stiffness: jax.Array = eqx.field(converter=as_float64, default=(0.0,) * 6)
+    damping: jax.Array = eqx.field(converter=as_float64, default=(0.0,) * 6)
 
     def __check_init__(self):
         _check_index("member", self.member)
@@ -164,9 +154,9 @@ class PointMass(eqx.Module):
     inertia ``inertia_kg_m2 (3,)`` [kg m^2] about the carrying segment's axis and its two transverse axes."""
 
     member: int = eqx.field(static=True)
-    arclength_m: jax.Array = eqx.field(converter=_f64)
-    mass_kg: jax.Array = eqx.field(converter=_f64)
-    inertia_kg_m2: jax.Array = eqx.field(converter=_f64, default=(0.0, 0.0, 0.0))
+    arclength_m: jax.Array = eqx.field(converter=as_float64)
+    mass_kg: jax.Array = eqx.field(converter=as_float64)
+    inertia_kg_m2: jax.Array = eqx.field(converter=as_float64, default=(0.0, 0.0, 0.0))
 
     def __check_init__(self):
         _check_index("member", self.member)
@@ -182,10 +172,10 @@ class Foundation(eqx.Module):
     ``lateral_damping_n_s_m2``, ``axial_damping_n_s_m2`` [N s/m^2]."""
 
     member: int = eqx.field(static=True)
-    lateral_n_m2: jax.Array = eqx.field(converter=_f64)
-    axial_n_m2: jax.Array = eqx.field(converter=_f64, default=0.0)
-    lateral_damping_n_s_m2: jax.Array = eqx.field(converter=_f64, default=0.0)
-    axial_damping_n_s_m2: jax.Array = eqx.field(converter=_f64, default=0.0)
+    lateral_n_m2: jax.Array = eqx.field(converter=as_float64)
+    axial_n_m2: jax.Array = eqx.field(converter=as_float64, default=0.0)
+    lateral_damping_n_s_m2: jax.Array = eqx.field(converter=as_float64, default=0.0)
+    axial_damping_n_s_m2: jax.Array = eqx.field(converter=as_float64, default=0.0)
 
     def __check_init__(self):
         _check_index("member", self.member)
@@ -208,12 +198,12 @@ class Tensioning(eqx.Module):
     ``"sag_m"``, the depth of member ``cell``'s centreline below its chord at the chord's midpoint [m]
     (`jaxcable.physics.structure.sag`)."""
 
-    value: jax.Array = eqx.field(converter=_f64)
+    value: jax.Array = eqx.field(converter=as_float64)
     target: Literal["tension_n", "horizontal_tension_n", "sag_m"] = eqx.field(static=True, default="tension_n")
     cell: int = eqx.field(static=True, default=0)
     moved: int | None = eqx.field(static=True, default=None)
     strung: int | None = eqx.field(static=True, default=None)
-    direction: jax.Array = eqx.field(converter=_f64, default=(1.0, 0.0, 0.0))
+    direction: jax.Array = eqx.field(converter=as_float64, default=(1.0, 0.0, 0.0))
 
     def __check_init__(self):
         if self.target not in TENSIONING_TARGETS:

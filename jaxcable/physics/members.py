@@ -24,7 +24,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .cable import Cable, require_float64
+from .cable import Cable, as_float64, as_float64_or_none
 
 __all__ = ["Section", "Member", "round_section", "cable_section", "STIFFNESS_MODULI", "DAMPING_MODULI"]
 
@@ -39,11 +39,6 @@ _POSITIVE = ("mass_per_length_kg_m", "axial_stiffness_n", "shear_stiffness_n", "
              "axial_inertia_kg_m", "transverse_inertia_kg_m")
 _NON_NEGATIVE = ("bending_stiffness_n_m2", "axial_damping_n_s", "shear_damping_n_s", "bending_damping_n_m2_s",
                  "torsional_damping_n_m2_s")
-
-
-def _f64(x) -> jax.Array:
-    require_float64()
-    return jnp.asarray(x, dtype=jnp.float64)
 
 
 def _concrete(value) -> np.ndarray | None:
@@ -67,17 +62,17 @@ class Section(eqx.Module):
             length it stands for, like its spring, so the damping does not depend on ``n``.
     """
 
-    mass_per_length_kg_m: jax.Array = eqx.field(converter=_f64)
-    axial_stiffness_n: jax.Array = eqx.field(converter=_f64)
-    shear_stiffness_n: jax.Array = eqx.field(converter=_f64)
-    bending_stiffness_n_m2: jax.Array = eqx.field(converter=_f64)
-    torsional_stiffness_n_m2: jax.Array = eqx.field(converter=_f64)
-    axial_inertia_kg_m: jax.Array = eqx.field(converter=_f64)
-    transverse_inertia_kg_m: jax.Array = eqx.field(converter=_f64)
-    axial_damping_n_s: jax.Array = eqx.field(converter=_f64)
-    shear_damping_n_s: jax.Array = eqx.field(converter=_f64)
-    bending_damping_n_m2_s: jax.Array = eqx.field(converter=_f64)
-    torsional_damping_n_m2_s: jax.Array = eqx.field(converter=_f64)
+    mass_per_length_kg_m: jax.Array = eqx.field(converter=as_float64)
+    axial_stiffness_n: jax.Array = eqx.field(converter=as_float64)
+    shear_stiffness_n: jax.Array = eqx.field(converter=as_float64)
+    bending_stiffness_n_m2: jax.Array = eqx.field(converter=as_float64)
+    torsional_stiffness_n_m2: jax.Array = eqx.field(converter=as_float64)
+    axial_inertia_kg_m: jax.Array = eqx.field(converter=as_float64)
+    transverse_inertia_kg_m: jax.Array = eqx.field(converter=as_float64)
+    axial_damping_n_s: jax.Array = eqx.field(converter=as_float64)
+    shear_damping_n_s: jax.Array = eqx.field(converter=as_float64)
+    bending_damping_n_m2_s: jax.Array = eqx.field(converter=as_float64)
+    torsional_damping_n_m2_s: jax.Array = eqx.field(converter=as_float64)
 
     def __check_init__(self):
         shape = self.mass_per_length_kg_m.shape
@@ -122,7 +117,7 @@ def round_section(
     circle's Timoshenko value is 6 (1 + nu) / (7 + 6 nu), 0.89 at nu = 0.3).  ``damping_n_s``: the axial,
     shear, bending and torsional damper moduli [N s, N s, N m^2 s, N m^2 s]."""
     n = int(segment_count)
-    full = [jnp.broadcast_to(_f64(v), (n,)) for v in (diameter_m, bore_m, youngs_modulus_pa, shear_modulus_pa,
+    full = [jnp.broadcast_to(as_float64(v), (n,)) for v in (diameter_m, bore_m, youngs_modulus_pa, shear_modulus_pa,
                                                        density_kg_m3)]
     d, b, e, g, rho = full
     arr = _concrete(b), _concrete(d)
@@ -130,7 +125,7 @@ def round_section(
         raise ValueError(f"bore_m={float(np.max(arr[0]))!r} is invalid: it must be >= 0 and below the diameter")
     area = math.pi * (d**2 - b**2) / 4.0
     inertia = math.pi * (d**4 - b**4) / 64.0
-    axial, shear, bending, torsion = (jnp.broadcast_to(_f64(v), (n,)) for v in damping_n_s)
+    axial, shear, bending, torsion = (jnp.broadcast_to(as_float64(v), (n,)) for v in damping_n_s)
     return Section(mass_per_length_kg_m=rho * area, axial_stiffness_n=e * area,
                    shear_stiffness_n=shear_coefficient * g * area, bending_stiffness_n_m2=e * inertia,
                    torsional_stiffness_n_m2=2.0 * g * inertia, axial_inertia_kg_m=2.0 * rho * inertia,
@@ -160,12 +155,11 @@ class Member(eqx.Module):
     segment, the centre's displacement from the reference line and the orientation relative to the
     member's reference frame (`jaxcable.physics.structure`)."""
 
-    start_m: jax.Array = eqx.field(converter=_f64)
-    end_m: jax.Array = eqx.field(converter=_f64)
+    start_m: jax.Array = eqx.field(converter=as_float64)
+    end_m: jax.Array = eqx.field(converter=as_float64)
     section: Section
-    mass_damping_1_s: jax.Array = eqx.field(converter=_f64, default=0.0)
-    unstretched_length_m: jax.Array | None = eqx.field(converter=lambda x: None if x is None else _f64(x),
-                                                       default=None)
+    mass_damping_1_s: jax.Array = eqx.field(converter=as_float64, default=0.0)
+    unstretched_length_m: jax.Array | None = eqx.field(converter=as_float64_or_none, default=None)
 
     def __check_init__(self):
         for name in ("start_m", "end_m"):

@@ -19,7 +19,8 @@ import jax.numpy as jnp
 from .trigonometry import sincos
 
 __all__ = ["orientation", "orientation_angles", "axis", "cross", "rotate", "conjugate", "relative", "multiply",
-           "log", "matrix", "rotation_vector", "frame_quaternion", "body_angular_velocity"]
+           "log", "matrix", "rotation_vector", "frame_quaternion", "body_angular_velocity",
+           "cardan_twist"]
 
 #: Below this squared sine of half the relative angle, the rotation vector uses its series (smooth at 0).
 _SMALL = 1e-12
@@ -93,6 +94,18 @@ def log(w, x, y, z):
     series = (1.0 - t / 3.0 + t * t / 5.0) * inverse_w
     factor = 2.0 * jnp.where(small, series, exact)
     return factor * x, factor * y, factor * z
+
+
+def cardan_twist(relative, member_on_right: bool):
+    """The Cardan (z-y-x) twist angle [rad] of a joint's relative rotation ``relative = Q_left^* Q_right``
+    (components): ``atan2(2 (w x + y z), 1 - 2 (x^2 + y^2))`` when the twisting member is on the right
+    (a wall on the left); for a member on the left, that of the inverse (w, -x, -y, -z), negated, so that
+    both forms agree to first order.  What a universal joint holds (`physics.model.EndCondition`)."""
+    w, x, y, z = relative
+    across = 1.0 - 2.0 * (x * x + y * y)
+    if member_on_right:
+        return jnp.arctan2(2.0 * (w * x + y * z), across)
+    return -jnp.arctan2(2.0 * (y * z - w * x), across)
 
 
 def matrix(quaternion):

@@ -141,18 +141,14 @@ def _joint_rows(rows, length_m, disc: Discretisation, left_anchor, right_anchor,
 
 def _wall_twist(rotation, relative, disc: Discretisation):
     """The rotation vectors ``rotation`` (3 rows ``(size + 1,)``) with, for ``"pinned_cardan"`` ends, the
-    wall joints' twist replaced by the Cardan twist: the z-y-x twist angle of the end segment's orientation
-    relative to the wall (``atan2(2 (w x + y z), 1 - 2 (x^2 + y^2))`` of the quaternion ``relative``; at
-    the right wall of its inverse, negated so that both forms agree to first order).  The rotation
+    wall joints' twist replaced by the Cardan twist of the end segment's orientation relative to the wall
+    (`rotations.cardan_twist` of the quaternions ``relative``).  The rotation
     vector's own twist, which ``"pinned"`` keeps, is measured about an axis halfway between the span and
     the end tangent (`physics.model.EndCondition`)."""
     if disc.end_condition != "pinned_cardan":
         return rotation
-    w, x, y, z = relative
-    across = 1.0 - 2.0 * (x * x + y * y)
     j = jnp.arange(disc.size + 1)
-    left = jnp.arctan2(2.0 * (w * x + y * z), across)
-    right = -jnp.arctan2(2.0 * (y * z - w * x), across)  # of the inverse (w, -x, -y, -z), negated
+    left, right = rot.cardan_twist(relative, True), rot.cardan_twist(relative, False)
     twist = jnp.where(j == 0, left, jnp.where(j == disc.segment_count, right, rotation[0]))
     return (twist, *rotation[1:])
 

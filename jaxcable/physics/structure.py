@@ -30,7 +30,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import rotations as rot
-from .cable import Cable, require_float64
+from .cable import Cable, as_float64
 from .conditions import Connection, Foundation, PointMass, PointSpring, Support, Tensioning
 from .members import DAMPING_MODULI, STIFFNESS_MODULI, Member, cable_section
 from .model import EndCondition
@@ -39,9 +39,9 @@ from .supports import (
     ROTATIONS,
     SUPPORT_MASS_FIELDS,
     TRANSLATIONS,
-    damping_name,
     series_deflection,
     stiffness_name,
+    support_damping,
 )
 
 __all__ = ["Structure", "deflections", "potential_energy", "dissipation", "kinetic_energy", "link_forces",
@@ -52,11 +52,6 @@ __all__ = ["Structure", "deflections", "potential_energy", "dissipation", "kinet
 #: them (with the rotations about the transverse axes: bending), and the twist about their axes.
 SHARES = ("axial", "bending", "twist")
 _PINNED_MASK = np.array([1.0, 1.0, 1.0, 1.0, 0.0, 0.0])
-
-
-def _f64(x) -> jax.Array:
-    require_float64()
-    return jnp.asarray(x, dtype=jnp.float64)
 
 
 class Structure(eqx.Module):
@@ -74,7 +69,7 @@ class Structure(eqx.Module):
     point_masses: tuple[PointMass, ...] = ()
     foundations: tuple[Foundation, ...] = ()
     tensioning: Tensioning | None = None
-    gravity_m_s2: jax.Array = eqx.field(converter=_f64, default=9.81)
+    gravity_m_s2: jax.Array = eqx.field(converter=as_float64, default=9.81)
     planar: bool = eqx.field(static=True, default=False)
 
     def __check_init__(self):
@@ -154,12 +149,11 @@ def cable_structure(cable: Cable, segment_count: int, stretch_m=0.0, end_conditi
                     section=cable_section(cable, segment_count), mass_damping_1_s=cable.mass_damping_1_s)
     springs = []
     for end in ENDS:
-        dofs = TRANSLATIONS + ROTATIONS
-        stiffness = [getattr(cable, stiffness_name(end, d)) for d in dofs]
-        damping = [getattr(cable, damping_name(end, d)) for d in dofs]
-        springs.append({} if all(v is None for v in stiffness + damping) else {
+        stiffness = [getattr(cable, stiffness_name(end, d)) for d in TRANSLATIONS + ROTATIONS]
+        damping = support_damping(cable, end, TRANSLATIONS + ROTATIONS)  # 0 where unset; None: none set
+        springs.append({} if all(v is None for v in stiffness) and damping is None else {
             "stiffness": jnp.stack([jnp.asarray(jnp.inf if v is None else v) for v in stiffness]),
-            "damping": jnp.stack([jnp.asarray(0.0 if v is None else v) for v in damping])})
+            "damping": jnp.zeros(6) if damping is None else damping})
     supports = (Support(0, "start", end_condition, **springs[0]),
                 Support(0, "end", end_condition, displacement_m=jnp.stack([jnp.asarray(stretch_m), 0.0, 0.0]),
                         **springs[1]))
@@ -242,16 +236,12 @@ def _point(pose: _Pose, member: Member, arclength_m):
 def _joint(left, right, frame, cardan_right: bool | None = None):
     """The deflection ``(6,)`` of a joint from ``left = (point, quaternion)`` to ``right``: the separation in
     the frame ``frame``, then ``log(Q_left^* Q_right)``; ``cardan_right`` (True / False: the joint's
-    member on the right / left) replaces the twist by the Cardan one (`jaxcable.physics.spatial`)."""
+    member on the right / left) replaces the twist by the Cardan one (`rotations.cardan_twist`)."""
     translation = rot.rotate(rot.conjugate(frame), tuple(r - s for r, s in zip(right[0], left[0], strict=True)))
     relative = rot.relative(left[1], right[1])
     rotation = rot.log(*relative)
     if cardan_right is not None:
-        w, x, y, z = relative
-        across = 1.0 - 2.0 * (x * x + y * y)
-        twist = (jnp.arctan2(2.0 * (w * x + y * z), across) if cardan_right
-                 else -jnp.arctan2(2.0 * (y * z - w * x), across))
-        rotation = (twist, *rotation[1:])
+        rotation = (rot.cardan_twist(relative, cardan_right), *rotation[1:])
     return jnp.stack(translation + rotation)
 
 
@@ -350,10 +340,9 @@ def deflections(structure: Structure, q):
     points = []
     for p in structure.point_springs:
         member, pose = structure.members[p.member], poses[p.member]
-        index, _ = _segment_at(member, p.arclength_m)
-        position, _ = _point(pose, member, p.arclength_m)
+        position, quaternion = _point(pose, member, p.arclength_m)
         reference = member.start_m + p.arclength_m * member.frame()[:, 0]
-        turn = rot.log(*rot.relative(pose.reference, _at(pose.quaternion, index)))
+        turn = rot.log(*rot.relative(pose.reference, quaternion))
         points.append(jnp.concatenate([jnp.stack(position) - reference, jnp.stack(turn)]))
     foundations = []
     for f in structure.foundations:
@@ -489,6 +478,12 @@ def energy_shares(structure: Structure, q, v) -> jax.Array:
     return parts / jnp.sum(parts)
 
 
+def _horizontal(v) -> jax.Array:
+    """The unit vector ``(3,)`` along the horizontal projection of ``v (3,)`` (y removed)."""
+    across = jnp.array([v[0], 0.0, v[2]])
+    return across / jnp.linalg.norm(across)
+
+
 def _held(structure: Structure, member: int, end: str) -> int | None:
     """The index among the links (supports, then connections) of the one holding a member's end."""
     links = [(c.member, c.end) for c in structure.supports] + [(c.member, c.end) for c in structure.connections]
@@ -519,8 +514,7 @@ def sag(structure: Structure, q, member: int) -> jax.Array:
         ends.append(outer)
     line = jnp.concatenate([points[0], *inner, points[1]], axis=1).T  # (n + 1, 3)
     chord = ends[1] - ends[0]
-    across = jnp.array([chord[0], 0.0, chord[2]])
-    along = across / jnp.linalg.norm(across)
+    along = _horizontal(chord)
     x = (line - ends[0]) @ along
     mid = 0.5 * jnp.dot(chord, along)
     return ends[0][1] + 0.5 * chord[1] - jnp.interp(mid, x, line[:, 1])
@@ -530,9 +524,7 @@ def horizontal_tension(structure: Structure, q, support: int) -> jax.Array:
     """The horizontal component [N] of the pull of the structure on support ``support``, along its
     member's horizontal chord direction, positive inward (the H of suspended-cable theory)."""
     s = structure.supports[support]
-    e1 = structure.members[s.member].frame()[:, 0]
-    across = jnp.array([e1[0], 0.0, e1[2]])
-    inward = across / jnp.linalg.norm(across) * (1.0 if s.end == "start" else -1.0)
+    inward = _horizontal(structure.members[s.member].frame()[:, 0]) * (1.0 if s.end == "start" else -1.0)
     return -jnp.dot(support_reactions(structure, q)[support], inward)
 
 

@@ -30,6 +30,7 @@ from ..physics.stringing import FixedSpan, strung_cable
 from .blocks import ChainSolver
 
 __all__ = [
+    "all_finite",
     "Equilibrium",
     "equilibrium",
     "equilibrium_at_stretch",
@@ -179,7 +180,8 @@ def _tension_residual(y, args):
     return force, load_cell_force(q, stretch_m, cable, disc) / tension_n - 1.0
 
 
-def _all_finite(tree) -> jax.Array:
+def all_finite(tree) -> jax.Array:
+    """Whether every leaf of ``tree`` is finite everywhere (a scalar bool array)."""
     return jnp.all(jnp.stack([jnp.all(jnp.isfinite(x)) for x in jax.tree_util.tree_leaves(tree)]))
 
 
@@ -191,7 +193,7 @@ def _polish(residual, y, args):
     value, linear = jax.linearize(lambda z: residual(z, args_fixed), y_fixed)
     operator = lx.FunctionLinearOperator(linear, jax.eval_shape(lambda: y_fixed))
     step = lx.linear_solve(operator, value, ChainSolver(), throw=False).value
-    finite = _all_finite(step)
+    finite = all_finite(step)
     return jax.tree_util.tree_map(lambda a, b: a - jnp.where(finite, b, 0.0), y, step)
 
 
@@ -203,7 +205,7 @@ def newton_root_find(residual, y0, args):
         residual, _NEWTON, y0, args=args, max_steps=_MAX_STEPS, throw=False, adjoint=_ADJOINT
     )
     value = _polish(residual, sol.value, args)
-    return value, (sol.result == optx.RESULTS.successful) & _all_finite(value), sol.stats["num_steps"]
+    return value, (sol.result == optx.RESULTS.successful) & all_finite(value), sol.stats["num_steps"]
 
 
 def _finish(q, stretch_m, cable, disc, ok, steps) -> Equilibrium:

@@ -20,6 +20,7 @@ from jax.flatten_util import ravel_pytree
 from ..physics import structure as st
 from ..physics.structure import Structure
 from . import sequential
+from .statics import all_finite
 
 __all__ = ["StructureEquilibrium", "StructureModes", "structure_equilibrium", "structure_modes"]
 
@@ -78,10 +79,6 @@ class StructureModes(eqx.Module):
         return jnp.argmax(jnp.sum(self.shares, axis=-2), axis=-1)
 
 
-def _all_finite(tree) -> jax.Array:
-    return jnp.all(jnp.stack([jnp.all(jnp.isfinite(x)) for x in jax.tree_util.tree_leaves(tree)]))
-
-
 def _stiffness_scale(structure: Structure) -> jax.Array:
     """The stiffest axial joint's stiffness ``max EA / l`` [N/m]."""
     return jnp.max(jnp.stack([jnp.max(m.section.axial_stiffness_n) / m.segment_length_m
@@ -116,7 +113,7 @@ def structure_equilibrium(structure: Structure, start=None) -> StructureEquilibr
     q, distance = sol.value
     solved = structure if tensioning is None else st.tensioned(structure, distance)
     return StructureEquilibrium(structure=solved, coordinates=q, tensioning_m=distance,
-                                ok=(sol.result == optx.RESULTS.successful) & _all_finite(q) & jnp.isfinite(distance),
+                                ok=(sol.result == optx.RESULTS.successful) & all_finite(q) & jnp.isfinite(distance),
                                 steps=sol.stats["num_steps"], reactions_n=st.support_reactions(solved, q),
                                 link_forces=st.link_forces(solved, q))
 
