@@ -36,11 +36,13 @@ import tempfile
 import time
 from pathlib import Path
 
+# the 3-D chain: `chain=jc.SpatialChain()` here, `model='3d'` in the older checkouts
+_SPATIAL = "**({'chain': jc.SpatialChain()} if hasattr(jc, 'SpatialChain') else {'model': '3d'})"
 _CASES = {
     "sweep": "jc.spatial_sweep(jc.Cable(right_support_z_stiffness_n_m=2e4), [350, 91.4, 350, 91.4], "
              "[100, 100, 200, 200], count=6, torsion_count=1)",
     "convergence": "jc.convergence_study(jc.Cable(right_support_z_stiffness_n_m=2e4), 350.0, [5, 10, 100, 200], "
-                   "count=4, model='3d')",
+                   "count=4, " + _SPATIAL + ")",
 }
 
 # the linearised response: `solver=jc.LinearResponse()` here, `linear=True` in the older checkouts
@@ -49,7 +51,7 @@ _CASES["response"] = (
     "jc.response_sweep(jc.Cable(bending_damping_n_m2_s=2.8e-3, mass_damping_1_s=0.47), [200.0, 300.0, 400.0], "
     "jc.hammer(jc.Cable(bending_damping_n_m2_s=2.8e-3, mass_damping_1_s=0.47), 30, segment=7, peak_n=0.1, "
     "direction='oblique'), 30, jc.Rig(duration_s=1.0, sensor_directions=('vertical', 'horizontal')), "
-    "model='3d', " + _LINEAR + ")")
+    + _SPATIAL + ", " + _LINEAR + ")")
 
 _CASES["uniform"] = ("[jc.spatial_sweep(jc.read_cable_file('paper').cable, __import__('numpy').linspace(50.0, "
                      "500.0, 64), 30, count=6, torsion_count=6, method='subspace') for _ in range(4)]")

@@ -41,7 +41,8 @@ def run():
     hit = jc.hammer(damped, 30, segment=7, peak_n=0.1, direction="oblique")
     rig = jc.Rig(duration_s=1.0, sensor_directions=("vertical", "horizontal"))
     linear = {"solver": jc.LinearResponse()} if hasattr(jc, "LinearResponse") else {"linear": True}  # older checkouts
-    r = jc.response_sweep(damped, [200.0, 300.0, 400.0], hit, 30, rig, model="3d", **linear)
+    spatial = {"chain": jc.SpatialChain()} if hasattr(jc, "SpatialChain") else {"model": "3d"}  # older checkouts
+    r = jc.response_sweep(damped, [200.0, 300.0, 400.0], hit, 30, rig, **spatial, **linear)
     return np.asarray(r.acceleration_m_s2)
 values = run()
 times = []

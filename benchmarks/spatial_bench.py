@@ -76,9 +76,9 @@ def hammer_rows(cable, pairs=9):
 
     for name, solver in (("generalised-alpha", jc.GeneralisedAlpha()), ("exponential", jc.ExponentialRK2()),
                          ("linear", jc.LinearResponse())):
-        calls = [lambda ham=ham, rig=rig, model=model, solver=solver: jc.time_response(
-            cable, 350.0, ham, n, rig, solver=solver, model=model).acceleration_m_s2
-            for ham, rig, model in ((vertical, rig2, "planar"), (oblique, rig3, "3d"))]
+        calls = [lambda ham=ham, rig=rig, chain=chain, solver=solver: jc.time_response(
+            cable, 350.0, ham, n, rig, solver=solver, chain=chain).acceleration_m_s2
+            for ham, rig, chain in ((vertical, rig2, jc.PlanarChain()), (oblique, rig3, jc.SpatialChain()))]
         first = [once(call) for call in calls]
         for call in calls:
             once(call)  # warm

@@ -33,7 +33,6 @@ from .analyses.batching import (
     vmap_configurations as vmap_configurations,
 )
 from .analyses.calibrate import (
-    CALIBRATION_MODELS as CALIBRATION_MODELS,
     FAMILY_NAMES as FAMILY_NAMES,
     PARAMETERS as CALIBRATION_PARAMETERS,  # noqa: F401 (the calibration's parameter table)
     Calibration as Calibration,
@@ -125,6 +124,7 @@ from .physics.cable import (
     require_float64 as require_float64,
     segment_constants as segment_constants,
 )
+from .physics.chains import PlanarChain as PlanarChain, SpatialChain as SpatialChain
 from .physics.conditions import (
     Connection as Connection,
     Foundation as Foundation,

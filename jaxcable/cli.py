@@ -309,9 +309,10 @@ def _solve_modes_at(args, setup: _ModesSetup, index: int, reading, tension):
     torsion = 2 if args.torsion_count is None else args.torsion_count
     if setup.specs is not None:
         from .analyses.fixed_span import solve_fixed_span
+        from .physics.chains import chain_for
 
-        res = solve_fixed_span(setup.cable, setup.specs[index], args.segments, args.count, setup.end, args.model,
-                               torsion)
+        res = solve_fixed_span(setup.cable, setup.specs[index], args.segments, args.count, setup.end,
+                               chain_for(args.model), torsion)
         tension = float(res.equilibrium.tension_n)
         reading = float(setup.cable_file.load_cell_reading_n(tension))  # what the load cell reads there
         return res, res.equilibrium, res.modes, res, tension, reading
@@ -511,7 +512,9 @@ def _calibrate_command(args) -> dict:
     if args.damping_holdout:
         study["damping_holdout_n"] = list(args.damping_holdout)
     if args.model:
-        study["model"] = args.model
+        from .physics.chains import chain_for
+
+        study["chain"] = chain_for(args.model)
     if args.per_test_tension is not None:
         from .analyses.calibrate import PerTestTension
 
@@ -630,24 +633,30 @@ def _progress(args):
     return None if quiet else (lambda line: print(line, file=sys.stderr, flush=True))
 
 
+def _experiment(args):
+    """``(cable_file, experiment)``: the `Experiment` the options describe."""
+    from .io.experiment_report import Experiment
+    from .physics.chains import chain_for
+
+    cable_file, tension, excitation, description = _experiment_options(args)
+    return cable_file, Experiment(cable_file.cable, tension, args.segments, excitation, description, _rig(args),
+                                  _solver(args), chain_for(args.model), _experiment_title(cable_file, args, tension))
+
+
 def _simulate_command(args) -> dict:
     from .io.experiment_report import run_simulate
 
-    cable_file, tension, excitation, description = _experiment_options(args)
-    out = run_simulate(cable_file.cable, tension, args.segments, excitation, description, _rig(args), _solver(args),
-                       args.plot, args.csv, _progress(args),
-                       _experiment_title(cable_file, args, tension), args.model)
-    return _with_cable(out, cable_file, args.tension, tension)
+    cable_file, experiment = _experiment(args)
+    out = run_simulate(experiment, args.plot, args.csv, _progress(args))
+    return _with_cable(out, cable_file, args.tension, experiment.tension_n)
 
 
 def _modaltest_command(args) -> dict:
     from .io.experiment_report import run_modaltest
 
-    cable_file, tension, excitation, description = _experiment_options(args)
-    out = run_modaltest(cable_file.cable, tension, args.segments, excitation, description, _rig(args), _solver(args),
-                        (args.band[0], args.band[1]), args.plot, _progress(args),
-                        _experiment_title(cable_file, args, tension), args.model)
-    return _with_cable(out, cable_file, args.tension, tension)
+    cable_file, experiment = _experiment(args)
+    out = run_modaltest(experiment, (args.band[0], args.band[1]), args.plot, _progress(args))
+    return _with_cable(out, cable_file, args.tension, experiment.tension_n)
 
 
 def _print_simulate(out: dict) -> None:

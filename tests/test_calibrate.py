@@ -248,8 +248,8 @@ def test_per_test_tension_prior_is_validated_and_bad_study_keys_are_named(tmp_pa
         path.write_text(f'study = "calibration"\n{text}\n')
         with pytest.raises(ValueError, match=message.replace("(", r"\(")):
             load_calibration_study(path)
-    with pytest.raises(ValueError, match="model='4d'"):
-        calibrate(Cable(), synthetic_placeholders(), FREE, model="4d")
+    with pytest.raises(ValueError, match="chain='3d' is invalid: give jaxcable.PlanarChain"):
+        calibrate(Cable(), synthetic_placeholders(), FREE, chain="3d")
     with pytest.raises(ValueError, match="damping_holdout=91.4 is invalid: no measured mode at that tension"):
         calibrate(Cable(), synthetic_placeholders(), FREE, damping_holdout_tensions=[91.4])
 

@@ -57,12 +57,12 @@ def test_bad_segment_counts_are_rejected():
 
 @pytest.mark.slow
 def test_3d_convergence_follows_the_out_of_plane_family_to_its_limits():
-    """``model="3d"``: the out-of-plane family converges at order 2 like the in-plane one; without gravity
+    """``chain=jc.SpatialChain()``: the out-of-plane family converges at order 2 like the in-plane one; without gravity
     its Richardson limits are the beam-string frequencies (1e-4), with gravity the first out-of-plane mode
     converges below the sag-raised in-plane one and within 1 % of the taut string at H (Irvine: sag does
     not raise out-of-plane modes)."""
     counts = [10, 20, 40, 80]
-    taut = convergence_study(Cable(gravity_m_s2=0.0), 350.0, counts, 3, sensitivities=False, model="3d")
+    taut = convergence_study(Cable(gravity_m_s2=0.0), 350.0, counts, 3, sensitivities=False, chain=jc.SpatialChain())
     cable = Cable(gravity_m_s2=0.0)
     theory = beam_string_frequencies_hz(350.0, float(cable.span_m), float(cable.mass_per_length_kg_m),
                                         float(cable.bending_stiffness_n_m2), 3)
@@ -70,12 +70,12 @@ def test_3d_convergence_follows_the_out_of_plane_family_to_its_limits():
     assert np.all(lateral.ok) and np.all(np.isnan(lateral.sensitivity))
     np.testing.assert_allclose(lateral.extrapolated_hz, theory, rtol=1e-4)
     np.testing.assert_allclose(lateral.order, 2.0, atol=0.2)
-    sagged = convergence_study(Cable(), 200.0, counts, 2, sensitivities=False, model="3d")
+    sagged = convergence_study(Cable(), 200.0, counts, 2, sensitivities=False, chain=jc.SpatialChain())
     first_in_plane, first_lateral = sagged.extrapolated_hz[0], sagged.out_of_plane.extrapolated_hz[0]
     assert first_lateral < first_in_plane
     eq = jc.solve_equilibrium(Cable(), 200.0, 80)
     string = beam_string_frequencies_hz(float(eq.horizontal_tension_n), float(Cable().span_m),
                                         float(Cable().mass_per_length_kg_m), float(Cable().bending_stiffness_n_m2), 1)
     assert abs(first_lateral / string[0] - 1) < 0.01
-    with pytest.raises(ValueError, match="model='2d' is invalid"):
-        convergence_study(Cable(), 350.0, counts, 2, model="2d")
+    with pytest.raises(ValueError, match="chain='2d' is invalid"):
+        convergence_study(Cable(), 350.0, counts, 2, chain="2d")

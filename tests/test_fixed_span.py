@@ -55,21 +55,21 @@ def test_the_modes_of_the_fixed_span_are_those_of_the_same_moved_end_state(moved
 
 @pytest.mark.slow  # two 3-D programs (~30 s)
 def test_the_3d_modes_of_the_fixed_span_are_those_of_the_same_moved_end_state():
-    """``model="3d"``: the in-plane, out-of-plane and torsional frequencies and damping ratios of the fixed
+    """``chain=jc.SpatialChain()``: the in-plane, out-of-plane and torsional frequencies and damping ratios of the fixed
     span at the moved-end state's support distance and sag equal `solve_spatial_modes` at its tension to
     1e-9 relative (the same equilibrium, the same 3-D eigenproblems)."""
     moved3 = jc.solve_spatial_modes(CABLE, 230.8, 8, 2, torsion_count=1)
     # the moved-end state's sag as the target: the CLI test's programs (target, sizes), compiled once
     spec = jc.FixedSpan(3.6 + moved3.equilibrium.stretch_m, moved3.equilibrium.sag_m, "sag_m")
-    res = jc.solve_fixed_span(CABLE, spec, 8, 2, model="3d", torsion_count=1)
+    res = jc.solve_fixed_span(CABLE, spec, 8, 2, chain=jc.SpatialChain(), torsion_count=1)
     for got, want in ((res.modes, moved3.in_plane), (res.out_of_plane, moved3.out_of_plane),
                       (res.torsional, moved3.torsional)):
         assert bool(np.all(got.valid))
         np.testing.assert_allclose(got.frequency_hz, want.frequency_hz, rtol=1e-9)
         np.testing.assert_allclose(got.damping_ratio, want.damping_ratio, rtol=1e-9, atol=1e-15)
     assert jc.solve_fixed_span(CABLE, spec, 8, 2).out_of_plane is None  # the planar model has no such family
-    with pytest.raises(ValueError, match="^model='2d' is invalid"):
-        jc.solve_fixed_span(CABLE, spec, 8, 2, model="2d")
+    with pytest.raises(ValueError, match="^chain='2d' is invalid"):
+        jc.solve_fixed_span(CABLE, spec, 8, 2, chain="2d")
 
 
 def test_without_gravity_the_length_is_the_span_shortened_by_the_strain():
@@ -146,7 +146,8 @@ def test_modes_command_strings_a_fixed_span(cli):
                          "3.6", "--sag", "0.012", "--model", "3d", "--torsion-count", "1", "--json")
     assert code == 0, err
     (result,) = json.loads(out)["results"]
-    ref = jc.solve_fixed_span(jc.Cable(), jc.FixedSpan(3.6, 0.012, "sag_m"), 8, 2, model="3d", torsion_count=1)
+    ref = jc.solve_fixed_span(jc.Cable(), jc.FixedSpan(3.6, 0.012, "sag_m"), 8, 2, chain=jc.SpatialChain(),
+                              torsion_count=1)
     assert result["fixed_span"]["target"] == "sag_m" and result["sag_m"] == pytest.approx(0.012, rel=1e-9)
     for key, family in (("modes", ref.modes), ("out_of_plane_modes", ref.out_of_plane),
                         ("torsional_modes", ref.torsional)):

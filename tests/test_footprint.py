@@ -32,7 +32,8 @@ def test_the_response_estimate_bounds_the_compiled_program(linear, model):
     cable = jc.Cable(mass_damping_1_s=0.47)
     hammer, _ = excitation_from(cable, 8)
     rig = jc.Rig(0.1, 1000.0)
-    test = jc.prepare_test(cable, 300.0, hammer, 8, rig, jc.LinearResponse() if linear else None, model=model)
+    test = jc.prepare_test(cable, 300.0, hammer, 8, rig, jc.LinearResponse() if linear else None,
+                           chain=jc.SpatialChain() if model == "3d" else jc.PlanarChain())
     measured = _xla_bytes(experiment._test_program.__wrapped__, cable, jnp.float64(300.0), test.disc, hammer,
                           jnp.asarray(test.sensors_m), jnp.float64(rig.sample_interval_s), rig.sample_count,
                           test.solver, test.substeps, test.pulse_samples, 0, jnp.asarray(test.directions),

@@ -99,7 +99,7 @@ def test_a_3d_modal_test_identifies_both_families_from_an_oblique_hit(hammer_tes
       antisymmetric modes of the two families lie within 0.2 % of each other."""
     cable = jc.Cable(bending_damping_n_m2_s=2.8e-3, mass_damping_1_s=0.47)
     test = jc.modal_test(cable, 350.0, jc.hammer(cable, 30, segment=7, peak_n=1.0, direction="oblique"), 30,
-                         solver=jc.LinearResponse(), model="3d")
+                         solver=jc.LinearResponse(), chain=jc.SpatialChain())
     response, planar = test.response, hammer_test.response
     directions = np.asarray(response.directions)
     vertical, horizontal = directions[:, 1] == 1.0, directions[:, 2] == 1.0

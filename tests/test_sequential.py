@@ -133,7 +133,7 @@ def test_the_batched_programs_of_jaxcable_make_no_batched_lapack_call():
     damped = jc.Cable(bending_damping_n_m2_s=2.8e-3, mass_damping_1_s=0.47)
     response = jc.response_problem(damped, jc.hammer(damped, 12, segment=5, peak_n=0.1, direction="oblique"), 12,
                                    jc.Rig(duration_s=0.2, sensor_directions=("vertical", "horizontal")),
-                                   solver=jc.LinearResponse(), model="3d")
+                                   solver=jc.LinearResponse(), chain=jc.SpatialChain())
 
     def responses(c, t, n):
         return jc.vmap_configurations(response, c, t, n, (None,) * len(jax.tree.leaves(c)))

@@ -21,6 +21,7 @@ from jaxcable.solvers.statics import equilibrium
 
 N = 30
 TENSION = 350.0
+SPATIAL = jc.SpatialChain()
 DAMPED = jc.Cable(bending_damping_n_m2_s=2.8e-3, mass_damping_1_s=0.47)
 UNDAMPED = jc.Cable()
 BOTH = ("vertical", "horizontal")
@@ -96,9 +97,10 @@ def hits():
     out = {}
     for name, solver in (("alpha", jc.GeneralisedAlpha()), ("exponential", jc.ExponentialRK2())):
         out["planar_" + name] = jc.time_response(DAMPED, TENSION, vertical, N, rig2, solver=solver)
-        out["3d_" + name] = jc.time_response(DAMPED, TENSION, vertical, N, rig3, solver=solver, model="3d")
-    out["oblique"] = jc.time_response(DAMPED, TENSION, oblique, N, rig3, solver=jc.ExponentialRK2(), model="3d")
-    out["oblique_linear"] = jc.time_response(DAMPED, TENSION, oblique, N, rig3, solver=jc.LinearResponse(), model="3d")
+        out["3d_" + name] = jc.time_response(DAMPED, TENSION, vertical, N, rig3, solver=solver, chain=SPATIAL)
+    out["oblique"] = jc.time_response(DAMPED, TENSION, oblique, N, rig3, solver=jc.ExponentialRK2(), chain=SPATIAL)
+    out["oblique_linear"] = jc.time_response(DAMPED, TENSION, oblique, N, rig3, solver=jc.LinearResponse(),
+                                             chain=SPATIAL)
     return out
 
 
@@ -205,16 +207,16 @@ def test_bad_directions_are_named_before_anything_runs():
         jc.time_response(cable, TENSION, horizontal, N)
     with pytest.raises(ValueError, match="sensor_directions=.* is invalid for the planar model"):
         jc.time_response(cable, TENSION, None, N, jc.Rig(sensor_directions="horizontal"))
-    with pytest.raises(ValueError, match="model='2d' is invalid"):
-        jc.time_response(cable, TENSION, None, N, model="2d")
+    with pytest.raises(ValueError, match="chain='2d' is invalid"):
+        jc.time_response(cable, TENSION, None, N, chain="2d")
     with pytest.raises(ValueError, match="InitialFields must have shape"):
         fields = InitialFields(jnp.zeros((N, 3)), jnp.zeros((N, 3)))
-        jc.time_response(cable, TENSION, fields, N, model="3d")
+        jc.time_response(cable, TENSION, fields, N, chain=SPATIAL)
 
 
 @pytest.mark.slow
 def test_a_3d_response_sweep_equals_single_calls():
-    """`response_sweep(..., model="3d")`: an oblique hit at 3 tensions, linearised, in one vmapped program
+    """`response_sweep(..., chain=SPATIAL)`: an oblique hit at 3 tensions, linearised, in one vmapped program
     equals three `time_response` calls on every channel (vertical and horizontal) to 1e-8 of the largest
     acceleration.  (Round-off: the two programs differ by 5.7-7.2e-10 of it, the same before and after the
     3-D kinematics were rewritten on component rows, and by just over 1e-9 in one run beside another
@@ -223,9 +225,9 @@ def test_a_3d_response_sweep_equals_single_calls():
     ham = jc.hammer(DAMPED, N, segment=7, peak_n=0.1, direction="oblique")
     rig = jc.Rig(duration_s=1.0, sensor_directions=BOTH)
     tensions = np.array([200.0, 300.0, 400.0])
-    batch = jc.response_sweep(DAMPED, tensions, ham, N, rig, solver=jc.LinearResponse(), model="3d")
+    batch = jc.response_sweep(DAMPED, tensions, ham, N, rig, solver=jc.LinearResponse(), chain=SPATIAL)
     assert np.all(batch.ok) and np.asarray(batch.directions).shape == (3, 4, 3)
     for i, t in enumerate(tensions):
-        single = jc.time_response(DAMPED, t, ham, N, rig, solver=jc.LinearResponse(), model="3d")
+        single = jc.time_response(DAMPED, t, ham, N, rig, solver=jc.LinearResponse(), chain=SPATIAL)
         scale = np.max(np.abs(single.acceleration_m_s2))
         assert np.allclose(batch.acceleration_m_s2[i], single.acceleration_m_s2, rtol=1e-8, atol=1e-8 * scale)

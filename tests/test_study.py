@@ -170,7 +170,8 @@ def test_a_3d_convergence_study_file_writes_both_families(tmp_path):
     assert out["model"] == "3d" and out["failed"] == 0
     np.testing.assert_allclose(lateral["observed_order"], 2.0, atol=0.1)
     assert lateral["extrapolated_hz"][0] < out["extrapolated_hz"][0]
-    direct = convergence_study(jc.Cable(), 350.0, [6, 12, 24], 2, sensitivities=False, model="3d").out_of_plane
+    direct = convergence_study(jc.Cable(), 350.0, [6, 12, 24], 2, sensitivities=False,
+                               chain=jc.SpatialChain()).out_of_plane
     np.testing.assert_allclose(lateral["extrapolated_hz"], direct.extrapolated_hz, rtol=1e-12)
     header = (tmp_path / "c.csv").read_text().splitlines()[0].split(",")
     assert header[-5:] == ["oop_ok", "oop_mode1_hz", "oop_mode1_rel_error", "oop_mode2_hz", "oop_mode2_rel_error"]

@@ -339,7 +339,7 @@ def test_a_hammer_on_support_masses_rings_at_the_modes_in_and_out_of_the_plane()
     n = 40
     rig = jc.Rig(duration_s=4.0, sensor_directions=("vertical", "horizontal"))
     ham = jc.hammer(cable, n, segment=14, peak_n=1.0, direction="oblique")
-    response = jc.time_response(cable, 300.0, ham, n, rig, solver=jc.LinearResponse(), model="3d")
+    response = jc.time_response(cable, 300.0, ham, n, rig, solver=jc.LinearResponse(), chain=jc.SpatialChain())
     modes = jc.solve_spatial_modes(cable, 300.0, n, 3, torsion_count=1)  # the CLI test's program
     directions = np.asarray(response.directions)
     for family, column in ((modes.in_plane, 1), (modes.out_of_plane, 2)):
@@ -362,8 +362,8 @@ def test_the_nonlinear_3d_response_on_support_masses_is_the_linearised_one_at_sm
     cable = jc.Cable(**_POLE)
     rig = jc.Rig(duration_s=0.3, sensor_directions=("vertical", "horizontal"))
     ham = jc.hammer(cable, N, segment=7, peak_n=0.01, direction="oblique")
-    nonlinear = jc.time_response(cable, 300.0, ham, N, rig, solver=jc.ExponentialRK2(), model="3d")
-    linear = jc.time_response(cable, 300.0, ham, N, rig, solver=jc.LinearResponse(), model="3d")
+    nonlinear = jc.time_response(cable, 300.0, ham, N, rig, solver=jc.ExponentialRK2(), chain=jc.SpatialChain())
+    linear = jc.time_response(cable, 300.0, ham, N, rig, solver=jc.LinearResponse(), chain=jc.SpatialChain())
     assert bool(nonlinear.ok) and bool(linear.ok)
     reference = np.asarray(linear.displacement_m)
     peaks = np.max(np.abs(reference), axis=0)

@@ -14,8 +14,8 @@ paper's 91.4 N set) then cannot drag the whole fit.  ``robust=False`` gives plai
 At each tension the measured modes are matched to the model's lowest modes by an order-preserving
 assignment that minimises the squared log-frequency distance (dynamic programming), recomputed after every
 least-squares solve: it survives mode crossings (frequencies, not ranks or labels, are matched) and modes
-the test missed.  With ``model="3d"`` the model's modes are those of both transverse families of the 3-D
-chain (in-plane and out-of-plane, `jaxcable.analyses.spatial`), pooled and sorted: for a cost convex in the
+the test missed.  With ``chain=SpatialChain()`` the model's modes are those of both transverse families of
+the 3-D chain (in-plane and out-of-plane, `jaxcable.analyses.spatial`), pooled and sorted: for a cost convex in the
 log-frequency distance the order-preserving assignment over the pooled list is the minimum-cost assignment
 across families, and each measured mode reports the family it matched.
 
@@ -52,6 +52,7 @@ import numpy as np
 import optimistix as optx
 
 from ..physics.cable import Cable
+from ..physics.chains import PLANAR, Chain, check_chain
 from ..physics.supports import SUPPORT_DAMPING_FIELDS, SUPPORT_FIELDS, SUPPORT_MASS_FIELDS, SUPPORT_STIFFNESS_FIELDS
 from ..runtime.memory import check_memory
 from ..runtime.programs import stored_program
@@ -63,7 +64,7 @@ from .solve import ModesProblem
 from .spatial import SpatialProblem
 
 __all__ = ["PARAMETERS", "Calibration", "calibrate", "predict", "match_modes", "check_free", "DEFAULT_FREE",
-           "PerTestTension", "CALIBRATION_MODELS", "FAMILY_NAMES"]
+           "PerTestTension", "FAMILY_NAMES"]
 
 #: name -> (kind, lower, upper, default start, unit).  Cable fields keep their Cable names.
 PARAMETERS = {
@@ -96,8 +97,6 @@ _CABLE_FREE = ("axial_stiffness_n", "bending_stiffness_n_m2", "axial_damping_n_s
                "bending_damping_n_m2_s", "mass_damping_1_s", *SUPPORT_FIELDS)
 
 
-#: The models a calibration can fit: the planar chain's in-plane modes, or both transverse families of the 3-D one.
-CALIBRATION_MODELS = ("planar", "3d")
 #: Family of each model mode a measured mode can match (codes in ``Calibration.fit["family"]``).
 FAMILY_NAMES = ("in_plane", "out_of_plane")
 
@@ -126,13 +125,6 @@ class PerTestTension(eqx.Module):
     def prior_scale(self) -> float:
         """Multiplier of ``sqrt(w_f) tau_k`` in the prior residual."""
         return self.frequency_sigma / self.prior_width
-
-
-def check_model(model) -> str:
-    """The calibration model's name; ValueError naming it unless it is one of `CALIBRATION_MODELS`."""
-    if model not in CALIBRATION_MODELS:
-        raise ValueError(f"model={model!r} is invalid: choose from {', '.join(CALIBRATION_MODELS)}")
-    return model
 
 
 def check_free(free, label: str = "free") -> tuple:
@@ -186,14 +178,14 @@ def _configure(cable: Cable, params: dict) -> tuple[Cable, jax.Array, jax.Array]
 
 
 @stored_program
-def _model_modes(cable, params, tensions, log_factors, segment_count, count, model="planar"):
+def _model_modes(cable, params, tensions, log_factors, segment_count, count, chain: Chain = PLANAR):
     """Frequencies, damping ratios and validity ``(T, F count)`` at the measured tensions ``(T,)``, each
     scaled by its per-test factor ``exp(log_factors)`` ``(T,)``: the ``count`` lowest modes of each of the
     model's ``F`` families (planar: in-plane; 3-D: in-plane, then out-of-plane)."""
     cable, scale, offset = _configure(cable, params)
     shared = (None,) * len(jax.tree_util.tree_leaves(cable))  # one cable for every tension
     cable_tensions = (scale * tensions + offset) * jnp.exp(log_factors)
-    if model == "planar":
+    if not chain.out_of_plane:
         md = vmap_configurations(ModesProblem(segment_count, count), cable, cable_tensions, segment_count,
                                  shared).modes
         return md.frequency_hz, md.damping_ratio, md.valid
@@ -244,7 +236,7 @@ class Calibration(eqx.Module):
     of each start); cable (calibrated Cable); tension_scale, tension_offset_n; fit (dict of arrays per
     measured mode: model_hz, model_damping_ratio, holdout, damping_holdout, family (codes into
     `FAMILY_NAMES`)); wall_time_s;
-    model (`CALIBRATION_MODELS`); tests (dict of arrays per test set, ascending load-cell reading:
+    chain (the `Chain` calibrated); tests (dict of arrays per test set, ascending load-cell reading:
     tension_n (the reading), cable_tension_n (the fitted true tension), cable_tension_error_n (its standard
     error; NaN where it has none), log_factor (tau_k, 0 without per-test tensions)).
     """
@@ -262,7 +254,7 @@ class Calibration(eqx.Module):
     tension_offset_n: float
     fit: dict
     wall_time_s: float
-    model: str = "planar"
+    chain: Chain = PLANAR
     tests: dict | None = None
 
 
@@ -292,7 +284,7 @@ class _Problem(eqx.Module):
     prior_scale: jax.Array  # sqrt(w_f) frequency_sigma / prior_width of the per-test tensions (unused without)
     segment_count: int = eqx.field(static=True)
     count: int = eqx.field(static=True)
-    model: str = eqx.field(static=True, default="planar")
+    chain: Chain = eqx.field(static=True, default=PLANAR)
     per_test: bool = eqx.field(static=True, default=False)
 
     def residual(self, u, assignment):
@@ -300,7 +292,7 @@ class _Problem(eqx.Module):
         params = {name: _to_physical(name, u[i]) for i, name in enumerate(self.free)}
         log_factors = u[p:] if self.per_test else jnp.zeros_like(self.tensions)
         f, z, valid = _model_modes(self.cable, params, self.tensions, log_factors, self.segment_count, self.count,
-                                   self.model)
+                                   self.chain)
         fm = jnp.concatenate([f[t, idx] for t, idx in enumerate(assignment)])
         zm = jnp.concatenate([z[t, idx] for t, idx in enumerate(assignment)])
         rf = self.sqrt_weights[0] * (fm - self.f_meas) / self.f_meas
@@ -360,7 +352,7 @@ def calibrate(
     seed: int = 0,
     progress: Callable[[str], None] | None = None,
     start_values: dict | None = None,
-    model: str = "planar",
+    chain: Chain = PLANAR,
     per_test_tension: PerTestTension | None = None,
 ) -> Calibration:
     """Fit the ``free`` parameters (names from `PARAMETERS`) to ``data`` at the tensions not held out.
@@ -374,13 +366,13 @@ def calibrate(
     parameter box.  Each alternates, for at most ``max_rounds`` rounds, a least-squares solve with the
     mode matching held fixed (optimistix Levenberg-Marquardt, at most ``max_steps`` steps, rtol 1e-10 on
     the loss) and a new matching at its solution, until the matching no longer changes.  ``progress``
-    receives one line per round.  ``model``: ``"planar"`` (the in-plane modes) or ``"3d"`` (the in-plane
-    and out-of-plane families, matched across both); ``per_test_tension``: a `PerTestTension` frees one
+    receives one line per round.  ``chain``: `PlanarChain` (the in-plane modes) or `SpatialChain` (the
+    in-plane and out-of-plane families, matched across both); ``per_test_tension``: a `PerTestTension` frees one
     tension factor per test set with its prior (None: every test at the load cell's calibrated reading).
     """
     t0 = time.perf_counter()
     setup = _setup(cable, data, free, holdout_tensions, damping_holdout_tensions, segment_count, weights, robust,
-                   model, per_test_tension)
+                   chain, per_test_tension)
     free, rows, count, nuisance = setup.free, setup.rows, setup.count, setup.nuisance
     rng = np.random.default_rng(seed)
     defaults = {name: PARAMETERS[name][3] for name in free}
@@ -410,7 +402,7 @@ def calibrate(
     tests = _test_tensions(free, setup.tensions, values, u_best[p:], covariance, float(scale), float(offset))
     return Calibration(free, values, errors[:p], correlation[:p, :p], tuple(warnings), best_loss, total_iterations,
                        tuple(item[0] for item in results), fitted, float(scale), float(offset), fit,
-                       time.perf_counter() - t0, model, tests)
+                       time.perf_counter() - t0, chain, tests)
 
 
 class _Setup(NamedTuple):
@@ -428,11 +420,11 @@ class _Setup(NamedTuple):
     families: int
 
 
-def _setup(cable, data, free, holdout_tensions, damping_holdout_tensions, segment_count, weights, robust, model,
+def _setup(cable, data, free, holdout_tensions, damping_holdout_tensions, segment_count, weights, robust, chain,
            per_test_tension) -> _Setup:
     """Validate a calibration (before anything is traced) and build its `_Problem`."""
     free = check_free(free)
-    check_model(model)
+    check_chain(chain)
     if per_test_tension is not None and not isinstance(per_test_tension, PerTestTension):
         raise ValueError(f"per_test_tension={per_test_tension!r} is invalid: give a PerTestTension or None")
     held = _tension_sets(data, holdout_tensions, "holdout")
@@ -447,7 +439,7 @@ def _setup(cable, data, free, holdout_tensions, damping_holdout_tensions, segmen
     order = np.concatenate(rows)
     count = _mode_count(rows, segment_count)
     nuisance = len(tensions) if per_test_tension is not None else 0
-    families = 1 if model == "planar" else 2
+    families = 2 if chain.out_of_plane else 1
     # the residual's Jacobian: every tension at once, one forward-mode tangent per free parameter
     check_memory(families * modes_bytes(int(segment_count), int(count), len(tensions), len(free) + nuisance),
                  f"segment_count={segment_count!r} with {len(tensions)} tensions and {len(free) + nuisance} free "
@@ -458,7 +450,7 @@ def _setup(cable, data, free, holdout_tensions, damping_holdout_tensions, segmen
         jnp.asarray(data.measured_hz[order]), jnp.asarray(fitted_zeta[order]),
         jnp.asarray((~held[order]).astype(float)), jnp.sqrt(jnp.asarray(weights, dtype=jnp.float64)),
         jnp.asarray(bool(robust)), jnp.asarray(prior_scale, dtype=jnp.float64),
-        int(segment_count), int(count), model, per_test_tension is not None,
+        int(segment_count), int(count), chain, per_test_tension is not None,
     )
     return _Setup(problem, free, unfreed, held, damping_held, tensions, rows, count, nuisance, families)
 
@@ -601,16 +593,16 @@ def _uncertainty(free, u, values, r, jac_u, nuisance: int = 0):
 
 
 def predict(cable: Cable, data: ModalData, segment_count: int = 30, tension_scale=1.0, tension_offset_n=0.0,
-            model: str = "planar") -> dict:
+            chain: Chain = PLANAR) -> dict:
     """Model frequencies, damping ratios and families (codes into `FAMILY_NAMES`) matched to every measured
-    mode of ``data`` (numpy arrays); ``model`` as in `calibrate`."""
-    check_model(model)
+    mode of ``data`` (numpy arrays); ``chain`` as in `calibrate`."""
+    check_chain(chain)
     tensions, rows = _layout(data)
     count = _mode_count(rows, segment_count)
     params = {"tension_scale": jnp.asarray(tension_scale), "tension_offset_n": jnp.asarray(tension_offset_n)}
     tensions = jnp.asarray(tensions)
     f, z, valid = (np.asarray(a) for a in _model_modes(cable, params, tensions, jnp.zeros_like(tensions),
-                                                       segment_count, count, model))
+                                                       segment_count, count, chain))
     f = np.where(valid, f, np.nan)
     assignment = [match_pooled(f[t], data.measured_hz[r]) for t, r in enumerate(rows)]
     model_hz, model_zeta, family = _per_mode(rows, f, z, assignment, len(data), count)

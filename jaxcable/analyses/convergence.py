@@ -6,7 +6,7 @@ forward-mode autodiff derivatives of each frequency with respect to the tension,
 equilibrium (implicit adjoint) and the eigen-analysis — the derivatives a gradient-based calibration relies
 on — carried as tangents of the same solve that gives the frequencies.
 
-``model="3d"`` also follows the out-of-plane transverse family of the 3-D chain (`jaxcable.analyses.spatial`)
+``chain=SpatialChain()`` also follows the out-of-plane transverse family of the 3-D chain (`jaxcable.analyses.spatial`)
 over the same counts, in one more padded program; its study is ``out_of_plane`` (frequencies, Richardson
 limits, orders and required counts; its sensitivities are not computed).  The in-plane study is the
 planar one: the in-plane block of the 3-D chain is the planar model.
@@ -18,6 +18,7 @@ import equinox as eqx
 import numpy as np
 
 from ..physics.cable import Cable
+from ..physics.chains import PLANAR, Chain, check_chain
 from ..physics.model import EndCondition
 from .batching import plan_batch, run_batch
 from .solve import modal_problem
@@ -48,7 +49,7 @@ class ConvergenceStudy(eqx.Module):
         sensitivity: ``(P, N, k)`` d f / d parameter for `SENSITIVITY_PARAMETERS` (NaN when not computed).
         extrapolated_sensitivity: ``(P, k)`` Richardson limits of the sensitivities (same order p).
         kind: ``(N, k)`` mode kinds; ok: ``(N,)`` per-count convergence flags.
-        out_of_plane: with ``model="3d"``, the `ConvergenceStudy` of the out-of-plane transverse modes
+        out_of_plane: with the 3-D chain, the `ConvergenceStudy` of the out-of-plane transverse modes
             (kinds from `SPATIAL_KIND_NAMES`, sensitivities NaN); None for the planar model.
     """
 
@@ -108,14 +109,13 @@ def convergence_study(
     end_condition: EndCondition = "pinned",
     sensitivities: bool = True,
     progress=None,
-    model: str = "planar",
+    chain: Chain = PLANAR,
 ) -> ConvergenceStudy:
     """Frequencies of the ``count`` lowest modes for each of ``segment_counts`` (>= 3 counts, ascending),
     with the Richardson limit, the observed order, the counts needed for ``accuracy`` and, optionally,
-    the frequency sensitivities to tension, EI and EA against n; ``model="3d"`` adds the out-of-plane
-    family's study (``out_of_plane``).  Config errors raise ValueError."""
-    if model not in ("planar", "3d"):
-        raise ValueError(f"model={model!r} is invalid: use 'planar' or '3d'")
+    the frequency sensitivities to tension, EI and EA against n; the 3-D ``chain`` (`SpatialChain`) adds
+    the out-of-plane family's study (``out_of_plane``).  Config errors raise ValueError."""
+    check_chain(chain)
     n = np.asarray(segment_counts)
     if n.ndim != 1 or n.size < 3 or np.any(np.diff(n) <= 0):
         raise ValueError(f"segment_counts={list(n)!r} is invalid: give at least three ascending counts")
@@ -130,7 +130,7 @@ def convergence_study(
     ok = np.asarray(result.equilibrium.converged) & np.all(np.asarray(result.modes.valid), axis=-1)
     study = _study(n, np.asarray(result.modes.frequency_hz), np.asarray(result.modes.kind), ok, accuracy,
                    jacobians)
-    if model == "planar":
+    if not chain.out_of_plane:
         return study
     spatial = run_batch(SpatialProblem(int(n.max()), count, 0, end_condition), batch, progress=progress)
     family = spatial.out_of_plane

@@ -22,7 +22,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..physics.cable import Cable
-from ..physics.chains import Chain, PlanarChain, chain_for
+from ..physics.chains import PLANAR, Chain, PlanarChain, check_chain
 from ..physics.model import Discretisation, discretise
 from ..physics.rig import Rig
 from ..physics.supports import check_support_masses
@@ -116,10 +116,10 @@ class PreparedTest:
 
 
 def prepare_test(cable: Cable, tension_n, excitation, segment_count: int, rig: Rig | None = None,
-                 solver=None, substeps: int | None = None, model: str = "planar") -> PreparedTest:
+                 solver=None, substeps: int | None = None, chain: Chain = PLANAR) -> PreparedTest:
     """Validate a virtual test before anything is traced (``tension_n=None``: the tensions are checked
-    elsewhere, as for a batch).  ``model``: ``"planar"`` or ``"3d"`` (`jaxcable.physics.chains`)."""
-    chain = chain_for(model)
+    elsewhere, as for a batch).  ``chain``: `PlanarChain` or `SpatialChain` (`jaxcable.physics.chains`)."""
+    check_chain(chain)
     if not isinstance(cable, Cable):
         raise TypeError(f"cable must be a jaxcable.Cable, not {type(cable).__name__}")
     rig = Rig() if rig is None else rig
@@ -134,10 +134,10 @@ def prepare_test(cable: Cable, tension_n, excitation, segment_count: int, rig: R
     substeps = resolve_substeps(solver, substeps)
     linear = isinstance(solver, LinearResponse)
     sensors, directions = rig.channels(cable)
-    if chain.width == 3 and rig.out_of_plane:
+    if not chain.out_of_plane and rig.out_of_plane:
         raise ValueError(f"sensor_directions={rig.sensor_directions!r} is invalid for the planar model: a "
-                         "direction across the line (z) reads nothing in the plane; use the 3-D model "
-                         "(model='3d', --model 3d)")
+                         "direction across the line (z) reads nothing in the plane; use the 3-D chain "
+                         "(chain=SpatialChain(), --model 3d)")
     excitation = as_excitation(excitation)
     excitation.check(cable, disc, chain)
     if excitation.pulse is not None and not isinstance(excitation.pulse.duration_s, jax.core.Tracer):
@@ -167,7 +167,7 @@ def _test_program(cable, tension_n, disc, excitation, sensors_m, sample_interval
                            substeps, pulse_samples, directions, chain)
     if not model_count:
         return response, None, None
-    out_of_plane = out_of_plane_modes(cable, eq, disc, model_count)[0] if chain.width == 6 else None
+    out_of_plane = out_of_plane_modes(cable, eq, disc, model_count)[0] if chain.out_of_plane else None
     return response, modes(cable, eq, disc, model_count), out_of_plane
 
 
@@ -223,14 +223,14 @@ def time_response(
     rig: Rig | None = None,
     solver=None,
     substeps: int | None = None,
-    model: str = "planar",
+    chain: Chain = PLANAR,
 ) -> Response:
     """Sensor signals of the cable tensioned to ``tension_n`` [N] and excited by ``excitation`` (an
     `Excitation`: `Hammer` from `jaxcable.hammer`, `Release`, `InitialFields`, or None for `Rest`),
     recorded as ``rig`` says (default `Rig()`: 2 s at 1 kHz at the paper's sensors, vertical, pinned ends).
 
-    ``model``: ``"planar"`` (default: exact for the in-plane motion a vertical hit excites, and half the
-    coordinates) or ``"3d"`` (the 3-D chain: a hammer or sensors with a horizontal component, out-of-plane
+    ``chain``: `PlanarChain()` (default: exact for the in-plane motion a vertical hit excites, and half the
+    coordinates) or `SpatialChain()` (the 3-D chain: a hammer or sensors with a horizontal component, out-of-plane
     and torsional motion; at a vertical hit it equals the planar response).
 
     ``solver`` is the solver instance: the nonlinear integrators ``GeneralisedAlpha(rho_inf=0.8)`` (the
@@ -238,7 +238,7 @@ def time_response(
     test; see `dynamics.simulate`), with ``substeps`` steps per sample (default the solver's: 4 and 1), or
     ``LinearResponse()``, the modal-superposition response of the linearised system.
     """
-    test = prepare_test(cable, tension_n, excitation, segment_count, rig, solver, substeps, model)
+    test = prepare_test(cable, tension_n, excitation, segment_count, rig, solver, substeps, chain)
     return run_test(test, cable, tension_n, excitation)[0]
 
 
@@ -309,14 +309,14 @@ def modal_test(
     orders=range(4, 41, 2),
     window_decay_1_s: float | None = None,
     model_count: int = 8,
-    model: str = "planar",
+    chain: Chain = PLANAR,
 ) -> ModalTest:
     """Hammer test -> H1 FRFs of the accelerations -> LSCF stabilisation diagram -> modes, compared with
     the eigen-analysis at the same equilibrium (solved once for both).  ``rig`` defaults to
     ``Rig(duration_s=4.0)`` (in 3-D with vertical and horizontal channels); the exponential window
     defaults to a decay to 1 % at the end of the record (its damping is removed from the identified poles).
 
-    ``model="3d"``: the 3-D chain, hit along the hammer's direction (an oblique hit excites both
+    ``chain=SpatialChain()``: the 3-D chain, hit along the hammer's direction (an oblique hit excites both
     families).  Each family is identified from the channels that see only it -- in-plane from the
     vertical / axial channels, out-of-plane from the horizontal ones -- since at a planar equilibrium the
     families decouple and their antisymmetric modes lie within a fraction of a percent of each other,
@@ -326,10 +326,10 @@ def modal_test(
 
     if not isinstance(excitation, Hammer):
         raise TypeError(f"excitation must be a Hammer for a modal test, not {type(excitation).__name__}")
-    chain = chain_for(model)
+    check_chain(chain)
     if rig is None:
-        rig = Rig(duration_s=4.0, sensor_directions=("vertical", "horizontal") if chain.width == 6 else "vertical")
-    test = prepare_test(cable, tension_n, excitation, segment_count, rig, solver, None, model)
+        rig = Rig(duration_s=4.0, sensor_directions=("vertical", "horizontal") if chain.out_of_plane else "vertical")
+    test = prepare_test(cable, tension_n, excitation, segment_count, rig, solver, None, chain)
     lo, hi = check_band(band_hz, rig.sample_rate_hz)
     check_identifiable(cable, excitation, rig)
     count = min(model_count, segment_count - 1)
@@ -344,13 +344,13 @@ def modal_test(
     directions = np.asarray(test.directions)
     across = np.abs(directions[:, 2]) > 0.0
     in_line = np.linalg.norm(directions[:, :2], axis=1) > 0.0
-    planar_channels = np.flatnonzero(~across) if chain.width == 6 else np.arange(directions.shape[0])
+    planar_channels = np.flatnonzero(~across) if chain.out_of_plane else np.arange(directions.shape[0])
     diagram, found = _identify(frf, planar_channels, band_hz, orders)
     if diagram is None:
         raise ValueError(f"sensor_directions={rig.sensor_directions!r} is invalid for a modal test: no channel "
                          "reads in the cable's plane (give 'vertical' among them)")
     family = None
-    if chain.width == 6:
+    if chain.out_of_plane:
         channels = np.flatnonzero(across & ~in_line)
         oop_diagram, oop_found = _identify(frf, channels, band_hz, orders)
         family = FamilyTest(channels, oop_diagram, oop_found, out_of_plane,

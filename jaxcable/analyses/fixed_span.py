@@ -1,6 +1,6 @@
 """Fixed-span configurations: the supports where the line puts them, the unstretched length solved for a
 target tension, horizontal tension or sag (`jaxcable.physics.stringing.FixedSpan`), and the modes there:
-the planar model's, or the 3-D chain's three families (``model="3d"``; in-plane, out-of-plane, torsional).
+the planar model's, or the 3-D chain's three families (``chain=SpatialChain()``; in-plane, out-of-plane, torsional).
 """
 
 from __future__ import annotations
@@ -8,7 +8,7 @@ from __future__ import annotations
 import equinox as eqx
 
 from ..physics.cable import Cable
-from ..physics.chains import chain_for
+from ..physics.chains import PLANAR, Chain, check_chain
 from ..physics.model import Discretisation, EndCondition
 from ..physics.stringing import FixedSpan
 from ..runtime.programs import stored_program
@@ -23,7 +23,7 @@ __all__ = ["FixedSpanResult", "fixed_span_modes", "solve_fixed_span"]
 class FixedSpanResult(eqx.Module):
     """A fixed-span configuration: ``cable`` as strung (its ``span_m`` the solved unstretched length [m]),
     its ``equilibrium`` (``stretch_m`` = support distance - length) and its in-plane ``modes``; with
-    ``model="3d"`` also its ``out_of_plane`` and ``torsional`` `SpatialModes` (None for the planar model)."""
+    the 3-D chain also its ``out_of_plane`` and ``torsional`` `SpatialModes` (None for the planar model)."""
 
     cable: Cable
     equilibrium: Equilibrium
@@ -36,37 +36,37 @@ class FixedSpanResult(eqx.Module):
         return self.cable.span_m
 
 
-def fixed_span_modes(cable: Cable, spec: FixedSpan, disc: Discretisation, count: int, model: str = "planar",
+def fixed_span_modes(cable: Cable, spec: FixedSpan, disc: Discretisation, count: int, chain: Chain = PLANAR,
                      torsion_count: int = 2, method: str = "auto") -> FixedSpanResult:
     """`fixed_span_equilibrium` and its ``count`` lowest transverse modes (unbatched, un-jitted).
 
-    ``model="3d"`` adds the 3-D chain's ``count`` lowest out-of-plane and ``torsion_count`` lowest
+    The 3-D ``chain`` (`SpatialChain`) adds its ``count`` lowest out-of-plane and ``torsion_count`` lowest
     torsional modes about the same (planar) equilibrium, by `out_of_plane_modes` with ``method``; its
     in-plane modes are the planar model's (they equal the 3-D chain's at a planar equilibrium)."""
     strung, eq = fixed_span_equilibrium(cable, spec, disc)
     in_plane = modes(strung, eq, disc, count)
-    if chain_for(model).name == "planar":
+    if not chain.out_of_plane:
         return FixedSpanResult(strung, eq, in_plane)
     out_of_plane, torsional = out_of_plane_modes(strung, eq, disc, count, torsion_count, method)
     return FixedSpanResult(strung, eq, in_plane, out_of_plane, torsional)
 
 
 @stored_program
-def _fixed_span(cable, spec, disc, count, model, torsion_count, method):
-    return fixed_span_modes(cable, spec, disc, count, model, torsion_count, method)
+def _fixed_span(cable, spec, disc, count, chain, torsion_count, method):
+    return fixed_span_modes(cable, spec, disc, count, chain, torsion_count, method)
 
 
 def solve_fixed_span(cable: Cable, spec: FixedSpan, segment_count: int = 30, count: int = 6,
-                     end_condition: EndCondition = "pinned", model: str = "planar", torsion_count: int = 2,
+                     end_condition: EndCondition = "pinned", chain: Chain = PLANAR, torsion_count: int = 2,
                      method: str = "auto") -> FixedSpanResult:
-    """`fixed_span_modes`, jitted once per (segment count, counts, end condition, target, model).
+    """`fixed_span_modes`, jitted once per (segment count, counts, end condition, target, chain).
     Configuration errors (one-line ValueErrors naming the value: a target this cable cannot reach, a bad
-    count, model or method) come before anything is traced."""
+    count, chain or method) come before anything is traced."""
     if not isinstance(spec, FixedSpan):
         raise TypeError(f"spec must be a jaxcable.FixedSpan, not {type(spec).__name__}")
-    chain_for(model)
+    check_chain(chain)
     check_method(method)
     check_torsion_count(torsion_count)
     disc, _ = prepare_configuration(cable, None, segment_count, end_condition, count)
     spec.check(cable)
-    return _fixed_span(cable, spec, disc, int(count), model, int(torsion_count), method)
+    return _fixed_span(cable, spec, disc, int(count), chain, int(torsion_count), method)

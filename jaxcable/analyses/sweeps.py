@@ -22,7 +22,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..physics.cable import Cable
-from ..physics.chains import Chain, PlanarChain
+from ..physics.chains import PLANAR, Chain, PlanarChain
 from ..physics.model import MAX_SEGMENTS, EndCondition, discretise, mass_diagonal
 from ..physics.rig import Rig
 from ..physics.supports import check_support_masses
@@ -332,10 +332,11 @@ def response_sweep(
     substeps: int | None = None,
     devices=None,
     batch_size: int | None = None,
-    model: str = "planar",
+    chain: Chain = PLANAR,
 ) -> Response:
     """`experiment.time_response` for ``B`` tensions (and any ``(B,)`` cable fields) in one vmapped program,
-    sharded over ``devices`` along the batch axis; ``model``: ``"planar"`` or ``"3d"`` (as `time_response`).
+    sharded over ``devices`` along the batch axis; ``chain``: `PlanarChain()` or `SpatialChain()` (as
+    `time_response`).
     Every leaf of the returned `Response` has a leading axis ``B``; ``ok (B,)`` flags each element's own
     failure (its signals are then not to be used).
 
@@ -345,15 +346,15 @@ def response_sweep(
     ``batch_size=1`` than vmapped wide (benchmarks/DECISIONS.md#response-batch-size)."""
     batch = plan_batch(cable, tension_n, segment_count)
     check_tension(cable, batch.tension_n)
-    problem = response_problem(cable, excitation, segment_count, rig, solver, substeps, model)
+    problem = response_problem(cable, excitation, segment_count, rig, solver, substeps, chain)
     return run_batch(problem, batch, devices=devices, batch_size=batch_size)
 
 
 def response_problem(cable: Cable, excitation=None, segment_count: int = 30, rig: Rig | None = None, solver=None,
-                     substeps: int | None = None, model: str = "planar") -> ResponseProblem:
+                     substeps: int | None = None, chain: Chain = PLANAR) -> ResponseProblem:
     """The validated `ResponseProblem` of a virtual test (arguments as `response_sweep`), for
     `batching.run_batch` over any batch of tensions and cables (which it does not check)."""
-    test = prepare_test(cable, None, excitation, segment_count, rig, solver, substeps, model)
+    test = prepare_test(cable, None, excitation, segment_count, rig, solver, substeps, chain)
     excitation = jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype=jnp.float64), excitation)
     return ResponseProblem(test.disc.size, test.rig, excitation, jnp.asarray(test.sensors_m, dtype=jnp.float64),
                            test.solver, test.substeps, test.pulse_samples,

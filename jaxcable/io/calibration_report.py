@@ -28,6 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..physics.chains import CHAINS, chain_for
 from ..physics.rig import LoadCell
 from . import studyfile
 from .cablefile import CableFile, cable_file_text, cable_record, study_cable, today
@@ -49,7 +50,7 @@ def _fail(key, value, why):
 def load_calibration(raw: dict, path: Path | None) -> dict:
     """The ``calibration`` study of the table ``raw`` read from ``path`` (None: all defaults, the shipped
     Table 3); see the module docstring."""
-    from ..analyses.calibrate import CALIBRATION_MODELS, DEFAULT_FREE, PARAMETERS, PerTestTension, check_free
+    from ..analyses.calibrate import DEFAULT_FREE, PARAMETERS, PerTestTension, check_free
 
     top = Table(raw, "", _TOP)
     base = Path(".") if path is None else path.parent
@@ -66,7 +67,7 @@ def load_calibration(raw: dict, path: Path | None) -> dict:
     study["outlier_sets"] = top.integer("outlier_sets", 1, 0)
     study["segment_count"] = top.integer("segment_count", 30, 2)
     study["starts"] = top.integer("starts", 3, 1)
-    study["model"] = top.string("model", "planar", CALIBRATION_MODELS)
+    study["chain"] = chain_for(top.string("model", "planar", tuple(CHAINS)))
     study["per_test_tension"] = None
     if "per_test_tension" in top:
         prior = top.table("per_test_tension", {"prior_width", "frequency_sigma"})
@@ -159,7 +160,7 @@ def run_calibration_fit(study: dict, progress=None):
         damping_holdout_tensions=study["damping_holdout_n"], max_outlier_sets=study["outlier_sets"],
         segment_count=study["segment_count"], weights=study["weights"],
         starts=study["starts"], progress=progress, start_values={**study["cable_start"], **study["start"]},
-        model=study["model"], per_test_tension=study["per_test_tension"])
+        chain=study["chain"], per_test_tension=study["per_test_tension"])
     fit = cal.fit
     outlier = np.zeros(len(data), dtype=bool)
     for found in outliers:
@@ -171,7 +172,7 @@ def run_calibration_fit(study: dict, progress=None):
     report = {
         "name": study["name"],
         "data": data.source,
-        "model": cal.model,
+        "model": cal.chain.name,
         "per_test_tension": None if prior is None else {"prior_width": prior.prior_width,
                                                         "frequency_sigma": prior.frequency_sigma},
         "tests": [{"tension_n": tests["tension_n"][k], "cable_tension_n": tests["cable_tension_n"][k],

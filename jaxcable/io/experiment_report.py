@@ -38,17 +38,19 @@ JSON of ``jaxcable modaltest --json``::
 from __future__ import annotations
 
 import time
+from typing import NamedTuple
 
 import numpy as np
 
 from ..physics.cable import Cable
+from ..physics.chains import PLANAR, Chain
 from ..physics.rig import Rig
 from ..solvers.dynamics import LinearResponse
 from ..solvers.integrators import integrator_name
 from ..solvers.modal import KIND_NAMES
 from .files import csv_text, json_ready, write_atomically
 
-__all__ = ["excitation_from", "run_simulate", "run_modaltest", "PAPER_HAMMER_FRACTION"]
+__all__ = ["Experiment", "excitation_from", "run_simulate", "run_modaltest", "PAPER_HAMMER_FRACTION"]
 
 _MODEL_MODES = 6  # model frequencies a simulation reports (markers on its spectrum)
 
@@ -137,17 +139,32 @@ def simulation_failure(tension_n: float, equilibrium_converged: bool, descriptio
             f"with {load} (a Newton step did not converge or the state became non-finite)")
 
 
-def run_simulate(cable: Cable, tension_n: float, segments: int, excitation, description: dict, rig: Rig,
-                 solver, plot_path=None, csv_path=None, progress=None, title: str = "",
-                 model: str = "planar") -> dict:
-    """Run `time_response` on ``rig`` with the solver instance ``solver`` (an integrator or
-    `LinearResponse`) and the chain ``model`` (``"planar"`` or ``"3d"``) and return the ``simulate`` JSON
-    object; write the optional files."""
+class Experiment(NamedTuple):
+    """One virtual test as the CLI describes it, built once from its options (each part validated where it
+    was built): the cable at ``tension_n`` [N] cut into ``segments``, the `Hammer` or `Release`
+    ``excitation`` and its JSON ``description`` (`excitation_from`), the `Rig`, the solver instance (an
+    integrator or `LinearResponse`), the `Chain` and the figures' title."""
+
+    cable: Cable
+    tension_n: float
+    segments: int
+    excitation: object
+    description: dict
+    rig: Rig
+    solver: object
+    chain: Chain = PLANAR
+    title: str = ""
+
+
+def run_simulate(experiment: Experiment, plot_path=None, csv_path=None, progress=None) -> dict:
+    """Run `time_response` of ``experiment`` and return the ``simulate`` JSON object; write the optional
+    files (CSV signals, PNG figure)."""
     from ..analyses.experiment import prepare_test, run_test
     from ..analyses.solve import solve_modes
     from ..analyses.spatial import solve_spatial_modes
 
-    test = prepare_test(cable, tension_n, excitation, segments, rig, solver, None, model)
+    cable, tension_n, segments, excitation, description, rig, solver, chain, title = experiment
+    test = prepare_test(cable, tension_n, excitation, segments, rig, solver, None, chain)
     linear = test.linear
     duration_s, sample_rate_hz, end_condition = rig.duration_s, rig.sample_rate_hz, rig.end_condition
     start = time.perf_counter()
@@ -159,7 +176,7 @@ def run_simulate(cable: Cable, tension_n: float, segments: int, excitation, desc
     # length and excitation, rather than a modal solve compiled into each simulation program
     count = min(_MODEL_MODES, segments - 1)
     out_of_plane = None
-    if model == "3d":
+    if chain.out_of_plane:
         solved = solve_spatial_modes(cable, tension_n, segments, count, 0, rig.end_condition)
         out_of_plane = solved.out_of_plane
         solved_modes = solved.in_plane
@@ -172,7 +189,7 @@ def run_simulate(cable: Cable, tension_n: float, segments: int, excitation, desc
     span = float(np.asarray(cable.span_m))
     out = {
         "tension_n": float(tension_n), "segments": segments, "end_condition": end_condition,
-        "method": "linear" if linear else "nonlinear", "chain_model": model,
+        "method": "linear" if linear else "nonlinear", "chain_model": chain.name,
         "integrator": None if linear else integrator_name(solver),
         "excitation": description, "sample_rate_hz": float(sample_rate_hz), "duration_s": float(duration_s),
         "ok": bool(response.ok), "wall_time_s": wall,
@@ -242,24 +259,24 @@ def _channels_json(response, channels) -> list[dict]:
     return [{"position_m": float(positions[c]), "direction_name": direction_name(directions[c])} for c in channels]
 
 
-def run_modaltest(cable: Cable, tension_n: float, segments: int, excitation, description: dict, rig: Rig,
-                  solver, band_hz, plot_path=None, progress=None, title: str = "", model: str = "planar") -> dict:
-    """Run `modal_test` on ``rig`` with the chain ``model`` and return the ``modaltest`` JSON object; write
-    the optional figure (in 3-D one stabilisation diagram per family)."""
+def run_modaltest(experiment: Experiment, band_hz, plot_path=None, progress=None) -> dict:
+    """Run `modal_test` of ``experiment`` in the band ``band_hz`` [Hz] and return the ``modaltest`` JSON
+    object; write the optional figure (in 3-D one stabilisation diagram per family)."""
     from ..analyses.experiment import check_band, check_identifiable, modal_test, prepare_test
     from ..solvers.loads import Hammer
     from ..solvers.spatial_modes import SPATIAL_KIND_NAMES
 
+    cable, tension_n, segments, excitation, description, rig, solver, chain, title = experiment
     if not isinstance(excitation, Hammer):
         raise ValueError("a modal test needs a hammer (--hammer-segment or --hammer-position), not --release-mass")
-    linear = prepare_test(cable, tension_n, excitation, segments, rig, solver, None, model).linear  # before progress
+    linear = prepare_test(cable, tension_n, excitation, segments, rig, solver, None, chain).linear  # before progress
     duration_s, end_condition = rig.duration_s, rig.end_condition
     check_band(band_hz, rig.sample_rate_hz)
     check_identifiable(cable, excitation, rig)
     start = time.perf_counter()
     if progress:
         progress(f"hammer test of {duration_s:g} s at {tension_n:g} N, then LSCF (the first call compiles)")
-    test = modal_test(cable, tension_n, excitation, segments, rig, solver, tuple(band_hz), model=model)
+    test = modal_test(cable, tension_n, excitation, segments, rig, solver, tuple(band_hz), chain=chain)
     if not bool(test.response.ok):
         from ..solvers.modal import MODE_EQUILIBRIUM_FAILED
 
@@ -271,7 +288,7 @@ def run_modaltest(cable: Cable, tension_n: float, segments: int, excitation, des
     planar_channels = test.channels
     out = {
         "tension_n": float(tension_n), "segments": segments, "end_condition": end_condition,
-        "method": "linear" if linear else "nonlinear", "chain_model": model,
+        "method": "linear" if linear else "nonlinear", "chain_model": chain.name,
         "integrator": None if linear else integrator_name(solver),
         "excitation": description, "band_hz": list(band_hz), "window_decay_1_s": frf.window_decay_1_s,
         "wall_time_s": time.perf_counter() - start,

@@ -33,6 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..physics.chains import CHAINS, chain_for
 from ..physics.model import END_CONDITIONS, MAX_SEGMENTS
 from . import studyfile
 from .files import csv_text, json_ready
@@ -107,7 +108,7 @@ def load_convergence(raw: dict, path: Path) -> dict:
     study["accuracy"] = table.number("accuracy", 1e-3)
     study["sensitivities"] = table.boolean("sensitivities", True)
     study["end_condition"] = table.string("end_condition", "pinned", END_CONDITIONS)
-    study["model"] = table.string("model", "planar", ("planar", "3d"))
+    study["chain"] = chain_for(table.string("model", "planar", tuple(CHAINS)))
     study["dataset"] = top.boolean("dataset", False)
     return study
 
@@ -208,7 +209,7 @@ def _convergence(study: dict, progress):
     res = convergence_study(cable_file.cable, float(cable_file.cable_tension_n(study["tension_n"])),
                             study["segment_counts"], study["modes"], accuracy=study["accuracy"],
                             end_condition=study["end_condition"],
-                            sensitivities=study["sensitivities"], progress=progress, model=study["model"])
+                            sensitivities=study["sensitivities"], progress=progress, chain=study["chain"])
     count = study["modes"]
     lateral = res.out_of_plane
     header = ["segment_count", "ok"] + [f"mode{j + 1}_{c}" for j in range(count) for c in ("hz", "rel_error")]
@@ -235,7 +236,7 @@ def _convergence(study: dict, progress):
         "accuracy": res.accuracy,
         "required_segments": [int(n) if np.isfinite(n) else None for n in res.required_segments],
         "failed": int((~res.ok).sum()) + (0 if lateral is None else int((~lateral.ok).sum())),
-        "model": study["model"],
+        "model": study["chain"].name,
     }
     if lateral is not None:
         summary["out_of_plane"] = {

@@ -62,7 +62,8 @@ from .spatial import (
 )
 from .supports import TRANSLATIONS
 
-__all__ = ["Chain", "PlanarChain", "SpatialChain", "CHAINS", "chain_for", "spatial_state"]
+__all__ = ["Chain", "PlanarChain", "SpatialChain", "PLANAR", "SPATIAL", "CHAINS", "chain_for", "check_chain",
+           "spatial_state"]
 
 
 class Chain(eqx.Module):
@@ -78,6 +79,9 @@ class Chain(eqx.Module):
     #: linearisation about a planar state (`decoupled_groups`)
     column_families: ClassVar[tuple[int, ...]]
     node_families: ClassVar[tuple[int, ...]]
+    #: whether the chain moves out of its plane (z, phi_x, phi_y): then the analyses report the
+    #: out-of-plane and torsional families beside the in-plane one
+    out_of_plane: ClassVar[bool]
 
     def embed(self, q_planar):
         """This chain's coordinates ``(size, width)`` of planar coordinates ``(size, 3)``."""
@@ -175,6 +179,7 @@ class PlanarChain(Chain):
     node_dofs: ClassVar[tuple[str, ...]] = ("x", "y")
     column_families: ClassVar[tuple[int, ...]] = (0, 0, 0)
     node_families: ClassVar[tuple[int, ...]] = (0, 0)
+    out_of_plane: ClassVar[bool] = False
 
     def embed(self, q_planar):
         return q_planar
@@ -221,6 +226,7 @@ class SpatialChain(Chain):
     node_dofs: ClassVar[tuple[str, ...]] = TRANSLATIONS
     column_families: ClassVar[tuple[int, ...]] = (0, 0, 0, 1, 1, 1)  # (x, y, theta) | (z, phi_x, phi_y)
     node_families: ClassVar[tuple[int, ...]] = (0, 0, 1)  # node x, y | z
+    out_of_plane: ClassVar[bool] = True
 
     def embed(self, q_planar):
         return jnp.concatenate([q_planar, jnp.zeros_like(q_planar)], axis=1)
@@ -257,12 +263,26 @@ class SpatialChain(Chain):
         return jnp.stack([position[:, 0], position[:, 1], theta, position[:, 2], phi[:, 0], phi[:, 1]], axis=1)
 
 
-#: The chain models by their names (the ``model`` argument of the time responses and the CLI).
-CHAINS = {"planar": PlanarChain(), "3d": SpatialChain()}
+#: The planar model's and the 3-D chain (the ``chain`` argument of the analyses).
+PLANAR = PlanarChain()
+SPATIAL = SpatialChain()
+
+#: The chain models by their names: what ``model`` means in the CLI (``--model``), study and cable files.
+CHAINS = {"planar": PLANAR, "3d": SPATIAL}
 
 
 def chain_for(model: str) -> Chain:
-    """The `Chain` of ``model`` (``"planar"`` or ``"3d"``); one-line ValueError otherwise."""
+    """The `Chain` of the name ``model`` (``"planar"`` or ``"3d"``: the CLI and the file readers parse
+    names here, the analyses take the instance); one-line ValueError otherwise."""
     if model not in CHAINS:
         raise ValueError(f"model={model!r} is invalid: use {' or '.join(map(repr, CHAINS))}")
     return CHAINS[model]
+
+
+def check_chain(chain) -> Chain:
+    """``chain`` when it is a `Chain` instance; a one-line ValueError naming it otherwise (a name such as
+    ``"3d"`` is for the CLI and the files: `chain_for`)."""
+    if not isinstance(chain, Chain):
+        raise ValueError(f"chain={chain!r} is invalid: give jaxcable.PlanarChain() or jaxcable.SpatialChain()"
+                         + (f" (the name {chain!r} is for the CLI and the files)" if isinstance(chain, str) else ""))
+    return chain

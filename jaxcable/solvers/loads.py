@@ -115,7 +115,7 @@ class Hammer(Excitation):
         unit = direction_vector("hammer direction", np.asarray(self.direction))
         if chain.width == 3 and abs(unit[2]) > 0.0:
             raise ValueError(f"hammer direction={unit!r} is invalid for the planar model: it pushes out of the "
-                             "cable's plane (z); use the 3-D model (model='3d', --model 3d)")
+                             "cable's plane (z); use the 3-D chain (chain=SpatialChain(), --model 3d)")
 
 
 def hammer(

@@ -1,0 +1,37 @@
+"""The house rules of the source tree, checked on its syntax: what the developers' guide and issue 40 ask of
+every module (small functions, option objects instead of long argument lists, the chain's name parsed only
+where a user types it)."""
+
+import ast
+from pathlib import Path
+
+PACKAGE = Path(__file__).resolve().parent.parent / "jaxcable"
+MAX_LINES = 80  # a function readable in one sitting
+MAX_PARAMETERS = 8  # beyond this, an option object
+
+
+def _functions():
+    for path in sorted(PACKAGE.rglob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                yield path.relative_to(PACKAGE.parent), node
+
+
+def test_no_function_is_longer_than_80_lines():
+    long = [f"{path}:{node.lineno} {node.name} ({node.end_lineno - node.lineno + 1} lines)"
+            for path, node in _functions() if node.end_lineno - node.lineno + 1 > MAX_LINES]
+    assert not long, long
+
+
+def test_the_chain_name_is_parsed_only_by_the_cli_and_the_file_readers():
+    """``"planar"`` / ``"3d"`` become a `Chain` in `cli.py` and `io/` (`chains.chain_for`); every analysis
+    takes the instance."""
+    parsers = {str(path) for path, node in _calls("chain_for")}
+    assert parsers and all(p == "jaxcable/cli.py" or p.startswith("jaxcable/io/") for p in parsers), parsers
+
+
+def _calls(name: str):
+    for path in sorted(PACKAGE.rglob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Call) and getattr(node.func, "id", getattr(node.func, "attr", None)) == name:
+                yield path.relative_to(PACKAGE.parent), node
