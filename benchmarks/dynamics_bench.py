@@ -183,7 +183,7 @@ def main():
              ("exponential", 2)]
     for integrator, substeps in cases:
         def run(i=integrator, s=substeps):
-            return jc.time_response(CABLE, TENSION, ham, N, solver=jc.INTEGRATORS[i](), substeps=s)
+            return jc.time_response(CABLE, TENSION, ham, N, solver=jc.INTEGRATORS[i](substeps=s))
 
         resp = run()
         t = timed(run, 5)
@@ -223,7 +223,7 @@ def main():
         ("exponential, batch_size 1", False, "exponential", 1, 1),
         ("linearised", True, "generalised-alpha", 4, None),
     ):
-        options = dict(solver=jc.LinearResponse() if linear else jc.INTEGRATORS[integrator](), substeps=substeps)
+        options = dict(solver=jc.LinearResponse() if linear else jc.INTEGRATORS[integrator](substeps=substeps))
         t_batch = timed(lambda o=options, b=batch_size: jc.response_sweep(CABLE, tensions, ham, N, batch_size=b, **o),
                         2)
 

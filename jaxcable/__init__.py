@@ -186,6 +186,7 @@ from .solvers.blocks import (
 from .solvers.dynamics import (
     LinearResponse as LinearResponse,
     Motion as Motion,
+    Record as Record,
     Response as Response,
     SegmentSpeed as SegmentSpeed,
     acceleration_blocks as acceleration_blocks,

@@ -313,7 +313,7 @@ def _free_vibration(cable, tension, fields, sample_count, rho_inf):
     disc = jc.discretise(N)
     eq = equilibrium(cable, tension, disc)
     y0 = initial_state(eq, fields.displacement, fields.velocity)
-    response, states = simulate(cable, eq, disc, y0, jnp.asarray(SENSORS), 1e-3, sample_count,
+    response, states = simulate(cable, eq, disc, y0, jc.Record(jnp.asarray(SENSORS), 1e-3, sample_count),
                                 solver=jc.GeneralisedAlpha(rho_inf=rho_inf))
     motion = Motion(cable, disc, eq.stretch_m)
     energy = jax.vmap(lambda q, v: mechanical_energy((q, v), motion))(*states)
@@ -443,8 +443,8 @@ def refined_responses():
     """The small hit of `hammer_responses` at 8 substeps, and with the exponential integrator at one step
     per sample: two more record programs (~60 s of compiling on a 2-core machine), for the slow tier."""
     small = jc.hammer(DAMPED, N, segment=7, peak_n=0.1)
-    return {"small_fine": jc.time_response(DAMPED, TENSION, small, N, substeps=8),
-            "small_exponential": jc.time_response(DAMPED, TENSION, small, N, solver=jc.ExponentialRK2(), substeps=1)}
+    return {"small_fine": jc.time_response(DAMPED, TENSION, small, N, solver=jc.GeneralisedAlpha(substeps=8)),
+            "small_exponential": jc.time_response(DAMPED, TENSION, small, N, solver=jc.ExponentialRK2(substeps=1))}
 
 
 def test_nonlinear_matches_linearised_at_small_amplitude(hammer_responses):
@@ -472,7 +472,8 @@ def test_response_is_step_size_independent(hammer_responses, refined_responses):
 def test_the_chain_response_converges_at_second_order(hammer_responses, refined_responses):
     """Substeps 2 -> 4 -> 8 on the chain: the displacement's error falls 2.5-6x per halving (second order;
     the oscillator test above shows the order in closed form, this one on the full nonlinear chain)."""
-    coarse = jc.time_response(DAMPED, TENSION, jc.hammer(DAMPED, N, segment=7, peak_n=0.1), N, substeps=2)
+    coarse = jc.time_response(DAMPED, TENSION, jc.hammer(DAMPED, N, segment=7, peak_n=0.1), N,
+                              solver=jc.GeneralisedAlpha(substeps=2))
     mid, fine = hammer_responses["small"].displacement_m, refined_responses["small_fine"].displacement_m
     d1, d2 = rms_error(coarse.displacement_m, fine), rms_error(mid, fine)
     assert 2.5 < d1 / d2 < 6.0, (d1, d2)
@@ -573,8 +574,8 @@ def test_the_linear_response_solver_passes_its_cutoff():
     eq = equilibrium(DAMPED, TENSION, disc)
     y0, _ = ham.initial_state(DAMPED, eq, disc, PlanarChain())
     sensors, directions = rig.channels(DAMPED)
-    direct = jc.linear_response(DAMPED, eq, disc, y0, jnp.asarray(sensors), rig.sample_interval_s, rig.sample_count,
-                                ham, cutoff_hz=12.0, directions=jnp.asarray(directions)).acceleration_m_s2
+    record = jc.Record(jnp.asarray(sensors), rig.sample_interval_s, rig.sample_count, jnp.asarray(directions))
+    direct = jc.linear_response(DAMPED, eq, disc, y0, record, ham, jc.LinearResponse(cutoff_hz=12.0)).acceleration_m_s2
     peak = float(jnp.max(jnp.abs(direct)))
     np.testing.assert_allclose(cut, direct, rtol=0, atol=1e-9 * peak)
     assert float(jnp.max(jnp.abs(full - cut))) > 1e-2 * float(jnp.max(jnp.abs(full)))
@@ -586,6 +587,10 @@ def test_bad_solver_rig_and_batch_size_are_named():
         jc.time_response(DAMPED, TENSION, ham, N, solver="rk4")
     with pytest.raises(ValueError, match="^cutoff_hz=-1.0 is invalid"):
         jc.LinearResponse(cutoff_hz=-1.0)
+    for solver in (jc.GeneralisedAlpha, jc.ExponentialRK2):
+        for bad in (0, 2.5, float("nan"), True, "4"):
+            with pytest.raises(ValueError, match=f"^substeps={bad!r} is invalid: it must be an integer >= 1"):
+                solver(substeps=bad)
     with pytest.raises(ValueError, match="^duration_s=0.001 is invalid: it holds fewer than 8 samples"):
         jc.Rig(duration_s=1e-3)
     with pytest.raises(ValueError, match="^end_condition='glued' is invalid"):
@@ -605,7 +610,7 @@ def _loss(damping, target, linear):
     disc = jc.discretise(N)
     eq = equilibrium(cable, TENSION, disc)
     solver = jc.LinearResponse() if linear else None
-    response = jc.response_at(cable, eq, disc, ham, jnp.asarray(SENSORS), 1e-3, 301, solver)
+    response = jc.response_at(cable, eq, disc, ham, jc.Record(jnp.asarray(SENSORS), 1e-3, 301), solver)
     return jnp.mean((response.acceleration_m_s2 - target) ** 2)
 
 

@@ -87,8 +87,8 @@ def _hammer_record(model, solver, count=None, sample_count=200, segment_count=12
     hammer = jc.hammer(cable, segment_count, segment=3, peak_n=1.0, direction=direction)
     q0 = chain.embed(eq.coordinates)
     directions = jnp.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])
-    return jax.jit(lambda y: dynamics.simulate(cable, eq, disc, y, jnp.array([1.0, 3.0]), 1e-3, sample_count,
-                                               hammer, solver, directions=directions, chain=chain))(
+    record = dynamics.Record(jnp.array([1.0, 3.0]), 1e-3, sample_count, directions)
+    return jax.jit(lambda y: dynamics.simulate(cable, eq, disc, y, record, hammer, solver, chain))(
         (q0, jnp.zeros_like(q0)))
 
 

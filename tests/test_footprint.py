@@ -35,8 +35,6 @@ def test_the_response_estimate_bounds_the_compiled_program(linear, model):
     test = jc.prepare_test(cable, 300.0, hammer, 8, rig, jc.LinearResponse() if linear else None,
                            chain=jc.SpatialChain() if model == "3d" else jc.PlanarChain())
     measured = _xla_bytes(experiment._test_program.__wrapped__, cable, jnp.float64(300.0), test.disc, hammer,
-                          jnp.asarray(test.sensors_m), jnp.float64(rig.sample_interval_s), rig.sample_count,
-                          test.solver, test.substeps, test.pulse_samples, 0, jnp.asarray(test.directions),
-                          test.chain)
+                          test.record, test.solver, 0, test.chain)
     estimate = response_bytes(8, rig.sample_count, linear, test.chain.width)
     assert measured <= estimate <= 3 * measured + 1000 * rig.sample_count

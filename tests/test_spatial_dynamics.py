@@ -37,7 +37,7 @@ def _free_vibration_3d(cable, tension, fields, sample_count):
     chain = SpatialChain()
     eq = equilibrium(cable, tension, disc)
     y0 = initial_state(eq, fields.displacement, fields.velocity, chain)
-    _, states = simulate(cable, eq, disc, y0, jnp.asarray([1.8]), 1e-3, sample_count,
+    _, states = simulate(cable, eq, disc, y0, jc.Record(jnp.asarray([1.8]), 1e-3, sample_count),
                          solver=jc.GeneralisedAlpha(rho_inf=1.0), chain=chain)
     motion = Motion(cable, disc, eq.stretch_m, chain=chain)
     return jax.vmap(lambda q, v: mechanical_energy((q, v), motion))(*states)

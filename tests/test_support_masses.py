@@ -188,7 +188,8 @@ def test_the_linearised_response_with_support_masses_is_the_dense_systems():
     sensors = jnp.asarray(jc.paper_sensors_m(cable))
     dt, samples = 1e-3, 301
     y0 = (eq.coordinates, jnp.zeros_like(eq.coordinates))
-    response = eqx.filter_jit(jc.linear_response)(cable, eq, disc, y0, sensors, dt, samples, ham, jnp.inf)
+    response = eqx.filter_jit(jc.linear_response)(cable, eq, disc, y0, jc.Record(sensors, dt, samples), ham,
+                                                  jc.LinearResponse(cutoff_hz=jnp.inf))
     assert bool(response.ok)
 
     lin = _linearise(cable, eq, disc)
@@ -249,8 +250,9 @@ def _hit(cable, peak_n, solver, samples=301):
     eq = jc.solve_modes(cable, 350.0, N, 4).equilibrium
     ham = jc.hammer(cable, N, segment=7, peak_n=peak_n)
     y0 = (eq.coordinates, jnp.zeros_like(eq.coordinates))
-    response, states = _simulate(cable, eq, disc, y0, jnp.asarray(jc.paper_sensors_m(cable)), 1e-3, samples, ham,
-                                 solver, None, pulse_sample_count(ham, 1e-3))
+    record = jc.Record(jnp.asarray(jc.paper_sensors_m(cable)), 1e-3, samples,
+                       pulse_samples=pulse_sample_count(ham, 1e-3))
+    response, states = _simulate(cable, eq, disc, y0, record, ham, solver)
     return response, states, eq
 
 
@@ -267,8 +269,8 @@ def test_the_nonlinear_response_on_support_masses_is_the_linearised_one_at_small
     disc = jc.discretise(N)
     ham = jc.hammer(cable, N, segment=7, peak_n=0.01)
     y0 = (eq.coordinates, jnp.zeros_like(eq.coordinates))
-    linear = eqx.filter_jit(jc.linear_response)(cable, eq, disc, y0, jnp.asarray(jc.paper_sensors_m(cable)), 1e-3,
-                                                301, ham, jnp.inf)
+    record = jc.Record(jnp.asarray(jc.paper_sensors_m(cable)), 1e-3, 301)
+    linear = eqx.filter_jit(jc.linear_response)(cable, eq, disc, y0, record, ham, jc.LinearResponse(cutoff_hz=jnp.inf))
     reference = np.asarray(linear.displacement_m)
     assert np.max(np.abs(np.asarray(response.displacement_m) - reference)) < 1e-3 * np.max(np.abs(reference))
     cell = np.asarray(linear.load_cell_n)

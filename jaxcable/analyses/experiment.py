@@ -30,6 +30,7 @@ from ..runtime.memory import check_memory
 from ..runtime.programs import stored_program
 from ..solvers.dynamics import (
     LinearResponse,
+    Record,
     Response,
     check_propagator_step,
     linear_response,
@@ -67,29 +68,22 @@ def response_at(
     eq: Equilibrium,
     disc: Discretisation,
     excitation,
-    sensors_m,
-    sample_interval_s,
-    sample_count: int,
+    record: Record,
     solver=None,
-    substeps: int | None = None,
-    pulse_samples: int | None = None,
-    directions=None,
     chain: Chain | None = None,
 ) -> Response:
-    """The response to ``excitation`` of the cable pre-tensioned to ``eq`` (unbatched, un-jitted; the
-    arguments after ``sample_count`` are those of `dynamics.simulate`: the solver instance, an integrator
-    or `LinearResponse`, the channels' ``directions (k, 3)``, default vertical, and the `Chain` that moves,
-    default the planar model)."""
+    """The response to ``excitation`` of the cable pre-tensioned to ``eq``, recorded as ``record`` says
+    (unbatched, un-jitted): by `dynamics.simulate` with the integrator instance ``solver`` (default
+    generalised-alpha), or by `dynamics.linear_response` for ``LinearResponse()``; the `Chain` that moves
+    defaults to the planar model."""
     excitation = as_excitation(excitation)
     chain = PlanarChain() if chain is None else chain
     hammer = excitation.pulse
     y0, start_ok = excitation.initial_state(cable, eq, disc, chain)
     if isinstance(solver, LinearResponse):
-        response = linear_response(cable, eq, disc, y0, sensors_m, sample_interval_s, sample_count, hammer,
-                                   cutoff_hz=solver.cutoff_hz, directions=directions, chain=chain)
+        response = linear_response(cable, eq, disc, y0, record, hammer, solver, chain)
     else:
-        response, _ = simulate(cable, eq, disc, y0, sensors_m, sample_interval_s, sample_count, hammer, solver,
-                               substeps, pulse_samples, directions, chain)
+        response, _ = simulate(cable, eq, disc, y0, record, hammer, solver, chain)
     return eqx.tree_at(lambda r: r.ok, response, response.ok & start_ok)
 
 
@@ -114,9 +108,15 @@ class PreparedTest:
         """Whether the solver is the linearised response."""
         return isinstance(self.solver, LinearResponse)
 
+    @property
+    def record(self) -> Record:
+        """The `dynamics.Record` of the rig's channels and samples."""
+        return Record(jnp.asarray(self.sensors_m), jnp.float64(self.rig.sample_interval_s), self.rig.sample_count,
+                      jnp.asarray(self.directions), self.pulse_samples)
+
 
 def prepare_test(cable: Cable, tension_n, excitation, segment_count: int, rig: Rig | None = None,
-                 solver=None, substeps: int | None = None, chain: Chain = PLANAR) -> PreparedTest:
+                 solver=None, chain: Chain = PLANAR) -> PreparedTest:
     """Validate a virtual test before anything is traced (``tension_n=None``: the tensions are checked
     elsewhere, as for a batch).  ``chain``: `PlanarChain` or `SpatialChain` (`jaxcable.physics.chains`)."""
     check_chain(chain)
@@ -131,7 +131,7 @@ def prepare_test(cable: Cable, tension_n, excitation, segment_count: int, rig: R
     if tension_n is not None:
         check_tension(cable, tension_n)
     solver = GeneralisedAlpha() if solver is None else solver
-    substeps = resolve_substeps(solver, substeps)
+    substeps = resolve_substeps(solver)
     linear = isinstance(solver, LinearResponse)
     sensors, directions = rig.channels(cable)
     if not chain.out_of_plane and rig.out_of_plane:
@@ -158,13 +158,11 @@ def prepare_test(cable: Cable, tension_n, excitation, segment_count: int, rig: R
 
 
 @stored_program
-def _test_program(cable, tension_n, disc, excitation, sensors_m, sample_interval_s, sample_count, solver, substeps,
-                  pulse_samples, model_count, directions, chain):
+def _test_program(cable, tension_n, disc, excitation, record, solver, model_count, chain):
     """The response of one virtual test and, when ``model_count`` (static) > 0, the model's lowest
     ``model_count`` in-plane modes (and, in 3-D, out-of-plane transverse modes), all from one equilibrium."""
     eq = equilibrium(cable, tension_n, disc)
-    response = response_at(cable, eq, disc, excitation, sensors_m, sample_interval_s, sample_count, solver,
-                           substeps, pulse_samples, directions, chain)
+    response = response_at(cable, eq, disc, excitation, record, solver, chain)
     if not model_count:
         return response, None, None
     out_of_plane = out_of_plane_modes(cable, eq, disc, model_count)[0] if chain.out_of_plane else None
@@ -182,9 +180,8 @@ def run_test(test: PreparedTest, cable: Cable, tension_n, excitation, model_coun
 def run_spatial_test(test: PreparedTest, cable: Cable, tension_n, excitation, model_count: int = 0):
     """`run_test` with the out-of-plane modes: ``(Response, Modes or None, SpatialModes or None)`` (the
     last only for the 3-D model and ``model_count > 0``)."""
-    return _test_program(cable, jnp.float64(tension_n), test.disc, excitation, jnp.asarray(test.sensors_m),
-                         jnp.float64(test.rig.sample_interval_s), test.rig.sample_count, test.solver,
-                         test.substeps, test.pulse_samples, int(model_count), jnp.asarray(test.directions), test.chain)
+    return _test_program(cable, jnp.float64(tension_n), test.disc, excitation, test.record, test.solver,
+                         int(model_count), test.chain)
 
 
 #: The sampled hammer force must hold at least this many samples inside the pulse.
@@ -222,7 +219,6 @@ def time_response(
     segment_count: int = 30,
     rig: Rig | None = None,
     solver=None,
-    substeps: int | None = None,
     chain: Chain = PLANAR,
 ) -> Response:
     """Sensor signals of the cable tensioned to ``tension_n`` [N] and excited by ``excitation`` (an
@@ -230,15 +226,15 @@ def time_response(
     recorded as ``rig`` says (default `Rig()`: 2 s at 1 kHz at the paper's sensors, vertical, pinned ends).
 
     ``chain``: `PlanarChain()` (default: exact for the in-plane motion a vertical hit excites, and half the
-    coordinates) or `SpatialChain()` (the 3-D chain: a hammer or sensors with a horizontal component, out-of-plane
-    and torsional motion; at a vertical hit it equals the planar response).
+    coordinates) or `SpatialChain()` (the 3-D chain: a hammer or sensors with a horizontal component,
+    out-of-plane and torsional motion; at a vertical hit it equals the planar response).
 
     ``solver`` is the solver instance: the nonlinear integrators ``GeneralisedAlpha(rho_inf=0.8)`` (the
     robust default) or ``ExponentialRK2()`` (faster and more accurate at the small amplitudes of a hammer
-    test; see `dynamics.simulate`), with ``substeps`` steps per sample (default the solver's: 4 and 1), or
+    test; see `dynamics.simulate`), each taking its ``substeps`` steps per sample (default 4 and 1), or
     ``LinearResponse()``, the modal-superposition response of the linearised system.
     """
-    test = prepare_test(cable, tension_n, excitation, segment_count, rig, solver, substeps, chain)
+    test = prepare_test(cable, tension_n, excitation, segment_count, rig, solver, chain)
     return run_test(test, cable, tension_n, excitation)[0]
 
 
@@ -329,7 +325,7 @@ def modal_test(
     check_chain(chain)
     if rig is None:
         rig = Rig(duration_s=4.0, sensor_directions=("vertical", "horizontal") if chain.out_of_plane else "vertical")
-    test = prepare_test(cable, tension_n, excitation, segment_count, rig, solver, None, chain)
+    test = prepare_test(cable, tension_n, excitation, segment_count, rig, solver, chain)
     lo, hi = check_band(band_hz, rig.sample_rate_hz)
     check_identifiable(cable, excitation, rig)
     count = min(model_count, segment_count - 1)

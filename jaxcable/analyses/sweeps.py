@@ -27,7 +27,7 @@ from ..physics.model import MAX_SEGMENTS, EndCondition, discretise, mass_diagona
 from ..physics.rig import Rig
 from ..physics.supports import check_support_masses
 from ..runtime.memory import available_memory_bytes, check_memory
-from ..solvers.dynamics import Response
+from ..solvers.dynamics import Record, Response
 from ..solvers.modal import MODE_RESOLVED, MODE_STATUS, Modes
 from ..solvers.statics import Equilibrium, check_tension, equilibrium, minimum_tension_n
 from .batching import broadcast_cable, plan_batch, run_batch
@@ -301,14 +301,13 @@ class ResponseProblem(eqx.Module):
 
     The excitation and the sensor positions are arrays, traced and shared by every element of the batch,
     so one program serves every hammer and every sensor layout of a record; the settings that set shapes
-    or pick code (size, rig, integrator, substeps, pulse length, directions, chain) are static."""
+    or pick code (size, rig, solver with its substeps, pulse length, directions, chain) are static."""
 
     size: int = eqx.field(static=True)
     rig: Rig = eqx.field(static=True)
     excitation: object
     sensors_m: jax.Array
     solver: object = eqx.field(static=True)
-    substeps: int = eqx.field(static=True)
     pulse_samples: int | None = eqx.field(static=True)
     directions: tuple = eqx.field(static=True, default=((0.0, 1.0, 0.0),))
     chain: Chain = eqx.field(static=True, default=PlanarChain())
@@ -317,9 +316,9 @@ class ResponseProblem(eqx.Module):
         disc = discretise(segment_count, size=self.size, end_condition=self.rig.end_condition)
         eq = equilibrium(cable, tension_n, disc)
         directions = np.broadcast_to(np.asarray(self.directions), (self.sensors_m.shape[0], 3))
-        return response_at(cable, eq, disc, self.excitation, self.sensors_m, self.rig.sample_interval_s,
-                           self.rig.sample_count, self.solver, self.substeps, self.pulse_samples,
-                           directions, self.chain)
+        record = Record(self.sensors_m, self.rig.sample_interval_s, self.rig.sample_count, directions,
+                        self.pulse_samples)
+        return response_at(cable, eq, disc, self.excitation, record, self.solver, self.chain)
 
 
 def response_sweep(
@@ -329,7 +328,6 @@ def response_sweep(
     segment_count: int = 30,
     rig: Rig | None = None,
     solver=None,
-    substeps: int | None = None,
     devices=None,
     batch_size: int | None = None,
     chain: Chain = PLANAR,
@@ -346,16 +344,16 @@ def response_sweep(
     ``batch_size=1`` than vmapped wide (benchmarks/DECISIONS.md#response-batch-size)."""
     batch = plan_batch(cable, tension_n, segment_count)
     check_tension(cable, batch.tension_n)
-    problem = response_problem(cable, excitation, segment_count, rig, solver, substeps, chain)
+    problem = response_problem(cable, excitation, segment_count, rig, solver, chain)
     return run_batch(problem, batch, devices=devices, batch_size=batch_size)
 
 
 def response_problem(cable: Cable, excitation=None, segment_count: int = 30, rig: Rig | None = None, solver=None,
-                     substeps: int | None = None, chain: Chain = PLANAR) -> ResponseProblem:
+                     chain: Chain = PLANAR) -> ResponseProblem:
     """The validated `ResponseProblem` of a virtual test (arguments as `response_sweep`), for
     `batching.run_batch` over any batch of tensions and cables (which it does not check)."""
-    test = prepare_test(cable, None, excitation, segment_count, rig, solver, substeps, chain)
+    test = prepare_test(cable, None, excitation, segment_count, rig, solver, chain)
     excitation = jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype=jnp.float64), excitation)
     return ResponseProblem(test.disc.size, test.rig, excitation, jnp.asarray(test.sensors_m, dtype=jnp.float64),
-                           test.solver, test.substeps, test.pulse_samples,
+                           test.solver, test.pulse_samples,
                            _frozen(test.directions), test.chain)

@@ -164,7 +164,7 @@ def run_simulate(experiment: Experiment, plot_path=None, csv_path=None, progress
     from ..analyses.spatial import solve_spatial_modes
 
     cable, tension_n, segments, excitation, description, rig, solver, chain, title = experiment
-    test = prepare_test(cable, tension_n, excitation, segments, rig, solver, None, chain)
+    test = prepare_test(cable, tension_n, excitation, segments, rig, solver, chain)
     linear = test.linear
     duration_s, sample_rate_hz, end_condition = rig.duration_s, rig.sample_rate_hz, rig.end_condition
     start = time.perf_counter()
@@ -269,7 +269,7 @@ def run_modaltest(experiment: Experiment, band_hz, plot_path=None, progress=None
     cable, tension_n, segments, excitation, description, rig, solver, chain, title = experiment
     if not isinstance(excitation, Hammer):
         raise ValueError("a modal test needs a hammer (--hammer-segment or --hammer-position), not --release-mass")
-    linear = prepare_test(cable, tension_n, excitation, segments, rig, solver, None, chain).linear  # before progress
+    linear = prepare_test(cable, tension_n, excitation, segments, rig, solver, chain).linear  # before progress
     duration_s, end_condition = rig.duration_s, rig.end_condition
     check_band(band_hz, rig.sample_rate_hz)
     check_identifiable(cable, excitation, rig)

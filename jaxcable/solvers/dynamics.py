@@ -41,7 +41,7 @@ from ..physics.supports import support_masses
 from . import sequential
 from .blocks import BlockTridiagonal, probe_block_tridiagonal
 from .end_rates import StateAndRateTerm, WithEndRate, has_end_rate
-from .integrators import INTEGRATORS, ExponentialRK2, GeneralisedAlpha, exponential_propagator
+from .integrators import INTEGRATORS, ExponentialRK2, GeneralisedAlpha, exponential_propagator, steps_per_sample
 from .loads import Hammer
 from .modal import Linearisation, linearise, undamped_modes
 from .spatial_modes import out_of_plane_linearisation
@@ -51,6 +51,7 @@ from .support_modes import NodeLinearisation, node_linearisation, out_of_plane_n
 __all__ = [
     "LinearResponse",
     "RESPONSE_SOLVERS",
+    "Record",
     "Motion",
     "Response",
     "vector_field",
@@ -271,20 +272,35 @@ class LinearResponse(eqx.Module):
 RESPONSE_SOLVERS = (*INTEGRATORS.values(), LinearResponse)
 
 
-def resolve_substeps(solver, substeps: int | None) -> int:
-    """Steps per sample for the solver instance ``solver`` (its ``default_substeps`` when ``substeps`` is
-    None; 1 for `LinearResponse`, which has no steps); TypeError for a solver that is not one of
-    `RESPONSE_SOLVERS`, ValueError for a substep count that is not an integer >= 1."""
+def resolve_substeps(solver) -> int:
+    """Steps per sample of the solver instance ``solver`` (an integrator's ``substeps``, else its
+    ``default_substeps``; 1 for `LinearResponse`, which has no steps); TypeError for a solver that is not
+    one of `RESPONSE_SOLVERS`."""
     if not isinstance(solver, RESPONSE_SOLVERS):
         raise TypeError(f"solver={solver!r} is invalid: use a solver instance, "
                         f"{' or '.join(k.__name__ + '()' for k in RESPONSE_SOLVERS)}")
-    if isinstance(solver, LinearResponse):
-        return 1
-    if substeps is None:
-        return solver.default_substeps
-    if int(substeps) != substeps or substeps < 1:
-        raise ValueError(f"substeps={substeps!r} is invalid: it must be an integer >= 1")
-    return int(substeps)
+    return 1 if isinstance(solver, LinearResponse) else steps_per_sample(solver)
+
+
+class Record(eqx.Module):
+    """What a time response records, for one unbatched run: ``sample_count`` samples (static), every
+    ``sample_interval_s`` [s] from t = 0, of the channels at the material points ``positions_m (k,)`` [m]
+    (arclength from the left support), each read along its unit direction ``directions (k, 3)`` (None:
+    vertical, +y).  ``pulse_samples`` (static): the first samples, which a hammer's pulse must lie within,
+    integrated with at least `PULSE_STEPS` steps across them (None: ``ceil(tau / dt)`` from concrete
+    values; 0: no pulse phase).  `jaxcable.Rig` is the user's description; `prepare_test` turns it into
+    this."""
+
+    positions_m: jax.Array
+    sample_interval_s: jax.Array | float
+    sample_count: int = eqx.field(static=True, converter=int)
+    directions: jax.Array | None = None
+    pulse_samples: int | None = eqx.field(static=True, default=None)
+
+    @property
+    def channel_directions(self) -> jax.Array:
+        """``(k, 3)`` unit directions of the channels (vertical where none are given)."""
+        return channel_directions(self.positions_m, self.directions)
 
 
 def pulse_sample_count(hammer: Hammer | None, sample_interval_s) -> int | None:
@@ -369,31 +385,26 @@ def simulate(
     eq: Equilibrium,
     disc: Discretisation,
     y0,
-    positions_m,
-    sample_interval_s,
-    sample_count: int,
+    record: Record,
     hammer: Hammer | None = None,
     solver: GeneralisedAlpha | ExponentialRK2 | None = None,
-    substeps: int | None = None,
-    pulse_samples: int | None = None,
-    directions=None,
     chain: Chain | None = None,
 ) -> tuple[Response, tuple[jax.Array, jax.Array]]:
     """Nonlinear response of the `Chain` ``chain`` (default the planar model) from the state
-    ``y0 = (q, v)`` (each ``(size, chain.width)``) at the supports of ``eq``; the sensors at
-    ``positions_m (k,)`` read along ``directions (k, 3)`` (default vertical).
+    ``y0 = (q, v)`` (each ``(size, chain.width)``) at the supports of ``eq``, recorded as ``record`` says
+    (the channels' positions and directions, the sample interval and count).
 
-    ``sample_count`` samples every ``sample_interval_s`` [s], ``substeps`` fixed steps per sample (static;
-    default the solver's ``default_substeps``: 4 for generalised-alpha, 1 for exponential) of the
-    integrator instance ``solver`` (default ``GeneralisedAlpha()``): `GeneralisedAlpha` (implicit, spectral
-    radius ``rho_inf``; robust at any amplitude) or `ExponentialRK2` (explicit with the kHz modes carried
-    exactly, linearised about ``eq``; for the near-linear motions of hammer tests, where it is more
-    accurate per step, but its error grows with the nonlinearity: benchmarks/DECISIONS.md#integrators).  Both are
-    linearised about the rest state at ``eq`` unless the instance says otherwise (generalised-alpha's
-    ``linearisation``, a given ``propagator``, which must be for the finest step: the sample interval over
-    the steps per sample across the pulse, `pulse_steps_per_sample`).
-    With a hammer the first ``pulse_samples`` samples (static; default ``ceil(tau / dt)`` from concrete
-    values) are integrated with at least 48 steps across them and the rest without the hammer's
+    The integrator instance ``solver`` (default ``GeneralisedAlpha()``) takes its ``substeps`` fixed
+    steps per sample (static; default its ``default_substeps``: 4 for generalised-alpha, 1 for
+    exponential): `GeneralisedAlpha` (implicit, spectral radius ``rho_inf``; robust at any amplitude) or
+    `ExponentialRK2` (explicit with the kHz modes carried exactly, linearised about ``eq``; for the
+    near-linear motions of hammer tests, where it is more accurate per step, but its error grows with the
+    nonlinearity: benchmarks/DECISIONS.md#integrators).  Both are linearised about the rest state at
+    ``eq`` unless the instance says otherwise (generalised-alpha's ``linearisation``, a given
+    ``propagator``, which must be for the finest step: the sample interval over the steps per sample
+    across the pulse, `pulse_steps_per_sample`).
+    With a hammer the first ``record.pulse_samples`` samples (static; default ``ceil(tau / dt)`` from
+    concrete values) are integrated with at least 48 steps across them and the rest without the hammer's
     (then zero) force; with a traced hammer and no ``pulse_samples``, generalised-alpha integrates the
     whole record with the hammer at ``substeps``.  The sensors' accelerations are the vector field at the
     samples: the exponential integrator's own rates at its step ends (`end_rates.WithEndRate`), one more
@@ -411,7 +422,8 @@ def simulate(
     """
     solver = GeneralisedAlpha() if solver is None else solver
     chain = PlanarChain() if chain is None else chain
-    substeps = resolve_substeps(solver, substeps)
+    substeps = resolve_substeps(solver)
+    sample_interval_s, sample_count, pulse_samples = record.sample_interval_s, record.sample_count, record.pulse_samples
     y0 = with_support_nodes(y0, eq.stretch_m, cable, disc, chain)
     exponential = isinstance(solver, ExponentialRK2)
     motion = Motion(cable, disc, eq.stretch_m, hammer, chain)
@@ -434,7 +446,7 @@ def simulate(
                          f"not cover the hammer pulse of {float(hammer.duration_s)!r} s")
     times = sample_times(sample_interval_s, sample_count)
     states, accelerations, ok = _two_phases(solver_for, y0, motion, times, pulse, fine, substeps)
-    response = _read_sensors(times, states, accelerations, motion, eq, positions_m, directions)
+    response = _read_sensors(times, states, accelerations, motion, eq, record.positions_m, record.directions)
     finite = jnp.all(jnp.stack([jnp.all(jnp.isfinite(x)) for x in jax.tree_util.tree_leaves(states)]))
     return eqx.tree_at(lambda r: r.ok, response, ok & finite & eq.converged & covered), states
 
@@ -587,32 +599,33 @@ def linear_response(
     eq: Equilibrium,
     disc: Discretisation,
     y0,
-    positions_m,
-    sample_interval_s,
-    sample_count: int,
+    record: Record,
     hammer: Hammer | None = None,
-    cutoff_hz=None,
-    directions=None,
+    solver: LinearResponse | None = None,
     chain: Chain | None = None,
 ) -> Response:
-    """Response of the equations linearised at ``eq`` from ``y0 = (q, v)``, by modal superposition.
+    """Response of the equations linearised at ``eq`` from ``y0 = (q, v)``, by modal superposition,
+    recorded as ``record`` says.
 
-    The undamped modes (K phi = omega^2 M phi, mass-normalised) below ``cutoff_hz`` are kept — by default
+    The undamped modes (K phi = omega^2 M phi, mass-normalised) below the ``cutoff_hz`` of ``solver``
+    (default ``LinearResponse()``) are kept — by default
     0.45 / sample_interval_s, the ideal anti-aliasing filter of a delta-sigma acquisition; ``inf`` keeps
     all modes, which makes the result the exact response of the linearised system.  The modal
     damping matrix Phi^T C Phi of the kept modes is kept whole (C is not proportional).  The modal state
     ``z = (omega eta, d eta / dt, s, c)`` (balanced for the matrix exponential) with an oscillator
     ``(sin, cos)(pi t / tau)`` driving the hammer is propagated sample to sample by ``expm(A dt)``, and the
     pulse is switched off at t = tau exactly by superposing a second sine started at tau
-    (``sin(pi (t - tau) / tau) = -sin(pi t / tau)``): no time-discretisation error at all.  Sensors (at
-    ``positions_m`` along ``directions``, default vertical) and load cell are the linearisations of their
+    (``sin(pi (t - tau) / tau) = -sin(pi t / tau)``): no time-discretisation error at all
+    (`Record.pulse_samples` does not enter).  Sensors and load cell are the linearisations of their
     nonlinear readings.  In 3-D (``chain`` a `SpatialChain`) each decoupled block (`linear_blocks`) is
     superposed on its own and the responses add.  With support masses the blocks carry the support nodes
     (`linear_blocks`); the load cell then ends at the moving left node (`model.node_load_cell_force`).
     """
     chain = PlanarChain() if chain is None else chain
+    cutoff_hz = (LinearResponse() if solver is None else solver).cutoff_hz
+    positions_m, sample_interval_s, sample_count = record.positions_m, record.sample_interval_s, record.sample_count
     q_eq = chain.embed(eq.coordinates)
-    directions = channel_directions(positions_m, directions)
+    directions = record.channel_directions
 
     def embed(arclength_m):  # the generalised force of a unit force along the hammer at the point
         return chain.point_force(q_eq, hammer.unit_direction, arclength_m, cable, disc)

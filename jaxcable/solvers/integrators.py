@@ -43,8 +43,24 @@ from jax.flatten_util import ravel_pytree
 from . import sequential
 from .blocks import BlockTridiagonal, ChainSolver, assemble_block_tridiagonal
 
-__all__ = ["GeneralisedAlpha", "ExponentialRK2", "ExponentialPropagator", "exponential_propagator", "INTEGRATORS",
-           "integrator_name"]
+__all__ = ["check_substeps", "steps_per_sample", "GeneralisedAlpha", "ExponentialRK2", "ExponentialPropagator",
+           "exponential_propagator", "INTEGRATORS", "integrator_name"]
+
+
+def check_substeps(substeps):
+    """``substeps`` as an int >= 1, or None (the integrator's default); a one-line ValueError otherwise."""
+    if substeps is None:
+        return None
+    number = isinstance(substeps, (int, float, np.number)) and not isinstance(substeps, bool)
+    if not (number and np.isfinite(substeps) and int(substeps) == substeps and substeps >= 1):
+        raise ValueError(f"substeps={substeps!r} is invalid: it must be an integer >= 1")
+    return int(substeps)
+
+
+def steps_per_sample(solver) -> int:
+    """The fixed steps per sample interval of the integrator instance ``solver``: its ``substeps``, else
+    its ``default_substeps``."""
+    return solver.default_substeps if solver.substeps is None else solver.substeps
 
 
 def _acceleration_jacobian(terms, t0, y0, args) -> tuple[jax.Array, jax.Array]:
@@ -80,6 +96,7 @@ class GeneralisedAlpha(diffrax.AbstractSolver):
             hit's split into two directions do not set the iteration count of a 3-D record
             (benchmarks/DECISIONS.md#newton).
         max_newton_steps: iterations per step before the step is reported as failed.
+        substeps: fixed steps per sample interval of a time response (static; None: ``default_substeps``).
         linearisation: the state ``(q, v)`` (structure of ``y0``) whose Jacobian the Newton matrix is
             built from; None: each solve's initial state.  `dynamics.simulate` sets the equilibrium the
             motion vibrates about (at rest), which the exponential integrator linearises at too: over a
@@ -103,8 +120,9 @@ class GeneralisedAlpha(diffrax.AbstractSolver):
     linear_solver: lx.AbstractLinearSolver = ChainSolver()
     velocity_norm: Callable | None = None
     linearisation: tuple | None = None
+    substeps: int | None = eqx.field(static=True, default=None, converter=check_substeps)
 
-    #: steps per sample of a time response when none are given (~0.2 % error on a 1 kHz hammer test)
+    #: steps per sample of a time response when ``substeps`` is None (~0.2 % error on a 1 kHz hammer test)
     default_substeps: ClassVar[int] = 4
     term_structure: ClassVar = diffrax.AbstractTerm
     interpolation_cls: ClassVar[Callable[..., diffrax.AbstractLocalInterpolation]] = (
@@ -520,13 +538,15 @@ class ExponentialRK2(diffrax.AbstractSolver):
     Attributes:
         propagator: an `ExponentialPropagator` for the step size used (e.g. from another solve, composed
             with `ExponentialPropagator.times`); None builds one at the initial state and first step.
+        substeps: fixed steps per sample interval of a time response (static; None: ``default_substeps``).
 
     Use with ``diffrax.StepTo`` or ``diffrax.ConstantStepSize`` at the propagator's step size.
     """
 
     propagator: ExponentialPropagator | None = None
+    substeps: int | None = eqx.field(static=True, default=None, converter=check_substeps)
 
-    #: steps per sample of a time response when none are given (~0.04 % error on a 1 kHz hammer test)
+    #: steps per sample of a time response when ``substeps`` is None (~0.04 % error on a 1 kHz hammer test)
     default_substeps: ClassVar[int] = 1
     term_structure: ClassVar = diffrax.AbstractTerm
     interpolation_cls: ClassVar[Callable[..., diffrax.AbstractLocalInterpolation]] = (
