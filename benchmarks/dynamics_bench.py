@@ -224,8 +224,8 @@ def main():
         ("linearised", True, "generalised-alpha", 4, None),
     ):
         options = dict(solver=jc.LinearResponse() if linear else jc.INTEGRATORS[integrator](substeps=substeps))
-        t_batch = timed(lambda o=options, b=batch_size: jc.response_sweep(CABLE, tensions, ham, N, batch_size=b, **o),
-                        2)
+        t_batch = timed(lambda o=options, b=batch_size: jc.response_sweep(CABLE, tensions, ham, N, **o,
+                                                                         batching=jc.Batching(batch_size=b)), 2)
 
         def loop(o=options):
             return [jc.time_response(CABLE, float(t), ham, N, **o) for t in tensions]

@@ -78,7 +78,9 @@ def _baseline(study_path: Path, samples: int, chunk_size: int) -> float:
     fields = {name: getattr(cable_file.cable, name) for name in jc.Cable.__dataclass_fields__}
     cable = jc.Cable(**{**fields, **values})
     start = time.perf_counter()
-    result = jc.sweep(cable, tension, study["segment_count"], study["modes"], chunk_size=chunk_size)
+    chunks = ({"batching": jc.Batching(chunk_size=chunk_size)} if hasattr(jc, "Batching")
+              else {"chunk_size": chunk_size})  # older checkouts
+    result = jc.sweep(cable, tension, study["segment_count"], study["modes"], **chunks)
     np.asarray(result.ok)
     return time.perf_counter() - start
 

@@ -27,6 +27,7 @@ _enable_compilation_cache()
 
 from .analyses.batching import (
     Batch as Batch,
+    Batching as Batching,
     batch_trace_count as batch_trace_count,
     plan_batch as plan_batch,
     run_batch as run_batch,

@@ -20,7 +20,7 @@ def test_richardson_recovers_limit_and_order_of_a_power_law():
 
 @pytest.fixture(scope="module")
 def study():
-    return convergence_study(Cable(gravity_m_s2=0.0), 350.0, [5, 10, 20, 40, 80, 160], 4, accuracy=1e-4)
+    return convergence_study(Cable(gravity_m_s2=0.0), 350.0, [5, 10, 20, 40, 80, 160], 4)
 
 
 def test_extrapolated_frequencies_match_the_beam_string_formula_with_order_two(study):
@@ -31,8 +31,15 @@ def test_extrapolated_frequencies_match_the_beam_string_formula_with_order_two(s
     np.testing.assert_allclose(study.extrapolated_hz, theory, rtol=1e-4)
     np.testing.assert_allclose(study.order, 2.0, atol=0.2)
     # the predicted n for 1e-4 indeed reaches it: error(n) ~ error(160) (160 / n)^p
-    predicted = study.relative_error[-1] * (160.0 / study.required_segments) ** study.order
-    assert np.all(predicted <= 1e-4 * 1.0001)
+    for accuracy in (1e-3, 1e-4):
+        required = study.required_segments(accuracy)
+        predicted = study.relative_error[-1] * (160.0 / required) ** study.order
+        assert np.all(predicted <= accuracy * 1.0001)
+        # and one segment fewer would not: the smallest such n (rounded up from the fitted law)
+        assert np.all(study.relative_error[-1] * (160.0 / (required - 1)) ** study.order > accuracy)
+    for bad in (0.0, 1.0, -1e-3, float("nan"), "1e-3"):
+        with pytest.raises(ValueError, match=f"^accuracy={bad!r} is invalid"):
+            study.required_segments(bad)
     assert np.all(np.diff(study.relative_error, axis=0) < 0)  # monotone convergence
 
 

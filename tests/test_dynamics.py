@@ -551,7 +551,8 @@ def test_batched_response_equals_single_calls_and_masks_failures():
         assert np.allclose(batch.acceleration_m_s2[i], single.acceleration_m_s2, rtol=0.0,
                            atol=1e-8 * np.max(np.abs(single.acceleration_m_s2)))
     assert np.all(batch.ok)
-    looped = jc.response_sweep(DAMPED, tensions, ham, N, rig, solver=jc.LinearResponse(), batch_size=2)
+    looped = jc.response_sweep(DAMPED, tensions, ham, N, rig, solver=jc.LinearResponse(),
+                               batching=jc.Batching(batch_size=2))
     assert np.allclose(looped.acceleration_m_s2, batch.acceleration_m_s2, rtol=1e-9,
                        atol=1e-9 * np.max(np.abs(batch.acceleration_m_s2)))
     problem = jc.response_problem(DAMPED, ham, N, rig, solver=jc.LinearResponse())  # the engine, unvalidated
@@ -597,8 +598,12 @@ def test_bad_solver_rig_and_batch_size_are_named():
         jc.Rig(end_condition="glued")
     with pytest.raises(ValueError, match=r"^sensor position_m=9.0 is invalid"):
         jc.time_response(DAMPED, TENSION, ham, N, jc.Rig(sensors_m=[1.0, 9.0]))
-    with pytest.raises(ValueError, match="batch_size=0 is invalid"):
-        jc.response_sweep(DAMPED, [200.0, 300.0], ham, N, batch_size=0)
+    for name in ("chunk_size", "batch_size", "size"):
+        for bad in (0, 2.5, True):
+            with pytest.raises(ValueError, match=f"^{name}={bad!r} is invalid: it must be None or an integer >= 1"):
+                jc.Batching(**{name: bad})
+    with pytest.raises(ValueError, match="^batching=8 is invalid: give a jaxcable.Batching"):
+        jc.response_sweep(DAMPED, [200.0, 300.0], ham, N, batching=8)
     wrong = (jnp.zeros((N, 6)), jnp.zeros((N, 6)))  # a 3-D state for the planar chain
     with pytest.raises(ValueError, match=r"^linearisation is invalid: it must be a state shaped like"):
         jc.time_response(DAMPED, TENSION, ham, N, solver=jc.GeneralisedAlpha(linearisation=wrong))

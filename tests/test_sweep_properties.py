@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, event, given, settings, strategies as st
 
-from jaxcable import Cable, batch_trace_count, sweep
+from jaxcable import Batching, Cable, batch_trace_count, sweep
 from jaxcable.analyses.sweeps import configuration_reasons
 from jaxcable.solvers.modal import MODE_RESOLVED
 
@@ -42,7 +42,7 @@ def _run(configurations):
     fields = {key: np.array([c[key] for c in configurations]) for key in configurations[0]}
     ratio, counts = fields.pop("tension_ratio"), fields.pop("segment_count")
     lowest = 0.5 * np.asarray(Cable().weight_per_length_n_m) * fields["span_m"]  # at 9.81 m/s^2
-    return sweep(Cable(**fields), ratio * lowest, counts, COUNT, size=SIZE, chunk_size=BATCH)
+    return sweep(Cable(**fields), ratio * lowest, counts, COUNT, batching=Batching(chunk_size=BATCH, size=SIZE))
 
 
 @pytest.mark.slow  # ~55 s of compiling on a 2-core machine; test_sweeps checks a batch against single calls

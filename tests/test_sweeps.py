@@ -12,7 +12,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxcable import Cable, ModesProblem, batch_trace_count, plan_batch, run_batch, solve_modes
+from jaxcable import Batching, Cable, ModesProblem, batch_trace_count, plan_batch, run_batch, solve_modes
 from jaxcable.analyses.sweeps import sweep, track_modes
 from jaxcable.solvers.modal import ANTISYMMETRIC, SYMMETRIC
 
@@ -39,8 +39,8 @@ def test_mixed_segment_counts_run_in_one_trace_and_equal_per_n_results():
     cable = Cable(bending_damping_n_m2_s=1e-3)
     jax.clear_caches()  # this worker may have traced the program in an earlier module
     before = batch_trace_count()
-    padded = sweep(cable, 140.6, counts, count=4, size=24)
-    again = sweep(cable, 300.0, counts[::-1], count=4, size=24)  # other values, same program
+    padded = sweep(cable, 140.6, counts, count=4, batching=Batching(size=24))
+    again = sweep(cable, 300.0, counts[::-1], count=4, batching=Batching(size=24))  # other values, same program
     assert batch_trace_count() - before == 1
     assert np.all(np.asarray(padded.ok)) and np.all(np.asarray(again.ok))
     for i, n in enumerate(counts):
@@ -56,7 +56,8 @@ def test_chunks_reuse_one_program_and_match_an_unchunked_run():
     jax.clear_caches()
     before = batch_trace_count()
     calls = []
-    chunked = sweep(Cable(), tension, 12, 3, chunk_size=4, progress=lambda done, total: calls.append((done, total)))
+    chunked = sweep(Cable(), tension, 12, 3,
+                    batching=Batching(chunk_size=4, progress=lambda done, total: calls.append((done, total))))
     assert batch_trace_count() - before == 1  # 3 chunks (last one padded), one trace
     assert calls == [(0, 10), (4, 10), (8, 10), (10, 10)]  # a start, then once per chunk (the padded tail
     # counted as its real 2)
@@ -118,8 +119,8 @@ def test_two_devices_give_the_same_results_as_one(tmp_path):
         from jaxcable.analyses.sweeps import sweep
         assert len(jax.devices()) == 2, jax.devices()
         t = np.linspace(80.0, 400.0, 6)
-        two = sweep(jc.Cable(), t, 10, 3, chunk_size=3)
-        one = sweep(jc.Cable(), t, 10, 3, chunk_size=3, devices=jax.devices()[:1])
+        two = sweep(jc.Cable(), t, 10, 3, batching=jc.Batching(chunk_size=3))
+        one = sweep(jc.Cable(), t, 10, 3, batching=jc.Batching(chunk_size=3, devices=jax.devices()[:1]))
         json.dump({"two": np.asarray(two.modes.frequency_hz).tolist(),
                    "one": np.asarray(one.modes.frequency_hz).tolist()}, sys.stdout)
         """

@@ -34,7 +34,52 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 from ..physics.cable import Cable
 from ..runtime.programs import stored_program
 
-__all__ = ["Batch", "plan_batch", "vmap_configurations", "run_batch", "broadcast_cable", "batch_trace_count"]
+__all__ = ["Batch", "Batching", "check_batching", "plan_batch", "vmap_configurations", "run_batch", "broadcast_cable",
+           "batch_trace_count"]
+
+
+def _positive_or_none(name: str, value) -> int | None:
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+        raise ValueError(f"{name}={value!r} is invalid: it must be None or an integer >= 1")
+    return int(value)
+
+
+class Batching(eqx.Module):
+    """How a batched study runs, not what it computes (results do not depend on it), validated when built:
+
+    * ``chunk_size``: configurations per compiled call (default 1024; None: all at once), the last chunk
+      padded by repeating its last configuration so that every chunk reuses one program;
+    * ``batch_size``: inside a call, vmap that many configurations at a time and loop over the groups
+      (`jax.lax.map`; 1: one by one); None vmaps the whole chunk;
+    * ``devices``: to shard the batch axis over (None: ``jax.devices()``);
+    * ``progress``: ``progress(done, total)``, once before the first chunk and after each;
+    * ``size``: the segments every configuration's arrays hold (None: the largest count), so that studies
+      of different counts can share one program."""
+
+    chunk_size: int | None = eqx.field(static=True, default=1024)
+    batch_size: int | None = eqx.field(static=True, default=None)
+    devices: tuple | None = eqx.field(static=True, default=None, converter=lambda d: None if d is None else tuple(d))
+    progress: Callable[[int, int], None] | None = eqx.field(static=True, default=None)
+    size: int | None = eqx.field(static=True, default=None)
+
+    def __check_init__(self):
+        for name in ("chunk_size", "batch_size", "size"):
+            _positive_or_none(name, getattr(self, name))
+        if self.devices is not None and not self.devices:
+            raise ValueError("devices=() is invalid: give at least one device, or None for all")
+        if self.progress is not None and not callable(self.progress):
+            raise ValueError(f"progress={self.progress!r} is invalid: it must be None or a function (done, total)")
+
+
+def check_batching(batching) -> Batching:
+    """``batching`` (None: ``Batching()``) when it is a `Batching`; a one-line ValueError otherwise."""
+    if batching is None:
+        return Batching()
+    if not isinstance(batching, Batching):
+        raise ValueError(f"batching={batching!r} is invalid: give a jaxcable.Batching(...) or None")
+    return batching
 
 
 @dataclass(frozen=True)
@@ -137,20 +182,13 @@ def batch_trace_count() -> int:
     return eqx.debug.get_num_traces(_run_chunk_traced)
 
 
-def run_batch(problem, batch: Batch, *, chunk_size: int | None = None, progress=None, devices=None,
-              batch_size: int | None = None):
-    """Run ``problem`` on every configuration of ``batch``; returns its output PyTree with a leading axis
-    ``B``, as numpy arrays.
-
-    ``chunk_size`` configurations per compiled call (default all; rounded up to a multiple of the device
-    count), the last chunk padded by repeating its last configuration; ``progress(done, total)`` once
-    before the first chunk (``done = 0``) and after each chunk; ``devices`` to shard the batch axis over
-    (default ``jax.devices()``); ``batch_size`` as in `vmap_configurations`."""
-    if chunk_size is not None and (int(chunk_size) != chunk_size or chunk_size < 1):
-        raise ValueError(f"chunk_size={chunk_size!r} is invalid: it must be an integer >= 1")
-    if batch_size is not None and (int(batch_size) != batch_size or batch_size < 1):
-        raise ValueError(f"batch_size={batch_size!r} is invalid: it must be None or an integer >= 1")
-    devices = list(jax.devices() if devices is None else devices)
+def run_batch(problem, batch: Batch, batching: Batching | None = None):
+    """Run ``problem`` on every configuration of ``batch`` as ``batching`` says (default `Batching()`; its
+    ``size`` is the problem's business, not the engine's); returns the problem's output PyTree with a
+    leading axis ``B``, as numpy arrays.  Chunks are rounded up to a multiple of the device count."""
+    batching = check_batching(batching)
+    chunk_size, batch_size, progress = batching.chunk_size, batching.batch_size, batching.progress
+    devices = list(jax.devices() if batching.devices is None else batching.devices)
     total = batch.size
     chunk = total if chunk_size is None else min(int(chunk_size), total)
     chunk = -(-chunk // len(devices)) * len(devices)  # a multiple of the device count

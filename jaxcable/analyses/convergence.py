@@ -20,12 +20,12 @@ import numpy as np
 from ..physics.cable import Cable
 from ..physics.chains import PLANAR, Chain, check_chain
 from ..physics.model import EndCondition
-from .batching import plan_batch, run_batch
+from .batching import Batching, check_batching, plan_batch, run_batch
 from .solve import modal_problem
 from .spatial import SpatialProblem
 from .sweeps import validate_sweep
 
-__all__ = ["ConvergenceStudy", "convergence_study", "richardson", "SENSITIVITY_PARAMETERS"]
+__all__ = ["ConvergenceStudy", "convergence_study", "richardson", "check_accuracy", "SENSITIVITY_PARAMETERS"]
 
 #: Parameters whose frequency sensitivities the study reports: (``"tension_n"`` or a Cable field, unit).
 SENSITIVITY_PARAMETERS = (
@@ -44,8 +44,6 @@ class ConvergenceStudy(eqx.Module):
         extrapolated_hz: ``(k,)`` Richardson limit from the three finest counts.
         relative_error: ``(N, k)`` |f_n - f_inf| / f_inf.
         order: ``(k,)`` observed order of convergence p (error ~ n^-p).
-        required_segments: ``(k,)`` smallest n with relative error below ``accuracy`` (by the fitted law).
-        accuracy: the requested relative accuracy.
         sensitivity: ``(P, N, k)`` d f / d parameter for `SENSITIVITY_PARAMETERS` (NaN when not computed).
         extrapolated_sensitivity: ``(P, k)`` Richardson limits of the sensitivities (same order p).
         kind: ``(N, k)`` mode kinds; ok: ``(N,)`` per-count convergence flags.
@@ -58,13 +56,27 @@ class ConvergenceStudy(eqx.Module):
     extrapolated_hz: np.ndarray
     relative_error: np.ndarray
     order: np.ndarray
-    required_segments: np.ndarray
-    accuracy: float
     sensitivity: np.ndarray
     extrapolated_sensitivity: np.ndarray
     kind: np.ndarray
     ok: np.ndarray
     out_of_plane: ConvergenceStudy | None = None
+
+    def required_segments(self, accuracy: float = 1e-3) -> np.ndarray:
+        """``(k,)`` the smallest n whose relative frequency error is below ``accuracy`` by the fitted law
+        ``error ~ n^-p`` through the finest count (at least 2; NaN where the order is unknown)."""
+        check_accuracy(accuracy)
+        n = float(self.segment_count[-1])
+        with np.errstate(divide="ignore", invalid="ignore"):
+            needed = n * (self.relative_error[-1] / accuracy) ** (1.0 / self.order)
+        return np.where(np.isfinite(needed), np.ceil(np.maximum(needed, 2)), np.nan)
+
+
+def check_accuracy(accuracy) -> float:
+    """``accuracy`` as a float in (0, 1); a one-line ValueError naming it otherwise."""
+    if not (isinstance(accuracy, (int, float, np.floating)) and 0 < accuracy < 1):
+        raise ValueError(f"accuracy={accuracy!r} is invalid: a relative accuracy in (0, 1)")
+    return float(accuracy)
 
 
 def richardson(n: np.ndarray, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -105,49 +117,45 @@ def convergence_study(
     segment_counts,
     count: int = 4,
     *,
-    accuracy: float = 1e-3,
     end_condition: EndCondition = "pinned",
     sensitivities: bool = True,
-    progress=None,
     chain: Chain = PLANAR,
+    batching: Batching | None = None,
 ) -> ConvergenceStudy:
     """Frequencies of the ``count`` lowest modes for each of ``segment_counts`` (>= 3 counts, ascending),
-    with the Richardson limit, the observed order, the counts needed for ``accuracy`` and, optionally,
-    the frequency sensitivities to tension, EI and EA against n; the 3-D ``chain`` (`SpatialChain`) adds
-    the out-of-plane family's study (``out_of_plane``).  Config errors raise ValueError."""
+    with the Richardson limit, the observed order (the counts needed for an accuracy:
+    `ConvergenceStudy.required_segments`) and, optionally, the frequency sensitivities to tension, EI and
+    EA against n; the 3-D ``chain`` (`SpatialChain`) adds the out-of-plane family's study
+    (``out_of_plane``).  ``batching``: how the counts run (its ``progress``; every count is padded to the
+    largest).  Config errors raise ValueError."""
     check_chain(chain)
+    batching = check_batching(batching)
     n = np.asarray(segment_counts)
     if n.ndim != 1 or n.size < 3 or np.any(np.diff(n) <= 0):
         raise ValueError(f"segment_counts={list(n)!r} is invalid: give at least three ascending counts")
-    if not (0 < accuracy < 1):
-        raise ValueError(f"accuracy={accuracy!r} is invalid: a relative accuracy in (0, 1)")
     batch = plan_batch(cable, tension_n, n)
     validate_sweep(cable, batch.tension_n, batch.segment_count, count, int(n.max()))
     names = tuple(name for name, _ in SENSITIVITY_PARAMETERS) if sensitivities else ()
     problem = modal_problem(int(n.max()), count, end_condition, names)
-    out = run_batch(problem, batch, progress=progress)
+    out = run_batch(problem, batch, batching)
     result, jacobians = out if sensitivities else (out, None)
     ok = np.asarray(result.equilibrium.converged) & np.all(np.asarray(result.modes.valid), axis=-1)
-    study = _study(n, np.asarray(result.modes.frequency_hz), np.asarray(result.modes.kind), ok, accuracy,
-                   jacobians)
+    study = _study(n, np.asarray(result.modes.frequency_hz), np.asarray(result.modes.kind), ok, jacobians)
     if not chain.out_of_plane:
         return study
-    spatial = run_batch(SpatialProblem(int(n.max()), count, 0, end_condition), batch, progress=progress)
+    spatial = run_batch(SpatialProblem(int(n.max()), count, 0, end_condition), batch, batching)
     family = spatial.out_of_plane
     ok = np.asarray(spatial.equilibrium.converged) & np.all(np.asarray(family.valid), axis=-1)
-    lateral = _study(n, np.asarray(family.frequency_hz), np.asarray(family.kind), ok, accuracy, None)
+    lateral = _study(n, np.asarray(family.frequency_hz), np.asarray(family.kind), ok, None)
     return eqx.tree_at(lambda s: s.out_of_plane, study, lateral, is_leaf=lambda x: x is None)
 
 
-def _study(n, f, kind, ok, accuracy: float, jacobians) -> ConvergenceStudy:
+def _study(n, f, kind, ok, jacobians) -> ConvergenceStudy:
     """The `ConvergenceStudy` of frequencies ``f (N, k)`` over counts ``n``, with the sensitivities of the
     Jacobians ``(N, P, k)`` (None: not computed)."""
     count = f.shape[1]
     limit, order = richardson(n, f)
     error = np.abs(f - limit) / np.abs(limit)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        needed = n[-1] * (error[-1] / accuracy) ** (1.0 / order)
-    needed = np.where(np.isfinite(needed), np.ceil(np.maximum(needed, 2)), np.nan)
     sens = np.full((len(SENSITIVITY_PARAMETERS), n.size, count), np.nan)
     sens_limit = np.full((len(SENSITIVITY_PARAMETERS), count), np.nan)
     if jacobians is not None:
@@ -160,8 +168,6 @@ def _study(n, f, kind, ok, accuracy: float, jacobians) -> ConvergenceStudy:
         extrapolated_hz=limit,
         relative_error=error,
         order=order,
-        required_segments=needed,
-        accuracy=float(accuracy),
         sensitivity=sens,
         extrapolated_sensitivity=sens_limit,
         kind=kind,

@@ -19,6 +19,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..physics.cable import Cable
+from .batching import Batching
 from .sweeps import sweep
 
 __all__ = ["Distribution", "DISTRIBUTIONS", "sample_uniforms", "sample_parameters", "run_samples",
@@ -139,7 +140,8 @@ def run_samples(cable: Cable, tension_n: np.ndarray, fields: dict[str, np.ndarra
     ok ``(B,)`` and, for ``gradients`` (``"tension_n"`` or Cable field names), frequency_gradient
     ``(B, count, P)`` d f / d parameter [Hz per SI unit]."""
     swept = Cable(**{**{name: getattr(cable, name) for name in Cable.__dataclass_fields__}, **fields})
-    result = sweep(swept, tension_n, segment_count, count, chunk_size=chunk_size, gradients=tuple(gradients))
+    result = sweep(swept, tension_n, segment_count, count, gradients=tuple(gradients),
+                   batching=Batching(chunk_size=chunk_size))
     md = result.modes
     out = {"frequency_hz": np.asarray(md.frequency_hz), "damping_ratio": np.asarray(md.damping_ratio),
            "kind": np.asarray(md.kind).astype(np.int8), "status": np.asarray(md.status).astype(np.int8),

@@ -18,10 +18,10 @@ from ..runtime.programs import stored_program
 from ..solvers.modal import Modes, modes
 from ..solvers.spatial_modes import METHODS, SpatialModes, check_method, check_torsion_count, out_of_plane_modes
 from ..solvers.statics import Equilibrium, equilibrium
-from .batching import plan_batch, run_batch
+from .batching import Batching, check_batching, plan_batch, run_batch
 from .footprint import modes_bytes
 from .solve import prepare_configuration
-from .sweeps import memory_chunk_size, validate_sweep
+from .sweeps import memory_batching, validate_sweep
 
 __all__ = ["SpatialResult", "spatial_modes", "solve_spatial_modes", "SpatialProblem", "SpatialSweep", "spatial_sweep",
            "METHODS"]
@@ -102,22 +102,24 @@ class SpatialSweep(eqx.Module):
 
 
 def spatial_sweep(cable: Cable, tension_n, segment_count=30, count: int = 6, torsion_count: int = 2, *,
-                  size: int | None = None, end_condition: EndCondition = "pinned", method: str = "auto",
-                  chunk_size: int = 1024, progress=None, devices=None) -> SpatialSweep:
+                  end_condition: EndCondition = "pinned", method: str = "auto",
+                  batching: Batching | None = None) -> SpatialSweep:
     """`sweep` in 3-D: the in-plane, out-of-plane and torsional modes of ``B`` configurations (tensions,
-    segment counts and cable fields broadcast as in `sweep`) in one compiled program per chunk shape.
+    segment counts and cable fields broadcast as in `sweep`, run as ``batching`` says) in one compiled
+    program per chunk shape.
     Configuration errors are one-line ValueErrors before anything is traced; per-element failures appear
     in ``ok``, ``equilibrium.converged`` and each family's ``valid``."""
+    batching = check_batching(batching)
     batch = plan_batch(cable, tension_n, segment_count)
     counts = batch.segment_count
-    size = int(counts.max()) if size is None else int(size)
+    size = int(counts.max()) if batching.size is None else batching.size
     check_torsion_count(torsion_count)
     check_method(method)
     validate_sweep(cable, batch.tension_n, counts, count, size)
     per_configuration = _footprint(int(torsion_count))(size, int(count))
-    chunk_size = memory_chunk_size(per_configuration, chunk_size, f"segment_count={size!r}")
+    batching = memory_batching(batching, per_configuration, f"segment_count={size!r}", batch.size)
     problem = SpatialProblem(size, int(count), int(torsion_count), end_condition, method)
-    result = run_batch(problem, batch, chunk_size=chunk_size, progress=progress, devices=devices)
+    result = run_batch(problem, batch, batching)
     ok = np.asarray(result.equilibrium.converged)
     for family in (result.in_plane, result.out_of_plane, result.torsional):
         ok = ok & np.all(np.asarray(family.valid), axis=-1)

@@ -12,6 +12,7 @@ modal assurance criterion (MAC) between neighbouring configurations.
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 import time
 from collections.abc import Callable
@@ -30,12 +31,12 @@ from ..runtime.memory import available_memory_bytes, check_memory
 from ..solvers.dynamics import Record, Response
 from ..solvers.modal import MODE_RESOLVED, MODE_STATUS, Modes
 from ..solvers.statics import Equilibrium, check_tension, equilibrium, minimum_tension_n
-from .batching import broadcast_cable, plan_batch, run_batch
+from .batching import Batching, broadcast_cable, check_batching, plan_batch, run_batch
 from .experiment import prepare_test, response_at
 from .footprint import modes_bytes
 from .solve import modal_problem
 
-__all__ = ["Sweep", "sweep", "configuration_reasons", "equilibrium_failure", "memory_chunk_size",
+__all__ = ["Sweep", "sweep", "configuration_reasons", "equilibrium_failure", "memory_batching",
            "broadcast_cable", "track_modes", "TrackedModes", "progress_bar", "response_sweep",
            "ResponseProblem",
            "response_problem", "validate_sweep"]
@@ -126,25 +127,20 @@ def sweep(
     segment_count=30,
     count: int = 6,
     *,
-    size: int | None = None,
     end_condition: EndCondition = "pinned",
-    chunk_size: int = 1024,
-    progress: Callable[[int, int], None] | None = None,
-    devices=None,
     gradients: tuple[str, ...] = (),
+    batching: Batching | None = None,
 ) -> Sweep:
     """Equilibrium and the ``count`` lowest transverse modes of ``B`` configurations.
 
     Args:
         cable: a `Cable` whose fields are scalars (shared) or ``(B,)`` arrays (swept).
         tension_n: ``(B,)`` or scalar target load-cell tensions [N].
-        segment_count: ``(B,)`` or scalar segment counts; mixed counts are padded to ``size``.
+        segment_count: ``(B,)`` or scalar segment counts; mixed counts are padded to ``batching.size``
+            (default the largest count).
         count: modes per configuration (at most the smallest segment count - 1).
-        size: padded length (static); defaults to the largest segment count.
-        chunk_size: configurations per compiled call (memory bound); the last chunk is padded by
-            repeating its last element, so every chunk reuses one program.
-        progress: ``(done, total)`` callback after each chunk (e.g. `progress_bar`).
-        devices: devices to shard the batch axis over (default ``jax.devices()``).
+        batching: how the batch runs (`Batching`: chunks of ``chunk_size`` configurations, made smaller
+            where memory is short; ``progress``, e.g. `progress_bar`; ``devices``; the padded ``size``).
         gradients: ``"tension_n"`` and / or `Cable` field names: also return each frequency's gradient
             with respect to them (`GradientProblem`: forward mode, the tangents ride on the one solve).
 
@@ -152,15 +148,15 @@ def sweep(
     ``equilibrium.converged`` and ``modes.valid`` (their numbers are not to be used).  The batching itself
     (broadcasting, chunks, padding, sharding, progress) is `jaxcable.analyses.batching`'s.
     """
+    batching = check_batching(batching)
     batch = plan_batch(cable, tension_n, segment_count)
     counts = batch.segment_count
-    size = int(counts.max()) if size is None else int(size)
+    size = int(counts.max()) if batching.size is None else batching.size
     validate_sweep(cable, batch.tension_n, counts, count, size)
     gradients = tuple(gradients)
     per_configuration = modes_bytes(size, int(count)) * (1 + len(gradients))  # a tangent per parameter
-    chunk_size = memory_chunk_size(per_configuration, chunk_size, f"segment_count={size!r}")
-    out = run_batch(modal_problem(size, count, end_condition, gradients), batch, chunk_size=chunk_size,
-                    progress=progress, devices=devices)
+    batching = memory_batching(batching, per_configuration, f"segment_count={size!r}", batch.size)
+    out = run_batch(modal_problem(size, count, end_condition, gradients), batch, batching)
     result, gradient = out if gradients else (out, None)
     eq, md = result.equilibrium, result.modes
     ok = np.asarray(eq.converged) & np.all(np.asarray(md.valid), axis=-1)
@@ -222,12 +218,13 @@ def _track(shapes, weight):
     return orders, macs
 
 
-def memory_chunk_size(per_configuration_bytes: float, chunk_size: int, request: str) -> int:
-    """``chunk_size``, made smaller where that many configurations would not fit in memory at once;
-    ValueError naming ``request`` when not even one configuration fits."""
+def memory_batching(batching: Batching, per_configuration_bytes: float, request: str, total: int) -> Batching:
+    """``batching`` with its chunk (of a batch of ``total``) made smaller where that many configurations
+    would not fit in memory at once; ValueError naming ``request`` when not even one configuration fits."""
     check_memory(per_configuration_bytes, request)
     fits = int(available_memory_bytes() // max(per_configuration_bytes, 1.0))
-    return max(1, min(int(chunk_size), fits))
+    chunk = total if batching.chunk_size is None else batching.chunk_size
+    return dataclasses.replace(batching, chunk_size=max(1, min(chunk, fits)))
 
 
 #: A failed equilibrium at a tension below this multiple of the least reachable one is reported as slack.
@@ -328,24 +325,24 @@ def response_sweep(
     segment_count: int = 30,
     rig: Rig | None = None,
     solver=None,
-    devices=None,
-    batch_size: int | None = None,
     chain: Chain = PLANAR,
+    batching: Batching | None = None,
 ) -> Response:
     """`experiment.time_response` for ``B`` tensions (and any ``(B,)`` cable fields) in one vmapped program,
-    sharded over ``devices`` along the batch axis; ``chain``: `PlanarChain()` or `SpatialChain()` (as
+    run as ``batching`` says (`Batching`: chunks, devices, progress); ``chain``: `PlanarChain()` or `SpatialChain()` (as
     `time_response`).
     Every leaf of the returned `Response` has a leading axis ``B``; ``ok (B,)`` flags each element's own
     failure (its signals are then not to be used).
 
-    ``batch_size`` (static): vmap that many elements at a time and loop over the groups inside the
-    program (`jax.lax.map`); None vmaps all at once.  On a CPU the per-element dense matrices of the
+    ``batching.batch_size`` (static): vmap that many elements at a time and loop over the groups inside
+    the program (`jax.lax.map`); None vmaps all at once.  On a CPU the per-element dense matrices of the
     integrators make wide batches memory-bound: the exponential integrator runs faster with
     ``batch_size=1`` than vmapped wide (benchmarks/DECISIONS.md#response-batch-size)."""
+    batching = check_batching(batching)
     batch = plan_batch(cable, tension_n, segment_count)
     check_tension(cable, batch.tension_n)
     problem = response_problem(cable, excitation, segment_count, rig, solver, chain)
-    return run_batch(problem, batch, devices=devices, batch_size=batch_size)
+    return run_batch(problem, batch, batching)
 
 
 def response_problem(cable: Cable, excitation=None, segment_count: int = 30, rig: Rig | None = None, solver=None,

@@ -76,7 +76,7 @@ def convergence_dataset(result, parameters, study: dict, cable: dict):
         "ok": ("segment_count", np.asarray(result.ok)),
         "extrapolated_hz": ("mode", result.extrapolated_hz),
         "observed_order": ("mode", result.order),
-        "required_segments": ("mode", result.required_segments),
+        "required_segments": ("mode", result.required_segments(study["accuracy"])),
     }
     coords = {"segment_count": np.asarray(result.segment_count), "mode": modes}
     if parameters:

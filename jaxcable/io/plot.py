@@ -211,9 +211,9 @@ def tension_sweep_png(figure: dict) -> bytes:
     return figure_bytes(fig)
 
 
-def convergence_png(study, title: str = "") -> bytes:
-    """Relative frequency error and sensitivity error against the segment count (log-log); ``title``
-    states the parameters."""
+def convergence_png(study, accuracy: float, title: str = "") -> bytes:
+    """Relative frequency error and sensitivity error against the segment count (log-log), the requested
+    ``accuracy`` as a line; ``title`` states the parameters."""
     panels = 2 if np.any(np.isfinite(study.sensitivity)) else 1
     fig, axes = plt.subplots(1, panels, figsize=(5.5 * panels, 4.2), squeeze=False)
     n = study.segment_count
@@ -227,7 +227,7 @@ def convergence_png(study, title: str = "") -> bytes:
             ax.loglog(n, lateral.relative_error[:, j], "+--", ms=6, color=f"C{j}",
                       label=f"out-of-plane mode {j + 1} ({lateral.extrapolated_hz[j]:.4g} Hz, "
                             f"p = {lateral.order[j]:.2f})")
-    ax.axhline(study.accuracy, color="0.5", ls="--", lw=0.8, label=f"accuracy {study.accuracy:g}")
+    ax.axhline(accuracy, color="0.5", ls="--", lw=0.8, label=f"accuracy {accuracy:g}")
     ax.set_xlabel("segments n")
     ax.set_ylabel("|f_n - f_inf| / f_inf")
     ax.legend(fontsize=7)

@@ -106,6 +106,8 @@ def load_convergence(raw: dict, path: Path) -> dict:
     study["segment_counts"] = table.integers("segment_counts", [5, 10, 20, 40, 80, 160], 2, MAX_SEGMENTS)
     study["modes"] = table.integer("modes", 4, 1)
     study["accuracy"] = table.number("accuracy", 1e-3)
+    if study["accuracy"] >= 1:
+        raise ValueError(f"convergence.accuracy={study['accuracy']!r} is invalid: a relative accuracy in (0, 1)")
     study["sensitivities"] = table.boolean("sensitivities", True)
     study["end_condition"] = table.string("end_condition", "pinned", END_CONDITIONS)
     study["chain"] = chain_for(table.string("model", "planar", tuple(CHAINS)))
@@ -135,6 +137,7 @@ def _failures(tension, reasons, shown: int = 5) -> list[dict]:
 
 
 def _tension_sweep(study: dict, progress):
+    from ..analyses.batching import Batching
     from ..analyses.sweeps import configuration_reasons, sweep, track_modes
     from ..analyses.theory import continuum_curves
     from ..solvers.modal import ANTISYMMETRIC, KIND_NAMES, SYMMETRIC
@@ -144,7 +147,8 @@ def _tension_sweep(study: dict, progress):
     order = np.argsort(study["tension_n"])
     tension = study["tension_n"][order]  # load-cell readings: the axis of every output
     result = sweep(cable, study["cable_file"].cable_tension_n(tension), study["segment_count"], count,
-                   end_condition=study["end_condition"], chunk_size=study["chunk_size"], progress=progress)
+                   end_condition=study["end_condition"],
+                   batching=Batching(chunk_size=study["chunk_size"], progress=progress))
     tracked = track_modes(result)
     eq = result.equilibrium
     f, kind, mac = (np.asarray(a) for a in (tracked.frequency_hz, tracked.kind, tracked.mac))
@@ -203,13 +207,15 @@ def _tension_sweep(study: dict, progress):
 
 
 def _convergence(study: dict, progress):
+    from ..analyses.batching import Batching
     from ..analyses.convergence import SENSITIVITY_PARAMETERS, convergence_study
 
     cable_file = study["cable_file"]
     res = convergence_study(cable_file.cable, float(cable_file.cable_tension_n(study["tension_n"])),
-                            study["segment_counts"], study["modes"], accuracy=study["accuracy"],
-                            end_condition=study["end_condition"],
-                            sensitivities=study["sensitivities"], progress=progress, chain=study["chain"])
+                            study["segment_counts"], study["modes"], end_condition=study["end_condition"],
+                            sensitivities=study["sensitivities"], chain=study["chain"],
+                            batching=Batching(progress=progress))
+    accuracy = study["accuracy"]
     count = study["modes"]
     lateral = res.out_of_plane
     header = ["segment_count", "ok"] + [f"mode{j + 1}_{c}" for j in range(count) for c in ("hz", "rel_error")]
@@ -233,15 +239,15 @@ def _convergence(study: dict, progress):
         "segment_counts": [int(n) for n in res.segment_count],
         "extrapolated_hz": res.extrapolated_hz,
         "observed_order": res.order,
-        "accuracy": res.accuracy,
-        "required_segments": [int(n) if np.isfinite(n) else None for n in res.required_segments],
+        "accuracy": accuracy,
+        "required_segments": [int(n) if np.isfinite(n) else None for n in res.required_segments(accuracy)],
         "failed": int((~res.ok).sum()) + (0 if lateral is None else int((~lateral.ok).sum())),
         "model": study["chain"].name,
     }
     if lateral is not None:
         summary["out_of_plane"] = {
             "extrapolated_hz": lateral.extrapolated_hz, "observed_order": lateral.order,
-            "required_segments": [int(n) if np.isfinite(n) else None for n in lateral.required_segments]}
+            "required_segments": [int(n) if np.isfinite(n) else None for n in lateral.required_segments(accuracy)]}
     data = dict(summary)
     data.update({"frequency_hz": res.frequency_hz, "relative_error": res.relative_error,
                  "sensitivity": {name: {"unit": unit, "values": res.sensitivity[p],
@@ -301,7 +307,8 @@ def run_convergence(study: dict, out_dir, progress=None) -> dict:
     title = (f"load-cell tension {study['tension_n']:g} N, "
              + figure_title(study["cable_file"], max(study["segment_counts"])).replace("n = ", "n up to "))
     parameters = [name for name, _ in SENSITIVITY_PARAMETERS] if study["sensitivities"] else []
-    return _write(study, out_dir, start, summary, data, table, plot.convergence_png(result, title),
+    return _write(study, out_dir, start, summary, data, table,
+                  plot.convergence_png(result, study["accuracy"], title),
                   lambda cable: convergence_dataset(result, parameters, study, cable))
 
 
