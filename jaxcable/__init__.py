@@ -37,6 +37,8 @@ from .analyses.calibrate import (
     FAMILY_NAMES as FAMILY_NAMES,
     PARAMETERS as CALIBRATION_PARAMETERS,  # noqa: F401 (the calibration's parameter table)
     Calibration as Calibration,
+    Fit as Fit,
+    Holdout as Holdout,
     PerTestTension as PerTestTension,
     calibrate as calibrate,
     match_modes as match_modes,

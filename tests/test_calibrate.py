@@ -2,6 +2,7 @@
 reported standard errors, hold-out prediction, data files and the CLI."""
 
 import json
+import re
 
 import jax.numpy as jnp
 import numpy as np
@@ -73,8 +74,8 @@ def test_loss_gradient_matches_finite_differences():
 
 @pytest.fixture(scope="module")
 def recovered():
-    return calibrate(Cable(), synthetic(noise_f=0.002, noise_z=0.05), FREE, segment_count=N, robust=False,
-                     starts=2, weights=(1.0, 0.05))
+    return calibrate(Cable(), synthetic(noise_f=0.002, noise_z=0.05), FREE, segment_count=N,
+                     fit=jc.Fit(robust=False, starts=2, weights=(1.0, 0.05)))
 
 
 @calibration_program
@@ -89,7 +90,8 @@ def test_synthetic_parameters_are_recovered_within_their_standard_errors(recover
 
 @calibration_program
 def test_noise_free_synthetic_data_are_fitted_exactly():
-    cal = calibrate(Cable(), synthetic(), FREE, segment_count=N, robust=False, starts=1, weights=(1.0, 0.05))
+    cal = calibrate(Cable(), synthetic(), FREE, segment_count=N,
+                    fit=jc.Fit(robust=False, starts=1, weights=(1.0, 0.05)))
     np.testing.assert_allclose(cal.values, [TRUE[n] for n in cal.free], rtol=2e-3)
     assert cal.loss < 1e-8
 
@@ -97,19 +99,20 @@ def test_noise_free_synthetic_data_are_fitted_exactly():
 @calibration_program
 def test_holdout_is_predicted_not_fitted():
     data = synthetic(noise_f=0.002, noise_z=0.05)
-    cal = calibrate(Cable(), data, FREE, holdout_tensions=[300.0], segment_count=N, robust=False, starts=1)
+    cal = calibrate(Cable(), data, FREE, holdout=jc.Holdout([300.0]), segment_count=N,
+                    fit=jc.Fit(robust=False, starts=1))
     held = cal.fit["holdout"]
     assert held.sum() == 3 and np.all(data.tension_n[held] == 300.0)
     err = np.abs(cal.fit["model_hz"] / data.measured_hz - 1)
     assert np.all(err[held] < 0.02)  # predicted from the other tensions
     with pytest.raises(ValueError, match="holdout=555"):
-        calibrate(Cable(), data, FREE, holdout_tensions=[555.0], segment_count=N)
+        calibrate(Cable(), data, FREE, holdout=jc.Holdout([555.0]), segment_count=N)
 
 
 @calibration_program
 def test_a_damping_holdout_fits_the_frequencies_and_only_predicts_the_damping():
     """The 300 N set's damping ratios corrupted 10x and held out of the damping residuals
-    (``damping_holdout_tensions``): the fit equals the one on data where those damping ratios are blank (and
+    (``Holdout(damping_tensions=...)``): the fit equals the one on data where those damping ratios are blank (and
     the set's frequencies fitted), to 1e-6 in every parameter; the corrupted set pulls the damping
     parameters when it is fitted.  The fit flags the modes; a tension without modes is named."""
     data = synthetic(noise_f=0.002, noise_z=0.05)
@@ -119,8 +122,8 @@ def test_a_damping_holdout_fits_the_frequencies_and_only_predicts_the_damping():
                            for r, a in zip(records, at, strict=True)], "synthetic")
     blank = ModalData([{k: v for k, v in r.items() if k != "measured_damping_ratio"} if a else r
                        for r, a in zip(records, at, strict=True)], "synthetic")
-    options = dict(segment_count=N, robust=False, starts=1)
-    held = calibrate(Cable(), corrupted, FREE, damping_holdout_tensions=[300.0], **options)
+    options = dict(segment_count=N, fit=jc.Fit(robust=False, starts=1))
+    held = calibrate(Cable(), corrupted, FREE, holdout=jc.Holdout(damping_tensions=[300.0]), **options)
     reference = calibrate(Cable(), blank, FREE, **options)
     np.testing.assert_allclose(held.values, reference.values, rtol=1e-6)
     assert np.array_equal(held.fit["damping_holdout"], at) and not held.fit["holdout"].any()
@@ -130,7 +133,7 @@ def test_a_damping_holdout_fits_the_frequencies_and_only_predicts_the_damping():
     assert np.max(np.abs(held.values[damping] / truth - 1)) < 0.15
     assert np.max(np.abs(pulled.values[damping] / truth - 1)) > 0.3
     with pytest.raises(ValueError, match="damping_holdout=555"):
-        calibrate(Cable(), data, FREE, damping_holdout_tensions=[555.0], segment_count=N)
+        calibrate(Cable(), data, FREE, holdout=jc.Holdout(damping_tensions=[555.0]), segment_count=N)
 
 
 def test_table3_ships_with_the_paper_values():
@@ -251,7 +254,16 @@ def test_per_test_tension_prior_is_validated_and_bad_study_keys_are_named(tmp_pa
     with pytest.raises(ValueError, match="chain='3d' is invalid: give jaxcable.PlanarChain"):
         calibrate(Cable(), synthetic_placeholders(), FREE, chain="3d")
     with pytest.raises(ValueError, match="damping_holdout=91.4 is invalid: no measured mode at that tension"):
-        calibrate(Cable(), synthetic_placeholders(), FREE, damping_holdout_tensions=[91.4])
+        calibrate(Cable(), synthetic_placeholders(), FREE, holdout=jc.Holdout(damping_tensions=[91.4]))
+    for options, message in (({"weights": (1.0, -1.0)}, "weights=(1.0, -1.0) is invalid"),
+                             ({"weights": (0.0, 0.0)}, "weights=(0.0, 0.0) is invalid"),
+                             ({"starts": 0}, "starts=0 is invalid"), ({"max_steps": 1.5}, "max_steps=1.5 is invalid"),
+                             ({"robust": 1}, "robust=1 is invalid"), ({"seed": -1}, "seed=-1 is invalid"),
+                             ({"per_test_tension": 0.05}, "per_test_tension=0.05 is invalid")):
+        with pytest.raises(ValueError, match="^" + re.escape(message)):
+            jc.Fit(**options)
+    with pytest.raises(ValueError, match="^fit=3 is invalid: give a jaxcable.Fit"):
+        calibrate(Cable(), synthetic_placeholders(), FREE, fit=3)
 
 
 def synthetic_placeholders():
@@ -305,8 +317,8 @@ def test_3d_calibration_recovers_per_test_tensions_and_reports_families(tmp_path
         assert m["model_hz"] == pytest.approx(m["measured_hz"], rel=1e-5)
     assert out["agreement"]["all"]["frequency_within_3pct"] == len(data)
     assert {p.suffix for p in (tmp_path / "results").iterdir()} == {".json", ".csv", ".png", ".toml"}
-    planar = calibrate(Cable(), data, ("axial_stiffness_n", "mass_damping_1_s"), segment_count=N3, starts=1,
-                       per_test_tension=jc.PerTestTension(1.0, 1e-4))
+    planar = calibrate(Cable(), data, ("axial_stiffness_n", "mass_damping_1_s"), segment_count=N3,
+                       fit=jc.Fit(starts=1, per_test_tension=jc.PerTestTension(1.0, 1e-4)))
     worst = np.nanmax(np.abs(planar.fit["model_hz"] / data.measured_hz - 1.0))
     assert worst > 0.05, worst  # the out-of-plane fundamental lies below every in-plane mode
 

@@ -8,8 +8,8 @@ bounded) or sigmoid (signed, bounded) transform, so positivity and bounds hold b
     L = sum_i rho(sqrt(w_f) (f_i - f_i^meas) / f_i^meas; 0.05) + rho(sqrt(w_z) log(zeta_i / zeta_i^meas); 0.5)
 
 over the fitted measured modes i, with rho(r; d) = r^2 for |r| << d (least squares) growing only
-linearly beyond d (soft-L1, the default ``robust=True``): a few modes no planar model can explain (the
-paper's 91.4 N set) then cannot drag the whole fit.  ``robust=False`` gives plain least squares.
+linearly beyond d (soft-L1, the default ``Fit(robust=True)``): a few modes no planar model can explain (the
+paper's 91.4 N set) then cannot drag the whole fit.  ``Fit(robust=False)`` gives plain least squares.
 
 At each tension the measured modes are matched to the model's lowest modes by an order-preserving
 assignment that minimises the squared log-frequency distance (dynamic programming), recomputed after every
@@ -64,7 +64,7 @@ from .solve import ModesProblem
 from .spatial import SpatialProblem
 
 __all__ = ["PARAMETERS", "Calibration", "calibrate", "predict", "match_modes", "check_free", "DEFAULT_FREE",
-           "PerTestTension", "FAMILY_NAMES"]
+           "PerTestTension", "Fit", "Holdout", "FAMILY_NAMES"]
 
 #: name -> (kind, lower, upper, default start, unit).  Cable fields keep their Cable names.
 PARAMETERS = {
@@ -125,6 +125,62 @@ class PerTestTension(eqx.Module):
     def prior_scale(self) -> float:
         """Multiplier of ``sqrt(w_f) tau_k`` in the prior residual."""
         return self.frequency_sigma / self.prior_width
+
+
+def _count(name: str, value, minimum: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
+        raise ValueError(f"{name}={value!r} is invalid: it must be an integer >= {minimum}")
+    return int(value)
+
+
+class Fit(eqx.Module):
+    """How a calibration fits (validated at construction; one-line ValueErrors naming the field).
+
+    Attributes:
+        weights: ``(w_f, w_z)`` on the relative frequency errors and the log damping ratios (>= 0, not
+            both 0; default (1, 0.02)).
+        robust: soft-L1 residuals (a few modes no planar model can explain do not dominate) or plain
+            least squares.
+        starts: optimisations, from the default start (or ``start_values``) and random points of the
+            parameter box.
+        max_steps: Levenberg-Marquardt steps per least-squares solve; max_rounds: alternations of a solve
+            with the mode matching held fixed and a new matching, per start.
+        seed: of the random starts.
+        start_values: ``{name: physical value}`` starts of free parameters (others: `PARAMETERS`').
+        per_test_tension: a `PerTestTension` frees one tension factor per test set with its prior (None:
+            every test at the load cell's calibrated reading)."""
+
+    weights: tuple = eqx.field(static=True, default=(1.0, 0.02), converter=lambda w: tuple(float(x) for x in w))
+    robust: bool = eqx.field(static=True, default=True)
+    starts: int = eqx.field(static=True, default=3)
+    max_steps: int = eqx.field(static=True, default=200)
+    max_rounds: int = eqx.field(static=True, default=5)
+    seed: int = eqx.field(static=True, default=0)
+    start_values: dict | None = None
+    per_test_tension: PerTestTension | None = None
+
+    def __check_init__(self):
+        if len(self.weights) != 2 or not all(math.isfinite(w) and w >= 0 for w in self.weights) \
+                or sum(self.weights) == 0:
+            raise ValueError(f"weights={self.weights!r} is invalid: two non-negative numbers (w_f, w_z), not both 0")
+        if not isinstance(self.robust, bool):
+            raise ValueError(f"robust={self.robust!r} is invalid: it must be True or False")
+        for name, minimum in (("starts", 1), ("max_steps", 1), ("max_rounds", 1), ("seed", 0)):
+            _count(name, getattr(self, name), minimum)
+        if self.start_values is not None and not isinstance(self.start_values, dict):
+            raise ValueError(f"start_values={self.start_values!r} is invalid: a dict of parameter values or None")
+        if self.per_test_tension is not None and not isinstance(self.per_test_tension, PerTestTension):
+            raise ValueError(f"per_test_tension={self.per_test_tension!r} is invalid: give a PerTestTension or None")
+
+
+class Holdout(eqx.Module):
+    """The test sets a calibration does not fit, by load-cell reading [N]: ``tensions`` are predicted, not
+    fitted; ``damping_tensions`` have their frequencies fitted and their damping ratios only predicted (a
+    set whose damping another mechanism sets, e.g. a different rig, must not pull the damping parameters
+    of the others).  Each must name a tension of the data (checked by `calibrate`)."""
+
+    tensions: tuple = eqx.field(static=True, default=(), converter=lambda t: tuple(float(x) for x in t))
+    damping_tensions: tuple = eqx.field(static=True, default=(), converter=lambda t: tuple(float(x) for x in t))
 
 
 def check_free(free, label: str = "free") -> tuple:
@@ -341,42 +397,34 @@ def calibrate(
     data: ModalData,
     free=DEFAULT_FREE,
     *,
-    holdout_tensions=(),
-    damping_holdout_tensions=(),
+    holdout: Holdout | None = None,
     segment_count: int = 30,
-    weights=(1.0, 0.02),
-    robust: bool = True,
-    starts: int = 3,
-    max_steps: int = 200,
-    max_rounds: int = 5,
-    seed: int = 0,
-    progress: Callable[[str], None] | None = None,
-    start_values: dict | None = None,
     chain: Chain = PLANAR,
-    per_test_tension: PerTestTension | None = None,
+    fit: Fit | None = None,
+    progress: Callable[[str], None] | None = None,
 ) -> Calibration:
-    """Fit the ``free`` parameters (names from `PARAMETERS`) to ``data`` at the tensions not held out.
+    """Fit the ``free`` parameters (names from `PARAMETERS`) of the model (``cable`` cut into
+    ``segment_count`` segments; ``chain``: `PlanarChain` for the in-plane modes, `SpatialChain` for the
+    in-plane and out-of-plane families, matched across both) to ``data`` at the tensions the `Holdout`
+    does not hold out, as the `Fit` says (default ``Fit()``).
 
-    ``holdout_tensions``: test sets predicted, not fitted; ``damping_holdout_tensions``: test sets whose
-    frequencies are fitted but whose damping ratios are only predicted (a set whose damping another
-    mechanism sets, e.g. a different rig, must not pull the damping parameters of the others).
-
-    ``weights = (w_f, w_z)`` weight the relative frequency errors and the log damping ratios.
-    ``starts`` optimisations from the default start (or ``start_values``) and random points of the
-    parameter box.  Each alternates, for at most ``max_rounds`` rounds, a least-squares solve with the
+    Each of the fit's starts alternates, for at most ``max_rounds`` rounds, a least-squares solve with the
     mode matching held fixed (optimistix Levenberg-Marquardt, at most ``max_steps`` steps, rtol 1e-10 on
     the loss) and a new matching at its solution, until the matching no longer changes.  ``progress``
-    receives one line per round.  ``chain``: `PlanarChain` (the in-plane modes) or `SpatialChain` (the
-    in-plane and out-of-plane families, matched across both); ``per_test_tension``: a `PerTestTension` frees one
-    tension factor per test set with its prior (None: every test at the load cell's calibrated reading).
+    receives one line per round.
     """
     t0 = time.perf_counter()
-    setup = _setup(cable, data, free, holdout_tensions, damping_holdout_tensions, segment_count, weights, robust,
-                   chain, per_test_tension)
+    fit = Fit() if fit is None else fit
+    holdout = Holdout() if holdout is None else holdout
+    if not isinstance(fit, Fit) or not isinstance(holdout, Holdout):
+        bad = ("fit", fit) if not isinstance(fit, Fit) else ("holdout", holdout)
+        raise ValueError(f"{bad[0]}={bad[1]!r} is invalid: give a jaxcable.{bad[0].title()}(...) or None")
+    setup = _setup(cable, data, free, holdout, segment_count, fit, chain)
     free, rows, count, nuisance = setup.free, setup.rows, setup.count, setup.nuisance
-    rng = np.random.default_rng(seed)
+    starts, max_rounds, max_steps = fit.starts, fit.max_rounds, fit.max_steps
+    rng = np.random.default_rng(fit.seed)
     defaults = {name: PARAMETERS[name][3] for name in free}
-    defaults.update({k: v for k, v in (start_values or {}).items() if k in defaults})
+    defaults.update({k: v for k, v in (fit.start_values or {}).items() if k in defaults})
     u_default = np.asarray([_to_unconstrained(n, defaults[n]) for n in free] + [0.0] * nuisance)
     results, total_iterations = [], 0
     for start in range(starts):
@@ -397,11 +445,11 @@ def calibrate(
     warnings = setup.unfreed + warnings
     model_hz, model_zeta, family = _per_mode(rows, f, z, assignment, len(data), count)
     fitted, scale, offset = _configure(cable, {n: jnp.asarray(values[i]) for i, n in enumerate(free)})
-    fit = {"model_hz": model_hz, "model_damping_ratio": model_zeta, "holdout": setup.held, "family": family,
-           "damping_holdout": setup.damping_held & ~setup.held}
+    per_mode = {"model_hz": model_hz, "model_damping_ratio": model_zeta, "holdout": setup.held, "family": family,
+                "damping_holdout": setup.damping_held & ~setup.held}
     tests = _test_tensions(free, setup.tensions, values, u_best[p:], covariance, float(scale), float(offset))
     return Calibration(free, values, errors[:p], correlation[:p, :p], tuple(warnings), best_loss, total_iterations,
-                       tuple(item[0] for item in results), fitted, float(scale), float(offset), fit,
+                       tuple(item[0] for item in results), fitted, float(scale), float(offset), per_mode,
                        time.perf_counter() - t0, chain, tests)
 
 
@@ -420,17 +468,15 @@ class _Setup(NamedTuple):
     families: int
 
 
-def _setup(cable, data, free, holdout_tensions, damping_holdout_tensions, segment_count, weights, robust, chain,
-           per_test_tension) -> _Setup:
+def _setup(cable, data, free, holdout: Holdout, segment_count, fit: Fit, chain) -> _Setup:
     """Validate a calibration (before anything is traced) and build its `_Problem`."""
     free = check_free(free)
     check_chain(chain)
-    if per_test_tension is not None and not isinstance(per_test_tension, PerTestTension):
-        raise ValueError(f"per_test_tension={per_test_tension!r} is invalid: give a PerTestTension or None")
-    held = _tension_sets(data, holdout_tensions, "holdout")
+    per_test_tension, weights = fit.per_test_tension, fit.weights
+    held = _tension_sets(data, holdout.tensions, "holdout")
     if held.all():
         raise ValueError("holdout is invalid: it holds out every tension, nothing is left to fit")
-    damping_held = _tension_sets(data, damping_holdout_tensions, "damping_holdout")
+    damping_held = _tension_sets(data, holdout.damping_tensions, "damping_holdout")
     fitted_zeta = np.where(held | damping_held, np.nan, data.measured_damping_ratio)
     free, unfreed = _informed(free, fitted_zeta)
     cable.validate()
@@ -449,7 +495,7 @@ def _setup(cable, data, free, holdout_tensions, damping_holdout_tensions, segmen
         cable, free, jnp.asarray(tensions), tuple(jnp.asarray(r) for r in rows),
         jnp.asarray(data.measured_hz[order]), jnp.asarray(fitted_zeta[order]),
         jnp.asarray((~held[order]).astype(float)), jnp.sqrt(jnp.asarray(weights, dtype=jnp.float64)),
-        jnp.asarray(bool(robust)), jnp.asarray(prior_scale, dtype=jnp.float64),
+        jnp.asarray(fit.robust), jnp.asarray(prior_scale, dtype=jnp.float64),
         int(segment_count), int(count), chain, per_test_tension is not None,
     )
     return _Setup(problem, free, unfreed, held, damping_held, tensions, rows, count, nuisance, families)

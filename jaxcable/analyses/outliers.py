@@ -21,11 +21,12 @@ their prediction errors; they are predicted, like a hold-out, never silently dro
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
 
-from .calibrate import Calibration, calibrate
+from .calibrate import Calibration, Fit, Holdout, calibrate
 from .measurements import ModalData
 
 __all__ = ["OutlierSet", "calibrate_with_outliers"]
@@ -59,23 +60,27 @@ def _held(data: ModalData, tensions) -> np.ndarray:
     return held
 
 
-def calibrate_with_outliers(cable, data: ModalData, free, *, holdout_tensions=(), threshold: float = 0.05,
-                            improvement: float = 0.5, max_outlier_sets: int = 1, progress=None,
-                            **options) -> tuple[Calibration, list[OutlierSet]]:
+def calibrate_with_outliers(cable, data: ModalData, free, *, holdout: Holdout | None = None, threshold: float = 0.05,
+                            improvement: float = 0.5, max_outlier_sets: int = 1, fit: Fit | None = None,
+                            progress=None, **options) -> tuple[Calibration, list[OutlierSet]]:
     """`calibrate`, then the leave-one-set-out outlier test of the module docstring.
 
     Returns the calibration without the outlying sets (they are held out and predicted) and the list of
-    `OutlierSet` found (empty: the full fit stands).  ``options`` go to every `calibrate` call; the trial
-    fits use one start from the current fit's values."""
+    `OutlierSet` found (empty: the full fit stands).  ``fit`` and ``options`` (``segment_count``,
+    ``chain``) go to every `calibrate` call; the trial fits use one start."""
+    holdout = Holdout() if holdout is None else holdout
+    fit = Fit() if fit is None else fit
     say = progress or (lambda line: None)
-    holdout = [float(t) for t in holdout_tensions]
-    user_start = dict(options.pop("start_values", None) or {})
-    current = calibrate(cable, data, free, holdout_tensions=holdout, progress=progress, start_values=user_start,
-                        **options)
+
+    def held_out(tensions):
+        return dataclasses.replace(holdout, tensions=tuple(tensions))
+
+    held_tensions = list(holdout.tensions)
+    current = calibrate(cable, data, free, holdout=holdout, fit=fit, progress=progress, **options)
     found: list[OutlierSet] = []
-    trial_options = {**options, "starts": 1}
+    trial_fit = dataclasses.replace(fit, starts=1)
     for _ in range(max_outlier_sets):
-        held = _held(data, holdout)
+        held = _held(data, held_tensions)
         candidates = [float(t) for t in np.unique(data.tension_n[~held])]
         if len(candidates) < 3:  # too few sets left to call one of them inconsistent with the others
             break
@@ -85,9 +90,9 @@ def calibrate_with_outliers(cable, data: ModalData, free, *, holdout_tensions=()
         best = None
         for t in candidates:
             say(f"outlier test: refitting without the {t:g} N set")
-            trial = calibrate(cable, data, current.free, holdout_tensions=holdout + [t], start_values=user_start,
-                              **trial_options)
-            held = _held(data, holdout + [t])
+            trial = calibrate(cable, data, current.free, holdout=held_out(held_tensions + [t]), fit=trial_fit,
+                              **options)
+            held = _held(data, held_tensions + [t])
             left_out = np.isclose(data.tension_n, t)
             error = float(np.nanmax(np.abs(trial.fit["model_hz"][left_out] / data.measured_hz[left_out] - 1.0)))
             rms = _fitted_rms(trial, data, held)
@@ -98,8 +103,8 @@ def calibrate_with_outliers(cable, data: ModalData, free, *, holdout_tensions=()
             break
         _, t, error, trial = best
         found.append(OutlierSet(t, tuple(data.measured_hz[np.isclose(data.tension_n, t)].tolist()), error))
-        holdout.append(t)
+        held_tensions.append(t)
         # the final fit without the outliers, from every start, as the user asked for the first one
-        current = calibrate(cable, data, current.free, holdout_tensions=holdout, progress=progress,
-                            start_values=user_start, **options)
+        current = calibrate(cable, data, current.free, holdout=held_out(held_tensions), fit=fit, progress=progress,
+                            **options)
     return current, found

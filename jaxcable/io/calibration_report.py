@@ -149,18 +149,18 @@ def run_calibration(study: dict, out_dir: str | Path | None, progress=None) -> d
 def run_calibration_fit(study: dict, progress=None):
     """The fit of a loaded calibration study, nothing written: ``(report, Calibration, ModalData,
     CableFile)`` — the report (JSON-ready), the fit, the measured data and the calibrated cable."""
-    from ..analyses.calibrate import FAMILY_NAMES, PARAMETERS
+    from ..analyses.calibrate import FAMILY_NAMES, PARAMETERS, Fit, Holdout
     from ..analyses.measurements import load_modal_data, table3
     from ..analyses.outliers import calibrate_with_outliers
 
     start = time.perf_counter()
     data = table3() if study["data"] == "table3" else load_modal_data(study["data"])
+    fit = Fit(weights=study["weights"], starts=study["starts"], start_values={**study["cable_start"], **study["start"]},
+              per_test_tension=study["per_test_tension"])
     cal, outliers = calibrate_with_outliers(
-        study["cable"], data, study["free"], holdout_tensions=study["holdout_n"],
-        damping_holdout_tensions=study["damping_holdout_n"], max_outlier_sets=study["outlier_sets"],
-        segment_count=study["segment_count"], weights=study["weights"],
-        starts=study["starts"], progress=progress, start_values={**study["cable_start"], **study["start"]},
-        chain=study["chain"], per_test_tension=study["per_test_tension"])
+        study["cable"], data, study["free"], holdout=Holdout(study["holdout_n"], study["damping_holdout_n"]),
+        max_outlier_sets=study["outlier_sets"], fit=fit, progress=progress, segment_count=study["segment_count"],
+        chain=study["chain"])
     fit = cal.fit
     outlier = np.zeros(len(data), dtype=bool)
     for found in outliers:
