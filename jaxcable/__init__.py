@@ -51,6 +51,7 @@ from .analyses.convergence import (
     richardson as richardson,
 )
 from .analyses.experiment import (
+    Identification as Identification,
     ModalTest as ModalTest,
     PreparedTest as PreparedTest,
     modal_test as modal_test,
@@ -82,7 +83,11 @@ from .analyses.montecarlo import (
     sample_parameters as sample_parameters,
     summary_statistics as summary_statistics,
 )
-from .analyses.outliers import OutlierSet as OutlierSet, calibrate_with_outliers as calibrate_with_outliers
+from .analyses.outliers import (
+    OutlierSet as OutlierSet,
+    OutlierTest as OutlierTest,
+    calibrate_with_outliers as calibrate_with_outliers,
+)
 from .analyses.solve import (
     GradientProblem as GradientProblem,
     ModalResult as ModalResult,

@@ -568,15 +568,19 @@ def _print_calibration(out: dict) -> None:
 
 
 def _experiment_options(args):
-    from .io.experiment_report import excitation_from
+    from .io.experiment_report import hammer_excitation, release_excitation
 
     cable_file = _cable_file_from(args)
     (args.tension,) = _readings(args, cable_file, [350.0], [args.tension], [args.cable_tension])
     (tension,) = _check_tensions(cable_file, [args.tension])
-    excitation, description = excitation_from(
-        cable_file.cable, args.segments, args.hammer_segment, args.hammer_position, args.peak, args.impulse,
-        args.pulse_duration, args.release_mass, args.release_position,
-        _direction_option(args.hammer_direction, "--hammer-direction"))
+    if args.release_mass is not None:
+        if args.hammer_position is not None or args.hammer_segment is not None:
+            raise CliError("give either a hammer (--hammer-segment / --hammer-position) or --release-mass, not both")
+        excitation, description = release_excitation(cable_file.cable, args.release_mass, args.release_position)
+    else:
+        excitation, description = hammer_excitation(
+            cable_file.cable, args.segments, args.hammer_segment, args.hammer_position, args.peak, args.impulse,
+            args.pulse_duration, _direction_option(args.hammer_direction, "--hammer-direction"))
     return cable_file, tension, excitation, description
 
 

@@ -8,7 +8,7 @@ import pytest
 import jaxcable as jc
 from jaxcable.analyses import experiment, solve
 from jaxcable.analyses.footprint import modes_bytes, response_bytes
-from jaxcable.io.experiment_report import excitation_from
+from jaxcable.io.experiment_report import hammer_excitation
 
 # Every case compiles a program of its own only to read XLA's accounting (~15 s each on a 2-core machine).
 pytestmark = pytest.mark.slow
@@ -30,7 +30,7 @@ def test_the_modes_estimate_bounds_the_compiled_program(segments):
                          ids=["linear", "nonlinear", "linear-3d", "nonlinear-3d"])
 def test_the_response_estimate_bounds_the_compiled_program(linear, model):
     cable = jc.Cable(mass_damping_1_s=0.47)
-    hammer, _ = excitation_from(cable, 8)
+    hammer, _ = hammer_excitation(cable, 8)
     rig = jc.Rig(0.1, 1000.0)
     test = jc.prepare_test(cable, 300.0, hammer, 8, rig, jc.LinearResponse() if linear else None,
                            chain=jc.SpatialChain() if model == "3d" else jc.PlanarChain())

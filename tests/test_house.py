@@ -23,6 +23,19 @@ def test_no_function_is_longer_than_80_lines():
     assert not long, long
 
 
+def test_no_public_function_takes_more_than_8_parameters():
+    """Beyond 8, settings go into an option object (`Rig`, `Record`, `Batching`, `Fit`, `Holdout`,
+    `Identification`, an integrator's ``substeps``); ``self``, ``*args`` and ``**kwargs`` do not count."""
+    many = []
+    for path, node in _functions():
+        args = node.args
+        names = [a.arg for a in args.posonlyargs + args.args + args.kwonlyargs]
+        count = len(names) - (names[:1] in (["self"], ["cls"]))
+        if count > MAX_PARAMETERS and not node.name.startswith("_"):
+            many.append(f"{path}:{node.lineno} {node.name} ({count})")
+    assert not many, many
+
+
 def test_the_chain_name_is_parsed_only_by_the_cli_and_the_file_readers():
     """``"planar"`` / ``"3d"`` become a `Chain` in `cli.py` and `io/` (`chains.chain_for`); every analysis
     takes the instance."""

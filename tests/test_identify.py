@@ -1,6 +1,8 @@
 """Modal identification: LSCF against FRFs of known poles, and against the eigen-analysis through a
 simulated hammer test."""
 
+import re
+
 import numpy as np
 import pytest
 
@@ -153,3 +155,20 @@ def test_modaltest_3d_command_reports_both_families(capsys, tmp_path):
         assert abs(mode["frequency_error"]) < 0.005, mode
     assert len(out["model"]) == len(family["model"]) == 4
     assert plot.stat().st_size > 10_000
+
+
+def test_a_bad_identification_is_named_before_anything_runs():
+    """`Identification` validates each field when built; `modal_test` names a band above Nyquist and a
+    value that is not an `Identification`, before it simulates."""
+    for options, message in (({"band_hz": (5.0, 2.0)}, "band_hz=(5.0, 2.0) is invalid"),
+                             ({"orders": ()}, "orders=() is invalid"),
+                             ({"window_decay_1_s": -1.0}, "window_decay_1_s=-1.0 is invalid"),
+                             ({"model_count": 0}, "model_count=0 is invalid")):
+        with pytest.raises(ValueError, match="^" + re.escape(message)):
+            jc.Identification(**options)
+    cable = jc.Cable(mass_damping_1_s=0.47)
+    ham = jc.hammer(cable, 8, segment=3)
+    with pytest.raises(ValueError, match=r"^band_hz=\(1.0, 600.0\) is invalid"):
+        jc.modal_test(cable, 350.0, ham, 8, identification=jc.Identification((1.0, 600.0)))
+    with pytest.raises(ValueError, match="^identification=.* is invalid: give a jaxcable.Identification"):
+        jc.modal_test(cable, 350.0, ham, 8, identification=(1.0, 25.0))

@@ -59,6 +59,7 @@ __all__ = [
     "MIN_PULSE_SAMPLES",
     "ModalTest",
     "FamilyTest",
+    "Identification",
     "modal_test",
 ]
 
@@ -294,6 +295,31 @@ def _match(model_f, found: IdentifiedModes | None, lo: float, hi: float) -> np.n
     return matched
 
 
+class Identification(eqx.Module):
+    """How a modal test identifies modes from its record (validated when built): the frequency band
+    ``band_hz`` [Hz] (low, high; checked against the sample rate by `modal_test`), the LSCF model
+    ``orders``, the exponential window's decay rate ``window_decay_1_s`` [1/s] (None: to 1 % at the end of
+    the record; its damping is removed from the identified poles) and ``model_count``, the eigen-analysis
+    modes per family it is compared with."""
+
+    band_hz: tuple = eqx.field(static=True, default=(1.0, 25.0), converter=lambda b: tuple(float(x) for x in b))
+    orders: tuple = eqx.field(static=True, default=tuple(range(4, 41, 2)),
+                              converter=lambda o: tuple(int(x) for x in o))
+    window_decay_1_s: float | None = eqx.field(static=True, default=None)
+    model_count: int = eqx.field(static=True, default=8)
+
+    def __check_init__(self):
+        if len(self.band_hz) != 2 or not (0 <= self.band_hz[0] < self.band_hz[1]):
+            raise ValueError(f"band_hz={self.band_hz!r} is invalid: give (low, high) with 0 <= low < high")
+        if not self.orders or min(self.orders) < 1:
+            raise ValueError(f"orders={self.orders!r} is invalid: give model orders >= 1")
+        decay = self.window_decay_1_s
+        if decay is not None and not (isinstance(decay, (int, float)) and np.isfinite(decay) and decay >= 0):
+            raise ValueError(f"window_decay_1_s={decay!r} is invalid: a decay rate >= 0 [1/s], or None")
+        if isinstance(self.model_count, bool) or not isinstance(self.model_count, int) or self.model_count < 1:
+            raise ValueError(f"model_count={self.model_count!r} is invalid: it must be an integer >= 1")
+
+
 def modal_test(
     cable: Cable,
     tension_n: float,
@@ -301,16 +327,13 @@ def modal_test(
     segment_count: int = 30,
     rig: Rig | None = None,
     solver=None,
-    band_hz=(1.0, 25.0),
-    orders=range(4, 41, 2),
-    window_decay_1_s: float | None = None,
-    model_count: int = 8,
+    identification: Identification | None = None,
     chain: Chain = PLANAR,
 ) -> ModalTest:
     """Hammer test -> H1 FRFs of the accelerations -> LSCF stabilisation diagram -> modes, compared with
-    the eigen-analysis at the same equilibrium (solved once for both).  ``rig`` defaults to
-    ``Rig(duration_s=4.0)`` (in 3-D with vertical and horizontal channels); the exponential window
-    defaults to a decay to 1 % at the end of the record (its damping is removed from the identified poles).
+    the eigen-analysis at the same equilibrium (solved once for both), as ``identification`` says (default
+    `Identification()`: 1-25 Hz, orders 4-40).  ``rig`` defaults to ``Rig(duration_s=4.0)`` (in 3-D with
+    vertical and horizontal channels).
 
     ``chain=SpatialChain()``: the 3-D chain, hit along the hammer's direction (an oblique hit excites both
     families).  Each family is identified from the channels that see only it -- in-plane from the
@@ -323,6 +346,11 @@ def modal_test(
     if not isinstance(excitation, Hammer):
         raise TypeError(f"excitation must be a Hammer for a modal test, not {type(excitation).__name__}")
     check_chain(chain)
+    identification = Identification() if identification is None else identification
+    if not isinstance(identification, Identification):
+        raise ValueError(f"identification={identification!r} is invalid: give a jaxcable.Identification(...)")
+    band_hz, orders, model_count = identification.band_hz, identification.orders, identification.model_count
+    window_decay_1_s = identification.window_decay_1_s
     if rig is None:
         rig = Rig(duration_s=4.0, sensor_directions=("vertical", "horizontal") if chain.out_of_plane else "vertical")
     test = prepare_test(cable, tension_n, excitation, segment_count, rig, solver, chain)

@@ -29,7 +29,7 @@ import numpy as np
 from .calibrate import Calibration, Fit, Holdout, calibrate
 from .measurements import ModalData
 
-__all__ = ["OutlierSet", "calibrate_with_outliers"]
+__all__ = ["OutlierSet", "OutlierTest", "calibrate_with_outliers"]
 
 
 @dataclass(frozen=True)
@@ -60,16 +60,37 @@ def _held(data: ModalData, tensions) -> np.ndarray:
     return held
 
 
-def calibrate_with_outliers(cable, data: ModalData, free, *, holdout: Holdout | None = None, threshold: float = 0.05,
-                            improvement: float = 0.5, max_outlier_sets: int = 1, fit: Fit | None = None,
-                            progress=None, **options) -> tuple[Calibration, list[OutlierSet]]:
-    """`calibrate`, then the leave-one-set-out outlier test of the module docstring.
+@dataclass(frozen=True)
+class OutlierTest:
+    """The settings of the outlier test of the module docstring: ``threshold`` (worst relative frequency
+    error a set must exceed), ``improvement`` (factor on the others' RMS error) and ``max_sets`` (sets it
+    may set aside; 0 switches it off)."""
+
+    threshold: float = 0.05
+    improvement: float = 0.5
+    max_sets: int = 1
+
+    def __post_init__(self):
+        for name in ("threshold", "improvement"):
+            if not (isinstance(getattr(self, name), (int, float)) and 0 < getattr(self, name) < 1):
+                raise ValueError(f"{name}={getattr(self, name)!r} is invalid: it must lie in (0, 1)")
+        if isinstance(self.max_sets, bool) or not isinstance(self.max_sets, int) or self.max_sets < 0:
+            raise ValueError(f"max_sets={self.max_sets!r} is invalid: it must be an integer >= 0")
+
+
+def calibrate_with_outliers(cable, data: ModalData, free, *, holdout: Holdout | None = None,
+                            test: OutlierTest | None = None, fit: Fit | None = None, progress=None,
+                            **options) -> tuple[Calibration, list[OutlierSet]]:
+    """`calibrate`, then the leave-one-set-out outlier test of the module docstring (``test``, default
+    `OutlierTest()`).
 
     Returns the calibration without the outlying sets (they are held out and predicted) and the list of
     `OutlierSet` found (empty: the full fit stands).  ``fit`` and ``options`` (``segment_count``,
     ``chain``) go to every `calibrate` call; the trial fits use one start."""
     holdout = Holdout() if holdout is None else holdout
     fit = Fit() if fit is None else fit
+    test = OutlierTest() if test is None else test
+    threshold, improvement = test.threshold, test.improvement
     say = progress or (lambda line: None)
 
     def held_out(tensions):
@@ -79,7 +100,7 @@ def calibrate_with_outliers(cable, data: ModalData, free, *, holdout: Holdout | 
     current = calibrate(cable, data, free, holdout=holdout, fit=fit, progress=progress, **options)
     found: list[OutlierSet] = []
     trial_fit = dataclasses.replace(fit, starts=1)
-    for _ in range(max_outlier_sets):
+    for _ in range(test.max_sets):
         held = _held(data, held_tensions)
         candidates = [float(t) for t in np.unique(data.tension_n[~held])]
         if len(candidates) < 3:  # too few sets left to call one of them inconsistent with the others

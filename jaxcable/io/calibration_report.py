@@ -151,7 +151,7 @@ def run_calibration_fit(study: dict, progress=None):
     CableFile)`` — the report (JSON-ready), the fit, the measured data and the calibrated cable."""
     from ..analyses.calibrate import FAMILY_NAMES, PARAMETERS, Fit, Holdout
     from ..analyses.measurements import load_modal_data, table3
-    from ..analyses.outliers import calibrate_with_outliers
+    from ..analyses.outliers import OutlierTest, calibrate_with_outliers
 
     start = time.perf_counter()
     data = table3() if study["data"] == "table3" else load_modal_data(study["data"])
@@ -159,8 +159,8 @@ def run_calibration_fit(study: dict, progress=None):
               per_test_tension=study["per_test_tension"])
     cal, outliers = calibrate_with_outliers(
         study["cable"], data, study["free"], holdout=Holdout(study["holdout_n"], study["damping_holdout_n"]),
-        max_outlier_sets=study["outlier_sets"], fit=fit, progress=progress, segment_count=study["segment_count"],
-        chain=study["chain"])
+        test=OutlierTest(max_sets=study["outlier_sets"]), fit=fit, progress=progress,
+        segment_count=study["segment_count"], chain=study["chain"])
     fit = cal.fit
     outlier = np.zeros(len(data), dtype=bool)
     for found in outliers:

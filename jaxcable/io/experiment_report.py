@@ -50,7 +50,8 @@ from ..solvers.integrators import integrator_name
 from ..solvers.modal import KIND_NAMES
 from .files import csv_text, json_ready, write_atomically
 
-__all__ = ["Experiment", "excitation_from", "run_simulate", "run_modaltest", "PAPER_HAMMER_FRACTION"]
+__all__ = ["Experiment", "hammer_excitation", "release_excitation", "run_simulate", "run_modaltest",
+           "PAPER_HAMMER_FRACTION"]
 
 _MODEL_MODES = 6  # model frequencies a simulation reports (markers on its spectrum)
 
@@ -59,24 +60,28 @@ _MODEL_MODES = 6  # model frequencies a simulation reports (markers on its spect
 PAPER_HAMMER_FRACTION = 6.5 / 30
 
 
-def excitation_from(cable: Cable, segments: int, hammer_segment=None, hammer_position=None, peak_n=None,
-                    impulse_n_s=None, duration_s=0.003, release_mass_kg=None, release_position_m=None,
-                    direction="vertical"):
-    """The `Hammer` or `Release` the options describe, and its JSON description."""
-    from ..solvers.loads import hammer, release
+def hammer_excitation(cable: Cable, segments: int, segment=None, position_m=None, peak_n=None, impulse_n_s=None,
+                      duration_s=0.003, direction="vertical"):
+    """The `Hammer` the options describe (`jaxcable.hammer`; by default at the paper's hammer point,
+    `PAPER_HAMMER_FRACTION` of the span) and its JSON description."""
+    from ..solvers.loads import hammer
 
-    if release_mass_kg is not None:
-        if hammer_position is not None or hammer_segment is not None:
-            raise ValueError("give either a hammer (--hammer-segment / --hammer-position) or --release-mass, not both")
-        exc = release(cable, release_mass_kg, release_position_m)
-        return exc, {"kind": "release", "mass_kg": float(exc.mass_kg), "position_m": float(exc.arclength_m)}
-    if hammer_segment is None and hammer_position is None:
-        hammer_position = PAPER_HAMMER_FRACTION * float(np.asarray(cable.span_m))
-    exc = hammer(cable, segments, hammer_segment, hammer_position, peak_n, impulse_n_s, duration_s, direction)
-    return exc, {"kind": "hammer", "position_m": float(exc.arclength_m), "segment": hammer_segment,
+    if segment is None and position_m is None:
+        position_m = PAPER_HAMMER_FRACTION * float(np.asarray(cable.span_m))
+    exc = hammer(cable, segments, segment, position_m, peak_n, impulse_n_s, duration_s, direction)
+    return exc, {"kind": "hammer", "position_m": float(exc.arclength_m), "segment": segment,
                  "peak_n": float(exc.peak_n), "duration_s": float(exc.duration_s),
                  "impulse_n_s": float(exc.impulse_n_s), "direction": [float(c) for c in np.asarray(exc.direction)],
                  "direction_name": direction_name(np.asarray(exc.direction))}
+
+
+def release_excitation(cable: Cable, mass_kg: float, position_m=None):
+    """The `Release` of a weight of ``mass_kg`` [kg] cut at ``position_m`` [m] (`jaxcable.release`) and
+    its JSON description."""
+    from ..solvers.loads import release
+
+    exc = release(cable, mass_kg, position_m)
+    return exc, {"kind": "release", "mass_kg": float(exc.mass_kg), "position_m": float(exc.arclength_m)}
 
 
 def direction_name(direction) -> str:
@@ -142,8 +147,8 @@ def simulation_failure(tension_n: float, equilibrium_converged: bool, descriptio
 class Experiment(NamedTuple):
     """One virtual test as the CLI describes it, built once from its options (each part validated where it
     was built): the cable at ``tension_n`` [N] cut into ``segments``, the `Hammer` or `Release`
-    ``excitation`` and its JSON ``description`` (`excitation_from`), the `Rig`, the solver instance (an
-    integrator or `LinearResponse`), the `Chain` and the figures' title."""
+    ``excitation`` and its JSON ``description`` (`hammer_excitation`, `release_excitation`), the `Rig`,
+    the solver instance (an integrator or `LinearResponse`), the `Chain` and the figures' title."""
 
     cable: Cable
     tension_n: float
@@ -262,7 +267,7 @@ def _channels_json(response, channels) -> list[dict]:
 def run_modaltest(experiment: Experiment, band_hz, plot_path=None, progress=None) -> dict:
     """Run `modal_test` of ``experiment`` in the band ``band_hz`` [Hz] and return the ``modaltest`` JSON
     object; write the optional figure (in 3-D one stabilisation diagram per family)."""
-    from ..analyses.experiment import check_band, check_identifiable, modal_test, prepare_test
+    from ..analyses.experiment import Identification, check_band, check_identifiable, modal_test, prepare_test
     from ..solvers.loads import Hammer
     from ..solvers.spatial_modes import SPATIAL_KIND_NAMES
 
@@ -276,7 +281,7 @@ def run_modaltest(experiment: Experiment, band_hz, plot_path=None, progress=None
     start = time.perf_counter()
     if progress:
         progress(f"hammer test of {duration_s:g} s at {tension_n:g} N, then LSCF (the first call compiles)")
-    test = modal_test(cable, tension_n, excitation, segments, rig, solver, tuple(band_hz), chain=chain)
+    test = modal_test(cable, tension_n, excitation, segments, rig, solver, Identification(band_hz), chain)
     if not bool(test.response.ok):
         from ..solvers.modal import MODE_EQUILIBRIUM_FAILED
 
