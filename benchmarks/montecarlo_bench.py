@@ -63,7 +63,10 @@ def _baseline(study_path: Path, samples: int, chunk_size: int) -> float:
     """The batched sweep of the same samples at the same chunk size, in this process (warm)."""
     import jaxcable as jc
     from jaxcable.io.montecarlo_study import compute_chunk
-    from jaxcable.io.study import load_study
+    try:
+        from jaxcable.io.kinds import load_sweep_study as load_study
+    except ImportError:  # older checkouts
+        from jaxcable.io.study import load_study
 
     study = load_study(study_path)
     core = {k: study[k] for k in ("distributions", "seed", "sampling", "tension_n", "segment_count", "modes",
@@ -101,7 +104,10 @@ def _per_chunk(rounds: int, chunk_size: int) -> None:
     from distributed import Client
 
     from jaxcable.io.montecarlo_study import _CORE, compute_chunk, local_cluster
-    from jaxcable.io.study import load_study
+    try:
+        from jaxcable.io.kinds import load_sweep_study as load_study
+    except ImportError:  # older checkouts
+        from jaxcable.io.study import load_study
 
     with tempfile.TemporaryDirectory() as tmp:
         study = load_study(_study(Path(tmp), (rounds + 1) * chunk_size, chunk_size))

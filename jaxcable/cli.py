@@ -441,9 +441,9 @@ def _measured_modes(cable_file):
 
 def _sweep_command(args) -> dict:
     from .analyses.sweeps import progress_bar
-    from .io.study import load_study, run_study
+    from .io.kinds import load_sweep_study, run_study
 
-    study = load_study(args.study)
+    study = load_sweep_study(args.study)
     if args.cable:
         from .io.cablefile import study_cable
 
@@ -497,7 +497,8 @@ def _make_folder(out_dir: str) -> str:
 
 
 def _calibrate_command(args) -> dict:
-    from .io.calibration_report import load_calibration_study, run_calibration, set_study_cable
+    from .io.calibration_report import run_calibration, set_study_cable
+    from .io.kinds import load_calibration_study
 
     study = load_calibration_study(args.study)
     if args.data:

@@ -14,7 +14,8 @@ import sys
 from pathlib import Path
 
 from jaxcable.io.cablefile import cable_file_text
-from jaxcable.io.calibration_report import load_calibration_study, run_calibration_fit
+from jaxcable.io.calibration_report import run_calibration_fit
+from jaxcable.io.kinds import load_calibration_study
 
 ROOT = Path(__file__).resolve().parent.parent
 TARGET = ROOT / "jaxcable" / "data" / "paper.cable.toml"

@@ -236,7 +236,7 @@ def test_pooled_matching_is_the_minimum_cost_assignment_across_families():
 
 
 def test_per_test_tension_prior_is_validated_and_bad_study_keys_are_named(tmp_path, no_computation):
-    from jaxcable.io.calibration_report import load_calibration_study
+    from jaxcable.io.kinds import load_calibration_study
 
     for field, value in (("prior_width", 0.0), ("frequency_sigma", float("nan"))):
         with pytest.raises(ValueError, match=f"per_test_tension.{field}="):
@@ -294,7 +294,8 @@ def test_3d_calibration_recovers_per_test_tensions_and_reports_families(tmp_path
     """Synthetic 3-D data (in-plane and out-of-plane modes, each test at its own true tension): the 3-D
     fit with per-test tensions under a weak prior recovers EA, the damping and every test's tension, and
     says which family each measured mode matched; the planar fit cannot explain the same data."""
-    from jaxcable.io.calibration_report import load_calibration_study, run_calibration
+    from jaxcable.io.calibration_report import run_calibration
+    from jaxcable.io.kinds import load_calibration_study
 
     data, truth = synthetic_3d()
     path = tmp_path / "modes.json"
@@ -327,7 +328,7 @@ def test_support_fields_can_be_freed_and_their_start_is_checked(tmp_path, no_com
     """Every elastic-support spring and damper is a calibration parameter (log-bounded, its unit stated);
     a start value outside its bounds is named before anything is computed."""
     from jaxcable.analyses.calibrate import PARAMETERS, check_free
-    from jaxcable.io.calibration_report import load_calibration_study
+    from jaxcable.io.kinds import load_calibration_study
 
     assert set(jc.SUPPORT_FIELDS) <= set(PARAMETERS)
     assert check_free(["left_support_z_stiffness_n_m"]) == ("left_support_z_stiffness_n_m",)
@@ -344,7 +345,8 @@ def test_a_support_stiffness_is_recovered_from_synthetic_modes(tmp_path):
     """Synthetic in-plane modes of a cable whose right support gives axially (3e5 N/m, a series spring
     that lowers the sag raise): freeing that support's stiffness in a study file recovers it to 1e-6
     from a rigid (unset) start, and the calibrated cable file states it."""
-    from jaxcable.io.calibration_report import load_calibration_study, run_calibration
+    from jaxcable.io.calibration_report import run_calibration
+    from jaxcable.io.kinds import load_calibration_study
 
     true = Cable(right_support_x_stiffness_n_m=3e5)
     records = []

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from jaxcable.io.datasets import open_results
-from jaxcable.io.study import load_study, run_study
+from jaxcable.io.kinds import load_sweep_study as load_study, run_study
 
 
 def _run(tmp_path, text, name):

@@ -11,7 +11,7 @@ from scipy import stats
 from jaxcable.analyses.montecarlo import Distribution, sample_parameters, summary_statistics
 from jaxcable.analyses.theory import beam_string_frequencies_hz
 from jaxcable.io.datasets import open_results
-from jaxcable.io.study import load_study, run_study
+from jaxcable.io.kinds import load_sweep_study as load_study, run_study
 
 DISTRIBUTIONS = (Distribution("tension_n", "normal", (350.0, 7.0)),
                  Distribution("axial_stiffness_n", "lognormal", (4.4e5, 0.1)),

@@ -10,7 +10,7 @@ import pytest
 
 import jaxcable as jc
 from jaxcable.io import plot
-from jaxcable.io.study import load_study, run_study
+from jaxcable.io.kinds import load_sweep_study as load_study, run_study
 
 _UNITLESS = ("model order", "normal displacement", "damping ratio", "|f_n - f_inf| / f_inf", "segments n",
              "relative error")

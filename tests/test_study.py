@@ -8,7 +8,7 @@ import pytest
 
 import jaxcable as jc
 from jaxcable.cli import main
-from jaxcable.io.study import load_study, run_study
+from jaxcable.io.kinds import load_sweep_study as load_study, run_study
 
 
 def write(tmp_path, text, name="study.toml"):
@@ -103,7 +103,7 @@ def test_shipped_study_files_load():
 
 
 def test_each_command_points_to_the_other_for_the_wrong_study_kind(tmp_path):
-    from jaxcable.io.calibration_report import load_calibration_study
+    from jaxcable.io.kinds import load_calibration_study
 
     with pytest.raises(ValueError, match="jaxcable calibrate"):
         load_study(write(tmp_path, 'study = "calibration"\ndata = "table3"\n'))

@@ -4,7 +4,8 @@ from pathlib import Path
 
 import pytest
 
-from jaxcable.io.studyfile import STUDY_KINDS, load_study
+from jaxcable.io.kinds import STUDY_KINDS, load_study, register
+from jaxcable.io.studyfile import StudyKind
 
 SWEEPS = Path(__file__).resolve().parents[1] / "sweeps"
 
@@ -15,12 +16,30 @@ def write(tmp_path, text, name="study.toml", encoding="utf-8"):
     return path
 
 
-def test_every_registered_kind_has_a_loader_and_a_runner():
+def test_every_kind_is_a_registered_class_with_a_loader_and_a_runner():
     assert set(STUDY_KINDS) == {"tension_sweep", "convergence", "calibration", "monte_carlo"}
-    for kind, entry in STUDY_KINDS.items():
-        load, run = entry.functions(kind)
-        assert callable(load) and callable(run)
-        assert entry.command in ("sweep", "calibrate")
+    for name, kind in STUDY_KINDS.items():
+        assert isinstance(kind, StudyKind) and kind.name == name and kind.command in ("sweep", "calibrate")
+    with pytest.raises(TypeError, match="^kind=.* is invalid: register a StudyKind subclass"):
+        register(dict)
+
+    class Impostor(StudyKind):  # another class under a taken name
+        name, command = "convergence", "sweep"
+
+        def load(self, raw, path):
+            return {}
+
+        def run(self, study, out_dir, progress=None):
+            return {}
+
+    with pytest.raises(ValueError, match="^study='convergence' is registered twice"):
+        register(Impostor)
+    with pytest.raises(TypeError, match="abstract"):  # the interface is checked when a kind is built
+
+        class Half(StudyKind):
+            name, command = "half", "sweep"
+
+        Half()
 
 
 @pytest.mark.parametrize("kind, command, other", [("calibration", "sweep", "calibrate"),

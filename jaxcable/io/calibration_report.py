@@ -35,7 +35,7 @@ from .cablefile import CableFile, cable_file_text, cable_record, study_cable, to
 from .files import csv_text, json_ready
 from .tables import Table, check_name, check_number
 
-__all__ = ["load_calibration_study", "run_calibration", "run_calibration_fit", "calibrated_cable",
+__all__ = ["CalibrationStudy", "run_calibration", "run_calibration_fit", "calibrated_cable",
            "load_calibration", "agreement_counts"]
 
 _OUTPUTS = ("json", "csv", "png", "cable.toml")
@@ -106,10 +106,17 @@ def set_study_cable(study: dict, replace: str | None = None) -> None:
                             if explicit and k in study["free"] and PARAMETERS[k][1] < v < PARAMETERS[k][2]}
 
 
-def load_calibration_study(path: str | Path | None) -> dict:
-    """Read a calibration study file (``None``: all defaults, the shipped Table 3) through
-    `studyfile.load_study`; ValueError naming the key otherwise."""
-    return studyfile.load_study(path, "calibrate", default_kind="calibration")
+class CalibrationStudy(studyfile.StudyKind):
+    """``study = "calibration"``: a fit of the model to measured modes (`jaxcable calibrate`)."""
+
+    name = "calibration"
+    command = "calibrate"
+
+    def load(self, raw: dict, path: Path | None) -> dict:
+        return load_calibration(raw, path)
+
+    def run(self, study: dict, out_dir, progress=None) -> dict:
+        return run_calibration(study, out_dir, progress)
 
 
 def agreement_counts(measured_hz, model_hz, measured_zeta, model_zeta) -> dict:

@@ -42,7 +42,7 @@ from ..physics.model import END_CONDITIONS, MAX_SEGMENTS
 from . import studyfile
 from .files import csv_text, json_ready
 
-__all__ = ["load_monte_carlo", "run_monte_carlo", "local_cluster", "compute_chunk"]
+__all__ = ["MonteCarloStudy", "load_monte_carlo", "run_monte_carlo", "local_cluster", "compute_chunk"]
 
 _TOP = {"study", "name", "cable_file", "cable", "monte_carlo", "parameters"}
 _MC = {"samples", "seed", "sampling", "tension_n", "segment_count", "modes", "chunk_size", "end_condition",
@@ -305,3 +305,16 @@ def _run_into_store(study: dict, out_dir, client, progress, start_time: float) -
         "png": monte_carlo_png(parameters, f, ok, summary, f"Monte Carlo '{study['name']}': {study['samples']} "
                                f"samples, n = {study['segment_count']}, cable '{study['cable_file'].name}'")})
     return json_ready(summary)
+
+
+class MonteCarloStudy(studyfile.StudyKind):
+    """``study = "monte_carlo"``: sampled parameters, their modes and sensitivities (`jaxcable sweep`)."""
+
+    name = "monte_carlo"
+    command = "sweep"
+
+    def load(self, raw: dict, path: Path | None) -> dict:
+        return load_monte_carlo(raw, path)
+
+    def run(self, study: dict, out_dir, progress=None) -> dict:
+        return run_monte_carlo(study, out_dir, progress)

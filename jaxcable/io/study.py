@@ -39,7 +39,7 @@ from . import studyfile
 from .files import csv_text, json_ready
 from .tables import Table, check_number
 
-__all__ = ["load_study", "run_study", "load_tension_sweep", "load_convergence", "run_tension_sweep", "check_size",
+__all__ = ["TensionSweep", "Convergence", "load_tension_sweep", "load_convergence", "run_tension_sweep", "check_size",
            "MAX_CONFIGURATIONS",
            "run_convergence"]
 
@@ -113,12 +113,6 @@ def load_convergence(raw: dict, path: Path) -> dict:
     study["chain"] = chain_for(table.string("model", "planar", tuple(CHAINS)))
     study["dataset"] = top.boolean("dataset", False)
     return study
-
-
-def load_study(path: str | Path) -> dict:
-    """Read and validate a study file of `jaxcable sweep` (`studyfile.load_study`); ValueError naming the
-    key otherwise."""
-    return studyfile.load_study(path, "sweep")
 
 
 def _finite_min(values) -> float | None:
@@ -312,9 +306,27 @@ def run_convergence(study: dict, out_dir, progress=None) -> dict:
                   lambda cable: convergence_dataset(result, parameters, study, cable))
 
 
-def run_study(study: dict, out_dir: str | Path, progress=None) -> dict:
-    """Run a loaded study and write ``NAME.csv``, ``NAME.json`` and ``NAME.png`` into ``out_dir``.
+class TensionSweep(studyfile.StudyKind):
+    """``study = "tension_sweep"``: modes against tension (`jaxcable sweep`)."""
 
-    Returns the summary dict (with ``files`` and ``wall_time_s``), the same as ``jaxcable sweep --json``.
-    """
-    return studyfile.run_study(study, out_dir, progress)
+    name = "tension_sweep"
+    command = "sweep"
+
+    def load(self, raw: dict, path: Path | None) -> dict:
+        return load_tension_sweep(raw, path)
+
+    def run(self, study: dict, out_dir, progress=None) -> dict:
+        return run_tension_sweep(study, out_dir, progress)
+
+
+class Convergence(studyfile.StudyKind):
+    """``study = "convergence"``: frequencies against the segment count (`jaxcable sweep`)."""
+
+    name = "convergence"
+    command = "sweep"
+
+    def load(self, raw: dict, path: Path | None) -> dict:
+        return load_convergence(raw, path)
+
+    def run(self, study: dict, out_dir, progress=None) -> dict:
+        return run_convergence(study, out_dir, progress)

@@ -1,52 +1,48 @@
 """Study files, once: the TOML reader, the key and type checks, the writer of a study's outputs, and the
-registry of study kinds.
+interface of a kind of study.
 
-A study file is TOML with ``study = KIND``.  Each kind is registered in `STUDY_KINDS` (here, and only
-here) with the command that runs it and the module that loads and runs it::
+A study file is TOML with ``study = KIND``.  Each kind is a `StudyKind` subclass beside the code that runs
+it, registered by its class in `jaxcable.io.kinds` (the one module that knows them all)::
 
     study = "tension_sweep" | "convergence"   ->  jaxcable sweep      (jaxcable/io/study.py)
     study = "calibration"                     ->  jaxcable calibrate  (jaxcable/io/calibration_report.py)
     study = "monte_carlo"                     ->  jaxcable sweep      (jaxcable/io/montecarlo_study.py)
 
-A kind's module provides ``load_<kind>(raw, path) -> dict`` (validated, normalised study) and
-``run_<kind>(study, out_dir, progress) -> dict`` (the summary its command prints).  Every error is one
-line naming the key and its value; outputs are written all at once (`files.write_atomically`).
+A kind loads a file's table into its validated, normalised study (``load(raw, path) -> dict``) and runs it
+(``run(study, out_dir, progress) -> dict``, the summary its command prints).  Every error is one line
+naming the key and its value; outputs are written all at once (`files.write_atomically`).
 """
 
 from __future__ import annotations
 
-import importlib
+import abc
 import tomllib
-from dataclasses import dataclass
 from pathlib import Path
+from typing import ClassVar
 
 from ..runtime.inputs import read_text
 from .cablefile import study_cable
 from .files import check_writable, write_atomically
 from .tables import Table, check_name
 
-__all__ = ["StudyKind", "STUDY_KINDS", "read_study", "load_study", "run_study", "write_outputs", "output_paths",
-           "check_outputs", "study_header"]
+__all__ = ["StudyKind", "read_study", "write_outputs", "output_paths", "check_outputs", "study_header"]
 
 
-@dataclass(frozen=True)
-class StudyKind:
-    """A kind of study: the CLI command that runs it and the module holding ``load_<kind>`` / ``run_<kind>``."""
+class StudyKind(abc.ABC):
+    """A kind of study file: its ``name`` (the file's ``study = NAME``), the CLI ``command`` that runs it,
+    how its table is read into a validated study and how that study runs."""
 
-    command: str
-    module: str
+    name: ClassVar[str]
+    command: ClassVar[str]
 
-    def functions(self, kind: str):
-        module = importlib.import_module(self.module)
-        return getattr(module, f"load_{kind}"), getattr(module, f"run_{kind}")
+    @abc.abstractmethod
+    def load(self, raw: dict, path: Path | None) -> dict:
+        """The validated, normalised study of the table ``raw`` read from ``path`` (None: no file, every
+        default); one-line ValueError naming the key otherwise."""
 
-
-STUDY_KINDS: dict[str, StudyKind] = {
-    "tension_sweep": StudyKind("sweep", "jaxcable.io.study"),
-    "convergence": StudyKind("sweep", "jaxcable.io.study"),
-    "calibration": StudyKind("calibrate", "jaxcable.io.calibration_report"),
-    "monte_carlo": StudyKind("sweep", "jaxcable.io.montecarlo_study"),
-}
+    @abc.abstractmethod
+    def run(self, study: dict, out_dir, progress=None) -> dict:
+        """Run a loaded study, write its outputs into ``out_dir``; the summary its command prints."""
 
 
 def read_study(path: str | Path) -> dict:
@@ -57,30 +53,6 @@ def read_study(path: str | Path) -> dict:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
         raise ValueError(f"study={str(path)!r} is not valid TOML: {err}") from None
-
-
-def load_study(path: str | Path | None, command: str, default_kind: str | None = None) -> dict:
-    """Read, check and normalise the study file at ``path`` for ``command`` (``"sweep"`` or
-    ``"calibrate"``); ``path=None`` gives the defaults of ``default_kind``.  A kind that another command
-    runs is an error that names that command."""
-    raw = {} if path is None else read_study(path)
-    kind = raw.get("study", default_kind)
-    mine = sorted(k for k, v in STUDY_KINDS.items() if v.command == command)
-    if kind not in STUDY_KINDS:
-        raise ValueError(f"study={kind!r} is invalid: use {' or '.join(repr(k) for k in mine)}")
-    if STUDY_KINDS[kind].command != command:
-        raise ValueError(f"study={kind!r} is invalid here: run it with 'jaxcable {STUDY_KINDS[kind].command}' "
-                         f"(jaxcable {command} runs {', '.join(mine)})")
-    load, _ = STUDY_KINDS[kind].functions(kind)
-    study = load(raw, None if path is None else Path(path))
-    study["study"] = kind
-    return study
-
-
-def run_study(study: dict, out_dir: str | Path | None, progress=None) -> dict:
-    """Run a study loaded by `load_study`; returns its command's summary."""
-    _, run = STUDY_KINDS[study["study"]].functions(study["study"])
-    return run(study, out_dir, progress)
 
 
 def study_header(raw: dict, path: Path, kind: str, known) -> tuple[Table, dict]:
