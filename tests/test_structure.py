@@ -134,6 +134,45 @@ def test_the_cable_structure_balances_where_the_chain_does_and_its_modes_are_the
     np.testing.assert_allclose(np.sort(frequencies[is_in_plane]), np.asarray(in_plane.frequency_hz), rtol=1e-9)
 
 
+def test_a_support_mass_is_a_node_of_the_structure_and_its_own_mode_is_among_the_modes():
+    """A 40 kg mass on the left support's springs (2e4 N/m vertically and across, 2e6 N/m along): the
+    structure's node (`Support.mass_kg`) balances where the chain's does (stretch 1e-12 m) and its modes are
+    every pair of the chain's dense node system (`support_modes.dense_pairs`, the reference the chain's
+    `modes` draws its cable modes from) to 1e-9, in and out of the plane -- the support's own modes
+    included, which the chain's `modes` leaves out (here the vertical one near sqrt(k / m) / 2 pi =
+    3.56 Hz) and which `StructureModes.node` names."""
+    from jaxcable.physics.model import discretise as cut
+    from jaxcable.solvers.support_modes import dense_pairs, node_linearisation, out_of_plane_node_linearisation
+
+    cable = jc.Cable(left_support_mass_kg=40.0, left_support_x_stiffness_n_m=2e6, left_support_y_stiffness_n_m=2e4,
+                     left_support_z_stiffness_n_m=2e4)
+    n, tension = 10, 91.4
+    chain = jc.solve_modes(cable, tension, n, count=3)
+    disc = cut(n)
+    pairs = [dense_pairs(lin(cable, chain.equilibrium, disc), 3 * n)
+             for lin in (node_linearisation, out_of_plane_node_linearisation)]
+    expected = np.sqrt(np.maximum(np.concatenate([np.asarray(w2) for w2, _, _ in pairs]), 0.0)) / (2 * np.pi)
+    node_owned = np.concatenate([np.asarray(share) > 0.5 for _, _, share in pairs])
+    structure = st.cable_structure(cable, n, tension_n=tension)
+    assert structure.node_supports == (0,)
+    centres = structure.members[0].centres()
+    guess, _ = catenary_guess(cable, 91.0, disc)
+    eq = structure_equilibrium(structure, (_state_of(embed_planar(guess), centres), jnp.zeros(3)))
+    assert bool(eq.ok)
+    np.testing.assert_allclose(eq.tensioning_m, chain.equilibrium.stretch_m, rtol=0, atol=1e-12)
+    modes = structure_modes(eq.structure, eq.coordinates)
+    frequencies = np.asarray(modes.frequency_hz)
+    for f in expected[expected > 1.0]:
+        assert np.min(np.abs(frequencies / f - 1.0)) < 1e-9, f
+    own = np.sort(expected[node_owned & (expected < 100.0)])
+    assert own.size and abs(own[0] / (np.sqrt(2e4 / 40.0) / (2 * np.pi)) - 1) < 0.02  # the vertical one
+    assert np.min(np.abs(np.asarray(chain.modes.frequency_hz)[:, None] / own[None, :] - 1)) > 1e-3  # not in `modes`
+    named = frequencies[np.asarray(modes.node) == 0]
+    np.testing.assert_allclose(np.sort(named[named < 100.0]), own, rtol=1e-9)
+    total = np.sum(np.asarray(modes.shares), axis=(1, 2)) + np.sum(np.asarray(modes.node_shares), axis=1)
+    np.testing.assert_allclose(total, 1.0, rtol=1e-12)
+
+
 @pytest.mark.parametrize("target, value", [
     ("sag_m", 0.05),
     pytest.param("tension_n", 91.4, marks=pytest.mark.slow),
@@ -366,7 +405,9 @@ def test_a_horizontal_cantilever_under_its_weight_and_a_tip_mass():
                                           section=round_section(0.05, 4, E, G, RHO)),), planar=True),
      "planar=True is invalid"),
     (lambda: st.cable_structure(jc.Cable(left_support_y_stiffness_n_m=1e4, left_support_mass_kg=2.0), 8),
-     "left_support_mass_kg is set"),
+     r"support 0 has mass_kg but a rigid translation \(stiffness \[inf, 10000.0, inf\]\)"),
+    (lambda: Support(0, "start", mass_kg=2.0), "mass_kg is invalid without stiffness"),
+    (lambda: Support(0, "start", stiffness=[1e4] * 6, mass_kg=-1.0), "mass_kg=-1.0 is invalid"),
     (lambda: Support(0, "start", damping=[1.0] * 6), "damping is invalid without stiffness"),
     (lambda: Support(0, "start", stiffness=[1e4, 1e4, 0.0, 1.0, 1.0, 1.0]), "stiffness=0.0 is invalid"),
     (lambda: jc.Tensioning(-5.0, moved=1), "value=-5.0 is invalid"),

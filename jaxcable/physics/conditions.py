@@ -7,7 +7,8 @@ validated at construction; their energy, dissipation and mass are written once i
   segment's springs (``2 EA / l``, ...), translations held, rotations by the end condition
   (`jaxcable.physics.model.EndCondition`: pinned holds the twist, clamped every rotation).  Its anchor is the
   member's end moved by ``displacement_m``: the moved end of a tensioned cable; the derivative of the energy
-  by it is the support's reaction.
+  by it is the support's reaction.  An elastic support's node can carry a mass: its translations are then
+  coordinates of the structure (the chain's support masses, `jaxcable.physics.supports`).
 - `Connection`: a member's end joined to a material point of another member (the *host*), pinned or
   clamped, rigid or elastic (springs in series with the half segment, in the joint frame).  At the host's
   own end (``host_end``), the host's half end segment is in series too, so that two members joined end to
@@ -79,7 +80,13 @@ class Support(eqx.Module):
     inertial frame (x, y, z [N/m]; about x, y, z [N m/rad]; ``inf``: rigid), in series with the end joint and
     condensed exactly (`jaxcable.physics.supports.series_deflection`), with parallel dampers ``damping
     (6,)`` [N s/m, N m s/rad] on the node's motion; None (the default) traces nothing.  A rotational spring
-    carries what the end joint carries: the twist, and the bendings at a clamped end."""
+    carries what the end joint carries: the twist, and the bendings at a clamped end.
+
+    ``mass_kg`` [kg] (optional, with finite translational springs: `Structure` checks those it moves): the
+    node is a point mass, its x, y, z
+    translation from the anchor coordinates of the structure (its rotations stay condensed: no rotary
+    inertia).  Its weight is the springs' preload, as in the chain: the anchor is where the node sits
+    under its own weight."""
 
     member: int = eqx.field(static=True)
     end: MemberEnd = eqx.field(static=True)
@@ -87,6 +94,7 @@ class Support(eqx.Module):
     displacement_m: jax.Array = eqx.field(converter=as_float64, default=(0.0, 0.0, 0.0))
     stiffness: jax.Array | None = eqx.field(converter=as_float64_or_none, default=None)
     damping: jax.Array | None = eqx.field(converter=as_float64_or_none, default=None)
+    mass_kg: jax.Array | None = eqx.field(converter=as_float64_or_none, default=None)
 
     def __check_init__(self):
         _check_index("member", self.member)
@@ -101,6 +109,11 @@ class Support(eqx.Module):
                 raise ValueError("damping is invalid without stiffness: a support's dampers act on its node, "
                                  "which springs hold")
             _check("damping", self.damping, (6,))
+        if self.mass_kg is not None:
+            if self.stiffness is None:
+                raise ValueError("mass_kg is invalid without stiffness: a support's mass sits on its node, which "
+                                 "springs hold")
+            _check("mass_kg", self.mass_kg, (), positive=True)
 
 
 class Connection(eqx.Module):

@@ -6,7 +6,9 @@ reference line (x, y, z inertial, [m]) and its orientation relative to the membe
 `jaxcable.physics.rotations.orientation`, in the columns ``(x, y, theta, z, phi_x, phi_y)`` [m, m, rad, m,
 rad, rad] of the 3-D chain (`jaxcable.physics.chains`).  The reference configuration is all zeros.  With
 ``planar=True`` the structure is restricted to the x-y plane: ``(n, 3)`` per member, the columns
-``(x, y, theta)``, the others held at 0 (every member must lie in the plane z = 0).
+``(x, y, theta)``, the others held at 0 (every member must lie in the plane z = 0).  After the members,
+one array per support with a mass (`Structure.node_supports`): its node's translation from the anchor,
+``(3,)`` [m] (planar ``(2,)``).
 
 Physics, written once.  The joints' deflections (`deflections`) are the relative displacement, in the
 frame of the segment on the right (of a joint's member, at a condition), and the relative rotation vector
@@ -46,7 +48,7 @@ from .supports import (
 
 __all__ = ["Structure", "deflections", "potential_energy", "dissipation", "kinetic_energy", "link_forces",
            "support_reactions", "material_point", "energy_shares", "stiffness_weights", "cable_structure", "tensioned",
-           "sag", "horizontal_tension", "tensioning_reading", "SHARES"]
+           "sag", "horizontal_tension", "tensioning_reading", "node_shares", "SHARES"]
 
 #: The parts of a mode's kinetic energy that `energy_shares` names: translation along the members, across
 #: them (with the rotations about the transverse axes: bending), and the twist about their axes.
@@ -106,6 +108,12 @@ class Structure(eqx.Module):
                 shape = getattr(f, name).shape
                 if shape not in ((), (n,)):
                     raise ValueError(f"foundations: {name} has shape {shape}: member {f.member} has {n} segments")
+        for i in self.node_supports:
+            moved = self.supports[i].stiffness[:2 if self.planar else 3]
+            if not isinstance(moved, jax.core.Tracer) and not np.all(np.isfinite(np.asarray(moved))):
+                raise ValueError(f"supports: support {i} has mass_kg but a rigid translation (stiffness "
+                                 f"{np.asarray(moved).tolist()!r}): a massive node needs a finite spring in "
+                                 f"each translation it moves ({'x, y' if self.planar else 'x, y, z'})")
         gravity = self.gravity_m_s2
         if not isinstance(gravity, jax.core.Tracer) and not (np.isfinite(gravity) and gravity >= 0):
             raise ValueError(f"gravity_m_s2={float(gravity)!r} is invalid: it must be a finite number >= 0")
@@ -120,15 +128,31 @@ class Structure(eqx.Module):
         """Coordinates per segment: 3 (planar) or 6."""
         return 3 if self.planar else 6
 
+    @property
+    def node_supports(self) -> tuple[int, ...]:
+        """The supports whose node carries a mass, in order: their nodes' translations follow the members'
+        coordinates."""
+        return tuple(i for i, s in enumerate(self.supports) if s.mass_kg is not None)
+
     def zeros(self) -> tuple[jax.Array, ...]:
-        """The reference configuration's coordinates: one ``(n, width)`` array of zeros per member."""
-        return tuple(jnp.zeros((m.segment_count, self.width)) for m in self.members)
+        """The reference configuration's coordinates: one ``(n, width)`` array of zeros per member, then one
+        ``(3,)`` (planar ``(2,)``) per massive support node."""
+        nodes = tuple(jnp.zeros(2 if self.planar else 3) for _ in self.node_supports)
+        return tuple(jnp.zeros((m.segment_count, self.width)) for m in self.members) + nodes
+
+    def split(self, q) -> tuple[tuple, tuple]:
+        """``(members, nodes)``: the members' coordinates and the massive support nodes' of ``q``."""
+        count = len(self.members)
+        return tuple(q[:count]), tuple(q[count:])
 
     def embed(self, q) -> tuple[jax.Array, ...]:
-        """The full ``(n, 6)`` coordinates of ``q`` (planar ones with the out-of-plane columns 0)."""
+        """The full coordinates of ``q``: ``(n, 6)`` per member, ``(3,)`` per node (planar ones with the
+        out-of-plane entries 0)."""
         if not self.planar:
             return tuple(q)
-        return tuple(jnp.concatenate([c, jnp.zeros_like(c)], axis=1) for c in q)
+        members, nodes = self.split(q)
+        return (tuple(jnp.concatenate([c, jnp.zeros_like(c)], axis=1) for c in members)
+                + tuple(jnp.concatenate([u, jnp.zeros(1, u.dtype)]) for u in nodes))
 
 
 def cable_structure(cable: Cable, segment_count: int, stretch_m=0.0, end_condition: EndCondition = "pinned",
@@ -139,12 +163,8 @@ def cable_structure(cable: Cable, segment_count: int, stretch_m=0.0, end_conditi
     dissipation and mass are those of `jaxcable.physics.spatial` (and, ``planar``, of
     `jaxcable.physics.model`) to round-off.  ``tension_n`` [N] (optional): the right support is moved on
     along the span until the left one's joint, the load cell, reads it (`Tensioning`).  Its elastic
-    supports are the supports' springs and dampers (in series, condensed as in the chain); support masses
-    are not a condition of a structure yet: a cable with one is refused."""
-    for name in SUPPORT_MASS_FIELDS:
-        if getattr(cable, name) is not None:
-            raise ValueError(f"{name} is set: a structure's support nodes are massless (a mass on an elastic end is "
-                             "not a condition yet)")
+    supports are the supports' springs and dampers (in series, condensed as in the chain); a support mass
+    makes its node's translations coordinates (`Support.mass_kg`), which must each have a spring."""
     member = Member(start_m=jnp.zeros(3), end_m=jnp.stack([cable.span_m, 0.0, 0.0]),
                     section=cable_section(cable, segment_count), mass_damping_1_s=cable.mass_damping_1_s)
     springs = []
@@ -154,6 +174,9 @@ def cable_structure(cable: Cable, segment_count: int, stretch_m=0.0, end_conditi
         springs.append({} if all(v is None for v in stiffness) and damping is None else {
             "stiffness": jnp.stack([jnp.asarray(jnp.inf if v is None else v) for v in stiffness]),
             "damping": jnp.zeros(6) if damping is None else damping})
+        mass = getattr(cable, SUPPORT_MASS_FIELDS[ENDS.index(end)])
+        if mass is not None:
+            springs[-1]["mass_kg"] = mass
     supports = (Support(0, "start", end_condition, **springs[0]),
                 Support(0, "end", end_condition, displacement_m=jnp.stack([jnp.asarray(stretch_m), 0.0, 0.0]),
                         **springs[1]))
@@ -257,14 +280,19 @@ def _end_moduli(member: Member, end: str, names) -> jax.Array:
     return 2.0 * member.section.moduli(names)[0 if end == "start" else -1] / member.segment_length_m
 
 
-def _link_geometry(structure: Structure, poses) -> list:
+def _link_geometry(structure: Structure, poses, nodes=()) -> list:
     """Per support and connection: ``(left, right, frame, cardan)``, the joint's two sides as ``(point,
-    quaternion)``, its frame (the member's end segment) and the Cardan twist flag of `_joint`."""
+    quaternion)``, its frame (the member's end segment) and the Cardan twist flag of `_joint`.  A massive
+    support's joint ends at its node, the anchor moved by the node's translation (``nodes``, one ``(3,)``
+    per `Structure.node_supports`)."""
     out = []
-    for s in structure.supports:
+    moved = dict(zip(structure.node_supports, nodes, strict=True))
+    for i, s in enumerate(structure.supports):
         member, pose = structure.members[s.member], poses[s.member]
         point, quaternion, on_right = _member_end(pose, s.end)
         anchor = (member.start_m if s.end == "start" else member.end_m) + s.displacement_m
+        if i in moved:
+            anchor = anchor + moved[i]
         ground = (tuple(anchor), pose.reference)
         left, right = (ground, (point, quaternion)) if on_right else ((point, quaternion), ground)
         out.append((left, right, quaternion, on_right if s.condition == "pinned_cardan" else None))
@@ -279,13 +307,16 @@ def _link_geometry(structure: Structure, poses) -> list:
     return out
 
 
-def _link_deflections(structure: Structure, poses) -> tuple[list, list]:
+def _link_deflections(structure: Structure, poses, moved=()) -> tuple[list, list]:
     """Every support's and connection's joint deflection ``(6,)`` (`_joint`), and per elastic support
     ``(force (6,), node (6,))``: the force through its springs and its node's displacement, both in the
-    inertial frame (the end joint's share of the deflection is what the series leaves it)."""
+    inertial frame (the end joint's share of the deflection is what the series leaves it).  A massive
+    support's translations are its node's coordinates ``moved`` (one ``(3,)`` per
+    `Structure.node_supports`): the joint takes the whole translation, the springs ``k u``."""
     joints, nodes = [], []
-    geometry = _link_geometry(structure, poses)
+    geometry = _link_geometry(structure, poses, moved)
     weights = _link_weights(structure, STIFFNESS_MODULI)
+    massive = dict(zip(structure.node_supports, moved, strict=True))
     for i, (left, right, frame, cardan) in enumerate(geometry):
         total = _joint(left, right, frame, cardan)
         support = structure.supports[i] if i < len(structure.supports) else None
@@ -295,11 +326,15 @@ def _link_deflections(structure: Structure, poses) -> tuple[list, list]:
         compliance = 1.0 / support.stiffness
         parts = []
         for part, axes in ((slice(0, 3), rot.matrix(jnp.stack(frame))), (slice(3, 6), rot.matrix(jnp.stack(left[1])))):
+            if part.start == 0 and i in massive:  # the node's own translation: nothing to condense
+                u = massive[i]
+                parts.append((total[part], support.stiffness[:3] * u, u))
+                continue
             joint, node, _ = series_deflection(total[part], weights[i][part], compliance[part], axes)
-            parts.append((joint, axes @ (weights[i][part] * joint), node))
-        sign = 1.0 if support.end == "start" else -1.0  # a node at a member's end moves opposite to right - left
+            sign = 1.0 if support.end == "start" else -1.0  # a condensed node moves opposite to right - left
+            parts.append((joint, axes @ (weights[i][part] * joint), sign * node))
         joints.append(jnp.concatenate([parts[0][0], parts[1][0]]))
-        nodes.append((jnp.concatenate([parts[0][1], parts[1][1]]), sign * jnp.concatenate([parts[0][2], parts[1][2]])))
+        nodes.append((jnp.concatenate([parts[0][1], parts[1][1]]), jnp.concatenate([parts[0][2], parts[1][2]])))
     return joints, nodes
 
 
@@ -329,14 +364,14 @@ def deflections(structure: Structure, q):
     dampers see the node's rate); per point spring the displacement (x, y, z [m]) and rotation (about e1, e2, e3
     [rad]) of its material point ``(6,)``; per foundation the segment centres' displacement in the member's
     frame ``(n, 3)`` [m]."""
-    q = structure.embed(q)
-    poses = [_pose(m, c) for m, c in zip(structure.members, q, strict=True)]
+    members, moved = structure.split(structure.embed(q))
+    poses = [_pose(m, c) for m, c in zip(structure.members, members, strict=True)]
     internal = []
     for pose in poses:
         left = (tuple(c[:-1] for c in pose.front), tuple(c[:-1] for c in pose.quaternion))
         right = (tuple(c[1:] for c in pose.back), tuple(c[1:] for c in pose.quaternion))
         internal.append(_joint(left, right, right[1]).T)
-    links, nodes = _link_deflections(structure, poses)
+    links, nodes = _link_deflections(structure, poses, moved)
     points = []
     for p in structure.point_springs:
         member, pose = structure.members[p.member], poses[p.member]
@@ -394,8 +429,8 @@ def _masses(structure: Structure):
 
 def potential_energy(structure: Structure, q) -> jax.Array:
     """The potential energy [J] at the coordinates ``q``: every spring's ``k d^2 / 2`` and gravity (-y) on
-    the segments and the point masses."""
-    full = structure.embed(q)
+    the segments and the point masses (a support node's weight is its springs' preload, not here)."""
+    full = structure.split(structure.embed(q))[0]
     gravity = sum(structure.gravity_m_s2 * jnp.sum(mass * (m.centres()[:, 1] + c[:, 1]))
                   for m, c, (mass, _) in zip(structure.members, full, _masses(structure), strict=True))
     for p in structure.point_masses:
@@ -409,8 +444,9 @@ def dissipation(structure: Structure, q, v) -> jax.Array:
     """The Rayleigh dissipation [W] at ``q`` moving at ``v`` (same structure): every damper's ``c d'^2 /
     2`` on its spring's deflection rate, and ``alpha m |v|^2 / 2`` on each segment's centre."""
     _, rates = jax.jvp(lambda c: deflections(structure, c), (tuple(q),), (tuple(v),))
+    rates_members = structure.split(structure.embed(v))[0]
     air = sum(0.5 * m.mass_damping_1_s * jnp.sum(mass[:, None] * c[:, jnp.array([0, 1, 3])] ** 2)
-              for m, c, (mass, _) in zip(structure.members, structure.embed(v), _masses(structure), strict=True))
+              for m, c, (mass, _) in zip(structure.members, rates_members, _masses(structure), strict=True))
     return _quadratic(_weights(structure, "damping"), rates) + air
 
 
@@ -420,10 +456,10 @@ def _body_rates(q, v):
 
 
 def kinetic_energy(structure: Structure, q, v) -> jax.Array:
-    """The exact rigid-body kinetic energy [J] of the segments and the point masses at ``q`` moving at
-    ``v``; its Hessian in ``v`` is the mass matrix."""
-    q, v = structure.embed(q), structure.embed(v)
-    total = jnp.zeros(())
+    """The exact rigid-body kinetic energy [J] of the segments, the point masses and the massive support
+    nodes at ``q`` moving at ``v``; its Hessian in ``v`` is the mass matrix."""
+    (q, _), (v, node_rates) = structure.split(structure.embed(q)), structure.split(structure.embed(v))
+    total = _node_kinetic_energy(structure, node_rates)
     for c, r, (mass, inertia) in zip(q, v, _masses(structure), strict=True):
         total += 0.5 * jnp.sum(mass[:, None] * r[:, jnp.array([0, 1, 3])] ** 2)
         total += 0.5 * jnp.sum(inertia * _body_rates(c, r) ** 2)
@@ -435,6 +471,12 @@ def kinetic_energy(structure: Structure, q, v) -> jax.Array:
         omega = _body_rates(q[p.member], v[p.member])[index]
         total += 0.5 * p.mass_kg * jnp.sum(velocity**2) + 0.5 * jnp.sum(p.inertia_kg_m2 * omega**2)
     return total
+
+
+def _node_kinetic_energy(structure: Structure, node_rates) -> jax.Array:
+    """``sum m |u'|^2 / 2`` [J] over the massive support nodes' rates ``(3,)``."""
+    return sum((0.5 * structure.supports[i].mass_kg * jnp.sum(r**2)
+                for i, r in zip(structure.node_supports, node_rates, strict=True)), jnp.zeros(()))
 
 
 def link_forces(structure: Structure, q) -> jax.Array:
@@ -462,10 +504,33 @@ def material_point(structure: Structure, q, member: int, arclength_m) -> jax.Arr
     return jnp.stack(_point(_pose(m, structure.embed(q)[member]), m, arclength_m)[0])
 
 
+def node_shares(structure: Structure, q, v) -> jax.Array:
+    """``(nodes,)``: the massive support nodes' kinetic energy at the rates ``v`` (a mode shape) over the
+    total of `energy_shares` (members and nodes)."""
+    node_rates = structure.split(structure.embed(v))[1]
+    own = [0.5 * structure.supports[i].mass_kg * jnp.sum(r**2)
+           for i, r in zip(structure.node_supports, node_rates, strict=True)]
+    if not own:
+        return jnp.zeros(0)
+    return jnp.stack(own) / _kinetic_total(structure, q, v)
+
+
 def energy_shares(structure: Structure, q, v) -> jax.Array:
     """``(members, 3)``: the kinetic energy of the rates ``v`` at ``q`` (a mode shape) per member and part
-    (`SHARES`: along the member, across it and its bending rotations, its twist), over the total."""
-    q, v = structure.embed(q), structure.embed(v)
+    (`SHARES`: along the member, across it and its bending rotations, its twist), over the total of the
+    members' and the massive support nodes' (`node_shares`; a point mass's own is not counted)."""
+    return _member_parts(structure, q, v) / _kinetic_total(structure, q, v)
+
+
+def _kinetic_total(structure: Structure, q, v) -> jax.Array:
+    """The members' and the massive nodes' kinetic energy [J] at the rates ``v``: what the shares divide."""
+    node_rates = structure.split(structure.embed(v))[1]
+    return jnp.sum(_member_parts(structure, q, v)) + _node_kinetic_energy(structure, node_rates)
+
+
+def _member_parts(structure: Structure, q, v) -> jax.Array:
+    """``(members, 3)`` [J]: each member's kinetic energy by part (`SHARES`)."""
+    q, v = structure.split(structure.embed(q))[0], structure.split(structure.embed(v))[0]
     rows = []
     for m, c, r, (mass, inertia) in zip(structure.members, q, v, _masses(structure), strict=True):
         velocity = r[:, jnp.array([0, 1, 3])] @ m.frame()  # along e1, e2, e3
@@ -474,8 +539,7 @@ def energy_shares(structure: Structure, q, v) -> jax.Array:
         twist = 0.5 * jnp.sum(inertia[:, 0] * omega[:, 0] ** 2)
         bending = 0.5 * (jnp.sum(mass[:, None] * velocity[:, 1:] ** 2) + jnp.sum(inertia[:, 1:] * omega[:, 1:] ** 2))
         rows.append(jnp.stack([axial, bending, twist]))
-    parts = jnp.stack(rows)
-    return parts / jnp.sum(parts)
+    return jnp.stack(rows)
 
 
 def _horizontal(v) -> jax.Array:
@@ -496,9 +560,9 @@ def sag(structure: Structure, q, member: int) -> jax.Array:
     end, the anchor or host point and the end), the chord between the end joints' outer points (the
     anchors; a free end's own end point), linearly interpolated (`jaxcable.solvers.statics.midspan_sag`'s
     definition)."""
-    full = structure.embed(q)
+    full, moved = structure.split(structure.embed(q))
     poses = [_pose(m, c) for m, c in zip(structure.members, full, strict=True)]
-    pose, links = poses[member], _link_geometry(structure, poses)
+    pose, links = poses[member], _link_geometry(structure, poses, moved)
     inner = [0.5 * (jnp.stack(pose.front)[:, :-1] + jnp.stack(pose.back)[:, 1:])]
     points, ends = [], []
     for end in ("start", "end"):

@@ -54,10 +54,13 @@ class StructureModes(eqx.Module):
         eigenvalue: ``(k,)`` omega^2 of ``K phi = omega^2 M phi`` [rad^2/s^2].
         damping_ratio: ``(k,)`` ``phi^T C phi / (2 omega)`` of the mass-normalised shapes: the modal
             damping of light, nearly proportional damping [-].
-        shapes: one ``(k, n, width)`` array per member: the mass-normalised shapes.
+        shapes: the mass-normalised shapes, `Structure.zeros`' layout with a leading ``k``: one
+            ``(k, n, width)`` array per member, then one ``(k, 3)`` (planar ``(k, 2)``) per massive
+            support node.
         shares: ``(k, members, 3)`` each mode's kinetic energy by member and part (axial, bending, twist:
-            `jaxcable.physics.structure.SHARES`), summing to 1 over the members (a point mass's own
+            `jaxcable.physics.structure.SHARES`) over the members' and the nodes' (a point mass's own
             kinetic energy is not counted).
+        node_shares: ``(k, nodes)`` each massive support node's share of it; with ``shares`` it sums to 1.
     """
 
     frequency_hz: jax.Array
@@ -65,12 +68,23 @@ class StructureModes(eqx.Module):
     damping_ratio: jax.Array
     shapes: tuple[jax.Array, ...]
     shares: jax.Array
+    node_shares: jax.Array
 
     @property
     def member(self) -> jax.Array:
         """``(k,)`` the member that carries most of each mode's kinetic energy (its index): on a pole with
         its conductors, whether a mode is the pole's or a span's."""
         return jnp.argmax(jnp.sum(self.shares, axis=-1), axis=-1)
+
+    @property
+    def node(self) -> jax.Array:
+        """``(k,)`` for a mode whose kinetic energy is more than half one massive support node's (a support
+        mass's own mode: on a pole, the pole's), that node's position in `Structure.node_supports`; -1 for
+        the others."""
+        if self.node_shares.shape[-1] == 0:
+            return jnp.full(self.frequency_hz.shape, -1)
+        most = jnp.argmax(self.node_shares, axis=-1)
+        return jnp.where(jnp.max(self.node_shares, axis=-1) > 0.5, most, -1)
 
     @property
     def kind(self) -> jax.Array:
@@ -164,5 +178,6 @@ def structure_modes(structure: Structure, coordinates) -> StructureModes:
     modal_damping = jax.vmap(lambda v: 2.0 * st.dissipation(structure, q, v))(per_member)  # phi^T C phi
     ratio = jnp.where(omega > 0, modal_damping / (2.0 * jnp.where(omega > 0, omega, 1.0)), jnp.inf)
     shares = jax.vmap(lambda v: st.energy_shares(structure, q, v))(per_member)
+    node_shares = jax.vmap(lambda v: st.node_shares(structure, q, v))(per_member)
     return StructureModes(frequency_hz=omega / (2.0 * jnp.pi), eigenvalue=eigenvalue, damping_ratio=ratio,
-                          shapes=per_member, shares=shares)
+                          shapes=per_member, shares=shares, node_shares=node_shares)
