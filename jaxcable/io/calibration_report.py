@@ -106,19 +106,6 @@ def set_study_cable(study: dict, replace: str | None = None) -> None:
                             if explicit and k in study["free"] and PARAMETERS[k][1] < v < PARAMETERS[k][2]}
 
 
-class CalibrationStudy(studyfile.StudyKind):
-    """``study = "calibration"``: a fit of the model to measured modes (`jaxcable calibrate`)."""
-
-    name = "calibration"
-    command = "calibrate"
-
-    def load(self, raw: dict, path: Path | None) -> dict:
-        return load_calibration(raw, path)
-
-    def run(self, study: dict, out_dir, progress=None) -> dict:
-        return run_calibration(study, out_dir, progress)
-
-
 def agreement_counts(measured_hz, model_hz, measured_zeta, model_zeta) -> dict:
     """Counts of modes within 3 % / 5 % in frequency and within a factor 1.5 in damping ratio."""
     f_err = np.abs(model_hz / measured_hz - 1.0)
@@ -234,3 +221,10 @@ def calibrated_cable(study: dict, report: dict, cal) -> CableFile:
                   "damping_within_factor_1_5": int(counts["damping_within_x1.5"]), "jaxcable": jaxcable_version()}
     return CableFile(study["name"], cal.cable, LoadCell(cal.tension_scale, cal.tension_offset_n),
                      f"calibrated to {report['data']} by jaxcable calibrate", provenance, study["name"])
+
+
+class CalibrationStudy(studyfile.StudyKind):
+    """``study = "calibration"``: a fit of the model to measured modes (`jaxcable calibrate`)."""
+
+    name, command = "calibration", "calibrate"
+    load, run = staticmethod(load_calibration), staticmethod(run_calibration)

@@ -310,11 +310,5 @@ def _run_into_store(study: dict, out_dir, client, progress, start_time: float) -
 class MonteCarloStudy(studyfile.StudyKind):
     """``study = "monte_carlo"``: sampled parameters, their modes and sensitivities (`jaxcable sweep`)."""
 
-    name = "monte_carlo"
-    command = "sweep"
-
-    def load(self, raw: dict, path: Path | None) -> dict:
-        return load_monte_carlo(raw, path)
-
-    def run(self, study: dict, out_dir, progress=None) -> dict:
-        return run_monte_carlo(study, out_dir, progress)
+    name, command = "monte_carlo", "sweep"
+    load, run = staticmethod(load_monte_carlo), staticmethod(run_monte_carlo)

@@ -309,24 +309,12 @@ def run_convergence(study: dict, out_dir, progress=None) -> dict:
 class TensionSweep(studyfile.StudyKind):
     """``study = "tension_sweep"``: modes against tension (`jaxcable sweep`)."""
 
-    name = "tension_sweep"
-    command = "sweep"
-
-    def load(self, raw: dict, path: Path | None) -> dict:
-        return load_tension_sweep(raw, path)
-
-    def run(self, study: dict, out_dir, progress=None) -> dict:
-        return run_tension_sweep(study, out_dir, progress)
+    name, command = "tension_sweep", "sweep"
+    load, run = staticmethod(load_tension_sweep), staticmethod(run_tension_sweep)
 
 
 class Convergence(studyfile.StudyKind):
     """``study = "convergence"``: frequencies against the segment count (`jaxcable sweep`)."""
 
-    name = "convergence"
-    command = "sweep"
-
-    def load(self, raw: dict, path: Path | None) -> dict:
-        return load_convergence(raw, path)
-
-    def run(self, study: dict, out_dir, progress=None) -> dict:
-        return run_convergence(study, out_dir, progress)
+    name, command = "convergence", "sweep"
+    load, run = staticmethod(load_convergence), staticmethod(run_convergence)

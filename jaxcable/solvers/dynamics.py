@@ -594,16 +594,9 @@ def _superpose(lin: Linearisation | NodeLinearisation, columns, embed, reading, 
     return signals, eta @ cell, jnp.all(jnp.isfinite(states)), states[:, -2]
 
 
-def linear_response(
-    cable: Cable,
-    eq: Equilibrium,
-    disc: Discretisation,
-    y0,
-    record: Record,
-    hammer: Hammer | None = None,
-    solver: LinearResponse | None = None,
-    chain: Chain | None = None,
-) -> Response:
+def linear_response(cable: Cable, eq: Equilibrium, disc: Discretisation, y0, record: Record,
+                    hammer: Hammer | None = None, solver: LinearResponse | None = None,
+                    chain: Chain | None = None) -> Response:
     """Response of the equations linearised at ``eq`` from ``y0 = (q, v)``, by modal superposition,
     recorded as ``record`` says.
 

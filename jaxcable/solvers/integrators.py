@@ -76,7 +76,22 @@ def _acceleration_jacobian(terms, t0, y0, args) -> tuple[jax.Array, jax.Array]:
     return jax.jacfwd(acceleration, argnums=(0, 1))(flat_q, flat_v)
 
 
-class GeneralisedAlpha(diffrax.AbstractSolver):
+class AbstractFixedStepSolver(diffrax.AbstractSolver):
+    """What jaxcable's two integrators share: second order, fixed steps (``diffrax.StepTo``), cubic
+    Hermite dense output from the end-point states and rates, and ``substeps`` per sample of a time
+    response (each class's ``default_substeps`` where None)."""
+
+    default_substeps: ClassVar[int]
+    term_structure: ClassVar = diffrax.AbstractTerm
+    interpolation_cls: ClassVar[Callable[..., diffrax.AbstractLocalInterpolation]] = (
+        diffrax.ThirdOrderHermitePolynomialInterpolation
+    )
+
+    def order(self, terms):
+        return 2
+
+
+class GeneralisedAlpha(AbstractFixedStepSolver):
     """Generalised-alpha (first-order form) for ``y = (q, v)`` with ``dq/dt = v``, fixed steps only.
 
     Attributes:
@@ -124,19 +139,12 @@ class GeneralisedAlpha(diffrax.AbstractSolver):
 
     #: steps per sample of a time response when ``substeps`` is None (~0.2 % error on a 1 kHz hammer test)
     default_substeps: ClassVar[int] = 4
-    term_structure: ClassVar = diffrax.AbstractTerm
-    interpolation_cls: ClassVar[Callable[..., diffrax.AbstractLocalInterpolation]] = (
-        diffrax.ThirdOrderHermitePolynomialInterpolation
-    )
 
     def __check_init__(self):
         if not 0.0 <= self.rho_inf <= 1.0:
             raise ValueError(f"rho_inf={self.rho_inf!r} is invalid: it must lie in [0, 1]")
         if self.velocity_norm is not None and not callable(self.velocity_norm):
             raise ValueError(f"velocity_norm={self.velocity_norm!r} is invalid: it must be None or a function of v")
-
-    def order(self, terms):
-        return 2
 
     @property
     def coefficients(self) -> tuple[float, float, float]:
@@ -513,7 +521,7 @@ def exponential_propagator(terms, t0, y0, args, step_s, groups=None,
                                  origin, groups, layout)
 
 
-class ExponentialRK2(diffrax.AbstractSolver):
+class ExponentialRK2(AbstractFixedStepSolver):
     """Exponential Runge-Kutta of order 2 (Cox & Matthews 2002, ETD2RK) for ``y = (q, v)``, ``dq/dt = v``,
     with the linear part frozen; fixed steps only.
 
@@ -548,13 +556,6 @@ class ExponentialRK2(diffrax.AbstractSolver):
 
     #: steps per sample of a time response when ``substeps`` is None (~0.04 % error on a 1 kHz hammer test)
     default_substeps: ClassVar[int] = 1
-    term_structure: ClassVar = diffrax.AbstractTerm
-    interpolation_cls: ClassVar[Callable[..., diffrax.AbstractLocalInterpolation]] = (
-        diffrax.ThirdOrderHermitePolynomialInterpolation
-    )
-
-    def order(self, terms):
-        return 2
 
     def init(self, terms, t0, t1, y0, args):
         prop = exponential_propagator(terms, t0, y0, args, t1 - t0) if self.propagator is None else self.propagator
