@@ -33,6 +33,9 @@ from dynamics_bench import timed  # noqa: E402  (the benchmarks' one timing help
 
 import jaxcable as jc  # noqa: E402
 from jaxcable.solvers import blocks, modal, spatial_modes  # noqa: E402
+from jaxcable.solvers.modal import linearise, lowest_modes, modes  # noqa: E402
+from jaxcable.solvers.spatial_modes import out_of_plane_modes  # noqa: E402
+from jaxcable.solvers.statics import equilibrium  # noqa: E402
 
 
 def _solve_pivots(factor, rhs):
@@ -145,15 +148,15 @@ def breakdown(n: int, reps: int) -> dict:
     stage jitted alone on the same equilibrium (median ms)."""
     cable = jc.read_cable_file("paper").cable
     disc = jc.discretise(n)
-    eq = jax.jit(lambda c: jc.equilibrium(c, 350.0, disc))(cable)
-    lin = jax.jit(lambda c, e: jc.linearise(c, e, disc))(cable, eq)
+    eq = jax.jit(lambda c: equilibrium(c, 350.0, disc))(cable)
+    lin = jax.jit(lambda c, e: linearise(c, e, disc))(cable, eq)
     stages = {
-        "equilibrium": (jax.jit(lambda c: jc.equilibrium(c, 350.0, disc)), (cable,)),
-        "linearise": (jax.jit(lambda c, e: jc.linearise(c, e, disc)), (cable, eq)),
-        "lowest_modes (undamped subspace iteration)": (jax.jit(lambda li: jc.lowest_modes(li, disc, 10)), (lin,)),
-        "modes (the above + damped refinement)": (jax.jit(lambda c, e: jc.modes(c, e, disc, 10)), (cable, eq)),
+        "equilibrium": (jax.jit(lambda c: equilibrium(c, 350.0, disc)), (cable,)),
+        "linearise": (jax.jit(lambda c, e: linearise(c, e, disc)), (cable, eq)),
+        "lowest_modes (undamped subspace iteration)": (jax.jit(lambda li: lowest_modes(li, disc, 10)), (lin,)),
+        "modes (the above + damped refinement)": (jax.jit(lambda c, e: modes(c, e, disc, 10)), (cable, eq)),
         "out_of_plane_modes (10 + 10 torsional)": (
-            jax.jit(lambda c, e: jc.out_of_plane_modes(c, e, disc, 10, 10, "subspace")), (cable, eq)),
+            jax.jit(lambda c, e: out_of_plane_modes(c, e, disc, 10, 10, "subspace")), (cable, eq)),
     }
     return {name: median_ms(lambda f=f, a=a: f(*a), reps) for name, (f, a) in stages.items()}
 

@@ -31,6 +31,7 @@ import optimistix as optx
 from jax.flatten_util import ravel_pytree
 
 import jaxcable as jc
+from jaxcable.solvers.blocks import ChainSolver
 
 CABLE = jc.Cable(bending_damping_n_m2_s=2.8e-3, mass_damping_1_s=0.47)
 TENSION = 350.0
@@ -67,7 +68,7 @@ class LibraryChordAlpha(jc.GeneralisedAlpha):
             acceleration = terms.vf(t0 + alpha_f * h, states(av1)[2], args)[1]
             return tree(lambda a0, a1, f: a0 + alpha_m * (a1 - a0) - f, rate0[1], av1, acceleration)
 
-        chord = diffrax.VeryChord(rtol=1e-7, atol=1e-6, linear_solver=jc.ChainSolver())
+        chord = diffrax.VeryChord(rtol=1e-7, atol=1e-6, linear_solver=ChainSolver())
         solution = optx.root_find(relation, chord, rate0[1], args, throw=False, max_steps=self.max_newton_steps)
         y1, rate1, _ = states(solution.value)
         ok = solution.result == optx.RESULTS.successful

@@ -21,6 +21,7 @@ import numpy as np
 
 import jaxcable as jc
 from jaxcable.physics.model import load_cell_force, potential_energy
+from jaxcable.solvers.modal import linearise, state_space_eigenvalues
 from jaxcable.solvers.statics import _horizontal_from_tension, catenary_guess
 
 
@@ -42,10 +43,10 @@ def baseline(cable, tension_n, disc, iterations=8):
     z = jax.lax.fori_loop(0, iterations, newton, z0)
     q, s = z[:-1].reshape(q0.shape), z[-1]
     eq = jc.Equilibrium(q, s, load_cell_force(q, s, cable, disc), s, s, jnp.asarray(True), jnp.asarray(iterations))
-    lin = jc.linearise(cable, eq, disc)
+    lin = linearise(cable, eq, disc)
     scale = 1.0 / jnp.sqrt(lin.mass)
     omega2 = jnp.linalg.eigvalsh(scale[:, None] * lin.stiffness * scale[None, :])
-    return omega2, jc.state_space_eigenvalues(lin)
+    return omega2, state_space_eigenvalues(lin)
 
 
 def time_call(fn, reps):

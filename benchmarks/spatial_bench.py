@@ -28,6 +28,7 @@ import numpy as np
 from dynamics_bench import timed  # the benchmarks' one timing helper (run from this folder's script)
 
 import jaxcable as jc
+from jaxcable.solvers.spatial_modes import out_of_plane_modes
 
 
 def main():
@@ -97,11 +98,11 @@ def row(cable, n, reps, dense_limit):
                      .out_of_plane.frequency_hz, reps)
     eq = jc.solve_equilibrium(cable, 350.0, n)
     disc = jc.discretise(n)
-    fast = jax.jit(lambda c, e: jc.out_of_plane_modes(c, e, disc, count, torsion, "subspace"))
+    fast = jax.jit(lambda c, e: out_of_plane_modes(c, e, disc, count, torsion, "subspace"))
     block = timed(lambda: fast(cable, eq)[0].frequency_hz, reps)
     dense_text = ", , "
     if n <= dense_limit:
-        dense = jax.jit(lambda c, e: jc.out_of_plane_modes(c, e, disc, count, torsion, "dense"))
+        dense = jax.jit(lambda c, e: out_of_plane_modes(c, e, disc, count, torsion, "dense"))
         dense_time = timed(lambda: dense(cable, eq)[0].frequency_hz, reps)
         found = [np.concatenate([np.asarray(m.frequency_hz) for m in f(cable, eq)]) for f in (fast, dense)]
         error = float(np.max(np.abs(found[0] / found[1] - 1)))

@@ -14,7 +14,10 @@ NaN only inside jaxcable's own programs (`jaxcable.runtime.programs.jaxcable_err
 reports every solver failure through its own per-result flags; a user's own equinox code keeps its
 ``EQX_ON_ERROR`` behaviour.
 
-Every public name is re-exported here explicitly (``name as name``); the modules hold the code.
+The user's API is re-exported here explicitly (``name as name``): the analyses, their option objects and
+results, the cable, the structure and the files.  The building blocks (the chain's energy functions, the
+unbatched solvers, the block-tridiagonal kernels, the integrators' parts) stay in their sub-packages,
+e.g. ``from jaxcable.solvers.modal import linearise, modes``.
 """
 
 import jax as _jax
@@ -62,7 +65,6 @@ from .analyses.experiment import (
 )
 from .analyses.fixed_span import (
     FixedSpanResult as FixedSpanResult,
-    fixed_span_modes as fixed_span_modes,
     solve_fixed_span as solve_fixed_span,
 )
 from .analyses.identify import (
@@ -92,7 +94,6 @@ from .analyses.solve import (
     GradientProblem as GradientProblem,
     ModalResult as ModalResult,
     ModesProblem as ModesProblem,
-    equilibrium_and_modes as equilibrium_and_modes,
     solve_equilibrium as solve_equilibrium,
     solve_modes as solve_modes,
 )
@@ -101,14 +102,12 @@ from .analyses.spatial import (
     SpatialResult as SpatialResult,
     SpatialSweep as SpatialSweep,
     solve_spatial_modes as solve_spatial_modes,
-    spatial_modes as spatial_modes,
     spatial_sweep as spatial_sweep,
 )
 from .analyses.sweeps import (
     ResponseProblem as ResponseProblem,
     Sweep as Sweep,
     TrackedModes as TrackedModes,
-    broadcast_cable as broadcast_cable,
     progress_bar as progress_bar,
     response_problem as response_problem,
     response_sweep as response_sweep,
@@ -123,14 +122,9 @@ from .io.cablefile import (
 )
 from .io.datasets import open_results as open_results
 from .physics.cable import (
-    DEFAULT_POISSON_RATIO as DEFAULT_POISSON_RATIO,
-    DEFAULT_SHEAR_COEFFICIENT as DEFAULT_SHEAR_COEFFICIENT,
     TABLE1 as TABLE1,
     TABLE2_EI_N_M2 as TABLE2_EI_N_M2,
     Cable as Cable,
-    SegmentConstants as SegmentConstants,
-    require_float64 as require_float64,
-    segment_constants as segment_constants,
 )
 from .physics.chains import PlanarChain as PlanarChain, SpatialChain as SpatialChain
 from .physics.conditions import (
@@ -143,25 +137,10 @@ from .physics.conditions import (
 )
 from .physics.members import Member as Member, Section as Section, round_section as round_section
 from .physics.model import (
-    INERT_EIGENVALUE as INERT_EIGENVALUE,
     Discretisation as Discretisation,
-    JointDeflections as JointDeflections,
     discretise as discretise,
-    dissipation as dissipation,
-    joint_deflections as joint_deflections,
-    joint_points as joint_points,
-    kinetic_energy as kinetic_energy,
-    load_cell_force as load_cell_force,
-    mass_diagonal as mass_diagonal,
-    material_point as material_point,
-    point_force as point_force,
-    potential_energy as potential_energy,
-    spring_energies as spring_energies,
-    support_reaction as support_reaction,
-    support_reactions as support_reactions,
 )
 from .physics.rig import LoadCell as LoadCell, Rig as Rig, paper_sensors_m as paper_sensors_m
-from .physics.spatial import spatial_kinetic_energy as spatial_kinetic_energy
 from .physics.static_loads import (
     StaticLoad as StaticLoad,
     combine_loads as combine_loads,
@@ -181,39 +160,17 @@ from .physics.wind import (
     swung_cable as swung_cable,
     swung_state as swung_state,
 )
-from .solvers.blocks import (
-    ChainSolver as ChainSolver,
-    assemble_block_tridiagonal as assemble_block_tridiagonal,
-    block_matvec as block_matvec,
-    block_tridiagonal as block_tridiagonal,
-    factor_block_tridiagonal as factor_block_tridiagonal,
-    probe_block_tridiagonal as probe_block_tridiagonal,
-    solve_block_tridiagonal as solve_block_tridiagonal,
-    solve_factored as solve_factored,
-)
 from .solvers.dynamics import (
     LinearResponse as LinearResponse,
-    Motion as Motion,
     Record as Record,
     Response as Response,
-    SegmentSpeed as SegmentSpeed,
-    acceleration_blocks as acceleration_blocks,
     linear_response as linear_response,
-    mechanical_energy as mechanical_energy,
     simulate as simulate,
-    vector_field as vector_field,
-)
-from .solvers.end_rates import (
-    StateAndRateTerm as StateAndRateTerm,
-    WithEndRate as WithEndRate,
 )
 from .solvers.integrators import (
     INTEGRATORS as INTEGRATORS,
-    ExponentialPropagator as ExponentialPropagator,
     ExponentialRK2 as ExponentialRK2,
     GeneralisedAlpha as GeneralisedAlpha,
-    exponential_propagator as exponential_propagator,
-    integrator_name as integrator_name,
 )
 from .solvers.loaded import (
     LOADED_MAX_SEGMENTS as LOADED_MAX_SEGMENTS,
@@ -234,33 +191,15 @@ from .solvers.loads import (
 )
 from .solvers.modal import (
     KIND_NAMES as KIND_NAMES,
-    Linearisation as Linearisation,
     Modes as Modes,
-    joint_shapes as joint_shapes,
-    linearise as linearise,
-    lowest_modes as lowest_modes,
-    modes as modes,
-    state_space_eigenvalues as state_space_eigenvalues,
-    transverse_shapes as transverse_shapes,
-    undamped_modes as undamped_modes,
 )
 from .solvers.spatial_modes import (
     SPATIAL_KIND_NAMES as SPATIAL_KIND_NAMES,
     SpatialModes as SpatialModes,
-    out_of_plane_linearisation as out_of_plane_linearisation,
-    out_of_plane_modes as out_of_plane_modes,
 )
 from .solvers.statics import (
-    BALANCE_RTOL as BALANCE_RTOL,
-    TENSION_RTOL as TENSION_RTOL,
     Equilibrium as Equilibrium,
-    catenary_guess as catenary_guess,
-    equilibrium as equilibrium,
-    equilibrium_at_stretch as equilibrium_at_stretch,
     fixed_span_equilibrium as fixed_span_equilibrium,
-    midspan_sag as midspan_sag,
-    minimum_tension_n as minimum_tension_n,
-    weighted_equilibrium as weighted_equilibrium,
 )
 from .solvers.structures import (
     StructureEquilibrium as StructureEquilibrium,

@@ -8,6 +8,17 @@ import numpy as np
 import pytest
 
 import jaxcable as jc
+from jaxcable.solvers.blocks import (
+    ChainSolver,
+    assemble_block_tridiagonal,
+    block_matvec,
+    block_tridiagonal,
+    factor_block_tridiagonal,
+    probe_block_tridiagonal,
+    solve_block_tridiagonal,
+    solve_factored,
+)
+from jaxcable.solvers.modal import linearise
 
 
 def _random_blocks(n, rng, dtype=float, symmetric=False, b=3):
@@ -34,12 +45,12 @@ def test_block_lu_solves_non_symmetric_systems(dtype, n):
     rng = np.random.default_rng(n)
     dense = _random_blocks(n, rng, dtype)
     rhs = rng.normal(size=(3 * n,)) + (1j * rng.normal(size=(3 * n,)) if dtype is complex else 0)
-    blocks = jc.block_tridiagonal(jnp.asarray(dense))
-    x = np.asarray(jc.solve_block_tridiagonal(blocks, jnp.asarray(rhs)))
+    blocks = block_tridiagonal(jnp.asarray(dense))
+    x = np.asarray(solve_block_tridiagonal(blocks, jnp.asarray(rhs)))
     exact = np.linalg.solve(dense, rhs)
     assert np.max(np.abs(x - exact)) < 1e-12 * np.max(np.abs(exact))
     many = rng.normal(size=(n, 3, 4))
-    xs = np.asarray(jc.solve_factored(jc.factor_block_tridiagonal(blocks), jnp.asarray(many)))
+    xs = np.asarray(solve_factored(factor_block_tridiagonal(blocks), jnp.asarray(many)))
     exact_many = np.linalg.solve(dense, many.reshape(3 * n, 4)).reshape(n, 3, 4)
     assert np.max(np.abs(xs - exact_many)) < 1e-12 * np.max(np.abs(exact_many))
 
@@ -49,10 +60,10 @@ def test_probing_recovers_every_block():
     rng = np.random.default_rng(1)
     n = 8
     dense = jnp.asarray(_random_blocks(n, rng))
-    probed = jc.probe_block_tridiagonal(lambda v: (dense @ v.reshape(-1)).reshape(n, 3), n)
-    assert np.array_equal(np.asarray(jc.assemble_block_tridiagonal(probed)), np.asarray(dense))
+    probed = probe_block_tridiagonal(lambda v: (dense @ v.reshape(-1)).reshape(n, 3), n)
+    assert np.array_equal(np.asarray(assemble_block_tridiagonal(probed)), np.asarray(dense))
     x = rng.normal(size=(n, 3))
-    assert np.allclose(np.asarray(jc.block_matvec(probed, jnp.asarray(x))).reshape(-1),
+    assert np.allclose(np.asarray(block_matvec(probed, jnp.asarray(x))).reshape(-1),
                        np.asarray(dense) @ x.reshape(-1), rtol=1e-14, atol=1e-13)
 
 
@@ -63,10 +74,10 @@ def test_block_products_equal_the_dense_ones_for_real_and_complex_vectors(n):
     rng = np.random.default_rng(10 + n)
     for dtype in (float, complex):
         dense = _random_blocks(n, rng, dtype)
-        blocks = jc.block_tridiagonal(jnp.asarray(dense))
+        blocks = block_tridiagonal(jnp.asarray(dense))
         for x in (rng.normal(size=(n, 3)), rng.normal(size=(n, 3)) + 1j * rng.normal(size=(n, 3)),
                   rng.normal(size=(n, 3, 4)) + 1j * rng.normal(size=(n, 3, 4))):
-            got = np.asarray(jc.block_matvec(blocks, jnp.asarray(x))).reshape(3 * n, -1)
+            got = np.asarray(block_matvec(blocks, jnp.asarray(x))).reshape(3 * n, -1)
             exact = dense @ x.reshape(3 * n, -1)
             assert np.max(np.abs(got - exact)) < 1e-14 * np.max(np.abs(exact)), (dtype, x.shape)
 
@@ -79,11 +90,11 @@ def test_six_wide_blocks_probe_and_solve():
     n, b = 7, 6
     dense = jnp.asarray(_random_blocks(n, rng, b=b))
     matvec = lambda v: (dense @ v.reshape(-1)).reshape(n, b)  # noqa: E731
-    probed = jc.probe_block_tridiagonal(matvec, n, block=b)
-    assert np.array_equal(np.asarray(jc.assemble_block_tridiagonal(probed)), np.asarray(dense))
+    probed = probe_block_tridiagonal(matvec, n, block=b)
+    assert np.array_equal(np.asarray(assemble_block_tridiagonal(probed)), np.asarray(dense))
     rhs = jnp.asarray(rng.normal(size=(n, b)))
     operator = lx.FunctionLinearOperator(matvec, jax.ShapeDtypeStruct((n, b), jnp.float64))
-    x = np.asarray(lx.linear_solve(operator, rhs, jc.ChainSolver()).value).reshape(-1)
+    x = np.asarray(lx.linear_solve(operator, rhs, ChainSolver()).value).reshape(-1)
     exact = np.linalg.solve(np.asarray(dense), np.asarray(rhs).reshape(-1))
     assert np.max(np.abs(x - exact)) < 1e-12 * np.max(np.abs(exact))
 
@@ -102,8 +113,8 @@ def test_six_wide_solves_complex_and_stiff_systems(dtype):
         dense = scale[:, None] * (dense + dense.T) * scale[None, :]
         assert np.linalg.cond(dense) > 1e13
     rhs = rng.normal(size=(n, b, 3)) + (1j * rng.normal(size=(n, b, 3)) if dtype is complex else 0)
-    blocks = jc.block_tridiagonal(jnp.asarray(dense), block=b)
-    x = np.asarray(jc.solve_factored(jc.factor_block_tridiagonal(blocks), jnp.asarray(rhs)))
+    blocks = block_tridiagonal(jnp.asarray(dense), block=b)
+    x = np.asarray(solve_factored(factor_block_tridiagonal(blocks), jnp.asarray(rhs)))
     exact = np.linalg.solve(dense, rhs.reshape(b * n, 3)).reshape(n, b, 3)
     tolerance = 1e-12 if dtype is complex else 1e-10
     assert np.max(np.abs(x - exact)) < tolerance * np.max(np.abs(exact))
@@ -139,7 +150,7 @@ def test_chain_solver_through_lineax(bordered):
         rhs = jnp.asarray(rng.normal(size=(n, 3)))
         flat_rhs = np.asarray(rhs).reshape(-1)
     operator = lx.FunctionLinearOperator(mv, structure)
-    solution = lx.linear_solve(operator, rhs, jc.ChainSolver())
+    solution = lx.linear_solve(operator, rhs, ChainSolver())
     value = solution.value
     if bordered:
         flat = np.concatenate([np.asarray(value[0]).reshape(-1), [float(value[1])]])
@@ -156,9 +167,9 @@ def test_the_block_lu_solves_a_tensioned_chain_stiffness_to_near_its_condition()
     cable = jc.read_cable_file("paper").cable
     disc = jc.discretise(30)
     eq = jc.solve_equilibrium(cable, 350.0, 30)
-    blocks = jax.jit(lambda c, e: jc.linearise(c, e, disc).stiffness_blocks)(cable, eq)
-    dense = np.asarray(jc.assemble_block_tridiagonal(blocks))
+    blocks = jax.jit(lambda c, e: linearise(c, e, disc).stiffness_blocks)(cable, eq)
+    dense = np.asarray(assemble_block_tridiagonal(blocks))
     rhs = np.random.default_rng(3).normal(size=(30, 3, 4))
-    x = np.asarray(jc.solve_factored(jc.factor_block_tridiagonal(blocks), jnp.asarray(rhs)))
+    x = np.asarray(solve_factored(factor_block_tridiagonal(blocks), jnp.asarray(rhs)))
     exact = np.linalg.solve(dense, rhs.reshape(90, 4)).reshape(30, 3, 4)
     assert np.max(np.abs(x - exact)) < 1e-9 * np.max(np.abs(exact))

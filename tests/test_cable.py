@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 import jaxcable as jc
-from jaxcable import Cable, segment_constants
+from jaxcable import Cable
+from jaxcable.physics.cable import segment_constants
 
 
 def test_defaults_are_table1_and_derived_quantities():

@@ -16,11 +16,20 @@ import scipy.signal
 
 import jaxcable as jc
 from jaxcable.physics.chains import PlanarChain, SpatialChain
+from jaxcable.physics.model import mass_diagonal, material_point, point_force
 from jaxcable.solvers.blocks import assemble_block_tridiagonal
-from jaxcable.solvers.dynamics import Motion, mechanical_energy, simulate, vector_field
+from jaxcable.solvers.dynamics import (
+    Motion,
+    SegmentSpeed,
+    acceleration_blocks,
+    mechanical_energy,
+    simulate,
+    vector_field,
+)
+from jaxcable.solvers.integrators import exponential_propagator
 from jaxcable.solvers.loads import InitialFields, initial_state
 from jaxcable.solvers.modal import linearise
-from jaxcable.solvers.statics import equilibrium
+from jaxcable.solvers.statics import equilibrium, weighted_equilibrium
 
 N = 30
 TENSION = 350.0
@@ -183,7 +192,7 @@ def test_segment_speed_is_the_speed_of_the_segments_kinetic_energy(chain):
     rng = np.random.default_rng(7)
     v = jnp.asarray(rng.normal(size=(disc.size, chain.width)))
     mass = np.asarray(chain.mass_diagonal(DAMPED, disc))[:, 0]
-    norm = jc.SegmentSpeed.of(chain, DAMPED, disc)
+    norm = SegmentSpeed.of(chain, DAMPED, disc)
     energy = [float(chain.kinetic_energy(jnp.where(jnp.arange(disc.size)[:, None] == i, v, 0.0), DAMPED, disc))
               for i in range(disc.size)]
     expected = np.max(np.sqrt(2.0 * np.asarray(energy) / mass))
@@ -264,8 +273,8 @@ def test_exponential_propagator_composes_to_longer_steps():
     args = ((2 * np.pi * 50.0) ** 2, 0.05, 3.0, 0.0)
     y0 = (jnp.array([0.2]), jnp.array([0.0]))
     term = diffrax.ODETerm(_forced_oscillator)
-    short = jc.exponential_propagator(term, 0.0, y0, args, 1e-3)
-    long = jc.exponential_propagator(term, 0.0, y0, args, 6e-3)
+    short = exponential_propagator(term, 0.0, y0, args, 1e-3)
+    long = exponential_propagator(term, 0.0, y0, args, 6e-3)
     composed = short.times(6)
     for name in ("propagator", "phi_1", "phi_2"):
         (a,), (b,) = getattr(composed, name), getattr(long, name)
@@ -347,11 +356,11 @@ def test_the_probed_jacobian_and_its_band_rows_are_the_dense_ones(chain):
 
     @jax.jit
     def compute(q, v, at_rest, motion):
-        blocks = jc.acceleration_blocks(0.0, (q, v), motion)
+        blocks = acceleration_blocks(0.0, (q, v), motion)
         dense = jax.jacfwd(lambda qq, vv: vector_field(0.0, (qq, vv), motion)[1], argnums=(0, 1))(q, v)
-        probed = jc.exponential_propagator(term, 0.0, at_rest, motion, 2.5e-4, groups=groups,
-                                           jacobian=jc.acceleration_blocks(0.0, at_rest, motion))
-        return blocks, dense, probed, jc.exponential_propagator(term, 0.0, at_rest, motion, 2.5e-4, groups=groups)
+        probed = exponential_propagator(term, 0.0, at_rest, motion, 2.5e-4, groups=groups,
+                                           jacobian=acceleration_blocks(0.0, at_rest, motion))
+        return blocks, dense, probed, exponential_propagator(term, 0.0, at_rest, motion, 2.5e-4, groups=groups)
 
     blocks, dense, probed, reference = compute(q, v, at_rest, motion)
     for part, full in zip(blocks, dense, strict=True):
@@ -383,7 +392,7 @@ def test_a_given_propagator_must_be_for_the_finest_step():
     disc = jc.discretise(N)
     q = jnp.zeros((N, 3))
     motion = Motion(DAMPED, disc, jnp.asarray(0.0))
-    given = jc.exponential_propagator(diffrax.ODETerm(lambda t, y, args: (y[1], -1e4 * y[0])), 0.0,
+    given = exponential_propagator(diffrax.ODETerm(lambda t, y, args: (y[1], -1e4 * y[0])), 0.0,
                                       (q, jnp.zeros_like(q)), motion, 1e-3)
     with pytest.raises(ValueError, match=r"^propagator is invalid: its step is 0.001 s, but this record's finest "
                                          r"step is 6.25e-05 s \(sample interval / 16\)"):
@@ -401,7 +410,7 @@ def test_undamped_energy_is_conserved(damped):
     assert bool(response.ok)
     assert 1e-4 < np.max(np.abs(response.displacement_m)) < 2e-3
     work = energy - energy[0]
-    scale = 0.5 * float(np.sum(jc.mass_diagonal(UNDAMPED, disc) * fields.velocity**2))  # the kinetic energy given
+    scale = 0.5 * float(np.sum(mass_diagonal(UNDAMPED, disc) * fields.velocity**2))  # the kinetic energy given
     drift = np.max(np.abs(np.asarray(work))) / scale
     assert drift < 5e-6, drift  # measured 1.1e-6
 
@@ -518,8 +527,8 @@ def test_release_starts_from_the_loaded_equilibrium():
     def static(cable):
         disc = jc.discretise(N)
         eq = equilibrium(cable, TENSION, disc)
-        loaded = jc.weighted_equilibrium(cable, eq, disc, mass, 1.8)
-        load = jc.point_force(eq.coordinates, jnp.array([0.0, -mass * 9.81]), 1.8, cable, disc).reshape(-1)
+        loaded = weighted_equilibrium(cable, eq, disc, mass, 1.8)
+        load = point_force(eq.coordinates, jnp.array([0.0, -mass * 9.81]), 1.8, cable, disc).reshape(-1)
         linear = jnp.linalg.solve(linearise(cable, eq, disc).stiffness, load)
         return eq, loaded, linear
 
@@ -529,8 +538,8 @@ def test_release_starts_from_the_loaded_equilibrium():
     assert np.linalg.norm(actual - linear) < 0.01 * np.linalg.norm(linear)
     response = jc.time_response(DAMPED, TENSION, jc.release(DAMPED, mass), N, jc.Rig(duration_s=0.5),
                                 solver=jc.LinearResponse())
-    rest = float(jc.material_point(loaded.coordinates, 1.8, DAMPED, jc.discretise(N))[1]
-                 - jc.material_point(eq.coordinates, 1.8, DAMPED, jc.discretise(N))[1])
+    rest = float(material_point(loaded.coordinates, 1.8, DAMPED, jc.discretise(N))[1]
+                 - material_point(eq.coordinates, 1.8, DAMPED, jc.discretise(N))[1])
     assert abs(float(response.displacement_m[0, 0]) / rest - 1) < 1e-4  # modes above 450 Hz are cut
     assert abs(float(response.velocity_m_s[0, 0])) < 1e-12
 

@@ -11,7 +11,7 @@ import pytest
 import jaxcable as jc
 from jaxcable.physics.chains import chain_for
 from jaxcable.solvers import dynamics
-from jaxcable.solvers.end_rates import has_end_rate
+from jaxcable.solvers.end_rates import StateAndRateTerm, WithEndRate, has_end_rate
 
 
 def _oscillator(t, y, args):
@@ -42,8 +42,8 @@ def test_with_end_rate_keeps_the_states_and_saves_the_field_at_them():
     y0 = (jnp.array([1.0, -0.5]), jnp.array([0.0, 20.0]))
     plain = jax.jit(lambda y: _solve(jc.ExponentialRK2(), diffrax.ODETerm(_oscillator), y, ts).ys)(y0)
     start = (y0, _oscillator(0.0, y0, _ARGS))
-    term = jc.StateAndRateTerm(diffrax.ODETerm(_oscillator))
-    states, rates = jax.jit(lambda y: _solve(jc.WithEndRate(jc.ExponentialRK2()), term, y, ts).ys)(start)
+    term = StateAndRateTerm(diffrax.ODETerm(_oscillator))
+    states, rates = jax.jit(lambda y: _solve(WithEndRate(jc.ExponentialRK2()), term, y, ts).ys)(start)
     for a, b in zip(states, plain, strict=True):
         np.testing.assert_array_equal(a, b)
     field = jax.vmap(lambda t, q, v: _oscillator(t, (q, v), _ARGS))(ts, *states)
@@ -60,8 +60,8 @@ def test_the_saved_rate_is_linear_between_step_ends():
     start = (y0, _oscillator(0.0, y0, _ARGS))
 
     def solve(y, ts):
-        term = jc.StateAndRateTerm(diffrax.ODETerm(_oscillator))
-        return diffrax.diffeqsolve(term, jc.WithEndRate(jc.ExponentialRK2()), steps[0], steps[-1], None, y, args=_ARGS,
+        term = StateAndRateTerm(diffrax.ODETerm(_oscillator))
+        return diffrax.diffeqsolve(term, WithEndRate(jc.ExponentialRK2()), steps[0], steps[-1], None, y, args=_ARGS,
                                    saveat=diffrax.SaveAt(ts=ts), stepsize_controller=diffrax.StepTo(ts=steps),
                                    max_steps=steps.size).ys[1]
 
@@ -74,7 +74,7 @@ def test_only_a_solver_that_holds_its_end_rate_is_wrapped():
     assert has_end_rate(jc.ExponentialRK2())
     assert not has_end_rate(jc.GeneralisedAlpha())  # its end acceleration is the equation at t + alpha_f h
     with pytest.raises(ValueError, match="solver=.*GeneralisedAlpha.*end_rate"):
-        jc.WithEndRate(jc.GeneralisedAlpha())
+        WithEndRate(jc.GeneralisedAlpha())
 
 
 def _hammer_record(model, solver, count=None, sample_count=200, segment_count=12):

@@ -9,6 +9,8 @@ import numpy as np
 import pytest
 
 import jaxcable as jc
+from jaxcable.analyses.fixed_span import fixed_span_modes
+from jaxcable.solvers.statics import TENSION_RTOL
 
 N = 30
 CABLE = jc.Cable()
@@ -40,7 +42,7 @@ def test_a_fixed_span_is_the_moved_end_state_that_it_describes(moved, target):
     assert np.max(np.abs(np.asarray(fixed.coordinates - eq.coordinates))) < 1e-12
     reached = {"tension_n": fixed.tension_n, "horizontal_tension_n": fixed.horizontal_tension_n,
                "sag_m": fixed.sag_m}[target]
-    assert abs(float(reached) / float(value) - 1) <= jc.TENSION_RTOL
+    assert abs(float(reached) / float(value) - 1) <= TENSION_RTOL
 
 
 def test_the_modes_of_the_fixed_span_are_those_of_the_same_moved_end_state(moved):
@@ -91,7 +93,7 @@ def test_gradients_through_the_fixed_span_match_finite_differences():
     disc = jc.discretise(N)
 
     def outputs(p):
-        res = jc.fixed_span_modes(CABLE, jc.FixedSpan(p[0], p[1], "sag_m"), disc, 1)
+        res = fixed_span_modes(CABLE, jc.FixedSpan(p[0], p[1], "sag_m"), disc, 1)
         out = jnp.stack([res.cable.span_m, res.modes.frequency_hz[0]])
         return out, out
 

@@ -48,3 +48,17 @@ def _calls(name: str):
         for node in ast.walk(ast.parse(path.read_text())):
             if isinstance(node, ast.Call) and getattr(node.func, "id", getattr(node.func, "attr", None)) == name:
                 yield path.relative_to(PACKAGE.parent), node
+
+
+def test_the_package_root_holds_the_users_api_not_the_building_blocks():
+    """What a user calls is at ``jaxcable``; the chain's energy functions, the block-tridiagonal kernels
+    and the integrators' parts stay in their sub-packages (issue 40: from 197 root names to under 150)."""
+    import jaxcable as jc
+
+    names = [n for n in dir(jc) if not n.startswith("_") and not isinstance(getattr(jc, n), type(jc))]
+    assert len(names) < 150, len(names)
+    building = {"jaxcable.solvers.blocks", "jaxcable.solvers.end_rates", "jaxcable.physics.model",
+                "jaxcable.physics.spatial"}
+    leaked = [n for n in names if getattr(getattr(jc, n), "__module__", None) in building
+              and callable(getattr(jc, n)) and n not in ("Discretisation", "discretise")]
+    assert not leaked, leaked

@@ -15,6 +15,9 @@ import jaxcable as jc
 from jaxcable.physics.chains import SpatialChain, spatial_state
 from jaxcable.physics.spatial import spatial_kinetic_energy
 from jaxcable.physics.wind import blowout_angle_rad, swung_cable, swung_state
+from jaxcable.solvers.modal import modes
+from jaxcable.solvers.spatial_modes import out_of_plane_modes
+from jaxcable.solvers.statics import equilibrium, equilibrium_at_stretch
 
 N, COUNT, TENSION, WIND = 8, 2, 200.0, 3.0  # 3 N/m: a blowout of 49 degrees for the nominal cable
 # (N, COUNT and torsion_count=1 are test_fixed_span's and test_wind's 3-D program: shared through the cache)
@@ -25,9 +28,9 @@ def _swung_at(cable, wind, stretch_m, disc, count):
     """The exact swung cable (wind module) at the end stretch ``stretch_m``: its 3-D coordinates and its
     in-plane and out-of-plane frequencies."""
     swung = swung_cable(cable, wind)
-    eq = jc.equilibrium_at_stretch(swung, stretch_m, disc)
-    out_of_plane, _ = jc.out_of_plane_modes(swung, eq, disc, count, 0)
-    return (swung_state(eq.coordinates, blowout_angle_rad(cable, wind)), jc.modes(swung, eq, disc, count).frequency_hz,
+    eq = equilibrium_at_stretch(swung, stretch_m, disc)
+    out_of_plane, _ = out_of_plane_modes(swung, eq, disc, count, 0)
+    return (swung_state(eq.coordinates, blowout_angle_rad(cable, wind)), modes(swung, eq, disc, count).frequency_hz,
             out_of_plane.frequency_hz)
 
 
@@ -130,7 +133,7 @@ def test_loaded_frequency_gradients_match_finite_differences():
 
     def frequencies(load_n_m, bending):
         c = eqx.tree_at(lambda x: x.bending_stiffness_n_m2, cable, bending)
-        eq = jc.equilibrium(c, TENSION, disc)
+        eq = equilibrium(c, TENSION, disc)
         load = jc.StaticLoad(jnp.zeros((N, 3)).at[: N // 2, 2].set(load_n_m), jnp.zeros((0, 3)), jnp.zeros(0))
         leq = jc.loaded_equilibrium(c, eq, disc, load)
         return jc.loaded_modes(c, leq, disc, load, 2).frequency_hz

@@ -8,24 +8,16 @@ import numpy as np
 import pytest
 from conftest import programs_lowered
 
-from jaxcable import (
-    Cable,
-    discretise,
-    equilibrium,
-    linearise,
-    mass_diagonal,
-    modes,
-    solve_modes,
-    state_space_eigenvalues,
-    undamped_modes,
-)
+from jaxcable import Cable, discretise, solve_modes
 from jaxcable.analyses.theory import (
     beam_string_frequencies_hz,
     irvine_lambda2,
     irvine_symmetric_frequencies_hz,
     taut_string_antisymmetric_frequencies_hz,
 )
-from jaxcable.solvers.modal import ANTISYMMETRIC, SYMMETRIC
+from jaxcable.physics.model import mass_diagonal
+from jaxcable.solvers.modal import ANTISYMMETRIC, SYMMETRIC, linearise, modes, state_space_eigenvalues, undamped_modes
+from jaxcable.solvers.statics import equilibrium
 
 TABLE3_TENSIONS = (91.4, 140.6, 230.8, 300.7, 350.0, 400.0)
 

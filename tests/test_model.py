@@ -6,15 +6,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxcable import (
-    Cable,
-    discretise,
-    dissipation,
-    joint_deflections,
-    linearise,
-    potential_energy,
-    solve_equilibrium,
-)
+from jaxcable import Cable, discretise, solve_equilibrium
+from jaxcable.physics.model import dissipation, joint_deflections, potential_energy, support_reactions
+from jaxcable.solvers.modal import linearise
 
 EPS = np.finfo(float).eps
 
@@ -90,22 +84,23 @@ def test_support_reactions_balance_the_weight_and_match_the_wall_springs(state):
     the cable's whole weight, pull apart with one horizontal tension H (statics of a free body), and equal
     the forces of the doubled wall springs written out by hand; the load cell is the left reaction along
     the first segment's axis."""
-    import jaxcable as jc
+    from jaxcable.physics.cable import segment_constants
+    from jaxcable.physics.model import load_cell_force
 
     cable, disc, eq = state
     q, stretch = eq.coordinates, eq.stretch_m
-    left, right = (np.asarray(f) for f in jc.support_reactions(q, stretch, cable, disc))
+    left, right = (np.asarray(f) for f in support_reactions(q, stretch, cable, disc))
     weight = float(cable.weight_per_length_n_m * cable.span_m)
     scale = float(eq.tension_n)
     # the cable pulls the left anchor to the right (+x, toward it) and down; equilibrium of the free body
     np.testing.assert_allclose(left + right, [0.0, -weight], atol=1e-7 * scale)
     assert left[0] > 0 and right[0] < 0 and left[1] < 0 and right[1] < 0
-    seg = jc.segment_constants(cable, 12)
+    seg = segment_constants(cable, 12)
     defl = joint_deflections(q, stretch, cable, disc)
     theta0 = float(q[0, 2])
     local = 2.0 * np.array([float(seg.axial_n_m * defl.axial_m[0]), float(seg.shear_n_m * defl.shear_m[0])])
     rotation = np.array([[np.cos(theta0), -np.sin(theta0)], [np.sin(theta0), np.cos(theta0)]])
     np.testing.assert_allclose(left, rotation @ local, rtol=1e-10)
     axis = np.array([np.cos(theta0), np.sin(theta0)])
-    np.testing.assert_allclose(float(jc.load_cell_force(q, stretch, cable, disc)), left @ axis, rtol=1e-12)
+    np.testing.assert_allclose(float(load_cell_force(q, stretch, cable, disc)), left @ axis, rtol=1e-12)
     np.testing.assert_allclose(float(eq.horizontal_tension_n), left[0], rtol=1e-11)  # jitted vs eager round-off

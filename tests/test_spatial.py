@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 import jaxcable as jc
+from jaxcable.analyses.spatial import spatial_modes
 from jaxcable.analyses.theory import beam_string_frequencies_hz
 from jaxcable.physics.model import potential_energy
 from jaxcable.physics.spatial import (
@@ -26,7 +27,8 @@ from jaxcable.physics.spatial import (
     spatial_material_point,
 )
 from jaxcable.solvers.modal import ANTISYMMETRIC, SYMMETRIC
-from jaxcable.solvers.spatial_modes import TORSIONAL
+from jaxcable.solvers.spatial_modes import TORSIONAL, out_of_plane_linearisation
+from jaxcable.solvers.statics import catenary_guess
 
 
 def test_the_rotation_vector_inverts_the_exponential_map_on_both_sides_of_its_series():
@@ -144,7 +146,7 @@ def test_the_planar_model_is_the_in_plane_restriction_of_the_3d_energy():
     symmetry that splits the eigenproblem), and its in-plane Hessian is the planar stiffness."""
     cable = jc.Cable(gravity_m_s2=9.81)
     disc = jc.discretise(6, end_condition="clamped")
-    sagged, chord = jc.catenary_guess(cable, 200.0, disc)
+    sagged, chord = catenary_guess(cable, 200.0, disc)
     q = sagged + 1e-3 * jax.random.normal(jax.random.key(0), sagged.shape)
     stretch = chord - cable.span_m
 
@@ -163,7 +165,7 @@ def test_the_planar_model_is_the_in_plane_restriction_of_the_3d_energy():
 
 def _random_state(cable, disc, key):
     """A random 3-D state near the catenary at 200 N (1 mm, 0.01 rad) and its end stretch [m]."""
-    sagged, chord = jc.catenary_guess(cable, 200.0, disc)
+    sagged, chord = catenary_guess(cable, 200.0, disc)
     keys = jax.random.split(key, 3)
     position, theta, phi = embed_planar(sagged)
     state = (position + 1e-3 * jax.random.normal(keys[0], position.shape),
@@ -281,7 +283,7 @@ def test_out_of_plane_and_torsional_frequency_gradients_match_finite_differences
         cable = jc.Cable(bending_stiffness_n_m2=p[1], torsional_stiffness_n_m2=p[2], axial_stiffness_n=p[3],
                          left_support_x_stiffness_n_m=p[4], left_support_z_stiffness_n_m=p[5],
                          left_support_rx_stiffness_n_m_rad=p[6])
-        res = jc.spatial_modes(cable, p[0], disc, 1, 1)
+        res = spatial_modes(cable, p[0], disc, 1, 1)
         f = jnp.stack([res.out_of_plane.frequency_hz[0], res.torsional.frequency_hz[0], res.in_plane.frequency_hz[0]])
         return f, f
 
@@ -313,9 +315,9 @@ def test_the_o_n_searches_find_the_lowest_dense_eigenpairs_of_each_family(torsio
     fields = {} if torsional_stiffness is None else {"torsional_stiffness_n_m2": torsional_stiffness}
     cable = jc.Cable(**fields, **_DAMPERS)
     disc = jc.discretise(30)
-    res = jax.jit(jc.spatial_modes, static_argnums=(2, 3, 4, 5))(cable, 140.6, disc, 4, 3, "subspace")
+    res = jax.jit(spatial_modes, static_argnums=(2, 3, 4, 5))(cable, 140.6, disc, 4, 3, "subspace")
     block = jax.jit(lambda c, e: (lambda lin: (lin.mass, lin.stiffness, lin.damping))(
-        jc.out_of_plane_linearisation(c, e, disc)))
+        out_of_plane_linearisation(c, e, disc)))
     mass, stiffness, damping = (np.asarray(a) for a in block(cable, res.equilibrium))
     damping_ratios_match_the_assembled_damping_matrix(res, damping)
     omega2, vectors = np.linalg.eigh(stiffness / np.sqrt(mass[:, None] * mass[None, :]))
@@ -355,7 +357,7 @@ def test_dense_out_of_plane_damping_ratios_are_the_projections_on_the_assembled_
     cable = jc.Cable(**_DAMPERS)
     disc = jc.discretise(8)
     res = jc.solve_spatial_modes(cable, 140.6, 8, count=2, torsion_count=2)
-    damping = jax.jit(lambda c, e: jc.out_of_plane_linearisation(c, e, disc).damping)(cable, res.equilibrium)
+    damping = jax.jit(lambda c, e: out_of_plane_linearisation(c, e, disc).damping)(cable, res.equilibrium)
     damping_ratios_match_the_assembled_damping_matrix(res, np.asarray(damping))
 
 

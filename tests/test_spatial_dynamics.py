@@ -16,6 +16,7 @@ import pytest
 import jaxcable as jc
 from jaxcable.physics.chains import SpatialChain
 from jaxcable.solvers.dynamics import Motion, mechanical_energy, simulate, vector_field, with_support_nodes
+from jaxcable.solvers.integrators import exponential_propagator
 from jaxcable.solvers.loads import InitialFields, initial_state
 from jaxcable.solvers.statics import equilibrium
 
@@ -174,8 +175,8 @@ def test_the_split_propagator_is_the_whole_one_at_a_planar_state(masses):
 
     @jax.jit  # one program for both (op by op, the 3-D Jacobian compiles each primitive alone)
     def propagators(at_rest, motion):
-        return (jc.exponential_propagator(term, 0.0, at_rest, motion, 2.5e-4),
-                jc.exponential_propagator(term, 0.0, at_rest, motion, 2.5e-4, groups=groups))
+        return (exponential_propagator(term, 0.0, at_rest, motion, 2.5e-4),
+                exponential_propagator(term, 0.0, at_rest, motion, 2.5e-4, groups=groups))
 
     whole, split = propagators(at_rest, motion)
     for name in ("propagator", "phi_1", "phi_2"):

@@ -6,8 +6,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxcable import Cable, discretise, equilibrium, equilibrium_at_stretch, solve_equilibrium
+from jaxcable import Cable, discretise, solve_equilibrium
 from jaxcable.analyses.theory import catenary_sag_m, parabolic_sag_m
+from jaxcable.solvers.statics import equilibrium, equilibrium_at_stretch
 
 EPS = np.finfo(float).eps
 

@@ -18,7 +18,14 @@ import scipy.linalg
 
 import jaxcable as jc
 from jaxcable.analyses.theory import elastic_string_frequencies_hz
-from jaxcable.physics.model import joint_deflections, node_energy, node_load_cell_force
+from jaxcable.physics.model import (
+    joint_deflections,
+    load_cell_force,
+    node_energy,
+    node_load_cell_force,
+    point_force,
+    potential_energy,
+)
 from jaxcable.physics.spatial import embed_planar, spatial_energy, spatial_node_energy
 from jaxcable.solvers.dynamics import Motion, mechanical_energy, pulse_sample_count, vector_field
 from jaxcable.solvers.support_modes import node_linearisation
@@ -69,12 +76,12 @@ def test_the_condensed_node_is_where_a_massive_node_balances():
     eq = jc.solve_modes(cable, 350.0, N, 4).equilibrium
     nodes = joint_deflections(eq.coordinates, eq.stretch_m, cable, disc).support_m
     assert float(nodes[0, 0]) == pytest.approx(350.0 / 2e5, rel=0.02)  # the left x spring takes ~T
-    energy = float(jc.potential_energy(eq.coordinates, eq.stretch_m, cable, disc))
+    energy = float(potential_energy(eq.coordinates, eq.stretch_m, cable, disc))
     value, (grad_q, grad_nodes) = _node_gradients(eq.coordinates, nodes, eq.stretch_m, cable, disc)
     assert float(value) == pytest.approx(energy, rel=1e-12)
     assert float(jnp.max(jnp.abs(grad_q))) < 1e-7 and float(jnp.max(jnp.abs(grad_nodes))) < 1e-7
     cell = float(node_load_cell_force(eq.coordinates, nodes, eq.stretch_m, cable, disc))  # the node's joint pulls
-    assert cell == pytest.approx(float(jc.load_cell_force(eq.coordinates, eq.stretch_m, cable, disc)), rel=1e-12)
+    assert cell == pytest.approx(float(load_cell_force(eq.coordinates, eq.stretch_m, cable, disc)), rel=1e-12)
     nodes3 = jnp.concatenate([nodes, jnp.zeros((2, 1))], axis=1)
     value3, energy3, grad3 = _spatial_gradients(embed_planar(eq.coordinates), nodes3, eq.stretch_m, cable, disc)
     assert float(value3) == pytest.approx(float(energy3), rel=1e-12)
@@ -195,7 +202,7 @@ def test_the_linearised_response_with_support_masses_is_the_dense_systems():
     lin = _linearise(cable, eq, disc)
     m, c_mat, k_mat = (np.asarray(a) for a in (lin.mass, lin.damping, lin.stiffness))
     chain, dofs = 3 * N, m.size
-    force = np.concatenate([np.asarray(jc.point_force(eq.coordinates, jnp.array([0.0, 1.0]), ham.arclength_m, cable,
+    force = np.concatenate([np.asarray(point_force(eq.coordinates, jnp.array([0.0, 1.0]), ham.arclength_m, cable,
                                                       disc)).reshape(-1), np.zeros(dofs - chain)])
     tau = float(ham.duration_s)
     omega_p = np.pi / tau
