@@ -90,6 +90,7 @@ from .analyses.outliers import (
     OutlierTest as OutlierTest,
     calibrate_with_outliers as calibrate_with_outliers,
 )
+from .analyses.problem import AbstractProblem as AbstractProblem
 from .analyses.solve import (
     GradientProblem as GradientProblem,
     ModalResult as ModalResult,

@@ -1,9 +1,10 @@
 """The batching engine: one place that turns a function of one configuration into a batched study.
 
-A *problem* is a callable ``problem(cable, tension_n, segment_count) -> PyTree`` for ONE unbatched
-configuration (a scalar `Cable`, a scalar tension [N], a traced integer segment count), written once in
-the physics / solver floors.  Its settings that set shapes or code paths (padded size, mode count, end
-condition, ...) are static fields of an ``equinox.Module``, so equal problems share one compiled program.
+A *problem* (`jaxcable.analyses.problem.AbstractProblem`) is ``problem(cable, tension_n, segment_count)
+-> PyTree`` for ONE unbatched configuration (a scalar `Cable`, a scalar tension [N], a traced integer
+segment count), written once in the physics / solver floors.  Its settings that set shapes or code paths
+(padded size, mode count, end condition, ...) are static fields of the ``equinox.Module``, so equal
+problems share one compiled program.
 
 The engine adds everything batch-shaped, and nothing else does:
 
@@ -33,6 +34,7 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from ..physics.cable import Cable
 from ..runtime.programs import stored_program
+from .problem import check_problem
 
 __all__ = ["Batch", "Batching", "check_batching", "plan_batch", "vmap_configurations", "run_batch", "broadcast_cable",
            "batch_trace_count"]
@@ -186,6 +188,7 @@ def run_batch(problem, batch: Batch, batching: Batching | None = None):
     """Run ``problem`` on every configuration of ``batch`` as ``batching`` says (default `Batching()`; its
     ``size`` is the problem's business, not the engine's); returns the problem's output PyTree with a
     leading axis ``B``, as numpy arrays.  Chunks are rounded up to a multiple of the device count."""
+    check_problem(problem)
     batching = check_batching(batching)
     chunk_size, batch_size, progress = batching.chunk_size, batching.batch_size, batching.progress
     devices = list(jax.devices() if batching.devices is None else batching.devices)

@@ -20,6 +20,7 @@ from ..runtime.programs import stored_program
 from ..solvers.modal import Modes, modes
 from ..solvers.statics import Equilibrium, check_tension, equilibrium
 from .footprint import modes_bytes
+from .problem import AbstractProblem
 
 __all__ = ["ModalResult", "equilibrium_and_modes", "ModesProblem", "GradientProblem", "solve_equilibrium",
            "solve_modes", "prepare_configuration", "modal_problem"]
@@ -39,7 +40,7 @@ def equilibrium_and_modes(cable: Cable, tension_n, disc: Discretisation, count: 
     return ModalResult(eq, modes(cable, eq, disc, count))
 
 
-class ModesProblem(eqx.Module):
+class ModesProblem(AbstractProblem):
     """`equilibrium_and_modes` as a problem of the batching engine (`jaxcable.analyses.batching`): static padded
     ``size``, mode ``count`` and ``end_condition``; called with one cable, tension [N] and segment count."""
 
@@ -52,7 +53,7 @@ class ModesProblem(eqx.Module):
         return equilibrium_and_modes(cable, tension_n, disc, self.count)
 
 
-class GradientProblem(eqx.Module):
+class GradientProblem(AbstractProblem):
     """`ModesProblem` plus the gradients of the ``count`` frequencies with respect to ``parameters``
     (``"tension_n"`` or `Cable` field names; static): returns ``(ModalResult, (P, count))`` with entry
     ``[p, j]`` = d f_j / d parameter_p [Hz per SI unit].  Forward mode (``jacfwd`` with the modal result as

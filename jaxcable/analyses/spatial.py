@@ -20,6 +20,7 @@ from ..solvers.spatial_modes import METHODS, SpatialModes, check_method, check_t
 from ..solvers.statics import Equilibrium, equilibrium
 from .batching import Batching, check_batching, plan_batch, run_batch
 from .footprint import modes_bytes
+from .problem import AbstractProblem
 from .solve import prepare_configuration
 from .sweeps import memory_batching, validate_sweep
 
@@ -70,7 +71,7 @@ def _footprint(torsion_count: int):
     return lambda size, count: 2 * modes_bytes(size, count) + torsion_count * modes_bytes(size, 1)
 
 
-class SpatialProblem(eqx.Module):
+class SpatialProblem(AbstractProblem):
     """`spatial_modes` as a problem of the batching engine: static padded ``size``, counts, end condition
     and out-of-plane ``method``; called with one cable, tension [N] and segment count."""
 

@@ -34,6 +34,7 @@ from ..solvers.statics import Equilibrium, check_tension, equilibrium, minimum_t
 from .batching import Batching, broadcast_cable, check_batching, plan_batch, run_batch
 from .experiment import prepare_test, response_at
 from .footprint import modes_bytes
+from .problem import AbstractProblem
 from .solve import modal_problem
 
 __all__ = ["Sweep", "sweep", "configuration_reasons", "equilibrium_failure", "memory_batching",
@@ -293,7 +294,7 @@ def _frozen(value):
     return freeze(value)
 
 
-class ResponseProblem(eqx.Module):
+class ResponseProblem(AbstractProblem):
     """`experiment.time_response` of one configuration as a problem of the batching engine.
 
     The excitation and the sensor positions are arrays, traced and shared by every element of the batch,
