@@ -164,7 +164,7 @@ def test_a_support_mass_is_a_node_of_the_structure_and_its_own_mode_is_among_the
     frequencies = np.asarray(modes.frequency_hz)
     for f in expected[expected > 1.0]:
         assert np.min(np.abs(frequencies / f - 1.0)) < 1e-9, f
-    own = np.sort(expected[node_owned & (expected < 100.0)])
+    own = np.sort(expected[node_owned & (expected > 1.0) & (expected < 100.0)])  # inert entries: 0
     assert own.size and abs(own[0] / (np.sqrt(2e4 / 40.0) / (2 * np.pi)) - 1) < 0.02  # the vertical one
     assert np.min(np.abs(np.asarray(chain.modes.frequency_hz)[:, None] / own[None, :] - 1)) > 1e-3  # not in `modes`
     named = frequencies[np.asarray(modes.node) == 0]
