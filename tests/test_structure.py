@@ -205,6 +205,31 @@ def test_fixed_span_stringing_is_a_condition(target, value):
                                rtol=1e-9)
 
 
+def test_a_tensioned_member_balances_from_the_default_start():
+    """With no ``start``, `structure_equilibrium` starts from the member straight and taut at its target's
+    tension (`_taut_start`) and reaches, at 350 N and at 91.4 N (from the slack straight line neither
+    converged), in 5 Newton steps, the chain's equilibrium from its catenary start: the stretch to 1e-12 m, the
+    coordinates to 1e-10 m; a fixed span strung for a 5 cm sag from the chord's length reaches
+    `fixed_span_equilibrium`'s length to 1e-12 m."""
+    cable, n = jc.Cable(), 16
+    for tension in (350.0, 91.4):
+        structure = st.cable_structure(cable, n, tension_n=tension)
+        eq = structure_equilibrium(structure)
+        chain = jc.solve_equilibrium(cable, tension, n)
+        assert bool(eq.ok), tension
+        np.testing.assert_allclose(eq.tensioning_m, chain.stretch_m, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(eq.coordinates[0], _state_of(embed_planar(chain.coordinates),
+                                                                structure.members[0].centres()), rtol=0, atol=1e-10)
+    distance, sag = 3.6, 0.05
+    member = Member(start_m=[0.0, 0.0, 0.0], end_m=[distance, 0.0, 0.0], section=cable_section(cable, n))
+    structure = st.Structure(members=(member,), supports=(Support(0, "start"), Support(0, "end")),
+                             tensioning=jc.Tensioning(sag, target="sag_m", strung=0, cell=0))
+    eq = structure_equilibrium(structure)
+    strung, _ = fixed_span_equilibrium(cable, jc.FixedSpan(distance, sag, "sag_m"), discretise(n))
+    assert bool(eq.ok)
+    np.testing.assert_allclose(distance + eq.tensioning_m, strung.span_m, rtol=0, atol=1e-12)
+
+
 def _cantilever(n, diameter_m=0.05, length_m=10.0, **structure):
     """A vertical steel rod clamped at its base (0, 0, 0), free at its top (0, L, 0), gravity off."""
     member = Member(start_m=[0.0, 0.0, 0.0], end_m=[0.0, length_m, 0.0],

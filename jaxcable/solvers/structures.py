@@ -99,14 +99,51 @@ def _stiffness_scale(structure: Structure) -> jax.Array:
                               for m in structure.members]))
 
 
+def _taut_start(structure: Structure):
+    """``(coordinates, handle)``: where Newton starts by default.  Without a `Tensioning`, the reference
+    configuration and 0.  With one, its member straight but carrying the target's tension T uniformly
+    (the horizontal tension's, or for a sag s, ``w L^2 / (8 s)`` with w the weight per length): a moved
+    support travelled ``T L / EA`` along the member (its segments displaced in proportion), or a strung
+    member shortened to ``L / (1 + T / EA)``; EA the member's segments' in series.  From a slack
+    straight line the first Newton step has only the bending springs against the weight and overshoots
+    (the paper cable at 350 N or 91.4 N did not converge); from a taut one it has the tension's geometric
+    stiffness, as from the chain's catenary start (5 steps)."""
+    q0 = structure.zeros()
+    t = structure.tensioning
+    if t is None:
+        return q0, jnp.zeros(())
+    support = None if t.moved is None else structure.supports[t.moved]
+    index = t.strung if support is None else support.member
+    member = structure.members[index]
+    length = member.length_m if member.unstretched_length_m is None else member.unstretched_length_m
+    axial = 1.0 / jnp.mean(1.0 / member.section.axial_stiffness_n)
+    if t.target == "sag_m":
+        weight = structure.gravity_m_s2 * jnp.mean(member.section.mass_per_length_kg_m)
+        tension = weight * length**2 / (8.0 * t.value)
+    else:
+        tension = t.value
+    stretch = tension * length / axial
+    if support is None:
+        return q0, -stretch / (1.0 + tension / axial)
+    along = jnp.dot(t.direction, member.frame()[:, 0]) * (1.0 if support.end == "end" else -1.0)
+    travel = jnp.where(jnp.abs(along) > 1e-6, stretch / jnp.where(jnp.abs(along) > 1e-6, along, 1.0), 0.0)
+    fraction = (jnp.arange(member.segment_count) + 0.5) / member.segment_count
+    share = fraction if support.end == "end" else 1.0 - fraction
+    shift = travel * share[:, None] * t.direction[None, :]  # (n, 3): x, y, z
+    columns = (0, 1) if structure.planar else (0, 1, 3)
+    moved = q0[index].at[:, jnp.array(columns)].set(shift[:, :len(columns)])
+    return tuple(moved if i == index else c for i, c in enumerate(q0)), travel
+
+
 @eqx.filter_jit
 def structure_equilibrium(structure: Structure, start=None) -> StructureEquilibrium:
     """The configuration where the potential energy is stationary, by optimistix Newton from ``start``
-    (default the reference configuration, all zeros) with the implicit adjoint (gradients through it are
-    those of the equilibrium); with a `Tensioning`, the distance its support moves is an unknown beside the
-    coordinates (Newton on both, from 0: from the support where it is, the member at its given unstretched
-    length), the target's relative error its equation."""
-    q0 = structure.zeros() if start is None else tuple(start)
+    (default `_taut_start`: the reference configuration, a tensioned member straight and taut) with the
+    implicit adjoint (gradients through it are those of the equilibrium); with a `Tensioning`, the
+    distance its support moves is an unknown beside the coordinates (Newton on both; from a given
+    ``start``, from 0: the support where it is, the member at its given unstretched length), the target's
+    relative error its equation."""
+    q0, handle = _taut_start(structure) if start is None else (tuple(start), jnp.zeros(()))
     tensioning = structure.tensioning
 
     def residual(y, s):
@@ -122,8 +159,7 @@ def structure_equilibrium(structure: Structure, start=None) -> StructureEquilibr
             return gradient, distance
         return gradient, st.tensioning_reading(at, q, s.tensioning) / s.tensioning.value - 1.0
 
-    sol = optx.root_find(residual, _NEWTON, (q0, jnp.zeros(())), args=structure, max_steps=_MAX_STEPS,
-                         throw=False)
+    sol = optx.root_find(residual, _NEWTON, (q0, handle), args=structure, max_steps=_MAX_STEPS, throw=False)
     q, distance = sol.value
     solved = structure if tensioning is None else st.tensioned(structure, distance)
     return StructureEquilibrium(structure=solved, coordinates=q, tensioning_m=distance,
