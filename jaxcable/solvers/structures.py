@@ -107,7 +107,7 @@ def _taut_start(structure: Structure):
     member shortened to ``L / (1 + T / EA)``; EA the member's segments' in series.  From a slack
     straight line the first Newton step has only the bending springs against the weight and overshoots
     (the paper cable at 350 N or 91.4 N did not converge); from a taut one it has the tension's geometric
-    stiffness, as from the chain's catenary start (5 steps)."""
+    stiffness, as from the chain's catenary start (benchmarks/DECISIONS.md#taut-start)."""
     q0 = structure.zeros()
     t = structure.tensioning
     if t is None:
