@@ -95,6 +95,7 @@ from .analyses.solve import (
     GradientProblem as GradientProblem,
     ModalResult as ModalResult,
     ModesProblem as ModesProblem,
+    solve as solve,
     solve_equilibrium as solve_equilibrium,
     solve_modes as solve_modes,
 )

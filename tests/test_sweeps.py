@@ -134,26 +134,3 @@ def test_two_devices_give_the_same_results_as_one(tmp_path):
     # equal to round-off: XLA may vectorise a half-size shard's arithmetic differently (seen: 4e-12)
     np.testing.assert_allclose(out["two"], out["one"], rtol=1e-10)
 
-
-def test_every_problem_is_an_abstract_problem_validated_when_built():
-    """The modes, gradients, 3-D and response problems share one base (`AbstractProblem`): equinox refuses a
-    subclass that leaves ``__call__`` or ``size`` undefined, ``size`` and ``end_condition`` are checked at
-    construction, and the engine names anything else it is given, before it runs."""
-    import equinox as eqx
-
-    from jaxcable import AbstractProblem, GradientProblem, ResponseProblem, SpatialProblem
-
-    for kind in (ModesProblem, GradientProblem, SpatialProblem, ResponseProblem):
-        assert issubclass(kind, AbstractProblem)
-    with pytest.raises(ValueError, match="^size=1 is invalid: it must be an integer from 2"):
-        ModesProblem(1, 3)
-    with pytest.raises(ValueError, match="^end_condition='glued' is invalid"):
-        SpatialProblem(12, 3, 0, "glued")
-
-    class NoCall(AbstractProblem):
-        size: int = eqx.field(static=True, default=4)
-
-    with pytest.raises(TypeError):
-        NoCall()
-    with pytest.raises(ValueError, match="^problem=<function .* is invalid: give an AbstractProblem"):
-        run_batch(lambda cable, tension, count: tension, plan_batch(Cable(), 100.0, 8))

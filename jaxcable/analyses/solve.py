@@ -20,9 +20,9 @@ from ..runtime.programs import stored_program
 from ..solvers.modal import Modes, modes
 from ..solvers.statics import Equilibrium, check_tension, equilibrium
 from .footprint import modes_bytes
-from .problem import AbstractProblem
+from .problem import AbstractProblem, check_problem
 
-__all__ = ["ModalResult", "equilibrium_and_modes", "ModesProblem", "GradientProblem", "solve_equilibrium",
+__all__ = ["ModalResult", "equilibrium_and_modes", "ModesProblem", "GradientProblem", "solve", "solve_equilibrium",
            "solve_modes", "prepare_configuration", "modal_problem"]
 
 
@@ -133,6 +133,30 @@ def prepare_configuration(cable: Cable, tension_n, segment_count, end_condition,
         return disc, None
     check_tension(cable, tension_n)
     return disc, np.float64(tension_n)
+
+
+@stored_program
+def _solve(problem, cable, tension_n, segment_count):
+    return problem(cable, tension_n, segment_count)
+
+
+def solve(problem: AbstractProblem, cable: Cable, tension_n, segment_count: int | None = None):
+    """Any problem (`AbstractProblem`) for ONE configuration, jitted once per problem's static fields: the
+    counterpart of `batching.run_batch` (many configurations) and what `solve_modes`,
+    `solve_spatial_modes` and `time_response` are for their problems.  ``segment_count`` defaults to the
+    problem's ``size`` (a smaller count runs padded).  The problem, the cable, the count and the tension
+    are checked before anything is traced (one-line errors; a problem's own counts when it is built)."""
+    check_problem(problem)
+    count = problem.size if segment_count is None else segment_count
+    if isinstance(count, bool) or not isinstance(count, (int, np.integer)) or not 2 <= count <= problem.size:
+        raise ValueError(f"segment_count={count!r} is invalid: it must be an integer from 2 to the problem's size "
+                         f"{problem.size}")
+    if not isinstance(cable, Cable):
+        raise TypeError(f"cable must be a jaxcable.Cable, not {type(cable).__name__}")
+    cable.validate()
+    check_support_masses(cable, problem.size)
+    check_tension(cable, tension_n)
+    return _solve(problem, cable, np.float64(tension_n), np.int32(count))
 
 
 def solve_equilibrium(
