@@ -54,6 +54,7 @@ import optimistix as optx
 from ..physics.cable import Cable
 from ..physics.chains import PLANAR, Chain, check_chain
 from ..physics.supports import SUPPORT_DAMPING_FIELDS, SUPPORT_FIELDS, SUPPORT_MASS_FIELDS, SUPPORT_STIFFNESS_FIELDS
+from ..runtime.inputs import check_integer
 from ..runtime.memory import check_memory
 from ..runtime.programs import stored_program
 from ..solvers.statics import check_tension
@@ -127,12 +128,6 @@ class PerTestTension(eqx.Module):
         return self.frequency_sigma / self.prior_width
 
 
-def _count(name: str, value, minimum: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
-        raise ValueError(f"{name}={value!r} is invalid: it must be an integer >= {minimum}")
-    return int(value)
-
-
 class Fit(eqx.Module):
     """How a calibration fits (validated at construction; one-line ValueErrors naming the field).
 
@@ -166,7 +161,7 @@ class Fit(eqx.Module):
         if not isinstance(self.robust, bool):
             raise ValueError(f"robust={self.robust!r} is invalid: it must be True or False")
         for name, minimum in (("starts", 1), ("max_steps", 1), ("max_rounds", 1), ("seed", 0)):
-            _count(name, getattr(self, name), minimum)
+            check_integer(getattr(self, name), name, minimum)
         if self.start_values is not None and not isinstance(self.start_values, dict):
             raise ValueError(f"start_values={self.start_values!r} is invalid: a dict of parameter values or None")
         if self.per_test_tension is not None and not isinstance(self.per_test_tension, PerTestTension):

@@ -26,6 +26,7 @@ from ..physics.chains import PLANAR, Chain, PlanarChain, check_chain
 from ..physics.model import Discretisation, discretise
 from ..physics.rig import Rig
 from ..physics.supports import check_support_masses
+from ..runtime.inputs import check_integer
 from ..runtime.memory import check_memory
 from ..runtime.programs import stored_program
 from ..solvers.dynamics import (
@@ -316,8 +317,7 @@ class Identification(eqx.Module):
         decay = self.window_decay_1_s
         if decay is not None and not (isinstance(decay, (int, float)) and np.isfinite(decay) and decay >= 0):
             raise ValueError(f"window_decay_1_s={decay!r} is invalid: a decay rate >= 0 [1/s], or None")
-        if isinstance(self.model_count, bool) or not isinstance(self.model_count, int) or self.model_count < 1:
-            raise ValueError(f"model_count={self.model_count!r} is invalid: it must be an integer >= 1")
+        check_integer(self.model_count, "model_count", 1)
 
 
 def modal_test(

@@ -24,8 +24,10 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass
 
+import equinox as eqx
 import numpy as np
 
+from ..runtime.inputs import check_integer
 from .calibrate import Calibration, Fit, Holdout, calibrate
 from .measurements import ModalData
 
@@ -60,22 +62,20 @@ def _held(data: ModalData, tensions) -> np.ndarray:
     return held
 
 
-@dataclass(frozen=True)
-class OutlierTest:
-    """The settings of the outlier test of the module docstring: ``threshold`` (worst relative frequency
-    error a set must exceed), ``improvement`` (factor on the others' RMS error) and ``max_sets`` (sets it
-    may set aside; 0 switches it off)."""
+class OutlierTest(eqx.Module):
+    """The settings of the outlier test of the module docstring, validated when built: ``threshold``
+    (worst relative frequency error a set must exceed), ``improvement`` (factor on the others' RMS error)
+    and ``max_sets`` (sets it may set aside; 0 switches it off)."""
 
-    threshold: float = 0.05
-    improvement: float = 0.5
-    max_sets: int = 1
+    threshold: float = eqx.field(static=True, default=0.05)
+    improvement: float = eqx.field(static=True, default=0.5)
+    max_sets: int = eqx.field(static=True, default=1)
 
-    def __post_init__(self):
+    def __check_init__(self):
         for name in ("threshold", "improvement"):
             if not (isinstance(getattr(self, name), (int, float)) and 0 < getattr(self, name) < 1):
                 raise ValueError(f"{name}={getattr(self, name)!r} is invalid: it must lie in (0, 1)")
-        if isinstance(self.max_sets, bool) or not isinstance(self.max_sets, int) or self.max_sets < 0:
-            raise ValueError(f"max_sets={self.max_sets!r} is invalid: it must be an integer >= 0")
+        check_integer(self.max_sets, "max_sets", 0)
 
 
 def calibrate_with_outliers(cable, data: ModalData, free, *, holdout: Holdout | None = None,

@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import math
 
+from ..runtime.inputs import check_integer
+
 __all__ = ["Table", "check_number", "check_integer", "check_name"]
 
 
@@ -77,15 +79,6 @@ def check_name(value, default: str) -> str:
             or "\0" in value):
         raise ValueError(f"name={value!r} is invalid: it must be a plain file name (no folder), the stem of the "
                          "output files")
-    return value
-
-
-def check_integer(value, name: str, minimum: int, maximum: int | None = None) -> int:
-    """``value`` as an integer from ``minimum`` to ``maximum`` (None: no bound); ValueError naming ``name``."""
-    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
-        raise ValueError(f"{name}={value!r} is invalid: it must be an integer >= {minimum}")
-    if maximum is not None and value > maximum:
-        raise ValueError(f"{name}={value!r} is invalid: it must be an integer from {minimum} to {maximum:,}")
     return value
 
 

@@ -48,7 +48,7 @@ from .supports import (
 
 __all__ = ["Structure", "deflections", "potential_energy", "dissipation", "kinetic_energy", "link_forces",
            "support_reactions", "material_point", "energy_shares", "stiffness_weights", "cable_structure", "tensioned",
-           "sag", "horizontal_tension", "tensioning_reading", "node_shares", "SHARES"]
+           "sag", "horizontal_tension", "tensioning_reading", "SHARES"]
 
 #: The parts of a mode's kinetic energy that `energy_shares` names: translation along the members, across
 #: them (with the rotations about the transverse axes: bending), and the twist about their axes.
@@ -458,8 +458,8 @@ def _body_rates(q, v):
 def kinetic_energy(structure: Structure, q, v) -> jax.Array:
     """The exact rigid-body kinetic energy [J] of the segments, the point masses and the massive support
     nodes at ``q`` moving at ``v``; its Hessian in ``v`` is the mass matrix."""
-    (q, _), (v, node_rates) = structure.split(structure.embed(q)), structure.split(structure.embed(v))
-    total = _node_kinetic_energy(structure, node_rates)
+    total = jnp.sum(_node_energies(structure, v))
+    q, v = structure.split(structure.embed(q))[0], structure.split(structure.embed(v))[0]
     for c, r, (mass, inertia) in zip(q, v, _masses(structure), strict=True):
         total += 0.5 * jnp.sum(mass[:, None] * r[:, jnp.array([0, 1, 3])] ** 2)
         total += 0.5 * jnp.sum(inertia * _body_rates(c, r) ** 2)
@@ -473,10 +473,13 @@ def kinetic_energy(structure: Structure, q, v) -> jax.Array:
     return total
 
 
-def _node_kinetic_energy(structure: Structure, node_rates) -> jax.Array:
-    """``sum m |u'|^2 / 2`` [J] over the massive support nodes' rates ``(3,)``."""
-    return sum((0.5 * structure.supports[i].mass_kg * jnp.sum(r**2)
-                for i, r in zip(structure.node_supports, node_rates, strict=True)), jnp.zeros(()))
+def _node_energies(structure: Structure, v) -> jax.Array:
+    """``(nodes,)`` [J]: each massive support node's kinetic energy ``m |u'|^2 / 2`` at the rates ``v``."""
+    node_rates = structure.split(structure.embed(v))[1]
+    if not node_rates:
+        return jnp.zeros(0)
+    return jnp.stack([0.5 * structure.supports[i].mass_kg * jnp.sum(r**2)
+                      for i, r in zip(structure.node_supports, node_rates, strict=True)])
 
 
 def link_forces(structure: Structure, q) -> jax.Array:
@@ -504,28 +507,14 @@ def material_point(structure: Structure, q, member: int, arclength_m) -> jax.Arr
     return jnp.stack(_point(_pose(m, structure.embed(q)[member]), m, arclength_m)[0])
 
 
-def node_shares(structure: Structure, q, v) -> jax.Array:
-    """``(nodes,)``: the massive support nodes' kinetic energy at the rates ``v`` (a mode shape) over the
-    total of `energy_shares` (members and nodes)."""
-    node_rates = structure.split(structure.embed(v))[1]
-    own = [0.5 * structure.supports[i].mass_kg * jnp.sum(r**2)
-           for i, r in zip(structure.node_supports, node_rates, strict=True)]
-    if not own:
-        return jnp.zeros(0)
-    return jnp.stack(own) / _kinetic_total(structure, q, v)
-
-
-def energy_shares(structure: Structure, q, v) -> jax.Array:
-    """``(members, 3)``: the kinetic energy of the rates ``v`` at ``q`` (a mode shape) per member and part
-    (`SHARES`: along the member, across it and its bending rotations, its twist), over the total of the
-    members' and the massive support nodes' (`node_shares`; a point mass's own is not counted)."""
-    return _member_parts(structure, q, v) / _kinetic_total(structure, q, v)
-
-
-def _kinetic_total(structure: Structure, q, v) -> jax.Array:
-    """The members' and the massive nodes' kinetic energy [J] at the rates ``v``: what the shares divide."""
-    node_rates = structure.split(structure.embed(v))[1]
-    return jnp.sum(_member_parts(structure, q, v)) + _node_kinetic_energy(structure, node_rates)
+def energy_shares(structure: Structure, q, v) -> tuple[jax.Array, jax.Array]:
+    """``(members (members, 3), nodes (nodes,))``: the kinetic energy of the rates ``v`` at ``q`` (a mode
+    shape) per member and part (`SHARES`: along the member, across it and its bending rotations, its
+    twist) and per massive support node, over their total (a point mass's own is not counted): together
+    they sum to 1."""
+    members, nodes = _member_parts(structure, q, v), _node_energies(structure, v)
+    total = jnp.sum(members) + jnp.sum(nodes)
+    return members / total, nodes / total
 
 
 def _member_parts(structure: Structure, q, v) -> jax.Array:

@@ -1,4 +1,6 @@
-"""Input files read with bounds: a regular file of at most a stated size, decoded as UTF-8.
+"""Inputs refused before anything runs: files read with bounds, and counts checked (`check_integer`).
+
+Input files: a regular file of at most a stated size, decoded as UTF-8.
 
 A path given by a user may name anything: ``/dev/zero`` or a FIFO (read whole, it never ends and takes
 the machine's memory), a folder, or a file of gigabytes.  `read_text` refuses, before reading, what is
@@ -11,12 +13,24 @@ import os
 import stat
 from pathlib import Path
 
-__all__ = ["read_text", "TEXT_FILE_LIMIT", "DATA_FILE_LIMIT"]
+import numpy as np
+
+__all__ = ["read_text", "check_integer", "TEXT_FILE_LIMIT", "DATA_FILE_LIMIT"]
 
 #: Study and cable files (TOML): a few kB in practice.
 TEXT_FILE_LIMIT = 1 << 20
 #: Measured modal data (CSV or JSON): Table 3 is 1.4 kB; 4 MiB holds ~100,000 rows.
 DATA_FILE_LIMIT = 4 << 20
+
+
+def check_integer(value, name: str, minimum: int, maximum: int | None = None) -> int:
+    """``value`` (a Python or numpy integer, not a bool) as an int from ``minimum`` to ``maximum`` (None:
+    no bound); one-line ValueError naming ``name`` otherwise: a study file's key, an option's field."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
+        raise ValueError(f"{name}={value!r} is invalid: it must be an integer >= {minimum}")
+    if maximum is not None and value > maximum:
+        raise ValueError(f"{name}={value!r} is invalid: it must be an integer from {minimum} to {maximum:,}")
+    return int(value)
 
 
 def read_text(path: str | Path, parameter: str, limit: int = TEXT_FILE_LIMIT) -> str:

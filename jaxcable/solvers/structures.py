@@ -213,7 +213,6 @@ def structure_modes(structure: Structure, coordinates) -> StructureModes:
     per_member = jax.vmap(unravel)(shapes)
     modal_damping = jax.vmap(lambda v: 2.0 * st.dissipation(structure, q, v))(per_member)  # phi^T C phi
     ratio = jnp.where(omega > 0, modal_damping / (2.0 * jnp.where(omega > 0, omega, 1.0)), jnp.inf)
-    shares = jax.vmap(lambda v: st.energy_shares(structure, q, v))(per_member)
-    node_shares = jax.vmap(lambda v: st.node_shares(structure, q, v))(per_member)
+    shares, node_shares = jax.vmap(lambda v: st.energy_shares(structure, q, v))(per_member)
     return StructureModes(frequency_hz=omega / (2.0 * jnp.pi), eigenvalue=eigenvalue, damping_ratio=ratio,
                           shapes=per_member, shares=shares, node_shares=node_shares)
